@@ -1,0 +1,33 @@
+"""ament_python package hsv_ros: core, nodes and the `hsv` tool."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'hsv_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['tests', 'tests.*', 'bench', 'bench.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='hsv_ros developers',
+    maintainer_email='hsv_ros@example.com',
+    description='SIL suite for the I&I adaptive controller of a hypersonic vehicle',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'hsv = hsv_ros.cli:main',
+            'hsv_plant_node = hsv_plant_node.node:main',
+            'hsv_reference_node = hsv_reference_node.node:main',
+            'hsv_controller_node = hsv_controller_node.node:main',
+            'hsv_recorder_node = hsv_recorder_node.node:main',
+        ],
+    },
+)
