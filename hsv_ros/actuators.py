@@ -1,0 +1,65 @@
+"""Actuator models of the paper's Section 4: elevator lag and engine dynamics.
+
+Elevator: first-order lag ``delta_e' = (delta_e_cmd - delta_e) / tau`` with the
+command clipped to the deflection limit and the rate clipped to the rate limit.
+
+Engine: ``beta'' = -2 zeta wn beta' - wn^2 beta + wn^2 beta_cmd`` with the command
+clipped to ``[beta_min, beta_max]`` and the output (what the vehicle sees) limited
+to the same interval.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+@dataclass(frozen=True)
+class Elevator:
+    """First-order elevator with position and rate limits (rad, rad/s, s)."""
+
+    time_constant: float = 0.05
+    limit: float = math.radians(20.0)
+    rate_limit: float = math.radians(50.0)
+
+    def __post_init__(self) -> None:
+        if not (self.time_constant > 0 and self.limit > 0 and self.rate_limit > 0):
+            raise ValueError(f'elevator parameters must be positive: {self}')
+
+    def clip_command(self, delta_e_cmd: float) -> float:
+        return _clip(delta_e_cmd, -self.limit, self.limit)
+
+    def rate(self, delta_e: float, delta_e_cmd: float) -> float:
+        """``delta_e'`` for a command already clipped by :meth:`clip_command`."""
+        return _clip((delta_e_cmd - delta_e) / self.time_constant, -self.rate_limit, self.rate_limit)
+
+    def output(self, delta_e: float) -> float:
+        return _clip(delta_e, -self.limit, self.limit)
+
+
+@dataclass(frozen=True)
+class Engine:
+    """Second-order engine with output interval ``[beta_min, beta_max]``."""
+
+    natural_frequency: float = 20.0
+    damping: float = 0.7
+    beta_min: float = 0.05
+    beta_max: float = 1.5
+
+    def __post_init__(self) -> None:
+        if not (self.natural_frequency > 0 and self.damping > 0 and 0 <= self.beta_min < self.beta_max):
+            raise ValueError(f'engine parameters out of range: {self}')
+
+    def clip_command(self, beta_cmd: float) -> float:
+        return _clip(beta_cmd, self.beta_min, self.beta_max)
+
+    def acceleration(self, beta: float, beta_dot: float, beta_cmd: float) -> float:
+        """``beta''`` for a command already clipped by :meth:`clip_command`."""
+        wn = self.natural_frequency
+        return -2.0 * self.damping * wn * beta_dot - wn * wn * (beta - beta_cmd)
+
+    def output(self, beta: float) -> float:
+        return _clip(beta, self.beta_min, self.beta_max)

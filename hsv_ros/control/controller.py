@@ -1,0 +1,170 @@
+"""I&I adaptive tracking controller of Section 3: velocity loop and FPA backstepping.
+
+The controller knows the vehicle's mass, geometry and atmosphere
+(:class:`~hsv_ros.vehicle.VehicleConstants`) and only the signs of ``C_Tb``,
+``C_La`` and ``c_e``; every aerodynamic coefficient is estimated from zero.
+
+Velocity (4)-(19): ``V~ = V - V_c``, ``u_V = qbar S beta cos(alpha) / m``,
+
+    Phi_V = [qS/m cos a, -qS/m a^2, -qS/m a, -qS/m, -(mu sin g / r^2 + V_c' - k_V V~)].
+
+FPA step 1 (20)-(34): ``g~ = gamma - gamma_c``, ``u_g = qbar S (theta_c - gamma) / (m V)``,
+
+    Phi_g = -(mu - V^2 r) cos g / (V r^2) - gamma_c' + k_g g~.
+
+FPA step 2 (35)-(42): ``theta~ = theta - theta_c``, ``Q_c = theta_c' - k_theta theta~``.
+
+FPA step 3 (43)-(55): ``Q~ = Q - Q_c``, ``u_Q = qbar S cbar delta_e / Iyy``,
+
+    Phi_Q = [qSc/I a^2, qSc/I a, qSc/I, qSc^2 Q/(2VI) [a^2, a, 1], k_Q Q~ - Q_c' + theta~].
+
+Inputs from the stabilising signals: ``beta_c = m u_V / (qbar S cos a)``,
+``theta_c = gamma + m V u_g / (qbar S)``, ``delta_e_c = Iyy u_Q / (qbar S cbar)``.
+
+Derivatives of the virtual control: the paper does not say how ``theta_c'`` and
+``Q_c'`` are obtained. Here ``theta_c`` passes through a third-order binomial
+command filter ``wn^3 / (s + wn)^3`` whose state is ``[theta_c^f, theta_c^f',
+theta_c^f'']``; steps 2 and 3 track the filter output ``theta_c^f``, so the
+derivatives they need are exact and noise-free:
+``Q_c = theta_c^f' - k_theta (theta - theta_c^f)`` and
+``Q_c' = theta_c^f'' - k_theta (Q - theta_c^f')``. Differencing ``theta_c`` instead
+would amplify the step-to-step jitter of the adaptive law by ``1/T``; a
+third-order filter is the lowest order that gives a bounded second derivative
+from a step in ``theta_c``. At ``wn = 25`` rad/s it adds a lag of ``3/wn = 0.12 s``,
+fast against the FPA loop.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from hsv_ros.control.ii_module import IIModule, ModuleOutput
+from hsv_ros.filters import FirstOrderLag, binomial_third_order
+from hsv_ros.plant import PlantState
+from hsv_ros.reference import Reference
+from hsv_ros.vehicle import VehicleConstants
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Gains of the I&I controller (see ``config/hsv_params.yaml`` for the reasoning)."""
+
+    lam: float = 20.0  #: regressor-filter pole lambda, rad/s
+    k_V: float = 0.08
+    r_V: float = 0.5205
+    k_gamma: float = 0.3
+    r_gamma: float = 1.538e8
+    k_theta: float = 0.25
+    k_Q: float = 3.0
+    r_Q: float = 10.62
+    command_filter_wn: float = 25.0  #: theta_c command filter, rad/s
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'controller parameter {f.name} must be finite and > 0, got {value}')
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """What the controller publishes on ``/hsv/actuator_cmd`` (before actuator limits)."""
+
+    t: float
+    delta_e_cmd: float
+    beta_cmd: float
+
+
+@dataclass(frozen=True)
+class ControllerOutput:
+    """Command plus the internals published on ``/hsv/controller/internals``."""
+
+    command: ActuatorCommand
+    velocity: ModuleOutput
+    fpa: ModuleOutput
+    pitch_rate: ModuleOutput
+    theta_c: float
+    theta_c_f: float
+    theta_c_dot: float
+    Q_c: float
+    Q_c_dot: float
+    theta_err_f: float
+
+    def internals(self) -> dict[str, float]:
+        """Named internals (names documented in the README)."""
+        d = {
+            'u_V': self.velocity.u, 'u_Vf': self.velocity.u_f, 'V_err_f': self.velocity.e_f,
+            'u_gamma': self.fpa.u, 'u_gamma_f': self.fpa.u_f, 'gamma_err_f': self.fpa.e_f,
+            'theta_c': self.theta_c, 'theta_c_f': self.theta_c_f, 'theta_c_dot': self.theta_c_dot,
+            'theta_err_f': self.theta_err_f, 'Q_c': self.Q_c, 'Q_c_dot': self.Q_c_dot,
+            'u_Q': self.pitch_rate.u, 'u_Qf': self.pitch_rate.u_f, 'Q_err_f': self.pitch_rate.e_f,
+        }
+        for prefix, est in (('P_V', self.velocity.estimate), ('P_gamma', self.fpa.estimate),
+                            ('P_Q', self.pitch_rate.estimate)):
+            d.update({f'{prefix}_{i}': float(v) for i, v in enumerate(est)})
+        return d
+
+
+class IIController:
+    """The three adaptive modules and the backstepping step, stepped at the control rate."""
+
+    def __init__(self, params: ControllerParams, dt: float, constants: VehicleConstants | None = None) -> None:
+        self.params = params
+        self.dt = dt
+        self.constants = constants or VehicleConstants()
+        p = params
+        self.velocity = IIModule(5, p.k_V, p.r_V, p.lam, dt)
+        self.fpa = IIModule(1, p.k_gamma, p.r_gamma, p.lam, dt)
+        self.pitch_rate = IIModule(7, p.k_Q, p.r_Q, p.lam, dt)
+        self.theta_err_lag = FirstOrderLag(p.lam, dt)
+        self.theta_err_f = 0.0
+        self.command_filter = binomial_third_order(p.command_filter_wn, dt)
+        self.started = False
+
+    def step(self, s: PlantState, ref: Reference) -> ControllerOutput:
+        """Commands at ``t_k`` from the state and reference at ``t_k``; then advance."""
+        c, p = self.constants, self.params
+        alpha = s.alpha
+        cos_a = math.cos(alpha)
+        r = c.R_E + s.h
+        qbar_s = c.dynamic_pressure(s.V, s.h) * c.S
+        qs_m = qbar_s / c.mass
+
+        V_err = s.V - ref.V_c
+        phi_V = np.array([qs_m * cos_a, -qs_m * alpha * alpha, -qs_m * alpha, -qs_m,
+                          -(c.mu * math.sin(s.gamma) / (r * r) + ref.V_c_dot - p.k_V * V_err)])
+        out_V = self.velocity.step(V_err, phi_V)
+        beta_cmd = out_V.u / (qs_m * cos_a)
+
+        gamma_err = s.gamma - ref.gamma_c
+        phi_gamma = np.array([-(c.mu - s.V * s.V * r) * math.cos(s.gamma) / (s.V * r * r)
+                              - ref.gamma_c_dot + p.k_gamma * gamma_err])
+        out_gamma = self.fpa.step(gamma_err, phi_gamma)
+        theta_c = s.gamma + out_gamma.u * s.V / qs_m
+
+        if not self.started:
+            self.command_filter.reset(theta_c)
+            self.started = True
+        theta_c_f, theta_c_dot, theta_c_ddot = (float(v) for v in self.command_filter.x)
+        self.command_filter.advance(theta_c)
+        theta_err = s.theta - theta_c_f
+        Q_c = theta_c_dot - p.k_theta * theta_err
+        Q_c_dot = theta_c_ddot - p.k_theta * (s.Q - theta_c_dot)
+        theta_err_f = self.theta_err_f
+        self.theta_err_f = self.theta_err_lag.a * theta_err_f + self.theta_err_lag.b * theta_err
+
+        Q_err = s.Q - Q_c
+        qsc_i = qbar_s * c.cbar / c.Iyy
+        qsc2_i = qbar_s * s.Q * c.cbar * c.cbar / (2.0 * s.V * c.Iyy)
+        phi_Q = np.array([qsc_i * alpha * alpha, qsc_i * alpha, qsc_i,
+                          qsc2_i * alpha * alpha, qsc2_i * alpha, qsc2_i,
+                          p.k_Q * Q_err - Q_c_dot + theta_err])
+        out_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f)
+        delta_e_cmd = out_Q.u / qsc_i
+
+        return ControllerOutput(
+            command=ActuatorCommand(s.t, delta_e_cmd, beta_cmd), velocity=out_V, fpa=out_gamma,
+            pitch_rate=out_Q, theta_c=theta_c, theta_c_f=theta_c_f, theta_c_dot=theta_c_dot,
+            Q_c=Q_c, Q_c_dot=Q_c_dot, theta_err_f=theta_err_f)
