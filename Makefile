@@ -1,8 +1,12 @@
 # The two commands a newcomer runs: `make demo` and `make test`.
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# This machine's pip configuration names index folders that may not exist; drop that noise.
+pip_install = $(PY) -m pip install --quiet $(1) 2>&1 | { grep -v "^WARNING: Location 'file:" || true; }
 RUN_DIR ?= runs/$(shell date +%Y%m%d-%H%M%S)
 
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
@@ -14,9 +18,9 @@ venv: $(STAMP)
 
 $(STAMP): requirements.txt setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -r requirements.txt
-	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(call pip_install,--upgrade pip setuptools wheel)
+	$(call pip_install,-r requirements.txt)
+	$(call pip_install,--no-deps --no-build-isolation -e .)
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -1,0 +1,53 @@
+# hsv_ros parameters: one file for the direct engine and every node
+# (`--ros-args --params-file config/hsv_params.yaml`). SI units unless the name
+# says otherwise. Why these values: docs/tuning.md. Defaults and ranges:
+# hsv_ros/parameters.py.
+/**:
+  ros__parameters:
+    control_rate_hz: 100.0          # controller rate; plant and reference step with it
+
+hsv_plant_node:
+  ros__parameters:
+    uncertainty_case: nominal       # nominal, plus40, minus40, thrust_low_drag_high, moment_low_lift_high, random<seed>
+    duration: 200.0                 # s; the prefiltered references settle well before
+    plant_substeps: 2               # RK4 steps per 10 ms control period (5 ms; 1 ms differs by < 1e-6)
+    V0: 4590.3                      # paper Section 4 initial state
+    h0: 33528.0
+    gamma0: 0.0
+    theta0: 0.0
+    Q0: 0.0
+    elevator_time_constant: 0.05    # s (the paper gives none; 0.05 s is common)
+    elevator_limit_deg: 20.0
+    elevator_rate_limit_deg_s: 50.0
+    engine_wn: 20.0
+    engine_zeta: 0.7
+    beta_min: 0.05
+    beta_max: 1.5
+    lockstep: true
+    real_time_factor: 1.0           # free-run only
+    command_timeout: 5.0            # lock-step: wall-clock s to wait for a command
+    timeout_policy: abort           # hold | abort
+    peer_wait_timeout: 30.0         # wall-clock s to wait for the other nodes to match
+
+hsv_reference_node:
+  ros__parameters:
+    k_h: 1.1437e-4                  # eq. (3), 1/m
+    k_i: 2.6687e-5                  # eq. (3), 1/(m s)
+    V_wn: 0.1                       # velocity prefilter, rad/s (peak V_c' 3.9 m/s^2 for the 100 m/s step)
+    V_zeta: 0.9
+    h_wn: 0.05                      # altitude prefilter, rad/s (0.1 made cases diverge)
+    h_zeta: 0.9
+    V_step: 100.0                   # m/s, relative to the initial velocity
+    h_step: 1000.0                  # m, relative to the initial altitude
+
+hsv_controller_node:
+  ros__parameters:
+    lam: 20.0                       # regressor filter pole lambda, rad/s
+    k_V: 0.08
+    r_V: 0.5205
+    k_gamma: 0.3
+    r_gamma: 1.538e8                # |Phi_gamma| ~ 1.4e-3: r scales with 1/|Phi|^2
+    k_theta: 0.25
+    k_Q: 3.0
+    r_Q: 10.62
+    command_filter_wn: 25.0         # theta_c command filter, rad/s

@@ -1,0 +1,92 @@
+"""Signal names of each topic (the DESIGN.md contract) and checked conversions.
+
+Vectors of named signals travel as ``sensor_msgs/JointState`` (``name`` and
+``position``); this module is the ROS-free half: names, ordering, and turning
+``(names, values)`` into the core's dataclasses with validation.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from hsv_ros.control.controller import ActuatorCommand
+from hsv_ros.plant import PlantState
+from hsv_ros.reference import Reference
+
+TOPIC_CLOCK = '/clock'
+TOPIC_STATE = '/hsv/state'
+TOPIC_REFERENCE = '/hsv/reference'
+TOPIC_COMMAND = '/hsv/actuator_cmd'
+TOPIC_INTERNALS = '/hsv/controller/internals'
+TOPIC_SETPOINT = '/hsv/setpoint'
+
+STATE = ('V', 'h', 'gamma', 'theta', 'Q', 'alpha', 'delta_e', 'beta', 'beta_dot')
+REFERENCE = ('V_c', 'V_c_dot', 'h_c', 'h_c_dot', 'gamma_c', 'gamma_c_dot')
+COMMAND = ('delta_e_cmd', 'beta_cmd')
+SETPOINT = ('h_cmd', 'V_cmd')
+
+#: Names of ``/hsv/controller/internals`` in publication order.
+INTERNALS = (
+    'u_V', 'u_Vf', 'V_err_f',
+    'u_gamma', 'u_gamma_f', 'gamma_err_f',
+    'theta_c', 'theta_c_f', 'theta_c_dot', 'theta_err_f', 'Q_c', 'Q_c_dot',
+    'u_Q', 'u_Qf', 'Q_err_f',
+    *(f'P_V_{i}' for i in range(5)), 'P_gamma_0', *(f'P_Q_{i}' for i in range(7)),
+)
+
+SIGNALS = {TOPIC_STATE: STATE, TOPIC_REFERENCE: REFERENCE, TOPIC_COMMAND: COMMAND,
+           TOPIC_INTERNALS: INTERNALS, TOPIC_SETPOINT: SETPOINT}
+
+
+class SignalError(ValueError):
+    """A message whose signals cannot be used; the text says what is wrong."""
+
+
+def lookup(names: Sequence[str], values: Sequence[float], wanted: Sequence[str]) -> list[float]:
+    """Values of ``wanted`` looked up by name, checked for presence, length and finiteness.
+
+    :raises SignalError: on missing names, unequal lengths, duplicates or non-finite values.
+    """
+    if len(names) != len(values):
+        raise SignalError(f'{len(names)} names but {len(values)} values')
+    index = {n: i for i, n in enumerate(names)}
+    if len(index) != len(names):
+        raise SignalError('duplicate signal names')
+    missing = [n for n in wanted if n not in index]
+    if missing:
+        raise SignalError(f'missing signal(s) {", ".join(missing)}')
+    out = [float(values[index[n]]) for n in wanted]
+    bad = [n for n, v in zip(wanted, out) if not math.isfinite(v)]
+    if bad:
+        raise SignalError(f'non-finite value of {", ".join(bad)}')
+    return out
+
+
+def state_values(s: PlantState) -> list[float]:
+    return [s.V, s.h, s.gamma, s.theta, s.Q, s.alpha, s.delta_e, s.beta, s.beta_dot]
+
+
+def state_from(t: float, names: Sequence[str], values: Sequence[float]) -> PlantState:
+    return PlantState(t, *lookup(names, values, STATE))
+
+
+def reference_values(r: Reference) -> list[float]:
+    return [r.V_c, r.V_c_dot, r.h_c, r.h_c_dot, r.gamma_c, r.gamma_c_dot]
+
+
+def reference_from(t: float, names: Sequence[str], values: Sequence[float]) -> Reference:
+    return Reference(t, *lookup(names, values, REFERENCE))
+
+
+def command_values(c: ActuatorCommand) -> list[float]:
+    return [c.delta_e_cmd, c.beta_cmd]
+
+
+def command_from(t: float, names: Sequence[str], values: Sequence[float]) -> ActuatorCommand:
+    return ActuatorCommand(t, *lookup(names, values, COMMAND))
+
+
+def setpoint_from(names: Sequence[str], values: Sequence[float]) -> tuple[float, float]:
+    """``(V_cmd, h_cmd)`` of a setpoint message."""
+    h_cmd, V_cmd = lookup(names, values, SETPOINT)
+    return V_cmd, h_cmd

@@ -1,0 +1,54 @@
+"""The direct engine: the closed loop stepped in one Python loop, no ROS.
+
+Each control period ``k`` does exactly what the lock-step node suite does
+(DESIGN.md "Stepping"): ``state(t_k) -> reference(t_k) -> command(t_k) -> plant
+integrates to t_{k+1}``, so a lock-step SIL run must reproduce it sample for sample.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from hsv_ros import components, signals
+from hsv_ros.parameters import defaults
+from hsv_ros.run_record import RunRecord, TraceBuilder
+
+
+def simulate(values: dict[str, Any], progress: Callable[[float], None] | None = None) -> RunRecord:
+    """Fly one run with the given parameter values (over defaults).
+
+    The run stops early, with ``meta['diverged']`` set, when the state stops being finite.
+
+    :param values: parameter values (see :mod:`hsv_ros.parameters`).
+    :param progress: called now and then with the simulated time.
+    """
+    p = {**defaults(), **values}
+    plant = components.make_plant(p)
+    s0 = plant.output()
+    reference = components.make_reference(p, s0.V, s0.h)
+    controller = components.make_controller(p)
+    traces = {topic: TraceBuilder(names) for topic, names in signals.SIGNALS.items()
+              if topic != signals.TOPIC_SETPOINT}
+    state_tr, ref_tr = traces[signals.TOPIC_STATE], traces[signals.TOPIC_REFERENCE]
+    cmd_tr, int_tr = traces[signals.TOPIC_COMMAND], traces[signals.TOPIC_INTERNALS]
+    n = components.step_count(p)
+    diverged = False
+    every = max(1, n // 100)
+    for k in range(n + 1):
+        s = plant.output()
+        if not s.is_finite():
+            diverged = True
+            break
+        state_tr.append(s.t, signals.state_values(s))
+        if k == n:
+            break
+        r = reference.step(s)
+        ref_tr.append(r.t, signals.reference_values(r))
+        out = controller.step(s, r)
+        cmd_tr.append(s.t, signals.command_values(out.command))
+        int_tr.append(s.t, list(out.internals().values()))
+        plant.step(out.command.delta_e_cmd, out.command.beta_cmd)
+        if progress is not None and k % every == 0:
+            progress(s.t)
+    meta = {'engine': 'direct', 'parameters': p, 'steps': len(cmd_tr.t), 'diverged': diverged}
+    return RunRecord({topic: tb.build() for topic, tb in traces.items()}, meta)
