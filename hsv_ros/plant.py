@@ -54,8 +54,8 @@ class Plant:
 
     @property
     def t(self) -> float:
-        """Simulation time ``k dt`` (no accumulated rounding)."""
-        return self.k * self.dt
+        """Simulation time ``k T`` computed from integer nanoseconds, as a ROS stamp gives it."""
+        return self.k * round(self.dt * 1e9) * 1e-9
 
     def reset(self, V: float, h: float, gamma: float = 0.0, theta: float = 0.0, Q: float = 0.0,
               delta_e: float = 0.0, beta: float | None = None) -> None:

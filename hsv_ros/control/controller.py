@@ -36,7 +36,7 @@ fast against the FPA loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -122,6 +122,23 @@ class IIController:
         self.theta_err_f = 0.0
         self.command_filter = binomial_third_order(p.command_filter_wn, dt)
         self.started = False
+
+    #: Gains that may change mid-run (applied from the next step on); the rest set filter poles.
+    RUNTIME_GAINS = ('k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q')
+
+    def set_gains(self, **gains: float) -> None:
+        """Change error and adaptation gains mid-run; estimates and filter states are kept.
+
+        :raises ValueError: for a name outside :attr:`RUNTIME_GAINS` or a non-positive value.
+        """
+        bad = set(gains) - set(self.RUNTIME_GAINS)
+        if bad:
+            raise ValueError(f'not a runtime gain: {sorted(bad)}')
+        self.params = replace(self.params, **gains)
+        p = self.params
+        for module, k, r in ((self.velocity, p.k_V, p.r_V), (self.fpa, p.k_gamma, p.r_gamma),
+                             (self.pitch_rate, p.k_Q, p.r_Q)):
+            module.k, module.r = k, r
 
     def step(self, s: PlantState, ref: Reference) -> ControllerOutput:
         """Commands at ``t_k`` from the state and reference at ``t_k``; then advance."""
