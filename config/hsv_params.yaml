@@ -46,7 +46,7 @@ hsv_controller_node:
     k_V: 0.08
     r_V: 0.5205
     k_gamma: 0.3
-    r_gamma: 1.538e8                # |Phi_gamma| ~ 1.4e-3: r scales with 1/|Phi|^2
+    r_gamma: 1.538e+8               # |Phi_gamma| ~ 1.4e-3: r scales with 1/|Phi|^2
     k_theta: 0.25
     k_Q: 3.0
     r_Q: 10.62

@@ -167,6 +167,16 @@ def validate(values: dict[str, Any], where: str = 'parameters') -> dict[str, Any
     return out
 
 
+def _yaml_number(spec: ParamSpec, value: Any) -> Any:
+    """YAML 1.1 reads ``1.5e8`` as a string; rcl's parameter parser reads it as a double. Do as rcl."""
+    if type(spec.default) is float and isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 def load_file(path: str | Path) -> dict[str, Any]:
     """Read a ROS 2 parameter YAML file into validated parameter values.
 
@@ -202,7 +212,7 @@ def load_file(path: str | Path) -> dict[str, Any]:
             if section not in (COMMON, spec.section):
                 raise ConfigError(f'{path}: {section}.{name}: belongs to {spec.section}')
             try:
-                values[name] = spec.validate(value)
+                values[name] = spec.validate(_yaml_number(spec, value))
             except ValueError as exc:
                 raise ConfigError(f'{path}: {section}.{name} {exc}') from None
     validate(values, str(path))
@@ -216,3 +226,15 @@ def ros_parameter_file(values: dict[str, Any]) -> dict[str, Any]:
     for spec in SPECS:
         out.setdefault(spec.section, {'ros__parameters': {}})['ros__parameters'][spec.name] = merged[spec.name]
     return out
+
+
+def default_params_file() -> Path:
+    """``config/hsv_params.yaml`` of this checkout, else of the installed package share."""
+    here = Path(__file__).resolve().parents[1] / 'config' / 'hsv_params.yaml'
+    if here.is_file():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('hsv_ros')) / 'config' / 'hsv_params.yaml'
+    except (ImportError, LookupError, ValueError):
+        raise ConfigError(f'no parameter file: neither {here} nor an installed hsv_ros share') from None

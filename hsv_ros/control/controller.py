@@ -47,6 +47,32 @@ from hsv_ros.reference import Reference
 from hsv_ros.vehicle import VehicleConstants
 
 
+def velocity_regressor(s: PlantState, ref: Reference, k_V: float, c: VehicleConstants) -> np.ndarray:
+    """``Phi_V`` of (4)."""
+    qs_m = c.dynamic_pressure(s.V, s.h) * c.S / c.mass
+    r = c.R_E + s.h
+    a = s.alpha
+    return np.array([qs_m * math.cos(a), -qs_m * a * a, -qs_m * a, -qs_m,
+                     -(c.mu * math.sin(s.gamma) / (r * r) + ref.V_c_dot - k_V * (s.V - ref.V_c))])
+
+
+def fpa_regressor(s: PlantState, ref: Reference, k_gamma: float, c: VehicleConstants) -> np.ndarray:
+    """``Phi_gamma`` of (20)."""
+    r = c.R_E + s.h
+    return np.array([-(c.mu - s.V * s.V * r) * math.cos(s.gamma) / (s.V * r * r)
+                     - ref.gamma_c_dot + k_gamma * (s.gamma - ref.gamma_c)])
+
+
+def pitch_rate_regressor(s: PlantState, Q_err: float, Q_c_dot: float, theta_err: float, k_Q: float,
+                         c: VehicleConstants) -> np.ndarray:
+    """``Phi_Q`` of (43)."""
+    qbar_s = c.dynamic_pressure(s.V, s.h) * c.S
+    m_a = qbar_s * c.cbar / c.Iyy
+    m_q = qbar_s * s.Q * c.cbar * c.cbar / (2.0 * s.V * c.Iyy)
+    a = s.alpha
+    return np.array([m_a * a * a, m_a * a, m_a, m_q * a * a, m_q * a, m_q, k_Q * Q_err - Q_c_dot + theta_err])
+
+
 @dataclass(frozen=True)
 class ControllerParams:
     """Gains of the I&I controller (see ``config/hsv_params.yaml`` for the reasoning)."""
@@ -143,22 +169,16 @@ class IIController:
     def step(self, s: PlantState, ref: Reference) -> ControllerOutput:
         """Commands at ``t_k`` from the state and reference at ``t_k``; then advance."""
         c, p = self.constants, self.params
-        alpha = s.alpha
-        cos_a = math.cos(alpha)
-        r = c.R_E + s.h
+        cos_a = math.cos(s.alpha)
         qbar_s = c.dynamic_pressure(s.V, s.h) * c.S
         qs_m = qbar_s / c.mass
 
         V_err = s.V - ref.V_c
-        phi_V = np.array([qs_m * cos_a, -qs_m * alpha * alpha, -qs_m * alpha, -qs_m,
-                          -(c.mu * math.sin(s.gamma) / (r * r) + ref.V_c_dot - p.k_V * V_err)])
-        out_V = self.velocity.step(V_err, phi_V)
+        out_V = self.velocity.step(V_err, velocity_regressor(s, ref, p.k_V, c))
         beta_cmd = out_V.u / (qs_m * cos_a)
 
         gamma_err = s.gamma - ref.gamma_c
-        phi_gamma = np.array([-(c.mu - s.V * s.V * r) * math.cos(s.gamma) / (s.V * r * r)
-                              - ref.gamma_c_dot + p.k_gamma * gamma_err])
-        out_gamma = self.fpa.step(gamma_err, phi_gamma)
+        out_gamma = self.fpa.step(gamma_err, fpa_regressor(s, ref, p.k_gamma, c))
         theta_c = s.gamma + out_gamma.u * s.V / qs_m
 
         if not self.started:
@@ -173,13 +193,9 @@ class IIController:
         self.theta_err_f = self.theta_err_lag.a * theta_err_f + self.theta_err_lag.b * theta_err
 
         Q_err = s.Q - Q_c
-        qsc_i = qbar_s * c.cbar / c.Iyy
-        qsc2_i = qbar_s * s.Q * c.cbar * c.cbar / (2.0 * s.V * c.Iyy)
-        phi_Q = np.array([qsc_i * alpha * alpha, qsc_i * alpha, qsc_i,
-                          qsc2_i * alpha * alpha, qsc2_i * alpha, qsc2_i,
-                          p.k_Q * Q_err - Q_c_dot + theta_err])
+        phi_Q = pitch_rate_regressor(s, Q_err, Q_c_dot, theta_err, p.k_Q, c)
         out_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f)
-        delta_e_cmd = out_Q.u / qsc_i
+        delta_e_cmd = out_Q.u * c.Iyy / (qbar_s * c.cbar)
 
         return ControllerOutput(
             command=ActuatorCommand(s.t, delta_e_cmd, beta_cmd), velocity=out_V, fpa=out_gamma,

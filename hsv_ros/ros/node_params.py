@@ -1,0 +1,154 @@
+"""What every hsv node shares: parameters from the one table, checked twice, and ``main``.
+
+Parameters are declared from :func:`hsv_ros.parameters.specs_for` with a
+``ParameterDescriptor`` (description, read-only, range), so ``ros2 param describe``
+shows what the table says. Values are checked with :meth:`ParamSpec.validate` at
+start-up (a bad value is a :class:`~hsv_ros.parameters.ConfigError` naming it) and
+at run time (an on-set callback rejects it with the reason); accepted run-time
+changes reach the node through an ``apply`` callback.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from hsv_ros import parameters
+from hsv_ros.parameters import SPEC_BY_NAME, ConfigError, ParamSpec
+
+#: Exit codes of the node executables.
+EXIT_OK, EXIT_ABORTED, EXIT_CONFIG = 0, 1, 2
+
+
+def _constraints(spec: ParamSpec) -> str:
+    parts = []
+    if spec.positive:
+        parts.append('> 0')
+    if spec.low is not None:
+        parts.append(f'>= {spec.low}')
+    if spec.high is not None:
+        parts.append(f'<= {spec.high}')
+    if spec.choices:
+        parts.append('one of ' + ', '.join(spec.choices))
+    return ', '.join(parts)
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` of one table entry (range only where the table has bounds)."""
+    d = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
+                            additional_constraints=_constraints(spec))
+    if spec.low is not None or spec.high is not None:
+        if type(spec.default) is int:
+            low = -2**63 if spec.low is None else int(spec.low)
+            high = 2**63 - 1 if spec.high is None else int(spec.high)
+            d.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+        else:
+            low = -math.inf if spec.low is None else float(spec.low)
+            high = math.inf if spec.high is None else float(spec.high)
+            d.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+    return d
+
+
+def declare_parameters(node: Node, section: str,
+                       apply: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Declare the parameters of ``section`` (plus the common ones) and return their checked values.
+
+    After declaration an on-set callback validates every change with the table and a
+    post-set callback passes accepted changes of our parameters to ``apply``.
+
+    :param node: the node declaring them.
+    :param section: a node name of :mod:`hsv_ros.parameters` (``hsv_plant_node`` ...).
+    :param apply: called with ``{name: value}`` of accepted run-time changes.
+    :return: ``{name: value}`` of every declared parameter, validated.
+    :raises ConfigError: naming the node, the parameter and why its start-up value is unusable.
+    """
+    where = node.get_name()
+    values: dict[str, Any] = {}
+    for spec in parameters.specs_for(section):
+        try:
+            value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+        except ParameterException as exc:
+            reason = str(exc).split('Reason: ', 1)[-1].rsplit(': ', 1)[0]
+            raise ConfigError(f'{where}: {spec.name}: {reason}') from None
+        try:
+            values[spec.name] = spec.validate(value)
+        except ValueError as exc:
+            raise ConfigError(f'{where}: {spec.name} {exc}') from None
+    parameters.validate(values, where)
+
+    def check(params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            spec = SPEC_BY_NAME.get(p.name)
+            if spec is None or p.name not in values:
+                continue
+            try:
+                spec.validate(p.value)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=f'{p.name} {exc}')
+        return SetParametersResult(successful=True)
+
+    def changed(params: list[Parameter]) -> None:
+        ours = {p.name: SPEC_BY_NAME[p.name].validate(p.value) for p in params if p.name in values}
+        values.update(ours)
+        if ours and apply is not None:
+            apply(ours)
+
+    node.add_on_set_parameters_callback(check)
+    node.add_post_set_parameters_callback(changed)
+    return values
+
+
+def with_sim_time(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``Node`` keyword arguments with ``use_sim_time`` defaulting to true (an explicit value wins)."""
+    overrides = list(kwargs.get('parameter_overrides') or [])
+    if not any(p.name == 'use_sim_time' for p in overrides):
+        overrides.append(Parameter('use_sim_time', value=True))
+    return {**kwargs, 'parameter_overrides': overrides}
+
+
+def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Body of every node's ``main``: init, build, spin on an EventsExecutor, shut down.
+
+    The node may offer ``finished`` (an ``rclpy.task.Future``): spinning then ends when it
+    completes, and ``exit_code()`` / ``flush()`` are called. A bad start-up parameter prints
+    one line to stderr and gives :data:`EXIT_CONFIG`; SIGINT and SIGTERM give :data:`EXIT_OK`.
+
+    :return: the process exit code.
+    """
+    rclpy.init(args=args)
+    node = None
+    executor = None
+    code = EXIT_OK
+    try:
+        node = make_node()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        finished = getattr(node, 'finished', None)
+        if finished is None:
+            executor.spin()
+        else:
+            executor.spin_until_future_complete(finished)
+            if finished.done():
+                node.flush()
+                code = node.exit_code()
+    except ConfigError as exc:
+        print(exc, file=sys.stderr)
+        code = EXIT_CONFIG
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = EXIT_OK
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
