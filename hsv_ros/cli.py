@@ -63,30 +63,50 @@ def _fly(engine: str, values: dict[str, Any], record_path: Path | None, progress
     return sil.run(engine, values, record_path=record_path, progress=progress)
 
 
+def _fly_case(engine: str, values: dict[str, Any], record_path: Path | None,
+              progress: Any) -> tuple[dict[str, Any], float]:
+    start = time.perf_counter()
+    record = _fly(engine, values, record_path, progress)
+    return metrics.compute(record, values), time.perf_counter() - start
+
+
+def _fly_case_quietly(job: tuple[str, dict[str, Any], Path | None]) -> tuple[dict[str, Any], float]:
+    return _fly_case(*job, None)
+
+
 def cmd_sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
-    progress = Progress(len(cases), values['duration'], enabled=not args.quiet)
+    jobs = [(args.engine, {**values, 'uncertainty_case': case},
+             None if args.no_record else out / f'{case}.mcap') for case in cases]
     results: dict[str, dict[str, Any]] = {}
     timings: dict[str, float] = {}
-    for i, case in enumerate(cases):
-        case_values = {**values, 'uncertainty_case': case}
-        progress.start_case(i, case)
-        start = time.perf_counter()
-        record_path = None if args.no_record else out / f'{case}.mcap'
-        record = _fly(args.engine, case_values, record_path, progress.update)
-        timings[case] = time.perf_counter() - start
-        results[case] = metrics.compute(record, case_values)
-    progress.finish()
+    if args.jobs > 1 and args.engine == 'direct':
+        from multiprocessing import get_context
+        with get_context('spawn').Pool(args.jobs) as pool:
+            for case, (m, wall) in zip(cases, pool.map(_fly_case_quietly, jobs)):
+                results[case], timings[case] = m, wall
+    else:
+        progress = Progress(len(cases), values['duration'], enabled=not args.quiet)
+        for i, (case, job) in enumerate(zip(cases, jobs)):
+            progress.start_case(i, case)
+            results[case], timings[case] = _fly_case(*job, progress.update)
+        progress.finish()
     (out / 'metrics.json').write_text(json.dumps(results, indent=2) + '\n')
     run_info = {'scenario': args.scenario, 'engine': args.engine, 'cases': cases,
                 'parameters': values, 'wall_time_s': timings,
-                'recordings': {c: f'{c}.mcap' for c in cases} if not args.no_record else {}}
+                'recordings': {} if args.no_record else {c: f'{c}.mcap' for c in cases}}
     (out / 'run.json').write_text(json.dumps(run_info, indent=2) + '\n')
     print(metrics.table(results))
-    print(f'\nresults: {out}/metrics.json' + ('' if args.no_record else f', recordings: {out}/<case>.mcap'))
-    return 0 if all(m['converged'] for m in results.values()) else 1
+    total = sum(timings.values())
+    print(f'\n{len(cases)} case(s), {values["duration"]:.0f} s each, engine {args.engine}: '
+          f'{total:.1f} s of compute ({len(cases) * values["duration"] / total:.0f}x real time)')
+    print(f'results: {out}/metrics.json' + ('' if args.no_record else f'; recordings: {out}/<case>.mcap'))
+    failed = [c for c, m in results.items() if not m['completed']]
+    if failed:
+        print(f'hsv sil: run(s) did not complete: {", ".join(failed)}', file=sys.stderr)
+    return 1 if failed else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -104,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help='override one parameter (repeatable)')
     sil.add_argument('--duration', type=float, help='run length in s (overrides the scenario)')
     sil.add_argument('--no-record', action='store_true', help='do not write MCAP recordings')
+    sil.add_argument('--jobs', type=int, default=1, help='direct engine: fly this many cases in parallel')
     sil.add_argument('--quiet', action='store_true', help='no progress output')
     sil.set_defaults(func=cmd_sil)
     return parser

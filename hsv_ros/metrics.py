@@ -59,7 +59,7 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
 
     out = {
         'samples': int(len(t)),
-        'duration_s': float(t[-1] + dt) if len(t) else 0.0,
+        'duration_s': round(len(t) * dt, 9),
         'peak_abs_V_error': peak(e_V),
         'final_abs_V_error': peak(e_V[final]),
         'rms_V_error': float(np.sqrt(np.mean(e_V**2))) if len(t) else math.nan,
@@ -77,9 +77,10 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
         'V_c_98pct_s': _settle_time(t, r['V_c'], p['V_step']),
         'h_c_98pct_s': _settle_time(t, r['h_c'], p['h_step']),
     }
+    out['completed'] = bool(finite and len(t) >= expected and not record.meta.get('diverged')
+                            and not record.meta.get('aborted'))
     out['converged'] = bool(
-        finite and len(t) >= expected and not record.meta.get('diverged') and not record.meta.get('aborted')
-        and out['final_abs_V_error'] <= CONVERGED_V_ERROR and out['final_abs_h_error'] <= CONVERGED_H_ERROR
+        out['completed'] and out['final_abs_V_error'] <= CONVERGED_V_ERROR and out['final_abs_h_error'] <= CONVERGED_H_ERROR
         and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG)
     return out
 

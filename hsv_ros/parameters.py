@@ -55,6 +55,12 @@ class ParamSpec:
             if self.name == 'uncertainty_case':
                 get_case(value)
             return value
+        if kind is float and isinstance(value, str):
+            # YAML 1.1 reads ``1.5e8`` as a string; rcl's parameter parser reads a double. Do as rcl.
+            try:
+                value = float(value)
+            except ValueError:
+                pass
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f'must be a number, got {value!r}')
         if kind is int and not float(value).is_integer():
@@ -167,16 +173,6 @@ def validate(values: dict[str, Any], where: str = 'parameters') -> dict[str, Any
     return out
 
 
-def _yaml_number(spec: ParamSpec, value: Any) -> Any:
-    """YAML 1.1 reads ``1.5e8`` as a string; rcl's parameter parser reads it as a double. Do as rcl."""
-    if type(spec.default) is float and isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
-
-
 def load_file(path: str | Path) -> dict[str, Any]:
     """Read a ROS 2 parameter YAML file into validated parameter values.
 
@@ -212,7 +208,7 @@ def load_file(path: str | Path) -> dict[str, Any]:
             if section not in (COMMON, spec.section):
                 raise ConfigError(f'{path}: {section}.{name}: belongs to {spec.section}')
             try:
-                values[name] = spec.validate(_yaml_number(spec, value))
+                values[name] = spec.validate(value)
             except ValueError as exc:
                 raise ConfigError(f'{path}: {section}.{name} {exc}') from None
     validate(values, str(path))

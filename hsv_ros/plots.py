@@ -1,0 +1,124 @@
+"""The paper's Figs. 1-3 from recorded runs (matplotlib, headless).
+
+- fig1: V and h with their prefiltered references, every case overlaid, and the
+  tracking errors ``V - V_c``, ``h - h_c``.
+- fig2: gamma, theta, Q against the virtual controls gamma_c, theta_c, Q_c, one
+  column per case (the paper shows an uncertain and the nominal model).
+- fig3: delta_e and beta with their limits, every case overlaid.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hsv_ros.parameters import defaults  # noqa: E402
+from hsv_ros.run_record import RunRecord  # noqa: E402
+from hsv_ros.signals import TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE  # noqa: E402
+
+DPI = 120
+FIGSIZE = (10.0, 7.5)
+DEG = 180.0 / math.pi
+
+
+def _style(case: str, i: int) -> dict[str, Any]:
+    return {'color': 'k' if case == 'nominal' else f'C{i}', 'lw': 1.2, 'label': case}
+
+
+def _limits(record: RunRecord) -> dict[str, float]:
+    return {**defaults(), **record.meta.get('parameters', {})}
+
+
+def fig1(runs: dict[str, RunRecord], path: Path) -> Path:
+    """Response to the altitude and velocity command (the paper's Fig. 1)."""
+    fig, ax = plt.subplots(2, 2, figsize=FIGSIZE, sharex=True)
+    for i, (case, rec) in enumerate(runs.items()):
+        s, r = rec[TOPIC_STATE], rec[TOPIC_REFERENCE]
+        n = len(r)
+        st = _style(case, i)
+        ax[0, 0].plot(s.t, s['V'], **st)
+        ax[0, 1].plot(s.t, s['h'], **st)
+        ax[1, 0].plot(r.t, s['V'][:n] - r['V_c'], **st)
+        ax[1, 1].plot(r.t, s['h'][:n] - r['h_c'], **st)
+        if i == 0:
+            ax[0, 0].plot(r.t, r['V_c'], 'r--', lw=1.0, label='V_c (prefiltered)')
+            ax[0, 1].plot(r.t, r['h_c'], 'r--', lw=1.0, label='h_c (prefiltered)')
+    for a, title in zip(ax.flat, ('V (m/s)', 'h (m)', 'V - V_c (m/s)', 'h - h_c (m)')):
+        a.set_title(title)
+        a.grid(True, alpha=0.3)
+    for a in ax[1]:
+        a.set_xlabel('t (s)')
+    ax[0, 0].legend(fontsize=8)
+    fig.suptitle('Fig. 1: response to the altitude and velocity command')
+    return _save(fig, path)
+
+
+def fig2(runs: dict[str, RunRecord], path: Path) -> Path:
+    """FPA, pitch angle and pitch rate against their virtual controls (the paper's Fig. 2)."""
+    cols = len(runs)
+    fig, ax = plt.subplots(3, cols, figsize=(max(FIGSIZE[0], 3.2 * cols), FIGSIZE[1]), sharex=True, squeeze=False)
+    for j, (case, rec) in enumerate(runs.items()):
+        s, r, c = rec[TOPIC_STATE], rec[TOPIC_REFERENCE], rec[TOPIC_INTERNALS]
+        rows = ((s['gamma'], r.t, r['gamma_c'], 'gamma', 'gamma_c'),
+                (s['theta'], c.t, c['theta_c'], 'theta', 'theta_c'),
+                (s['Q'], c.t, c['Q_c'], 'Q', 'Q_c'))
+        for i, (x, tc, xc, name, cname) in enumerate(rows):
+            a = ax[i, j]
+            a.plot(s.t, x * DEG, 'b', lw=1.2, label=name)
+            a.plot(tc, xc * DEG, 'r--', lw=1.0, label=cname)
+            a.grid(True, alpha=0.3)
+            a.set_ylabel(f'{name} (deg{"/s" if name == "Q" else ""})')
+            if j == 0 or i == 0:
+                a.legend(fontsize=8, loc='upper right')
+        ax[0, j].set_title(f'{chr(ord("a") + j)}) {case}')
+        ax[-1, j].set_xlabel('t (s)')
+    fig.suptitle('Fig. 2: tracking of FPA, pitch angle and pitch rate')
+    return _save(fig, path)
+
+
+def fig3(runs: dict[str, RunRecord], path: Path) -> Path:
+    """Control inputs delta_e and beta with their limits (the paper's Fig. 3)."""
+    fig, ax = plt.subplots(2, 1, figsize=FIGSIZE, sharex=True)
+    limits = _limits(next(iter(runs.values())))
+    for i, (case, rec) in enumerate(runs.items()):
+        s = rec[TOPIC_STATE]
+        ax[0].plot(s.t, s['delta_e'] * DEG, **_style(case, i))
+        ax[1].plot(s.t, s['beta'], **_style(case, i))
+    for y in (-limits['elevator_limit_deg'], limits['elevator_limit_deg']):
+        ax[0].axhline(y, color='gray', ls=':', lw=1.0)
+    for y in (limits['beta_min'], limits['beta_max']):
+        ax[1].axhline(y, color='gray', ls=':', lw=1.0)
+    ax[0].set_ylabel('delta_e (deg)')
+    ax[1].set_ylabel('beta')
+    ax[1].set_xlabel('t (s)')
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    ax[0].legend(fontsize=8)
+    ax[0].set_title('limits dotted')
+    fig.suptitle('Fig. 3: control inputs')
+    return _save(fig, path)
+
+
+def _save(fig: Any, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def all_figures(runs: dict[str, RunRecord], out: Path) -> list[Path]:
+    """fig1.png, fig2.png, fig3.png in ``out``; cases in the order given."""
+    if not runs:
+        raise ValueError('no runs to plot')
+    for case, rec in runs.items():
+        if not len(rec[TOPIC_STATE]) or not np.all(np.isfinite(rec[TOPIC_STATE].values)):
+            raise ValueError(f'run {case!r} has no finite state samples to plot')
+    out = Path(out)
+    return [fig1(runs, out / 'fig1.png'), fig2(runs, out / 'fig2.png'), fig3(runs, out / 'fig3.png')]
