@@ -75,3 +75,24 @@ def test_module_refuses_non_positive_gains():
         IIModule(2, 0.0, 1.0, LAM, 0.01)
     with pytest.raises(ValueError):
         IIModule(2, 1.0, 1.0, -1.0, 0.01)
+
+
+def test_printed_eq34_loses_control_and_the_corrected_form_does_not(monkeypatch):
+    """(34) as printed uses Phi_gamma where the derivation gives Phi_gamma_f: flown, it departs."""
+    values = {'duration': 20.0}
+    corrected = simulate(values)
+    step = IIModule.step
+
+    def printed_34(self, e, phi, c=0.0):
+        if len(phi) != 1:
+            return step(self, e, phi, c)
+        phi_f = self.phi_f
+        out = step(self, e, phi, c)
+        tail = self.k * out.e_f - self.lam * out.e_f + e
+        return dataclasses.replace(out, u=out.u + self.r * (float(phi_f @ phi_f) - float(phi @ phi)) * tail)
+
+    monkeypatch.setattr(ii_module.IIModule, 'step', printed_34)
+    printed = simulate(values)
+    alpha = lambda rec: np.degrees(np.max(np.abs(rec['/hsv/state']['alpha'])))  # noqa: E731
+    assert alpha(corrected) < 5.0
+    assert alpha(printed) > 90.0
