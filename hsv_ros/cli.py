@@ -18,6 +18,7 @@ import yaml
 from hsv_ros import metrics, parameters
 from hsv_ros.progress import Progress
 from hsv_ros.scenarios import SCENARIOS, get_scenario
+from hsv_ros.signals import TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE
 
 ENGINES = ('inproc', 'processes', 'direct')
 
@@ -51,26 +52,26 @@ def run_values(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
     return values, cases
 
 
-def _fly(engine: str, values: dict[str, Any], record_path: Path | None, progress: Any) -> Any:
+def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None, progress: Any) -> Any:
     if engine == 'direct':
         from hsv_ros.simulation import simulate
         record = simulate(values, progress=progress)
         if record_path is not None:
-            from hsv_ros.ros.run_bag import write_run
-            write_run(record, record_path)
+            from hsv_ros.ros.run_bag import run_metadata, write_run
+            write_run(record, record_path, run_metadata(values, engine, values['uncertainty_case'], scenario))
         return record
     from hsv_ros.ros import sil
     return sil.run(engine, values, record_path=record_path, progress=progress)
 
 
-def _fly_case(engine: str, values: dict[str, Any], record_path: Path | None,
+def _fly_case(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None,
               progress: Any) -> tuple[dict[str, Any], float]:
     start = time.perf_counter()
-    record = _fly(engine, values, record_path, progress)
+    record = _fly(engine, scenario, values, record_path, progress)
     return metrics.compute(record, values), time.perf_counter() - start
 
 
-def _fly_case_quietly(job: tuple[str, dict[str, Any], Path | None]) -> tuple[dict[str, Any], float]:
+def _fly_case_quietly(job: tuple[str, str, dict[str, Any], Path | None]) -> tuple[dict[str, Any], float]:
     return _fly_case(*job, None)
 
 
@@ -78,7 +79,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(args.engine, {**values, 'uncertainty_case': case},
+    jobs = [(args.engine, args.scenario, {**values, 'uncertainty_case': case},
              None if args.no_record else out / f'{case}.mcap') for case in cases]
     results: dict[str, dict[str, Any]] = {}
     timings: dict[str, float] = {}
@@ -109,6 +110,89 @@ def cmd_sil(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _bag_errors() -> tuple[type[Exception], ...]:
+    from hsv_ros.ros.bag import BagError
+    from hsv_ros.ros.replay import ReplayError
+    return BagError, ReplayError
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from hsv_ros.ros.bag import info_text
+    for i, path in enumerate(args.files):
+        print(('\n' if i else '') + info_text(path))
+    return 0
+
+
+def _remaps(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        old, sep, new = item.partition(':=')
+        if not sep or not old or not new:
+            raise UsageError(f'--remap {item!r}: expected OLD:=NEW')
+        out[old] = new
+    return out
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from hsv_ros.ros import replay
+    if args.verify_controller:
+        result = replay.verify_controller(args.file, _parse_set(args.set))
+        if result.ok:
+            print(f'{args.file}: controller verified: {result.steps} commands bitwise equal')
+            return 0
+        if result.mismatch is not None:
+            print(f'{args.file}: controller differs at step {result.steps}: {result.mismatch}')
+        if result.missing:
+            print(f'{args.file}: {result.missing} recorded command(s) got no answer from the controller')
+        if not result.steps:
+            print(f'{args.file}: nothing to verify (no step has state, reference and command)')
+        return 1
+    if args.set:
+        raise UsageError('-p only applies with --verify-controller')
+    options = replay.PlayOptions(rate=args.rate, topics=args.topics or (), exclude_topics=args.exclude_topics or (),
+                                 clock_hz=args.clock, loop=args.loop, start_offset=args.start_offset,
+                                 remaps=_remaps(args.remap), wait_for_subscribers=args.wait_for_subscribers)
+    import rclpy
+    from rclpy.node import Node
+
+    from hsv_ros.ros.bag import BagReader
+    with BagReader(args.file) as reader:
+        rclpy.init()
+        node = Node('hsv_replay')
+        try:
+            player = replay.Player(node, reader, options, warn=lambda m: print(f'hsv replay: warning: {m}',
+                                                                               file=sys.stderr))
+            count = player.play(keep_going=rclpy.ok)
+            if not args.quiet:
+                print(f'{args.file}: published {count} message(s)')
+        except KeyboardInterrupt:
+            pass
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from hsv_ros import plots
+    from hsv_ros.ros.run_bag import read_run
+    runs = {}
+    for path in args.files:
+        record = read_run(path)
+        missing = [t for t in (TOPIC_STATE, TOPIC_REFERENCE, TOPIC_INTERNALS) if t not in record.topics]
+        if missing:
+            raise UsageError(f'{path}: no {", ".join(missing)} recorded: not an hsv_ros run')
+        name = record.meta.get('hsv_run', {}).get('uncertainty_case') or Path(path).stem
+        runs[name if name not in runs else Path(path).stem] = record
+    try:
+        written = plots.all_figures(runs, Path(args.out))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    for path in written:
+        print(path)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='hsv', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -127,6 +211,36 @@ def build_parser() -> argparse.ArgumentParser:
     sil.add_argument('--jobs', type=int, default=1, help='direct engine: fly this many cases in parallel')
     sil.add_argument('--quiet', action='store_true', help='no progress output')
     sil.set_defaults(func=cmd_sil)
+
+    info = sub.add_parser('info', help='what ros2 bag info prints, plus how the run was made')
+    info.add_argument('files', nargs='+', metavar='FILE.mcap')
+    info.set_defaults(func=cmd_info)
+
+    rep = sub.add_parser('replay', help='publish a recording with its timing (as ros2 bag play), '
+                                        'or re-verify the controller against it')
+    rep.add_argument('file', metavar='FILE.mcap')
+    rep.add_argument('--rate', type=float, default=1.0, help='playback speed factor (default 1)')
+    rep.add_argument('--topics', nargs='+', help='only these topics')
+    rep.add_argument('--exclude-topics', nargs='+', help='not these topics')
+    rep.add_argument('--clock', type=float, nargs='?', const=40.0, metavar='HZ',
+                     help='publish /clock with the playback time at HZ (default 40) instead of the recorded one')
+    rep.add_argument('--loop', action='store_true', help='play again and again')
+    rep.add_argument('--start-offset', type=float, default=0.0, metavar='S', help='skip the first S seconds')
+    rep.add_argument('--remap', action='append', default=[], metavar='OLD:=NEW', help='publish OLD as NEW')
+    rep.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+                     help='wait up to S seconds for every topic to have a subscriber before playing')
+    rep.add_argument('--verify-controller', action='store_true',
+                     help='drive a fresh controller with the recorded state and reference in lock-step; exit 0 '
+                          'when every command is bitwise equal to the recorded one, else 1')
+    rep.add_argument('-p', '--set', action='append', default=[], metavar='NAME:=VALUE',
+                     help='with --verify-controller: change a controller parameter against the recording')
+    rep.add_argument('--quiet', action='store_true')
+    rep.set_defaults(func=cmd_replay)
+
+    plot = sub.add_parser('plot', help="the paper's Figs. 1-3 from recorded runs")
+    plot.add_argument('files', nargs='+', metavar='FILE.mcap')
+    plot.add_argument('--out', required=True, help='folder for fig1.png, fig2.png, fig3.png')
+    plot.set_defaults(func=cmd_plot)
     return parser
 
 
@@ -138,6 +252,11 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, parameters.ConfigError) as exc:
         print(f'hsv {args.command}: {exc}', file=sys.stderr)
         return 2
+    except Exception as exc:
+        if args.command in ('info', 'replay', 'plot') and isinstance(exc, _bag_errors()):
+            print(f'hsv {args.command}: {exc}', file=sys.stderr)
+            return 2
+        raise
     except KeyboardInterrupt:
         print(f'hsv {args.command}: interrupted', file=sys.stderr)
         return 130

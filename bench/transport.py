@@ -1,0 +1,134 @@
+"""Transport floor: ping-pong round trip of a /hsv/state-sized JointState.
+
+One node publishes on ``/bench/ping`` and waits for the echo on ``/bench/pong``;
+the echo comes from a node in the same process (same executor) or in another
+process (``python bench/transport.py --echo``). RELIABLE QoS, depth 100, as the
+lock-step suite uses.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hsv_ros.ros.qos import RELIABLE
+from hsv_ros.signals import STATE
+
+EXECUTORS = {'events': EventsExecutor, 'single_threaded': SingleThreadedExecutor}
+
+
+def _state_message() -> JointState:
+    msg = JointState()
+    msg.name = list(STATE)
+    msg.position = [float(i) for i in range(len(STATE))]
+    return msg
+
+
+class Echo(Node):
+    """Publishes every ping back as a pong."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('bench_echo', **kwargs)
+        self.pub = self.create_publisher(JointState, '/bench/pong', RELIABLE)
+        self.create_subscription(JointState, '/bench/ping', self.pub.publish, RELIABLE)
+
+
+class Pinger(Node):
+    """Sends a ping when the previous pong arrived; records round trips (s)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('bench_pinger', **kwargs)
+        self.pub = self.create_publisher(JointState, '/bench/ping', RELIABLE)
+        self.create_subscription(JointState, '/bench/pong', self._pong, RELIABLE)
+        self.msg = _state_message()
+        self.sent = 0.0
+        self.rtts: list[float] = []
+        self.waiting = False
+
+    def ping(self) -> None:
+        self.waiting = True
+        self.sent = time.perf_counter()
+        self.pub.publish(self.msg)
+
+    def _pong(self, _msg: JointState) -> None:
+        self.rtts.append(time.perf_counter() - self.sent)
+        self.waiting = False
+
+    def matched(self) -> bool:
+        return self.pub.get_subscription_count() > 0 and self.count_publishers('/bench/pong') > 0
+
+
+def _spin_until(executor: Any, cond: Any, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            raise TimeoutError('ping-pong peer did not answer')
+        executor.spin_once(timeout_sec=0.01)
+
+
+def round_trips(n: int, warmup: int, executor: str = 'events', processes: int = 1,
+                domain_id: int = 77) -> list[float]:
+    """``n`` round-trip times in seconds after ``warmup`` discarded ones."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    echo_proc = None
+    nodes: list[Node] = []
+    try:
+        ex = EXECUTORS[executor](context=context)
+        pinger = Pinger(context=context)
+        nodes.append(pinger)
+        if processes == 1:
+            nodes.append(Echo(context=context))
+        else:
+            env = {**os.environ, 'ROS_DOMAIN_ID': str(domain_id)}
+            echo_proc = subprocess.Popen([sys.executable, __file__, '--echo'], env=env)
+        for node in nodes:
+            ex.add_node(node)
+        _spin_until(ex, pinger.matched, 30.0)
+        # Discovery is not symmetric: repeat the first ping until the echo has matched it.
+        for _ in range(100):
+            pinger.ping()
+            try:
+                _spin_until(ex, lambda: not pinger.waiting, 0.2)
+                break
+            except TimeoutError:
+                continue
+        for _ in range(warmup + n):
+            pinger.ping()
+            _spin_until(ex, lambda: not pinger.waiting, 10.0)
+        return pinger.rtts[-n:]
+    finally:
+        if echo_proc is not None:
+            echo_proc.terminate()
+            echo_proc.wait(10)
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def _echo_main() -> None:
+    rclpy.init()
+    node = Echo()
+    ex = EventsExecutor()
+    ex.add_node(node)
+    try:
+        while rclpy.ok():  # SIGTERM shuts the context down; this loop notices
+            ex.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__' and '--echo' in sys.argv:
+    _echo_main()
