@@ -1,0 +1,169 @@
+"""hsv_recorder_node: record the hsv topics to a rosbag2-compatible MCAP file.
+
+rosbag2 is not available as wheels, so this node does what ``ros2 bag record -s
+mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
+
+- raw (still serialized) subscriptions, RELIABLE with a deep history, so that
+  lock-step runs lose nothing; a publisher offering BEST_EFFORT does not match;
+- a topic's channel is created at its first message, with the offered QoS and the
+  type hash of its publishers (``get_publishers_info_by_topic``; the local .json
+  hash if the graph does not know one), as rosbag2 does;
+- ``log_time`` is the receive time on this node's clock (sim time with
+  ``use_sim_time:=true``); ``publish_time`` is the receive time too: rclpy 7.1.6's
+  EventsExecutor cannot call a callback with the message info that carries the
+  source timestamp, and the sample's own time travels in its header anyway;
+- on SIGINT/SIGTERM or :meth:`RecorderNode.close` it takes what DDS already
+  delivered but no callback has handled yet, then finishes the file.
+
+Parameters: ``output`` (file; default ``hsv_<UTC time>.mcap``), ``topics`` (default:
+every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
+(``zstd``, ``lz4`` or ``none``).
+"""
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+from datetime import datetime, timezone
+from functools import partial
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+
+from hsv_ros.ros.bag import BagError, BagWriter, type_hash
+from hsv_ros.ros.messages import TOPIC_TYPES
+
+NODE_NAME = 'hsv_recorder_node'
+
+#: What the recorder subscribes with: every sample of a lock-step run must arrive.
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type``."""
+    package, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+class RecorderNode(Node):
+    """Subscribe to the configured topics and write every message to one MCAP file.
+
+    :param kwargs: passed to :class:`rclpy.node.Node` (``context=``, ``parameter_overrides=``, ...).
+    :raises ValueError: a topic without a known type; :raises BagError: output not writable.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        default_output = datetime.now(timezone.utc).strftime('hsv_%Y%m%d_%H%M%S.mcap')
+        output = self._declare('output', default_output, 'MCAP file to write (overwritten if it exists).')
+        topics = self._declare('topics', list(TOPIC_TYPES), 'Topics to record; each must be one of the hsv topics.')
+        compression = self._declare('compression', 'zstd', 'Chunk compression: zstd, lz4 or none.')
+        unknown = [t for t in topics if t not in TOPIC_TYPES]
+        if unknown:
+            raise ValueError(f'cannot record {", ".join(unknown)}: type unknown (known: {", ".join(TOPIC_TYPES)})')
+        self._bag = BagWriter(output, compression=compression)
+        self._counts = dict.fromkeys(topics, 0)
+        self._recording: dict[str, Subscription] = {
+            topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
+                                            partial(self._receive, topic), RECORD_QOS, raw=True)
+            for topic in topics}
+        self.get_logger().info(f'recording {len(topics)} topics to {self._bag.path}')
+
+    def _declare(self, name: str, default: Any, description: str) -> Any:
+        descriptor = ParameterDescriptor(description=description, read_only=True)
+        return self.declare_parameter(name, default, descriptor).value
+
+    @property
+    def output(self) -> str:
+        """The file being written."""
+        return str(self._bag.path)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages recorded so far, per topic."""
+        return dict(self._counts)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Attach an MCAP metadata record (e.g. :func:`hsv_ros.ros.run_bag.run_metadata`); on disk at once."""
+        self._bag.add_metadata(name, data)
+
+    def _receive(self, topic: str, data: bytes) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self._counts[topic] == 0:
+            self._add_topic(topic)
+        self._bag.write(topic, data, now)
+        self._counts[topic] += 1
+
+    def _add_topic(self, topic: str) -> None:
+        type_name = TOPIC_TYPES[topic]
+        publishers = self.get_publishers_info_by_topic(topic)
+        hashes = [str(p.topic_type_hash) for p in publishers if str(p.topic_type_hash).startswith('RIHS')]
+        self._bag.add_topic(topic, type_name, [p.qos_profile for p in publishers],
+                            hashes[0] if hashes else type_hash(type_name))
+
+    def close(self) -> None:
+        """Record what DDS already delivered, stop subscribing and finish the file. Idempotent."""
+        if not self._recording:
+            return
+        for topic, subscription in self._recording.items():
+            # Taking directly works after the context shut down (SIGINT), when no executor spins any more.
+            while (taken := subscription.handle.take_message(subscription.msg_type, True)) is not None:
+                self._receive(topic, taken[0])
+            self.destroy_subscription(subscription)
+        self._recording = {}
+        self._bag.close()
+        # After SIGINT the context (and with it /rosout) is gone: then say it on the console only.
+        logger = self.get_logger() if self.context.ok() else rclpy.logging.get_logger(f'{NODE_NAME}.console')
+        logger.info(f'wrote {sum(self._counts.values())} messages to {self._bag.path}')
+
+    def destroy_node(self) -> None:
+        self.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Record until SIGINT or SIGTERM, then finish the file; exit status 0, or 1 on bad parameters.
+
+    rclpy's signal handler shuts the context down and then calls Python's SIGINT
+    handler, whose KeyboardInterrupt lands wherever Python happens to be, possibly
+    inside a subscription callback (measured: the EventsExecutor logs a FATAL and
+    the message in hand is lost). With a no-op Python handler SIGINT acts like
+    SIGTERM: the loop ends at a safe point with ExternalShutdownException.
+    """
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: None)
+    rclpy.init(args=args)
+    node = None
+    executor = None
+    status = 0
+    try:
+        node = RecorderNode()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        # EventsExecutor.spin() busy-waits and ignores SIGINT/SIGTERM in rclpy 7.1.6; spin_once does neither.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (BagError, ValueError, ParameterException) as exc:
+        print(f'{NODE_NAME}: {exc}', file=sys.stderr)
+        status = 1
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, previous)
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""Runs as MCAP files: one format for the direct engine and for ROS recordings.
+
+:func:`write_run` turns a :class:`~hsv_ros.run_record.RunRecord` of the direct
+engine into the file the recorder node would write for the same run: ``/clock``
+and the JointState topics, stamped with the simulation time, with the nodes' QoS.
+:func:`read_run` reads either kind back, so metrics, plots and comparisons never
+care which engine produced a run. Metadata records say how a run was made
+(:func:`run_metadata`).
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+from collections.abc import Mapping
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+from hsv_ros import signals
+from hsv_ros.parameters import NODES, SPEC_BY_NAME, defaults, specs_for
+from hsv_ros.ros import qos
+from hsv_ros.ros.bag import HSV_ROS_VERSION, BagReader, BagWriter, serialize
+from hsv_ros.ros.messages import TOPIC_TYPES, clock, joint_state, seconds_to_ns, stamp_ns
+from hsv_ros.run_record import RunRecord, TraceBuilder
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+
+#: The QoS each topic's publisher offers (what a recording of the node suite shows).
+TOPIC_QOS: dict[str, QoSProfile] = {
+    signals.TOPIC_CLOCK: qos.CLOCK,
+    signals.TOPIC_STATE: qos.RELIABLE,
+    signals.TOPIC_REFERENCE: qos.RELIABLE,
+    signals.TOPIC_COMMAND: qos.RELIABLE,
+    signals.TOPIC_INTERNALS: qos.RELIABLE,
+    signals.TOPIC_SETPOINT: qos.SETPOINT,
+}
+
+#: Publication order within one control period (DESIGN.md "Stepping").
+STEP_ORDER = (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+              signals.TOPIC_INTERNALS, signals.TOPIC_SETPOINT)
+
+RUN_RECORD = 'hsv_run'
+PARAMETERS_RECORD = 'hsv_parameters'
+
+
+def write_run(record: RunRecord, path: str | os.PathLike[str],
+              metadata: Mapping[str, Mapping[str, str]] | None = None, compression: str = 'zstd') -> None:
+    """Write a run as the recorder would: ``/clock`` at each state stamp plus every topic trace.
+
+    Stamps are ``round(t * 1e9)`` ns; a message's log time is its stamp (simulation
+    time). Within a step the order is clock, state, reference, command, internals.
+
+    :param metadata: MCAP metadata records to attach (see :func:`run_metadata`).
+    """
+    events: list[tuple[int, int, str, int]] = []  # (stamp ns, rank in the step, topic, sample index)
+    for topic, trace in record.topics.items():
+        events += [(seconds_to_ns(t), _rank(topic), topic, k) for k, t in enumerate(trace.t)]
+    state = record.topics.get(signals.TOPIC_STATE)
+    if state is not None:
+        events += [(seconds_to_ns(t), _rank(signals.TOPIC_CLOCK), signals.TOPIC_CLOCK, k)
+                   for k, t in enumerate(state.t)]
+    events.sort()
+    with BagWriter(path, compression=compression) as bag:
+        for name, data in (metadata or {}).items():
+            bag.add_metadata(name, data)
+        for topic in sorted({e[2] for e in events}, key=lambda t: (_rank(t), t)):
+            bag.add_topic(topic, TOPIC_TYPES.get(topic, JOINT_STATE), TOPIC_QOS.get(topic, qos.RELIABLE))
+        for ns, _, topic, k in events:
+            if topic == signals.TOPIC_CLOCK:
+                msg: Any = clock(ns)
+            else:
+                trace = record.topics[topic]
+                msg = joint_state(ns, trace.names, trace.values[k])
+            bag.write(topic, serialize(msg), ns)
+
+
+def _rank(topic: str) -> int:
+    return STEP_ORDER.index(topic) if topic in STEP_ORDER else len(STEP_ORDER)
+
+
+def read_run(path: str | os.PathLike[str]) -> RunRecord:
+    """Read a run written by :func:`write_run` or recorded from ROS into a RunRecord.
+
+    Every JointState topic becomes a trace (``t = stamp_ns * 1e-9``, columns named
+    by the first message; later messages are matched by name). ``meta`` holds the
+    file's metadata records by name (except ``rosbag2``), plus ``parameters``
+    (typed, see :func:`parameters_from_metadata`) and ``engine`` when recorded.
+
+    :raises BagError: unreadable file; :raises SignalError: a message lacking a signal.
+    """
+    builders: dict[str, TraceBuilder] = {}
+    with BagReader(path) as bag:
+        topics = [t.topic for t in bag.topics.values() if t.type_name == JOINT_STATE]
+        for message in bag.messages(topics):
+            msg = deserialize_message(message.data, JointState)
+            names = tuple(msg.name)
+            builder = builders.get(message.topic)
+            if builder is None:
+                builder = builders[message.topic] = TraceBuilder(names)
+            row = list(msg.position)
+            if names != builder.names:
+                row = signals.lookup(names, row, builder.names)
+            builder.append(stamp_ns(msg.header.stamp) * 1e-9, row)
+        records = {name: data for name, data in bag.metadata.items() if name != 'rosbag2'}
+    meta: dict[str, Any] = dict(records)
+    if PARAMETERS_RECORD in records:
+        meta['parameters'] = parameters_from_metadata(records)
+    if 'engine' in records.get(RUN_RECORD, {}):
+        meta['engine'] = records[RUN_RECORD]['engine']
+    return RunRecord({topic: b.build() for topic, b in builders.items()}, meta)
+
+
+def git_revision() -> str:
+    """``git rev-parse HEAD`` of the checkout hsv_ros runs from, or ``unknown`` (installed, no git)."""
+    checkout = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run(['git', '-C', str(checkout), 'rev-parse', '--show-toplevel', 'HEAD'],
+                             capture_output=True, text=True, timeout=5, check=True).stdout.split()
+    except (OSError, subprocess.SubprocessError):
+        return 'unknown'
+    # An install tree inside some other repository must not report that repository's revision.
+    if len(out) != 2 or Path(out[0]).resolve() != checkout:
+        return 'unknown'
+    return out[1]
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def run_metadata(values: Mapping[str, Any], engine: str, case: str, scenario: str) -> dict[str, dict[str, str]]:
+    """The metadata records a run file carries: ``hsv_run`` (how) and ``hsv_parameters`` (with what).
+
+    ``hsv_parameters`` lists every parameter (``values`` over the defaults) the way
+    the nodes declare them, keyed ``<node>.<name>`` (the common ``control_rate_hz``
+    under each node); floats keep every digit (``repr``), booleans are ``true``/``false``.
+    """
+    merged = {**defaults(), **values}
+    run = {
+        'scenario': scenario,
+        'uncertainty_case': case,
+        'engine': engine,
+        'start_time': datetime.now(timezone.utc).isoformat(timespec='seconds'),
+        'hsv_ros_version': HSV_ROS_VERSION,
+        'git_revision': git_revision(),
+    }
+    parameters = {f'{node}.{spec.name}': _format(merged[spec.name]) for node in NODES for spec in specs_for(node)}
+    return {RUN_RECORD: run, PARAMETERS_RECORD: parameters}
+
+
+def _parse(name: str, text: str) -> Any:
+    kind = type(SPEC_BY_NAME[name].default)
+    if kind is bool:
+        if text.lower() not in ('true', 'false'):
+            raise ValueError(f'parameter {name}: {text!r} is not a boolean')
+        return text.lower() == 'true'
+    return kind(text)
+
+
+def parameters_from_metadata(meta: Mapping[str, Mapping[str, str]]) -> dict[str, Any]:
+    """Typed parameter values from a file's ``hsv_parameters`` record (names this version does not know are left out).
+
+    :raises ValueError: a value that does not parse as its parameter's type.
+    """
+    values: dict[str, Any] = {}
+    for key, text in meta.get(PARAMETERS_RECORD, {}).items():
+        name = key.rpartition('.')[2]
+        if name in SPEC_BY_NAME:
+            values[name] = _parse(name, text)
+    return values

@@ -1,0 +1,38 @@
+"""Shared fixtures: ROS environment, a private domain id and an rclpy context per test."""
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+from collections.abc import Iterator
+
+import pytest
+
+# Before anything imports rclpy or ament_index_python: the wheels set neither (ROS2_NOTES.md).
+os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+#: Test domains; above hsv_ros.ros.domain's 1..101, so tests never talk to a SIL run of the same machine.
+FIRST_TEST_DOMAIN, LAST_TEST_DOMAIN = 102, 232
+_domains = itertools.count()
+
+
+@pytest.fixture
+def ros_domain_id() -> int:
+    """A domain id no other test of this session uses (until 131 tests wrap), offset by the process id."""
+    span = LAST_TEST_DOMAIN - FIRST_TEST_DOMAIN + 1
+    return FIRST_TEST_DOMAIN + (os.getpid() % 100 + next(_domains)) % span
+
+
+@pytest.fixture
+def ros_context(ros_domain_id: int) -> Iterator[object]:
+    """An initialized ``rclpy.context.Context`` on the test's own domain, shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -1,0 +1,161 @@
+"""hsv_recorder_node on real DDS: in-process with a private context, and as a process stopped by a signal."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+from sensor_msgs.msg import JointState
+
+from hsv_recorder_node.node import RecorderNode
+from hsv_ros.ros import qos
+from hsv_ros.ros.bag import BagReader, type_hash
+from hsv_ros.ros.messages import joint_state
+from hsv_ros.signals import STATE, TOPIC_CLOCK, TOPIC_STATE
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+#: The checkout: ``python -m hsv_recorder_node.node`` must find the package whatever pytest's working directory.
+CHECKOUT = Path(__file__).resolve().parents[1]
+
+
+def spin_until(executor: EventsExecutor, done: Callable[[], bool], timeout: float = 10.0) -> bool:
+    """Spin until ``done()`` or the deadline; True if it came true."""
+    deadline = time.monotonic() + timeout
+    while not done():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.05)
+    return True
+
+
+def state_rows(count: int) -> list[list[float]]:
+    return [[k + 0.125 * i for i in range(len(STATE))] for k in range(count)]
+
+
+def recorded_states(path: Path) -> list[tuple[int, list[float]]]:
+    """``(stamp ns, position)`` of every /hsv/state message, read with rosbags."""
+    with Reader(path) as reader:
+        connections = [c for c in reader.connections if c.topic == TOPIC_STATE]
+        out = []
+        for connection, _, raw in reader.messages(connections=connections):
+            msg = STORE.deserialize_cdr(raw, connection.msgtype)
+            assert list(msg.name) == list(STATE)
+            out.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, list(msg.position)))
+    return out
+
+
+def recorder(context: Context, path: Path) -> RecorderNode:
+    return RecorderNode(context=context, parameter_overrides=[
+        Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK])])
+
+
+def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> None:
+    path, count, batch = tmp_path / 'recorded.mcap', 300, 50  # batches stay within the publisher's depth
+    rec = recorder(ros_context, path)
+    source = rclpy.create_node('state_source', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    try:
+        executor.add_node(rec)
+        executor.add_node(source)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
+        rec.add_metadata('hsv_run', {'engine': 'test'})
+        before = time.time_ns()
+        for k, row in enumerate(state_rows(count)):
+            publisher.publish(joint_state(k * 10_000_000, STATE, row))
+            if (k + 1) % batch == 0:
+                assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == k + 1), rec.counts
+        after = time.time_ns()
+        rec.close()
+    finally:
+        executor.shutdown()
+        rec.destroy_node()
+        source.destroy_node()
+    assert recorded_states(path) == [(k * 10_000_000, row) for k, row in enumerate(state_rows(count))]
+    with BagReader(path) as bag:
+        assert list(bag.topics) == [TOPIC_STATE]  # /clock had no publisher: no channel
+        info = bag.topics[TOPIC_STATE]
+        assert info.count == count and info.type_hash == type_hash(JOINT_STATE)
+        assert 'reliability: reliable' in info.offered_qos_profiles  # as the publisher offered it
+        assert bag.metadata['hsv_run'] == {'engine': 'test'}
+        times = [(m.log_time_ns, m.publish_time_ns) for m in bag.messages()]
+    assert all(before <= log == pub <= after for log, pub in times)  # receive time on the recorder's clock
+
+
+def test_close_takes_what_dds_already_delivered(ros_context: Context, tmp_path: Path) -> None:
+    """Messages acknowledged by the recorder's reader but not yet handled by a callback still get recorded."""
+    path, count = tmp_path / 'drained.mcap', 40
+    rec = recorder(ros_context, path)
+    source = rclpy.create_node('state_source', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    try:
+        executor.add_node(source)  # the recorder is never spun
+        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
+        for k, row in enumerate(state_rows(count)):
+            publisher.publish(joint_state(k * 10_000_000, STATE, row))
+        assert publisher.wait_for_all_acked(Duration(seconds=5))
+        assert rec.counts[TOPIC_STATE] == 0
+        rec.close()
+    finally:
+        executor.shutdown()
+        rec.destroy_node()
+        source.destroy_node()
+    assert rec.counts[TOPIC_STATE] == count
+    assert recorded_states(path) == [(k * 10_000_000, row) for k, row in enumerate(state_rows(count))]
+
+
+def test_unknown_topic_is_refused(ros_context: Context, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match='/not/hsv'):
+        RecorderNode(context=ros_context, parameter_overrides=[
+            Parameter('output', value=str(tmp_path / 'x.mcap')), Parameter('topics', value=['/not/hsv'])])
+
+
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ros_context: Context,
+                                                        ros_domain_id: int, tmp_path: Path) -> None:
+    path, count = tmp_path / 'process.mcap', 90  # within the publisher's depth; the signal lands mid-stream
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p', f'output:={path}'],
+        env={**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)}, cwd=CHECKOUT, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    source = rclpy.create_node('state_source', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    try:
+        executor.add_node(source)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0 or process.poll() is not None,
+                          timeout=20)
+        assert process.poll() is None, process.communicate()[1]
+        for k, row in enumerate(state_rows(count)):
+            publisher.publish(joint_state(k * 10_000_000, STATE, row))
+        assert publisher.wait_for_all_acked(Duration(seconds=5))
+        process.send_signal(stop)
+        _, stderr = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+        executor.shutdown()
+        source.destroy_node()
+    assert process.returncode == 0, stderr
+    assert not [bad for bad in ('Traceback', '[FATAL]', '[ERROR]') if bad in stderr], stderr
+    states = recorded_states(path)
+    assert [s for s, _ in states] == [k * 10_000_000 for k in range(count)]
+    assert np.array_equal([p for _, p in states], state_rows(count))
+    with BagReader(path) as bag:
+        assert bag.bag_metadata['topics_with_message_count'][0]['message_count'] == count
