@@ -10,6 +10,7 @@ changes reach the node through an ``apply`` callback.
 from __future__ import annotations
 
 import math
+import signal
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -21,12 +22,14 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
 from hsv_ros import parameters
 from hsv_ros.parameters import SPEC_BY_NAME, ConfigError, ParamSpec
 
 #: Exit codes of the node executables.
 EXIT_OK, EXIT_ABORTED, EXIT_CONFIG = 0, 1, 2
+SPIN_SLICE = 1.0  #: s; see :func:`spin`
 
 
 def _constraints(spec: ParamSpec) -> str:
@@ -108,22 +111,46 @@ def declare_parameters(node: Node, section: str,
 
 
 def with_sim_time(kwargs: dict[str, Any]) -> dict[str, Any]:
-    """``Node`` keyword arguments with ``use_sim_time`` defaulting to true (an explicit value wins)."""
+    """``Node`` keyword arguments with ``use_sim_time`` true: these nodes run on the plant's ``/clock``.
+
+    A ``use_sim_time`` in the caller's ``parameter_overrides`` is kept (keyword overrides
+    beat the command line in rclpy, so this is the way to change it).
+    """
     overrides = list(kwargs.get('parameter_overrides') or [])
     if not any(p.name == 'use_sim_time' for p in overrides):
         overrides.append(Parameter('use_sim_time', value=True))
     return {**kwargs, 'parameter_overrides': overrides}
 
 
+def spin(executor: Any, until: Future | None = None) -> None:
+    """Spin ``executor`` until ``until`` completes (forever when ``None``).
+
+    rclpy 7.1.6's ``EventsExecutor.spin()`` and ``spin_until_future_complete()``
+    without a timeout busy-wait holding the GIL and run no callback, so it always
+    gets a finite one here.
+
+    :raises ExternalShutdownException: the context was shut down (SIGTERM).
+    """
+    future = Future() if until is None else until
+    while not future.done():
+        executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE)
+
+
 def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Body of every node's ``main``: init, build, spin on an EventsExecutor, shut down.
 
     The node may offer ``finished`` (an ``rclpy.task.Future``): spinning then ends when it
-    completes, and ``exit_code()`` / ``flush()`` are called. A bad start-up parameter prints
-    one line to stderr and gives :data:`EXIT_CONFIG`; SIGINT and SIGTERM give :data:`EXIT_OK`.
+    completes, and ``flush()`` and ``exit_code()`` are called (an ``abort_reason`` is printed).
+    A bad start-up parameter prints one line to stderr and gives :data:`EXIT_CONFIG`.
+
+    SIGINT and SIGTERM give :data:`EXIT_OK`: rclpy's handler shuts the context down and
+    then calls Python's SIGINT handler, whose KeyboardInterrupt would land wherever Python
+    is, possibly inside a callback (the EventsExecutor then logs a FATAL); with a no-op
+    Python handler SIGINT ends the spin at a safe point, as SIGTERM does.
 
     :return: the process exit code.
     """
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: None)
     rclpy.init(args=args)
     node = None
     executor = None
@@ -133,13 +160,12 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         executor = EventsExecutor()
         executor.add_node(node)
         finished = getattr(node, 'finished', None)
-        if finished is None:
-            executor.spin()
-        else:
-            executor.spin_until_future_complete(finished)
-            if finished.done():
-                node.flush()
-                code = node.exit_code()
+        spin(executor, finished)
+        if finished is not None:
+            node.flush()
+            code = node.exit_code()
+            if getattr(node, 'abort_reason', None):
+                print(f'{node.get_name()}: aborted: {node.abort_reason}', file=sys.stderr)
     except ConfigError as exc:
         print(exc, file=sys.stderr)
         code = EXIT_CONFIG
@@ -151,4 +177,5 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, previous)
     return code

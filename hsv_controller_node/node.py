@@ -1,0 +1,121 @@
+"""``hsv_controller_node``: the I&I controller on topics.
+
+Holds the latest ``/hsv/state`` and ``/hsv/reference``; when both carry the same
+stamp it steps :class:`~hsv_ros.control.IIController` once and publishes
+``/hsv/actuator_cmd`` and ``/hsv/controller/internals`` with that stamp. A state
+whose stamp was already answered (the plant asking again) gets the same command
+again: the controller steps once per stamp. Gains in
+:attr:`IIController.RUNTIME_GAINS` may be changed while it runs.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hsv_ros import components, signals
+from hsv_ros.control import IIController
+from hsv_ros.parameters import CONTROLLER
+from hsv_ros.plant import PlantState
+from hsv_ros.reference import Reference
+from hsv_ros.ros import qos
+from hsv_ros.ros.messages import JointStateCodec
+from hsv_ros.ros.node_params import declare_parameters, run, with_sim_time
+
+LOG_THROTTLE = 1.0  #: s between repeated warnings
+
+
+class ControllerNode(Node):
+    """:class:`~hsv_ros.control.IIController` between the state/reference and command topics.
+
+    :ivar rejected: messages refused (malformed, non-finite, stamp going back).
+    :ivar steps: controller steps taken (one per stamp).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(CONTROLLER, **with_sim_time(kwargs))
+        self.values = declare_parameters(self, CONTROLLER, self._apply)
+        self.controller = components.make_controller(self.values)
+        self.rejected = 0
+        self.steps = 0
+        self._state: PlantState | None = None
+        self._state_ns = -1
+        self._ref: Reference | None = None
+        self._ref_ns = -1
+        self._stepped_ns = -1
+        self._state_codec = JointStateCodec()
+        self._reference_codec = JointStateCodec()
+        self._command_codec = JointStateCodec(signals.COMMAND)
+        self._internals_codec = JointStateCodec(signals.INTERNALS)
+        self._command_bytes = self._internals_bytes = b''
+        self._cmd_pub = self.create_publisher(JointState, signals.TOPIC_COMMAND, qos.RELIABLE)
+        self._int_pub = self.create_publisher(JointState, signals.TOPIC_INTERNALS, qos.RELIABLE)
+        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
+        self.create_subscription(JointState, signals.TOPIC_REFERENCE, self._on_reference, qos.RELIABLE, raw=True)
+
+    def _apply(self, changed: dict[str, Any]) -> None:
+        gains = {k: v for k, v in changed.items() if k in IIController.RUNTIME_GAINS}
+        if gains:
+            self.controller.set_gains(**gains)
+            self.get_logger().info('gains changed: ' + ', '.join(f'{k}={v:g}' for k, v in gains.items()))
+
+    def _reject(self, why: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)
+
+    def _on_state(self, data: bytes) -> None:
+        try:
+            ns, names, values = self._state_codec.decode(data)
+            state = signals.state_from(ns * 1e-9, names, values)
+        except ValueError as exc:  # SignalError included
+            self._reject(f'bad state: {exc}')
+            return
+        if ns <= self._state_ns:
+            if ns == self._stepped_ns:
+                self._publish()
+            elif ns < self._state_ns:
+                self._reject(f'state stamp {ns} ns goes back (last {self._state_ns} ns)')
+            return
+        self._state, self._state_ns = state, ns
+        self._step()
+
+    def _on_reference(self, data: bytes) -> None:
+        try:
+            ns, names, values = self._reference_codec.decode(data)
+            ref = signals.reference_from(ns * 1e-9, names, values)
+        except ValueError as exc:  # SignalError included
+            self._reject(f'bad reference: {exc}')
+            return
+        if ns <= self._ref_ns:
+            if ns < self._ref_ns:
+                self._reject(f'reference stamp {ns} ns goes back (last {self._ref_ns} ns)')
+            return
+        self._ref, self._ref_ns = ref, ns
+        self._step()
+
+    def _step(self) -> None:
+        """Step once when state and reference of a new stamp are both held."""
+        ns = self._state_ns
+        if ns != self._ref_ns or ns <= self._stepped_ns:
+            return
+        out = self.controller.step(self._state, self._ref)
+        self._stepped_ns = ns
+        self.steps += 1
+        internals = out.internals()
+        self._command_bytes = self._command_codec.encode(ns, signals.command_values(out.command))
+        self._internals_bytes = self._internals_codec.encode(ns, [internals[n] for n in signals.INTERNALS])
+        self._publish()
+
+    def _publish(self) -> None:
+        self._cmd_pub.publish(self._command_bytes)
+        self._int_pub.publish(self._internals_bytes)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the controller node until SIGINT/SIGTERM; exit code 2 on a bad parameter."""
+    return run(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

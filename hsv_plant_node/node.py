@@ -1,0 +1,310 @@
+"""``hsv_plant_node``: the plant on topics; owns simulation time.
+
+Publishes ``/clock`` and ``/hsv/state`` and applies ``/hsv/actuator_cmd``
+(DESIGN.md "Stepping"):
+
+- lock-step (``lockstep: true``): after its peers have matched it publishes
+  ``state(t_k)``, waits for ``actuator_cmd(t_k)``, integrates to ``t_{k+1}`` and
+  publishes again. A missing command is asked for again by re-publishing
+  ``state(t_k)``; after ``command_timeout`` (wall clock) ``timeout_policy`` decides:
+  ``hold`` the last command and go on, or ``abort`` the run.
+- free-run: a steady-clock timer steps at ``real_time_factor`` times real time with
+  the latest command held; late and missing commands and the command latency are
+  measured (:attr:`PlantNode.free_run_stats`).
+
+The node itself runs on the steady clock, never on sim time: it is the clock.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from functools import partial
+from typing import Any
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.task import Future
+from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from hsv_ros import components, signals
+from hsv_ros.control.controller import ActuatorCommand
+from hsv_ros.parameters import PLANT, ConfigError
+from hsv_ros.plant import PlantState
+from hsv_ros.ros import qos
+from hsv_ros.ros.messages import JointStateCodec, clock_bytes
+from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, run
+
+#: Peers the plant waits for: reference and controller subscribe to the state
+#: (more when a recorder or collector must see every sample), the controller
+#: publishes commands.
+STATE_SUBSCRIBERS = 2
+COMMAND_PUBLISHERS = 1
+PEER_POLL_PERIOD = 0.01  #: s, steady clock
+RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
+WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
+FLUSH_TIMEOUT = 2.0  #: s to wait at exit until subscribers acknowledged the last samples
+LOG_THROTTLE = 1.0  #: s between repeated warnings
+
+
+class PlantNode(Node):
+    """The plant of :func:`hsv_ros.components.make_plant` stepped by messages or by a timer.
+
+    :ivar finished: completes when the run is over (all steps, divergence or abort).
+    :ivar abort_reason: why the run was aborted, else ``None``.
+    :ivar diverged: the state stopped being finite (the run ends, as in the direct engine).
+    :ivar rejected: commands refused as malformed or out of order.
+    :ivar stale: answers to a state already integrated (a repeat after a re-sent state,
+        or a late answer after a ``hold`` timeout); ignored.
+    :ivar timeouts: lock-step periods in which the command timed out.
+    :ivar free_run_stats: command latency and lateness of a free run, once it is over.
+    """
+
+    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, **kwargs: Any) -> None:
+        """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step.
+        :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
+        :raises ConfigError: a bad parameter value.
+        """
+        super().__init__(PLANT, **kwargs)
+        self.state_subscribers = state_subscribers
+        if self.get_parameter('use_sim_time').value:
+            raise ConfigError(f'{PLANT}: use_sim_time must be false: the plant publishes /clock')
+        self.values = declare_parameters(self, PLANT, self._apply)
+        self.plant = components.make_plant(self.values)
+        self.period_ns = components.control_period_ns(self.values)
+        self.steps = components.step_count(self.values)
+        self.lockstep = self.values['lockstep']
+        self.k = 0  # index of the last published state
+        self.finished = Future()
+        self.abort_reason: str | None = None
+        self.diverged = False
+        self.rejected = 0
+        self.stale = 0
+        self.timeouts = 0
+        self.free_run_stats: dict[str, float] | None = None
+
+        s0 = self.plant.output()
+        self._held = (s0.delta_e, s0.beta)  # zero-order hold before the first command: stay put
+        self._last_cmd_ns = -1
+        self._state_codec = JointStateCodec(signals.STATE)
+        self._command_codec = JointStateCodec()
+        self._state_bytes = b''
+        self._published_at = 0.0
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._latency: list[float] = []
+        self._publish_times: dict[int, float] = {}
+        self._missed = 0
+        self._late = 0
+
+        self._clock_pub = self.create_publisher(ClockMsg, signals.TOPIC_CLOCK, qos.CLOCK)
+        self._state_pub = self.create_publisher(JointState, signals.TOPIC_STATE, qos.RELIABLE)
+        self._cmd_sub = self.create_subscription(
+            JointState, signals.TOPIC_COMMAND,
+            self._on_command_lockstep if self.lockstep else self._on_command_free_run, qos.RELIABLE, raw=True)
+        self._timer = None
+        self._start_wait = time.monotonic()
+        self._peer_timer = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
+
+    # -- start-up ---------------------------------------------------------------
+
+    def _peers_matched(self) -> bool:
+        """Reference and controller matched, and every state subscriber the graph knows of."""
+        subs = self._state_pub.get_subscription_count()
+        pubs = self._cmd_sub.get_publisher_count()
+        return (subs >= max(self.state_subscribers, self.count_subscribers(signals.TOPIC_STATE))
+                and pubs >= max(COMMAND_PUBLISHERS, self.count_publishers(signals.TOPIC_COMMAND)))
+
+    def _wait_for_peers(self) -> None:
+        waited = time.monotonic() - self._start_wait
+        if not self._peers_matched():
+            if waited < self.values['peer_wait_timeout']:
+                return
+            self.get_logger().warning(
+                f'peers not matched after {waited:.1f} s (state subscribers: '
+                f'{self._state_pub.get_subscription_count()}, command publishers: '
+                f'{self._cmd_sub.get_publisher_count()}); starting anyway')
+        self.destroy_timer(self._peer_timer)
+        self._peer_timer = None
+        self._publish(self.plant.output())
+        self._start_stepping()
+
+    def _start_stepping(self) -> None:
+        if self.finished.done():
+            return
+        if self.lockstep:
+            period = max(WATCHDOG_PERIOD_MIN, self._retry_interval() / 2)
+            self._timer = self.create_timer(period, self._watchdog, clock=self._steady)
+        else:
+            period = self.period_ns * 1e-9 / self.values['real_time_factor']
+            self._timer = self.create_timer(period, self._tick, clock=self._steady)
+
+    def _retry_interval(self) -> float:
+        """Wall-clock s after which an unanswered state is published again."""
+        return min(RETRY_INTERVAL_MAX, self.values['command_timeout'] / 3)
+
+    def _apply(self, changed: dict[str, Any]) -> None:
+        """Run-time parameter changes: timeouts apply at once, a new speed restarts the timer."""
+        if self._timer is not None and ('real_time_factor' in changed or 'command_timeout' in changed):
+            self.destroy_timer(self._timer)
+            self._timer = None
+            self._start_stepping()
+
+    # -- publishing and stepping ----------------------------------------------
+
+    def _publish(self, s: PlantState) -> None:
+        """Publish ``/clock`` and the state ``s`` at the current step."""
+        ns = self.k * self.period_ns
+        self._state_bytes = self._state_codec.encode(ns, signals.state_values(s))
+        self._clock_pub.publish(clock_bytes(ns))
+        self._state_pub.publish(self._state_bytes)
+        self._published_at = now = time.monotonic()
+        self._next_retry = now + self._retry_interval()
+        if not self.lockstep:
+            self._publish_times[ns] = now
+
+    def _advance(self, delta_e_cmd: float, beta_cmd: float) -> None:
+        """Integrate one period with the command held, then publish the new state or finish."""
+        self.plant.step(delta_e_cmd, beta_cmd)
+        self.k += 1
+        s = self.plant.output()
+        if not s.is_finite():
+            self.diverged = True
+            self.get_logger().warning(f'state not finite at step {self.k}: run ends (diverged)')
+            self._finish()
+            return
+        self._publish(s)
+        if self.k >= self.steps:
+            self._finish()
+
+    def _finish(self, abort_reason: str | None = None) -> None:
+        if self.finished.done():
+            return
+        self.abort_reason = abort_reason
+        for timer in (self._timer, self._peer_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._timer = self._peer_timer = None
+        if not self.lockstep:
+            self.free_run_stats = self._stats()
+            self.get_logger().info('free run: ' + ', '.join(f'{k} {v:.6g}' for k, v in self.free_run_stats.items()))
+        if abort_reason:
+            self.get_logger().error(f'run aborted: {abort_reason}')
+        self.finished.set_result(abort_reason is None)
+
+    def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
+        """A checked command and its stamp, or ``None`` (rejected, logged, counted, or a repeat)."""
+        try:
+            ns, names, values = self._command_codec.decode(data)
+            cmd = signals.command_from(ns * 1e-9, names, values)
+        except ValueError as exc:  # SignalError included
+            return self._reject(f'bad command: {exc}')
+        if ns == self._last_cmd_ns:
+            self.stale += 1
+            return None
+        if ns < self._last_cmd_ns:
+            return self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
+        if ns > self.k * self.period_ns:
+            return self._reject(f'command stamp {ns} ns is ahead of the state ({self.k * self.period_ns} ns)')
+        return ns, cmd
+
+    def _reject(self, why: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)
+        return None
+
+    # -- lock-step --------------------------------------------------------------
+
+    def _on_command_lockstep(self, data: bytes) -> None:
+        if self.finished.done() or self._peer_timer is not None:
+            return
+        checked = self._command(data)
+        if checked is None:
+            return
+        ns, cmd = checked
+        if ns != self.k * self.period_ns:
+            self.stale += 1
+            return
+        self._last_cmd_ns = ns
+        self._held = (cmd.delta_e_cmd, cmd.beta_cmd)
+        self._advance(*self._held)
+
+    def _watchdog(self) -> None:
+        """Wall-clock supervision of the pending command: ask again, then apply the policy."""
+        now = time.monotonic()
+        waited = now - self._published_at
+        timeout = self.values['command_timeout']
+        if waited >= timeout:
+            self.timeouts += 1
+            t = self.k * self.period_ns * 1e-9
+            if self.values['timeout_policy'] == 'abort':
+                self._finish(f'no command for t={t:.3f} s within command_timeout={timeout:g} s')
+                return
+            self.get_logger().warning(f'no command for t={t:.3f} s within {timeout:g} s: holding the last one',
+                                      throttle_duration_sec=LOG_THROTTLE)
+            self._advance(*self._held)
+        elif now >= self._next_retry:
+            self._next_retry = now + self._retry_interval()
+            self._state_pub.publish(self._state_bytes)
+
+    # -- free-run ---------------------------------------------------------------
+
+    def _on_command_free_run(self, data: bytes) -> None:
+        now = time.monotonic()
+        if self.finished.done() or self._peer_timer is not None:
+            return
+        checked = self._command(data)
+        if checked is None:
+            return
+        ns, cmd = checked
+        self._last_cmd_ns = ns
+        self._held = (cmd.delta_e_cmd, cmd.beta_cmd)
+        sent = self._publish_times.pop(ns, None)
+        if sent is not None:
+            self._latency.append(now - sent)
+        if ns < self.k * self.period_ns:
+            self._late += 1
+
+    def _tick(self) -> None:
+        if self._last_cmd_ns != self.k * self.period_ns:
+            self._missed += 1
+        self._advance(*self._held)
+
+    def _stats(self) -> dict[str, float]:
+        lat = np.array(self._latency) if self._latency else np.array([math.nan])
+        return {'steps': self.k, 'commands': len(self._latency), 'missed': self._missed, 'late': self._late,
+                'latency_median': float(np.median(lat)), 'latency_p99': float(np.percentile(lat, 99)),
+                'latency_max': float(np.max(lat))}
+
+    # -- exit -------------------------------------------------------------------
+
+    def flush(self) -> None:
+        """Wait (bounded) until subscribers acknowledged what was published, before the process ends."""
+        for pub in (self._state_pub, self._clock_pub):
+            pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT))
+
+    def exit_code(self) -> int:
+        """Process exit code of the finished run: 0, or 1 when aborted."""
+        return EXIT_ABORTED if self.abort_reason else EXIT_OK
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the plant node; exit code 0 when the run is over, 1 when aborted, 2 on a bad parameter.
+
+    :param args: command line with the program name (default ``sys.argv``); ``--ros-args`` pass to rclpy.
+    """
+    argv = list(sys.argv if args is None else args)
+    parser = argparse.ArgumentParser(prog='hsv_plant_node', description='The hsv plant: owns simulation time.')
+    parser.add_argument('--state-subscribers', type=int, default=STATE_SUBSCRIBERS, metavar='N',
+                        help='lock-step: wait for N subscriptions of /hsv/state before the first step '
+                             f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
+    options = parser.parse_args(remove_ros_args(argv)[1:])
+    return run(partial(PlantNode, state_subscribers=options.state_subscribers), argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

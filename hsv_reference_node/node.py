@@ -1,0 +1,94 @@
+"""``hsv_reference_node``: prefilters and the altitude-to-FPA law (3) on topics.
+
+Answers every ``/hsv/state`` with ``/hsv/reference`` of the same stamp. The
+generator is built on the first state, at rest at its ``V, h``, with the targets
+``V + V_step, h + h_step``; a ``/hsv/setpoint`` (``h_cmd, V_cmd``, absolute)
+replaces the targets at run time. A state whose stamp was already answered (the
+plant asking again) gets the same reference again: the generator steps once per stamp.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hsv_ros import components, signals
+from hsv_ros.parameters import REFERENCE
+from hsv_ros.reference import ReferenceGenerator
+from hsv_ros.ros import qos
+from hsv_ros.ros.messages import JointStateCodec
+from hsv_ros.ros.node_params import declare_parameters, run, with_sim_time
+
+LOG_THROTTLE = 1.0  #: s between repeated warnings
+
+
+class ReferenceNode(Node):
+    """:class:`~hsv_ros.reference.ReferenceGenerator` driven by the state topic.
+
+    :ivar generator: ``None`` until the first state arrives.
+    :ivar rejected: messages refused (malformed, non-finite, stamp going back).
+    :ivar targets: the raw ``(V_cmd, h_cmd)`` targets in force, once known.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(REFERENCE, **with_sim_time(kwargs))
+        self.values = declare_parameters(self, REFERENCE)
+        self.generator: ReferenceGenerator | None = None
+        self.targets: tuple[float, float] | None = None
+        self.rejected = 0
+        self._last_ns = -1
+        self._state_codec = JointStateCodec()
+        self._reference_codec = JointStateCodec(signals.REFERENCE)
+        self._reference_bytes = b''
+        self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
+        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
+        self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT)
+
+    def _reject(self, why: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)
+
+    def _on_state(self, data: bytes) -> None:
+        try:
+            ns, names, values = self._state_codec.decode(data)
+            state = signals.state_from(ns * 1e-9, names, values)
+        except ValueError as exc:  # SignalError included
+            self._reject(f'bad state: {exc}')
+            return
+        if ns <= self._last_ns:
+            if ns == self._last_ns:
+                self._pub.publish(self._reference_bytes)
+            else:
+                self._reject(f'state stamp {ns} ns goes back (last {self._last_ns} ns)')
+            return
+        if self.generator is None:
+            self.generator = components.make_reference(self.values, state.V, state.h)
+            if self.targets is None:
+                self.targets = (self.generator.V_cmd, self.generator.h_cmd)
+            else:
+                self.generator.set_targets(*self.targets)
+        ref = self.generator.step(state)
+        self._last_ns = ns
+        self._reference_bytes = self._reference_codec.encode(ns, signals.reference_values(ref))
+        self._pub.publish(self._reference_bytes)
+
+    def _on_setpoint(self, msg: JointState) -> None:
+        # Setpoints come from an operator or a scenario, not on sim time: their stamp is not checked.
+        try:
+            self.targets = signals.setpoint_from(msg.name, msg.position)
+        except signals.SignalError as exc:
+            self._reject(f'bad setpoint: {exc}')
+            return
+        if self.generator is not None:
+            self.generator.set_targets(*self.targets)
+        self.get_logger().info(f'new targets: V_cmd {self.targets[0]:g} m/s, h_cmd {self.targets[1]:g} m')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the reference node until SIGINT/SIGTERM; exit code 2 on a bad parameter."""
+    return run(ReferenceNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

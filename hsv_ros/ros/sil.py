@@ -1,0 +1,393 @@
+"""Software-in-the-loop runs: the three nodes on real DDS, recorded into a :class:`RunRecord`.
+
+- :func:`run_inproc`: plant, reference and controller in this process, on one
+  ``EventsExecutor`` in a private ``Context``.
+- :func:`run_processes`: each node its own OS process (``python -m <pkg>.node
+  --ros-args --params-file ...``), as a deployment runs them.
+
+Either way a :class:`Collector` subscribes to every signal topic and keeps one
+sample per stamp, so a lock-step run can be compared sample for sample with the
+direct engine (:func:`hsv_ros.simulation.simulate`). Each run gets its own
+``ROS_DOMAIN_ID`` unless told otherwise.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import rclpy
+import yaml
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+
+import hsv_ros
+from hsv_ros import components, parameters, signals
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
+from hsv_ros.ros import qos
+from hsv_ros.ros.domain import pick_domain_id
+from hsv_ros.ros.messages import JointStateCodec
+from hsv_ros.ros.node_params import spin
+from hsv_ros.run_record import RunRecord, TraceBuilder
+
+#: Topics a run records, in the order of :data:`hsv_ros.signals.SIGNALS`.
+RECORDED = (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)
+#: Answers to a state: a lock-step step is complete when all of them are in.
+ANSWERS = RECORDED[1:]
+#: The collector keeps up even when a free run bursts.
+DEEP = QoSProfile(history=qos.RELIABLE.history, depth=10000, reliability=qos.RELIABLE.reliability,
+                  durability=qos.RELIABLE.durability)
+DRAIN_QUIET = 0.5  #: s without a new sample after which a finished run's traffic is over
+STOP_TIMEOUT = 5.0  #: s a node process gets to exit after SIGINT before it is killed
+MODULES = {PLANT: 'hsv_plant_node.node', REFERENCE: 'hsv_reference_node.node',
+           CONTROLLER: 'hsv_controller_node.node'}
+
+Progress = Callable[[float], None]
+
+
+class SilError(RuntimeError):
+    """A SIL run that could not be carried out or recorded; the text says why."""
+
+
+class Collector(Node):
+    """Records the signal topics, one sample per stamp (a re-sent sample is kept once).
+
+    Samples arrive as serialized bytes and are decoded when asked for (:meth:`complete`,
+    :meth:`record`), so recording costs the loop almost nothing.
+
+    :param progress: called with the simulated time every ``every`` states.
+    """
+
+    def __init__(self, *, progress: Progress | None = None, every: int = 1, **kwargs: Any) -> None:
+        super().__init__('hsv_sil_collector', **kwargs)
+        self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
+        self._pending: dict[str, list[bytes]] = {topic: [] for topic in RECORDED}
+        self._codecs = {topic: JointStateCodec() for topic in RECORDED}
+        self._progress = progress
+        self._every = max(1, every)
+        # A bound list.append is the cheapest callback there is: no Python frame per sample.
+        callbacks = {topic: self._pending[topic].append for topic in RECORDED}
+        if progress is not None:
+            callbacks[signals.TOPIC_STATE] = self._on_state
+        self._subs = {topic: self.create_subscription(JointState, topic, callbacks[topic], DEEP, raw=True)
+                      for topic in RECORDED}
+
+    def _on_state(self, data: bytes) -> None:
+        pending = self._pending[signals.TOPIC_STATE]
+        pending.append(data)
+        if (len(pending) + len(self.samples[signals.TOPIC_STATE]) - 1) % self._every == 0:
+            self._progress(self._codecs[signals.TOPIC_STATE].decode(data)[0] * 1e-9)
+
+    def received(self) -> int:
+        """Samples received so far (repeats included)."""
+        return sum(len(p) for p in self._pending.values()) + sum(len(s) for s in self.samples.values())
+
+    def _absorb(self) -> None:
+        """Decode what arrived since the last call, keeping the first sample of each stamp.
+
+        :raises SilError: a message whose signals cannot be read (the nodes never send one).
+        """
+        for topic, pending in self._pending.items():
+            names = signals.SIGNALS[topic]
+            seen, codec = self.samples[topic], self._codecs[topic]
+            for data in pending:
+                try:
+                    ns, msg_names, values = codec.decode(data)
+                    if ns not in seen:
+                        seen[ns] = values if msg_names == names else tuple(signals.lookup(msg_names, values, names))
+                except ValueError as exc:
+                    raise SilError(f'{topic}: {exc}') from None
+            pending.clear()
+
+    def matched(self, topics: Iterable[str]) -> bool:
+        """Every topic of ``topics`` has a matched publisher."""
+        return all(self._subs[t].get_publisher_count() >= 1 for t in topics)
+
+    def last_state_ns(self) -> int | None:
+        self._absorb()
+        states = self.samples[signals.TOPIC_STATE]
+        return max(states) if states else None
+
+    def complete(self, final_ns: int | None) -> bool:
+        """The state of ``final_ns`` is in (any, if ``None``) and every earlier state has been answered."""
+        last = self.last_state_ns()
+        if last is None or (final_ns is not None and last != final_ns):
+            return False
+        states = self.samples[signals.TOPIC_STATE]
+        return all(sum(1 for ns in self.samples[t] if ns < last) >= len(states) - 1 for t in ANSWERS)
+
+    def record(self, meta: dict[str, Any]) -> RunRecord:
+        """The samples as traces; answers to the last state (there is no next step) are left out."""
+        last = self.last_state_ns()
+        traces = {}
+        for topic in RECORDED:
+            builder = TraceBuilder(signals.SIGNALS[topic])
+            for ns in sorted(self.samples[topic]):
+                if topic == signals.TOPIC_STATE or last is None or ns < last:
+                    builder.append(ns * 1e-9, list(self.samples[topic][ns]))
+            traces[topic] = builder.build()
+        traces[signals.TOPIC_SETPOINT] = TraceBuilder(signals.SETPOINT).build()
+        return RunRecord(traces, meta)
+
+
+def _spin_until(executor: Any, done: Callable[[], bool], deadline: float | None, slice_s: float = 0.05) -> bool:
+    """Spin until ``done()`` or the monotonic ``deadline``; return ``done()``."""
+    never = Future()
+    while not done():
+        if deadline is not None and time.monotonic() >= deadline:
+            return False
+        executor.spin_until_future_complete(never, timeout_sec=slice_s)
+    return True
+
+
+def _drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
+    """Let in-flight samples arrive: until complete, or nothing new for :data:`DRAIN_QUIET`."""
+    count, quiet_since = collector.received(), time.monotonic()
+
+    def done() -> bool:
+        nonlocal count, quiet_since
+        if collector.complete(final_ns):
+            return True
+        if collector.received() != count:
+            count, quiet_since = collector.received(), time.monotonic()
+        return time.monotonic() - quiet_since > DRAIN_QUIET
+
+    _spin_until(executor, done, None)
+
+
+def _overrides(node: str, values: dict[str, Any]) -> list[Parameter]:
+    return [Parameter(s.name, value=values[s.name]) for s in parameters.specs_for(node)]
+
+
+def _finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_id: int, started: float,
+                   aborted: str | None, **extra: Any) -> RunRecord:
+    """The record of a finished run, with ``meta``; a lock-step state trace must have no gaps.
+
+    A run that was not aborted but ends early diverged (the plant stops at the first
+    state that is not finite, as the direct engine does). ``meta['complete']`` says
+    whether every state but the last was answered (not so when commands timed out).
+    """
+    period = components.control_period_ns(p)
+    final_ns = components.step_count(p) * period
+    last = collector.last_state_ns()
+    states = len(collector.samples[signals.TOPIC_STATE])
+    if p['lockstep'] and (last is None or states != last // period + 1):
+        raise SilError(f'lock-step run recorded with gaps: {states} states up to {last} ns')
+    record = collector.record({})
+    record.meta = {'engine': engine, 'parameters': p, 'steps': len(record[signals.TOPIC_COMMAND]),
+                   'aborted': aborted, 'diverged': aborted is None and (last is None or last < final_ns),
+                   'complete': last is not None and collector.complete(last),
+                   'domain_id': domain_id, 'wall_time': time.monotonic() - started, **extra}
+    return record
+
+
+def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
+               extra_nodes: Iterable[Callable[[Context], Node]] = (),
+               progress: Progress | None = None) -> RunRecord:
+    """One SIL run with all nodes in this process on one ``EventsExecutor``.
+
+    :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
+    :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
+    :param extra_nodes: factories ``(context) -> Node`` of further nodes to spin with the run
+        (a recorder); they are created before the plant, so the plant waits for them to match.
+    :param progress: called now and then with the simulated time.
+    :return: the recorded traces; ``meta`` has engine, steps, aborted (reason or ``None``),
+        diverged, parameters, domain_id, wall_time and, for a free run, free_run_stats.
+    :raises ConfigError: a bad parameter value.
+    :raises SilError: a lock-step run whose samples did not all arrive.
+    """
+    from hsv_plant_node.node import PlantNode
+    from hsv_controller_node.node import ControllerNode
+    from hsv_reference_node.node import ReferenceNode
+
+    p = {**parameters.defaults(), **parameters.validate(values)}
+    domain_id = pick_domain_id() if domain_id is None else domain_id
+    started = time.monotonic()
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    nodes: list[Node] = []
+    executor = None
+    try:
+        collector = Collector(context=context, progress=progress, every=components.step_count(p) // 100)
+        nodes.append(collector)
+        nodes.extend(factory(context) for factory in extra_nodes)
+        nodes.append(ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p)))
+        nodes.append(ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p)))
+        plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3)
+        nodes.append(plant)
+        executor = EventsExecutor(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        spin(executor, plant.finished)
+        final_ns = plant.k * plant.period_ns if not plant.diverged else None
+        _drain(executor, collector, final_ns)
+        return _finish_record(collector, 'inproc', p, domain_id, started, plant.abort_reason,
+                              free_run_stats=plant.free_run_stats)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        for node in reversed(nodes):
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def node_command(node: str, params_file: str | Path, *args: str) -> list[str]:
+    """Command line that starts one node process with a parameter file; ``args`` go before ``--ros-args``."""
+    return [sys.executable, '-m', MODULES[node], *args, '--ros-args', '--params-file', str(params_file)]
+
+
+def node_env(domain_id: int) -> dict[str, str]:
+    """Environment of a node process: isolated domain, localhost discovery, this checkout importable."""
+    root = str(Path(hsv_ros.__file__).resolve().parents[1])
+    path = os.environ.get('PYTHONPATH')
+    return {**os.environ, 'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'PYTHONPATH': root if not path else root + os.pathsep + path}
+
+
+def _tail(path: Path, lines: int = 5) -> str:
+    text = path.read_text(errors='replace').strip().splitlines() if path.exists() else []
+    return ' | '.join(text[-lines:])
+
+
+def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progress: Progress | None = None,
+                  record_path: str | Path | None = None) -> RunRecord:
+    """One SIL run with each node its own OS process; the collector runs in this one.
+
+    Discovery between a running process and a new one takes up to about 3 s (Fast DDS
+    answers some newcomers only at its next periodic announcement), so nothing may be
+    published before its subscribers matched: reference and controller (and the
+    recorder) start first, the plant once the collector has matched their publishers,
+    and the plant waits for every state subscriber (reference, controller, collector,
+    recorder) before its first step. When the plant process has exited and its samples
+    are in, the others get SIGINT.
+
+    :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
+    :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
+    :param progress: called now and then with the simulated time.
+    :param record_path: also run ``hsv_recorder_node`` writing this MCAP file.
+    :return: as :func:`run_inproc` (without free_run_stats), plus the exit codes in ``meta['exit_codes']``.
+    :raises ConfigError: a bad parameter value.
+    :raises SilError: a node that failed or would not stop, or a lock-step run recorded with gaps.
+    """
+    p = {**parameters.defaults(), **parameters.validate(values)}
+    domain_id = pick_domain_id() if domain_id is None else domain_id
+    started = time.monotonic()
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    executor = None
+    collector = None
+    with tempfile.TemporaryDirectory(prefix='hsv_sil_') as tmp:
+        params_file = Path(tmp) / 'params.yaml'
+        params_file.write_text(yaml.safe_dump(parameters.ros_parameter_file(p), sort_keys=False))
+        logs: dict[str, Path] = {}
+
+        def start(node: str, command: list[str]) -> None:
+            logs[node] = Path(tmp) / f'{node}.log'
+            with open(logs[node], 'wb') as log:
+                procs[node] = subprocess.Popen(command, env=node_env(domain_id), stdout=log,
+                                               stderr=subprocess.STDOUT)
+
+        def failure() -> str | None:
+            for node, proc in procs.items():
+                if proc.poll() is not None and (node != PLANT or proc.returncode not in (0, 1)):
+                    return f'{node} exited with code {proc.returncode}: {_tail(logs[node])}'
+            return None
+
+        try:
+            collector = Collector(context=context, progress=progress, every=components.step_count(p) // 100)
+            executor = EventsExecutor(context=context)
+            executor.add_node(collector)
+            start(REFERENCE, node_command(REFERENCE, params_file))
+            start(CONTROLLER, node_command(CONTROLLER, params_file))
+            if record_path is not None:
+                start(RECORDER, [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p',
+                                 f'output:={Path(record_path).resolve()}', '-p', 'use_sim_time:=true'])
+            if not _spin_until(executor, lambda: collector.matched(ANSWERS) or failure() is not None,
+                               time.monotonic() + p['peer_wait_timeout']) or failure():
+                raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')
+            subscribers = 3 + (record_path is not None)
+            start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers)))
+            _spin_until(executor, lambda: procs[PLANT].poll() is not None or failure() is not None, None)
+            if failure():
+                raise SilError(failure())
+            code = procs[PLANT].returncode
+            _drain(executor, collector, components.step_count(p) * components.control_period_ns(p)
+                   if code == 0 else None)
+            codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
+            aborted = None
+            if code == 1:
+                aborted = next((line.split('aborted: ', 1)[1] for line in logs[PLANT].read_text().splitlines()
+                                if 'aborted: ' in line), 'aborted')
+            return _finish_record(collector, 'processes', p, domain_id, started, aborted, exit_codes=codes)
+        finally:
+            for proc in procs.values():
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
+            if executor is not None:
+                executor.shutdown()
+            if collector is not None:
+                collector.destroy_node()
+            rclpy.try_shutdown(context=context)
+
+
+def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None = None,
+        progress: Progress | None = None, domain_id: int | None = None, scenario: str = '') -> RunRecord:
+    """One SIL run with ``engine`` ``inproc`` or ``processes``, optionally recorded to MCAP.
+
+    In-process the recorder runs on the suite's executor and the file gets the
+    run's metadata records (:func:`hsv_ros.ros.run_bag.run_metadata`); as a process it
+    records the topics only.
+
+    :raises ValueError: an unknown engine.
+    """
+    if engine == 'processes':
+        return run_processes(values, domain_id=domain_id, progress=progress, record_path=record_path)
+    if engine != 'inproc':
+        raise ValueError(f'unknown SIL engine {engine!r} (inproc or processes)')
+    extra: list[Callable[[Context], Node]] = []
+    if record_path is not None:
+        def recorder(context: Context) -> Node:
+            from hsv_recorder_node.node import RecorderNode
+            from hsv_ros.ros.run_bag import run_metadata
+
+            node = RecorderNode(context=context, parameter_overrides=[
+                Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True)])
+            merged = {**parameters.defaults(), **values}
+            for name, data in run_metadata(merged, engine, merged['uncertainty_case'], scenario).items():
+                node.add_metadata(name, data)
+            return node
+        extra.append(recorder)
+    return run_inproc(values, domain_id=domain_id, extra_nodes=extra, progress=progress)
+
+
+def _stop(procs: dict[str, subprocess.Popen[bytes]], logs: dict[str, Path]) -> dict[str, int]:
+    """SIGINT, wait, kill the stragglers; every node must have exited cleanly.
+
+    :raises SilError: a node that needed killing or exited with a non-zero code.
+    """
+    for proc in procs.values():
+        proc.send_signal(signal.SIGINT)
+    codes = {}
+    for node, proc in procs.items():
+        try:
+            codes[node] = proc.wait(timeout=STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            raise SilError(f'{node} did not exit within {STOP_TIMEOUT} s of SIGINT') from None
+        if codes[node] != 0:
+            raise SilError(f'{node} exited with code {codes[node]}: {_tail(logs[node])}')
+    return codes

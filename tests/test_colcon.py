@@ -1,0 +1,106 @@
+"""The package as colcon installs it: layout, ament index, and a lock-step run of the installed nodes."""
+from __future__ import annotations
+
+import os
+import py_compile
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from ros_fixtures import REPO, wait_for
+
+EXECUTABLES = ('hsv', 'hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node', 'hsv_recorder_node')
+VENV = Path(sys.prefix)
+COLCON = VENV / 'bin' / 'colcon'
+
+
+def sources() -> list[str]:
+    """The working tree's files as git sees them (tracked and new, not ignored)."""
+    out = subprocess.run(['git', 'ls-files', '--cached', '--others', '--exclude-standard'], cwd=REPO,
+                         capture_output=True, text=True, check=True).stdout
+    return [f for f in out.splitlines() if (REPO / f).is_file()]
+
+
+@pytest.fixture(scope='module')
+def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``colcon build`` of a copy of the repository; the install base."""
+    if not COLCON.exists() or shutil.which('git') is None:
+        pytest.skip('colcon or git not available')
+    base = tmp_path_factory.mktemp('colcon')
+    for name in sources():
+        target = base / 'src' / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, target)
+    env = {**os.environ, 'AMENT_PREFIX_PATH': str(VENV)}
+    result = subprocess.run([str(COLCON), '--log-base', str(base / 'log'), 'build', '--base-paths', str(base / 'src'),
+                             '--build-base', str(base / 'build'), '--install-base', str(base / 'install')],
+                            cwd=base, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return base / 'install'
+
+
+def installed_env(install: Path, domain_id: int) -> dict[str, str]:
+    """What sourcing the workspace does, for this package: PYTHONPATH and AMENT_PREFIX_PATH."""
+    site = install / 'hsv_ros' / 'lib' / f'python{sys.version_info.major}.{sys.version_info.minor}' / 'site-packages'
+    return {**os.environ, 'PYTHONPATH': str(site), 'AMENT_PREFIX_PATH': f'{install / "hsv_ros"}{os.pathsep}{VENV}',
+            'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+
+
+def test_launch_file_is_valid_python() -> None:
+    py_compile.compile(str(REPO / 'launch' / 'sil.launch.py'), doraise=True)
+
+
+def test_install_layout(install: Path) -> None:
+    prefix = install / 'hsv_ros'
+    for exe in EXECUTABLES:
+        path = prefix / 'lib' / 'hsv_ros' / exe
+        assert path.is_file() and os.access(path, os.X_OK), exe
+    assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'hsv_ros').is_file()
+    assert (prefix / 'share' / 'hsv_ros' / 'config' / 'hsv_params.yaml').is_file()
+    assert (prefix / 'share' / 'hsv_ros' / 'launch' / 'sil.launch.py').is_file()
+    assert (prefix / 'share' / 'hsv_ros' / 'package.xml').is_file()
+
+
+def test_installed_package_is_what_the_executables_import(install: Path, ros_domain_id: int) -> None:
+    env = installed_env(install, ros_domain_id)
+    code = 'import hsv_ros, hsv_plant_node.node; print(hsv_ros.__file__)'
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True, check=True,
+                         cwd=install).stdout
+    assert Path(out.strip()).is_relative_to(install)
+
+
+def test_installed_nodes_complete_a_lockstep_run(install: Path, ros_domain_id: int, tmp_path: Path) -> None:
+    env = installed_env(install, ros_domain_id)
+    find = 'from ament_index_python.packages import get_package_prefix as p; print(p("hsv_ros"))'
+    prefix = Path(subprocess.run([sys.executable, '-c', find], env=env, capture_output=True, text=True,
+                                 check=True).stdout.strip())
+    assert prefix == install / 'hsv_ros'  # found the way `ros2 run` finds it
+    params = prefix / 'share' / 'hsv_ros' / 'config' / 'hsv_params.yaml'
+    # rcl lets a node's own section of a parameter file beat a global `-p duration:=1.0`
+    # (that is a `/**` rule); a node-qualified rule beats the file.
+    duration = 'hsv_plant_node:duration:=1.0'
+    procs = {}
+    logs = {}
+    try:
+        for name in ('hsv_reference_node', 'hsv_controller_node', 'hsv_plant_node'):
+            logs[name] = tmp_path / f'{name}.log'
+            with open(logs[name], 'wb') as log:
+                procs[name] = subprocess.Popen(
+                    [str(prefix / 'lib' / 'hsv_ros' / name), '--ros-args', '--params-file', str(params),
+                     '-p', duration], env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
+        plant = procs['hsv_plant_node']
+        assert plant.wait(timeout=60) == 0, logs['hsv_plant_node'].read_text()
+        for name in ('hsv_reference_node', 'hsv_controller_node'):
+            assert procs[name].poll() is None, logs[name].read_text()  # still serving until told to stop
+            procs[name].send_signal(signal.SIGINT)
+            assert procs[name].wait(timeout=10) == 0, logs[name].read_text()
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert wait_for(lambda: all(p.poll() is not None for p in procs.values()), 1.0)
+    assert not any('Traceback' in log.read_text() for log in logs.values())

@@ -1,0 +1,56 @@
+"""The CDR fast path the nodes publish and receive with, against rclpy's own serialization."""
+from __future__ import annotations
+
+import random
+
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from hsv_ros import signals
+from hsv_ros.ros.messages import JointStateCodec, clock, clock_bytes, joint_state, stamp, stamp_ns
+
+
+@pytest.mark.parametrize('names', [signals.STATE, signals.REFERENCE, signals.COMMAND, signals.INTERNALS, (),
+                                   ('a',), ('abc', 'de', 'fffffff')])
+def test_encode_gives_what_rclpy_reads(names: tuple[str, ...]) -> None:
+    codec = JointStateCodec(names)
+    rng = random.Random(len(names))
+    for _ in range(50):
+        ns = rng.randrange(0, 2**45)
+        values = [rng.uniform(-1e9, 1e9) for _ in names]
+        msg = deserialize_message(codec.encode(ns, values), JointState)
+        assert stamp_ns(msg.header.stamp) == ns and msg.header.frame_id == ''
+        assert tuple(msg.name) == names and list(msg.position) == values
+        assert len(msg.velocity) == len(msg.effort) == 0
+        assert codec.decode(codec.encode(ns, values)) == (ns, names, tuple(values))
+
+
+def test_decode_reads_any_joint_state_rclpy_writes() -> None:
+    rng = random.Random(7)
+    codec = JointStateCodec()
+    for _ in range(300):
+        msg = JointState()
+        msg.header.stamp = stamp(rng.randrange(0, 2**45))
+        msg.header.frame_id = 'f' * rng.randrange(0, 6)
+        msg.name = ['n' * rng.randrange(0, 6) + str(i) for i in range(rng.randrange(0, 10))]
+        msg.position = [rng.uniform(-1, 1) for _ in range(rng.randrange(0, 10))]
+        msg.velocity = [rng.uniform(-1, 1) for _ in range(rng.randrange(0, 3))]
+        msg.effort = [rng.uniform(-1, 1) for _ in range(rng.randrange(0, 3))]
+        data = serialize_message(msg)
+        want = (stamp_ns(msg.header.stamp), tuple(msg.name), tuple(msg.position))
+        assert codec.decode(data) == want
+        assert codec.decode(data) == want  # the cached layout gives the same
+
+
+@pytest.mark.parametrize('data', [b'', b'\x00\x01\x00\x00', b'\x00\x01\x00\x00' + b'\xff' * 24, b'\x07' * 40,
+                                  bytes(serialize_message(joint_state(5, signals.STATE, [1.0] * 9)))[:100]])
+def test_decode_refuses_what_is_not_a_joint_state(data: bytes) -> None:
+    with pytest.raises(ValueError, match='not a serialized JointState'):
+        JointStateCodec().decode(data)
+
+
+@pytest.mark.parametrize('ns', [0, 1, 999_999_999, 1_000_000_000, 123_456_789_012])
+def test_clock_bytes_are_a_clock_message(ns: int) -> None:
+    assert deserialize_message(clock_bytes(ns), Clock) == clock(ns)

@@ -1,0 +1,77 @@
+"""SIL runs on real DDS against the direct engine: lock-step is exact, free-run is measured."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hsv_ros import signals
+from hsv_ros.simulation import simulate
+
+RECORDED = (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)
+
+
+def assert_bitwise_equal(sil, direct) -> None:
+    """Same number of samples and the same bits in every signal of every topic."""
+    assert sil.meta['steps'] == direct.meta['steps']
+    for topic in RECORDED:
+        a, b = sil[topic], direct[topic]
+        assert a.names == b.names
+        assert len(a) == len(b), topic
+        assert np.array_equal(a.t, b.t), topic
+        assert a.values.tobytes() == b.values.tobytes(), topic
+
+
+@pytest.mark.parametrize('case', ['minus40', 'plus40'])
+def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str) -> None:
+    from hsv_ros.ros.sil import run_inproc
+
+    values = {'duration': 3.0, 'uncertainty_case': case}
+    seen: list[float] = []
+    record = run_inproc(values, domain_id=ros_domain_id, progress=seen.append)
+    assert_bitwise_equal(record, simulate(values))
+    assert record.meta['engine'] == 'inproc' and record.meta['aborted'] is None
+    assert record.meta['complete'] and not record.meta['diverged']
+    assert record.meta['parameters']['uncertainty_case'] == case
+    assert seen and seen == sorted(seen) and seen[-1] <= 3.0
+
+
+def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int) -> None:
+    from hsv_ros.ros.sil import run_processes
+
+    values = {'duration': 1.0, 'uncertainty_case': 'minus40'}
+    record = run_processes(values, domain_id=ros_domain_id)
+    assert_bitwise_equal(record, simulate(values))
+    assert record.meta['engine'] == 'processes'
+    assert record.meta['exit_codes'] == {'hsv_plant_node': 0, 'hsv_reference_node': 0, 'hsv_controller_node': 0}
+
+
+def test_free_run_measures_command_latency(ros_domain_id: int) -> None:
+    from hsv_ros.ros.sil import run_inproc
+
+    record = run_inproc({'duration': 1.0, 'lockstep': False, 'real_time_factor': 5.0}, domain_id=ros_domain_id)
+    stats = record.meta['free_run_stats']
+    assert stats['steps'] == 100 == len(record[signals.TOPIC_STATE]) - 1
+    assert 0 < stats['commands'] <= 100 and 0 <= stats['missed'] <= 100
+    assert 0 < stats['latency_median'] <= stats['latency_p99'] <= stats['latency_max'] < 1.0
+    assert record.meta['wall_time'] >= 1.0 / 5.0
+
+
+def test_extra_nodes_spin_with_the_run_and_are_destroyed(ros_domain_id: int) -> None:
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from hsv_ros.ros import qos
+    from hsv_ros.ros.sil import run_inproc
+
+    counted: list[int] = []
+    made: list[Node] = []
+
+    def counter(context) -> Node:
+        node = Node('test_counter', context=context)
+        node.create_subscription(JointState, signals.TOPIC_STATE, lambda msg: counted.append(1), qos.RELIABLE)
+        made.append(node)
+        return node
+
+    record = run_inproc({'duration': 0.2}, domain_id=ros_domain_id, extra_nodes=[counter])
+    assert len(counted) == len(record[signals.TOPIC_STATE]) == 21
+    assert len(made) == 1 and not made[0].context.ok()  # the run's context is gone with it
