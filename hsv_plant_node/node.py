@@ -25,7 +25,6 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
@@ -48,7 +47,6 @@ COMMAND_PUBLISHERS = 1
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
-FLUSH_TIMEOUT = 2.0  #: s to wait at exit until subscribers acknowledged the last samples
 LOG_THROTTLE = 1.0  #: s between repeated warnings
 
 
@@ -281,11 +279,6 @@ class PlantNode(Node):
                 'latency_max': float(np.max(lat))}
 
     # -- exit -------------------------------------------------------------------
-
-    def flush(self) -> None:
-        """Wait (bounded) until subscribers acknowledged what was published, before the process ends."""
-        for pub in (self._state_pub, self._clock_pub):
-            pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT))
 
     def exit_code(self) -> int:
         """Process exit code of the finished run: 0, or 1 when aborted."""

@@ -140,7 +140,10 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Body of every node's ``main``: init, build, spin on an EventsExecutor, shut down.
 
     The node may offer ``finished`` (an ``rclpy.task.Future``): spinning then ends when it
-    completes, and ``flush()`` and ``exit_code()`` are called (an ``abort_reason`` is printed).
+    completes and ``exit_code()`` gives the exit code (an ``abort_reason`` is printed). No
+    wait for acknowledgements before exit: on this machine a published sample is in
+    the readers' queues when ``publish`` returns (shared memory, synchronous writes),
+    while ``wait_for_all_acked`` waits for the writer's next heartbeat, up to 3 s.
     A bad start-up parameter prints one line to stderr and gives :data:`EXIT_CONFIG`.
 
     SIGINT and SIGTERM give :data:`EXIT_OK`: rclpy's handler shuts the context down and
@@ -162,7 +165,6 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         finished = getattr(node, 'finished', None)
         spin(executor, finished)
         if finished is not None:
-            node.flush()
             code = node.exit_code()
             if getattr(node, 'abort_reason', None):
                 print(f'{node.get_name()}: aborted: {node.abort_reason}', file=sys.stderr)
