@@ -175,9 +175,10 @@ class PlantNode(Node):
             self.get_logger().warning(f'state not finite at step {self.k}: run ends (diverged)')
             self._finish()
             return
-        self._publish(s)
-        if self.k >= self.steps:
+        if self.k >= self.steps:  # a run of N steps publishes state(t_0) ... state(t_{N-1})
             self._finish()
+            return
+        self._publish(s)
 
     def _finish(self, abort_reason: str | None = None) -> None:
         if self.finished.done():

@@ -61,7 +61,7 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
             write_run(record, record_path, run_metadata(values, engine, values['uncertainty_case'], scenario))
         return record
     from hsv_ros.ros import sil
-    return sil.run(engine, values, record_path=record_path, progress=progress)
+    return sil.run(engine, values, record_path=record_path, progress=progress, scenario=scenario)
 
 
 def _fly_case(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None,

@@ -17,7 +17,10 @@ from hsv_ros.run_record import RunRecord, TraceBuilder
 def simulate(values: dict[str, Any], progress: Callable[[float], None] | None = None) -> RunRecord:
     """Fly one run with the given parameter values (over defaults).
 
-    The run stops early, with ``meta['diverged']`` set, when the state stops being finite.
+    A run of ``N`` steps holds ``N`` samples of every topic: state, reference, command
+    and internals at ``t_0 ... t_{N-1}`` (the state integrated to ``t_N`` is not a
+    sample, as the plant node does not publish it). The run stops early, with
+    ``meta['diverged']`` set, when the state stops being finite.
 
     :param values: parameter values (see :mod:`hsv_ros.parameters`).
     :param progress: called now and then with the simulated time.
@@ -34,14 +37,12 @@ def simulate(values: dict[str, Any], progress: Callable[[float], None] | None = 
     n = components.step_count(p)
     diverged = False
     every = max(1, n // 100)
-    for k in range(n + 1):
+    for k in range(n):
         s = plant.output()
         if not s.is_finite():
             diverged = True
             break
         state_tr.append(s.t, signals.state_values(s))
-        if k == n:
-            break
         r = reference.step(s)
         ref_tr.append(r.t, signals.reference_values(r))
         out = controller.step(s, r)
@@ -50,5 +51,7 @@ def simulate(values: dict[str, Any], progress: Callable[[float], None] | None = 
         plant.step(out.command.delta_e_cmd, out.command.beta_cmd)
         if progress is not None and k % every == 0:
             progress(s.t)
+    else:
+        diverged = not plant.output().is_finite()
     meta = {'engine': 'direct', 'parameters': p, 'steps': len(cmd_tr.t), 'diverged': diverged}
     return RunRecord({topic: tb.build() for topic, tb in traces.items()}, meta)

@@ -111,7 +111,7 @@ def test_messages_interleave_per_step(run_file: Path) -> None:
 def test_message_count_per_topic(run: RunRecord, run_file: Path) -> None:
     steps = run.meta['steps']
     expected = {topic: len(s) for topic, s in expected_stamps(run).items()}
-    assert expected[signals.TOPIC_COMMAND] == steps and expected[signals.TOPIC_STATE] == steps + 1
+    assert all(n == steps for n in expected.values()), expected  # every topic: one message per step
     with BagReader(run_file) as bag:
         assert {t: info.count for t, info in bag.topics.items()} == expected
         assert bag.message_count == sum(expected.values())
@@ -351,10 +351,10 @@ def test_info_text_reads_like_ros2_bag_info(run_file: Path) -> None:
     assert re.search(r'^Files: +run\.mcap$', text, re.M)
     assert re.search(r'^Bag size: +\d+\.\d KiB$', text, re.M)
     assert 'Storage id:        mcap\n' in text and 'ROS Distro:        jazzy\n' in text
-    assert 'Duration:          1.000s\n' in text and 'Messages:          502\n' in text
-    assert ('Topic information: Topic: /clock | Type: rosgraph_msgs/msg/Clock | Count: 101 | '
+    assert 'Duration:          0.990s\n' in text and 'Messages:          500\n' in text
+    assert ('Topic information: Topic: /clock | Type: rosgraph_msgs/msg/Clock | Count: 100 | '
             'Serialization Format: cdr\n') in text
-    assert (' ' * 19 + 'Topic: /hsv/state | Type: sensor_msgs/msg/JointState | Count: 101 | '
+    assert (' ' * 19 + 'Topic: /hsv/state | Type: sensor_msgs/msg/JointState | Count: 100 | '
             'Serialization Format: cdr\n') in text
     assert 'hsv_run: engine=direct\n' in text and 'hsv_parameters: hsv_controller_node.k_V=0.08\n' in text
 

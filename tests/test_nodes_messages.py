@@ -54,3 +54,18 @@ def test_decode_refuses_what_is_not_a_joint_state(data: bytes) -> None:
 @pytest.mark.parametrize('ns', [0, 1, 999_999_999, 1_000_000_000, 123_456_789_012])
 def test_clock_bytes_are_a_clock_message(ns: int) -> None:
     assert deserialize_message(clock_bytes(ns), Clock) == clock(ns)
+
+
+@pytest.mark.parametrize('names', [signals.STATE, signals.COMMAND, signals.INTERNALS])
+def test_encode_is_exact_cdr_that_strict_readers_accept(names: tuple[str, ...]) -> None:
+    """No stray tail bytes, zeroed padding: byte-equal to the exact serialization; rosbags reads it."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from hsv_ros.ros.cdr import serialize
+
+    codec = JointStateCodec(names)
+    values = [float(i) + 0.5 for i in range(len(names))]
+    data = codec.encode(123_456_789, values)
+    assert data == serialize(joint_state(123_456_789, names, values))
+    msg = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(data, 'sensor_msgs/msg/JointState')
+    assert list(msg.name) == list(names) and list(msg.position) == values

@@ -36,7 +36,11 @@ def plant(harness: Harness):
 
 
 def states(h: Harness) -> list[tuple[int, dict[str, float]]]:
-    return h.received[signals.TOPIC_STATE]
+    """States received, one per stamp (the plant re-sends an unanswered state: a repeat is not a step)."""
+    seen: dict[int, dict[str, float]] = {}
+    for ns, values in h.received[signals.TOPIC_STATE]:
+        seen.setdefault(ns, values)
+    return sorted(seen.items())
 
 
 def direct_states(commands: list[list[float]]) -> list[dict[str, float]]:
@@ -49,13 +53,16 @@ def direct_states(commands: list[list[float]]) -> list[dict[str, float]]:
 
 
 def test_integrates_one_period_per_command_of_the_pending_stamp(harness: Harness, plant) -> None:
-    for k in range(5):
+    for k in range(4):
         harness.send(signals.TOPIC_COMMAND, k * PERIOD, signals.COMMAND, COMMAND)
         assert harness.spin_until(lambda: len(states(harness)) == k + 2)
+    harness.send(signals.TOPIC_COMMAND, 4 * PERIOD, signals.COMMAND, COMMAND)
     assert harness.spin_until(plant.finished.done)
     assert plant.finished.result() is True and plant.abort_reason is None and plant.exit_code() == 0
-    assert [ns for ns, _ in states(harness)] == [k * PERIOD for k in range(6)]
-    assert [v for _, v in states(harness)] == direct_states([COMMAND] * 5)
+    assert plant.k == 5  # five periods integrated; a run of N steps publishes N states
+    harness.settle()
+    assert [ns for ns, _ in states(harness)] == [k * PERIOD for k in range(5)]
+    assert [v for _, v in states(harness)] == direct_states([COMMAND] * 4)
 
 
 @pytest.mark.parametrize('bad', ['nan', 'missing_name', 'unequal_lengths', 'stamp_ahead', 'stamp_backwards'])
@@ -84,9 +91,10 @@ def test_bad_command_is_ignored(harness: Harness, plant, bad: str) -> None:
 
 def test_state_is_sent_again_when_no_command_comes(harness: Harness, plant) -> None:
     # The first state(0) is "lost": the probe does not answer it and waits for the repeat.
-    assert harness.spin_until(lambda: len(states(harness)) >= 2, 2.0), 'state(t_0) not re-published'
-    assert {ns for ns, _ in states(harness)} == {0}
-    assert len({tuple(v.values()) for _, v in states(harness)}) == 1
+    sent = harness.received[signals.TOPIC_STATE]
+    assert harness.spin_until(lambda: len(sent) >= 2, 2.0), 'state(t_0) not re-published'
+    assert {ns for ns, _ in sent} == {0}
+    assert len({tuple(v.values()) for _, v in sent}) == 1
     harness.send(signals.TOPIC_COMMAND, 0, signals.COMMAND, COMMAND)
     assert harness.spin_until(lambda: PERIOD in {ns for ns, _ in states(harness)})
     harness.send(signals.TOPIC_COMMAND, 0, signals.COMMAND, COMMAND)  # a late duplicate: not a new step
@@ -109,9 +117,9 @@ def test_missing_controller_gets_the_timeout_policy(harness: Harness, policy: st
         assert plant.abort_reason is None and plant.exit_code() == 0
         assert plant.k == 3 and plant.timeouts == 3
         assert elapsed >= 0.2 + 3 * 0.3
-        held = direct_states([[0.0, defaults()['beta_min']]] * 3)  # the actuators held where they started
-        assert harness.spin_until(lambda: len(states(harness)) >= 4)
-        assert [v for _, v in states(harness)][-1] == held[-1]
+        held = direct_states([[0.0, defaults()['beta_min']]] * 2)  # the actuators held where they started
+        assert harness.spin_until(lambda: len(states(harness)) >= 3)
+        assert [v for _, v in states(harness)] == held
     else:
         assert plant.k == 0 and plant.timeouts == 1 and plant.exit_code() == 1
         assert 'command_timeout=0.3' in plant.abort_reason and 't=0.000' in plant.abort_reason

@@ -44,7 +44,7 @@ def test_fpa_command_matches_eq3_and_its_derivative():
     rec = simulate({'duration': 30.0, 'control_rate_hz': 1000.0, 'plant_substeps': 1})
     ref, st = rec['/hsv/reference'], rec['/hsv/state']
     p = ReferenceParams()
-    e_h = st['h'][:-1] - ref['h_c']
+    e_h = st['h'] - ref['h_c']
     integral = np.concatenate([[0.0], np.cumsum(e_h[:-1]) * 1e-3])
     np.testing.assert_allclose(ref['gamma_c'], -np.arctan(p.k_h * e_h + p.k_i * integral), rtol=0, atol=1e-12)
     dt = 1e-3

@@ -50,7 +50,7 @@ def test_free_run_measures_command_latency(ros_domain_id: int) -> None:
 
     record = run_inproc({'duration': 1.0, 'lockstep': False, 'real_time_factor': 5.0}, domain_id=ros_domain_id)
     stats = record.meta['free_run_stats']
-    assert stats['steps'] == 100 == len(record[signals.TOPIC_STATE]) - 1
+    assert stats['steps'] == 100 == len(record[signals.TOPIC_STATE])
     assert 0 < stats['commands'] <= 100 and 0 <= stats['missed'] <= 100
     assert 0 < stats['latency_median'] <= stats['latency_p99'] <= stats['latency_max'] < 1.0
     assert record.meta['wall_time'] >= 1.0 / 5.0
@@ -73,5 +73,5 @@ def test_extra_nodes_spin_with_the_run_and_are_destroyed(ros_domain_id: int) -> 
         return node
 
     record = run_inproc({'duration': 0.2}, domain_id=ros_domain_id, extra_nodes=[counter])
-    assert len(counted) == len(record[signals.TOPIC_STATE]) == 21
+    assert len(counted) == len(record[signals.TOPIC_STATE]) == 20
     assert len(made) == 1 and not made[0].context.ok()  # the run's context is gone with it

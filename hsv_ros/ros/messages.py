@@ -59,16 +59,17 @@ class JointStateCodec:
     encapsulation header, then ``stamp`` (int32, uint32), ``frame_id`` (string), ``name``
     (sequence of strings), ``position``, ``velocity``, ``effort`` (sequences of float64);
     alignment counts from the end of the header. :meth:`encode` patches a template made
-    by rclpy itself, so only the stamp and positions are ever written here.
+    by rclpy itself (trimmed to its exact length, padding zeroed: :mod:`hsv_ros.ros.cdr`),
+    so only the stamp and positions are ever written here.
 
     :param names: signal names of the messages :meth:`encode` makes.
     """
 
     def __init__(self, names: Sequence[str] = ()) -> None:
-        from rclpy.serialization import serialize_message
+        from hsv_ros.ros.cdr import serialize
 
         self.names = tuple(names)
-        self._template = bytearray(serialize_message(joint_state(0, self.names, [0.0] * len(self.names))))
+        self._template = bytearray(serialize(joint_state(0, self.names, [0.0] * len(self.names))))
         self._key = b''  # frame_id and name bytes of the last decoded layout
         self._key_names: tuple[str, ...] = ()
         self._key_values: struct.Struct | None = None

@@ -120,22 +120,20 @@ class Collector(Node):
         return max(states) if states else None
 
     def complete(self, final_ns: int | None) -> bool:
-        """The state of ``final_ns`` is in (any, if ``None``) and every earlier state has been answered."""
+        """The state of ``final_ns`` is in (any, if ``None``) and every state has been answered."""
         last = self.last_state_ns()
         if last is None or (final_ns is not None and last != final_ns):
             return False
         states = self.samples[signals.TOPIC_STATE]
-        return all(sum(1 for ns in self.samples[t] if ns < last) >= len(states) - 1 for t in ANSWERS)
+        return all(sum(1 for ns in self.samples[t] if ns <= last) >= len(states) for t in ANSWERS)
 
     def record(self, meta: dict[str, Any]) -> RunRecord:
-        """The samples as traces; answers to the last state (there is no next step) are left out."""
-        last = self.last_state_ns()
+        """The samples as traces."""
         traces = {}
         for topic in RECORDED:
             builder = TraceBuilder(signals.SIGNALS[topic])
             for ns in sorted(self.samples[topic]):
-                if topic == signals.TOPIC_STATE or last is None or ns < last:
-                    builder.append(ns * 1e-9, list(self.samples[topic][ns]))
+                builder.append(ns * 1e-9, list(self.samples[topic][ns]))
             traces[topic] = builder.build()
         traces[signals.TOPIC_SETPOINT] = TraceBuilder(signals.SETPOINT).build()
         return RunRecord(traces, meta)
@@ -166,6 +164,11 @@ def _drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
     _spin_until(executor, done, None)
 
 
+def _final_state_ns(p: dict[str, Any]) -> int:
+    """Stamp of the last state a full run publishes: ``t_{N-1}``."""
+    return (components.step_count(p) - 1) * components.control_period_ns(p)
+
+
 def _overrides(node: str, values: dict[str, Any]) -> list[Parameter]:
     return [Parameter(s.name, value=values[s.name]) for s in parameters.specs_for(node)]
 
@@ -179,7 +182,7 @@ def _finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_
     whether every state but the last was answered (not so when commands timed out).
     """
     period = components.control_period_ns(p)
-    final_ns = components.step_count(p) * period
+    final_ns = _final_state_ns(p)
     last = collector.last_state_ns()
     states = len(collector.samples[signals.TOPIC_STATE])
     if p['lockstep'] and (last is None or states != last // period + 1):
@@ -230,7 +233,7 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
         for node in nodes:
             executor.add_node(node)
         spin(executor, plant.finished)
-        final_ns = plant.k * plant.period_ns if not plant.diverged else None
+        final_ns = _final_state_ns(p) if plant.k >= plant.steps else None
         _drain(executor, collector, final_ns)
         return _finish_record(collector, 'inproc', p, domain_id, started, plant.abort_reason,
                               free_run_stats=plant.free_run_stats)
@@ -323,8 +326,7 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             if failure():
                 raise SilError(failure())
             code = procs[PLANT].returncode
-            _drain(executor, collector, components.step_count(p) * components.control_period_ns(p)
-                   if code == 0 else None)
+            _drain(executor, collector, _final_state_ns(p) if code == 0 else None)
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
             aborted = None
             if code == 1:
