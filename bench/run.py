@@ -75,7 +75,7 @@ def _rtf(duration: float, wall: float) -> float:
     return duration / wall
 
 
-def throughput(duration: float, reps: int) -> dict[str, Any]:
+def throughput(duration: float, reps: int, warmup: int) -> dict[str, Any]:
     """Real-time factor of each engine on the nominal paper scenario (``duration`` s)."""
     from rclpy.parameter import Parameter
 
@@ -113,7 +113,7 @@ def throughput(duration: float, reps: int) -> dict[str, Any]:
     out: dict[str, Any] = {'scenario_duration_s': duration, 'steps': steps}
     for name, fn in (('direct', direct), ('inproc', inproc), ('inproc_recorded', inproc_recorded),
                      ('processes', processes)):
-        out[name] = _repeat(fn, reps)
+        out[name] = _repeat(fn, reps, warmup)
         print(f'  {name:16s} {out[name]["median"]:7.1f}x real time', file=sys.stderr)
     return out
 
@@ -180,18 +180,18 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.tiny:
-        size = {'duration': 1.0, 'reps': 1, 'pings': 50, 'compute': 100, 'free_run': 0.5}
+        size = {'duration': 1.0, 'reps': 1, 'warmup': 0, 'pings': 50, 'compute': 100, 'free_run': 0.5}
     elif args.quick:
-        size = {'duration': 10.0, 'reps': 2, 'pings': 300, 'compute': 2000, 'free_run': 3.0}
+        size = {'duration': 10.0, 'reps': 2, 'warmup': 1, 'pings': 300, 'compute': 2000, 'free_run': 3.0}
     else:
-        size = {'duration': 200.0, 'reps': 3, 'pings': 2000, 'compute': 20000, 'free_run': 20.0}
+        size = {'duration': 200.0, 'reps': 3, 'warmup': 1, 'pings': 2000, 'compute': 20000, 'free_run': 20.0}
     started = time.perf_counter()
     print('transport floor', file=sys.stderr)
     results: dict[str, Any] = {'transport': transport_floor(size['pings'], size['reps'])}
     print('compute cost', file=sys.stderr)
     results['compute'] = compute_costs(size['compute'])
     print('throughput', file=sys.stderr)
-    results['throughput'] = th = throughput(size['duration'], size['reps'])
+    results['throughput'] = th = throughput(size['duration'], size['reps'], size['warmup'])
     print('free run', file=sys.stderr)
     results['free_run'] = free_run(size['free_run'])
     results.update({

@@ -100,10 +100,15 @@ def cmd_sil(args: argparse.Namespace) -> int:
                 'recordings': {} if args.no_record else {c: f'{c}.mcap' for c in cases}}
     (out / 'run.json').write_text(json.dumps(run_info, indent=2) + '\n')
     print(metrics.table(results))
+    figures = []
+    if not args.no_record and not args.no_plot:
+        figures = _figures([out / f'{c}.mcap' for c in cases], out)
     total = sum(timings.values())
     print(f'\n{len(cases)} case(s), {values["duration"]:.0f} s each, engine {args.engine}: '
           f'{total:.1f} s of compute ({len(cases) * values["duration"] / total:.0f}x real time)')
     print(f'results: {out}/metrics.json' + ('' if args.no_record else f'; recordings: {out}/<case>.mcap'))
+    if figures:
+        print('figures (from the recordings): ' + ', '.join(str(f) for f in figures))
     failed = [c for c, m in results.items() if not m['completed']]
     if failed:
         print(f'hsv sil: run(s) did not complete: {", ".join(failed)}', file=sys.stderr)
@@ -173,11 +178,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_plot(args: argparse.Namespace) -> int:
+def _figures(files: list[Path], out: Path) -> list[Path]:
+    """Figs. 1-3 regenerated from recorded runs (read back from the MCAP files)."""
     from hsv_ros import plots
     from hsv_ros.ros.run_bag import read_run
     runs = {}
-    for path in args.files:
+    for path in files:
         record = read_run(path)
         missing = [t for t in (TOPIC_STATE, TOPIC_REFERENCE, TOPIC_INTERNALS) if t not in record.topics]
         if missing:
@@ -185,10 +191,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
         name = record.meta.get('hsv_run', {}).get('uncertainty_case') or Path(path).stem
         runs[name if name not in runs else Path(path).stem] = record
     try:
-        written = plots.all_figures(runs, Path(args.out))
+        return plots.all_figures(runs, out)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    for path in written:
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    for path in _figures([Path(f) for f in args.files], Path(args.out)):
         print(path)
     return 0
 
@@ -207,7 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     sil.add_argument('-p', '--set', action='append', default=[], metavar='NAME:=VALUE',
                      help='override one parameter (repeatable)')
     sil.add_argument('--duration', type=float, help='run length in s (overrides the scenario)')
-    sil.add_argument('--no-record', action='store_true', help='do not write MCAP recordings')
+    sil.add_argument('--no-record', action='store_true', help='do not write MCAP recordings (nor figures)')
+    sil.add_argument('--no-plot', action='store_true', help='do not draw Figs. 1-3 from the recordings')
     sil.add_argument('--jobs', type=int, default=1, help='direct engine: fly this many cases in parallel')
     sil.add_argument('--quiet', action='store_true', help='no progress output')
     sil.set_defaults(func=cmd_sil)

@@ -151,7 +151,8 @@ class Player:
 
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + self.options.wait_for_subscribers
-        while time.monotonic() < deadline and not all(p.get_subscription_count() for p in self.publishers.values()):
+        pubs = [*self.publishers.values(), *([self.clock_pub] if self.clock_pub is not None else [])]
+        while time.monotonic() < deadline and not all(p.get_subscription_count() for p in pubs):
             time.sleep(0.01)
 
     def play(self, keep_going: Callable[[], bool] = lambda: True) -> int:

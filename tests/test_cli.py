@@ -1,0 +1,81 @@
+"""The `hsv` tool end to end: the demo pipeline on a short scenario, and bad input."""
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hsv_ros.cli import main
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == b'\x89PNG\r\n\x1a\n', f'{path} is not a PNG'
+    return struct.unpack('>II', data[16:24])
+
+
+def test_demo_pipeline_on_a_short_scenario(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    """What `make demo` does, shortened: node suite in process, recorder on, metrics, Figs. 1-3 from MCAP."""
+    out = tmp_path / 'run'
+    code = main(['sil', '--scenario', 'short', '--duration', '3', '--case', 'nominal', '--case', 'minus40',
+                 '--out', str(out), '--quiet'])
+    assert code == 0
+    printed = capfd.readouterr().out  # capfd: the EventsExecutor needs a real stderr fileno
+    assert '| nominal ' in printed and '| minus40 ' in printed and 'fig1.png' in printed
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert set(metrics) == {'nominal', 'minus40'}
+    assert metrics['nominal']['samples'] == 300 and metrics['nominal']['completed']
+    run = json.loads((out / 'run.json').read_text())
+    assert run['engine'] == 'inproc' and run['recordings'] == {'nominal': 'nominal.mcap', 'minus40': 'minus40.mcap'}
+    for case in ('nominal', 'minus40'):
+        assert (out / f'{case}.mcap').stat().st_size > 10_000
+    assert png_size(out / 'fig1.png') == (1200, 900)
+    assert png_size(out / 'fig2.png') == (1200, 900)
+    assert png_size(out / 'fig3.png') == (1200, 900)
+    for name in ('fig1.png', 'fig2.png', 'fig3.png'):
+        assert (out / name).stat().st_size > 20_000  # drawn, not blank
+
+
+def test_plot_from_recordings(tmp_path: Path) -> None:
+    out = tmp_path / 'run'
+    assert main(['sil', '--engine', 'direct', '--case', 'plus40', '--duration', '2', '--out', str(out),
+                 '--quiet', '--no-plot']) == 0
+    assert not (out / 'fig1.png').exists()
+    assert main(['plot', str(out / 'plus40.mcap'), '--out', str(tmp_path / 'figs')]) == 0
+    assert png_size(tmp_path / 'figs' / 'fig3.png') == (1200, 900)
+
+
+def _hsv(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, '-m', 'hsv_ros.cli', *args], capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize(('args', 'message'), [
+    (['sil', '--case', 'plus50', '--engine', 'direct'], 'unknown uncertainty case'),
+    (['sil', '-p', 'k_V:=-1', '--engine', 'direct'], 'k_V must be > 0'),
+    (['sil', '-p', 'nonsense', '--engine', 'direct'], 'expected NAME:=VALUE'),
+    (['sil', '--params', '/nonexistent.yaml', '--engine', 'direct'], 'cannot read'),
+    (['info', '/nonexistent.mcap'], 'no such file'),
+    (['replay', '/nonexistent.mcap'], 'no such file'),
+    (['plot', '/nonexistent.mcap', '--out', '/tmp/x'], 'no such file'),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], message: str) -> None:
+    result = _hsv(*args, *(['--out', str(tmp_path)] if args[0] == 'sil' else []))
+    assert result.returncode == 2, result.stderr
+    assert 'Traceback' not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+@pytest.mark.parametrize('content', [b'', b'hello, not a bag\n', b'\x89MCAP0\r\n\x01\x02\x03'])
+def test_bad_files_for_info_and_replay(tmp_path: Path, content: bytes) -> None:
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(content)
+    for command in (['info', str(bad)], ['replay', str(bad)], ['replay', str(bad), '--verify-controller']):
+        result = _hsv(*command)
+        assert result.returncode == 2 and 'Traceback' not in result.stderr, result.stderr
+        line = result.stderr.strip()
+        assert '\n' not in line and str(bad) in line
