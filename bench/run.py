@@ -162,10 +162,12 @@ def table(r: dict[str, Any]) -> str:
     ratios = r['ratios']
     rows.append(('ratio: in-process with recorder / direct', f'{ratios["inproc_recorded_vs_direct"]:.2f}'))
     rows.append(('ratio: processes / direct', f'{ratios["processes_vs_direct"]:.2f}'))
-    if fr.get('latency_median_us') is not None:
-        rows.append(('free-run 1x: command latency median / p99 / max',
-                     f'{fr["latency_median_us"]:.0f} / {fr["latency_p99_us"]:.0f} / {fr["latency_max_us"]:.0f} us'))
-        rows.append(('free-run 1x: late or missing commands', f'{fr.get("missed", 0)} of {fr.get("steps", "?")}'))
+    if fr.get('latency_median') is not None:
+        rows.append(('free-run 1x: command latency (stamp age at the plant) median / p99 / max',
+                     f'{fr["latency_median"] * 1e6:.0f} / {fr["latency_p99"] * 1e6:.0f} / '
+                     f'{fr["latency_max"] * 1e6:.0f} us'))
+        rows.append(('free-run 1x: missed deadlines (no command by the next step) / late commands',
+                     f'{fr["missed"]} / {fr["late"]} of {fr["steps"]} steps'))
     width = max(len(a) for a, _ in rows)
     lines = [f'| {"measurement".ljust(width)} | median (min-max) |', f'|{"-" * (width + 2)}|---|']
     lines += [f'| {a.ljust(width)} | {b} |' for a, b in rows]

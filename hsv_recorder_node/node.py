@@ -21,8 +21,8 @@ every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
 """
 from __future__ import annotations
 
-import importlib
 import signal
+import struct
 import sys
 from datetime import datetime, timezone
 from functools import partial
@@ -38,19 +38,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
-from hsv_ros.ros.messages import TOPIC_TYPES
+from hsv_ros.ros.messages import TOPIC_TYPES, message_class
 
 NODE_NAME = 'hsv_recorder_node'
 
 #: What the recorder subscribes with: every sample of a lock-step run must arrive.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-
-def message_class(type_name: str) -> Any:
-    """The Python class of ``pkg/msg/Type``."""
-    package, _, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 class RecorderNode(Node):
@@ -71,6 +65,7 @@ class RecorderNode(Node):
             raise ValueError(f'cannot record {", ".join(unknown)}: type unknown (known: {", ".join(TOPIC_TYPES)})')
         self._bag = BagWriter(output, compression=compression)
         self._counts = dict.fromkeys(topics, 0)
+        self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
         self._recording: dict[str, Subscription] = {
             topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
                                             partial(self._receive, topic), RECORD_QOS, raw=True)
@@ -101,6 +96,24 @@ class RecorderNode(Node):
             self._add_topic(topic)
         self._bag.write(topic, data, now)
         self._counts[topic] += 1
+        if len(data) >= 12:  # JointState and Clock both start with a stamp (int32 sec, uint32 nanosec)
+            sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+            self._stamps[topic].append(sec * 1_000_000_000 + nanosec)
+
+    def gaps(self) -> dict[str, int]:
+        """Stamps missing per topic: holes in each topic's stamp sequence (at its smallest step).
+
+        In lock-step every topic has one message per step, so any hole is a lost message;
+        in free-run a hole in ``/hsv/state`` is a drop, one in ``/hsv/actuator_cmd`` may
+        also be a command the controller did not send in time.
+        """
+        out = {}
+        for topic, stamps in self._stamps.items():
+            distinct = sorted(set(stamps))
+            steps = [b - a for a, b in zip(distinct, distinct[1:])]
+            step = min(steps) if steps else 0
+            out[topic] = sum(d // step - 1 for d in steps) if step else 0
+        return out
 
     def _add_topic(self, topic: str) -> None:
         type_name = TOPIC_TYPES[topic]
@@ -119,10 +132,18 @@ class RecorderNode(Node):
                 self._receive(topic, taken[0])
             self.destroy_subscription(subscription)
         self._recording = {}
+        gaps = self.gaps()
+        self._bag.add_metadata('hsv_recording', {
+            topic: f'{self._counts[topic]} messages, {len(set(self._stamps[topic]))} stamps, {gaps[topic]} missing'
+            for topic in self._counts})
         self._bag.close()
         # After SIGINT the context (and with it /rosout) is gone: then say it on the console only.
         logger = self.get_logger() if self.context.ok() else rclpy.logging.get_logger(f'{NODE_NAME}.console')
         logger.info(f'wrote {sum(self._counts.values())} messages to {self._bag.path}')
+        lost = {t: n for t, n in gaps.items() if n}
+        if lost:
+            logger.warning('stamps missing (dropped or never sent): '
+                           + ', '.join(f'{t}: {n}' for t, n in lost.items()))
 
     def destroy_node(self) -> None:
         self.close()

@@ -33,11 +33,39 @@ def test_demo_pipeline_on_a_short_scenario(tmp_path: Path, capfd: pytest.Capture
     assert run['engine'] == 'inproc' and run['recordings'] == {'nominal': 'nominal.mcap', 'minus40': 'minus40.mcap'}
     for case in ('nominal', 'minus40'):
         assert (out / f'{case}.mcap').stat().st_size > 10_000
+    _check_recording(out / 'nominal.mcap', {'duration': 3.0, 'uncertainty_case': 'nominal'}, steps=300)
     assert png_size(out / 'fig1.png') == (1200, 900)
     assert png_size(out / 'fig2.png') == (1200, 900)
     assert png_size(out / 'fig3.png') == (1200, 900)
     for name in ('fig1.png', 'fig2.png', 'fig3.png'):
         assert (out / name).stat().st_size > 20_000  # drawn, not blank
+
+
+def _check_recording(path: Path, values: dict, steps: int) -> None:
+    """A lock-step ROS recording: one message per step on every topic, nothing missing, and the
+    values an independent reader (rosbags, its own CDR decoder) finds equal the direct engine's."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from hsv_ros import signals
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.simulation import simulate
+
+    with BagReader(path) as bag:
+        assert {t: i.count for t, i in bag.topics.items()} == {
+            t: steps for t in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE,
+                               signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)}
+        assert all(v.endswith(' 0 missing') for v in bag.metadata['hsv_recording'].values())
+        assert bag.metadata['hsv_run']['engine'] == 'inproc'
+    direct = simulate(values)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    got = {t: [] for t in (signals.TOPIC_STATE, signals.TOPIC_COMMAND)}
+    with Reader(path) as reader:
+        conns = [c for c in reader.connections if c.topic in got]
+        for conn, _, raw in reader.messages(connections=conns):
+            got[conn.topic].append(list(store.deserialize_cdr(raw, conn.msgtype).position))
+    for topic, rows in got.items():
+        assert rows == direct[topic].values.tolist(), topic
 
 
 def test_plot_from_recordings(tmp_path: Path) -> None:

@@ -1,6 +1,7 @@
 """JointState and Clock conversion: stamps are exact integer nanoseconds."""
 from __future__ import annotations
 
+import importlib
 import struct
 from collections.abc import Sequence
 
@@ -17,6 +18,20 @@ TOPIC_TYPES = {
     '/hsv/controller/internals': 'sensor_msgs/msg/JointState',
     '/hsv/setpoint': 'sensor_msgs/msg/JointState',
 }
+
+
+def message_class(type_name: str) -> type:
+    """The Python class of ``pkg/msg/Type``.
+
+    :raises ValueError: a name not of that form, or a type that is not installed.
+    """
+    pkg, _, name = type_name.partition('/msg/')
+    try:
+        if not pkg or not name:
+            raise ImportError
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f'message type {type_name} is not installed') from None
 
 
 def seconds_to_ns(t: float) -> int:

@@ -13,7 +13,6 @@ lock-step, and compares every command it answers with the recorded
 """
 from __future__ import annotations
 
-import importlib
 import math
 import struct
 import time
@@ -35,27 +34,13 @@ from sensor_msgs.msg import JointState
 from hsv_ros import signals
 from hsv_ros.parameters import CONTROLLER, specs_for, validate
 from hsv_ros.ros.bag import BagError, BagMessage, BagReader
-from hsv_ros.ros.messages import clock, stamp_ns
+from hsv_ros.ros.messages import clock, message_class, stamp_ns
 from hsv_ros.ros.qos import RELIABLE
 from hsv_ros.ros.run_bag import parameters_from_metadata
 
 
 class ReplayError(Exception):
     """A replay that cannot run; the message names the file and the problem."""
-
-
-def message_class(type_name: str) -> type:
-    """The Python class of ``pkg/msg/Type``.
-
-    :raises ReplayError: when the type cannot be imported.
-    """
-    pkg, _, name = type_name.partition('/msg/')
-    if not pkg or not name:
-        raise ReplayError(f'{type_name!r} is not a pkg/msg/Type name')
-    try:
-        return getattr(importlib.import_module(f'{pkg}.msg'), name)
-    except (ImportError, AttributeError):
-        raise ReplayError(f'message type {type_name} is not installed') from None
 
 
 _POLICIES = {
@@ -131,7 +116,7 @@ class Player:
                 continue  # --clock replaces the recorded clock
             try:
                 cls = message_class(info.type_name)
-            except ReplayError as exc:
+            except ValueError as exc:
                 self.warn(f'skipping topic {topic}: {exc}')
                 continue
             name = options.remaps.get(topic, topic)
