@@ -20,13 +20,13 @@ from hsv_ros.parameters import CONTROLLER
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 from hsv_ros.ros import qos
+from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run, with_sim_time
 
-LOG_THROTTLE = 1.0  #: s between repeated warnings
 
 
-class ControllerNode(Node):
+class ControllerNode(InputChecks, Node):
     """:class:`~hsv_ros.control.IIController` between the state/reference and command topics.
 
     :ivar rejected: messages refused (malformed, non-finite, stamp going back).
@@ -60,17 +60,11 @@ class ControllerNode(Node):
             self.controller.set_gains(**gains)
             self.get_logger().info('gains changed: ' + ', '.join(f'{k}={v:g}' for k, v in gains.items()))
 
-    def _reject(self, why: str) -> None:
-        self.rejected += 1
-        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)
-
     def _on_state(self, data: bytes) -> None:
-        try:
-            ns, names, values = self._state_codec.decode(data)
-            state = signals.state_from(ns * 1e-9, names, values)
-        except ValueError as exc:  # SignalError included
-            self._reject(f'bad state: {exc}')
+        checked = self._checked(self._state_codec, data, signals.state_from, 'state')
+        if checked is None:
             return
+        ns, state = checked
         if ns <= self._state_ns:
             if ns == self._stepped_ns:
                 self._publish()
@@ -81,12 +75,10 @@ class ControllerNode(Node):
         self._step()
 
     def _on_reference(self, data: bytes) -> None:
-        try:
-            ns, names, values = self._reference_codec.decode(data)
-            ref = signals.reference_from(ns * 1e-9, names, values)
-        except ValueError as exc:  # SignalError included
-            self._reject(f'bad reference: {exc}')
+        checked = self._checked(self._reference_codec, data, signals.reference_from, 'reference')
+        if checked is None:
             return
+        ns, ref = checked
         if ns <= self._ref_ns:
             if ns < self._ref_ns:
                 self._reject(f'reference stamp {ns} ns goes back (last {self._ref_ns} ns)')

@@ -36,6 +36,7 @@ from hsv_ros.control.controller import ActuatorCommand
 from hsv_ros.parameters import PLANT, ConfigError
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import qos
+from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, run
 
@@ -47,10 +48,9 @@ COMMAND_PUBLISHERS = 1
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
-LOG_THROTTLE = 1.0  #: s between repeated warnings
 
 
-class PlantNode(Node):
+class PlantNode(InputChecks, Node):
     """The plant of :func:`hsv_ros.components.make_plant` stepped by messages or by a timer.
 
     :ivar finished: completes when the run is over (all steps, divergence or abort).
@@ -197,11 +197,10 @@ class PlantNode(Node):
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
         """A checked command and its stamp, or ``None`` (rejected, logged, counted, or a repeat)."""
-        try:
-            ns, names, values = self._command_codec.decode(data)
-            cmd = signals.command_from(ns * 1e-9, names, values)
-        except ValueError as exc:  # SignalError included
-            return self._reject(f'bad command: {exc}')
+        checked = self._checked(self._command_codec, data, signals.command_from, 'command')
+        if checked is None:
+            return None
+        ns, cmd = checked
         if ns == self._last_cmd_ns:
             self.stale += 1
             return None
@@ -210,11 +209,6 @@ class PlantNode(Node):
         if ns > self.k * self.period_ns:
             return self._reject(f'command stamp {ns} ns is ahead of the state ({self.k * self.period_ns} ns)')
         return ns, cmd
-
-    def _reject(self, why: str) -> None:
-        self.rejected += 1
-        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)
-        return None
 
     # -- lock-step --------------------------------------------------------------
 

@@ -17,13 +17,13 @@ from hsv_ros import components, signals
 from hsv_ros.parameters import REFERENCE
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import qos
+from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run, with_sim_time
 
-LOG_THROTTLE = 1.0  #: s between repeated warnings
 
 
-class ReferenceNode(Node):
+class ReferenceNode(InputChecks, Node):
     """:class:`~hsv_ros.reference.ReferenceGenerator` driven by the state topic.
 
     :ivar generator: ``None`` until the first state arrives.
@@ -45,17 +45,11 @@ class ReferenceNode(Node):
         self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
         self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT)
 
-    def _reject(self, why: str) -> None:
-        self.rejected += 1
-        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)
-
     def _on_state(self, data: bytes) -> None:
-        try:
-            ns, names, values = self._state_codec.decode(data)
-            state = signals.state_from(ns * 1e-9, names, values)
-        except ValueError as exc:  # SignalError included
-            self._reject(f'bad state: {exc}')
+        checked = self._checked(self._state_codec, data, signals.state_from, 'state')
+        if checked is None:
             return
+        ns, state = checked
         if ns <= self._last_ns:
             if ns == self._last_ns:
                 self._pub.publish(self._reference_bytes)
