@@ -159,3 +159,28 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
     assert np.array_equal([p for _, p in states], state_rows(count))
     with BagReader(path) as bag:
         assert bag.bag_metadata['topics_with_message_count'][0]['message_count'] == count
+
+
+def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -> None:
+    """A free run may drop samples: the recorder counts the holes and says so in the file."""
+    path = tmp_path / 'gappy.mcap'
+    rec = recorder(ros_context, path)
+    source = rclpy.create_node('state_source', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    sent = [0, 1, 2, 5, 6, 9]  # steps 3, 4, 7 and 8 never published
+    try:
+        executor.add_node(rec)
+        executor.add_node(source)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
+        for k in sent:
+            publisher.publish(joint_state(k * 10_000_000, STATE, state_rows(1)[0]))
+        assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == len(sent))
+        assert rec.gaps()[TOPIC_STATE] == 4
+        rec.close()
+    finally:
+        executor.shutdown()
+        source.destroy_node()
+        rec.destroy_node()
+    with BagReader(path) as bag:
+        assert bag.metadata['hsv_recording'][TOPIC_STATE] == '6 messages, 6 stamps, 4 missing'
