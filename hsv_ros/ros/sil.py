@@ -367,6 +367,8 @@ def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None =
 
             node = RecorderNode(context=context, parameter_overrides=[
                 Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True)])
+            # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.
+            node.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)
             merged = {**parameters.defaults(), **values}
             for name, data in run_metadata(merged, engine, merged['uncertainty_case'], scenario).items():
                 node.add_metadata(name, data)
