@@ -10,7 +10,7 @@ The YAML layout is the ROS 2 one: ``<node>: {ros__parameters: {...}}``, with
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +75,17 @@ class ParamSpec:
         if self.high is not None and value > self.high:
             raise ValueError(f'must be <= {self.high}, got {value!r}')
         return value
+
+
+def require_positive(params: Any, what: str) -> None:
+    """Every field of the dataclass ``params`` finite and > 0 (gains, poles, time constants).
+
+    :raises ValueError: naming the first field that is not.
+    """
+    for f in fields(params):
+        value = getattr(params, f.name)
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f'{what} parameter {f.name} must be finite and > 0, got {value}')
 
 
 def _p(name: str, section: str, default: Any, description: str, **kw: Any) -> ParamSpec:

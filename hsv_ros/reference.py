@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 from hsv_ros.filters import second_order
+from hsv_ros.parameters import require_positive
 from hsv_ros.plant import PlantState
 
 
@@ -33,10 +34,7 @@ class ReferenceParams:
     h_zeta: float = 0.9
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f'reference parameter {name} must be finite and > 0, got {value}')
+        require_positive(self, 'reference')
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,8 @@ from hsv_ros import signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME
 from hsv_ros.ros import qos
 from hsv_ros.ros.bag import (BagError, BagReader, BagWriter, dump_yaml, info_text, qos_yaml, recover,
-                             schema_text, serialize, type_hash)
+                             schema_text, type_hash)
+from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import joint_state, seconds_to_ns
 from hsv_ros.ros.run_bag import parameters_from_metadata, read_run, run_metadata, write_run
 from hsv_ros.run_record import RunRecord
@@ -305,7 +306,8 @@ def test_recover_keeps_every_chunk_that_ends_before_the_cut(compression: str, tm
 SIGKILL_WRITER = '''
 import os, sys
 from hsv_ros.ros import qos
-from hsv_ros.ros.bag import BagWriter, serialize
+from hsv_ros.ros.bag import BagWriter
+from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import joint_state
 def state_message(i):  # as in test_bag.state_message
     return serialize(joint_state(i * 10_000_000, ('k',), [float(i)]))

@@ -36,12 +36,13 @@ fast against the FPA loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hsv_ros.control.ii_module import IIModule, ModuleOutput
 from hsv_ros.filters import FirstOrderLag, binomial_third_order
+from hsv_ros.parameters import require_positive
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 from hsv_ros.vehicle import VehicleConstants
@@ -88,10 +89,7 @@ class ControllerParams:
     command_filter_wn: float = 25.0  #: theta_c command filter, rad/s
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f'controller parameter {f.name} must be finite and > 0, got {value}')
+        require_positive(self, 'controller')
 
 
 @dataclass(frozen=True)

@@ -64,8 +64,6 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from rclpy.qos import QoSProfile
 
-from hsv_ros.ros.cdr import serialize  # noqa: F401  (re-exported: callers serialize for the writer)
-
 MAGIC = b'\x89MCAP0\r\n'
 ROS_DISTRO = 'jazzy'
 METADATA_VERSION = 9

@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
 from hsv_ros.parameters import CONTROLLER, specs_for, validate
-from hsv_ros.ros.bag import BagError, BagMessage, BagReader
+from hsv_ros.ros.bag import BagMessage, BagReader
 from hsv_ros.ros.messages import clock, message_class, stamp_ns
 from hsv_ros.ros.qos import RELIABLE
 from hsv_ros.ros.run_bag import parameters_from_metadata

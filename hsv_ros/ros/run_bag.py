@@ -23,7 +23,8 @@ from sensor_msgs.msg import JointState
 from hsv_ros import signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME, defaults, specs_for
 from hsv_ros.ros import qos
-from hsv_ros.ros.bag import HSV_ROS_VERSION, BagReader, BagWriter, serialize
+from hsv_ros.ros.bag import HSV_ROS_VERSION, BagReader, BagWriter
+from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import TOPIC_TYPES, clock, joint_state, seconds_to_ns, stamp_ns
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
