@@ -159,7 +159,16 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     executor = None
     code = EXIT_OK
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except ConfigError:
+            raise
+        except Exception:
+            # A signal during construction shuts the context down under the constructor's
+            # feet (the node is in the graph before its publishers exist): that is a stop.
+            if rclpy.ok():
+                raise
+            raise ExternalShutdownException() from None
         executor = EventsExecutor()
         executor.add_node(node)
         finished = getattr(node, 'finished', None)
