@@ -26,9 +26,11 @@ import struct
 import sys
 from datetime import datetime, timezone
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import rclpy
+import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -47,6 +49,20 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
+def _metadata_records(path: str) -> dict[str, dict[str, str]]:
+    """Metadata records from a YAML file ``{name: {key: value}}``.
+
+    :raises ValueError: unreadable file or another layout, naming the file.
+    """
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f'metadata file {path}: {exc}') from None
+    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+        raise ValueError(f'metadata file {path}: expected {{record name: {{key: value}}}}')
+    return {str(name): {str(k): str(v) for k, v in record.items()} for name, record in data.items()}
+
+
 class RecorderNode(Node):
     """Subscribe to the configured topics and write every message to one MCAP file.
 
@@ -60,10 +76,15 @@ class RecorderNode(Node):
         output = self._declare('output', default_output, 'MCAP file to write (overwritten if it exists).')
         topics = self._declare('topics', list(TOPIC_TYPES), 'Topics to record; each must be one of the hsv topics.')
         compression = self._declare('compression', 'zstd', 'Chunk compression: zstd, lz4 or none.')
+        metadata = self._declare('metadata', '', 'YAML file of MCAP metadata records to attach '
+                                 '({record name: {key: value}}), e.g. how the run was made; empty for none.')
         unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:
             raise ValueError(f'cannot record {", ".join(unknown)}: type unknown (known: {", ".join(TOPIC_TYPES)})')
+        records = _metadata_records(metadata) if metadata else {}
         self._bag = BagWriter(output, compression=compression)
+        for name, data in records.items():
+            self._bag.add_metadata(name, data)
         self._counts = dict.fromkeys(topics, 0)
         self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
         self._recording: dict[str, Subscription] = {

@@ -75,3 +75,22 @@ def test_extra_nodes_spin_with_the_run_and_are_destroyed(ros_domain_id: int) -> 
     record = run_inproc({'duration': 0.2}, domain_id=ros_domain_id, extra_nodes=[counter])
     assert len(counted) == len(record[signals.TOPIC_STATE]) == 20
     assert len(made) == 1 and not made[0].context.ok()  # the run's context is gone with it
+
+
+def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id: int, tmp_path) -> None:
+    """The recorder as its own process: one message per step on every topic, and the run's metadata."""
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.run_bag import parameters_from_metadata
+    from hsv_ros.ros.sil import run
+
+    path = tmp_path / 'processes.mcap'
+    values = {'duration': 0.5, 'uncertainty_case': 'plus40'}
+    record = run('processes', values, record_path=path, domain_id=ros_domain_id, scenario='test')
+    assert len(record[signals.TOPIC_STATE]) == 50
+    with BagReader(path) as bag:
+        assert {t: i.count for t, i in bag.topics.items()} == {
+            t: 50 for t in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE,
+                            signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)}
+        assert bag.metadata['hsv_run']['engine'] == 'processes'
+        assert bag.metadata['hsv_run']['scenario'] == 'test'
+        assert parameters_from_metadata(bag.metadata)['uncertainty_case'] == 'plus40'

@@ -264,7 +264,7 @@ def _tail(path: Path, lines: int = 5) -> str:
 
 
 def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progress: Progress | None = None,
-                  record_path: str | Path | None = None) -> RunRecord:
+                  record_path: str | Path | None = None, scenario: str = '') -> RunRecord:
     """One SIL run with each node its own OS process; the collector runs in this one.
 
     Discovery between a running process and a new one takes up to about 3 s (Fast DDS
@@ -315,8 +315,12 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             start(REFERENCE, node_command(REFERENCE, params_file))
             start(CONTROLLER, node_command(CONTROLLER, params_file))
             if record_path is not None:
+                from hsv_ros.ros.run_bag import run_metadata
+                meta_file = Path(tmp) / 'metadata.yaml'
+                meta_file.write_text(yaml.safe_dump(run_metadata(p, 'processes', p['uncertainty_case'], scenario)))
                 start(RECORDER, [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p',
-                                 f'output:={Path(record_path).resolve()}', '-p', 'use_sim_time:=true'])
+                                 f'output:={Path(record_path).resolve()}', '-p', f'metadata:={meta_file}',
+                                 '-p', 'use_sim_time:=true'])
             if not _spin_until(executor, lambda: collector.matched(ANSWERS) or failure() is not None,
                                time.monotonic() + p['peer_wait_timeout']) or failure():
                 raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')
@@ -349,14 +353,15 @@ def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None =
         progress: Progress | None = None, domain_id: int | None = None, scenario: str = '') -> RunRecord:
     """One SIL run with ``engine`` ``inproc`` or ``processes``, optionally recorded to MCAP.
 
-    In-process the recorder runs on the suite's executor and the file gets the
-    run's metadata records (:func:`hsv_ros.ros.run_bag.run_metadata`); as a process it
-    records the topics only.
+    The recording carries the run's metadata records
+    (:func:`hsv_ros.ros.run_bag.run_metadata`) either way: in process the recorder
+    runs on the suite's executor; as a process it reads them from a file.
 
     :raises ValueError: an unknown engine.
     """
     if engine == 'processes':
-        return run_processes(values, domain_id=domain_id, progress=progress, record_path=record_path)
+        return run_processes(values, domain_id=domain_id, progress=progress, record_path=record_path,
+                             scenario=scenario)
     if engine != 'inproc':
         raise ValueError(f'unknown SIL engine {engine!r} (inproc or processes)')
     extra: list[Callable[[Context], Node]] = []
