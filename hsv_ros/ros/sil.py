@@ -367,13 +367,13 @@ def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None =
     extra: list[Callable[[Context], Node]] = []
     if record_path is not None:
         def recorder(context: Context) -> Node:
-            from hsv_recorder_node.node import RecorderNode
+            from hsv_recorder_node.node import NODE_NAME, RecorderNode
             from hsv_ros.ros.run_bag import run_metadata
 
+            # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.
+            rclpy.logging.set_logger_level(NODE_NAME, rclpy.logging.LoggingSeverity.WARN)
             node = RecorderNode(context=context, parameter_overrides=[
                 Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True)])
-            # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.
-            node.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)
             merged = {**parameters.defaults(), **values}
             for name, data in run_metadata(merged, engine, merged['uncertainty_case'], scenario).items():
                 node.add_metadata(name, data)
