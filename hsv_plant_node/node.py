@@ -196,7 +196,9 @@ class PlantNode(InputChecks, Node):
         self.finished.set_result(abort_reason is None)
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
-        """A checked command and its stamp, or ``None`` (rejected, logged, counted, or a repeat)."""
+        """A checked command and its stamp, or ``None`` (not stepping, rejected, or a repeat)."""
+        if self.finished.done() or self._peer_timer is not None:
+            return None
         checked = self._checked(self._command_codec, data, signals.command_from, 'command')
         if checked is None:
             return None
@@ -213,8 +215,6 @@ class PlantNode(InputChecks, Node):
     # -- lock-step --------------------------------------------------------------
 
     def _on_command_lockstep(self, data: bytes) -> None:
-        if self.finished.done() or self._peer_timer is not None:
-            return
         checked = self._command(data)
         if checked is None:
             return
@@ -248,8 +248,6 @@ class PlantNode(InputChecks, Node):
 
     def _on_command_free_run(self, data: bytes) -> None:
         now = time.monotonic()
-        if self.finished.done() or self._peer_timer is not None:
-            return
         checked = self._command(data)
         if checked is None:
             return

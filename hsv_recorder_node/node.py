@@ -21,7 +21,6 @@ every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
 """
 from __future__ import annotations
 
-import signal
 import struct
 import sys
 from datetime import datetime, timezone
@@ -33,14 +32,14 @@ import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
+from hsv_ros.parameters import ConfigError
 from hsv_ros.ros.messages import TOPIC_TYPES, message_class
+from hsv_ros.ros.node_params import run
 
 NODE_NAME = 'hsv_recorder_node'
 
@@ -52,14 +51,14 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 def _metadata_records(path: str) -> dict[str, dict[str, str]]:
     """Metadata records from a YAML file ``{name: {key: value}}``.
 
-    :raises ValueError: unreadable file or another layout, naming the file.
+    :raises ConfigError: unreadable file or another layout, naming the file.
     """
     try:
         data = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f'metadata file {path}: {exc}') from None
+        raise ConfigError(f'{NODE_NAME}: metadata file {path}: {exc}') from None
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
-        raise ValueError(f'metadata file {path}: expected {{record name: {{key: value}}}}')
+        raise ConfigError(f'{NODE_NAME}: metadata file {path}: expected {{record name: {{key: value}}}}')
     return {str(name): {str(k): str(v) for k, v in record.items()} for name, record in data.items()}
 
 
@@ -67,7 +66,7 @@ class RecorderNode(Node):
     """Subscribe to the configured topics and write every message to one MCAP file.
 
     :param kwargs: passed to :class:`rclpy.node.Node` (``context=``, ``parameter_overrides=``, ...).
-    :raises ValueError: a topic without a known type; :raises BagError: output not writable.
+    :raises ConfigError: a topic without a known type, a bad metadata file, an output not writable.
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -80,9 +79,13 @@ class RecorderNode(Node):
                                  '({record name: {key: value}}), e.g. how the run was made; empty for none.')
         unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:
-            raise ValueError(f'cannot record {", ".join(unknown)}: type unknown (known: {", ".join(TOPIC_TYPES)})')
+            raise ConfigError(f'{NODE_NAME}: cannot record {", ".join(unknown)}: type unknown '
+                              f'(known: {", ".join(TOPIC_TYPES)})')
         records = _metadata_records(metadata) if metadata else {}
-        self._bag = BagWriter(output, compression=compression)
+        try:
+            self._bag = BagWriter(output, compression=compression)
+        except BagError as exc:
+            raise ConfigError(f'{NODE_NAME}: output: {exc}') from None
         for name, data in records.items():
             self._bag.add_metadata(name, data)
         self._counts = dict.fromkeys(topics, 0)
@@ -95,7 +98,10 @@ class RecorderNode(Node):
 
     def _declare(self, name: str, default: Any, description: str) -> Any:
         descriptor = ParameterDescriptor(description=description, read_only=True)
-        return self.declare_parameter(name, default, descriptor).value
+        try:
+            return self.declare_parameter(name, default, descriptor).value
+        except ParameterException as exc:
+            raise ConfigError(f'{NODE_NAME}: {name}: {exc}') from None
 
     @property
     def output(self) -> str:
@@ -172,39 +178,12 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Record until SIGINT or SIGTERM, then finish the file; exit status 0, or 1 on bad parameters.
+    """Record until SIGINT or SIGTERM, then finish the file (exit 0); exit 2 on a bad parameter.
 
-    rclpy's signal handler shuts the context down and then calls Python's SIGINT
-    handler, whose KeyboardInterrupt lands wherever Python happens to be, possibly
-    inside a subscription callback (measured: the EventsExecutor logs a FATAL and
-    the message in hand is lost). With a no-op Python handler SIGINT acts like
-    SIGTERM: the loop ends at a safe point with ExternalShutdownException.
+    The signal handling is that of every hsv node (:func:`hsv_ros.ros.node_params.run`):
+    SIGINT ends the spin at a safe point, never inside a subscription callback.
     """
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: None)
-    rclpy.init(args=args)
-    node = None
-    executor = None
-    status = 0
-    try:
-        node = RecorderNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        # EventsExecutor.spin() busy-waits and ignores SIGINT/SIGTERM in rclpy 7.1.6; spin_once does neither.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagError, ValueError, ParameterException) as exc:
-        print(f'{NODE_NAME}: {exc}', file=sys.stderr)
-        status = 1
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        signal.signal(signal.SIGINT, previous)
-    return status
+    return run(RecorderNode, args)
 
 
 if __name__ == '__main__':
