@@ -20,6 +20,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.qos import RELIABLE
 from hsv_ros.signals import STATE
 
@@ -34,22 +35,25 @@ def _state_message() -> JointState:
 
 
 class Echo(Node):
-    """Publishes every ping back as a pong."""
+    """Publishes every ping back as a pong.
 
-    def __init__(self, **kwargs: Any) -> None:
+    :param raw: take and publish serialized bytes, as the hsv nodes do (no message objects).
+    """
+
+    def __init__(self, raw: bool = False, **kwargs: Any) -> None:
         super().__init__('bench_echo', **kwargs)
         self.pub = self.create_publisher(JointState, '/bench/pong', RELIABLE)
-        self.create_subscription(JointState, '/bench/ping', self.pub.publish, RELIABLE)
+        self.create_subscription(JointState, '/bench/ping', self.pub.publish, RELIABLE, raw=raw)
 
 
 class Pinger(Node):
     """Sends a ping when the previous pong arrived; records round trips (s)."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, raw: bool = False, **kwargs: Any) -> None:
         super().__init__('bench_pinger', **kwargs)
         self.pub = self.create_publisher(JointState, '/bench/ping', RELIABLE)
-        self.create_subscription(JointState, '/bench/pong', self._pong, RELIABLE)
-        self.msg = _state_message()
+        self.create_subscription(JointState, '/bench/pong', self._pong, RELIABLE, raw=raw)
+        self.msg = serialize(_state_message()) if raw else _state_message()
         self.sent = 0.0
         self.rtts: list[float] = []
         self.waiting = False
@@ -76,21 +80,24 @@ def _spin_until(executor: Any, cond: Any, timeout: float) -> None:
 
 
 def round_trips(n: int, warmup: int, executor: str = 'events', processes: int = 1,
-                domain_id: int = 77) -> list[float]:
-    """``n`` round-trip times in seconds after ``warmup`` discarded ones."""
+                domain_id: int = 77, raw: bool = False) -> list[float]:
+    """``n`` round-trip times in seconds after ``warmup`` discarded ones.
+
+    :param raw: serialized bytes both ways (raw subscriptions, ``publish(bytes)``), as the suite sends.
+    """
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     echo_proc = None
     nodes: list[Node] = []
     try:
         ex = EXECUTORS[executor](context=context)
-        pinger = Pinger(context=context)
+        pinger = Pinger(raw=raw, context=context)
         nodes.append(pinger)
         if processes == 1:
-            nodes.append(Echo(context=context))
+            nodes.append(Echo(raw=raw, context=context))
         else:
             env = {**os.environ, 'ROS_DOMAIN_ID': str(domain_id)}
-            echo_proc = subprocess.Popen([sys.executable, __file__, '--echo'], env=env)
+            echo_proc = subprocess.Popen([sys.executable, __file__, '--echo'] + ['--raw'] * raw, env=env)
         for node in nodes:
             ex.add_node(node)
         _spin_until(ex, pinger.matched, 30.0)
@@ -117,7 +124,7 @@ def round_trips(n: int, warmup: int, executor: str = 'events', processes: int = 
 
 def _echo_main() -> None:
     rclpy.init()
-    node = Echo()
+    node = Echo(raw='--raw' in sys.argv)
     ex = EventsExecutor()
     ex.add_node(node)
     try:

@@ -22,7 +22,7 @@ from hsv_ros.reference import Reference
 from hsv_ros.ros import qos
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import declare_parameters, run, with_sim_time
+from hsv_ros.ros.node_params import declare_parameters, run
 
 
 
@@ -34,7 +34,7 @@ class ControllerNode(InputChecks, Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(CONTROLLER, **with_sim_time(kwargs))
+        super().__init__(CONTROLLER, **kwargs)
         self.values = declare_parameters(self, CONTROLLER, self._apply)
         self.controller = components.make_controller(self.values)
         self.rejected = 0

@@ -9,7 +9,8 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
   type hash of its publishers (``get_publishers_info_by_topic``; the local .json
   hash if the graph does not know one), as rosbag2 does;
 - ``log_time`` is the receive time on this node's clock (sim time with
-  ``use_sim_time:=true``); ``publish_time`` is the receive time too: rclpy 7.1.6's
+  ``use_sim_time:=true``: the last ``/clock`` recorded, or the node's clock when
+  ``/clock`` is not among the topics); ``publish_time`` is the receive time too: rclpy 7.1.6's
   EventsExecutor cannot call a callback with the message info that carries the
   source timestamp, and the sample's own time travels in its header anyway;
 - on SIGINT/SIGTERM or :meth:`RecorderNode.close` it takes what DDS already
@@ -23,6 +24,8 @@ from __future__ import annotations
 
 import struct
 import sys
+import time
+from collections.abc import Callable
 from datetime import datetime, timezone
 from functools import partial
 from pathlib import Path
@@ -42,6 +45,7 @@ from hsv_ros.ros.messages import TOPIC_TYPES, message_class
 from hsv_ros.ros.node_params import run
 
 NODE_NAME = 'hsv_recorder_node'
+CLOCK_TOPIC = '/clock'
 
 #: What the recorder subscribes with: every sample of a lock-step run must arrive.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -90,6 +94,9 @@ class RecorderNode(Node):
             self._bag.add_metadata(name, data)
         self._counts = dict.fromkeys(topics, 0)
         self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
+        self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
+        self._sim_ns: int | None = None  # stamp of the last recorded /clock
+        self._ros_clock = self.get_clock()
         self._recording: dict[str, Subscription] = {
             topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
                                             partial(self._receive, topic), RECORD_QOS, raw=True)
@@ -117,15 +124,50 @@ class RecorderNode(Node):
         """Attach an MCAP metadata record (e.g. :func:`hsv_ros.ros.run_bag.run_metadata`); on disk at once."""
         self._bag.add_metadata(name, data)
 
+    def records(self, topic: str) -> bool:
+        """``topic`` is one of the recorded topics."""
+        return topic in self._counts
+
+    def tap(self, topic: str, sink: Callable[[bytes], None]) -> None:
+        """Also hand every recorded message of ``topic`` (its CDR bytes) to ``sink``, once written.
+
+        A node in the same process that needs the samples takes them here instead of
+        subscribing a second time (:func:`hsv_ros.ros.sil.run_inproc`).
+
+        :raises ValueError: a topic that is not recorded.
+        """
+        if topic not in self._counts:
+            raise ValueError(f'{NODE_NAME}: cannot tap {topic}: not recorded')
+        self._taps[topic].append(sink)
+
+    def _now(self) -> int:
+        """Log time of a message received now (ns).
+
+        On sim time that is the last ``/clock`` this node recorded (what its clock would
+        say, without asking rclpy for it per message); otherwise the system clock, which
+        is what rclpy's ROS clock reads without sim time.
+        """
+        clock = self._ros_clock
+        if not clock.ros_time_is_active:
+            return time.time_ns()
+        if self._sim_ns is not None:
+            return self._sim_ns
+        return clock.now().nanoseconds
+
     def _receive(self, topic: str, data: bytes) -> None:
-        now = self.get_clock().now().nanoseconds
-        if self._counts[topic] == 0:
-            self._add_topic(topic)
-        self._bag.write(topic, data, now)
-        self._counts[topic] += 1
+        stamp_ns = None
         if len(data) >= 12:  # JointState and Clock both start with a stamp (int32 sec, uint32 nanosec)
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
-            self._stamps[topic].append(sec * 1_000_000_000 + nanosec)
+            stamp_ns = sec * 1_000_000_000 + nanosec
+            self._stamps[topic].append(stamp_ns)
+            if topic == CLOCK_TOPIC:
+                self._sim_ns = stamp_ns
+        if self._counts[topic] == 0:
+            self._add_topic(topic)
+        self._bag.write(topic, data, self._now())
+        self._counts[topic] += 1
+        for sink in self._taps[topic]:
+            sink(data)
 
     def gaps(self) -> dict[str, int]:
         """Stamps missing per topic: holes in each topic's stamp sequence (at its smallest step).

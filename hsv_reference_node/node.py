@@ -19,7 +19,7 @@ from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import qos
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import declare_parameters, run, with_sim_time
+from hsv_ros.ros.node_params import declare_parameters, run
 
 
 
@@ -32,7 +32,7 @@ class ReferenceNode(InputChecks, Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(REFERENCE, **with_sim_time(kwargs))
+        super().__init__(REFERENCE, **kwargs)
         self.values = declare_parameters(self, REFERENCE)
         self.generator: ReferenceGenerator | None = None
         self.targets: tuple[float, float] | None = None

@@ -47,6 +47,12 @@ def lookup(names: Sequence[str], values: Sequence[float], wanted: Sequence[str])
 
     :raises SignalError: on missing names, unequal lengths, duplicates or non-finite values.
     """
+    if names == wanted and len(values) == len(wanted):
+        # The usual case, the sender's own order: one finiteness test for all (a sum is
+        # finite only if every term is, barring overflow, which takes the full check below).
+        total = sum(values)
+        if total - total == 0.0:
+            return [float(v) for v in values]
     if len(names) != len(values):
         raise SignalError(f'{len(names)} names but {len(values)} values')
     index = {n: i for i, n in enumerate(names)}

@@ -110,18 +110,6 @@ def declare_parameters(node: Node, section: str,
     return values
 
 
-def with_sim_time(kwargs: dict[str, Any]) -> dict[str, Any]:
-    """``Node`` keyword arguments with ``use_sim_time`` true: these nodes run on the plant's ``/clock``.
-
-    A ``use_sim_time`` in the caller's ``parameter_overrides`` is kept (keyword overrides
-    beat the command line in rclpy, so this is the way to change it).
-    """
-    overrides = list(kwargs.get('parameter_overrides') or [])
-    if not any(p.name == 'use_sim_time' for p in overrides):
-        overrides.append(Parameter('use_sim_time', value=True))
-    return {**kwargs, 'parameter_overrides': overrides}
-
-
 def spin(executor: Any, until: Future | None = None) -> None:
     """Spin ``executor`` until ``until`` completes (forever when ``None``).
 

@@ -5,10 +5,11 @@
 - :func:`run_processes`: each node its own OS process (``python -m <pkg>.node
   --ros-args --params-file ...``), as a deployment runs them.
 
-Either way a :class:`Collector` subscribes to every signal topic and keeps one
-sample per stamp, so a lock-step run can be compared sample for sample with the
-direct engine (:func:`hsv_ros.simulation.simulate`). Each run gets its own
-``ROS_DOMAIN_ID`` unless told otherwise.
+Either way a :class:`Collector` keeps one sample per stamp of every signal topic,
+so a lock-step run can be compared sample for sample with the direct engine
+(:func:`hsv_ros.simulation.simulate`); it subscribes itself, or takes the samples
+from a recorder in the same process. Each run gets its own ``ROS_DOMAIN_ID``
+unless told otherwise.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 import yaml
@@ -38,7 +39,6 @@ from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import qos
 from hsv_ros.ros.domain import pick_domain_id
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import spin
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
 #: Topics a run records, in the order of :data:`hsv_ros.signals.SIGNALS`.
@@ -49,43 +49,84 @@ ANSWERS = RECORDED[1:]
 DEEP = QoSProfile(history=qos.RELIABLE.history, depth=10000, reliability=qos.RELIABLE.reliability,
                   durability=qos.RELIABLE.durability)
 DRAIN_QUIET = 0.5  #: s without a new sample after which a finished run's traffic is over
+POLL_PERIOD = 0.02  #: s between two polls of the collector's subscriptions
 STOP_TIMEOUT = 5.0  #: s a node process gets to exit after SIGINT before it is killed
+COLLECTOR = 'hsv_sil_collector'  #: node whose subscriptions feed the run's collector
 MODULES = {PLANT: 'hsv_plant_node.node', REFERENCE: 'hsv_reference_node.node',
            CONTROLLER: 'hsv_controller_node.node'}
 
 Progress = Callable[[float], None]
+
+if TYPE_CHECKING:
+    from hsv_recorder_node.node import RecorderNode
 
 
 class SilError(RuntimeError):
     """A SIL run that could not be carried out or recorded; the text says why."""
 
 
-class Collector(Node):
-    """Records the signal topics, one sample per stamp (a re-sent sample is kept once).
+class Collector:
+    """Keeps the signal topics' samples, one per stamp (a re-sent sample is kept once).
 
-    Samples arrive as serialized bytes and are decoded when asked for (:meth:`complete`,
-    :meth:`record`), so recording costs the loop almost nothing.
+    Samples arrive as serialized bytes through :meth:`sinks` and are decoded when asked
+    for (:meth:`complete`, :meth:`record`), so collecting costs the loop almost nothing.
+    They come from the collector's own subscriptions (:meth:`subscribe`) or, when a
+    recorder runs in the same process, from the recorder's (its taps): then no sample
+    is delivered twice.
 
     :param progress: called with the simulated time every ``every`` states.
+    :ivar first_state_at: monotonic time the first state was taken (``None`` before).
+    :ivar last_state_at: monotonic time the latest state was taken: the run stepped
+        ``last_state_at - first_state_at`` seconds of wall time (to a polling period).
     """
 
-    def __init__(self, *, progress: Progress | None = None, every: int = 1, **kwargs: Any) -> None:
-        super().__init__('hsv_sil_collector', **kwargs)
+    def __init__(self, *, progress: Progress | None = None, every: int = 1) -> None:
         self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
         self._pending: dict[str, list[bytes]] = {topic: [] for topic in RECORDED}
         self._codecs = {topic: JointStateCodec() for topic in RECORDED}
         self._progress = progress
         self._every = max(1, every)
+        self._subs: dict[str, Any] = {}
+        self._polled: list[tuple[Any, Callable[[bytes], None]]] = []
+        self.first_state_at: float | None = None
+        self.last_state_at: float | None = None
+
+    def sinks(self) -> dict[str, Callable[[bytes], None]]:
+        """One callable per recorded topic that takes a sample's bytes."""
         # A bound list.append is the cheapest callback there is: no Python frame per sample.
-        callbacks = {topic: self._pending[topic].append for topic in RECORDED}
-        if progress is not None:
-            callbacks[signals.TOPIC_STATE] = self._on_state
-        self._subs = {topic: self.create_subscription(JointState, topic, callbacks[topic], DEEP, raw=True)
-                      for topic in RECORDED}
+        sinks = {topic: self._pending[topic].append for topic in RECORDED}
+        sinks[signals.TOPIC_STATE] = self._on_state
+        return sinks
+
+    def subscribe(self, node: Node, *, polled: bool = False) -> None:
+        """Subscribe ``node`` to the signal topics (raw, :data:`DEEP`: no sample lost).
+
+        :param polled: the node is never spun and :meth:`poll` takes the samples. In a
+            process run that keeps this process asleep while the nodes step, instead of
+            waking it for every message (which costs the node processes CPU time). In
+            process the node is spun with the others (``EventsExecutor`` spinning does
+            not return between messages, so there would be no time to poll).
+        """
+        sinks = self.sinks()
+        self._subs = {topic: node.create_subscription(JointState, topic, _unused if polled else sink, DEEP, raw=True)
+                      for topic, sink in sinks.items()}
+        self._polled = [(self._subs[topic], sink) for topic, sink in sinks.items()] if polled else []
+
+    def poll(self) -> None:
+        """Take every sample waiting in the subscriptions of :meth:`subscribe`."""
+        for sub, sink in self._polled:
+            take = sub.handle.take_message
+            while (taken := take(sub.msg_type, True)) is not None:
+                sink(taken[0])
 
     def _on_state(self, data: bytes) -> None:
+        self.last_state_at = time.monotonic()
+        if self.first_state_at is None:
+            self.first_state_at = self.last_state_at
         pending = self._pending[signals.TOPIC_STATE]
         pending.append(data)
+        if self._progress is None:
+            return
         if (len(pending) + len(self.samples[signals.TOPIC_STATE]) - 1) % self._every == 0:
             self._progress(self._codecs[signals.TOPIC_STATE].decode(data)[0] * 1e-9)
 
@@ -111,7 +152,7 @@ class Collector(Node):
             pending.clear()
 
     def matched(self, topics: Iterable[str]) -> bool:
-        """Every topic of ``topics`` has a matched publisher."""
+        """Every topic of ``topics`` has a matched publisher (own subscriptions only)."""
         return all(self._subs[t].get_publisher_count() >= 1 for t in topics)
 
     def last_state_ns(self) -> int | None:
@@ -139,14 +180,29 @@ class Collector(Node):
         return RunRecord(traces, meta)
 
 
-def _spin_until(executor: Any, done: Callable[[], bool], deadline: float | None, slice_s: float = 0.05) -> bool:
-    """Spin until ``done()`` or the monotonic ``deadline``; return ``done()``."""
-    never = Future()
-    while not done():
+def _unused(_data: bytes) -> None:
+    """Callback of a polled subscription: never called."""
+
+
+def _spin_until(executor: Any, collector: Collector, done: Callable[[], bool], deadline: float | None, *,
+                until: Future | None = None, slice_s: float = POLL_PERIOD) -> bool:
+    """Spin ``executor`` (sleep when ``None``) in slices, polling ``collector``, until ``done()``.
+
+    :param deadline: monotonic time to give up at (``None``: never).
+    :param until: a future that ends a slice early when it completes.
+    :return: ``done()``.
+    """
+    future = Future() if until is None else until
+    while True:
+        collector.poll()
+        if done():
+            return True
         if deadline is not None and time.monotonic() >= deadline:
             return False
-        executor.spin_until_future_complete(never, timeout_sec=slice_s)
-    return True
+        if executor is None:
+            time.sleep(slice_s)
+        else:
+            executor.spin_until_future_complete(future, timeout_sec=slice_s)
 
 
 def _drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
@@ -161,7 +217,7 @@ def _drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
             count, quiet_since = collector.received(), time.monotonic()
         return time.monotonic() - quiet_since > DRAIN_QUIET
 
-    _spin_until(executor, done, None)
+    _spin_until(executor, collector, done, None)
 
 
 def _final_state_ns(p: dict[str, Any]) -> int:
@@ -191,22 +247,28 @@ def _finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_
     record.meta = {'engine': engine, 'parameters': p, 'steps': len(record[signals.TOPIC_COMMAND]),
                    'aborted': aborted, 'diverged': aborted is None and (last is None or last < final_ns),
                    'complete': last is not None and collector.complete(last),
-                   'domain_id': domain_id, 'wall_time': time.monotonic() - started, **extra}
+                   'domain_id': domain_id, 'wall_time': time.monotonic() - started,
+                   'stepping_time': (collector.last_state_at or 0.0) - (collector.first_state_at or 0.0), **extra}
     return record
 
 
 def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
                extra_nodes: Iterable[Callable[[Context], Node]] = (),
+               recorder: Callable[[Context], RecorderNode] | None = None,
                progress: Progress | None = None) -> RunRecord:
     """One SIL run with all nodes in this process on one ``EventsExecutor``.
 
     :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
     :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
-    :param extra_nodes: factories ``(context) -> Node`` of further nodes to spin with the run
-        (a recorder); they are created before the plant, so the plant waits for them to match.
+    :param extra_nodes: factories ``(context) -> Node`` of further nodes to spin with the run;
+        they are created before the plant, so the plant waits for them to match.
+    :param recorder: factory of a :class:`~hsv_recorder_node.node.RecorderNode` to spin with
+        the run. When it records every signal topic, the run's samples are taken from it
+        (its taps) instead of from subscriptions of their own: one delivery per sample.
     :param progress: called now and then with the simulated time.
     :return: the recorded traces; ``meta`` has engine, steps, aborted (reason or ``None``),
-        diverged, parameters, domain_id, wall_time and, for a free run, free_run_stats.
+        diverged, parameters, domain_id, wall_time (s, start-up included), stepping_time
+        (s of wall time from the first state to the last) and, for a free run, free_run_stats.
     :raises ConfigError: a bad parameter value.
     :raises SilError: a lock-step run whose samples did not all arrive.
     """
@@ -222,8 +284,16 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
     nodes: list[Node] = []
     executor = None
     try:
-        collector = Collector(context=context, progress=progress, every=components.step_count(p) // 100)
-        nodes.append(collector)
+        collector = Collector(progress=progress, every=components.step_count(p) // 100)
+        rec = recorder(context) if recorder is not None else None
+        if rec is not None:
+            nodes.append(rec)
+        if rec is not None and all(rec.records(topic) for topic in RECORDED):
+            for topic, sink in collector.sinks().items():
+                rec.tap(topic, sink)
+        else:
+            nodes.append(Node(COLLECTOR, context=context))
+            collector.subscribe(nodes[-1])
         nodes.extend(factory(context) for factory in extra_nodes)
         nodes.append(ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p)))
         nodes.append(ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p)))
@@ -232,7 +302,7 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
         executor = EventsExecutor(context=context)
         for node in nodes:
             executor.add_node(node)
-        spin(executor, plant.finished)
+        _spin_until(executor, collector, plant.finished.done, None, until=plant.finished)
         final_ns = _final_state_ns(p) if plant.k >= plant.steps else None
         _drain(executor, collector, final_ns)
         return _finish_record(collector, 'inproc', p, domain_id, started, plant.abort_reason,
@@ -289,8 +359,7 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     procs: dict[str, subprocess.Popen[bytes]] = {}
-    executor = None
-    collector = None
+    collector_node = None
     with tempfile.TemporaryDirectory(prefix='hsv_sil_') as tmp:
         params_file = Path(tmp) / 'params.yaml'
         params_file.write_text(yaml.safe_dump(parameters.ros_parameter_file(p), sort_keys=False))
@@ -309,9 +378,9 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             return None
 
         try:
-            collector = Collector(context=context, progress=progress, every=components.step_count(p) // 100)
-            executor = EventsExecutor(context=context)
-            executor.add_node(collector)
+            collector = Collector(progress=progress, every=components.step_count(p) // 100)
+            collector_node = Node(COLLECTOR, context=context)  # polled, not spun: this process sleeps
+            collector.subscribe(collector_node, polled=True)
             start(REFERENCE, node_command(REFERENCE, params_file))
             start(CONTROLLER, node_command(CONTROLLER, params_file))
             if record_path is not None:
@@ -321,16 +390,16 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
                 start(RECORDER, [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p',
                                  f'output:={Path(record_path).resolve()}', '-p', f'metadata:={meta_file}',
                                  '-p', 'use_sim_time:=true'])
-            if not _spin_until(executor, lambda: collector.matched(ANSWERS) or failure() is not None,
+            if not _spin_until(None, collector, lambda: collector.matched(ANSWERS) or failure() is not None,
                                time.monotonic() + p['peer_wait_timeout']) or failure():
                 raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')
             subscribers = 3 + (record_path is not None)
             start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers)))
-            _spin_until(executor, lambda: procs[PLANT].poll() is not None or failure() is not None, None)
+            _spin_until(None, collector, lambda: procs[PLANT].poll() is not None or failure() is not None, None)
             if failure():
                 raise SilError(failure())
             code = procs[PLANT].returncode
-            _drain(executor, collector, _final_state_ns(p) if code == 0 else None)
+            _drain(None, collector, _final_state_ns(p) if code == 0 else None)
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
             aborted = None
             if code == 1:
@@ -342,10 +411,8 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
                 if proc.poll() is None:
                     proc.kill()
                     proc.wait()
-            if executor is not None:
-                executor.shutdown()
-            if collector is not None:
-                collector.destroy_node()
+            if collector_node is not None:
+                collector_node.destroy_node()
             rclpy.try_shutdown(context=context)
 
 
@@ -364,22 +431,22 @@ def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None =
                              scenario=scenario)
     if engine != 'inproc':
         raise ValueError(f'unknown SIL engine {engine!r} (inproc or processes)')
-    extra: list[Callable[[Context], Node]] = []
-    if record_path is not None:
-        def recorder(context: Context) -> Node:
-            from hsv_recorder_node.node import NODE_NAME, RecorderNode
-            from hsv_ros.ros.run_bag import run_metadata
 
-            # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.
-            rclpy.logging.set_logger_level(NODE_NAME, rclpy.logging.LoggingSeverity.WARN)
-            node = RecorderNode(context=context, parameter_overrides=[
-                Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True)])
-            merged = {**parameters.defaults(), **values}
-            for name, data in run_metadata(merged, engine, merged['uncertainty_case'], scenario).items():
-                node.add_metadata(name, data)
-            return node
-        extra.append(recorder)
-    return run_inproc(values, domain_id=domain_id, extra_nodes=extra, progress=progress)
+    def recorder(context: Context) -> RecorderNode:
+        from hsv_recorder_node.node import NODE_NAME, RecorderNode
+        from hsv_ros.ros.run_bag import run_metadata
+
+        # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.
+        rclpy.logging.set_logger_level(NODE_NAME, rclpy.logging.LoggingSeverity.WARN)
+        node = RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True)])
+        merged = {**parameters.defaults(), **values}
+        for name, data in run_metadata(merged, engine, merged['uncertainty_case'], scenario).items():
+            node.add_metadata(name, data)
+        return node
+
+    return run_inproc(values, domain_id=domain_id, recorder=None if record_path is None else recorder,
+                      progress=progress)
 
 
 def _stop(procs: dict[str, subprocess.Popen[bytes]], logs: dict[str, Path]) -> dict[str, int]:
