@@ -1,15 +1,24 @@
 """hsv_ros benchmarks, measured side by side in one run on one machine.
 
 1. Transport floor: ping-pong round trip of a /hsv/state-sized JointState
-   (EventsExecutor and SingleThreadedExecutor in one process; two processes).
-2. Compute cost per control step: the plant (one period of RK4 substeps) and the
-   controller, in microseconds.
+   (EventsExecutor with message objects and with raw bytes, SingleThreadedExecutor,
+   in one process; two processes), and the lock-step period of the contract's
+   message pattern with no computation (:mod:`floor`): in one process without and
+   with a recorder's subscriptions, and across processes.
+2. Compute cost per control step: the plant (one period of RK4 substeps), the
+   reference generator and the controller, and writing one message to MCAP, in
+   microseconds.
 3. Throughput of the paper's nominal scenario: direct engine, lock-step
-   in-process node suite without and with the recorder, lock-step processes.
-4. Free-run at 1x real time: command latency (stamp age at the plant) and missed deadlines.
+   in-process node suite without and with the recorder, lock-step processes. The
+   repetitions are interleaved (direct, inproc, inproc recorded, processes, then
+   again), and each ratio is the median of the ratios within a repetition, so a
+   machine that speeds up or slows down during the run biases no engine. Both the
+   whole run (start-up included) and the stepping alone (first state to last) count.
+4. Bounds: ``direct / (direct + floor)`` per period is the best ratio any rclpy
+   implementation of the contract could reach on this machine.
+5. Free-run at 1x real time: command latency (stamp age at the plant) and missed deadlines.
 
-Each measurement has a warm-up and several repetitions; the table shows the
-median and the spread (min-max). Results go to ``bench/results/<date>-<host>.json``.
+Results go to ``bench/results/<date>-<host>.json``.
 
     .venv/bin/python bench/run.py           # full: 200 s scenario, 3 repetitions
     .venv/bin/python bench/run.py --quick   # under a minute
@@ -31,10 +40,16 @@ from typing import Any, Callable
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import floor  # noqa: E402
 import transport  # noqa: E402
 
-from hsv_ros import components, parameters  # noqa: E402
+from hsv_ros import components, parameters, signals  # noqa: E402
 from hsv_ros.simulation import simulate  # noqa: E402
+
+#: What the issue asks of the ratios (``ratios`` keys) and of the direct engine.
+TARGETS = {'inproc_recorded_vs_direct': 0.7, 'processes_vs_direct': 0.4, 'direct_rtf': 50.0}
+#: Messages a recorder writes per lock-step period (/clock, state, reference, command, internals).
+RECORDED_PER_PERIOD = 5
 
 RESULTS = Path(__file__).resolve().parent / 'results'
 
@@ -56,66 +71,122 @@ def compute_costs(steps: int) -> dict[str, dict[str, float]]:
     s = plant.output()
     ref_gen = components.make_reference(values, s.V, s.h)
     ctl = components.make_controller(values)
-    plant_t, ctl_t = [], []
+    plant_t, ref_t, ctl_t = [], [], []
     for _ in range(steps):
         s = plant.output()
-        r = ref_gen.step(s)
         t0 = time.perf_counter()
-        out = ctl.step(s, r)
+        r = ref_gen.step(s)
         t1 = time.perf_counter()
-        plant.step(out.command.delta_e_cmd, out.command.beta_cmd)
+        out = ctl.step(s, r)
         t2 = time.perf_counter()
-        ctl_t.append((t1 - t0) * 1e6)
-        plant_t.append((t2 - t1) * 1e6)
-    return {'plant_step_us': _summary(plant_t), 'controller_step_us': _summary(ctl_t),
+        plant.step(out.command.delta_e_cmd, out.command.beta_cmd)
+        t3 = time.perf_counter()
+        ref_t.append((t1 - t0) * 1e6)
+        ctl_t.append((t2 - t1) * 1e6)
+        plant_t.append((t3 - t2) * 1e6)
+    return {'plant_step_us': _summary(plant_t), 'reference_step_us': _summary(ref_t),
+            'controller_step_us': _summary(ctl_t), 'mcap_write_us': mcap_write_cost(steps),
             'plant_substeps': values['plant_substeps']}
+
+
+def mcap_write_cost(messages: int) -> dict[str, float]:
+    """Microseconds per /hsv/state message written with :class:`~hsv_ros.ros.bag.BagWriter` (zstd chunks)."""
+    from hsv_ros.ros.bag import BagWriter
+    from hsv_ros.ros.messages import JointStateCodec
+
+    codec = JointStateCodec(signals.STATE)
+    data = [codec.encode(k * 10_000_000, [0.1 * k] * len(signals.STATE)) for k in range(messages)]
+    reps = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(4):  # the first is the warm-up
+            with BagWriter(Path(tmp) / f'{rep}.mcap') as bag:
+                bag.add_topic(signals.TOPIC_STATE, 'sensor_msgs/msg/JointState')
+                t0 = time.perf_counter()
+                for k, d in enumerate(data):
+                    bag.write(signals.TOPIC_STATE, d, k)
+                reps.append((time.perf_counter() - t0) / messages * 1e6)
+    return _summary(reps[1:])
 
 
 def _rtf(duration: float, wall: float) -> float:
     return duration / wall
 
 
-def throughput(duration: float, reps: int, warmup: int) -> dict[str, Any]:
-    """Real-time factor of each engine on the nominal paper scenario (``duration`` s)."""
-    from rclpy.parameter import Parameter
+ENGINES = ('direct', 'inproc', 'inproc_recorded', 'processes')
 
-    from hsv_recorder_node.node import RecorderNode
+
+def throughput(duration: float, reps: int, warmup: int) -> dict[str, Any]:
+    """Real-time factors of each engine on the nominal paper scenario (``duration`` s), interleaved.
+
+    :return: per engine ``{'rtf': summary, 'stepping_rtf': summary}`` and the paired
+        ``ratios`` / ``stepping_ratios`` of each node-suite engine to the direct one.
+    """
     from hsv_ros.ros import sil
 
     values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration}
     steps = components.step_count(values)
     tmp = Path(tempfile.mkdtemp(prefix='hsv-bench-'))
 
-    def direct() -> float:
+    def direct() -> tuple[float, float]:
         t0 = time.perf_counter()
         simulate(values)
-        return _rtf(duration, time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        return wall, wall
 
-    def inproc() -> float:
-        t0 = time.perf_counter()
-        sil.run_inproc(values)
-        return _rtf(duration, time.perf_counter() - t0)
+    def node_suite(engine: str, record: bool) -> Callable[[], tuple[float, float]]:
+        def once() -> tuple[float, float]:
+            path = tmp / f'{engine}.mcap'
+            path.unlink(missing_ok=True)
+            t0 = time.perf_counter()
+            record_ = sil.run(engine, values, record_path=path if record else None, scenario='bench')
+            wall = time.perf_counter() - t0
+            # The stepping spans states 0 .. N-1: N-1 periods; scale it to the run's N.
+            return wall, record_.meta['stepping_time'] * steps / (steps - 1)
+        return once
 
-    def inproc_recorded() -> float:
-        path = tmp / 'bench.mcap'
-        path.unlink(missing_ok=True)
-        recorder = (lambda ctx: RecorderNode(context=ctx, parameter_overrides=[
-            Parameter('output', value=str(path))]))
-        t0 = time.perf_counter()
-        sil.run_inproc(values, extra_nodes=[recorder])
-        return _rtf(duration, time.perf_counter() - t0)
-
-    def processes() -> float:
-        t0 = time.perf_counter()
-        sil.run_processes(values)
-        return _rtf(duration, time.perf_counter() - t0)
-
+    runs = {'direct': direct, 'inproc': node_suite('inproc', False),
+            'inproc_recorded': node_suite('inproc', True), 'processes': node_suite('processes', False)}
+    for _ in range(warmup):
+        for fn in runs.values():
+            fn()
+    walls: dict[str, list[tuple[float, float]]] = {name: [] for name in ENGINES}
+    for rep in range(reps):
+        for name in ENGINES:
+            walls[name].append(runs[name]())
+        print(f'  repetition {rep + 1}/{reps}: ' + ', '.join(
+            f'{name} {duration / walls[name][-1][0]:.1f}x' for name in ENGINES), file=sys.stderr)
     out: dict[str, Any] = {'scenario_duration_s': duration, 'steps': steps}
-    for name, fn in (('direct', direct), ('inproc', inproc), ('inproc_recorded', inproc_recorded),
-                     ('processes', processes)):
-        out[name] = _repeat(fn, reps, warmup)
-        print(f'  {name:16s} {out[name]["median"]:7.1f}x real time', file=sys.stderr)
+    for name in ENGINES:
+        out[name] = {'rtf': _summary([duration / w for w, _ in walls[name]]),
+                     'stepping_rtf': _summary([duration / st for _, st in walls[name]])}
+    for key, column in (('ratios', 0), ('stepping_ratios', 1)):
+        out[key] = {f'{name}_vs_direct': statistics.median(
+            [d[column] / w[column] for d, w in zip(walls['direct'], walls[name])]) for name in ENGINES[1:]}
     return out
+
+
+def lockstep_floor(periods: int, reps: int) -> dict[str, Any]:
+    """Microseconds per lock-step period of the message pattern alone (:mod:`floor`)."""
+    out = {}
+    for name, kwargs in (('inproc', {}), ('inproc_recorder', {'recorder': True}), ('processes', {'processes': True})):
+        out[name] = _summary([statistics.median(floor.period_us(periods, periods // 10, **kwargs))
+                              for _ in range(reps)])
+        print(f'  lock-step floor {name:18s} {out[name]["median"]:8.1f} us/period', file=sys.stderr)
+    return out
+
+
+def bounds(results: dict[str, Any]) -> dict[str, float]:
+    """Best ratios an rclpy node suite could reach here: the direct period plus the floor's.
+
+    In process with a recorder the floor also pays writing its messages to MCAP.
+    """
+    th, fl, c = results['throughput'], results['floor'], results['compute']
+    direct_us = th['scenario_duration_s'] / th['direct']['rtf']['median'] / th['steps'] * 1e6
+    mcap_us = RECORDED_PER_PERIOD * c['mcap_write_us']['median']
+    return {'direct_period_us': direct_us,
+            'inproc_recorded_vs_direct': direct_us / (direct_us + fl['inproc_recorder']['median'] + mcap_us),
+            'processes_vs_direct': direct_us / (direct_us + fl['processes']['median']),
+            'inproc_vs_direct': direct_us / (direct_us + fl['inproc']['median'])}
 
 
 def free_run(duration: float) -> dict[str, Any]:
@@ -131,13 +202,16 @@ def free_run(duration: float) -> dict[str, Any]:
 
 
 def transport_floor(n: int, reps: int) -> dict[str, Any]:
+    """Median ping-pong round trips (us) of a /hsv/state-sized JointState, per setup."""
     out = {}
     for name, kwargs in (('inproc_events', {'executor': 'events'}),
+                         ('inproc_events_raw', {'executor': 'events', 'raw': True}),
                          ('inproc_single_threaded', {'executor': 'single_threaded'}),
-                         ('two_processes_events', {'executor': 'events', 'processes': 2})):
+                         ('two_processes_events', {'executor': 'events', 'processes': 2}),
+                         ('two_processes_events_raw', {'executor': 'events', 'processes': 2, 'raw': True})):
         medians = [statistics.median(transport.round_trips(n, n // 10, **kwargs)) * 1e6 for _ in range(reps)]
         out[name] = _summary(medians)
-        print(f'  ping-pong {name:24s} {out[name]["median"]:8.1f} us', file=sys.stderr)
+        print(f'  ping-pong {name:26s} {out[name]["median"]:8.1f} us', file=sys.stderr)
     return out
 
 
@@ -145,23 +219,45 @@ def _fmt(s: dict[str, float], unit: str = '', digits: int = 1) -> str:
     return f'{s["median"]:.{digits}f}{unit} ({s["min"]:.{digits}f}-{s["max"]:.{digits}f})'
 
 
+def _met(value: float, target: float) -> str:
+    return f'target {target:g}: {"met" if value >= target else "missed"}'
+
+
 def table(r: dict[str, Any]) -> str:
-    t, c, th, fr = r['transport'], r['compute'], r['throughput'], r['free_run']
+    t, c, th, fl, fr, b = r['transport'], r['compute'], r['throughput'], r['floor'], r['free_run'], r['bounds']
     rows = [
-        ('transport: ping-pong RTT, 1 process, EventsExecutor', _fmt(t['inproc_events'], ' us')),
+        ('transport: ping-pong RTT, 1 process, EventsExecutor, message objects', _fmt(t['inproc_events'], ' us')),
+        ('transport: ping-pong RTT, 1 process, EventsExecutor, raw bytes', _fmt(t['inproc_events_raw'], ' us')),
         ('transport: ping-pong RTT, 1 process, SingleThreadedExecutor', _fmt(t['inproc_single_threaded'], ' us')),
-        ('transport: ping-pong RTT, 2 processes, EventsExecutor', _fmt(t['two_processes_events'], ' us')),
+        ('transport: ping-pong RTT, 2 processes, EventsExecutor, message objects',
+         _fmt(t['two_processes_events'], ' us')),
+        ('transport: ping-pong RTT, 2 processes, EventsExecutor, raw bytes', _fmt(t['two_processes_events_raw'], ' us')),
+        ('floor: lock-step period, message pattern only, 1 process', _fmt(fl['inproc'], ' us')),
+        ('floor: same, 1 process, with a recorder\'s subscriptions', _fmt(fl['inproc_recorder'], ' us')),
+        ('floor: same, 3 processes', _fmt(fl['processes'], ' us')),
         (f'compute: plant step ({c["plant_substeps"]} RK4 substeps)', _fmt(c['plant_step_us'], ' us')),
+        ('compute: reference step', _fmt(c['reference_step_us'], ' us')),
         ('compute: controller step', _fmt(c['controller_step_us'], ' us')),
+        ('compute: MCAP write of one message', _fmt(c['mcap_write_us'], ' us', 2)),
     ]
     for key, label in (('direct', 'direct engine'), ('inproc', 'lock-step node suite, 1 process'),
                        ('inproc_recorded', 'lock-step node suite, 1 process, recorder on'),
                        ('processes', 'lock-step node suite, 3 processes')):
-        steps_s = th[key]['median'] * th['steps'] / th['scenario_duration_s']
-        rows.append((f'throughput: {label}', f'{_fmt(th[key], "x RT")}, {steps_s:,.0f} steps/s'))
-    ratios = r['ratios']
-    rows.append(('ratio: in-process with recorder / direct', f'{ratios["inproc_recorded_vs_direct"]:.2f}'))
-    rows.append(('ratio: processes / direct', f'{ratios["processes_vs_direct"]:.2f}'))
+        rtf, stepping = th[key]['rtf'], th[key]['stepping_rtf']
+        steps_s = rtf['median'] * th['steps'] / th['scenario_duration_s']
+        text = f'{_fmt(rtf, "x RT")}, {steps_s:,.0f} steps/s'
+        if key == 'direct':
+            text += f'; {_met(rtf["median"], TARGETS["direct_rtf"])}'
+        else:
+            text += f'; stepping alone {stepping["median"]:.1f}x'
+        rows.append((f'throughput: {label}', text))
+    for key, label in (('inproc_vs_direct', 'in-process / direct'),
+                       ('inproc_recorded_vs_direct', 'in-process with recorder / direct'),
+                       ('processes_vs_direct', 'processes / direct')):
+        text = f'{r["ratios"][key]:.2f} (stepping alone {r["stepping_ratios"][key]:.2f}); bound {b[key]:.2f}'
+        if key in TARGETS:
+            text += f'; {_met(r["ratios"][key], TARGETS[key])}'
+        rows.append((f'ratio: {label}', text))
     if fr.get('latency_median') is not None:
         rows.append(('free-run 1x: command latency (stamp age at the plant) median / p99 / max',
                      f'{fr["latency_median"] * 1e6:.0f} / {fr["latency_p99"] * 1e6:.0f} / '
@@ -182,27 +278,29 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if args.tiny:
-        size = {'duration': 1.0, 'reps': 1, 'warmup': 0, 'pings': 50, 'compute': 100, 'free_run': 0.5}
+        size = {'duration': 1.0, 'reps': 1, 'warmup': 0, 'pings': 50, 'periods': 100, 'compute': 100,
+                'free_run': 0.5}
     elif args.quick:
-        size = {'duration': 10.0, 'reps': 2, 'warmup': 1, 'pings': 300, 'compute': 2000, 'free_run': 3.0}
+        size = {'duration': 10.0, 'reps': 2, 'warmup': 1, 'pings': 300, 'periods': 500, 'compute': 2000,
+                'free_run': 3.0}
     else:
-        size = {'duration': 200.0, 'reps': 3, 'warmup': 1, 'pings': 2000, 'compute': 20000, 'free_run': 20.0}
+        size = {'duration': 200.0, 'reps': 3, 'warmup': 1, 'pings': 2000, 'periods': 3000, 'compute': 20000,
+                'free_run': 20.0}
     started = time.perf_counter()
     print('transport floor', file=sys.stderr)
     results: dict[str, Any] = {'transport': transport_floor(size['pings'], size['reps'])}
+    results['floor'] = lockstep_floor(size['periods'], size['reps'])
     print('compute cost', file=sys.stderr)
     results['compute'] = compute_costs(size['compute'])
     print('throughput', file=sys.stderr)
     results['throughput'] = th = throughput(size['duration'], size['reps'], size['warmup'])
     print('free run', file=sys.stderr)
     results['free_run'] = free_run(size['free_run'])
-    results.update({
-        'direct_rtf': th['direct']['median'], 'inproc_rtf': th['inproc']['median'],
-        'inproc_recorded_rtf': th['inproc_recorded']['median'], 'processes_rtf': th['processes']['median'],
-    })
-    results['ratios'] = {'inproc_recorded_vs_direct': results['inproc_recorded_rtf'] / results['direct_rtf'],
-                         'processes_vs_direct': results['processes_rtf'] / results['direct_rtf'],
-                         'inproc_vs_direct': results['inproc_rtf'] / results['direct_rtf']}
+    results.update({f'{name}_rtf': th[name]['rtf']['median'] for name in ENGINES})
+    results['ratios'] = th['ratios']
+    results['stepping_ratios'] = th['stepping_ratios']
+    results['bounds'] = bounds(results)
+    results['targets'] = TARGETS
     results['machine'] = {'host': socket.gethostname(), 'platform': platform.platform(),
                           'python': platform.python_version(), 'cpus': os.cpu_count(),
                           'processor': platform.processor() or platform.machine()}

@@ -38,10 +38,11 @@ def generate_launch_description() -> LaunchDescription:
                               description='record the topics to MCAP with hsv_recorder_node'),
         DeclareLaunchArgument('output', default_value='hsv_sil.mcap', description='MCAP file when record:=true'),
         plant,
+        # Reference and controller take their time from the stamps of their inputs: no /clock needed.
         Node(package='hsv_ros', executable='hsv_reference_node', name='hsv_reference_node', output='screen',
-             parameters=[params_file, {'use_sim_time': True}]),
+             parameters=[params_file]),
         Node(package='hsv_ros', executable='hsv_controller_node', name='hsv_controller_node', output='screen',
-             parameters=[params_file, {'use_sim_time': True}]),
+             parameters=[params_file]),
         Node(package='hsv_ros', executable='hsv_recorder_node', name='hsv_recorder_node', output='screen',
              condition=IfCondition(record),
              parameters=[{'output': LaunchConfiguration('output'), 'use_sim_time': True}]),

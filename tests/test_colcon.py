@@ -53,6 +53,14 @@ def test_launch_file_is_valid_python() -> None:
     py_compile.compile(str(REPO / 'launch' / 'sil.launch.py'), doraise=True)
 
 
+def test_installed_nodes_use_the_installed_dds_profile(install: Path) -> None:
+    env = {k: v for k, v in installed_env(install, 0).items() if not k.endswith('_DEFAULT_PROFILES_FILE')}
+    out = subprocess.run([sys.executable, '-c', "import os, hsv_ros.ros; print(os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'])"],
+                         env=env, cwd=install, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(install / 'hsv_ros' / 'share' / 'hsv_ros' / 'config' / 'fastdds.xml')
+
+
 def test_install_layout(install: Path) -> None:
     prefix = install / 'hsv_ros'
     for exe in EXECUTABLES:
@@ -60,6 +68,7 @@ def test_install_layout(install: Path) -> None:
         assert path.is_file() and os.access(path, os.X_OK), exe
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'hsv_ros').is_file()
     assert (prefix / 'share' / 'hsv_ros' / 'config' / 'hsv_params.yaml').is_file()
+    assert (prefix / 'share' / 'hsv_ros' / 'config' / 'fastdds.xml').is_file()
     assert (prefix / 'share' / 'hsv_ros' / 'launch' / 'sil.launch.py').is_file()
     assert (prefix / 'share' / 'hsv_ros' / 'package.xml').is_file()
 

@@ -119,6 +119,69 @@ def test_close_takes_what_dds_already_delivered(ros_context: Context, tmp_path: 
     assert recorded_states(path) == [(k * 10_000_000, row) for k, row in enumerate(state_rows(count))]
 
 
+def test_taps_get_every_recorded_message_and_log_times_follow_the_clock(ros_context: Context, tmp_path: Path) -> None:
+    """A tap sees the bytes written to the file; without sim time a message is logged at its receive time."""
+    path, count = tmp_path / 'tapped.mcap', 30
+    rec = recorder(ros_context, path)
+    tapped: list[bytes] = []
+    rec.tap(TOPIC_STATE, tapped.append)
+    with pytest.raises(ValueError, match='not recorded'):
+        rec.tap('/hsv/reference', tapped.append)
+    source = rclpy.create_node('state_source', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    try:
+        executor.add_node(rec)
+        executor.add_node(source)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
+        before = time.time_ns()
+        for k, row in enumerate(state_rows(count)):
+            publisher.publish(joint_state(k * 10_000_000, STATE, row))
+        assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == count), rec.counts
+        after = time.time_ns()
+    finally:
+        executor.shutdown()
+        rec.destroy_node()
+        source.destroy_node()
+    with BagReader(path) as bag:
+        messages = list(bag.messages([TOPIC_STATE]))
+    assert [m.data for m in messages] == tapped and len(tapped) == count
+    assert all(before <= m.log_time_ns <= after for m in messages)
+
+
+def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context: Context, tmp_path: Path) -> None:
+    from rosgraph_msgs.msg import Clock
+
+    from hsv_ros.ros.messages import clock
+
+    path = tmp_path / 'sim.mcap'
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK]),
+        Parameter('use_sim_time', value=True)])
+    source = rclpy.create_node('clock_source', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    try:
+        executor.add_node(rec)
+        executor.add_node(source)
+        clock_pub = source.create_publisher(Clock, TOPIC_CLOCK, qos.CLOCK)
+        state_pub = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        assert spin_until(executor, lambda: state_pub.get_subscription_count() > 0
+                          and clock_pub.get_subscription_count() > 0), 'recorder never matched'
+        rows = state_rows(5)
+        for k, row in enumerate(rows):
+            clock_pub.publish(clock(7_000_000_000 + k * 10_000_000))
+            assert spin_until(executor, lambda: rec.counts[TOPIC_CLOCK] == k + 1)
+            state_pub.publish(joint_state(k, STATE, row))  # the stamp says nothing about the log time
+            assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == k + 1)
+    finally:
+        executor.shutdown()
+        rec.destroy_node()
+        source.destroy_node()
+    with BagReader(path) as bag:
+        logged = [m.log_time_ns for m in bag.messages([TOPIC_STATE])]
+    assert logged == [7_000_000_000 + k * 10_000_000 for k in range(5)]
+
+
 def test_unknown_topic_is_refused(ros_context: Context, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match='/not/hsv'):
         RecorderNode(context=ros_context, parameter_overrides=[

@@ -43,6 +43,7 @@ def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int) -> None
     assert_bitwise_equal(record, simulate(values))
     assert record.meta['engine'] == 'processes'
     assert record.meta['exit_codes'] == {'hsv_plant_node': 0, 'hsv_reference_node': 0, 'hsv_controller_node': 0}
+    assert 0 < record.meta['stepping_time'] < record.meta['wall_time']
 
 
 def test_free_run_measures_command_latency(ros_domain_id: int) -> None:
@@ -94,3 +95,60 @@ def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id:
         assert bag.metadata['hsv_run']['engine'] == 'processes'
         assert bag.metadata['hsv_run']['scenario'] == 'test'
         assert parameters_from_metadata(bag.metadata)['uncertainty_case'] == 'plus40'
+
+
+def graph_probe(graph: dict[str, object]):
+    """Factory of a node that notes, at the first state, the graph's node names and /clock subscribers."""
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from hsv_ros.ros import qos
+
+    def probe(context) -> Node:
+        node = Node('test_probe', context=context)
+
+        def first_state(_msg: JointState) -> None:
+            if not graph:
+                graph['nodes'] = node.get_node_names()
+                graph['clock_subscribers'] = node.count_subscribers(signals.TOPIC_CLOCK)
+        node.create_subscription(JointState, signals.TOPIC_STATE, first_state, qos.RELIABLE)
+        return node
+    return probe
+
+
+def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_id: int, tmp_path) -> None:
+    """With a recorder in process the run takes its samples from it: no collector node, one delivery
+    per sample; no node but the recorder listens to /clock; the file is logged on sim time."""
+    from rclpy.parameter import Parameter
+
+    from hsv_recorder_node.node import RecorderNode
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.sil import COLLECTOR, run_inproc
+
+    path = tmp_path / 'inproc.mcap'
+    graph: dict[str, object] = {}
+
+    def recorder(context) -> RecorderNode:
+        return RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(path)), Parameter('use_sim_time', value=True)])
+
+    values = {'duration': 1.0, 'uncertainty_case': 'minus40'}
+    record = run_inproc(values, domain_id=ros_domain_id, recorder=recorder, extra_nodes=[graph_probe(graph)])
+    assert_bitwise_equal(record, simulate(values))
+    assert 'hsv_recorder_node' in graph['nodes'] and COLLECTOR not in graph['nodes']
+    assert graph['clock_subscribers'] == 2  # the recorder: what it records, and its sim-time clock
+    assert 0 < record.meta['stepping_time'] < record.meta['wall_time']
+    with BagReader(path) as bag:
+        states = list(bag.messages([signals.TOPIC_STATE]))
+        assert {t: i.count for t, i in bag.topics.items() if t != signals.TOPIC_SETPOINT} == {
+            t: 100 for t in (signals.TOPIC_CLOCK, *RECORDED)}
+    assert [m.log_time_ns for m in states] == [k * 10_000_000 for k in range(100)]
+
+
+def test_without_a_recorder_the_run_subscribes_itself(ros_domain_id: int) -> None:
+    from hsv_ros.ros.sil import COLLECTOR, run_inproc
+
+    graph: dict[str, object] = {}
+    record = run_inproc({'duration': 0.3}, domain_id=ros_domain_id, extra_nodes=[graph_probe(graph)])
+    assert len(record[signals.TOPIC_STATE]) == 30
+    assert COLLECTOR in graph['nodes'] and graph['clock_subscribers'] == 0
