@@ -6,16 +6,17 @@
    message pattern with no computation (:mod:`floor`): in one process without and
    with a recorder's subscriptions, and across processes.
 2. Compute cost per control step: the plant (one period of RK4 substeps), the
-   reference generator and the controller, and writing one message to MCAP, in
-   microseconds.
+   reference generator and the controller; and writing one message to MCAP (in
+   each repetition of 3.), in microseconds.
 3. Throughput of the paper's nominal scenario: direct engine, lock-step
    in-process node suite without and with the recorder, lock-step processes. The
-   repetitions are interleaved (direct, inproc, inproc recorded, processes, then
-   again), and each ratio is the median of the ratios within a repetition, so a
-   machine that speeds up or slows down during the run biases no engine. Both the
-   whole run (start-up included) and the stepping alone (first state to last) count.
-4. Bounds: ``direct / (direct + floor)`` per period is the best ratio any rclpy
-   implementation of the contract could reach on this machine.
+   repetitions are interleaved (direct, inproc, inproc recorded, processes, the
+   three floors, then again), and each ratio is the median of the ratios within a
+   repetition, so a machine that speeds up or slows down during the run (these VMs
+   do, by up to 2x within minutes) biases no engine. Both the whole run (start-up
+   included) and the stepping alone (first state to last) count.
+4. Bounds: ``direct / (direct + floor)`` per period, within a repetition, is the
+   best ratio any rclpy implementation of the contract could reach on this machine.
 5. Free-run at 1x real time: command latency (stamp age at the plant) and missed deadlines.
 
 Results go to ``bench/results/<date>-<host>.json``.
@@ -85,7 +86,7 @@ def compute_costs(steps: int) -> dict[str, dict[str, float]]:
         ctl_t.append((t2 - t1) * 1e6)
         plant_t.append((t3 - t2) * 1e6)
     return {'plant_step_us': _summary(plant_t), 'reference_step_us': _summary(ref_t),
-            'controller_step_us': _summary(ctl_t), 'mcap_write_us': mcap_write_cost(steps),
+            'controller_step_us': _summary(ctl_t),
             'plant_substeps': values['plant_substeps']}
 
 
@@ -113,13 +114,19 @@ def _rtf(duration: float, wall: float) -> float:
 
 
 ENGINES = ('direct', 'inproc', 'inproc_recorded', 'processes')
+FLOORS = {'inproc': {}, 'inproc_recorder': {'recorder': True}, 'processes': {'processes': True}}
 
 
-def throughput(duration: float, reps: int, warmup: int) -> dict[str, Any]:
-    """Real-time factors of each engine on the nominal paper scenario (``duration`` s), interleaved.
+def throughput(duration: float, reps: int, warmup: int, periods: int) -> dict[str, Any]:
+    """Real-time factors of each engine on the nominal paper scenario (``duration`` s), and the floors.
 
-    :return: per engine ``{'rtf': summary, 'stepping_rtf': summary}`` and the paired
-        ``ratios`` / ``stepping_ratios`` of each node-suite engine to the direct one.
+    One repetition runs every engine, every floor (``periods`` lock-step periods each)
+    and the MCAP write cost once, so each repetition's ratios and bounds come from
+    measurements minutes apart at most, whatever the machine does in between.
+
+    :return: per engine ``{'rtf': summary, 'stepping_rtf': summary}``; ``floor`` (us per
+        period) per pattern; the medians over repetitions of the paired ``ratios`` and
+        ``stepping_ratios`` to the direct engine and of the ``bounds`` (:func:`bounds`).
     """
     from hsv_ros.ros import sil
 
@@ -150,43 +157,43 @@ def throughput(duration: float, reps: int, warmup: int) -> dict[str, Any]:
         for fn in runs.values():
             fn()
     walls: dict[str, list[tuple[float, float]]] = {name: [] for name in ENGINES}
+    floors: dict[str, list[float]] = {name: [] for name in FLOORS}
+    mcap: list[float] = []
     for rep in range(reps):
         for name in ENGINES:
             walls[name].append(runs[name]())
+        for name, kwargs in FLOORS.items():
+            floors[name].append(statistics.median(floor.period_us(periods, periods // 10, **kwargs)))
+        mcap.append(mcap_write_cost(5000)['median'])
         print(f'  repetition {rep + 1}/{reps}: ' + ', '.join(
-            f'{name} {duration / walls[name][-1][0]:.1f}x' for name in ENGINES), file=sys.stderr)
-    out: dict[str, Any] = {'scenario_duration_s': duration, 'steps': steps}
+            f'{name} {duration / walls[name][-1][0]:.1f}x' for name in ENGINES) + '; floors ' + ', '.join(
+            f'{name} {floors[name][-1]:.0f} us' for name in FLOORS), file=sys.stderr)
+    out: dict[str, Any] = {'scenario_duration_s': duration, 'steps': steps, 'periods': periods}
     for name in ENGINES:
         out[name] = {'rtf': _summary([duration / w for w, _ in walls[name]]),
                      'stepping_rtf': _summary([duration / st for _, st in walls[name]])}
+    out['floor'] = {name: _summary(v) for name, v in floors.items()}
+    out['mcap_write_us'] = _summary(mcap)
     for key, column in (('ratios', 0), ('stepping_ratios', 1)):
         out[key] = {f'{name}_vs_direct': statistics.median(
             [d[column] / w[column] for d, w in zip(walls['direct'], walls[name])]) for name in ENGINES[1:]}
+    per_rep = [bounds(walls['direct'][i][0] / steps * 1e6, {n: floors[n][i] for n in FLOORS}, mcap[i])
+               for i in range(reps)]
+    out['bounds'] = {key: statistics.median(b[key] for b in per_rep) for key in per_rep[0]}
     return out
 
 
-def lockstep_floor(periods: int, reps: int) -> dict[str, Any]:
-    """Microseconds per lock-step period of the message pattern alone (:mod:`floor`)."""
-    out = {}
-    for name, kwargs in (('inproc', {}), ('inproc_recorder', {'recorder': True}), ('processes', {'processes': True})):
-        out[name] = _summary([statistics.median(floor.period_us(periods, periods // 10, **kwargs))
-                              for _ in range(reps)])
-        print(f'  lock-step floor {name:18s} {out[name]["median"]:8.1f} us/period', file=sys.stderr)
-    return out
+def bounds(direct_us: float, floor_us: dict[str, float], mcap_us: float) -> dict[str, float]:
+    """Best ratios an rclpy node suite could reach: the direct engine's period plus the floor's.
 
-
-def bounds(results: dict[str, Any]) -> dict[str, float]:
-    """Best ratios an rclpy node suite could reach here: the direct period plus the floor's.
-
-    In process with a recorder the floor also pays writing its messages to MCAP.
+    In process with a recorder the floor also pays writing its messages to MCAP
+    (:data:`RECORDED_PER_PERIOD` of them, ``mcap_us`` each).
     """
-    th, fl, c = results['throughput'], results['floor'], results['compute']
-    direct_us = th['scenario_duration_s'] / th['direct']['rtf']['median'] / th['steps'] * 1e6
-    mcap_us = RECORDED_PER_PERIOD * c['mcap_write_us']['median']
     return {'direct_period_us': direct_us,
-            'inproc_recorded_vs_direct': direct_us / (direct_us + fl['inproc_recorder']['median'] + mcap_us),
-            'processes_vs_direct': direct_us / (direct_us + fl['processes']['median']),
-            'inproc_vs_direct': direct_us / (direct_us + fl['inproc']['median'])}
+            'inproc_vs_direct': direct_us / (direct_us + floor_us['inproc']),
+            'inproc_recorded_vs_direct': direct_us / (direct_us + floor_us['inproc_recorder']
+                                                      + RECORDED_PER_PERIOD * mcap_us),
+            'processes_vs_direct': direct_us / (direct_us + floor_us['processes'])}
 
 
 def free_run(duration: float) -> dict[str, Any]:
@@ -224,7 +231,8 @@ def _met(value: float, target: float) -> str:
 
 
 def table(r: dict[str, Any]) -> str:
-    t, c, th, fl, fr, b = r['transport'], r['compute'], r['throughput'], r['floor'], r['free_run'], r['bounds']
+    t, c, th, fr, b = r['transport'], r['compute'], r['throughput'], r['free_run'], r['bounds']
+    fl = th['floor']
     rows = [
         ('transport: ping-pong RTT, 1 process, EventsExecutor, message objects', _fmt(t['inproc_events'], ' us')),
         ('transport: ping-pong RTT, 1 process, EventsExecutor, raw bytes', _fmt(t['inproc_events_raw'], ' us')),
@@ -238,7 +246,7 @@ def table(r: dict[str, Any]) -> str:
         (f'compute: plant step ({c["plant_substeps"]} RK4 substeps)', _fmt(c['plant_step_us'], ' us')),
         ('compute: reference step', _fmt(c['reference_step_us'], ' us')),
         ('compute: controller step', _fmt(c['controller_step_us'], ' us')),
-        ('compute: MCAP write of one message', _fmt(c['mcap_write_us'], ' us', 2)),
+        ('compute: MCAP write of one message', _fmt(th['mcap_write_us'], ' us', 2)),
     ]
     for key, label in (('direct', 'direct engine'), ('inproc', 'lock-step node suite, 1 process'),
                        ('inproc_recorded', 'lock-step node suite, 1 process, recorder on'),
@@ -289,17 +297,17 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     print('transport floor', file=sys.stderr)
     results: dict[str, Any] = {'transport': transport_floor(size['pings'], size['reps'])}
-    results['floor'] = lockstep_floor(size['periods'], size['reps'])
     print('compute cost', file=sys.stderr)
     results['compute'] = compute_costs(size['compute'])
     print('throughput', file=sys.stderr)
-    results['throughput'] = th = throughput(size['duration'], size['reps'], size['warmup'])
+    results['throughput'] = th = throughput(size['duration'], size['reps'], size['warmup'], size['periods'])
     print('free run', file=sys.stderr)
     results['free_run'] = free_run(size['free_run'])
     results.update({f'{name}_rtf': th[name]['rtf']['median'] for name in ENGINES})
     results['ratios'] = th['ratios']
     results['stepping_ratios'] = th['stepping_ratios']
-    results['bounds'] = bounds(results)
+    results['bounds'] = th['bounds']
+    results['floor'] = th['floor']
     results['targets'] = TARGETS
     results['machine'] = {'host': socket.gethostname(), 'platform': platform.platform(),
                           'python': platform.python_version(), 'cpus': os.cpu_count(),

@@ -18,7 +18,7 @@ def test_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
     for group in ('ratios', 'stepping_ratios', 'bounds'):
         assert set(data[group]) >= {'inproc_recorded_vs_direct', 'processes_vs_direct'}, group
         assert all(0 < v < 2 for k, v in data[group].items() if k.endswith('_vs_direct')), group
-    assert data['compute']['plant_step_us']['median'] > 0 and data['compute']['mcap_write_us']['median'] > 0
+    assert data['compute']['plant_step_us']['median'] > 0 and data['throughput']['mcap_write_us']['median'] > 0
     assert data['transport']['two_processes_events_raw']['median'] > 0
     assert all(data['floor'][k]['median'] > 0 for k in ('inproc', 'inproc_recorder', 'processes'))
     assert '| throughput: direct engine' in result.stdout and '| floor: same, 3 processes' in result.stdout
