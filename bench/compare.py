@@ -1,0 +1,100 @@
+"""Before/after throughput: this checkout against another git revision, interleaved in one run.
+
+These VMs change speed by up to 2x within minutes, so numbers from two benchmark
+runs cannot be compared. This script checks the other revision out into a
+temporary worktree and, in every repetition, runs each engine once from either
+tree (each run in a fresh interpreter with that tree on ``PYTHONPATH``), so both
+see the same machine. It prints a markdown table of real-time factors (whole run,
+start-up included) and the median of the per-repetition speed-ups.
+
+    .venv/bin/python bench/compare.py 2e96413            # 200 s nominal scenario, 3 repetitions
+    .venv/bin/python bench/compare.py HEAD~3 --duration 20 --reps 5
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ENGINES = ('direct', 'inproc', 'inproc_recorded', 'processes')
+
+#: One run of one engine, timed, in the interpreter of the tree on PYTHONPATH; prints the wall time (s).
+RUN_ONE = '''
+import sys, tempfile, time
+from pathlib import Path
+from hsv_ros import parameters
+engine, duration = sys.argv[1], float(sys.argv[2])
+values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration}
+if engine == 'direct':
+    from hsv_ros.simulation import simulate
+    t0 = time.perf_counter(); simulate(values); print(time.perf_counter() - t0)
+else:
+    from hsv_ros.ros import sil
+    path = Path(tempfile.mkdtemp()) / 'run.mcap' if engine == 'inproc_recorded' else None
+    t0 = time.perf_counter()
+    sil.run('processes' if engine == 'processes' else 'inproc', values, record_path=path)
+    print(time.perf_counter() - t0)
+'''
+
+
+def run_one(tree: Path, engine: str, duration: float) -> float:
+    """Wall-clock seconds of one run of ``engine`` with the code of ``tree``."""
+    env = {k: v for k, v in os.environ.items() if not k.endswith('_DEFAULT_PROFILES_FILE')}
+    env.update(PYTHONPATH=str(tree), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    out = subprocess.run([sys.executable, '-c', RUN_ONE, engine, str(duration)], env=env, cwd=tree,
+                         capture_output=True, text=True, timeout=3600)
+    if out.returncode != 0:
+        raise RuntimeError(f'{tree} {engine}: {out.stderr[-2000:]}')
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('revision', help='git revision to compare against (the "before")')
+    ap.add_argument('--duration', type=float, default=200.0, help='scenario length, s (default 200)')
+    ap.add_argument('--reps', type=int, default=3, help='repetitions (default 3)')
+    ap.add_argument('--out', help='also write the results as JSON here')
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix='hsv-compare-') as tmp:
+        before = Path(tmp) / 'before'
+        subprocess.run(['git', 'worktree', 'add', '--detach', str(before), args.revision], cwd=ROOT, check=True,
+                       capture_output=True)
+        try:
+            trees = {'before': before, 'after': ROOT}
+            walls: dict[str, dict[str, list[float]]] = {t: {e: [] for e in ENGINES} for t in trees}
+            for rep in range(args.reps + 1):  # the first is the warm-up
+                for engine in ENGINES:
+                    for name, tree in trees.items():
+                        wall = run_one(tree, engine, args.duration)
+                        if rep:
+                            walls[name][engine].append(wall)
+                print(f'  repetition {rep}/{args.reps}' + (' (warm-up)' if not rep else ''), file=sys.stderr)
+        finally:
+            subprocess.run(['git', 'worktree', 'remove', '--force', str(before)], cwd=ROOT, capture_output=True)
+    rtf = {t: {e: [args.duration / w for w in walls[t][e]] for e in ENGINES} for t in trees}
+    speedup = {e: statistics.median(b / a for b, a in zip(walls['before'][e], walls['after'][e])) for e in ENGINES}
+    ratio = {t: {e: statistics.median(d / w for d, w in zip(walls[t]['direct'], walls[t][e])) for e in ENGINES[1:]}
+             for t in trees}
+    print(f'\n{args.duration:g} s nominal scenario, {args.reps} interleaved repetitions; '
+          f'before = {args.revision}, after = this checkout\n')
+    print('| engine | before: x real time | after: x real time | speed-up | before / direct | after / direct |')
+    print('|---|---|---|---|---|---|')
+    for e in ENGINES:
+        cells = [f'{statistics.median(rtf[t][e]):.1f} ({min(rtf[t][e]):.1f}-{max(rtf[t][e]):.1f})' for t in trees]
+        ratios = [f'{ratio[t][e]:.2f}' if e != 'direct' else '1' for t in trees]
+        print(f'| {e} | {cells[0]} | {cells[1]} | {speedup[e]:.2f}x | {ratios[0]} | {ratios[1]} |')
+    if args.out:
+        Path(args.out).write_text(json.dumps({'revision': args.revision, 'duration': args.duration,
+                                              'reps': args.reps, 'rtf': rtf, 'speedup': speedup,
+                                              'ratio_to_direct': ratio}, indent=2) + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
