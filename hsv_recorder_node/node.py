@@ -35,9 +35,11 @@ import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
+from rclpy.time import Time
 
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.parameters import ConfigError
@@ -97,6 +99,8 @@ class RecorderNode(Node):
         self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
         self._ros_clock = self.get_clock()
+        self._on_sim_time = self._ros_clock.ros_time_is_active
+        self._drives_clock = CLOCK_TOPIC in topics and self._take_over_time_source()
         self._recording: dict[str, Subscription] = {
             topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
                                             partial(self._receive, topic), RECORD_QOS, raw=True)
@@ -140,19 +144,42 @@ class RecorderNode(Node):
             raise ValueError(f'{NODE_NAME}: cannot tap {topic}: not recorded')
         self._taps[topic].append(sink)
 
+    def _take_over_time_source(self) -> bool:
+        """Set this node's clock from the ``/clock`` messages it records; ``True`` if it does.
+
+        rclpy's time source subscribes to ``/clock`` a second time only to set that clock:
+        a BEST_EFFORT subscription with a Python message and callback per tick, about a
+        third of what recording a lock-step period costs in process (measured: 60 of 128 us
+        a period over not recording, on a slow phase of the development VM). Detaching it
+        leaves its ``use_sim_time`` handling in place. Falls back to rclpy's when its
+        internals are not as expected.
+        """
+        source = getattr(self, '_time_source', None)
+        if not callable(getattr(source, 'detach_node', None)):
+            return False
+        source.detach_node()
+        return True
+
     def _now(self) -> int:
         """Log time of a message received now (ns).
 
-        On sim time that is the last ``/clock`` this node recorded (what its clock would
-        say, without asking rclpy for it per message); otherwise the system clock, which
-        is what rclpy's ROS clock reads without sim time.
+        On sim time that is the last ``/clock`` this node recorded (what its clock says,
+        without asking rclpy per message); otherwise the system clock, which is what
+        rclpy's ROS clock reads without sim time. A change of ``use_sim_time`` takes
+        effect at the next ``/clock``.
         """
-        clock = self._ros_clock
-        if not clock.ros_time_is_active:
+        if not self._on_sim_time:
             return time.time_ns()
         if self._sim_ns is not None:
             return self._sim_ns
-        return clock.now().nanoseconds
+        return self._ros_clock.now().nanoseconds
+
+    def _tick(self, stamp_ns: int) -> None:
+        """A recorded ``/clock``: the sim time from now on (and this node's clock, if it drives it)."""
+        self._sim_ns = stamp_ns
+        self._on_sim_time = self._ros_clock.ros_time_is_active
+        if self._drives_clock and self._on_sim_time:
+            self._ros_clock.set_ros_time_override(Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME))
 
     def _receive(self, topic: str, data: bytes) -> None:
         stamp_ns = None
@@ -161,7 +188,7 @@ class RecorderNode(Node):
             stamp_ns = sec * 1_000_000_000 + nanosec
             self._stamps[topic].append(stamp_ns)
             if topic == CLOCK_TOPIC:
-                self._sim_ns = stamp_ns
+                self._tick(stamp_ns)
         if self._counts[topic] == 0:
             self._add_topic(topic)
         self._bag.write(topic, data, self._now())

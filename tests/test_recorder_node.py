@@ -173,6 +173,9 @@ def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context:
             assert spin_until(executor, lambda: rec.counts[TOPIC_CLOCK] == k + 1)
             state_pub.publish(joint_state(k, STATE, row))  # the stamp says nothing about the log time
             assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == k + 1)
+        # One /clock subscription, the recording one; the node's own clock follows it.
+        assert source.count_subscribers(TOPIC_CLOCK) == 1
+        assert rec.get_clock().now().nanoseconds == 7_040_000_000
     finally:
         executor.shutdown()
         rec.destroy_node()

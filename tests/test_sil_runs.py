@@ -118,7 +118,7 @@ def graph_probe(graph: dict[str, object]):
 
 def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_id: int, tmp_path) -> None:
     """With a recorder in process the run takes its samples from it: no collector node, one delivery
-    per sample; no node but the recorder listens to /clock; the file is logged on sim time."""
+    per sample; one subscription of /clock in all (the recorder's); the file is logged on sim time."""
     from rclpy.parameter import Parameter
 
     from hsv_recorder_node.node import RecorderNode
@@ -136,7 +136,7 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
     record = run_inproc(values, domain_id=ros_domain_id, recorder=recorder, extra_nodes=[graph_probe(graph)])
     assert_bitwise_equal(record, simulate(values))
     assert 'hsv_recorder_node' in graph['nodes'] and COLLECTOR not in graph['nodes']
-    assert graph['clock_subscribers'] == 2  # the recorder: what it records, and its sim-time clock
+    assert graph['clock_subscribers'] == 1  # the recorder's; its sim-time clock follows what it records
     assert 0 < record.meta['stepping_time'] < record.meta['wall_time']
     with BagReader(path) as bag:
         states = list(bag.messages([signals.TOPIC_STATE]))
