@@ -66,6 +66,8 @@ def recorder(context: Context, path: Path) -> RecorderNode:
 def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> None:
     path, count, batch = tmp_path / 'recorded.mcap', 300, 50  # batches stay within the publisher's depth
     rec = recorder(ros_context, path)
+    tapped: list[bytes] = []
+    rec.tap(TOPIC_STATE, tapped.append)  # what a node in the same process gets instead of subscribing
     source = rclpy.create_node('state_source', context=ros_context)
     executor = EventsExecutor(context=ros_context)
     try:
@@ -93,6 +95,7 @@ def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> N
         assert 'reliability: reliable' in info.offered_qos_profiles  # as the publisher offered it
         assert bag.metadata['hsv_run'] == {'engine': 'test'}
         times = [(m.log_time_ns, m.publish_time_ns) for m in bag.messages()]
+        assert [m.data for m in bag.messages()] == tapped
     assert all(before <= log == pub <= after for log, pub in times)  # receive time on the recorder's clock
 
 
@@ -119,34 +122,13 @@ def test_close_takes_what_dds_already_delivered(ros_context: Context, tmp_path: 
     assert recorded_states(path) == [(k * 10_000_000, row) for k, row in enumerate(state_rows(count))]
 
 
-def test_taps_get_every_recorded_message_and_log_times_follow_the_clock(ros_context: Context, tmp_path: Path) -> None:
-    """A tap sees the bytes written to the file; without sim time a message is logged at its receive time."""
-    path, count = tmp_path / 'tapped.mcap', 30
-    rec = recorder(ros_context, path)
-    tapped: list[bytes] = []
-    rec.tap(TOPIC_STATE, tapped.append)
-    with pytest.raises(ValueError, match='not recorded'):
-        rec.tap('/hsv/reference', tapped.append)
-    source = rclpy.create_node('state_source', context=ros_context)
-    executor = EventsExecutor(context=ros_context)
+def test_tapping_a_topic_that_is_not_recorded_is_refused(ros_context: Context, tmp_path: Path) -> None:
+    rec = recorder(ros_context, tmp_path / 'tapped.mcap')
     try:
-        executor.add_node(rec)
-        executor.add_node(source)
-        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
-        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
-        before = time.time_ns()
-        for k, row in enumerate(state_rows(count)):
-            publisher.publish(joint_state(k * 10_000_000, STATE, row))
-        assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == count), rec.counts
-        after = time.time_ns()
+        with pytest.raises(ValueError, match='/hsv/reference: not recorded'):
+            rec.tap('/hsv/reference', print)
     finally:
-        executor.shutdown()
         rec.destroy_node()
-        source.destroy_node()
-    with BagReader(path) as bag:
-        messages = list(bag.messages([TOPIC_STATE]))
-    assert [m.data for m in messages] == tapped and len(tapped) == count
-    assert all(before <= m.log_time_ns <= after for m in messages)
 
 
 def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context: Context, tmp_path: Path) -> None:
