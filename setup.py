@@ -23,11 +23,12 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'hsv = hsv_ros.cli:main',
-            'hsv_plant_node = hsv_plant_node.node:main',
-            'hsv_reference_node = hsv_reference_node.node:main',
-            'hsv_controller_node = hsv_controller_node.node:main',
-            'hsv_recorder_node = hsv_recorder_node.node:main',
+            # hsv_ros.entry imports each program's module only when started (Ctrl-C stays quiet).
+            'hsv = hsv_ros.entry:hsv',
+            'hsv_plant_node = hsv_ros.entry:plant_node',
+            'hsv_reference_node = hsv_ros.entry:reference_node',
+            'hsv_controller_node = hsv_ros.entry:controller_node',
+            'hsv_recorder_node = hsv_ros.entry:recorder_node',
         ],
     },
 )

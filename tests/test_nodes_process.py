@@ -60,3 +60,33 @@ def test_signal_stops_a_waiting_controller_cleanly(ros_context, ros_domain_id: i
         if proc.poll() is None:
             proc.kill()
     assert 'Traceback' not in log.read_text(), log.read_text()
+
+
+@pytest.mark.parametrize(('program', 'args', 'code'), [
+    ('hsv_plant_node', ['--ros-args', '-p', 'duration:=0.5'], 0),
+    ('hsv_reference_node', [], 0),
+    ('hsv_controller_node', [], 0),
+    ('hsv_recorder_node', ['--ros-args', '-p', 'output:={tmp}/r.mcap'], 0),
+    ('hsv', ['info', '{tmp}/missing.mcap'], 130),
+])
+@pytest.mark.parametrize('delay', [0.1, 0.3])
+def test_ctrl_c_while_starting_exits_quietly(ros_domain_id: int, tmp_path: Path, program: str, args: list[str],
+                                             code: int, delay: float) -> None:
+    """SIGINT while the executable still imports (about 0.5 s here) or initialises rclpy: no traceback,
+    and the exit code of a SIGINT once running (before the fix: a KeyboardInterrupt traceback)."""
+    import time
+
+    exe = Path(PYTHON).parent / program
+    if not exe.exists():
+        pytest.skip(f'{exe} not installed')
+    proc = subprocess.Popen([str(exe), *(a.format(tmp=tmp_path) for a in args)], env=node_env(ros_domain_id),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert 'Traceback' not in out, out
+    assert proc.returncode in (code, 2 if program == 'hsv' else code), out  # hsv may be done: no such file

@@ -136,17 +136,22 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
 
     SIGINT and SIGTERM give :data:`EXIT_OK`: rclpy's handler shuts the context down and
     then calls Python's SIGINT handler, whose KeyboardInterrupt would land wherever Python
-    is, possibly inside a callback (the EventsExecutor then logs a FATAL); with a no-op
-    Python handler SIGINT ends the spin at a safe point, as SIGTERM does.
+    is, possibly inside a callback (the EventsExecutor then logs a FATAL); with a Python
+    handler that only notes it SIGINT ends the spin at a safe point, as SIGTERM does. A
+    SIGINT during ``rclpy.init``, before rclpy's handler exists, is noted and stops the
+    node before it is built (it used to be lost, and the node ran on).
 
     :return: the process exit code.
     """
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: None)
+    interrupted: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(signum))
     rclpy.init(args=args)
     node = None
     executor = None
     code = EXIT_OK
     try:
+        if interrupted:  # a Ctrl-C before rclpy's own handler was in place (rclpy.init takes ~0.1 s)
+            raise ExternalShutdownException()
         try:
             node = make_node()
         except ConfigError:
