@@ -59,17 +59,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('revision', help='git revision to compare against (the "before")')
     ap.add_argument('--duration', type=float, default=200.0, help='scenario length, s (default 200)')
     ap.add_argument('--reps', type=int, default=3, help='repetitions (default 3)')
+    ap.add_argument('--engines', nargs='+', choices=ENGINES, default=list(ENGINES), metavar='ENGINE',
+                    help=f'engines to run (default all: {", ".join(ENGINES)}); direct is always run')
     ap.add_argument('--out', help='also write the results as JSON here')
     args = ap.parse_args(argv)
+    engines = ['direct', *(e for e in ENGINES[1:] if e in args.engines)]
     with tempfile.TemporaryDirectory(prefix='hsv-compare-') as tmp:
         before = Path(tmp) / 'before'
         subprocess.run(['git', 'worktree', 'add', '--detach', str(before), args.revision], cwd=ROOT, check=True,
                        capture_output=True)
         try:
             trees = {'before': before, 'after': ROOT}
-            walls: dict[str, dict[str, list[float]]] = {t: {e: [] for e in ENGINES} for t in trees}
+            walls: dict[str, dict[str, list[float]]] = {t: {e: [] for e in engines} for t in trees}
             for rep in range(args.reps + 1):  # the first is the warm-up
-                for engine in ENGINES:
+                for engine in engines:
                     for name, tree in trees.items():
                         wall = run_one(tree, engine, args.duration)
                         if rep:
@@ -77,15 +80,15 @@ def main(argv: list[str] | None = None) -> int:
                 print(f'  repetition {rep}/{args.reps}' + (' (warm-up)' if not rep else ''), file=sys.stderr)
         finally:
             subprocess.run(['git', 'worktree', 'remove', '--force', str(before)], cwd=ROOT, capture_output=True)
-    rtf = {t: {e: [args.duration / w for w in walls[t][e]] for e in ENGINES} for t in trees}
-    speedup = {e: statistics.median(b / a for b, a in zip(walls['before'][e], walls['after'][e])) for e in ENGINES}
-    ratio = {t: {e: statistics.median(d / w for d, w in zip(walls[t]['direct'], walls[t][e])) for e in ENGINES[1:]}
+    rtf = {t: {e: [args.duration / w for w in walls[t][e]] for e in engines} for t in trees}
+    speedup = {e: statistics.median(b / a for b, a in zip(walls['before'][e], walls['after'][e])) for e in engines}
+    ratio = {t: {e: statistics.median(d / w for d, w in zip(walls[t]['direct'], walls[t][e])) for e in engines[1:]}
              for t in trees}
     print(f'\n{args.duration:g} s nominal scenario, {args.reps} interleaved repetitions; '
           f'before = {args.revision}, after = this checkout\n')
     print('| engine | before: x real time | after: x real time | speed-up | before / direct | after / direct |')
     print('|---|---|---|---|---|---|')
-    for e in ENGINES:
+    for e in engines:
         cells = [f'{statistics.median(rtf[t][e]):.1f} ({min(rtf[t][e]):.1f}-{max(rtf[t][e]):.1f})' for t in trees]
         ratios = [f'{ratio[t][e]:.2f}' if e != 'direct' else '1' for t in trees]
         print(f'| {e} | {cells[0]} | {cells[1]} | {speedup[e]:.2f}x | {ratios[0]} | {ratios[1]} |')

@@ -1,8 +1,11 @@
 """Smoke test of the benchmark script on a tiny size, so that it cannot rot (no timing asserted)."""
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,3 +25,18 @@ def test_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
     assert data['transport']['two_processes_events_raw']['median'] > 0
     assert all(data['floor'][k]['median'] > 0 for k in ('inproc', 'inproc_recorder', 'processes'))
     assert '| throughput: direct engine' in result.stdout and '| floor: same, 3 processes' in result.stdout
+
+
+def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path) -> None:
+    if shutil.which('git') is None or not (ROOT / '.git').exists():
+        pytest.skip('not a git checkout')
+    out = tmp_path / 'compare.json'
+    result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'compare.py'), 'HEAD', '--duration', '0.2',
+                             '--reps', '1', '--engines', 'inproc', '--out', str(out)],
+                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    data = json.loads(out.read_text())
+    assert set(data['speedup']) == {'direct', 'inproc'} and all(v > 0 for v in data['speedup'].values())
+    assert '| inproc |' in result.stdout
+    listed = subprocess.run(['git', 'worktree', 'list'], cwd=ROOT, capture_output=True, text=True).stdout
+    assert 'hsv-compare-' not in listed  # the temporary worktree is gone
