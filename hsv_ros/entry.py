@@ -1,9 +1,10 @@
-"""Console entry points: import the program, then run it; Ctrl-C while importing ends it quietly.
+"""Console entry points: import the program, then run it; Ctrl-C while it starts ends it quietly.
 
 A program's module imports rclpy, numpy and scipy before anything else (about half a
-second). A Ctrl-C in that time used to end in a KeyboardInterrupt traceback; here it
-gives the exit code the program gives for a Ctrl-C once it runs: 0 for a node
-(:func:`hsv_ros.ros.node_params.run`), 130 for ``hsv``. This module imports nothing heavy.
+second), and its ``main`` builds a parser before it handles signals. A Ctrl-C in that
+time used to end in a traceback; here it gives the exit code the program gives for a
+Ctrl-C once it runs: 0 for a node (:func:`hsv_ros.ros.node_params.run`), 130 for
+``hsv``. This module imports nothing heavy.
 """
 from __future__ import annotations
 
@@ -12,17 +13,31 @@ import sys
 
 
 def _start(module: str, interrupted: int, name: str = '') -> int:
-    """``main()`` of ``module``, or ``interrupted`` if a Ctrl-C came while importing it.
+    """``main()`` of ``module``, or ``interrupted`` if a Ctrl-C came before ``main`` handles it.
+
+    That is while importing (where rclpy's C-extension loader turns a KeyboardInterrupt
+    into an ImportError "initialization failed") or before ``main`` installs its handler.
 
     :param name: the program's name, to say ``<name>: interrupted`` (nodes say nothing).
     """
     try:
-        main = importlib.import_module(module).main
-    except KeyboardInterrupt:
+        return importlib.import_module(module).main()
+    except (KeyboardInterrupt, ImportError) as exc:
+        if not _interrupted(exc):
+            raise
         if name:
             print(f'{name}: interrupted', file=sys.stderr)
         return interrupted
-    return main()
+
+
+def _interrupted(exc: BaseException | None) -> bool:
+    """``exc`` is a KeyboardInterrupt or was caused by one."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
 
 
 def hsv() -> int:

@@ -62,6 +62,11 @@ def test_signal_stops_a_waiting_controller_cleanly(ros_context, ros_domain_id: i
     assert 'Traceback' not in log.read_text(), log.read_text()
 
 
+#: Our code in a traceback: the console script's program, its packages, rclpy.
+OURS = ('hsv_ros/entry.py', *(f'/{p}/' for p in ('hsv_ros', 'hsv_plant_node', 'hsv_reference_node',
+                                                 'hsv_controller_node', 'hsv_recorder_node', 'rclpy')))
+
+
 @pytest.mark.parametrize(('program', 'args', 'code'), [
     ('hsv_plant_node', ['--ros-args', '-p', 'duration:=0.5'], 0),
     ('hsv_reference_node', [], 0),
@@ -69,24 +74,66 @@ def test_signal_stops_a_waiting_controller_cleanly(ros_context, ros_domain_id: i
     ('hsv_recorder_node', ['--ros-args', '-p', 'output:={tmp}/r.mcap'], 0),
     ('hsv', ['info', '{tmp}/missing.mcap'], 130),
 ])
-@pytest.mark.parametrize('delay', [0.1, 0.3])
+@pytest.mark.parametrize('delay', [0.1, 0.2, 0.3])
 def test_ctrl_c_while_starting_exits_quietly(ros_domain_id: int, tmp_path: Path, program: str, args: list[str],
                                              code: int, delay: float) -> None:
-    """SIGINT while the executable still imports (about 0.5 s here) or initialises rclpy: no traceback,
-    and the exit code of a SIGINT once running (before the fix: a KeyboardInterrupt traceback)."""
+    """SIGINT while the executable still imports (about 0.5 s here), builds its parser or
+    initialises rclpy: no traceback, and the exit code of a SIGINT once running (before the
+    fix: a KeyboardInterrupt traceback).
+
+    A signal that meets Python's own start-up (30 ms here, longer on a loaded machine),
+    which no program controls, is tried again later: Python then prints a traceback
+    without a frame of ours and exits, or even prints it and goes on (site's .pth lines,
+    "Failed checking if argv[0] is an import path entry"), so the program never saw it.
+    """
     import time
 
     exe = Path(PYTHON).parent / program
     if not exe.exists():
         pytest.skip(f'{exe} not installed')
-    proc = subprocess.Popen([str(exe), *(a.format(tmp=tmp_path) for a in args)], env=node_env(ros_domain_id),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
-    try:
-        out, _ = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    env = {**node_env(ros_domain_id), 'PYTHONFAULTHANDLER': '1'}
+    for attempt in range(4):
+        proc = subprocess.Popen([str(exe), *(a.format(tmp=tmp_path) for a in args)], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        time.sleep(delay + 0.15 * attempt)
+        proc.send_signal(signal.SIGINT)
+        out, exited = _communicate(proc, 10)
+        if not exited:
+            proc.send_signal(signal.SIGINT)  # a signal Python's start-up swallowed: ask again
+            out, exited = _communicate(proc, 10)  # (all the output: communicate loses none)
+            if not exited or any(o in out for o in OURS) or 'Traceback' not in out:  # the program lost it
+                proc.send_signal(signal.SIGABRT)  # faulthandler prints every thread's stack
+                pytest.fail(f'{program} ignored SIGINT at {delay + 0.15 * attempt:.2f} s:\n'
+                            f'{(out + _communicate(proc, 20)[0])[-6000:]}')
+            continue
+        if any(o in out for o in OURS) or not ('Traceback' in out or proc.returncode == -signal.SIGINT):
+            break  # the signal reached the program
+    else:
+        pytest.skip("every signal met Python's own start-up")
     assert 'Traceback' not in out, out
-    assert proc.returncode in (code, 2 if program == 'hsv' else code), out  # hsv may be done: no such file
+    # hsv may have finished already (no such file: 2), or be exiting when the signal comes (-2).
+    assert proc.returncode in ((code, 2, -signal.SIGINT) if program == 'hsv' else (code,)), out
+
+
+def _communicate(proc: subprocess.Popen[str], timeout: float) -> tuple[str, bool]:
+    """All output once ``proc`` exits, and ``True``; ``('', False)`` if it runs after ``timeout`` s."""
+    try:
+        return proc.communicate(timeout=timeout)[0], True
+    except subprocess.TimeoutExpired:
+        return '', False
+
+
+def test_entry_point_takes_an_interrupted_import_for_a_ctrl_c(tmp_path: Path, monkeypatch) -> None:
+    """rclpy's C-extension loader turns a KeyboardInterrupt into an ImportError; other import errors stay."""
+    from hsv_ros.entry import _start
+
+    (tmp_path / 'hsv_test_interrupted.py').write_text(
+        'try:\n    raise KeyboardInterrupt\nexcept KeyboardInterrupt as exc:\n'
+        '    raise ImportError("initialization failed") from exc\n')
+    (tmp_path / 'hsv_test_broken.py').write_text('raise ImportError("really missing")\n')
+    (tmp_path / 'hsv_test_fine.py').write_text('def main():\n    return 7\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert _start('hsv_test_interrupted', 130) == 130
+    assert _start('hsv_test_fine', 130) == 7
+    with pytest.raises(ImportError, match='really missing'):
+        _start('hsv_test_broken', 0)
