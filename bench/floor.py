@@ -9,7 +9,8 @@ messages are pre-encoded JointState bytes of the suite's sizes on the suite's to
 types and QoS, through raw subscriptions, as the nodes send them; the callbacks
 do no more than the stamp matching (the recorder's only append the bytes to a list).
 
-No implementation of the contract on rclpy can take less per period than this:
+No implementation of the contract on rclpy's EventsExecutor (the fastest measured)
+can take less per period than this:
 ``direct / (direct + floor)`` is an upper bound of the throughput ratio of the node
 suite to the direct engine. Roles run in one process on one ``EventsExecutor``, or
 reference, controller and recorder each in its own process

@@ -59,12 +59,6 @@ def _summary(samples: list[float]) -> dict[str, float]:
     return {'median': statistics.median(samples), 'min': min(samples), 'max': max(samples), 'n': len(samples)}
 
 
-def _repeat(fn: Callable[[], float], reps: int, warmup: int = 1) -> dict[str, float]:
-    for _ in range(warmup):
-        fn()
-    return _summary([fn() for _ in range(reps)])
-
-
 def compute_costs(steps: int) -> dict[str, dict[str, float]]:
     """Microseconds per control step of the plant and of the controller (nominal scenario)."""
     values = parameters.load_file(parameters.default_params_file())
@@ -107,10 +101,6 @@ def mcap_write_cost(messages: int) -> dict[str, float]:
                     bag.write(signals.TOPIC_STATE, d, k)
                 reps.append((time.perf_counter() - t0) / messages * 1e6)
     return _summary(reps[1:])
-
-
-def _rtf(duration: float, wall: float) -> float:
-    return duration / wall
 
 
 ENGINES = ('direct', 'inproc', 'inproc_recorded', 'processes')

@@ -100,7 +100,8 @@ class RecorderNode(Node):
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
         self._ros_clock = self.get_clock()
         self._on_sim_time = self._ros_clock.ros_time_is_active
-        self._drives_clock = CLOCK_TOPIC in topics and self._take_over_time_source()
+        self._clock_recorded = CLOCK_TOPIC in topics
+        self._drives_clock = self._clock_recorded and self._take_over_time_source()
         self._recording: dict[str, Subscription] = {
             topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
                                             partial(self._receive, topic), RECORD_QOS, raw=True)
@@ -163,16 +164,16 @@ class RecorderNode(Node):
     def _now(self) -> int:
         """Log time of a message received now (ns).
 
-        On sim time that is the last ``/clock`` this node recorded (what its clock says,
-        without asking rclpy per message); otherwise the system clock, which is what
-        rclpy's ROS clock reads without sim time. A change of ``use_sim_time`` takes
-        effect at the next ``/clock``.
+        With ``/clock`` recorded: on sim time the last ``/clock`` recorded (what this
+        node's clock says, without asking rclpy per message), otherwise the system clock,
+        which is what rclpy's ROS clock reads without sim time; a change of
+        ``use_sim_time`` takes effect at the next ``/clock``. Without it: this node's clock.
         """
+        if not self._clock_recorded:
+            return self._ros_clock.now().nanoseconds
         if not self._on_sim_time:
             return time.time_ns()
-        if self._sim_ns is not None:
-            return self._sim_ns
-        return self._ros_clock.now().nanoseconds
+        return self._ros_clock.now().nanoseconds if self._sim_ns is None else self._sim_ns
 
     def _tick(self, stamp_ns: int) -> None:
         """A recorded ``/clock``: the sim time from now on (and this node's clock, if it drives it)."""
