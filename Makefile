@@ -27,6 +27,7 @@ demo: $(STAMP)
 	$(VENV)/bin/hsv sil --scenario paper --out $(RUN_DIR)
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest
 
 bench: $(STAMP)

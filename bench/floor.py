@@ -18,17 +18,18 @@ reference, controller and recorder each in its own process
 """
 from __future__ import annotations
 
+import itertools
 import os
 import struct
 import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import rclpy
-from rclpy.context import Context
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -95,8 +96,9 @@ class Controller(Node):
 class Recorder(Node):
     """Raw subscriptions of the five topics; each callback is a bound ``list.append``."""
 
-    TOPICS = {signals.TOPIC_CLOCK: ClockMsg, signals.TOPIC_STATE: JointState, signals.TOPIC_REFERENCE: JointState,
-              signals.TOPIC_COMMAND: JointState, signals.TOPIC_INTERNALS: JointState}
+    TOPICS: ClassVar[dict[str, type]] = {
+        signals.TOPIC_CLOCK: ClockMsg, signals.TOPIC_STATE: JointState, signals.TOPIC_REFERENCE: JointState,
+        signals.TOPIC_COMMAND: JointState, signals.TOPIC_INTERNALS: JointState}
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('floor_recorder', **kwargs)
@@ -178,7 +180,7 @@ def period_us(periods: int, warmup: int, *, recorder: bool = False, processes: b
         if not _spin_until(ex, lambda: len(plant.times) > plant.limit, 60.0 + periods * 0.01):
             raise TimeoutError(f'floor: stalled at period {plant.k}')
         t = plant.times[-periods - 1:]
-        return [(b - a) * 1e6 for a, b in zip(t, t[1:])]
+        return [(b - a) * 1e6 for a, b in itertools.pairwise(t)]
     finally:
         for proc in procs:
             proc.terminate()

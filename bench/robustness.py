@@ -71,7 +71,8 @@ def main() -> None:
           'worst peak dh (m) | worst max alpha (deg) | worst max Q (deg/s) |')
     print('|---|---|---|---|---|---|---|')
     for name, r in rows.items():
-        f = (lambda v, fmt: fmt.format(v) if v is not None else '-')
+        def f(v, fmt):
+            return (fmt.format(v) if v is not None else '-')
         print(f"| {name} | {r['converged']}/{r['cases']} | {len(r['thrust_limited_cases'])} | "
               f"{f(r['worst_peak_V_error_not_thrust_limited'], '{:.2f}')} / {f(r['worst_peak_V_error'], '{:.2f}')} | "
               f"{f(r['worst_peak_h_error'], '{:.1f}')} | {f(r['worst_alpha_deg'], '{:.2f}')} | "

@@ -35,17 +35,18 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from datetime import date
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import floor  # noqa: E402
-import transport  # noqa: E402
+import floor
+import transport
 
-from hsv_ros import components, parameters, signals  # noqa: E402
-from hsv_ros.simulation import simulate  # noqa: E402
+from hsv_ros import components, parameters, signals
+from hsv_ros.simulation import simulate
 
 #: What the issue asks of the ratios (``ratios`` keys) and of the direct engine.
 TARGETS = {'inproc_recorded_vs_direct': 0.7, 'processes_vs_direct': 0.4, 'direct_rtf': 50.0}
@@ -229,7 +230,8 @@ def table(r: dict[str, Any]) -> str:
         ('transport: ping-pong RTT, 1 process, SingleThreadedExecutor', _fmt(t['inproc_single_threaded'], ' us')),
         ('transport: ping-pong RTT, 2 processes, EventsExecutor, message objects',
          _fmt(t['two_processes_events'], ' us')),
-        ('transport: ping-pong RTT, 2 processes, EventsExecutor, raw bytes', _fmt(t['two_processes_events_raw'], ' us')),
+        ('transport: ping-pong RTT, 2 processes, EventsExecutor, raw bytes',
+         _fmt(t['two_processes_events_raw'], ' us')),
         ('floor: lock-step period, message pattern only, 1 process', _fmt(fl['inproc'], ' us')),
         ('floor: same, 1 process, with a recorder\'s subscriptions', _fmt(fl['inproc_recorder'], ' us')),
         ('floor: same, 3 processes', _fmt(fl['processes'], ' us')),

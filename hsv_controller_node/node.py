@@ -25,7 +25,6 @@ from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
 
 
-
 class ControllerNode(InputChecks, Node):
     """:class:`~hsv_ros.control.IIController` between the state/reference and command topics.
 

@@ -22,11 +22,12 @@ every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
 """
 from __future__ import annotations
 
+import itertools
 import struct
 import sys
 import time
 from collections.abc import Callable
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -34,15 +35,15 @@ from typing import Any
 import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
 from rclpy.clock import ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.time import Time
 
-from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.parameters import ConfigError
+from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.messages import TOPIC_TYPES, message_class
 from hsv_ros.ros.node_params import run
 
@@ -77,7 +78,7 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        default_output = datetime.now(timezone.utc).strftime('hsv_%Y%m%d_%H%M%S.mcap')
+        default_output = datetime.now(UTC).strftime('hsv_%Y%m%d_%H%M%S.mcap')
         output = self._declare('output', default_output, 'MCAP file to write (overwritten if it exists).')
         topics = self._declare('topics', list(TOPIC_TYPES), 'Topics to record; each must be one of the hsv topics.')
         compression = self._declare('compression', 'zstd', 'Chunk compression: zstd, lz4 or none.')
@@ -207,7 +208,7 @@ class RecorderNode(Node):
         out = {}
         for topic, stamps in self._stamps.items():
             distinct = sorted(set(stamps))
-            steps = [b - a for a, b in zip(distinct, distinct[1:])]
+            steps = [b - a for a, b in itertools.pairwise(distinct)]
             step = min(steps) if steps else 0
             out[topic] = sum(d // step - 1 for d in steps) if step else 0
         return out

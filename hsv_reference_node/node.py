@@ -22,7 +22,6 @@ from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
 
 
-
 class ReferenceNode(InputChecks, Node):
     """:class:`~hsv_ros.reference.ReferenceGenerator` driven by the state topic.
 

@@ -58,7 +58,7 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
         return float(np.max(np.abs(x))) if len(x) else math.nan
 
     out = {
-        'samples': int(len(t)),
+        'samples': len(t),
         'duration_s': round(len(t) * dt, 9),
         'peak_abs_V_error': peak(e_V),
         'final_abs_V_error': peak(e_V[final]),
@@ -80,7 +80,8 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
     out['completed'] = bool(finite and len(t) >= expected and not record.meta.get('diverged')
                             and not record.meta.get('aborted'))
     out['converged'] = bool(
-        out['completed'] and out['final_abs_V_error'] <= CONVERGED_V_ERROR and out['final_abs_h_error'] <= CONVERGED_H_ERROR
+        out['completed'] and out['final_abs_V_error'] <= CONVERGED_V_ERROR
+        and out['final_abs_h_error'] <= CONVERGED_H_ERROR
         and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG)
     return out
 

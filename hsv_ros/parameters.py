@@ -9,6 +9,7 @@ The YAML layout is the ROS 2 one: ``<node>: {ros__parameters: {...}}``, with
 """
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -57,10 +58,8 @@ class ParamSpec:
             return value
         if kind is float and isinstance(value, str):
             # YAML 1.1 reads ``1.5e8`` as a string; rcl's parameter parser reads a double. Do as rcl.
-            try:
+            with contextlib.suppress(ValueError):
                 value = float(value)
-            except ValueError:
-                pass
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f'must be a number, got {value!r}')
         if kind is int and not float(value).is_integer():

@@ -15,12 +15,12 @@ from typing import Any
 import matplotlib
 
 matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from hsv_ros.parameters import defaults  # noqa: E402
-from hsv_ros.run_record import RunRecord  # noqa: E402
-from hsv_ros.signals import TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE  # noqa: E402
+from hsv_ros.parameters import defaults
+from hsv_ros.run_record import RunRecord
+from hsv_ros.signals import TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE
 
 DPI = 120
 FIGSIZE = (10.0, 7.5)

@@ -37,8 +37,8 @@ MAX_DEVIATION = 0.4
 #: Named cases: group -> relative deviation (missing groups are nominal).
 NAMED_CASES: dict[str, dict[str, float]] = {
     'nominal': {},
-    'plus40': {g: 0.4 for g in GROUPS},
-    'minus40': {g: -0.4 for g in GROUPS},
+    'plus40': dict.fromkeys(GROUPS, 0.4),
+    'minus40': dict.fromkeys(GROUPS, -0.4),
     'thrust_low_drag_high': {'C_T': -0.4, 'C_D': 0.4},
     'moment_low_lift_high': {'C_M_alpha': -0.4, 'C_M_Q': -0.4, 'c_e': -0.4, 'C_L': 0.4},
     'thrust_low': {'C_T': -0.4},
@@ -60,7 +60,8 @@ class UncertaintyCase:
             if group not in GROUPS:
                 raise ValueError(f'uncertainty case {self.name!r}: unknown group {group!r} (known: {sorted(GROUPS)})')
             if not (np.isfinite(d) and abs(d) <= MAX_DEVIATION + 1e-12):
-                raise ValueError(f'uncertainty case {self.name!r}: deviation of {group} = {d} is outside ±{MAX_DEVIATION}')
+                raise ValueError(f'uncertainty case {self.name!r}: deviation of {group} = {d} '
+                                 f'is outside ±{MAX_DEVIATION}')
 
     def apply(self, coefficients: Coefficients = NOMINAL) -> Coefficients:
         """Perturbed coefficients: every coefficient of a group times ``1 + d``."""

@@ -30,8 +30,8 @@ def results():
 def test_case_meets_bounds(results, case):
     m = results[case]
     assert m['converged'] and m['samples'] == 20000
-    assert -20.0 <= m['delta_e_min_deg'] and m['delta_e_max_deg'] <= 20.0
-    assert 0.05 <= m['beta_min'] and m['beta_max'] <= 1.5
+    assert m['delta_e_min_deg'] >= -20.0 and m['delta_e_max_deg'] <= 20.0
+    assert m['beta_min'] >= 0.05 and m['beta_max'] <= 1.5
     assert m['max_abs_alpha_deg'] <= 10.0
     assert m['max_abs_Q_deg_s'] <= 10.0
     assert m['peak_abs_h_error'] <= 30.0

@@ -25,8 +25,17 @@ from rosbags.typesys import Stores, get_typestore
 from hsv_ros import signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME
 from hsv_ros.ros import qos
-from hsv_ros.ros.bag import (BagError, BagReader, BagWriter, dump_yaml, info_text, qos_yaml, recover,
-                             schema_text, type_hash)
+from hsv_ros.ros.bag import (
+    BagError,
+    BagReader,
+    BagWriter,
+    dump_yaml,
+    info_text,
+    qos_yaml,
+    recover,
+    schema_text,
+    type_hash,
+)
 from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import joint_state, seconds_to_ns
 from hsv_ros.ros.run_bag import parameters_from_metadata, read_run, run_metadata, write_run

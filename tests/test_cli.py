@@ -52,9 +52,9 @@ def _check_recording(path: Path, values: dict, steps: int) -> None:
     from hsv_ros.simulation import simulate
 
     with BagReader(path) as bag:
-        assert {t: i.count for t, i in bag.topics.items()} == {
-            t: steps for t in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE,
-                               signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)}
+        assert {t: i.count for t, i in bag.topics.items()} == dict.fromkeys(
+            (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+             signals.TOPIC_INTERNALS), steps)
         assert all(v.endswith(' 0 missing') for v in bag.metadata['hsv_recording'].values())
         assert bag.metadata['hsv_run']['engine'] == 'inproc'
     direct = simulate(values)

@@ -55,7 +55,8 @@ def test_launch_file_is_valid_python() -> None:
 
 def test_installed_nodes_use_the_installed_dds_profile(install: Path) -> None:
     env = {k: v for k, v in installed_env(install, 0).items() if not k.endswith('_DEFAULT_PROFILES_FILE')}
-    out = subprocess.run([sys.executable, '-c', "import os, hsv_ros.ros; print(os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'])"],
+    script = "import os, hsv_ros.ros; print(os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'])"
+    out = subprocess.run([sys.executable, '-c', script],
                          env=env, cwd=install, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == str(install / 'hsv_ros' / 'share' / 'hsv_ros' / 'config' / 'fastdds.xml')

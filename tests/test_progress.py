@@ -18,7 +18,7 @@ def test_progress_on_a_terminal_shows_time_cases_and_speed() -> None:
     p.finish()
     text = stream.getvalue()
     assert '[2/5 done] minus40' in text and 't =   50.0 / 200 s' in text and 'x real time' in text
-    assert text.endswith('[5/5 done]\\x1b[K\\n'.encode().decode('unicode_escape'))
+    assert text.endswith(b'[5/5 done]\\x1b[K\\n'.decode('unicode_escape'))
 
 
 def test_progress_is_silent_off_a_terminal_or_when_quiet() -> None:

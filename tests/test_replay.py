@@ -1,6 +1,7 @@
 """hsv replay: timing, topic selection, remaps, QoS, unknown types, and controller re-verification."""
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 import time
@@ -60,7 +61,7 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.messages import stamp_ns
     from hsv_ros.ros.qos import RELIABLE
-    from hsv_ros.ros.replay import PlayOptions, Player
+    from hsv_ros.ros.replay import Player, PlayOptions
 
     listener = Node('listener', context=ros_context)
     got: list[JointState] = []
@@ -74,7 +75,8 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
     warnings: list[str] = []
     try:
         with BagReader(direct_file) as reader:
-            options = PlayOptions(rate=4.0, topics=[signals.TOPIC_STATE], remaps={signals.TOPIC_STATE: '/replayed/state'},
+            options = PlayOptions(rate=4.0, topics=[signals.TOPIC_STATE],
+                                  remaps={signals.TOPIC_STATE: '/replayed/state'},
                                   clock_hz=50.0, start_offset=0.5, wait_for_subscribers=10.0)
             player = Player(player_node, reader, options, warn=warnings.append)
             deadline = time.monotonic() + 10
@@ -95,7 +97,7 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
     expected = simulate(VALUES)[signals.TOPIC_STATE]
     assert list(got[0].position) == list(expected.values[50])
     assert 0.49 / 4.0 * 0.9 <= wall < 0.49 / 4.0 + 1.0  # recorded spacing over the rate
-    assert clocks and all(b >= a for a, b in zip(clocks, clocks[1:]))
+    assert clocks and all(b >= a for a, b in itertools.pairwise(clocks))
     assert warnings == []
 
 
@@ -120,7 +122,7 @@ def test_topic_of_unknown_type_is_skipped_with_a_warning(tmp_path: Path, ros_con
     from hsv_ros.ros.bag import BagReader, BagWriter
     from hsv_ros.ros.cdr import serialize
     from hsv_ros.ros.messages import joint_state
-    from hsv_ros.ros.replay import PlayOptions, Player
+    from hsv_ros.ros.replay import Player, PlayOptions
 
     path = tmp_path / 'mixed.mcap'
     with BagWriter(path) as bag:

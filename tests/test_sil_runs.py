@@ -89,9 +89,9 @@ def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id:
     record = run('processes', values, record_path=path, domain_id=ros_domain_id, scenario='test')
     assert len(record[signals.TOPIC_STATE]) == 50
     with BagReader(path) as bag:
-        assert {t: i.count for t, i in bag.topics.items()} == {
-            t: 50 for t in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE,
-                            signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)}
+        assert {t: i.count for t, i in bag.topics.items()} == dict.fromkeys(
+            (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+             signals.TOPIC_INTERNALS), 50)
         assert bag.metadata['hsv_run']['engine'] == 'processes'
         assert bag.metadata['hsv_run']['scenario'] == 'test'
         assert parameters_from_metadata(bag.metadata)['uncertainty_case'] == 'plus40'
@@ -140,8 +140,8 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
     assert 0 < record.meta['stepping_time'] < record.meta['wall_time']
     with BagReader(path) as bag:
         states = list(bag.messages([signals.TOPIC_STATE]))
-        assert {t: i.count for t, i in bag.topics.items() if t != signals.TOPIC_SETPOINT} == {
-            t: 100 for t in (signals.TOPIC_CLOCK, *RECORDED)}
+        assert {t: i.count for t, i in bag.topics.items() if t != signals.TOPIC_SETPOINT} == dict.fromkeys(
+            (signals.TOPIC_CLOCK, *RECORDED), 100)
     assert [m.log_time_ns for m in states] == [k * 10_000_000 for k in range(100)]
 
 

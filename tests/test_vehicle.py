@@ -15,10 +15,10 @@ def test_si_constants():
     c = VehicleConstants()
     assert c.mass == pytest.approx(136817.8, rel=1e-6)
     assert c.Iyy == pytest.approx(9.4907e6, rel=1e-4)
-    assert c.S == pytest.approx(334.7297, rel=1e-6)
+    assert pytest.approx(334.7297, rel=1e-6) == c.S
     assert c.cbar == pytest.approx(24.384, rel=1e-9)
     assert c.mu == pytest.approx(3.93604e14, rel=1e-5)
-    assert c.R_E == pytest.approx(6371386.8, rel=1e-8)
+    assert pytest.approx(6371386.8, rel=1e-8) == c.R_E
     assert c.density(H0) == pytest.approx(0.0125368, rel=1e-5)
     assert c.dynamic_pressure(V0, H0) == pytest.approx(132081, rel=1e-5)
 

@@ -39,6 +39,7 @@ record, with a fresh summary and ``rosbag2`` record.
 """
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -47,7 +48,7 @@ import struct
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib import metadata as importlib_metadata
 from importlib.util import find_spec
 from pathlib import Path
@@ -127,7 +128,7 @@ def _msg_dependencies(text: str, package: str) -> list[str]:
     return sorted(found)
 
 
-@lru_cache(maxsize=None)
+@cache
 def schema_text(type_name: str) -> str:
     """The ``ros2msg`` definition of a type, concatenated exactly as rosbag2 (Jazzy) stores it.
 
@@ -151,7 +152,7 @@ def schema_text(type_name: str) -> str:
     return expand(type_name)
 
 
-@lru_cache(maxsize=None)
+@cache
 def type_hash(type_name: str) -> str:
     """The type's ``RIHS01_...`` hash, read from ``share/<pkg>/msg/<Type>.json``."""
     path = _interface_file(type_name, '.json')
@@ -606,10 +607,8 @@ def _parse(record: bytes) -> list[Any]:
     """The records one whole record holds (a chunk holds several); CRCs are checked."""
     reader = StreamReader(io.BytesIO(record), skip_magic=True, validate_crcs=True)
     out = []
-    try:
+    with contextlib.suppress(EndOfFile):
         out.extend(reader.records)
-    except EndOfFile:
-        pass
     return out
 
 
@@ -640,7 +639,7 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> int:
             for whole in _whole_records(stream, size):
                 try:
                     parsed = _parse(whole)
-                except Exception:  # noqa: BLE001 - CRC, codec or layout error: nothing after it can be trusted
+                except Exception:
                     break
                 for record in parsed:
                     _recover_record(record, out, schemas, channels)

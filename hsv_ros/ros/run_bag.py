@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import subprocess
 from collections.abc import Mapping
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -147,7 +147,7 @@ def run_metadata(values: Mapping[str, Any], engine: str, case: str, scenario: st
         'scenario': scenario,
         'uncertainty_case': case,
         'engine': engine,
-        'start_time': datetime.now(timezone.utc).isoformat(timespec='seconds'),
+        'start_time': datetime.now(UTC).isoformat(timespec='seconds'),
         'hsv_ros_version': HSV_ROS_VERSION,
         'git_revision': git_revision(),
     }

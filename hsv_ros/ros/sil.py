@@ -272,8 +272,8 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
     :raises ConfigError: a bad parameter value.
     :raises SilError: a lock-step run whose samples did not all arrive.
     """
-    from hsv_plant_node.node import PlantNode
     from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PlantNode
     from hsv_reference_node.node import ReferenceNode
 
     p = {**parameters.defaults(), **parameters.validate(values)}
