@@ -23,6 +23,12 @@ hsv_plant_node:
     engine_zeta: 0.7
     beta_min: 0.05
     beta_max: 1.5
+    envelope_alpha_deg: 20.0        # the run stops (diverged, exit 1) when the state leaves these limits
+    envelope_Q_deg_s: 30.0
+    envelope_V_min: 1000.0
+    envelope_V_max: 8000.0
+    envelope_h_min: 10000.0
+    envelope_h_max: 60000.0
     lockstep: true
     real_time_factor: 1.0           # free-run only
     command_timeout: 5.0            # lock-step: wall-clock s to wait for a command

@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
 from hsv_ros.control.controller import ActuatorCommand
+from hsv_ros.envelope import Envelope
 from hsv_ros.parameters import PLANT, ConfigError
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import qos
@@ -55,7 +56,8 @@ class PlantNode(InputChecks, Node):
 
     :ivar finished: completes when the run is over (all steps, divergence or abort).
     :ivar abort_reason: why the run was aborted, else ``None``.
-    :ivar diverged: the state stopped being finite (the run ends, as in the direct engine).
+    :ivar diverged: the state left the envelope (:mod:`hsv_ros.envelope`); the run ends, as in
+        the direct engine, with the reason in :attr:`abort_reason` and exit code 1.
     :ivar rejected: commands refused as malformed or out of order.
     :ivar stale: answers to a state already integrated (a repeat after a re-sent state,
         or a late answer after a ``hold`` timeout); ignored.
@@ -74,6 +76,7 @@ class PlantNode(InputChecks, Node):
             raise ConfigError(f'{PLANT}: use_sim_time must be false: the plant publishes /clock')
         self.values = declare_parameters(self, PLANT, self._apply)
         self.plant = components.make_plant(self.values)
+        self.envelope = Envelope.from_values(self.values)
         self.period_ns = components.control_period_ns(self.values)
         self.steps = components.step_count(self.values)
         self.lockstep = self.values['lockstep']
@@ -128,8 +131,9 @@ class PlantNode(InputChecks, Node):
                 f'{self._cmd_sub.get_publisher_count()}); starting anyway')
         self.destroy_timer(self._peer_timer)
         self._peer_timer = None
-        self._publish(self.plant.output())
-        self._start_stepping()
+        if self._inside(self.plant.output()):
+            self._publish(self.plant.output())
+            self._start_stepping()
 
     def _start_stepping(self) -> None:
         if self.finished.done():
@@ -170,15 +174,21 @@ class PlantNode(InputChecks, Node):
         self.plant.step(delta_e_cmd, beta_cmd)
         self.k += 1
         s = self.plant.output()
-        if not s.is_finite():
-            self.diverged = True
-            self.get_logger().warning(f'state not finite at step {self.k}: run ends (diverged)')
-            self._finish()
+        if not self._inside(s):
             return
         if self.k >= self.steps:  # a run of N steps publishes state(t_0) ... state(t_{N-1})
             self._finish()
             return
         self._publish(s)
+
+    def _inside(self, s: PlantState) -> bool:
+        """``s`` is inside the envelope; if not, the run ends (diverged) with the reason."""
+        reason = self.envelope.departure(s)
+        if reason is None:
+            return True
+        self.diverged = True
+        self._finish(reason)
+        return False
 
     def _finish(self, abort_reason: str | None = None) -> None:
         if self.finished.done():
@@ -192,7 +202,7 @@ class PlantNode(InputChecks, Node):
             self.free_run_stats = self._stats()
             self.get_logger().info('free run: ' + ', '.join(f'{k} {v:.6g}' for k, v in self.free_run_stats.items()))
         if abort_reason:
-            self.get_logger().error(f'run aborted: {abort_reason}')
+            self.get_logger().error(f'run {"ended" if self.diverged else "aborted"}: {abort_reason}')
         self.finished.set_result(abort_reason is None)
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
@@ -274,12 +284,13 @@ class PlantNode(InputChecks, Node):
     # -- exit -------------------------------------------------------------------
 
     def exit_code(self) -> int:
-        """Process exit code of the finished run: 0, or 1 when aborted."""
+        """Process exit code of the finished run: 0, or 1 when aborted or out of the envelope."""
         return EXIT_ABORTED if self.abort_reason else EXIT_OK
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the plant node; exit code 0 when the run is over, 1 when aborted, 2 on a bad parameter.
+    """Run the plant node; exit code 0 when the run is over, 1 when aborted or out of the envelope,
+    2 on a bad parameter.
 
     :param args: command line with the program name (default ``sys.argv``); ``--ros-args`` pass to rclpy.
     """

@@ -110,8 +110,8 @@ def cmd_sil(args: argparse.Namespace) -> int:
     if figures:
         print('figures (from the recordings): ' + ', '.join(str(f) for f in figures))
     failed = [c for c, m in results.items() if not m['completed']]
-    if failed:
-        print(f'hsv sil: run(s) did not complete: {", ".join(failed)}', file=sys.stderr)
+    for case in failed:
+        print(f'hsv sil: {case}: {results[case]["reason"] or "did not complete"}', file=sys.stderr)
     return 1 if failed else 0
 
 

@@ -77,6 +77,7 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
         'V_c_98pct_s': _settle_time(t, r['V_c'], p['V_step']),
         'h_c_98pct_s': _settle_time(t, r['h_c'], p['h_step']),
     }
+    out['reason'] = record.meta.get('reason') or record.meta.get('aborted')
     out['completed'] = bool(finite and len(t) >= expected and not record.meta.get('diverged')
                             and not record.meta.get('aborted'))
     out['converged'] = bool(

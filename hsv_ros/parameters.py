@@ -112,6 +112,12 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('engine_zeta', PLANT, 0.7, 'Engine damping ratio.', positive=True),
     _p('beta_min', PLANT, 0.05, 'Lower limit of the fuel equivalence ratio.', low=0.0),
     _p('beta_max', PLANT, 1.5, 'Upper limit of the fuel equivalence ratio.', positive=True),
+    _p('envelope_alpha_deg', PLANT, 20.0, 'Envelope: the run stops when |alpha| exceeds this (deg).', positive=True),
+    _p('envelope_Q_deg_s', PLANT, 30.0, 'Envelope: the run stops when |Q| exceeds this (deg/s).', positive=True),
+    _p('envelope_V_min', PLANT, 1000.0, 'Envelope: the run stops when V falls below this (m/s).', low=0.0),
+    _p('envelope_V_max', PLANT, 8000.0, 'Envelope: the run stops when V exceeds this (m/s).', positive=True),
+    _p('envelope_h_min', PLANT, 10000.0, 'Envelope: the run stops when h falls below this (m).', low=0.0),
+    _p('envelope_h_max', PLANT, 60000.0, 'Envelope: the run stops when h exceeds this (m).', positive=True),
     _p('lockstep', PLANT, True, 'Lock-step (wait for each command) instead of free-run on a wall-clock timer.'),
     _p('real_time_factor', PLANT, 1.0, 'Free-run speed as a multiple of real time.', positive=True, read_only=False),
     _p('command_timeout', PLANT, 5.0, 'Lock-step: wall-clock seconds to wait for a command before the timeout policy.',
@@ -178,8 +184,10 @@ def validate(values: dict[str, Any], where: str = 'parameters') -> dict[str, Any
         except ValueError as exc:
             raise ConfigError(f'{where}: {name} {exc}') from None
     merged = {**defaults(), **out}
-    if not merged['beta_min'] < merged['beta_max']:
-        raise ConfigError(f'{where}: beta_min ({merged["beta_min"]}) must be < beta_max ({merged["beta_max"]})')
+    for low, high in (('beta_min', 'beta_max'), ('envelope_V_min', 'envelope_V_max'),
+                      ('envelope_h_min', 'envelope_h_max')):
+        if not merged[low] < merged[high]:
+            raise ConfigError(f'{where}: {low} ({merged[low]}) must be < {high} ({merged[high]})')
     return out
 
 

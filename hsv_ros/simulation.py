@@ -10,6 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 from hsv_ros import components, signals
+from hsv_ros.envelope import Envelope
 from hsv_ros.parameters import defaults
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
@@ -19,8 +20,9 @@ def simulate(values: dict[str, Any], progress: Callable[[float], None] | None = 
 
     A run of ``N`` steps holds ``N`` samples of every topic: state, reference, command
     and internals at ``t_0 ... t_{N-1}`` (the state integrated to ``t_N`` is not a
-    sample, as the plant node does not publish it). The run stops early, with
-    ``meta['diverged']`` set, when the state stops being finite.
+    sample, as the plant node does not publish it). The run stops early at the first
+    state outside the envelope (:mod:`hsv_ros.envelope`), which is not a sample either;
+    then ``meta['diverged']`` is set and ``meta['reason']`` says where and when.
 
     :param values: parameter values (see :mod:`hsv_ros.parameters`).
     :param progress: called now and then with the simulated time.
@@ -34,13 +36,14 @@ def simulate(values: dict[str, Any], progress: Callable[[float], None] | None = 
               if topic != signals.TOPIC_SETPOINT}
     state_tr, ref_tr = traces[signals.TOPIC_STATE], traces[signals.TOPIC_REFERENCE]
     cmd_tr, int_tr = traces[signals.TOPIC_COMMAND], traces[signals.TOPIC_INTERNALS]
+    envelope = Envelope.from_values(p)
     n = components.step_count(p)
-    diverged = False
+    reason = None
     every = max(1, n // 100)
     for k in range(n):
         s = plant.output()
-        if not s.is_finite():
-            diverged = True
+        reason = envelope.departure(s)
+        if reason is not None:
             break
         state_tr.append(s.t, signals.state_values(s))
         r = reference.step(s)
@@ -52,6 +55,7 @@ def simulate(values: dict[str, Any], progress: Callable[[float], None] | None = 
         if progress is not None and k % every == 0:
             progress(s.t)
     else:
-        diverged = not plant.output().is_finite()
-    meta = {'engine': 'direct', 'parameters': p, 'steps': len(cmd_tr.t), 'diverged': diverged}
+        reason = envelope.departure(plant.output())
+    meta = {'engine': 'direct', 'parameters': p, 'steps': len(cmd_tr.t), 'diverged': reason is not None,
+            'reason': reason}
     return RunRecord({topic: tb.build() for topic, tb in traces.items()}, meta)

@@ -128,7 +128,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Body of every node's ``main``: init, build, spin on an EventsExecutor, shut down.
 
     The node may offer ``finished`` (an ``rclpy.task.Future``): spinning then ends when it
-    completes and ``exit_code()`` gives the exit code (an ``abort_reason`` is printed). No
+    completes and ``exit_code()`` gives the exit code (the node logs why it ended). No
     wait for acknowledgements before exit: on this machine a published sample is in
     the readers' queues when ``publish`` returns (shared memory, synchronous writes),
     while ``wait_for_all_acked`` waits for the writer's next heartbeat, up to 3 s.
@@ -168,8 +168,6 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         spin(executor, finished)
         if finished is not None:
             code = node.exit_code()
-            if getattr(node, 'abort_reason', None):
-                print(f'{node.get_name()}: aborted: {node.abort_reason}', file=sys.stderr)
     except ConfigError as exc:
         print(exc, file=sys.stderr)
         code = EXIT_CONFIG

@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 
 import hsv_ros
 from hsv_ros import components, parameters, signals
+from hsv_ros.envelope import is_departure
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import qos
 from hsv_ros.ros.domain import pick_domain_id
@@ -233,9 +234,10 @@ def _finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_
                    aborted: str | None, **extra: Any) -> RunRecord:
     """The record of a finished run, with ``meta``; a lock-step state trace must have no gaps.
 
-    A run that was not aborted but ends early diverged (the plant stops at the first
-    state that is not finite, as the direct engine does). ``meta['complete']`` says
-    whether every state but the last was answered (not so when commands timed out).
+    A run that ends early because the state left the envelope diverged (the plant stops
+    at the first state outside it, as the direct engine does): ``meta['reason']`` says
+    where and when, ``meta['aborted']`` is ``None``. ``meta['complete']`` says whether
+    every state but the last was answered (not so when commands timed out).
     """
     period = components.control_period_ns(p)
     final_ns = _final_state_ns(p)
@@ -244,8 +246,10 @@ def _finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_
     if p['lockstep'] and (last is None or states != last // period + 1):
         raise SilError(f'lock-step run recorded with gaps: {states} states up to {last} ns')
     record = collector.record({})
+    departed = is_departure(aborted)
     record.meta = {'engine': engine, 'parameters': p, 'steps': len(record[signals.TOPIC_COMMAND]),
-                   'aborted': aborted, 'diverged': aborted is None and (last is None or last < final_ns),
+                   'aborted': None if departed else aborted, 'reason': aborted,
+                   'diverged': departed or (aborted is None and (last is None or last < final_ns)),
                    'complete': last is not None and collector.complete(last),
                    'domain_id': domain_id, 'wall_time': time.monotonic() - started,
                    'stepping_time': (collector.last_state_at or 0.0) - (collector.first_state_at or 0.0), **extra}
@@ -403,8 +407,8 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
             aborted = None
             if code == 1:
-                aborted = next((line.split('aborted: ', 1)[1] for line in logs[PLANT].read_text().splitlines()
-                                if 'aborted: ' in line), 'aborted')
+                aborted = next((line.split(marker, 1)[1] for line in logs[PLANT].read_text().splitlines()
+                                for marker in ('run aborted: ', 'run ended: ') if marker in line), 'aborted')
             return _finish_record(collector, 'processes', p, domain_id, started, aborted, exit_codes=codes)
         finally:
             for proc in procs.values():
