@@ -2,6 +2,10 @@
 
 Errors are against the prefiltered references ``V_c`` and ``h_c`` at the same
 stamps. ``final_*`` is the maximum over the last ``final_window`` seconds.
+``final_abs_*_cmd_error`` is against the raw targets ``V0 + V_step``, ``h0 + h_step``
+at the last sample: a reference that waited (a governor) cannot hide a vehicle
+that never arrived. ``V_98pct_s``/``h_98pct_s`` are the vehicle's times to 98 % of
+the step, ``V_c_98pct_s``/``h_c_98pct_s`` the reference's.
 """
 from __future__ import annotations
 
@@ -19,6 +23,8 @@ FINAL_WINDOW = 20.0  #: s
 CONVERGED_V_ERROR = 1.0  #: m/s
 CONVERGED_H_ERROR = 5.0  #: m
 CONVERGED_ALPHA_DEG = 30.0
+CONVERGED_V_CMD_ERROR = 0.05  #: m/s, from the target at the end
+CONVERGED_H_CMD_ERROR = 0.5  #: m
 
 
 def _aligned(record: RunRecord) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
@@ -53,6 +59,9 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
     tol = 1e-9
     at_upper = beta >= p['beta_max'] - tol
     at_lower = beta <= p['beta_min'] + tol
+    at_elevator_limit = np.abs(s['delta_e']) >= math.radians(p['elevator_limit_deg']) - tol
+    governed = r['governor'] != 0.0 if 'governor' in r else np.zeros(len(t), bool)
+    V_cmd, h_cmd = p['V0'] + p['V_step'], p['h0'] + p['h_step']
 
     def peak(x: np.ndarray) -> float:
         return float(np.max(np.abs(x))) if len(x) else math.nan
@@ -74,8 +83,14 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
         'beta_max': float(np.max(beta)) if len(t) else math.nan,
         'beta_saturated_s': _time_where(at_upper | at_lower, dt),
         'beta_upper_saturated_s': _time_where(at_upper, dt),
+        'delta_e_saturated_s': _time_where(at_elevator_limit, dt),
+        'governor_active_s': _time_where(governed, dt),
+        'final_abs_V_cmd_error': abs(float(s['V'][-1]) - V_cmd) if len(t) else math.nan,
+        'final_abs_h_cmd_error': abs(float(s['h'][-1]) - h_cmd) if len(t) else math.nan,
         'V_c_98pct_s': _settle_time(t, r['V_c'], p['V_step']),
         'h_c_98pct_s': _settle_time(t, r['h_c'], p['h_step']),
+        'V_98pct_s': _settle_time(t, s['V'], p['V_step']),
+        'h_98pct_s': _settle_time(t, s['h'], p['h_step']),
     }
     out['reason'] = record.meta.get('reason') or record.meta.get('aborted')
     out['completed'] = bool(finite and len(t) >= expected and not record.meta.get('diverged')
@@ -83,12 +98,15 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
     out['converged'] = bool(
         out['completed'] and out['final_abs_V_error'] <= CONVERGED_V_ERROR
         and out['final_abs_h_error'] <= CONVERGED_H_ERROR
-        and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG)
+        and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG
+        and out['final_abs_V_cmd_error'] <= CONVERGED_V_CMD_ERROR
+        and out['final_abs_h_cmd_error'] <= CONVERGED_H_CMD_ERROR)
     return out
 
 
 def _settle_time(t: np.ndarray, ref: np.ndarray, step: float) -> float:
-    """First time the reference has covered 98 % of its step and stays beyond (nan if never)."""
+    """First time ``ref`` (a reference or the vehicle's own signal) has covered 98 % of the step
+    and stays beyond (nan if never)."""
     if not len(t) or step == 0:
         return 0.0 if len(t) else math.nan
     progress = (ref - ref[0]) / step
@@ -111,6 +129,10 @@ _COLUMNS = (
     ('delta_e deg', ('delta_e_min_deg', 'delta_e_max_deg'), '[{:.2f}, {:.2f}]'),
     ('beta', ('beta_min', 'beta_max'), '[{:.3f}, {:.3f}]'),
     ('beta sat s', 'beta_saturated_s', '{:.2f}'),
+    ('delta_e sat s', 'delta_e_saturated_s', '{:.2f}'),
+    ('governor s', 'governor_active_s', '{:.2f}'),
+    ('final|V-V_cmd|', 'final_abs_V_cmd_error', '{:.1e}'),
+    ('final|h-h_cmd|', 'final_abs_h_cmd_error', '{:.1e}'),
 )
 
 

@@ -1,0 +1,49 @@
+"""Metrics against the target as well as the reference, on a hand-made record."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hsv_ros import metrics, signals
+from hsv_ros.parameters import defaults
+from hsv_ros.run_record import RunRecord, TopicTrace
+
+
+def record(V: np.ndarray, V_c: np.ndarray, delta_e_deg: float = 0.0, beta: float = 0.2,
+           ) -> tuple[RunRecord, dict]:
+    """A record of ``len(V)`` samples at 100 Hz with h flying its reference exactly."""
+    n = len(V)
+    t = np.arange(n) * 0.01
+    h = np.full(n, 33528.0)
+    state = np.zeros((n, len(signals.STATE)))
+    for name, col in (('V', V), ('h', h), ('delta_e', math.radians(delta_e_deg)), ('beta', beta)):
+        state[:, signals.STATE.index(name)] = col
+    ref = np.zeros((n, len(signals.REFERENCE)))
+    ref[:, signals.REFERENCE.index('V_c')] = V_c
+    ref[:, signals.REFERENCE.index('h_c')] = h
+    values = {**defaults(), 'duration': n * 0.01, 'V0': float(V[0]), 'h0': 33528.0, 'V_step': 100.0, 'h_step': 0.0}
+    topics = {signals.TOPIC_STATE: TopicTrace(signals.STATE, t, state),
+              signals.TOPIC_REFERENCE: TopicTrace(signals.REFERENCE, t, ref)}
+    return RunRecord(topics, {'parameters': values}), values
+
+
+def test_converged_needs_the_target_not_only_the_reference() -> None:
+    """A reference that waited short of the target, flown perfectly, is not a converged run."""
+    V = np.linspace(4590.3, 4680.0, 3000)
+    m = metrics.compute(*record(V, V))
+    assert m['final_abs_V_error'] == 0.0 and m['completed']
+    assert m['final_abs_V_cmd_error'] == pytest.approx(10.3)
+    assert not m['converged'] and math.isnan(m['V_98pct_s'])
+    V = np.concatenate([np.linspace(4590.3, 4690.3, 2000), np.full(1000, 4690.3)])
+    m = metrics.compute(*record(V, V))
+    assert m['converged'] and m['final_abs_V_cmd_error'] < 1e-9 and m['final_abs_h_cmd_error'] == 0.0
+    assert m['V_98pct_s'] == pytest.approx(19.6, abs=0.011) and m['h_98pct_s'] == 0.0
+
+
+def test_seconds_at_a_limit() -> None:
+    V = np.full(500, 4590.3)
+    m = metrics.compute(*record(V, V, delta_e_deg=-20.0, beta=1.5))
+    assert m['delta_e_saturated_s'] == pytest.approx(5.0)
+    assert m['beta_upper_saturated_s'] == pytest.approx(5.0) == m['beta_saturated_s']
