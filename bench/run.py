@@ -65,7 +65,7 @@ def compute_costs(steps: int) -> dict[str, dict[str, float]]:
     values = parameters.load_file(parameters.default_params_file())
     plant = components.make_plant(values)
     s = plant.output()
-    ref_gen = components.make_reference(values, s.V, s.h)
+    ref_gen = components.make_reference(values, s)
     ctl = components.make_controller(values)
     plant_t, ref_t, ctl_t = [], [], []
     for _ in range(steps):

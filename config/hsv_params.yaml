@@ -5,6 +5,11 @@
 /**:
   ros__parameters:
     control_rate_hz: 100.0          # controller rate; plant and reference step with it
+    paper_literal: false            # true: the paper's law exactly (bumpless_start, reference_governor,
+                                    # saturation_aware_adaptation all off); docs/design.md
+    elevator_limit_deg: 20.0        # actuator limits: the plant applies them, reference and controller
+    beta_min: 0.05                  # see when an output sits at one
+    beta_max: 1.5
 
 hsv_plant_node:
   ros__parameters:
@@ -17,12 +22,9 @@ hsv_plant_node:
     theta0: 0.0
     Q0: 0.0
     elevator_time_constant: 0.05    # s (the paper gives none; 0.05 s is common)
-    elevator_limit_deg: 20.0
     elevator_rate_limit_deg_s: 50.0
     engine_wn: 20.0
     engine_zeta: 0.7
-    beta_min: 0.05
-    beta_max: 1.5
     envelope_alpha_deg: 20.0        # the run stops (diverged, exit 1) when the state leaves these limits
     envelope_Q_deg_s: 30.0
     envelope_V_min: 1000.0
@@ -43,6 +45,9 @@ hsv_reference_node:
     V_zeta: 0.9
     h_wn: 0.05                      # altitude prefilter, rad/s (0.1 made cases diverge)
     h_zeta: 0.9
+    bumpless_start: true            # start from the vehicle's state (h_c' = V0 sin gamma0, gamma_c(0) = gamma0)
+    reference_governor: true        # prefilters wait for the vehicle while beta / delta_e sit at a limit
+    governor_gain: 1.0              # 1/s, closed-loop reference model feedback while governed
     V_step: 100.0                   # m/s, relative to the initial velocity
     h_step: 1000.0                  # m, relative to the initial altitude
 
@@ -56,4 +61,5 @@ hsv_controller_node:
     k_theta: 0.25
     k_Q: 3.0
     r_Q: 10.62
+    saturation_aware_adaptation: true  # no estimate pushes a saturated command further into its limit
     command_filter_wn: 25.0         # theta_c command filter, rad/s

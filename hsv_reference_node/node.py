@@ -1,7 +1,8 @@
 """``hsv_reference_node``: prefilters and the altitude-to-FPA law (3) on topics.
 
 Answers every ``/hsv/state`` with ``/hsv/reference`` of the same stamp. The
-generator is built on the first state, at rest at its ``V, h``, with the targets
+generator is built on the first state, started from it (at rest at its ``V, h``,
+or with ``bumpless_start`` from its rates and flight-path angle too), with the targets
 ``V + V_step, h + h_step``; a ``/hsv/setpoint`` (``h_cmd, V_cmd``, absolute)
 replaces the targets at run time. A state whose stamp was already answered (the
 plant asking again) gets the same reference again: the generator steps once per stamp.
@@ -56,7 +57,7 @@ class ReferenceNode(InputChecks, Node):
                 self._reject(f'state stamp {ns} ns goes back (last {self._last_ns} ns)')
             return
         if self.generator is None:
-            self.generator = components.make_reference(self.values, state.V, state.h)
+            self.generator = components.make_reference(self.values, state)
             if self.targets is None:
                 self.targets = (self.generator.V_cmd, self.generator.h_cmd)
             else:

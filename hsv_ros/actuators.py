@@ -6,6 +6,9 @@ command clipped to the deflection limit and the rate clipped to the rate limit.
 Engine: ``beta'' = -2 zeta wn beta' - wn^2 beta + wn^2 beta_cmd`` with the command
 clipped to ``[beta_min, beta_max]`` and the output (what the vehicle sees) limited
 to the same interval.
+
+:class:`ActuatorLimits` is what the reference generator and the controller know of
+the actuators (shared parameters): the limits, to tell when an output sits at one.
 """
 from __future__ import annotations
 
@@ -63,3 +66,21 @@ class Engine:
 
     def output(self, beta: float) -> float:
         return _clip(beta, self.beta_min, self.beta_max)
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Position limits of the elevator (rad) and the engine, as the other nodes know them."""
+
+    elevator: float = math.radians(20.0)
+    beta_min: float = 0.05
+    beta_max: float = 1.5
+
+    def saturation(self, delta_e: float, beta: float) -> tuple[int, int]:
+        """``(engine, elevator)``: ``+1`` for an output at (or beyond) its upper limit, ``-1`` at the
+        lower one, ``0`` inside. The outputs are clipped to the limits, so "at" is exact equality."""
+        return _side(beta, self.beta_min, self.beta_max), _side(delta_e, -self.elevator, self.elevator)
+
+
+def _side(x: float, lo: float, hi: float) -> int:
+    return 1 if x >= hi else -1 if x <= lo else 0

@@ -8,11 +8,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from hsv_ros.actuators import Elevator, Engine
+from hsv_ros.actuators import ActuatorLimits, Elevator, Engine
 from hsv_ros.control import ControllerParams, IIController
+from hsv_ros.control.controller import ControllerOptions
 from hsv_ros.parameters import defaults
-from hsv_ros.plant import Plant
-from hsv_ros.reference import ReferenceGenerator, ReferenceParams
+from hsv_ros.plant import Plant, PlantState
+from hsv_ros.reference import ReferenceGenerator, ReferenceOptions, ReferenceParams
 from hsv_ros.uncertainty import get_case
 from hsv_ros.vehicle import Vehicle
 
@@ -56,12 +57,26 @@ def reference_params(values: dict[str, Any]) -> ReferenceParams:
                            h_wn=p['h_wn'], h_zeta=p['h_zeta'])
 
 
-def make_reference(values: dict[str, Any], V0: float, h0: float) -> ReferenceGenerator:
-    """Reference generator at rest at ``V0, h0`` with the configured step targets."""
+def addition(values: dict[str, Any], name: str) -> bool:
+    """Whether the addition ``name`` (a bool parameter) is on: off whenever ``paper_literal`` is."""
     p = _merged(values)
-    gen = ReferenceGenerator(reference_params(p), control_period(p))
-    gen.reset(V0, h0)
-    gen.set_targets(V0 + p['V_step'], h0 + p['h_step'])
+    return bool(p[name]) and not p['paper_literal']
+
+
+def actuator_limits(values: dict[str, Any]) -> ActuatorLimits:
+    p = _merged(values)
+    return ActuatorLimits(math.radians(p['elevator_limit_deg']), p['beta_min'], p['beta_max'])
+
+
+def make_reference(values: dict[str, Any], s0: PlantState) -> ReferenceGenerator:
+    """Reference generator started at the vehicle's first state ``s0``, with the configured step targets."""
+    p = _merged(values)
+    options = ReferenceOptions(bumpless_start=addition(p, 'bumpless_start'),
+                               governor=addition(p, 'reference_governor'), governor_gain=p['governor_gain'],
+                               limits=actuator_limits(p))
+    gen = ReferenceGenerator(reference_params(p), control_period(p), options)
+    gen.reset(s0)
+    gen.set_targets(s0.V + p['V_step'], s0.h + p['h_step'])
     return gen
 
 
@@ -74,4 +89,6 @@ def controller_params(values: dict[str, Any]) -> ControllerParams:
 
 def make_controller(values: dict[str, Any]) -> IIController:
     """The I&I controller with all estimates at zero."""
-    return IIController(controller_params(values), control_period(values))
+    options = ControllerOptions(saturation_aware=addition(values, 'saturation_aware_adaptation'),
+                                limits=actuator_limits(values))
+    return IIController(controller_params(values), control_period(values), options=options)

@@ -15,13 +15,17 @@ from scipy.linalg import expm
 
 
 def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation of ``x' = A x + B u`` (single input)."""
+    """Exact zero-order-hold discretisation of ``x' = A x + B u``.
+
+    :param b: shape ``(n,)`` for a single input (then ``Bd`` has that shape too) or ``(n, m)``.
+    """
     n = a.shape[0]
-    m = np.zeros((n + 1, n + 1))
+    b2 = b.reshape(n, -1)
+    m = np.zeros((n + b2.shape[1], n + b2.shape[1]))
     m[:n, :n] = a
-    m[:n, n] = b
+    m[:n, n:] = b2
     e = expm(m * dt)
-    return e[:n, :n], e[:n, n]
+    return e[:n, :n], e[:n, n:].reshape(b.shape)
 
 
 class FirstOrderLag:
@@ -55,12 +59,16 @@ class StateSpaceFilter:
         self.x = self.ad @ self.x + self.bd * u
 
 
-def second_order(wn: float, zeta: float, dt: float) -> StateSpaceFilter:
-    """``y'' = -2 zeta wn y' - wn^2 (y - u)``; state ``[y, y']``."""
+def second_order_model(wn: float, zeta: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of ``y'' = -2 zeta wn y' - wn^2 (y - u)`` with state ``[y, y']``."""
     if not (wn > 0 and zeta > 0):
         raise ValueError(f'second-order filter needs wn > 0 and zeta > 0 (got {wn}, {zeta})')
-    a = np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]])
-    return StateSpaceFilter(a, np.array([0.0, wn * wn]), dt)
+    return np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]]), np.array([0.0, wn * wn])
+
+
+def second_order(wn: float, zeta: float, dt: float) -> StateSpaceFilter:
+    """``y'' = -2 zeta wn y' - wn^2 (y - u)``; state ``[y, y']``."""
+    return StateSpaceFilter(*second_order_model(wn, zeta), dt)
 
 
 def binomial_third_order(wn: float, dt: float) -> StateSpaceFilter:

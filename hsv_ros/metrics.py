@@ -60,7 +60,7 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
     at_upper = beta >= p['beta_max'] - tol
     at_lower = beta <= p['beta_min'] + tol
     at_elevator_limit = np.abs(s['delta_e']) >= math.radians(p['elevator_limit_deg']) - tol
-    governed = r['governor'] != 0.0 if 'governor' in r else np.zeros(len(t), bool)
+    governed = (r['V_governed'] != 0.0) | (r['h_governed'] != 0.0)
     V_cmd, h_cmd = p['V0'] + p['V_step'], p['h0'] + p['h_step']
 
     def peak(x: np.ndarray) -> float:

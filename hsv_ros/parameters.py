@@ -94,6 +94,13 @@ def _p(name: str, section: str, default: Any, description: str, **kw: Any) -> Pa
 SPECS: tuple[ParamSpec, ...] = (
     _p('control_rate_hz', COMMON, 100.0, 'Control rate: plant, reference and controller step at it (Hz).',
        low=1.0, high=10000.0),
+    _p('paper_literal', COMMON, False,
+       "Fly the paper's law exactly: turns off bumpless_start, reference_governor and "
+       'saturation_aware_adaptation whatever their values (docs/design.md).'),
+    # Actuator limits: the plant applies them, the reference and the controller see when an output sits at one.
+    _p('elevator_limit_deg', COMMON, 20.0, 'Elevator deflection limit (deg).', positive=True, high=90.0),
+    _p('beta_min', COMMON, 0.05, 'Lower limit of the fuel equivalence ratio.', low=0.0),
+    _p('beta_max', COMMON, 1.5, 'Upper limit of the fuel equivalence ratio.', positive=True),
     # Plant: vehicle, actuators, uncertainty, initial state, stepping.
     _p('uncertainty_case', PLANT, 'nominal',
        'Aerodynamic uncertainty case: nominal, plus40, minus40, thrust_low_drag_high, '
@@ -106,12 +113,9 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('theta0', PLANT, 0.0, 'Initial pitch angle (rad).', low=-0.5, high=0.5),
     _p('Q0', PLANT, 0.0, 'Initial pitch rate (rad/s).', low=-0.5, high=0.5),
     _p('elevator_time_constant', PLANT, 0.05, 'Elevator first-order lag time constant (s).', positive=True),
-    _p('elevator_limit_deg', PLANT, 20.0, 'Elevator deflection limit (deg).', positive=True, high=90.0),
     _p('elevator_rate_limit_deg_s', PLANT, 50.0, 'Elevator rate limit (deg/s).', positive=True),
     _p('engine_wn', PLANT, 20.0, 'Engine natural frequency (rad/s).', positive=True),
     _p('engine_zeta', PLANT, 0.7, 'Engine damping ratio.', positive=True),
-    _p('beta_min', PLANT, 0.05, 'Lower limit of the fuel equivalence ratio.', low=0.0),
-    _p('beta_max', PLANT, 1.5, 'Upper limit of the fuel equivalence ratio.', positive=True),
     _p('envelope_alpha_deg', PLANT, 20.0, 'Envelope: the run stops when |alpha| exceeds this (deg).', positive=True),
     _p('envelope_Q_deg_s', PLANT, 30.0, 'Envelope: the run stops when |Q| exceeds this (deg/s).', positive=True),
     _p('envelope_V_min', PLANT, 1000.0, 'Envelope: the run stops when V falls below this (m/s).', low=0.0),
@@ -134,6 +138,11 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('V_zeta', REFERENCE, 0.9, 'Velocity prefilter damping ratio.', positive=True),
     _p('h_wn', REFERENCE, 0.05, 'Altitude prefilter natural frequency (rad/s).', positive=True),
     _p('h_zeta', REFERENCE, 0.9, 'Altitude prefilter damping ratio.', positive=True),
+    _p('bumpless_start', REFERENCE, True,
+       "Start the reference from the vehicle's state: h_c' = V0 sin(gamma0), gamma_c(0) = gamma0 (docs/design.md)."),
+    _p('reference_governor', REFERENCE, True,
+       'While beta (delta_e) sits at a limit and the vehicle lags, the velocity (altitude) prefilter waits for it.'),
+    _p('governor_gain', REFERENCE, 1.0, 'Feedback of the governed (closed-loop) reference model (1/s).', positive=True),
     _p('V_step', REFERENCE, 100.0, 'Velocity step command relative to the initial velocity (m/s).',
        low=-1000.0, high=1000.0),
     _p('h_step', REFERENCE, 1000.0, 'Altitude step command relative to the initial altitude (m).',
@@ -148,6 +157,8 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('k_theta', CONTROLLER, 0.25, 'Pitch error gain k_theta of (35) (1/s).', positive=True, read_only=False),
     _p('k_Q', CONTROLLER, 3.0, 'Pitch-rate error gain k_Q of (43) (1/s).', positive=True, read_only=False),
     _p('r_Q', CONTROLLER, 10.62, 'Pitch-rate adaptation gain r_Q of (53).', positive=True, read_only=False),
+    _p('saturation_aware_adaptation', CONTROLLER, True,
+       'While an actuator sits at a limit, no estimate moves the command further into it (docs/design.md).'),
     _p('command_filter_wn', CONTROLLER, 25.0, 'Bandwidth of the third-order command filter on theta_c (rad/s).',
        positive=True),
 )

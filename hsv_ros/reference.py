@@ -11,13 +11,27 @@ and its analytic derivative, with ``e_h' = V sin(gamma) - h_c'``:
 
 The integral ``I`` is advanced with the rectangle rule (the value at ``t_k`` uses
 errors up to ``t_{k-1}``), consistent with the zero-order hold of the loop.
+
+Two additions to the paper, each off in :class:`ReferenceOptions` by default
+(docs/design.md derives them):
+
+- bumpless start: the generator starts from the vehicle's state, not at rest:
+  ``h_c(0) = h0``, ``h_c'(0) = V0 sin(gamma0)`` and ``I(0) = -tan(gamma0) / k_i``, so
+  that (3) gives ``gamma_c(0) = gamma0`` and ``gamma_c'(0) = 0``: engaging in
+  non-level flight is no step in ``gamma_c``. ``V_c(0) = V0``; ``V_c'(0) = 0``
+  because ``V'`` needs the (unknown) aerodynamics.
+- reference governor (:mod:`hsv_ros.governor`): while the engine (elevator) sits
+  at a limit and the vehicle lags the velocity (altitude) reference in the
+  direction the limit forbids, that prefilter waits for the vehicle, and the
+  integral of (3) stops (conditional integration) while the altitude one waits.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from hsv_ros.filters import second_order
+from hsv_ros.actuators import ActuatorLimits
+from hsv_ros.governor import GovernedPrefilter
 from hsv_ros.parameters import require_positive
 from hsv_ros.plant import PlantState
 
@@ -38,6 +52,16 @@ class ReferenceParams:
 
 
 @dataclass(frozen=True)
+class ReferenceOptions:
+    """The additions to the paper's generator; the defaults are the paper's (all off)."""
+
+    bumpless_start: bool = False
+    governor: bool = False
+    governor_gain: float = 1.0  #: CRM feedback l while governed, 1/s
+    limits: ActuatorLimits = field(default_factory=ActuatorLimits)
+
+
+@dataclass(frozen=True)
 class Reference:
     """What the reference generator publishes on ``/hsv/reference``."""
 
@@ -48,43 +72,62 @@ class Reference:
     h_c_dot: float
     gamma_c: float
     gamma_c_dot: float
+    V_governed: float = 0.0  #: 1 while the velocity prefilter waits for the vehicle, else 0
+    h_governed: float = 0.0  #: 1 while the altitude prefilter waits for the vehicle, else 0
 
 
 class ReferenceGenerator:
     """Prefilters plus (3), stepped once per control period with explicit state."""
 
-    def __init__(self, params: ReferenceParams, dt: float) -> None:
+    def __init__(self, params: ReferenceParams, dt: float, options: ReferenceOptions = ReferenceOptions()) -> None:
         self.params = params
+        self.options = options
         self.dt = dt
-        self.V_filter = second_order(params.V_wn, params.V_zeta, dt)
-        self.h_filter = second_order(params.h_wn, params.h_zeta, dt)
+        self.V_filter = GovernedPrefilter(params.V_wn, params.V_zeta, options.governor_gain, dt)
+        self.h_filter = GovernedPrefilter(params.h_wn, params.h_zeta, options.governor_gain, dt)
         self.V_cmd = 0.0
         self.h_cmd = 0.0
         self.integral = 0.0
 
-    def reset(self, V0: float, h0: float) -> None:
-        """Prefilters at rest at the initial ``V0``, ``h0``; targets equal to them."""
-        self.V_filter.reset(V0)
-        self.h_filter.reset(h0)
-        self.V_cmd, self.h_cmd = V0, h0
-        self.integral = 0.0
+    def reset(self, s0: PlantState) -> None:
+        """Start at the vehicle's state ``s0``; targets equal to its ``V``, ``h``.
+
+        The paper's start: prefilters at rest at ``V0``, ``h0`` and ``I = 0``. With
+        ``bumpless_start``: ``h_c' = V0 sin(gamma0)`` and ``I = -tan(gamma0) / k_i``.
+        """
+        bumpless = self.options.bumpless_start
+        self.V_filter.reset(s0.V)
+        self.h_filter.reset(s0.h, s0.V * math.sin(s0.gamma) if bumpless else 0.0)
+        self.V_cmd, self.h_cmd = s0.V, s0.h
+        self.integral = -math.tan(s0.gamma) / self.params.k_i if bumpless else 0.0
 
     def set_targets(self, V_cmd: float, h_cmd: float) -> None:
         """New raw step targets (before the prefilter)."""
         self.V_cmd, self.h_cmd = V_cmd, h_cmd
 
+    def _governed(self, state: PlantState) -> tuple[bool, bool]:
+        """Whether the velocity and the altitude prefilter wait for the vehicle at this step."""
+        if not self.options.governor:
+            return False, False
+        engine, elevator = self.options.limits.saturation(state.delta_e, state.beta)
+        V_lag = self.V_filter.filter.x[0] - state.V
+        h_lag = self.h_filter.filter.x[0] - state.h
+        return engine * V_lag > 0.0, elevator * h_lag > 0.0
+
     def step(self, state: PlantState) -> Reference:
         """Reference at ``state.t``, then advance the prefilters and the integral."""
         p = self.params
-        V_c, V_c_dot = self.V_filter.x
-        h_c, h_c_dot = self.h_filter.x
+        V_gov, h_gov = self._governed(state)
+        V_c, V_c_dot = self.V_filter.output(state.V, V_gov)
+        h_c, h_c_dot = self.h_filter.output(state.h, h_gov)
         e_h = state.h - h_c
         e_h_dot = state.V * math.sin(state.gamma) - h_c_dot
         s = p.k_h * e_h + p.k_i * self.integral
         gamma_c = -math.atan(s)
-        gamma_c_dot = -(p.k_h * e_h_dot + p.k_i * e_h) / (1.0 + s * s)
-        ref = Reference(state.t, float(V_c), float(V_c_dot), float(h_c), float(h_c_dot), gamma_c, gamma_c_dot)
-        self.integral += self.dt * e_h
-        self.V_filter.advance(self.V_cmd)
-        self.h_filter.advance(self.h_cmd)
+        gamma_c_dot = -(p.k_h * e_h_dot + p.k_i * (0.0 if h_gov else e_h)) / (1.0 + s * s)
+        ref = Reference(state.t, V_c, V_c_dot, h_c, h_c_dot, gamma_c, gamma_c_dot, float(V_gov), float(h_gov))
+        if not h_gov:
+            self.integral += self.dt * e_h
+        self.V_filter.advance(self.V_cmd, state.V, V_gov)
+        self.h_filter.advance(self.h_cmd, state.h, h_gov)
         return ref

@@ -21,7 +21,7 @@ TOPIC_INTERNALS = '/hsv/controller/internals'
 TOPIC_SETPOINT = '/hsv/setpoint'
 
 STATE = ('V', 'h', 'gamma', 'theta', 'Q', 'alpha', 'delta_e', 'beta', 'beta_dot')
-REFERENCE = ('V_c', 'V_c_dot', 'h_c', 'h_c_dot', 'gamma_c', 'gamma_c_dot')
+REFERENCE = ('V_c', 'V_c_dot', 'h_c', 'h_c_dot', 'gamma_c', 'gamma_c_dot', 'V_governed', 'h_governed')
 COMMAND = ('delta_e_cmd', 'beta_cmd')
 SETPOINT = ('h_cmd', 'V_cmd')
 
@@ -77,7 +77,7 @@ def state_from(t: float, names: Sequence[str], values: Sequence[float]) -> Plant
 
 
 def reference_values(r: Reference) -> list[float]:
-    return [r.V_c, r.V_c_dot, r.h_c, r.h_c_dot, r.gamma_c, r.gamma_c_dot]
+    return [r.V_c, r.V_c_dot, r.h_c, r.h_c_dot, r.gamma_c, r.gamma_c_dot, r.V_governed, r.h_governed]
 
 
 def reference_from(t: float, names: Sequence[str], values: Sequence[float]) -> Reference:

@@ -37,9 +37,9 @@ def test_identity_detects_the_papers_eq55(monkeypatch):
     """Dropping the theta~_f term from u_Q (the paper's printed (55)) breaks the identity."""
     step = IIModule.step
 
-    def printed_55(self, e, phi, c=0.0):
+    def printed_55(self, e, phi, c=0.0, saturation=0):
         phi_f = self.phi_f
-        out = step(self, e, phi, c)
+        out = step(self, e, phi, c, saturation)
         return dataclasses.replace(out, u=out.u + self.r * float(phi_f @ phi_f) * c)
 
     monkeypatch.setattr(ii_module.IIModule, 'step', printed_55)
@@ -78,21 +78,21 @@ def test_module_refuses_non_positive_gains():
 
 
 def test_printed_eq34_loses_control_and_the_corrected_form_does_not(monkeypatch):
-    """(34) as printed uses Phi_gamma where the derivation gives Phi_gamma_f: flown, it departs."""
-    values = {'duration': 20.0}
+    """(34) as printed uses Phi_gamma where the derivation gives Phi_gamma_f: flown, it leaves the envelope."""
+    values = {'duration': 20.0, 'paper_literal': True}
     corrected = simulate(values)
     step = IIModule.step
 
-    def printed_34(self, e, phi, c=0.0):
+    def printed_34(self, e, phi, c=0.0, saturation=0):
         if len(phi) != 1:
-            return step(self, e, phi, c)
+            return step(self, e, phi, c, saturation)
         phi_f = self.phi_f
-        out = step(self, e, phi, c)
+        out = step(self, e, phi, c, saturation)
         tail = self.k * out.e_f - self.lam * out.e_f + e
         return dataclasses.replace(out, u=out.u + self.r * (float(phi_f @ phi_f) - float(phi @ phi)) * tail)
 
     monkeypatch.setattr(ii_module.IIModule, 'step', printed_34)
     printed = simulate(values)
     alpha = lambda rec: np.degrees(np.max(np.abs(rec['/hsv/state']['alpha'])))  # noqa: E731
-    assert alpha(corrected) < 5.0
-    assert alpha(printed) > 90.0
+    assert alpha(corrected) < 5.0 and not corrected.meta['diverged']
+    assert printed.meta['diverged'] and printed.meta['reason'].startswith('left the envelope: alpha = ')

@@ -12,7 +12,7 @@ from hsv_ros.run_record import RunRecord, TopicTrace
 
 
 def record(V: np.ndarray, V_c: np.ndarray, delta_e_deg: float = 0.0, beta: float = 0.2,
-           ) -> tuple[RunRecord, dict]:
+           V_governed: np.ndarray | None = None) -> tuple[RunRecord, dict]:
     """A record of ``len(V)`` samples at 100 Hz with h flying its reference exactly."""
     n = len(V)
     t = np.arange(n) * 0.01
@@ -23,6 +23,8 @@ def record(V: np.ndarray, V_c: np.ndarray, delta_e_deg: float = 0.0, beta: float
     ref = np.zeros((n, len(signals.REFERENCE)))
     ref[:, signals.REFERENCE.index('V_c')] = V_c
     ref[:, signals.REFERENCE.index('h_c')] = h
+    if V_governed is not None:
+        ref[:, signals.REFERENCE.index('V_governed')] = V_governed
     values = {**defaults(), 'duration': n * 0.01, 'V0': float(V[0]), 'h0': 33528.0, 'V_step': 100.0, 'h_step': 0.0}
     topics = {signals.TOPIC_STATE: TopicTrace(signals.STATE, t, state),
               signals.TOPIC_REFERENCE: TopicTrace(signals.REFERENCE, t, ref)}
@@ -42,8 +44,11 @@ def test_converged_needs_the_target_not_only_the_reference() -> None:
     assert m['V_98pct_s'] == pytest.approx(19.6, abs=0.011) and m['h_98pct_s'] == 0.0
 
 
-def test_seconds_at_a_limit() -> None:
+def test_seconds_at_a_limit_and_governed() -> None:
     V = np.full(500, 4590.3)
-    m = metrics.compute(*record(V, V, delta_e_deg=-20.0, beta=1.5))
+    governed = np.zeros(500)
+    governed[100:250] = 1.0
+    m = metrics.compute(*record(V, V, delta_e_deg=-20.0, beta=1.5, V_governed=governed))
     assert m['delta_e_saturated_s'] == pytest.approx(5.0)
     assert m['beta_upper_saturated_s'] == pytest.approx(5.0) == m['beta_saturated_s']
+    assert m['governor_active_s'] == pytest.approx(1.5)

@@ -33,7 +33,7 @@ def test_dataclass_defaults_equal_the_table():
     ('hsv_plant_node:\n  ros__parameters:\n    k_V: 1.0\n', 'belongs to hsv_controller_node'),
     ('hsv_plant_node:\n  ros__parameters:\n    bogus: 1.0\n', 'bogus: unknown parameter'),
     ('/**:\n  ros__parameters:\n    control_rate_hz: -5.0\n', 'control_rate_hz must be >= 1.0'),
-    ('hsv_plant_node:\n  ros__parameters:\n    beta_min: 2.0\n', 'beta_min (2.0) must be < beta_max'),
+    ('/**:\n  ros__parameters:\n    beta_min: 2.0\n', 'beta_min (2.0) must be < beta_max'),
     ('hsv_plant_node: [1, 2\n', 'not valid YAML'),
     ('- 1\n- 2\n', 'expected a mapping'),
     ('hsv_plant_node: 3\n', 'must hold a ros__parameters mapping'),

@@ -16,7 +16,7 @@ def _state(t, V=4590.3, h=33528.0, gamma=0.0):
 def test_prefilter_step_response_is_second_order():
     p = ReferenceParams(V_wn=0.1, V_zeta=0.9, h_wn=0.05, h_zeta=0.9)
     gen = ReferenceGenerator(p, 0.01)
-    gen.reset(4590.3, 33528.0)
+    gen.reset(_state(0.0))
     gen.set_targets(4690.3, 34528.0)
     refs = [gen.step(_state(k * 0.01)) for k in range(6001)]
     for wn, z, step, get in ((0.1, 0.9, 100.0, lambda r: (r.V_c - 4590.3, r.V_c_dot)),

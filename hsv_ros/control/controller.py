@@ -36,10 +36,11 @@ fast against the FPA loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from hsv_ros.actuators import ActuatorLimits
 from hsv_ros.control.ii_module import IIModule, ModuleOutput
 from hsv_ros.filters import FirstOrderLag, binomial_third_order
 from hsv_ros.parameters import require_positive
@@ -93,6 +94,14 @@ class ControllerParams:
 
 
 @dataclass(frozen=True)
+class ControllerOptions:
+    """The addition to the paper's law; the default is the paper's (off)."""
+
+    saturation_aware: bool = False  #: see :mod:`hsv_ros.control.ii_module`
+    limits: ActuatorLimits = field(default_factory=ActuatorLimits)
+
+
+@dataclass(frozen=True)
 class ActuatorCommand:
     """What the controller publishes on ``/hsv/actuator_cmd`` (before actuator limits)."""
 
@@ -134,8 +143,10 @@ class ControllerOutput:
 class IIController:
     """The three adaptive modules and the backstepping step, stepped at the control rate."""
 
-    def __init__(self, params: ControllerParams, dt: float, constants: VehicleConstants | None = None) -> None:
+    def __init__(self, params: ControllerParams, dt: float, constants: VehicleConstants | None = None,
+                 options: ControllerOptions = ControllerOptions()) -> None:
         self.params = params
+        self.options = options
         self.dt = dt
         self.constants = constants or VehicleConstants()
         p = params
@@ -171,12 +182,14 @@ class IIController:
         qbar_s = c.dynamic_pressure(s.V, s.h) * c.S
         qs_m = qbar_s / c.mass
 
+        engine, elevator = (self.options.limits.saturation(s.delta_e, s.beta) if self.options.saturation_aware
+                            else (0, 0))
         V_err = s.V - ref.V_c
-        out_V = self.velocity.step(V_err, velocity_regressor(s, ref, p.k_V, c))
+        out_V = self.velocity.step(V_err, velocity_regressor(s, ref, p.k_V, c), saturation=engine)
         beta_cmd = out_V.u / (qs_m * cos_a)
 
         gamma_err = s.gamma - ref.gamma_c
-        out_gamma = self.fpa.step(gamma_err, fpa_regressor(s, ref, p.k_gamma, c))
+        out_gamma = self.fpa.step(gamma_err, fpa_regressor(s, ref, p.k_gamma, c), saturation=elevator)
         theta_c = s.gamma + out_gamma.u * s.V / qs_m
 
         if not self.started:
@@ -192,7 +205,7 @@ class IIController:
 
         Q_err = s.Q - Q_c
         phi_Q = pitch_rate_regressor(s, Q_err, Q_c_dot, theta_err, p.k_Q, c)
-        out_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f)
+        out_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f, saturation=elevator)
         delta_e_cmd = out_Q.u * c.Iyy / (qbar_s * c.cbar)
 
         return ControllerOutput(

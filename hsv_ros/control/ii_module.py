@@ -34,6 +34,18 @@ For the velocity loop (``c = 0``) this is the paper's (19). For step 1 the paper
 term (a typo); for step 3 the paper's (55) drops the ``c = theta~_f`` term that
 the update law (51) carries. Both are corrected here.
 
+Saturation-aware adaptation (an addition, off unless the caller passes a
+saturation side; docs/design.md): while the loop's actuator sits at a limit, the
+part of the update that would move ``u`` further into that limit is removed,
+
+    P_hat' <- P_hat' - (Phi^T P_hat' / Phi^T Phi) Phi   when  s (-Phi^T P_hat') > 0,
+
+``s = +1`` (upper limit) or ``-1`` (lower). ``-Phi^T P_hat'`` is the rate at which
+the update moves the ``-Phi^T P_hat`` term of ``u``; the projection keeps every
+component of the update orthogonal to ``Phi`` (learning that does not push the
+command) and stops only the windup. ``u`` is recovered with the update actually
+applied (``u_f' = ... - Phi_f^T P_hat'``), so ``u = u_f' + lambda u_f`` still holds.
+
 Discretisation (control period ``T``, zero-order hold): the control uses the
 states at ``t_k``; then the filters advance exactly under the hold
 (:class:`~hsv_ros.filters.FirstOrderLag`) and ``P_hat`` with one explicit-Euler
@@ -77,8 +89,12 @@ class IIModule:
         self.phi_f = np.zeros(size)
         self.P_hat = np.zeros(size)
 
-    def step(self, e: float, phi: np.ndarray, c: float = 0.0) -> ModuleOutput:
-        """Control at ``t_k`` from error ``e``, regressor ``phi`` and coupling ``c``; then advance."""
+    def step(self, e: float, phi: np.ndarray, c: float = 0.0, saturation: int = 0) -> ModuleOutput:
+        """Control at ``t_k`` from error ``e``, regressor ``phi`` and coupling ``c``; then advance.
+
+        :param saturation: ``+1``/``-1`` while the loop's actuator sits at its upper/lower
+            limit (the sign of ``u`` that pushes into it), ``0`` otherwise or for the paper's law.
+        """
         k, r, lam = self.k, self.r, self.lam
         e_f, phi_f = self.e_f, self.phi_f
         estimate = self.P_hat + r * e_f * phi_f
@@ -87,6 +103,12 @@ class IIModule:
         u = -float(phi @ estimate) - r * phi_f_sq * (k * e_f + c + e_f_dot)
         u_f = -float(phi_f @ estimate)
         P_hat_dot = r * ((k * e_f + c + lam * e_f) * phi_f - e_f * phi)
+        if saturation:
+            toward = -float(phi @ P_hat_dot)
+            if saturation * toward > 0.0:
+                removed = (toward / float(phi @ phi)) * phi
+                P_hat_dot = P_hat_dot + removed
+                u -= float(phi_f @ removed)  # keeps u = u_f' + lambda u_f with the update applied
         self.P_hat = self.P_hat + self.dt * P_hat_dot
         self.e_f = self.lag.a * e_f + self.lag.b * e
         self.phi_f = self.lag.a * phi_f + self.lag.b * phi

@@ -1,0 +1,144 @@
+"""The additions to the paper's law: governor, bumpless start, saturation-aware adaptation, paper_literal."""
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+import pytest
+
+from hsv_ros import components, metrics, signals
+from hsv_ros.control.ii_module import IIModule
+from hsv_ros.filters import second_order
+from hsv_ros.governor import GovernedPrefilter
+from hsv_ros.parameters import defaults
+from hsv_ros.plant import PlantState
+from hsv_ros.simulation import simulate
+
+DT = 0.01
+
+
+def state(t: float = 0.0, V: float = 4590.3, h: float = 33528.0, gamma: float = 0.0, delta_e: float = 0.0,
+          beta: float = 0.2) -> PlantState:
+    return PlantState(t, V, h, gamma, gamma + 0.03, 0.0, 0.03, delta_e, beta, 0.0)
+
+
+def digest(record) -> str:
+    """sha256 of every signal the revision before the additions published (its 6 reference signals)."""
+    h = hashlib.sha256()
+    for topic in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS):
+        values = record[topic].values
+        h.update((values[:, :6] if topic == signals.TOPIC_REFERENCE else values).tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize(('values', 'expected'), [
+    ({'duration': 40.0, 'uncertainty_case': 'thrust_low_drag_high'},
+     '876c655871e6656f1045d33541fa6fea4541d430d663d113638a55a32e9cd5c7'),
+    ({'duration': 1.0, 'gamma0': 0.005, 'Q0': 0.01},
+     '0f2eea4ca011025756d96b70ef41a0fec4698ade459b25572eba9475202a2972'),
+])
+def test_paper_literal_is_the_paper_law_bit_for_bit(values: dict, expected: str) -> None:
+    """The digests are those of revision 39a9767 (main before the additions) flying the same runs:
+    one with beta at both limits, one off-trim start; with paper_literal every bit is the same."""
+    assert digest(simulate({**values, 'paper_literal': True})) == expected
+    assert digest(simulate(values)) != expected  # the additions are on by default, and act here
+
+
+def test_governed_prefilter_is_the_paper_prefilter_while_not_governed() -> None:
+    paper, governed = second_order(0.1, 0.9, DT), GovernedPrefilter(0.1, 0.9, 1.0, DT)
+    paper.reset(4590.3)
+    governed.reset(4590.3)
+    for _ in range(500):
+        assert governed.output(0.0, False) == tuple(float(v) for v in paper.x)
+        paper.advance(4690.3)
+        governed.advance(4690.3, 0.0, False)
+
+
+def test_governed_prefilter_waits_for_a_vehicle_that_cannot_follow() -> None:
+    """A vehicle limited to 1 m/s^2 against a reference that would rise at up to 3.9 m/s^2: the
+    governed reference stays within a few m/s of the vehicle and its rate tends to the vehicle's."""
+    f = GovernedPrefilter(0.1, 0.9, 1.0, DT)
+    f.reset(4590.3)
+    V = 4590.3
+    gaps = []
+    for _ in range(3000):  # 30 s, all of it governed
+        V_c, V_c_dot = f.output(V, True)
+        gaps.append(V_c - V)
+        f.advance(4690.3, V, True)
+        V += 1.0 * DT
+    assert max(gaps) < 3.0 and gaps[-1] < 1.5
+    assert V_c_dot == pytest.approx(1.0, abs=0.2)
+
+
+@pytest.mark.parametrize(('beta', 'V', 'V_governed'), [
+    (1.5, 4589.0, 1.0),  # at the upper limit, behind the reference: wait
+    (1.5, 4591.0, 0.0),  # at the upper limit but ahead: the limit does not stop it catching up
+    (0.05, 4591.0, 1.0),  # at the lower limit, ahead of (above) the reference: wait
+    (0.05, 4589.0, 0.0),
+    (0.7, 4589.0, 0.0),  # not at a limit
+])
+def test_the_generator_governs_only_at_a_limit_that_holds_the_vehicle_back(beta: float, V: float,
+                                                                             V_governed: float) -> None:
+    gen = components.make_reference(defaults(), state())
+    ref = gen.step(state(V=V, beta=beta))
+    assert ref.V_governed == V_governed and ref.h_governed == 0.0
+    paper = components.make_reference({'paper_literal': True}, state()).step(state(V=V, beta=beta))
+    assert paper.V_governed == 0.0
+
+
+@pytest.mark.parametrize('gamma0', [-0.01, 0.005, 0.02])
+def test_bumpless_start_begins_at_the_vehicles_flight_path(gamma0: float) -> None:
+    s0 = state(gamma=gamma0)
+    ref = components.make_reference(defaults(), s0).step(s0)
+    assert ref.gamma_c == pytest.approx(gamma0, abs=1e-15)
+    assert ref.gamma_c_dot == pytest.approx(0.0, abs=1e-15)
+    assert ref.h_c_dot == s0.V * math.sin(gamma0) and ref.h_c == s0.h and ref.V_c == s0.V
+    paper = components.make_reference({'paper_literal': True}, s0).step(s0)
+    assert paper.gamma_c == 0.0 and paper.h_c_dot == 0.0  # the paper's start: a step of -gamma0 in gamma_c
+
+
+def test_saturated_update_does_not_push_the_command_further() -> None:
+    """At the upper limit, the part of P_hat' that raises u is removed (the rest stays), and u is
+    recovered with the update applied."""
+    phi = np.array([2.0, -1.0, 0.5])
+    free, held = IIModule(3, 0.5, 2.0, 20.0, DT), IIModule(3, 0.5, 2.0, 20.0, DT)
+    for m in (free, held):
+        m.phi_f = np.array([0.1, 0.05, 0.02])
+        m.e_f = 0.3  # the error that makes the free update raise u
+    u_free = free.step(-0.5, phi).u
+    u_held = held.step(-0.5, phi, saturation=1).u
+    step_free, step_held = free.P_hat, held.P_hat
+    assert -phi @ step_free > 0.0  # the free update raises u ...
+    assert phi @ step_held == pytest.approx(0.0, abs=1e-15)  # ... the held one does not
+    np.testing.assert_allclose(step_free - step_held, (phi @ step_free) / (phi @ phi) * phi, atol=1e-15)
+    assert u_held == pytest.approx(u_free + float(np.array([0.1, 0.05, 0.02]) @ (step_free - step_held)) / DT)
+    lower = IIModule(3, 0.5, 2.0, 20.0, DT)
+    lower.phi_f, lower.e_f = np.array([0.1, 0.05, 0.02]), 0.3
+    lower.step(-0.5, phi, saturation=-1)  # at the lower limit, raising u is welcome: unchanged
+    np.testing.assert_array_equal(lower.P_hat, step_free)
+
+
+def overshoot(record, step: float, name: str) -> float:
+    """How far the vehicle went beyond its target, as a fraction of the step."""
+    x = record[signals.TOPIC_STATE][name]
+    beyond = (x - x[0] - step) * math.copysign(1.0, step)
+    return max(0.0, float(np.max(beyond))) / abs(step)
+
+
+@pytest.mark.parametrize('values', [
+    pytest.param({'V_step': -100.0, 'h_step': -1000.0, 'uncertainty_case': 'minus40'}, id='reversed-steps'),
+    pytest.param({'gamma0': 0.01, 'theta0': 0.01 + 0.0312, 'Q0': 0.01}, id='off-trim-start'),
+])
+def test_runs_the_paper_law_loses_converge(values: dict) -> None:
+    """A reversed step (beta at its lower limit for ~100 s) and an off-trim start: both lost by the
+    paper's law (windup, or a step of -gamma0 in gamma_c), both converge with the additions."""
+    values = {**values, 'duration': 200.0}
+    record = simulate(values)
+    m = metrics.compute(record, values)
+    assert m['converged'] and m['max_abs_alpha_deg'] < 10.0 and m['max_abs_Q_deg_s'] < 10.0
+    assert overshoot(record, values.get('V_step', 100.0), 'V') < 0.05
+    assert overshoot(record, values.get('h_step', 1000.0), 'h') < 0.05
+    assert m['peak_abs_V_error'] < 2.0 and m['peak_abs_h_error'] < 30.0
+    paper = {**values, 'paper_literal': True}
+    assert not metrics.compute(simulate(paper), paper)['converged']
