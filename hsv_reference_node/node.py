@@ -26,7 +26,8 @@ from hsv_ros.ros.node_params import declare_parameters, run
 class ReferenceNode(InputChecks, Node):
     """:class:`~hsv_ros.reference.ReferenceGenerator` driven by the state topic.
 
-    :ivar generator: ``None`` until the first state arrives.
+    :ivar generator: built (its filters discretised) at start-up, started on the first state.
+    :ivar started: the first state has arrived.
     :ivar rejected: messages refused (malformed, non-finite, stamp going back).
     :ivar targets: the raw ``(V_cmd, h_cmd)`` targets in force, once known.
     """
@@ -34,7 +35,8 @@ class ReferenceNode(InputChecks, Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(REFERENCE, **kwargs)
         self.values = declare_parameters(self, REFERENCE)
-        self.generator: ReferenceGenerator | None = None
+        self.generator: ReferenceGenerator = components.make_reference(self.values)
+        self.started = False
         self.targets: tuple[float, float] | None = None
         self.rejected = 0
         self._last_ns = -1
@@ -56,8 +58,9 @@ class ReferenceNode(InputChecks, Node):
             else:
                 self._reject(f'state stamp {ns} ns goes back (last {self._last_ns} ns)')
             return
-        if self.generator is None:
-            self.generator = components.make_reference(self.values, state)
+        if not self.started:
+            components.start_reference(self.generator, self.values, state)
+            self.started = True
             if self.targets is None:
                 self.targets = (self.generator.V_cmd, self.generator.h_cmd)
             else:
@@ -74,7 +77,7 @@ class ReferenceNode(InputChecks, Node):
         except signals.SignalError as exc:
             self._reject(f'bad setpoint: {exc}')
             return
-        if self.generator is not None:
+        if self.started:
             self.generator.set_targets(*self.targets)
         self.get_logger().info(f'new targets: V_cmd {self.targets[0]:g} m/s, h_cmd {self.targets[1]:g} m')
 

@@ -68,16 +68,23 @@ def actuator_limits(values: dict[str, Any]) -> ActuatorLimits:
     return ActuatorLimits(math.radians(p['elevator_limit_deg']), p['beta_min'], p['beta_max'])
 
 
-def make_reference(values: dict[str, Any], s0: PlantState) -> ReferenceGenerator:
-    """Reference generator started at the vehicle's first state ``s0``, with the configured step targets."""
+def make_reference(values: dict[str, Any], s0: PlantState | None = None) -> ReferenceGenerator:
+    """Reference generator, started at the vehicle's first state ``s0`` when given (see :func:`start_reference`)."""
     p = _merged(values)
     options = ReferenceOptions(bumpless_start=addition(p, 'bumpless_start'),
                                governor=addition(p, 'reference_governor'), governor_gain=p['governor_gain'],
                                limits=actuator_limits(p))
     gen = ReferenceGenerator(reference_params(p), control_period(p), options)
+    if s0 is not None:
+        start_reference(gen, p, s0)
+    return gen
+
+
+def start_reference(gen: ReferenceGenerator, values: dict[str, Any], s0: PlantState) -> None:
+    """Start ``gen`` from the vehicle's first state ``s0`` with the configured step targets."""
+    p = _merged(values)
     gen.reset(s0)
     gen.set_targets(s0.V + p['V_step'], s0.h + p['h_step'])
-    return gen
 
 
 def controller_params(values: dict[str, Any]) -> ControllerParams:

@@ -21,7 +21,9 @@ TOPIC_INTERNALS = '/hsv/controller/internals'
 TOPIC_SETPOINT = '/hsv/setpoint'
 
 STATE = ('V', 'h', 'gamma', 'theta', 'Q', 'alpha', 'delta_e', 'beta', 'beta_dot')
-REFERENCE = ('V_c', 'V_c_dot', 'h_c', 'h_c_dot', 'gamma_c', 'gamma_c_dot', 'V_governed', 'h_governed')
+#: What the controller tracks; a reference carrying only these is accepted (the governor flags are 0).
+TRACKED = ('V_c', 'V_c_dot', 'h_c', 'h_c_dot', 'gamma_c', 'gamma_c_dot')
+REFERENCE = (*TRACKED, 'V_governed', 'h_governed')
 COMMAND = ('delta_e_cmd', 'beta_cmd')
 SETPOINT = ('h_cmd', 'V_cmd')
 
@@ -81,7 +83,10 @@ def reference_values(r: Reference) -> list[float]:
 
 
 def reference_from(t: float, names: Sequence[str], values: Sequence[float]) -> Reference:
-    return Reference(t, *lookup(names, values, REFERENCE))
+    """A reference; the governor flags are optional (a reference from the paper's generator has none)."""
+    if 'V_governed' in names or 'h_governed' in names:
+        return Reference(t, *lookup(names, values, REFERENCE))
+    return Reference(t, *lookup(names, values, TRACKED))
 
 
 def command_values(c: ActuatorCommand) -> list[float]:

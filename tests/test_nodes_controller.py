@@ -55,7 +55,7 @@ def answers(h: Harness) -> list[tuple[int, dict[str, float]]]:
 
 def step(h: Harness, k: int, s: list[float], r: list[float], count: int) -> None:
     h.send(signals.TOPIC_STATE, k * PERIOD, signals.STATE, s)
-    h.send(signals.TOPIC_REFERENCE, k * PERIOD, signals.REFERENCE, r)
+    h.send(signals.TOPIC_REFERENCE, k * PERIOD, signals.TRACKED, r)
     assert h.spin_until(lambda: len(answers(h)) >= count and len(h.received[signals.TOPIC_INTERNALS]) >= count)
 
 
@@ -64,7 +64,7 @@ def test_steps_once_state_and_reference_of_a_stamp_are_in(harness: Harness, cont
     harness.send(signals.TOPIC_STATE, 0, signals.STATE, pairs[0][0])
     harness.settle()
     assert answers(harness) == []  # no reference of that stamp yet
-    harness.send(signals.TOPIC_REFERENCE, 0, signals.REFERENCE, pairs[0][1])
+    harness.send(signals.TOPIC_REFERENCE, 0, signals.TRACKED, pairs[0][1])
     assert harness.spin_until(lambda: len(answers(harness)) == 1)
     for k in (1, 2):
         step(harness, k, *pairs[k], k + 1)
@@ -86,7 +86,7 @@ def test_bad_message_is_ignored_and_the_last_good_input_kept(harness: Harness, c
     # The good input of step 1 on the other topic first, then the bad one, then the good one.
     other = signals.TOPIC_REFERENCE if topic == signals.TOPIC_STATE else signals.TOPIC_STATE
     good = {signals.TOPIC_STATE: (signals.STATE, pairs[1][0]),
-            signals.TOPIC_REFERENCE: (signals.REFERENCE, pairs[1][1])}
+            signals.TOPIC_REFERENCE: (signals.TRACKED, pairs[1][1])}
     harness.send(other, PERIOD, *good[other])
     names, values = list(good[topic][0]), list(good[topic][1])
     if bad == 'nan':
@@ -110,7 +110,7 @@ def test_stamp_going_back_is_rejected(harness: Harness, controller) -> None:
     step(harness, 0, *pairs[0], 1)
     step(harness, 1, *pairs[1], 2)
     harness.send(signals.TOPIC_STATE, 0, signals.STATE, [v + 1.0 for v in pairs[0][0]])
-    harness.send(signals.TOPIC_REFERENCE, 0, signals.REFERENCE, [v + 1.0 for v in pairs[0][1]])
+    harness.send(signals.TOPIC_REFERENCE, 0, signals.TRACKED, [v + 1.0 for v in pairs[0][1]])
     assert harness.spin_until(lambda: controller.rejected == 2)
     harness.settle()
     assert len(answers(harness)) == 2
