@@ -1,4 +1,4 @@
-"""ament_python package hsv_ros: core, nodes and the `hsv` tool."""
+"""ament_python package hsv_ros: core and ROS glue (hsv_ros), nodes, orchestration and the `hsv` tool (hsv_sil)."""
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -23,12 +23,12 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            # hsv_ros.entry imports each program's module only when started (Ctrl-C stays quiet).
-            'hsv = hsv_ros.entry:hsv',
-            'hsv_plant_node = hsv_ros.entry:plant_node',
-            'hsv_reference_node = hsv_ros.entry:reference_node',
-            'hsv_controller_node = hsv_ros.entry:controller_node',
-            'hsv_recorder_node = hsv_ros.entry:recorder_node',
+            # hsv_sil.entry imports each program's module only when started (Ctrl-C stays quiet).
+            'hsv = hsv_sil.entry:hsv',
+            'hsv_plant_node = hsv_sil.entry:plant_node',
+            'hsv_reference_node = hsv_sil.entry:reference_node',
+            'hsv_controller_node = hsv_sil.entry:controller_node',
+            'hsv_recorder_node = hsv_sil.entry:recorder_node',
         ],
     },
 )

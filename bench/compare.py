@@ -35,7 +35,10 @@ if engine == 'direct':
     from hsv_ros.simulation import simulate
     t0 = time.perf_counter(); simulate(values); print(time.perf_counter() - t0)
 else:
-    from hsv_ros.ros import sil
+    try:
+        from hsv_sil import suite as sil
+    except ImportError:  # a revision before the orchestration had a package of its own
+        from hsv_ros.ros import sil
     path = Path(tempfile.mkdtemp()) / 'run.mcap' if engine == 'inproc_recorded' else None
     t0 = time.perf_counter()
     sil.run('processes' if engine == 'processes' else 'inproc', values, record_path=path)

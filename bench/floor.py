@@ -36,7 +36,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 
 ROLES = ('reference', 'controller', 'recorder')
@@ -57,8 +57,8 @@ class Reference(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('floor_reference', **kwargs)
         self._out = _bytes(signals.REFERENCE)
-        self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
-        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
+        self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, topics.RELIABLE)
+        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, topics.RELIABLE, raw=True)
 
     def _on_state(self, data: bytes) -> None:
         self._out[4:12] = data[4:12]
@@ -72,10 +72,10 @@ class Controller(Node):
         super().__init__('floor_controller', **kwargs)
         self._cmd, self._int = _bytes(signals.COMMAND), _bytes(signals.INTERNALS)
         self._state = self._ref = self._done = (-1, 0)
-        self._cmd_pub = self.create_publisher(JointState, signals.TOPIC_COMMAND, qos.RELIABLE)
-        self._int_pub = self.create_publisher(JointState, signals.TOPIC_INTERNALS, qos.RELIABLE)
-        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
-        self.create_subscription(JointState, signals.TOPIC_REFERENCE, self._on_ref, qos.RELIABLE, raw=True)
+        self._cmd_pub = self.create_publisher(JointState, signals.TOPIC_COMMAND, topics.RELIABLE)
+        self._int_pub = self.create_publisher(JointState, signals.TOPIC_INTERNALS, topics.RELIABLE)
+        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, topics.RELIABLE, raw=True)
+        self.create_subscription(JointState, signals.TOPIC_REFERENCE, self._on_ref, topics.RELIABLE, raw=True)
 
     def _on_state(self, data: bytes) -> None:
         self._state = _stamp(data)
@@ -104,7 +104,7 @@ class Recorder(Node):
         super().__init__('floor_recorder', **kwargs)
         self.received: list[bytes] = []
         for topic, msg_type in self.TOPICS.items():
-            self.create_subscription(msg_type, topic, self.received.append, qos.RELIABLE, raw=True)
+            self.create_subscription(msg_type, topic, self.received.append, topics.RELIABLE, raw=True)
 
 
 class Plant(Node):
@@ -116,9 +116,9 @@ class Plant(Node):
         self.k = 0
         self.limit = 0  #: the last step to publish: the exchange stops there
         self.times: list[float] = []
-        self._clock_pub = self.create_publisher(ClockMsg, signals.TOPIC_CLOCK, qos.CLOCK)
-        self.state_pub = self.create_publisher(JointState, signals.TOPIC_STATE, qos.RELIABLE)
-        self.cmd_sub = self.create_subscription(JointState, signals.TOPIC_COMMAND, self._on_cmd, qos.RELIABLE,
+        self._clock_pub = self.create_publisher(ClockMsg, signals.TOPIC_CLOCK, topics.CLOCK_QOS)
+        self.state_pub = self.create_publisher(JointState, signals.TOPIC_STATE, topics.RELIABLE)
+        self.cmd_sub = self.create_subscription(JointState, signals.TOPIC_COMMAND, self._on_cmd, topics.RELIABLE,
                                                 raw=True)
 
     def publish(self) -> None:

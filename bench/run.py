@@ -119,7 +119,7 @@ def throughput(duration: float, reps: int, warmup: int, periods: int) -> dict[st
         period) per pattern; the medians over repetitions of the paired ``ratios`` and
         ``stepping_ratios`` to the direct engine and of the ``bounds`` (:func:`bounds`).
     """
-    from hsv_ros.ros import sil
+    from hsv_sil import suite
 
     values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration}
     steps = components.step_count(values)
@@ -136,7 +136,7 @@ def throughput(duration: float, reps: int, warmup: int, periods: int) -> dict[st
             path = tmp / f'{engine}.mcap'
             path.unlink(missing_ok=True)
             t0 = time.perf_counter()
-            record_ = sil.run(engine, values, record_path=path if record else None, scenario='bench')
+            record_ = suite.run(engine, values, record_path=path if record else None, scenario='bench')
             wall = time.perf_counter() - t0
             # The stepping spans states 0 .. N-1: N-1 periods; scale it to the run's N.
             return wall, record_.meta['stepping_time'] * steps / (steps - 1)
@@ -189,11 +189,11 @@ def bounds(direct_us: float, floor_us: dict[str, float], mcap_us: float) -> dict
 
 def free_run(duration: float) -> dict[str, Any]:
     """Free-run at 1x real time: the plant's latency statistics."""
-    from hsv_ros.ros import sil
+    from hsv_sil.inproc import run_inproc
     values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration,
               'lockstep': False, 'real_time_factor': 1.0}
     t0 = time.perf_counter()
-    record = sil.run_inproc(values)
+    record = run_inproc(values)
     stats = dict(record.meta.get('free_run_stats') or {})
     stats['wall_time_s'] = time.perf_counter() - t0
     return stats

@@ -21,7 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros.ros.cdr import serialize
-from hsv_ros.ros.qos import RELIABLE
+from hsv_ros.ros.topics import RELIABLE
 from hsv_ros.signals import STATE
 
 EXECUTORS = {'events': EventsExecutor, 'single_threaded': SingleThreadedExecutor}

@@ -19,7 +19,7 @@ from hsv_ros.control import IIController
 from hsv_ros.parameters import CONTROLLER
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
@@ -45,13 +45,14 @@ class ControllerNode(InputChecks, Node):
         self._stepped_ns = -1
         self._state_codec = JointStateCodec()
         self._reference_codec = JointStateCodec()
-        self._command_codec = JointStateCodec(signals.COMMAND)
-        self._internals_codec = JointStateCodec(signals.INTERNALS)
+        self._command_codec = JointStateCodec(topics.COMMAND.signals)
+        self._internals_codec = JointStateCodec(topics.INTERNALS.signals)
         self._command_bytes = self._internals_bytes = b''
-        self._cmd_pub = self.create_publisher(JointState, signals.TOPIC_COMMAND, qos.RELIABLE)
-        self._int_pub = self.create_publisher(JointState, signals.TOPIC_INTERNALS, qos.RELIABLE)
-        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
-        self.create_subscription(JointState, signals.TOPIC_REFERENCE, self._on_reference, qos.RELIABLE, raw=True)
+        self._cmd_pub = self.create_publisher(JointState, topics.COMMAND.name, topics.COMMAND.qos)
+        self._int_pub = self.create_publisher(JointState, topics.INTERNALS.name, topics.INTERNALS.qos)
+        self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
+        self.create_subscription(JointState, topics.REFERENCE.name, self._on_reference, topics.REFERENCE.qos,
+                                 raw=True)
 
     def _apply(self, changed: dict[str, Any]) -> None:
         gains = {k: v for k, v in changed.items() if k in IIController.RUNTIME_GAINS}

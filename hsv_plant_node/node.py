@@ -35,7 +35,7 @@ from hsv_ros import components, signals
 from hsv_ros.control.controller import ActuatorCommand
 from hsv_ros.parameters import PLANT, ConfigError
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, run
@@ -89,7 +89,7 @@ class PlantNode(InputChecks, Node):
         s0 = self.plant.output()
         self._held = (s0.delta_e, s0.beta)  # zero-order hold before the first command: stay put
         self._last_cmd_ns = -1
-        self._state_codec = JointStateCodec(signals.STATE)
+        self._state_codec = JointStateCodec(topics.STATE.signals)
         self._command_codec = JointStateCodec()
         self._state_bytes = b''
         self._published_at = 0.0
@@ -99,11 +99,11 @@ class PlantNode(InputChecks, Node):
         self._missed = 0
         self._late = 0
 
-        self._clock_pub = self.create_publisher(ClockMsg, signals.TOPIC_CLOCK, qos.CLOCK)
-        self._state_pub = self.create_publisher(JointState, signals.TOPIC_STATE, qos.RELIABLE)
+        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos)
+        self._state_pub = self.create_publisher(JointState, topics.STATE.name, topics.STATE.qos)
         self._cmd_sub = self.create_subscription(
-            JointState, signals.TOPIC_COMMAND,
-            self._on_command_lockstep if self.lockstep else self._on_command_free_run, qos.RELIABLE, raw=True)
+            JointState, topics.COMMAND.name,
+            self._on_command_lockstep if self.lockstep else self._on_command_free_run, topics.COMMAND.qos, raw=True)
         self._timer = None
         self._start_wait = time.monotonic()
         self._peer_timer = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
@@ -114,8 +114,8 @@ class PlantNode(InputChecks, Node):
         """Reference and controller matched, and every state subscriber the graph knows of."""
         subs = self._state_pub.get_subscription_count()
         pubs = self._cmd_sub.get_publisher_count()
-        return (subs >= max(self.state_subscribers, self.count_subscribers(signals.TOPIC_STATE))
-                and pubs >= max(COMMAND_PUBLISHERS, self.count_publishers(signals.TOPIC_COMMAND)))
+        return (subs >= max(self.state_subscribers, self.count_subscribers(topics.STATE.name))
+                and pubs >= max(COMMAND_PUBLISHERS, self.count_publishers(topics.COMMAND.name)))
 
     def _wait_for_peers(self) -> None:
         waited = time.monotonic() - self._start_wait

@@ -17,7 +17,7 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
   delivered but no callback has handled yet, then finishes the file.
 
 Parameters: ``output`` (file; default ``hsv_<UTC time>.mcap``), ``topics`` (default:
-every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
+every topic of :data:`hsv_ros.ros.topics.TOPICS`), ``compression``
 (``zstd``, ``lz4`` or ``none``).
 """
 from __future__ import annotations
@@ -38,21 +38,16 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.time import Time
 
 from hsv_ros.parameters import ConfigError
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
-from hsv_ros.ros.messages import TOPIC_TYPES, message_class
+from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run
+from hsv_ros.ros.topics import CLOCK, RECORDING, TOPICS
 
 NODE_NAME = 'hsv_recorder_node'
-CLOCK_TOPIC = '/clock'
-
-#: What the recorder subscribes with: every sample of a lock-step run must arrive.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def _metadata_records(path: str) -> dict[str, dict[str, str]]:
@@ -80,14 +75,14 @@ class RecorderNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         default_output = datetime.now(UTC).strftime('hsv_%Y%m%d_%H%M%S.mcap')
         output = self._declare('output', default_output, 'MCAP file to write (overwritten if it exists).')
-        topics = self._declare('topics', list(TOPIC_TYPES), 'Topics to record; each must be one of the hsv topics.')
+        topics = self._declare('topics', list(TOPICS), 'Topics to record; each must be one of the hsv topics.')
         compression = self._declare('compression', 'zstd', 'Chunk compression: zstd, lz4 or none.')
         metadata = self._declare('metadata', '', 'YAML file of MCAP metadata records to attach '
                                  '({record name: {key: value}}), e.g. how the run was made; empty for none.')
-        unknown = [t for t in topics if t not in TOPIC_TYPES]
+        unknown = [t for t in topics if t not in TOPICS]
         if unknown:
             raise ConfigError(f'{NODE_NAME}: cannot record {", ".join(unknown)}: type unknown '
-                              f'(known: {", ".join(TOPIC_TYPES)})')
+                              f'(known: {", ".join(TOPICS)})')
         records = _metadata_records(metadata) if metadata else {}
         try:
             self._bag = BagWriter(output, compression=compression)
@@ -101,11 +96,11 @@ class RecorderNode(Node):
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
         self._ros_clock = self.get_clock()
         self._on_sim_time = self._ros_clock.ros_time_is_active
-        self._clock_recorded = CLOCK_TOPIC in topics
+        self._clock_recorded = CLOCK.name in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
         self._recording: dict[str, Subscription] = {
-            topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
-                                            partial(self._receive, topic), RECORD_QOS, raw=True)
+            topic: self.create_subscription(message_class(TOPICS[topic].type_name), topic,
+                                            partial(self._receive, topic), RECORDING, raw=True)
             for topic in topics}
         self.get_logger().info(f'recording {len(topics)} topics to {self._bag.path}')
 
@@ -138,7 +133,7 @@ class RecorderNode(Node):
         """Also hand every recorded message of ``topic`` (its CDR bytes) to ``sink``, once written.
 
         A node in the same process that needs the samples takes them here instead of
-        subscribing a second time (:func:`hsv_ros.ros.sil.run_inproc`).
+        subscribing a second time (:func:`hsv_sil.inproc.run_inproc`).
 
         :raises ValueError: a topic that is not recorded.
         """
@@ -189,7 +184,7 @@ class RecorderNode(Node):
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
             stamp_ns = sec * 1_000_000_000 + nanosec
             self._stamps[topic].append(stamp_ns)
-            if topic == CLOCK_TOPIC:
+            if topic == CLOCK.name:
                 self._tick(stamp_ns)
         if self._counts[topic] == 0:
             self._add_topic(topic)
@@ -214,7 +209,7 @@ class RecorderNode(Node):
         return out
 
     def _add_topic(self, topic: str) -> None:
-        type_name = TOPIC_TYPES[topic]
+        type_name = TOPICS[topic].type_name
         publishers = self.get_publishers_info_by_topic(topic)
         hashes = [str(p.topic_type_hash) for p in publishers if str(p.topic_type_hash).startswith('RIHS')]
         self._bag.add_topic(topic, type_name, [p.qos_profile for p in publishers],

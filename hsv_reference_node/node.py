@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from hsv_ros import components, signals
 from hsv_ros.parameters import REFERENCE
 from hsv_ros.reference import ReferenceGenerator
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
@@ -38,11 +38,11 @@ class ReferenceNode(InputChecks, Node):
         self.rejected = 0
         self._last_ns = -1
         self._state_codec = JointStateCodec()
-        self._reference_codec = JointStateCodec(signals.REFERENCE)
+        self._reference_codec = JointStateCodec(topics.REFERENCE.signals)
         self._reference_bytes = b''
-        self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
-        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
-        self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT)
+        self._pub = self.create_publisher(JointState, topics.REFERENCE.name, topics.REFERENCE.qos)
+        self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
+        self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT.qos)
 
     def _on_state(self, data: bytes) -> None:
         checked = self._checked(self._state_codec, data, signals.state_from, 'state')

@@ -65,18 +65,18 @@ class Harness:
     def publisher(self, topic: str, msg_type: Any = None, qos: Any = None) -> Any:
         from sensor_msgs.msg import JointState
 
-        from hsv_ros.ros import qos as hsv_qos
+        from hsv_ros.ros import topics as hsv_topics
 
         if topic not in self.publishers:
             self.publishers[topic] = self.probe.create_publisher(msg_type or JointState, topic,
-                                                                 qos or hsv_qos.RELIABLE)
+                                                                 qos or hsv_topics.RELIABLE)
         return self.publishers[topic]
 
     def listen(self, *topics: str) -> None:
         """Record what arrives on ``topics`` as ``(stamp_ns, {name: value})``."""
         from sensor_msgs.msg import JointState
 
-        from hsv_ros.ros import qos as hsv_qos
+        from hsv_ros.ros import topics as hsv_topics
         from hsv_ros.ros.messages import stamp_ns
 
         def receive(topic: str, msg: JointState) -> None:
@@ -85,7 +85,7 @@ class Harness:
         for topic in topics:
             self.received[topic] = []
             self.subscriptions[topic] = self.probe.create_subscription(
-                JointState, topic, partial(receive, topic), hsv_qos.RELIABLE)
+                JointState, topic, partial(receive, topic), hsv_topics.RELIABLE)
 
     def send(self, topic: str, ns: int, names: Sequence[str], values: Sequence[float], qos: Any = None) -> None:
         """Publish a JointState (any names and values, even inconsistent ones) stamped ``ns``."""

@@ -24,7 +24,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from hsv_ros import signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.bag import (
     BagError,
     BagReader,
@@ -178,7 +178,7 @@ def test_offered_qos_profiles_are_what_rosbags_expects(run_file: Path) -> None:
 
 
 def test_qos_yaml_is_the_rosbag2_v9_text() -> None:
-    assert qos_yaml([qos.RELIABLE]) == (
+    assert qos_yaml([topics.RELIABLE]) == (
         '- history: keep_last\n  depth: 100\n  reliability: reliable\n  durability: volatile\n'
         '  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 0\n    nsec: 0\n'
         '  liveliness: system_default\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n'
@@ -279,7 +279,7 @@ def state_message(i: int) -> bytes:
 def write_numbered(path: Path, count: int, compression: str, chunk_size: int) -> None:
     with BagWriter(path, compression=compression, chunk_size=chunk_size) as bag:
         bag.add_metadata('hsv_run', {'engine': 'test'})
-        bag.add_topic(signals.TOPIC_STATE, JOINT_STATE, qos.RELIABLE)
+        bag.add_topic(signals.TOPIC_STATE, JOINT_STATE, topics.RELIABLE)
         for i in range(count):
             bag.write(signals.TOPIC_STATE, state_message(i), i * 10_000_000)
 
@@ -314,7 +314,7 @@ def test_recover_keeps_every_chunk_that_ends_before_the_cut(compression: str, tm
 
 SIGKILL_WRITER = '''
 import os, sys
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagWriter
 from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import joint_state
@@ -323,7 +323,7 @@ def state_message(i):  # as in test_bag.state_message
 path = sys.argv[1]
 with BagWriter(path, compression='zstd', chunk_size=4096) as bag:
     bag.add_metadata('hsv_run', {'engine': 'test'})
-    bag.add_topic('/hsv/state', 'sensor_msgs/msg/JointState', qos.RELIABLE)
+    bag.add_topic('/hsv/state', 'sensor_msgs/msg/JointState', topics.RELIABLE)
     size, i = os.path.getsize(path), 0
     while True:
         bag.write('/hsv/state', state_message(i), i * 10_000_000)

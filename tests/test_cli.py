@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from hsv_ros.cli import main
+from hsv_sil.cli import main
 
 
 def png_size(path: Path) -> tuple[int, int]:
@@ -78,7 +78,7 @@ def test_plot_from_recordings(tmp_path: Path) -> None:
 
 
 def _hsv(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, '-m', 'hsv_ros.cli', *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run([sys.executable, '-m', 'hsv_sil.cli', *args], capture_output=True, text=True, timeout=60)
 
 
 @pytest.mark.parametrize(('args', 'message'), [

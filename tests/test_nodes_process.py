@@ -63,7 +63,7 @@ def test_signal_stops_a_waiting_controller_cleanly(ros_context, ros_domain_id: i
 
 
 #: Our code in a traceback: the console script's program, its packages, rclpy.
-OURS = ('hsv_ros/entry.py', *(f'/{p}/' for p in ('hsv_ros', 'hsv_plant_node', 'hsv_reference_node',
+OURS = ('hsv_sil/entry.py', *(f'/{p}/' for p in ('hsv_ros', 'hsv_sil', 'hsv_plant_node', 'hsv_reference_node',
                                                  'hsv_controller_node', 'hsv_recorder_node', 'rclpy')))
 
 
@@ -125,7 +125,7 @@ def _communicate(proc: subprocess.Popen[str], timeout: float) -> tuple[str, bool
 
 def test_entry_point_takes_an_interrupted_import_for_a_ctrl_c(tmp_path: Path, monkeypatch) -> None:
     """rclpy's C-extension loader turns a KeyboardInterrupt into an ImportError; other import errors stay."""
-    from hsv_ros.entry import _start
+    from hsv_sil.entry import _start
 
     (tmp_path / 'hsv_test_interrupted.py').write_text(
         'try:\n    raise KeyboardInterrupt\nexcept KeyboardInterrupt as exc:\n'

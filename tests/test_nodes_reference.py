@@ -9,7 +9,7 @@ from ros_fixtures import Harness
 from hsv_ros import components, signals
 from hsv_ros.parameters import defaults
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
@@ -99,7 +99,7 @@ def test_setpoint_changes_the_targets(harness: Harness, reference, before_first_
     states = [state(k) for k in range(3)]
 
     def send_setpoint() -> None:
-        harness.send(signals.TOPIC_SETPOINT, 0, signals.SETPOINT, [targets[1], targets[0]], qos=qos.SETPOINT)
+        harness.send(signals.TOPIC_SETPOINT, 0, signals.SETPOINT, [targets[1], targets[0]], qos=topics.SETPOINT_QOS)
         assert harness.spin_until(lambda: reference.targets == targets), 'setpoint not applied'
 
     if before_first_state:
@@ -125,7 +125,7 @@ def test_setpoint_changes_the_targets(harness: Harness, reference, before_first_
 def test_bad_setpoint_is_ignored(harness: Harness, reference) -> None:
     step(harness, 0, state(0), 1)
     before = (reference.generator.V_cmd, reference.generator.h_cmd)
-    harness.send(signals.TOPIC_SETPOINT, 0, ['h_cmd'], [35000.0], qos=qos.SETPOINT)
+    harness.send(signals.TOPIC_SETPOINT, 0, ['h_cmd'], [35000.0], qos=topics.SETPOINT_QOS)
     assert harness.spin_until(lambda: reference.rejected == 1)
     assert (reference.generator.V_cmd, reference.generator.h_cmd) == before
     assert before == (state(0)[0] + defaults()['V_step'], state(0)[1] + defaults()['h_step'])

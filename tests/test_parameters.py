@@ -72,7 +72,11 @@ def test_ros_parameter_file_round_trips(tmp_path):
 
 def test_core_never_imports_rclpy():
     code = ('import sys, pkgutil, importlib, hsv_ros\n'
-            'for m in pkgutil.walk_packages(hsv_ros.__path__, "hsv_ros."):\n'
-            '    if not m.name.startswith("hsv_ros.ros"): importlib.import_module(m.name)\n'
+            'def walk(package):\n'
+            '    for m in pkgutil.iter_modules(package.__path__, package.__name__ + "."):\n'
+            '        if m.name != "hsv_ros.ros":\n'
+            '            module = importlib.import_module(m.name)\n'
+            '            if m.ispkg: walk(module)\n'
+            'walk(hsv_ros)\n'
             'assert "rclpy" not in sys.modules, sorted(k for k in sys.modules if "rcl" in k)\n')
     subprocess.run([sys.executable, '-c', code], check=True)

@@ -21,7 +21,7 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 
 from hsv_recorder_node.node import RecorderNode
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagReader, type_hash
 from hsv_ros.ros.messages import joint_state
 from hsv_ros.signals import STATE, TOPIC_CLOCK, TOPIC_STATE
@@ -73,7 +73,7 @@ def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> N
     try:
         executor.add_node(rec)
         executor.add_node(source)
-        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
         assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
         rec.add_metadata('hsv_run', {'engine': 'test'})
         before = time.time_ns()
@@ -107,7 +107,7 @@ def test_close_takes_what_dds_already_delivered(ros_context: Context, tmp_path: 
     executor = EventsExecutor(context=ros_context)
     try:
         executor.add_node(source)  # the recorder is never spun
-        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
         assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
         for k, row in enumerate(state_rows(count)):
             publisher.publish(joint_state(k * 10_000_000, STATE, row))
@@ -145,8 +145,8 @@ def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context:
     try:
         executor.add_node(rec)
         executor.add_node(source)
-        clock_pub = source.create_publisher(Clock, TOPIC_CLOCK, qos.CLOCK)
-        state_pub = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        clock_pub = source.create_publisher(Clock, TOPIC_CLOCK, topics.CLOCK_QOS)
+        state_pub = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
         assert spin_until(executor, lambda: state_pub.get_subscription_count() > 0
                           and clock_pub.get_subscription_count() > 0), 'recorder never matched'
         rows = state_rows(5)
@@ -185,7 +185,7 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
     executor = EventsExecutor(context=ros_context)
     try:
         executor.add_node(source)
-        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
         assert spin_until(executor, lambda: publisher.get_subscription_count() > 0 or process.poll() is not None,
                           timeout=20)
         assert process.poll() is None, process.communicate()[1]
@@ -219,7 +219,7 @@ def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -
     try:
         executor.add_node(rec)
         executor.add_node(source)
-        publisher = source.create_publisher(JointState, TOPIC_STATE, qos.RELIABLE)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
         assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
         for k in sent:
             publisher.publish(joint_state(k * 10_000_000, STATE, state_rows(1)[0]))

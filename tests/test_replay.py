@@ -26,15 +26,15 @@ def direct_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope='module')
 def inproc_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from hsv_ros.ros import sil
+    from hsv_sil import suite
 
     path = tmp_path_factory.mktemp('replay') / 'inproc.mcap'
-    sil.run('inproc', VALUES, record_path=path, scenario='test')
+    suite.run('inproc', VALUES, record_path=path, scenario='test')
     return path
 
 
 def _hsv(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, '-m', 'hsv_ros.cli', *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run([sys.executable, '-m', 'hsv_sil.cli', *args], capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.parametrize('fixture', ['direct_file', 'inproc_file'])
@@ -60,8 +60,8 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
 
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.messages import stamp_ns
-    from hsv_ros.ros.qos import RELIABLE
-    from hsv_ros.ros.replay import Player, PlayOptions
+    from hsv_ros.ros.topics import RELIABLE
+    from hsv_sil.replay import Player, PlayOptions
 
     listener = Node('listener', context=ros_context)
     got: list[JointState] = []
@@ -105,11 +105,11 @@ def test_offered_qos_is_matched() -> None:
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
     from hsv_ros.ros.bag import qos_yaml
-    from hsv_ros.ros.qos import RELIABLE, SETPOINT
-    from hsv_ros.ros.replay import qos_from_offered
+    from hsv_ros.ros.topics import RELIABLE, SETPOINT_QOS
+    from hsv_sil.replay import qos_from_offered
 
     assert qos_from_offered(qos_yaml([RELIABLE])).reliability == ReliabilityPolicy.RELIABLE
-    latched = qos_from_offered(qos_yaml([SETPOINT]))
+    latched = qos_from_offered(qos_yaml([SETPOINT_QOS]))
     assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL and latched.depth == 1
     from rclpy.qos import qos_profile_sensor_data
     mixed = qos_from_offered(qos_yaml([RELIABLE, qos_profile_sensor_data]))
@@ -122,7 +122,7 @@ def test_topic_of_unknown_type_is_skipped_with_a_warning(tmp_path: Path, ros_con
     from hsv_ros.ros.bag import BagReader, BagWriter
     from hsv_ros.ros.cdr import serialize
     from hsv_ros.ros.messages import joint_state
-    from hsv_ros.ros.replay import Player, PlayOptions
+    from hsv_sil.replay import Player, PlayOptions
 
     path = tmp_path / 'mixed.mcap'
     with BagWriter(path) as bag:

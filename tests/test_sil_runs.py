@@ -23,7 +23,7 @@ def assert_bitwise_equal(sil, direct) -> None:
 
 @pytest.mark.parametrize('case', ['minus40', 'plus40'])
 def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str) -> None:
-    from hsv_ros.ros.sil import run_inproc
+    from hsv_sil.inproc import run_inproc
 
     values = {'duration': 3.0, 'uncertainty_case': case}
     seen: list[float] = []
@@ -36,7 +36,7 @@ def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str)
 
 
 def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int) -> None:
-    from hsv_ros.ros.sil import run_processes
+    from hsv_sil.processes import run_processes
 
     values = {'duration': 1.0, 'uncertainty_case': 'minus40'}
     record = run_processes(values, domain_id=ros_domain_id)
@@ -47,7 +47,7 @@ def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int) -> None
 
 
 def test_free_run_measures_command_latency(ros_domain_id: int) -> None:
-    from hsv_ros.ros.sil import run_inproc
+    from hsv_sil.inproc import run_inproc
 
     record = run_inproc({'duration': 1.0, 'lockstep': False, 'real_time_factor': 5.0}, domain_id=ros_domain_id)
     stats = record.meta['free_run_stats']
@@ -61,15 +61,15 @@ def test_extra_nodes_spin_with_the_run_and_are_destroyed(ros_domain_id: int) -> 
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from hsv_ros.ros import qos
-    from hsv_ros.ros.sil import run_inproc
+    from hsv_ros.ros import topics
+    from hsv_sil.inproc import run_inproc
 
     counted: list[int] = []
     made: list[Node] = []
 
     def counter(context) -> Node:
         node = Node('test_counter', context=context)
-        node.create_subscription(JointState, signals.TOPIC_STATE, lambda msg: counted.append(1), qos.RELIABLE)
+        node.create_subscription(JointState, signals.TOPIC_STATE, lambda msg: counted.append(1), topics.RELIABLE)
         made.append(node)
         return node
 
@@ -82,7 +82,7 @@ def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id:
     """The recorder as its own process: one message per step on every topic, and the run's metadata."""
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.run_bag import parameters_from_metadata
-    from hsv_ros.ros.sil import run
+    from hsv_sil.suite import run
 
     path = tmp_path / 'processes.mcap'
     values = {'duration': 0.5, 'uncertainty_case': 'plus40'}
@@ -102,7 +102,7 @@ def graph_probe(graph: dict[str, object]):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from hsv_ros.ros import qos
+    from hsv_ros.ros import topics
 
     def probe(context) -> Node:
         node = Node('test_probe', context=context)
@@ -111,7 +111,7 @@ def graph_probe(graph: dict[str, object]):
             if not graph:
                 graph['nodes'] = node.get_node_names()
                 graph['clock_subscribers'] = node.count_subscribers(signals.TOPIC_CLOCK)
-        node.create_subscription(JointState, signals.TOPIC_STATE, first_state, qos.RELIABLE)
+        node.create_subscription(JointState, signals.TOPIC_STATE, first_state, topics.RELIABLE)
         return node
     return probe
 
@@ -123,7 +123,8 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
 
     from hsv_recorder_node.node import RecorderNode
     from hsv_ros.ros.bag import BagReader
-    from hsv_ros.ros.sil import COLLECTOR, run_inproc
+    from hsv_sil.collector import COLLECTOR
+    from hsv_sil.inproc import run_inproc
 
     path = tmp_path / 'inproc.mcap'
     graph: dict[str, object] = {}
@@ -146,7 +147,8 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
 
 
 def test_without_a_recorder_the_run_subscribes_itself(ros_domain_id: int) -> None:
-    from hsv_ros.ros.sil import COLLECTOR, run_inproc
+    from hsv_sil.collector import COLLECTOR
+    from hsv_sil.inproc import run_inproc
 
     graph: dict[str, object] = {}
     record = run_inproc({'duration': 0.3}, domain_id=ros_domain_id, extra_nodes=[graph_probe(graph)])

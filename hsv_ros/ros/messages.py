@@ -9,16 +9,6 @@ from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-#: Message type of each topic (DESIGN.md).
-TOPIC_TYPES = {
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    '/hsv/state': 'sensor_msgs/msg/JointState',
-    '/hsv/reference': 'sensor_msgs/msg/JointState',
-    '/hsv/actuator_cmd': 'sensor_msgs/msg/JointState',
-    '/hsv/controller/internals': 'sensor_msgs/msg/JointState',
-    '/hsv/setpoint': 'sensor_msgs/msg/JointState',
-}
-
 
 def message_class(type_name: str) -> type:
     """The Python class of ``pkg/msg/Type``.

@@ -26,10 +26,11 @@ from rclpy.task import Future
 
 from hsv_ros import parameters
 from hsv_ros.parameters import SPEC_BY_NAME, ConfigError, ParamSpec
+from hsv_ros.ros.spin import spin_until
 
 #: Exit codes of the node executables.
 EXIT_OK, EXIT_ABORTED, EXIT_CONFIG = 0, 1, 2
-SPIN_SLICE = 1.0  #: s; see :func:`spin`
+SPIN_SLICE = 1.0  #: s a node's executor waits for its end at a time
 
 
 def _constraints(spec: ParamSpec) -> str:
@@ -110,20 +111,6 @@ def declare_parameters(node: Node, section: str,
     return values
 
 
-def spin(executor: Any, until: Future | None = None) -> None:
-    """Spin ``executor`` until ``until`` completes (forever when ``None``).
-
-    rclpy 7.1.6's ``EventsExecutor.spin()`` and ``spin_until_future_complete()``
-    without a timeout busy-wait holding the GIL and run no callback, so it always
-    gets a finite one here.
-
-    :raises ExternalShutdownException: the context was shut down (SIGTERM).
-    """
-    future = Future() if until is None else until
-    while not future.done():
-        executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE)
-
-
 def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Body of every node's ``main``: init, build, spin on an EventsExecutor, shut down.
 
@@ -165,7 +152,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         executor = EventsExecutor()
         executor.add_node(node)
         finished = getattr(node, 'finished', None)
-        spin(executor, finished)
+        spin_until(executor, until=Future() if finished is None else finished, slice_s=SPIN_SLICE)
         if finished is not None:
             code = node.exit_code()
             if getattr(node, 'abort_reason', None):

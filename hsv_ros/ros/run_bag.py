@@ -16,33 +16,19 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME, defaults, specs_for
-from hsv_ros.ros import qos
 from hsv_ros.ros.bag import HSV_ROS_VERSION, BagReader, BagWriter
 from hsv_ros.ros.cdr import serialize
-from hsv_ros.ros.messages import TOPIC_TYPES, clock, joint_state, seconds_to_ns, stamp_ns
+from hsv_ros.ros.messages import clock, joint_state, seconds_to_ns, stamp_ns
+from hsv_ros.ros.topics import JOINT_STATE, RELIABLE, TOPICS
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-
-#: The QoS each topic's publisher offers (what a recording of the node suite shows).
-TOPIC_QOS: dict[str, QoSProfile] = {
-    signals.TOPIC_CLOCK: qos.CLOCK,
-    signals.TOPIC_STATE: qos.RELIABLE,
-    signals.TOPIC_REFERENCE: qos.RELIABLE,
-    signals.TOPIC_COMMAND: qos.RELIABLE,
-    signals.TOPIC_INTERNALS: qos.RELIABLE,
-    signals.TOPIC_SETPOINT: qos.SETPOINT,
-}
-
 #: Publication order within one control period (DESIGN.md "Stepping").
-STEP_ORDER = (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
-              signals.TOPIC_INTERNALS, signals.TOPIC_SETPOINT)
+STEP_ORDER = tuple(TOPICS)
 
 RUN_RECORD = 'hsv_run'
 PARAMETERS_RECORD = 'hsv_parameters'
@@ -69,7 +55,8 @@ def write_run(record: RunRecord, path: str | os.PathLike[str],
         for name, data in (metadata or {}).items():
             bag.add_metadata(name, data)
         for topic in sorted({e[2] for e in events}, key=lambda t: (_rank(t), t)):
-            bag.add_topic(topic, TOPIC_TYPES.get(topic, JOINT_STATE), TOPIC_QOS.get(topic, qos.RELIABLE))
+            known = TOPICS.get(topic)
+            bag.add_topic(topic, known.type_name if known else JOINT_STATE, known.qos if known else RELIABLE)
         for ns, _, topic, k in events:
             if topic == signals.TOPIC_CLOCK:
                 msg: Any = clock(ns)

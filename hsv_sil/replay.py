@@ -1,42 +1,26 @@
-"""Replay a recorded run: publish it with its timing, or re-verify the controller against it.
+"""Replay a recorded run: publish it with its timing, as ``ros2 bag play`` does.
 
 :class:`Player` mirrors ``ros2 bag play``: recorded CDR bytes are published as
 they are (no decoding), at the recorded log-time spacing divided by ``rate``, with
 the QoS the recording's publishers offered; ``--clock`` publishes ``/clock`` with
 the playback time, ``--loop`` repeats, ``--start-offset`` skips the beginning,
 remaps rename topics.
-
-:func:`verify_controller` drives a fresh controller node, configured from the
-file's metadata, with the recorded ``/hsv/state`` and ``/hsv/reference`` in
-lock-step, and compares every command it answers with the recorded
-``/hsv/actuator_cmd`` bit for bit.
 """
 from __future__ import annotations
 
 import math
-import struct
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-import rclpy
 import yaml
-from rclpy.context import Context
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
 
-from hsv_ros import signals
-from hsv_ros.parameters import CONTROLLER, specs_for, validate
+from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagMessage, BagReader
-from hsv_ros.ros.messages import clock, message_class, stamp_ns
-from hsv_ros.ros.qos import RELIABLE
-from hsv_ros.ros.run_bag import parameters_from_metadata
+from hsv_ros.ros.messages import clock, message_class
 
 
 class ReplayError(Exception):
@@ -50,7 +34,7 @@ _POLICIES = {
 }
 
 
-def qos_from_offered(text: str, default: QoSProfile = RELIABLE) -> QoSProfile:
+def qos_from_offered(text: str, default: QoSProfile = topics.RELIABLE) -> QoSProfile:
     """A publisher QoS that matches what the recording's publishers offered.
 
     As ``ros2 bag play``: RELIABLE only if every recorded publisher offered it,
@@ -112,7 +96,7 @@ class Player:
         for topic, info in reader.topics.items():
             if topic not in wanted or topic in options.exclude_topics:
                 continue
-            if options.clock_hz is not None and topic == signals.TOPIC_CLOCK:
+            if options.clock_hz is not None and topic == topics.CLOCK.name:
                 continue  # --clock replaces the recorded clock
             try:
                 cls = message_class(info.type_name)
@@ -126,7 +110,7 @@ class Player:
             self.warn(f'topic(s) not in {reader.path.name}: {", ".join(sorted(missing))}')
         self.clock_pub = None
         if options.clock_hz is not None:
-            self.clock_pub = node.create_publisher(type(clock(0)), '/clock', 10)
+            self.clock_pub = node.create_publisher(type(clock(0)), topics.CLOCK.name, topics.CLOCK.qos)
 
     def _messages(self) -> Iterable[BagMessage]:
         first = self.reader.start_ns + round(self.options.start_offset * 1e9)
@@ -177,130 +161,3 @@ class Player:
     def _publish_clock(self, ns: int) -> None:
         assert self.clock_pub is not None
         self.clock_pub.publish(clock(ns))
-
-
-# --- Controller re-verification -------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Mismatch:
-    """The first command that differs from the recording."""
-
-    t: float
-    signal: str
-    recorded: float
-    replayed: float
-
-    def __str__(self) -> str:
-        return (f't = {self.t:.6f} s: {self.signal} recorded {self.recorded!r} '
-                f'({_hex(self.recorded)}), replayed {self.replayed!r} ({_hex(self.replayed)})')
-
-
-def _hex(x: float) -> str:
-    return struct.pack('>d', x).hex()
-
-
-@dataclass(frozen=True)
-class VerifyResult:
-    steps: int
-    mismatch: Mismatch | None
-    missing: int  #: recorded commands the fresh controller did not answer
-
-    @property
-    def ok(self) -> bool:
-        return self.mismatch is None and self.missing == 0 and self.steps > 0
-
-
-class _Driver(Node):
-    """Publishes recorded state and reference; collects the controller's commands."""
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__('hsv_verify_driver', **kwargs)
-        self.state_pub = self.create_publisher(JointState, signals.TOPIC_STATE, RELIABLE)
-        self.ref_pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, RELIABLE)
-        self.clock_pub = self.create_publisher(type(clock(0)), signals.TOPIC_CLOCK, 10)
-        self.commands: dict[int, JointState] = {}
-        self.create_subscription(JointState, signals.TOPIC_COMMAND, self._on_command, RELIABLE)
-
-    def _on_command(self, msg: JointState) -> None:
-        self.commands[stamp_ns(msg.header.stamp)] = msg
-
-    def matched(self) -> bool:
-        return (self.state_pub.get_subscription_count() > 0 and self.ref_pub.get_subscription_count() > 0
-                and self.count_publishers(signals.TOPIC_COMMAND) > 0)
-
-
-def _spin_until(executor: EventsExecutor, cond: Callable[[], bool], timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.01)
-    return True
-
-
-def verify_controller(path: str | Path, overrides: dict[str, Any] | None = None, *, domain_id: int | None = None,
-                      step_timeout: float = 5.0) -> VerifyResult:
-    """Re-run a fresh controller node on a recording and compare its commands bit for bit.
-
-    :param overrides: controller parameters to change against the recording (a
-        changed gain must make the verification fail).
-    :raises ReplayError: the file lacks what verification needs.
-    """
-    from hsv_controller_node.node import ControllerNode
-    from hsv_ros.ros.domain import pick_domain_id
-
-    with BagReader(path) as reader:
-        for topic in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND):
-            if topic not in reader.topics:
-                raise ReplayError(f'{reader.path}: no {topic} recorded')
-        values = parameters_from_metadata(reader.metadata)
-        if not values:
-            raise ReplayError(f'{reader.path}: no hsv_parameters metadata record (not an hsv_ros run)')
-        by_stamp: dict[str, dict[int, bytes]] = {signals.TOPIC_STATE: {}, signals.TOPIC_REFERENCE: {},
-                                                 signals.TOPIC_COMMAND: {}}
-        for msg in reader.messages(topics=list(by_stamp)):
-            decoded = deserialize_message(msg.data, JointState)
-            by_stamp[msg.topic].setdefault(stamp_ns(decoded.header.stamp), msg.data)
-    controller_values = {s.name: values[s.name] for s in specs_for(CONTROLLER) if s.name in values}
-    controller_values.update(validate(overrides or {}, 'verification overrides'))
-    states, refs, cmds = (by_stamp[t] for t in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND))
-    stamps = sorted(set(states) & set(refs) & set(cmds))
-
-    context = Context()
-    rclpy.init(context=context, domain_id=pick_domain_id() if domain_id is None else domain_id)
-    nodes: list[Node] = []
-    try:
-        executor = EventsExecutor(context=context)
-        params = [Parameter(k, value=v) for k, v in controller_values.items()]
-        params.append(Parameter('use_sim_time', value=True))
-        controller = ControllerNode(context=context, parameter_overrides=params)
-        driver = _Driver(context=context)
-        nodes += [controller, driver]
-        for node in nodes:
-            executor.add_node(node)
-        if not _spin_until(executor, driver.matched, 30.0):
-            raise ReplayError('the controller node did not match the verification driver')
-        missing = 0
-        for i, ns in enumerate(stamps):
-            driver.clock_pub.publish(clock(ns))
-            for attempt in range(3):  # the first samples may race discovery: re-send, the node is idempotent
-                driver.state_pub.publish(states[ns])
-                driver.ref_pub.publish(refs[ns])
-                if _spin_until(executor, lambda: ns in driver.commands, step_timeout if attempt else 0.5):
-                    break
-            if ns not in driver.commands:
-                missing += 1
-                continue
-            replayed = driver.commands.pop(ns)
-            recorded = deserialize_message(cmds[ns], JointState)
-            for name in signals.COMMAND:
-                a = recorded.position[list(recorded.name).index(name)]
-                b = replayed.position[list(replayed.name).index(name)]
-                if struct.pack('>d', a) != struct.pack('>d', b):
-                    return VerifyResult(i + 1, Mismatch(ns * 1e-9, name, a, b), missing)
-        return VerifyResult(len(stamps), None, missing)
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-

@@ -1,7 +1,7 @@
 """The ``hsv`` tool: ``hsv sil``, ``hsv info``, ``hsv replay``, ``hsv plot``.
 
-ROS-dependent subcommands import the ROS glue lazily, so ``hsv sil --engine
-direct`` and ``hsv --help`` work without touching rclpy.
+ROS-dependent subcommands import the ROS glue and the runners lazily, so ``hsv sil
+--engine direct`` and ``hsv --help`` work without touching rclpy.
 """
 from __future__ import annotations
 
@@ -60,8 +60,8 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
             from hsv_ros.ros.run_bag import run_metadata, write_run
             write_run(record, record_path, run_metadata(values, engine, values['uncertainty_case'], scenario))
         return record
-    from hsv_ros.ros import sil
-    return sil.run(engine, values, record_path=record_path, progress=progress, scenario=scenario)
+    from hsv_sil import suite
+    return suite.run(engine, values, record_path=record_path, progress=progress, scenario=scenario)
 
 
 def _fly_case(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None,
@@ -117,7 +117,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
 
 def _bag_errors() -> tuple[type[Exception], ...]:
     from hsv_ros.ros.bag import BagError
-    from hsv_ros.ros.replay import ReplayError
+    from hsv_sil.replay import ReplayError
     return BagError, ReplayError
 
 
@@ -139,9 +139,10 @@ def _remaps(items: list[str]) -> dict[str, str]:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from hsv_ros.ros import replay
+    from hsv_sil import replay
     if args.verify_controller:
-        result = replay.verify_controller(args.file, _parse_set(args.set))
+        from hsv_sil.verify import verify_controller
+        result = verify_controller(args.file, _parse_set(args.set))
         if result.ok:
             print(f'{args.file}: controller verified: {result.steps} commands bitwise equal')
             return 0

@@ -41,7 +41,7 @@ def _interrupted(exc: BaseException | None) -> bool:
 
 
 def hsv() -> int:
-    return _start('hsv_ros.cli', 130, 'hsv')
+    return _start('hsv_sil.cli', 130, 'hsv')
 
 
 def plant_node() -> int:

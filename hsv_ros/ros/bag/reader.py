@@ -1,0 +1,129 @@
+"""Read a complete rosbag2-compatible MCAP file."""
+from __future__ import annotations
+
+import io
+import os
+import struct
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, NamedTuple
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.reader import McapReader, make_reader
+
+from hsv_ros.ros.bag.errors import MAGIC, BagError
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A topic of a bag as ``ros2 bag info`` lists it, plus its channel metadata."""
+
+    topic: str
+    type_name: str
+    count: int
+    serialization_format: str
+    offered_qos_profiles: str
+    type_hash: str
+
+
+class BagMessage(NamedTuple):
+    """One recorded message, still serialized."""
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+
+
+_READ_ERRORS = (McapError, struct.error, ValueError, KeyError, EOFError, UnicodeDecodeError, OSError)
+
+
+class BagReader:
+    """Read a complete MCAP file (a context manager).
+
+    :raises BagError: missing file, not MCAP, truncated (use :func:`recover`) or corrupt.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        try:
+            self._file = self.path.open('rb')
+        except FileNotFoundError:
+            raise BagError(f'{self.path}: no such file') from None
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot open: {exc.strerror}') from None
+        try:
+            self._load()
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _load(self) -> None:
+        head = self._file.read(len(MAGIC))
+        if head != MAGIC:
+            raise BagError(f'{self.path}: not an MCAP file' + ('' if head else ' (empty)'))
+        self.size = self._file.seek(0, io.SEEK_END)
+        self._file.seek(-len(MAGIC), io.SEEK_END)
+        if self.size < 2 * len(MAGIC) or self._file.read(len(MAGIC)) != MAGIC:
+            raise BagError(f'{self.path}: truncated MCAP file (the writer did not finish); '
+                           'hsv_ros.ros.bag.recover() salvages its complete chunks')
+        self._file.seek(0)
+        try:
+            self._reader: McapReader = make_reader(self._file)
+            header = self._reader.get_header()
+            summary = self._reader.get_summary()
+            records = list(self._reader.iter_metadata())
+        except _READ_ERRORS as exc:
+            raise BagError(f'{self.path}: corrupt MCAP file ({exc})') from None
+        if summary is None or summary.statistics is None:
+            raise BagError(f'{self.path}: MCAP file without summary statistics; '
+                           'hsv_ros.ros.bag.recover() rewrites it with one')
+        self.profile: str = header.profile
+        self.library: str = header.library
+        stats = summary.statistics
+        self.message_count: int = stats.message_count
+        self.start_ns: int = stats.message_start_time
+        self.end_ns: int = stats.message_end_time
+        self.compression: set[str] = {c.compression for c in summary.chunk_indexes}
+        self.topics: dict[str, TopicInfo] = {}
+        for channel in sorted(summary.channels.values(), key=lambda c: c.id):
+            schema = summary.schemas.get(channel.schema_id)
+            self.topics[channel.topic] = TopicInfo(
+                channel.topic, schema.name if schema else '', stats.channel_message_counts.get(channel.id, 0),
+                channel.message_encoding, channel.metadata.get('offered_qos_profiles', ''),
+                channel.metadata.get('topic_type_hash', ''))
+        #: Metadata records by name (a later record of the same name wins).
+        self.metadata: dict[str, dict[str, str]] = {r.name: dict(r.metadata) for r in records}
+
+    def __enter__(self) -> BagReader:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._file.close()
+
+    @property
+    def bag_metadata(self) -> dict[str, Any] | None:
+        """The ``rosbag2`` record's ``serialized_metadata``, parsed; None if the file has none."""
+        text = self.metadata.get('rosbag2', {}).get('serialized_metadata')
+        return yaml.safe_load(text) if text else None
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+        """Messages in log-time order (file order among equal times), optionally of some topics only.
+
+        :raises BagError: a chunk that cannot be read.
+        """
+        try:
+            for schema, channel, message in self._reader.iter_messages(
+                    topics=None if topics is None else list(topics), log_time_order=True):
+                yield BagMessage(channel.topic, schema.name if schema else '', message.log_time,
+                                 message.publish_time, message.data)
+        except _READ_ERRORS as exc:
+            raise BagError(f'{self.path}: corrupt MCAP file ({exc})') from None

@@ -1,0 +1,70 @@
+"""Spinning and contexts, done one way everywhere: :func:`spin_until` and :func:`private_context`."""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.task import Future
+
+from hsv_ros.ros.domain import pick_domain_id
+
+SLICE = 0.01  #: s an executor spins at most before the condition is checked again
+
+
+def spin_until(executor: Any, condition: Callable[[], bool] | None = None, timeout: float | None = None, *,
+               until: Future | None = None, slice_s: float = SLICE, each: Callable[[], None] | None = None) -> bool:
+    """Spin ``executor`` until ``condition()`` is true, or at most ``timeout`` s.
+
+    - With ``until`` (a future) the executor waits on it in slices of ``slice_s``: a
+      slice ends as soon as it completes, and no Python code runs between callbacks
+      (what a lock-step run needs to be fast). Without ``condition``, ``until.done()``
+      is the condition.
+    - Without ``until`` the executor handles one callback (or waits ``slice_s``) before
+      every check of ``condition``.
+    - With ``executor`` ``None`` this process only sleeps in slices (a process that
+      polls subscriptions nobody spins, in ``each``).
+
+    rclpy 7.1.6's ``EventsExecutor.spin()`` and ``spin_until_future_complete()``
+    without a timeout busy-wait holding the GIL and run no callback, so the executor
+    always gets a finite timeout here.
+
+    :param each: called before every check (e.g. to poll subscriptions).
+    :return: whether the condition came true.
+    :raises ExternalShutdownException: the context was shut down (SIGINT, SIGTERM).
+    """
+    if condition is None:
+        if until is None:
+            raise ValueError('spin_until needs a condition or a future')
+        condition = until.done
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while True:
+        if each is not None:
+            each()
+        if condition():
+            return True
+        if deadline is not None and time.monotonic() >= deadline:
+            return False
+        if executor is None:
+            time.sleep(slice_s)
+        elif until is not None:
+            executor.spin_until_future_complete(until, timeout_sec=slice_s)
+        else:
+            executor.spin_once(timeout_sec=slice_s)
+
+
+@contextmanager
+def private_context(domain_id: int | None = None) -> Iterator[Context]:
+    """An initialized rclpy ``Context`` of its own on ``domain_id``, shut down on exit.
+
+    :param domain_id: ROS domain; ``None``: one of :func:`hsv_ros.ros.domain.pick_domain_id`.
+    """
+    context = Context()
+    rclpy.init(context=context, domain_id=pick_domain_id() if domain_id is None else domain_id)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)

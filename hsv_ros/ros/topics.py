@@ -1,0 +1,62 @@
+"""The topics of the suite, each defined once: name, message type, QoS and signal names (DESIGN.md).
+
+Every node, runner, recorder, replay, benchmark and test takes a topic from
+:data:`TOPICS` (or the constants below); the names of topics and signals come from
+the core's :mod:`hsv_ros.signals`, this module adds what only ROS needs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from hsv_ros import signals
+
+#: Lock-step and recording: every sample matters.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: Setpoints: the latest one counts, and a late joiner should see it.
+SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: /clock as the plant publishes it (rclpy's sim-time subscription is BEST_EFFORT depth 1).
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: What the recorder subscribes with: every sample of a lock-step run must arrive.
+RECORDING = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: What a SIL run's collector subscribes with: it keeps up even when a free run bursts.
+COLLECTING = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the interface contract.
+
+    :ivar qos: what its publisher offers (and its subscribers in the suite ask for).
+    :ivar signals: names of the values a JointState topic carries, in publication order
+        (empty for ``/clock``).
+    """
+
+    name: str
+    type_name: str
+    qos: QoSProfile
+    signals: tuple[str, ...] = ()
+
+
+CLOCK = Topic(signals.TOPIC_CLOCK, CLOCK_TYPE, CLOCK_QOS)
+STATE = Topic(signals.TOPIC_STATE, JOINT_STATE, RELIABLE, signals.STATE)
+REFERENCE = Topic(signals.TOPIC_REFERENCE, JOINT_STATE, RELIABLE, signals.REFERENCE)
+COMMAND = Topic(signals.TOPIC_COMMAND, JOINT_STATE, RELIABLE, signals.COMMAND)
+INTERNALS = Topic(signals.TOPIC_INTERNALS, JOINT_STATE, RELIABLE, signals.INTERNALS)
+SETPOINT = Topic(signals.TOPIC_SETPOINT, JOINT_STATE, SETPOINT_QOS, signals.SETPOINT)
+
+#: Every topic by name, in the publication order within one control period (DESIGN.md "Stepping").
+TOPICS: dict[str, Topic] = {t.name: t for t in (CLOCK, STATE, REFERENCE, COMMAND, INTERNALS, SETPOINT)}

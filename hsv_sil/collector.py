@@ -1,0 +1,204 @@
+"""The samples of a SIL run: one per stamp of every signal topic, turned into a :class:`RunRecord`.
+
+A :class:`Collector` keeps what the nodes publish so that a lock-step run can be
+compared sample for sample with the direct engine
+(:func:`hsv_ros.simulation.simulate`); it subscribes itself, or takes the samples
+from a recorder in the same process. :func:`finish_record` turns it into the run's
+record once the run is over.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hsv_ros import components, signals
+from hsv_ros.ros import topics
+from hsv_ros.ros.messages import JointStateCodec
+from hsv_ros.ros.spin import spin_until
+from hsv_ros.run_record import RunRecord, TraceBuilder
+
+#: Topics a run records, in the order of :data:`hsv_ros.signals.SIGNALS`.
+RECORDED = (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name, topics.INTERNALS.name)
+#: Answers to a state: a lock-step step is complete when all of them are in.
+ANSWERS = RECORDED[1:]
+DRAIN_QUIET = 0.5  #: s without a new sample after which a finished run's traffic is over
+POLL_PERIOD = 0.02  #: s between two polls of the collector's subscriptions
+COLLECTOR = 'hsv_sil_collector'  #: node whose subscriptions feed the run's collector
+
+Progress = Callable[[float], None]
+
+
+class SilError(RuntimeError):
+    """A SIL run that could not be carried out or recorded; the text says why."""
+
+
+class Collector:
+    """Keeps the signal topics' samples, one per stamp (a re-sent sample is kept once).
+
+    Samples arrive as serialized bytes through :meth:`sinks` and are decoded when asked
+    for (:meth:`complete`, :meth:`record`), so collecting costs the loop almost nothing.
+    They come from the collector's own subscriptions (:meth:`subscribe`) or, when a
+    recorder runs in the same process, from the recorder's (its taps): then no sample
+    is delivered twice.
+
+    :param progress: called with the simulated time every ``every`` states.
+    :ivar first_state_at: monotonic time the first state was taken (``None`` before).
+    :ivar last_state_at: monotonic time the latest state was taken: the run stepped
+        ``last_state_at - first_state_at`` seconds of wall time (to a polling period).
+    """
+
+    def __init__(self, *, progress: Progress | None = None, every: int = 1) -> None:
+        self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
+        self._pending: dict[str, list[bytes]] = {topic: [] for topic in RECORDED}
+        self._codecs = {topic: JointStateCodec() for topic in RECORDED}
+        self._progress = progress
+        self._every = max(1, every)
+        self._subs: dict[str, Any] = {}
+        self._polled: list[tuple[Any, Callable[[bytes], None]]] = []
+        self.first_state_at: float | None = None
+        self.last_state_at: float | None = None
+
+    def sinks(self) -> dict[str, Callable[[bytes], None]]:
+        """One callable per recorded topic that takes a sample's bytes."""
+        # A bound list.append is the cheapest callback there is: no Python frame per sample.
+        sinks = {topic: self._pending[topic].append for topic in RECORDED}
+        sinks[topics.STATE.name] = self._on_state
+        return sinks
+
+    def subscribe(self, node: Node, *, polled: bool = False) -> None:
+        """Subscribe ``node`` to the signal topics (raw, :data:`~hsv_ros.ros.topics.COLLECTING`: no sample lost).
+
+        :param polled: the node is never spun and :meth:`poll` takes the samples. In a
+            process run that keeps this process asleep while the nodes step, instead of
+            waking it for every message (which costs the node processes CPU time). In
+            process the node is spun with the others (``EventsExecutor`` spinning does
+            not return between messages, so there would be no time to poll).
+        """
+        sinks = self.sinks()
+        self._subs = {topic: node.create_subscription(JointState, topic, _unused if polled else sink,
+                                                      topics.COLLECTING, raw=True)
+                      for topic, sink in sinks.items()}
+        self._polled = [(self._subs[topic], sink) for topic, sink in sinks.items()] if polled else []
+
+    def poll(self) -> None:
+        """Take every sample waiting in the subscriptions of :meth:`subscribe`."""
+        for sub, sink in self._polled:
+            take = sub.handle.take_message
+            while (taken := take(sub.msg_type, True)) is not None:
+                sink(taken[0])
+
+    def _on_state(self, data: bytes) -> None:
+        self.last_state_at = time.monotonic()
+        if self.first_state_at is None:
+            self.first_state_at = self.last_state_at
+        pending = self._pending[topics.STATE.name]
+        pending.append(data)
+        if self._progress is None:
+            return
+        if (len(pending) + len(self.samples[topics.STATE.name]) - 1) % self._every == 0:
+            self._progress(self._codecs[topics.STATE.name].decode(data)[0] * 1e-9)
+
+    def received(self) -> int:
+        """Samples received so far (repeats included)."""
+        return sum(len(p) for p in self._pending.values()) + sum(len(s) for s in self.samples.values())
+
+    def _absorb(self) -> None:
+        """Decode what arrived since the last call, keeping the first sample of each stamp.
+
+        :raises SilError: a message whose signals cannot be read (the nodes never send one).
+        """
+        for topic, pending in self._pending.items():
+            names = signals.SIGNALS[topic]
+            seen, codec = self.samples[topic], self._codecs[topic]
+            for data in pending:
+                try:
+                    ns, msg_names, values = codec.decode(data)
+                    if ns not in seen:
+                        seen[ns] = values if msg_names == names else tuple(signals.lookup(msg_names, values, names))
+                except ValueError as exc:
+                    raise SilError(f'{topic}: {exc}') from None
+            pending.clear()
+
+    def matched(self, names: Iterable[str]) -> bool:
+        """Every topic of ``names`` has a matched publisher (own subscriptions only)."""
+        return all(self._subs[t].get_publisher_count() >= 1 for t in names)
+
+    def last_state_ns(self) -> int | None:
+        self._absorb()
+        states = self.samples[topics.STATE.name]
+        return max(states) if states else None
+
+    def complete(self, final_ns: int | None) -> bool:
+        """The state of ``final_ns`` is in (any, if ``None``) and every state has been answered."""
+        last = self.last_state_ns()
+        if last is None or (final_ns is not None and last != final_ns):
+            return False
+        states = self.samples[topics.STATE.name]
+        return all(sum(1 for ns in self.samples[t] if ns <= last) >= len(states) for t in ANSWERS)
+
+    def record(self, meta: dict[str, Any]) -> RunRecord:
+        """The samples as traces."""
+        traces = {}
+        for topic in RECORDED:
+            builder = TraceBuilder(signals.SIGNALS[topic])
+            for ns in sorted(self.samples[topic]):
+                builder.append(ns * 1e-9, list(self.samples[topic][ns]))
+            traces[topic] = builder.build()
+        traces[topics.SETPOINT.name] = TraceBuilder(topics.SETPOINT.signals).build()
+        return RunRecord(traces, meta)
+
+
+def _unused(_data: bytes) -> None:
+    """Callback of a polled subscription: never called."""
+
+
+def drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
+    """Let in-flight samples arrive: until complete, or nothing new for :data:`DRAIN_QUIET`.
+
+    :param executor: the run's executor, or ``None`` when the collector is polled.
+    """
+    count, quiet_since = collector.received(), time.monotonic()
+
+    def done() -> bool:
+        nonlocal count, quiet_since
+        if collector.complete(final_ns):
+            return True
+        if collector.received() != count:
+            count, quiet_since = collector.received(), time.monotonic()
+        return time.monotonic() - quiet_since > DRAIN_QUIET
+
+    spin_until(executor, done, slice_s=POLL_PERIOD, each=collector.poll)
+
+
+def final_state_ns(p: dict[str, Any]) -> int:
+    """Stamp of the last state a full run publishes: ``t_{N-1}``."""
+    return (components.step_count(p) - 1) * components.control_period_ns(p)
+
+
+def finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_id: int, started: float,
+                  aborted: str | None, **extra: Any) -> RunRecord:
+    """The record of a finished run, with ``meta``; a lock-step state trace must have no gaps.
+
+    A run that was not aborted but ends early diverged (the plant stops at the first
+    state that is not finite, as the direct engine does). ``meta['complete']`` says
+    whether every state but the last was answered (not so when commands timed out).
+
+    :raises SilError: a lock-step run with a state missing.
+    """
+    period = components.control_period_ns(p)
+    final_ns = final_state_ns(p)
+    last = collector.last_state_ns()
+    states = len(collector.samples[topics.STATE.name])
+    if p['lockstep'] and (last is None or states != last // period + 1):
+        raise SilError(f'lock-step run recorded with gaps: {states} states up to {last} ns')
+    record = collector.record({})
+    record.meta = {'engine': engine, 'parameters': p, 'steps': len(record[topics.COMMAND.name]),
+                   'aborted': aborted, 'diverged': aborted is None and (last is None or last < final_ns),
+                   'complete': last is not None and collector.complete(last),
+                   'domain_id': domain_id, 'wall_time': time.monotonic() - started,
+                   'stepping_time': (collector.last_state_at or 0.0) - (collector.first_state_at or 0.0), **extra}
+    return record

@@ -1,0 +1,89 @@
+"""A SIL run with plant, reference and controller in this process, on one ``EventsExecutor``."""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from hsv_controller_node.node import ControllerNode
+from hsv_plant_node.node import PlantNode
+from hsv_recorder_node.node import RecorderNode
+from hsv_reference_node.node import ReferenceNode
+from hsv_ros import components, parameters
+from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
+from hsv_ros.ros.spin import private_context, spin_until
+from hsv_ros.run_record import RunRecord
+from hsv_sil.collector import (
+    COLLECTOR,
+    POLL_PERIOD,
+    RECORDED,
+    Collector,
+    Progress,
+    drain,
+    final_state_ns,
+    finish_record,
+)
+
+
+def _overrides(node: str, values: dict[str, Any]) -> list[Parameter]:
+    return [Parameter(s.name, value=values[s.name]) for s in parameters.specs_for(node)]
+
+
+def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
+               extra_nodes: Iterable[Callable[[Context], Node]] = (),
+               recorder: Callable[[Context], RecorderNode] | None = None,
+               progress: Progress | None = None) -> RunRecord:
+    """One SIL run with all nodes in this process on one ``EventsExecutor`` in a private ``Context``.
+
+    :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
+    :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
+    :param extra_nodes: factories ``(context) -> Node`` of further nodes to spin with the run;
+        they are created before the plant, so the plant waits for them to match.
+    :param recorder: factory of a :class:`~hsv_recorder_node.node.RecorderNode` to spin with
+        the run. When it records every signal topic, the run's samples are taken from it
+        (its taps) instead of from subscriptions of their own: one delivery per sample.
+    :param progress: called now and then with the simulated time.
+    :return: the recorded traces; ``meta`` has engine, steps, aborted (reason or ``None``),
+        diverged, parameters, domain_id, wall_time (s, start-up included), stepping_time
+        (s of wall time from the first state to the last) and, for a free run, free_run_stats.
+    :raises ConfigError: a bad parameter value.
+    :raises SilError: a lock-step run whose samples did not all arrive.
+    """
+    p = {**parameters.defaults(), **parameters.validate(values)}
+    started = time.monotonic()
+    with private_context(domain_id) as context:
+        nodes: list[Node] = []
+        executor = None
+        try:
+            collector = Collector(progress=progress, every=components.step_count(p) // 100)
+            rec = recorder(context) if recorder is not None else None
+            if rec is not None:
+                nodes.append(rec)
+            if rec is not None and all(rec.records(topic) for topic in RECORDED):
+                for topic, sink in collector.sinks().items():
+                    rec.tap(topic, sink)
+            else:
+                nodes.append(Node(COLLECTOR, context=context))
+                collector.subscribe(nodes[-1])
+            nodes.extend(factory(context) for factory in extra_nodes)
+            nodes.append(ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p)))
+            nodes.append(ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p)))
+            plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3)
+            nodes.append(plant)
+            executor = EventsExecutor(context=context)
+            for node in nodes:
+                executor.add_node(node)
+            spin_until(executor, until=plant.finished, slice_s=POLL_PERIOD)
+            drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None)
+            return finish_record(collector, 'inproc', p, context.get_domain_id(), started, plant.abort_reason,
+                                 free_run_stats=plant.free_run_stats)
+        finally:
+            if executor is not None:
+                executor.shutdown()
+            for node in reversed(nodes):
+                node.destroy_node()

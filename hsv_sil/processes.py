@@ -1,0 +1,160 @@
+"""A SIL run with each node its own OS process, supervised from this one, which collects the samples.
+
+Each node runs as a deployment runs it (``python -m <pkg>.node --ros-args
+--params-file ...``); this process starts them in order, watches their exit codes
+and stops them when the plant has ended the run.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rclpy.node import Node
+
+import hsv_ros
+from hsv_ros import components, parameters
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
+from hsv_ros.ros.run_bag import run_metadata
+from hsv_ros.ros.spin import private_context, spin_until
+from hsv_ros.run_record import RunRecord
+from hsv_sil.collector import (
+    ANSWERS,
+    COLLECTOR,
+    POLL_PERIOD,
+    Collector,
+    Progress,
+    SilError,
+    drain,
+    final_state_ns,
+    finish_record,
+)
+
+STOP_TIMEOUT = 5.0  #: s a node process gets to exit after SIGINT before it is killed
+MODULES = {PLANT: 'hsv_plant_node.node', REFERENCE: 'hsv_reference_node.node',
+           CONTROLLER: 'hsv_controller_node.node', RECORDER: 'hsv_recorder_node.node'}
+
+
+def node_command(node: str, params_file: str | Path | None, *args: str) -> list[str]:
+    """Command line that starts one node process; ``args`` go before ``--ros-args``, ``ros_args`` after."""
+    ros_args = ['--params-file', str(params_file)] if params_file is not None else []
+    return [sys.executable, '-m', MODULES[node], *args, '--ros-args', *ros_args]
+
+
+def node_env(domain_id: int) -> dict[str, str]:
+    """Environment of a node process: isolated domain, localhost discovery, this checkout importable."""
+    root = str(Path(hsv_ros.__file__).resolve().parents[1])
+    path = os.environ.get('PYTHONPATH')
+    return {**os.environ, 'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'PYTHONPATH': root if not path else root + os.pathsep + path}
+
+
+def _tail(path: Path, lines: int = 5) -> str:
+    text = path.read_text(errors='replace').strip().splitlines() if path.exists() else []
+    return ' | '.join(text[-lines:])
+
+
+def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progress: Progress | None = None,
+                  record_path: str | Path | None = None, scenario: str = '') -> RunRecord:
+    """One SIL run with each node its own OS process; the collector runs in this one.
+
+    Discovery between a running process and a new one takes up to about 3 s (Fast DDS
+    answers some newcomers only at its next periodic announcement), so nothing may be
+    published before its subscribers matched: reference and controller (and the
+    recorder) start first, the plant once the collector has matched their publishers,
+    and the plant waits for every state subscriber (reference, controller, collector,
+    recorder) before its first step. When the plant process has exited and its samples
+    are in, the others get SIGINT.
+
+    :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
+    :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
+    :param progress: called now and then with the simulated time.
+    :param record_path: also run ``hsv_recorder_node`` writing this MCAP file.
+    :return: as :func:`~hsv_sil.inproc.run_inproc` (without free_run_stats), plus the exit codes
+        in ``meta['exit_codes']``.
+    :raises ConfigError: a bad parameter value.
+    :raises SilError: a node that failed or would not stop, or a lock-step run recorded with gaps.
+    """
+    p = {**parameters.defaults(), **parameters.validate(values)}
+    started = time.monotonic()
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    collector_node = None
+    with private_context(domain_id) as context, tempfile.TemporaryDirectory(prefix='hsv_sil_') as tmp:
+        domain_id = context.get_domain_id()
+        params_file = Path(tmp) / 'params.yaml'
+        params_file.write_text(yaml.safe_dump(parameters.ros_parameter_file(p), sort_keys=False))
+        logs: dict[str, Path] = {}
+
+        def start(node: str, command: list[str]) -> None:
+            logs[node] = Path(tmp) / f'{node}.log'
+            with open(logs[node], 'wb') as log:
+                procs[node] = subprocess.Popen(command, env=node_env(domain_id), stdout=log,
+                                               stderr=subprocess.STDOUT)
+
+        def failure() -> str | None:
+            for node, proc in procs.items():
+                if proc.poll() is not None and (node != PLANT or proc.returncode not in (0, 1)):
+                    return f'{node} exited with code {proc.returncode}: {_tail(logs[node])}'
+            return None
+
+        try:
+            collector = Collector(progress=progress, every=components.step_count(p) // 100)
+            collector_node = Node(COLLECTOR, context=context)  # polled, not spun: this process sleeps
+            collector.subscribe(collector_node, polled=True)
+            start(REFERENCE, node_command(REFERENCE, params_file))
+            start(CONTROLLER, node_command(CONTROLLER, params_file))
+            if record_path is not None:
+                meta_file = Path(tmp) / 'metadata.yaml'
+                meta_file.write_text(yaml.safe_dump(run_metadata(p, 'processes', p['uncertainty_case'], scenario)))
+                start(RECORDER, [*node_command(RECORDER, None), '-p', f'output:={Path(record_path).resolve()}',
+                                 '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true'])
+            if not spin_until(None, lambda: collector.matched(ANSWERS) or failure() is not None,
+                              p['peer_wait_timeout'], slice_s=POLL_PERIOD, each=collector.poll) or failure():
+                raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')
+            subscribers = 3 + (record_path is not None)
+            start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers)))
+            spin_until(None, lambda: procs[PLANT].poll() is not None or failure() is not None, slice_s=POLL_PERIOD,
+                       each=collector.poll)
+            if failure():
+                raise SilError(failure())
+            code = procs[PLANT].returncode
+            drain(None, collector, final_state_ns(p) if code == 0 else None)
+            codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
+            aborted = None
+            if code == 1:
+                aborted = next((line.split('aborted: ', 1)[1] for line in logs[PLANT].read_text().splitlines()
+                                if 'aborted: ' in line), 'aborted')
+            return finish_record(collector, 'processes', p, domain_id, started, aborted, exit_codes=codes)
+        finally:
+            for proc in procs.values():
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
+            if collector_node is not None:
+                collector_node.destroy_node()
+
+
+def _stop(procs: dict[str, subprocess.Popen[bytes]], logs: dict[str, Path]) -> dict[str, int]:
+    """SIGINT, wait, kill the stragglers; every node must have exited cleanly.
+
+    :raises SilError: a node that needed killing or exited with a non-zero code.
+    """
+    for proc in procs.values():
+        proc.send_signal(signal.SIGINT)
+    codes = {}
+    for node, proc in procs.items():
+        try:
+            codes[node] = proc.wait(timeout=STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            raise SilError(f'{node} did not exit within {STOP_TIMEOUT} s of SIGINT') from None
+        if codes[node] != 0:
+            raise SilError(f'{node} exited with code {codes[node]}: {_tail(logs[node])}')
+    return codes

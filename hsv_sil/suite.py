@@ -1,0 +1,57 @@
+"""Software-in-the-loop runs of the node suite on real DDS, recorded into a :class:`RunRecord`.
+
+- :func:`hsv_sil.inproc.run_inproc`: plant, reference and controller in this process,
+  on one ``EventsExecutor`` in a private ``Context``.
+- :func:`hsv_sil.processes.run_processes`: each node its own OS process, as a deployment runs them.
+
+Either way a :class:`~hsv_sil.collector.Collector` keeps one sample per stamp of every
+signal topic, so a lock-step run can be compared sample for sample with the direct
+engine (:func:`hsv_ros.simulation.simulate`). Each run gets its own ``ROS_DOMAIN_ID``
+unless told otherwise. :func:`run` picks the engine and adds the recorder.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from hsv_recorder_node.node import NODE_NAME, RecorderNode
+from hsv_ros import parameters
+from hsv_ros.ros.run_bag import run_metadata
+from hsv_ros.run_record import RunRecord
+from hsv_sil.collector import Progress
+from hsv_sil.inproc import run_inproc
+from hsv_sil.processes import run_processes
+
+
+def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None = None,
+        progress: Progress | None = None, domain_id: int | None = None, scenario: str = '') -> RunRecord:
+    """One SIL run with ``engine`` ``inproc`` or ``processes``, optionally recorded to MCAP.
+
+    The recording carries the run's metadata records
+    (:func:`hsv_ros.ros.run_bag.run_metadata`) either way: in process the recorder
+    runs on the suite's executor; as a process it reads them from a file.
+
+    :raises ValueError: an unknown engine.
+    """
+    if engine == 'processes':
+        return run_processes(values, domain_id=domain_id, progress=progress, record_path=record_path,
+                             scenario=scenario)
+    if engine != 'inproc':
+        raise ValueError(f'unknown SIL engine {engine!r} (inproc or processes)')
+
+    def recorder(context: Context) -> RecorderNode:
+        # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.
+        rclpy.logging.set_logger_level(NODE_NAME, rclpy.logging.LoggingSeverity.WARN)
+        node = RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True)])
+        merged = {**parameters.defaults(), **values}
+        for name, data in run_metadata(merged, engine, merged['uncertainty_case'], scenario).items():
+            node.add_metadata(name, data)
+        return node
+
+    return run_inproc(values, domain_id=domain_id, recorder=None if record_path is None else recorder,
+                      progress=progress)

@@ -1,0 +1,144 @@
+"""Re-verify the controller against a recording, bit for bit.
+
+:func:`verify_controller` drives a fresh controller node, configured from the
+file's metadata, with the recorded ``/hsv/state`` and ``/hsv/reference`` in
+lock-step, and compares every command it answers with the recorded
+``/hsv/actuator_cmd`` bit for bit.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+from hsv_controller_node.node import ControllerNode
+from hsv_ros.parameters import CONTROLLER, specs_for, validate
+from hsv_ros.ros import topics
+from hsv_ros.ros.bag import BagReader
+from hsv_ros.ros.messages import clock, stamp_ns
+from hsv_ros.ros.run_bag import parameters_from_metadata
+from hsv_ros.ros.spin import private_context, spin_until
+from hsv_sil.replay import ReplayError
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """The first command that differs from the recording."""
+
+    t: float
+    signal: str
+    recorded: float
+    replayed: float
+
+    def __str__(self) -> str:
+        return (f't = {self.t:.6f} s: {self.signal} recorded {self.recorded!r} '
+                f'({_hex(self.recorded)}), replayed {self.replayed!r} ({_hex(self.replayed)})')
+
+
+def _hex(x: float) -> str:
+    return struct.pack('>d', x).hex()
+
+
+@dataclass(frozen=True)
+class VerifyResult:
+    steps: int
+    mismatch: Mismatch | None
+    missing: int  #: recorded commands the fresh controller did not answer
+
+    @property
+    def ok(self) -> bool:
+        return self.mismatch is None and self.missing == 0 and self.steps > 0
+
+
+class _Driver(Node):
+    """Publishes recorded state and reference; collects the controller's commands."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('hsv_verify_driver', **kwargs)
+        self.state_pub = self.create_publisher(JointState, topics.STATE.name, topics.STATE.qos)
+        self.ref_pub = self.create_publisher(JointState, topics.REFERENCE.name, topics.REFERENCE.qos)
+        self.clock_pub = self.create_publisher(type(clock(0)), topics.CLOCK.name, topics.CLOCK.qos)
+        self.commands: dict[int, JointState] = {}
+        self.create_subscription(JointState, topics.COMMAND.name, self._on_command, topics.COMMAND.qos)
+
+    def _on_command(self, msg: JointState) -> None:
+        self.commands[stamp_ns(msg.header.stamp)] = msg
+
+    def matched(self) -> bool:
+        return (self.state_pub.get_subscription_count() > 0 and self.ref_pub.get_subscription_count() > 0
+                and self.count_publishers(topics.COMMAND.name) > 0)
+
+
+def verify_controller(path: str | Path, overrides: dict[str, Any] | None = None, *, domain_id: int | None = None,
+                      step_timeout: float = 5.0) -> VerifyResult:
+    """Re-run a fresh controller node on a recording and compare its commands bit for bit.
+
+    :param overrides: controller parameters to change against the recording (a
+        changed gain must make the verification fail).
+    :raises ReplayError: the file lacks what verification needs.
+    """
+    with BagReader(path) as reader:
+        for topic in (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name):
+            if topic not in reader.topics:
+                raise ReplayError(f'{reader.path}: no {topic} recorded')
+        values = parameters_from_metadata(reader.metadata)
+        if not values:
+            raise ReplayError(f'{reader.path}: no hsv_parameters metadata record (not an hsv_ros run)')
+        by_stamp: dict[str, dict[int, bytes]] = {topics.STATE.name: {}, topics.REFERENCE.name: {},
+                                                 topics.COMMAND.name: {}}
+        for msg in reader.messages(topics=list(by_stamp)):
+            decoded = deserialize_message(msg.data, JointState)
+            by_stamp[msg.topic].setdefault(stamp_ns(decoded.header.stamp), msg.data)
+    controller_values = {s.name: values[s.name] for s in specs_for(CONTROLLER) if s.name in values}
+    controller_values.update(validate(overrides or {}, 'verification overrides'))
+    states, refs, cmds = (by_stamp[t] for t in (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name))
+    stamps = sorted(set(states) & set(refs) & set(cmds))
+
+    with private_context(domain_id) as context:
+        return _verify(context, controller_values, stamps, states, refs, cmds, step_timeout)
+
+
+def _verify(context: Any, controller_values: dict[str, Any], stamps: list[int], states: dict[int, bytes],
+            refs: dict[int, bytes], cmds: dict[int, bytes], step_timeout: float) -> VerifyResult:
+    nodes: list[Node] = []
+    try:
+        executor = EventsExecutor(context=context)
+        params = [Parameter(k, value=v) for k, v in controller_values.items()]
+        params.append(Parameter('use_sim_time', value=True))
+        controller = ControllerNode(context=context, parameter_overrides=params)
+        driver = _Driver(context=context)
+        nodes += [controller, driver]
+        for node in nodes:
+            executor.add_node(node)
+        if not spin_until(executor, driver.matched, 30.0):
+            raise ReplayError('the controller node did not match the verification driver')
+        missing = 0
+        for i, ns in enumerate(stamps):
+            driver.clock_pub.publish(clock(ns))
+            for attempt in range(3):  # the first samples may race discovery: re-send, the node is idempotent
+                driver.state_pub.publish(states[ns])
+                driver.ref_pub.publish(refs[ns])
+                if spin_until(executor, lambda: ns in driver.commands, step_timeout if attempt else 0.5):
+                    break
+            if ns not in driver.commands:
+                missing += 1
+                continue
+            replayed = driver.commands.pop(ns)
+            recorded = deserialize_message(cmds[ns], JointState)
+            for name in topics.COMMAND.signals:
+                a = recorded.position[list(recorded.name).index(name)]
+                b = replayed.position[list(replayed.name).index(name)]
+                if struct.pack('>d', a) != struct.pack('>d', b):
+                    return VerifyResult(i + 1, Mismatch(ns * 1e-9, name, a, b), missing)
+        return VerifyResult(len(stamps), None, missing)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+
