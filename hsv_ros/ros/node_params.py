@@ -152,7 +152,14 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         executor = EventsExecutor()
         executor.add_node(node)
         finished = getattr(node, 'finished', None)
-        spin_until(executor, until=Future() if finished is None else finished, slice_s=SPIN_SLICE)
+        try:
+            spin_until(executor, until=Future() if finished is None else finished, slice_s=SPIN_SLICE)
+        except Exception:
+            # A callback that a signal's shutdown of the context overtook (between its start
+            # and its publish) fails with RCLError: that is a stop, not a crash.
+            if rclpy.ok():
+                raise
+            raise ExternalShutdownException() from None
         if finished is not None:
             code = node.exit_code()
             if getattr(node, 'abort_reason', None):
