@@ -51,7 +51,7 @@ def test_the_direct_engine_stops_at_the_first_state_outside() -> None:
 
 
 def test_hsv_sil_exits_1_and_prints_the_reason(tmp_path) -> None:
-    done = subprocess.run([sys.executable, '-m', 'hsv_ros.cli', 'sil', '--engine', 'direct', '--case', 'nominal',
+    done = subprocess.run([sys.executable, '-m', 'hsv_sil.cli', 'sil', '--engine', 'direct', '--case', 'nominal',
                            '--no-record', '--quiet', '--out', str(tmp_path), '--duration', '3',
                            '-p', 'envelope_Q_deg_s:=2.0'], capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
@@ -62,7 +62,7 @@ def test_lockstep_processes_stop_the_same_way(ros_domain_id: int, tmp_path) -> N
     """The plant process ends the run at the same state (exit 1, reason logged once), the recording is
     closed and valid, and the samples equal the direct engine's."""
     from hsv_ros.ros.bag import BagReader
-    from hsv_ros.ros.sil import run
+    from hsv_sil.suite import run
     from tests.test_sil_runs import assert_bitwise_equal
 
     path = tmp_path / 'left.mcap'
@@ -76,7 +76,7 @@ def test_lockstep_processes_stop_the_same_way(ros_domain_id: int, tmp_path) -> N
 
 
 def test_lockstep_inproc_logs_the_reason_once(ros_domain_id: int, capfd: pytest.CaptureFixture[str]) -> None:
-    from hsv_ros.ros.sil import run_inproc
+    from hsv_sil.inproc import run_inproc
     from tests.test_sil_runs import assert_bitwise_equal
 
     record = run_inproc(TIGHT, domain_id=ros_domain_id)
@@ -86,7 +86,7 @@ def test_lockstep_inproc_logs_the_reason_once(ros_domain_id: int, capfd: pytest.
 
 
 def test_free_run_stops_the_same_way(ros_domain_id: int) -> None:
-    from hsv_ros.ros.sil import run_inproc
+    from hsv_sil.inproc import run_inproc
 
     record = run_inproc({**TIGHT, 'lockstep': False, 'real_time_factor': 5.0}, domain_id=ros_domain_id)
     assert record.meta['diverged'] and is_departure(record.meta['reason'])
