@@ -6,7 +6,7 @@
   ros__parameters:
     control_rate_hz: 100.0          # controller rate; plant and reference step with it
     paper_literal: false            # true: the paper's law exactly (bumpless_start, reference_governor,
-                                    # saturation_aware_adaptation all off); docs/design.md
+                                    # saturation_aware_adaptation, normalised_adaptation off); docs/design.md
     elevator_limit_deg: 20.0        # actuator limits: the plant applies them, reference and controller
     beta_min: 0.05                  # see when an output sits at one
     beta_max: 1.5
@@ -62,4 +62,6 @@ hsv_controller_node:
     k_Q: 3.0
     r_Q: 10.62
     saturation_aware_adaptation: true  # no estimate pushes a saturated command further into its limit
+    normalised_adaptation: true     # r_Q (adaptation_q_ref / qbar)^2: the pitch-rate estimator as fast everywhere
+    adaptation_q_ref: 132081.0      # Pa, the paper's initial condition (where r_Q was tuned)
     command_filter_wn: 25.0         # theta_c command filter, rad/s

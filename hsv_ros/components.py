@@ -96,6 +96,8 @@ def controller_params(values: dict[str, Any]) -> ControllerParams:
 
 def make_controller(values: dict[str, Any]) -> IIController:
     """The I&I controller with all estimates at zero."""
-    options = ControllerOptions(saturation_aware=addition(values, 'saturation_aware_adaptation'),
-                                limits=actuator_limits(values))
+    p = _merged(values)
+    options = ControllerOptions(saturation_aware=addition(p, 'saturation_aware_adaptation'),
+                                q_ref=p['adaptation_q_ref'] if addition(p, 'normalised_adaptation') else 0.0,
+                                limits=actuator_limits(p))
     return IIController(controller_params(values), control_period(values), options=options)

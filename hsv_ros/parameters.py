@@ -95,8 +95,8 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('control_rate_hz', COMMON, 100.0, 'Control rate: plant, reference and controller step at it (Hz).',
        low=1.0, high=10000.0),
     _p('paper_literal', COMMON, False,
-       "Fly the paper's law exactly: turns off bumpless_start, reference_governor and "
-       'saturation_aware_adaptation whatever their values (docs/design.md).'),
+       "Fly the paper's law exactly: turns off bumpless_start, reference_governor, "
+       'saturation_aware_adaptation and normalised_adaptation whatever their values (docs/design.md).'),
     # Actuator limits: the plant applies them, the reference and the controller see when an output sits at one.
     _p('elevator_limit_deg', COMMON, 20.0, 'Elevator deflection limit (deg).', positive=True, high=90.0),
     _p('beta_min', COMMON, 0.05, 'Lower limit of the fuel equivalence ratio.', low=0.0),
@@ -159,6 +159,11 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('r_Q', CONTROLLER, 10.62, 'Pitch-rate adaptation gain r_Q of (53).', positive=True, read_only=False),
     _p('saturation_aware_adaptation', CONTROLLER, True,
        'While an actuator sits at a limit, no estimate moves the command further into it (docs/design.md).'),
+    _p('normalised_adaptation', CONTROLLER, True,
+       'Pitch-rate adaptation gain r_Q normalised by the dynamic pressure: r_Q (adaptation_q_ref / qbar)^2 '
+       '(docs/design.md).'),
+    _p('adaptation_q_ref', CONTROLLER, 132081.0,
+       'Dynamic pressure at which r_Q was tuned (Pa): the paper\'s initial condition.', positive=True),
     _p('command_filter_wn', CONTROLLER, 25.0, 'Bandwidth of the third-order command filter on theta_c (rad/s).',
        positive=True),
 )

@@ -98,6 +98,8 @@ class ControllerOptions:
     """The addition to the paper's law; the default is the paper's (off)."""
 
     saturation_aware: bool = False  #: see :mod:`hsv_ros.control.ii_module`
+    #: dynamic pressure (Pa) at which ``r_Q`` holds; ``r_Q (q_ref / qbar)^2`` elsewhere. 0: the paper (constant)
+    q_ref: float = 0.0
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
 
 
@@ -205,6 +207,8 @@ class IIController:
 
         Q_err = s.Q - Q_c
         phi_Q = pitch_rate_regressor(s, Q_err, Q_c_dot, theta_err, p.k_Q, c)
+        if self.options.q_ref:
+            self.pitch_rate.r = p.r_Q * (self.options.q_ref * c.S / qbar_s) ** 2
         out_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f, saturation=elevator)
         delta_e_cmd = out_Q.u * c.Iyy / (qbar_s * c.cbar)
 
