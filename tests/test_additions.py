@@ -142,3 +142,24 @@ def test_runs_the_paper_law_loses_converge(values: dict) -> None:
     assert m['peak_abs_V_error'] < 2.0 and m['peak_abs_h_error'] < 30.0
     paper = {**values, 'paper_literal': True}
     assert not metrics.compute(simulate(paper), paper)['converged']
+
+
+def test_normalised_adaptation_keeps_the_pitch_rate_estimator_rate() -> None:
+    """r_Q (q_ref / qbar)^2: at the paper's start r_Q itself, at h0 = 36 km about twice it."""
+    for h0, ratio in ((33528.0, 1.0), (36000.0, math.exp(2 * (36000.0 - 33528.0) / 7315.2))):
+        values = {'h0': h0}
+        controller = components.make_controller(values)
+        s0 = components.make_plant(values).output()
+        controller.step(s0, components.make_reference(values, s0).step(s0))
+        assert controller.pitch_rate.r == pytest.approx(defaults()['r_Q'] * ratio, rel=1e-4)
+    assert components.make_controller({'h0': 36000.0, 'paper_literal': True}).options.q_ref == 0.0
+
+
+def test_low_dynamic_pressure_converges() -> None:
+    """minus40 at h0 = 36 km: the paper's law leaves the envelope within 5 s (the estimator is too
+    slow for the short period); normalised, it converges."""
+    values = {'h0': 36000.0, 'uncertainty_case': 'minus40', 'duration': 200.0}
+    m = metrics.compute(simulate(values), values)
+    assert m['converged'] and m['max_abs_alpha_deg'] < 10.0 and m['max_abs_Q_deg_s'] < 10.0
+    paper = simulate({**values, 'normalised_adaptation': False})
+    assert paper.meta['diverged'] and paper[signals.TOPIC_STATE].t[-1] < 5.0
