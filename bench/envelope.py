@@ -9,7 +9,11 @@ what the paper's prefilter asks (``feasibility``).
 
     .venv/bin/python bench/envelope.py --grid G1 --jobs 2       # 250 runs of 500 s
     .venv/bin/python bench/envelope.py --grid G2 --grid G3 --grid paper
-    .venv/bin/python bench/envelope.py --grid G3 --case minus40 # a subset, not written to docs/
+    .venv/bin/python bench/envelope.py --grid G1 --case nominal --case minus40   # a subset of the cases
+    .venv/bin/python bench/envelope.py --grid map-start --grid map-steps --case nominal --case minus40
+
+The maps (``map-start``, ``map-steps``) go beyond the grids for docs/envelope.md and
+also draw ``docs/figures/envelope-<map>.png``.
 """
 from __future__ import annotations
 
@@ -31,6 +35,12 @@ from hsv_ros.trim import trim
 CASES = (*PAPER_CASES, *(f'random{i}' for i in range(5)))
 DOCS = Path(__file__).resolve().parents[1] / 'docs' / 'grids'
 BASE = parameters.load_file(parameters.default_params_file())
+MAP_GAMMA0 = (-0.03, -0.02, -0.01, 0.0, 0.01, 0.02, 0.03)
+MAP_V0 = (3500.0, 4000.0, 4500.0, 5000.0, 5500.0)
+MAP_V_STEP = (-400.0, -200.0, 0.0, 200.0, 400.0)
+MAP_H_STEP = (-4000.0, -2000.0, 0.0, 2000.0, 4000.0)
+MAPS = {'map-start': ('gamma0', 'V0', 'gamma0 (rad), theta0 = gamma0', 'V0 (m/s)'),
+        'map-steps': ('V_step', 'h_step', 'V_step (m/s)', 'h_step (m)')}
 G0 = 9.80665  #: m/s^2, only to express a climb as the acceleration it costs
 
 
@@ -48,6 +58,12 @@ def points(grid: str) -> Iterator[tuple[str, dict[str, Any]]]:
             yield f'V0 {V0:g}, h0 {h0:g}', {'V0': V0, 'h0': h0, 'duration': 200.0}
     elif grid == 'paper':
         yield 'paper scenario', {'duration': 200.0}
+    elif grid == 'map-start':  # beyond G2 and G3: engagement flight-path angle against speed
+        for g0, V0 in itertools.product(MAP_GAMMA0, MAP_V0):
+            yield f'gamma0 {g0:+.4f}, V0 {V0:g}', {'gamma0': g0, 'theta0': g0, 'V0': V0, 'duration': 200.0}
+    elif grid == 'map-steps':  # beyond G1
+        for dV, dh in itertools.product(MAP_V_STEP, MAP_H_STEP):
+            yield f'V_step {dV:+.0f}, h_step {dh:+.0f}', {'V_step': dV, 'h_step': dh, 'duration': 600.0}
     else:
         raise ValueError(f'unknown grid {grid!r}')
 
@@ -66,7 +82,9 @@ def violations(grid: str, values: dict[str, Any], m: dict[str, Any]) -> list[str
         bad.append(f'max |alpha| {m["max_abs_alpha_deg"]:.1f} deg > 10')
     if m['max_abs_Q_deg_s'] > 10.0:
         bad.append(f'max |Q| {m["max_abs_Q_deg_s"]:.1f} deg/s > 10')
-    if grid == 'G1':
+    if grid in MAPS:
+        pass
+    elif grid == 'G1':
         if not saturated(m):
             h_bound = 30.0 * max(1.0, abs(values['h_step']) / 1000.0)
             if m['peak_abs_V_error'] > 2.0:
@@ -169,10 +187,35 @@ def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float) -
     return '\n'.join(lines) + '\n'
 
 
+def figure(grid: str, rows: list[dict[str, Any]], path: Path) -> None:
+    """One panel per case: each point a marker, filled by its peak |h - h_c|, a cross where it failed."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    xname, yname, xlabel, ylabel = MAPS[grid]
+    cases = list(dict.fromkeys(r['case'] for r in rows))
+    fig, axes = plt.subplots(1, len(cases), figsize=(5.0 * len(cases), 4.2), squeeze=False)
+    for ax, case in zip(axes[0], cases):
+        mine = [r for r in rows if r['case'] == case]
+        good = [r for r in mine if r['metrics']['converged']]
+        bad = [r for r in mine if not r['metrics']['converged']]
+        sc = ax.scatter([r['overrides'][xname] for r in good], [r['overrides'][yname] for r in good],
+                        c=[r['metrics']['peak_abs_h_error'] for r in good], cmap='viridis', s=120, vmin=0.0)
+        ax.scatter([r['overrides'][xname] for r in bad], [r['overrides'][yname] for r in bad], marker='x',
+                   c='r', s=120, label='not converged')
+        fig.colorbar(sc, ax=ax, label='peak |h - h_c| (m), converged runs')
+        ax.set(title=case, xlabel=xlabel, ylabel=ylabel)
+        ax.legend(loc='lower right', fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--grid', action='append', choices=('G1', 'G2', 'G3', 'paper'), required=True)
-    ap.add_argument('--case', action='append', choices=CASES, help='only these cases (then nothing is written)')
+    ap.add_argument('--grid', action='append', choices=('G1', 'G2', 'G3', 'paper', *MAPS), required=True)
+    ap.add_argument('--case', action='append', choices=CASES, help='only these cases (default: all ten)')
     ap.add_argument('--jobs', type=int, default=2)
     ap.add_argument('--set', action='append', default=[], metavar='NAME:=VALUE',
                     help='override a parameter for every run (then nothing is written)')
@@ -182,7 +225,7 @@ def main() -> None:
         name, _, text = item.partition(':=')
         overrides[name] = json.loads(text) if text not in ('true', 'false') else text == 'true'
     parameters.validate(overrides, '--set')
-    write = not args.case and not overrides
+    write = not overrides
     for grid in args.grid:
         jobs = [(grid, label, case, {**ov, **overrides}) for label, ov in points(grid) for case in args.case or CASES]
         start = time.perf_counter()
@@ -198,8 +241,11 @@ def main() -> None:
         if write:
             DOCS.mkdir(parents=True, exist_ok=True)
             (DOCS / f'{grid}.json').write_text(json.dumps(rows, indent=1, default=float) + '\n')
-            command = f'.venv/bin/python bench/envelope.py --grid {grid} --jobs {args.jobs}'
+            command = ' '.join(['.venv/bin/python bench/envelope.py --grid', grid, '--jobs', str(args.jobs),
+                                *(f'--case {c}' for c in args.case or ())])
             (DOCS / f'{grid}.md').write_text(markdown(grid, rows, command, wall))
+            if grid in MAPS:
+                figure(grid, rows, DOCS.parent / 'figures' / f'envelope-{grid}.png')
 
 
 if __name__ == '__main__':
