@@ -62,6 +62,6 @@ hsv_controller_node:
     k_Q: 3.0
     r_Q: 10.62
     saturation_aware_adaptation: true  # no estimate pushes a saturated command further into its limit
-    normalised_adaptation: true     # r_Q (adaptation_q_ref / qbar)^2: the pitch-rate estimator as fast everywhere
-    adaptation_q_ref: 132081.0      # Pa, the paper's initial condition (where r_Q was tuned)
+    normalised_adaptation: true     # r_Q (q_ref / qbar)^2, r_gamma qbar / q_ref: the loops' time scales kept
+    adaptation_q_ref: 132081.0      # Pa, the paper's initial condition (where r_Q and r_gamma were tuned)
     command_filter_wn: 25.0         # theta_c command filter, rad/s

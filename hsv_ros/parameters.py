@@ -160,10 +160,10 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('saturation_aware_adaptation', CONTROLLER, True,
        'While an actuator sits at a limit, no estimate moves the command further into it (docs/design.md).'),
     _p('normalised_adaptation', CONTROLLER, True,
-       'Pitch-rate adaptation gain r_Q normalised by the dynamic pressure: r_Q (adaptation_q_ref / qbar)^2 '
-       '(docs/design.md).'),
+       'Adaptation gains scheduled on the dynamic pressure: r_Q (adaptation_q_ref / qbar)^2, '
+       'r_gamma qbar / adaptation_q_ref (docs/design.md).'),
     _p('adaptation_q_ref', CONTROLLER, 132081.0,
-       'Dynamic pressure at which r_Q was tuned (Pa): the paper\'s initial condition.', positive=True),
+       'Dynamic pressure at which r_Q and r_gamma were tuned (Pa): the paper\'s initial condition.', positive=True),
     _p('command_filter_wn', CONTROLLER, 25.0, 'Bandwidth of the third-order command filter on theta_c (rad/s).',
        positive=True),
 )

@@ -144,14 +144,17 @@ def test_runs_the_paper_law_loses_converge(values: dict) -> None:
     assert not metrics.compute(simulate(paper), paper)['converged']
 
 
-def test_normalised_adaptation_keeps_the_pitch_rate_estimator_rate() -> None:
-    """r_Q (q_ref / qbar)^2: at the paper's start r_Q itself, at h0 = 36 km about twice it."""
-    for h0, ratio in ((33528.0, 1.0), (36000.0, math.exp(2 * (36000.0 - 33528.0) / 7315.2))):
+def test_normalised_adaptation_schedules_r_on_the_dynamic_pressure() -> None:
+    """r_Q (q_ref / qbar)^2 and r_gamma qbar / q_ref: at the paper's start the tuned values, at h0 = 36 km
+    (qbar 0.71 of it) r_Q about twice and r_gamma 0.71 times."""
+    for h0 in (33528.0, 36000.0):
+        ratio = math.exp(-(h0 - 33528.0) / 7315.2)  # qbar / q_ref at the same speed
         values = {'h0': h0}
         controller = components.make_controller(values)
         s0 = components.make_plant(values).output()
         controller.step(s0, components.make_reference(values, s0).step(s0))
-        assert controller.pitch_rate.r == pytest.approx(defaults()['r_Q'] * ratio, rel=1e-4)
+        assert controller.pitch_rate.r == pytest.approx(defaults()['r_Q'] / ratio**2, rel=1e-4)
+        assert controller.fpa.r == pytest.approx(defaults()['r_gamma'] * ratio, rel=1e-4)
     assert components.make_controller({'h0': 36000.0, 'paper_literal': True}).options.q_ref == 0.0
 
 

@@ -98,7 +98,8 @@ class ControllerOptions:
     """The addition to the paper's law; the default is the paper's (off)."""
 
     saturation_aware: bool = False  #: see :mod:`hsv_ros.control.ii_module`
-    #: dynamic pressure (Pa) at which ``r_Q`` holds; ``r_Q (q_ref / qbar)^2`` elsewhere. 0: the paper (constant)
+    #: dynamic pressure (Pa) at which ``r_Q`` and ``r_gamma`` hold; ``r_Q (q_ref / qbar)^2`` and
+    #: ``r_gamma qbar / q_ref`` elsewhere. 0: the paper (constant gains)
     q_ref: float = 0.0
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
 
@@ -190,6 +191,8 @@ class IIController:
         out_V = self.velocity.step(V_err, velocity_regressor(s, ref, p.k_V, c), saturation=engine)
         beta_cmd = out_V.u / (qs_m * cos_a)
 
+        if self.options.q_ref:
+            self.fpa.r = p.r_gamma * qbar_s / (self.options.q_ref * c.S)
         gamma_err = s.gamma - ref.gamma_c
         out_gamma = self.fpa.step(gamma_err, fpa_regressor(s, ref, p.k_gamma, c), saturation=elevator)
         theta_c = s.gamma + out_gamma.u * s.V / qs_m
