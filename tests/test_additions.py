@@ -130,7 +130,7 @@ def overshoot(record, step: float, name: str) -> float:
     pytest.param({'V_step': -100.0, 'h_step': -1000.0, 'uncertainty_case': 'minus40'}, id='reversed-steps'),
     pytest.param({'gamma0': 0.01, 'theta0': 0.01 + 0.0312, 'Q0': 0.01}, id='off-trim-start'),
 ])
-def test_runs_the_paper_law_loses_converge(values: dict) -> None:
+def test_runs_the_paper_law_loses_now_converge(values: dict) -> None:
     """A reversed step (beta at its lower limit for ~100 s) and an off-trim start: both lost by the
     paper's law (windup, or a step of -gamma0 in gamma_c), both converge with the additions."""
     values = {**values, 'duration': 200.0}
