@@ -29,15 +29,16 @@ from typing import Any, ClassVar
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
+from hsv_ros.control import IIController
 from hsv_ros.ros import topics
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
+from hsv_ros.ros.spin import private_context, spin_until
 
 ROLES = ('reference', 'controller', 'recorder')
 _STAMP = struct.Struct('<iI')  # JointState and Clock CDR both start with header (4 bytes), then the stamp
@@ -47,7 +48,7 @@ def _bytes(names: tuple[str, ...]) -> bytearray:
     return bytearray(JointStateCodec(names).encode(0, [0.0] * len(names)))
 
 
-def _stamp(data: bytes) -> tuple[int, int]:
+def _stamp(data: bytes | bytearray) -> tuple[int, int]:
     return _STAMP.unpack_from(data, 4)
 
 
@@ -70,7 +71,7 @@ class Controller(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('floor_controller', **kwargs)
-        self._cmd, self._int = _bytes(signals.COMMAND), _bytes(signals.INTERNALS)
+        self._cmd, self._int = _bytes(signals.COMMAND), _bytes(IIController.INTERNALS)
         self._state = self._ref = self._done = (-1, 0)
         self._cmd_pub = self.create_publisher(JointState, signals.TOPIC_COMMAND, topics.RELIABLE)
         self._int_pub = self.create_publisher(JointState, signals.TOPIC_INTERNALS, topics.RELIABLE)
@@ -135,20 +136,15 @@ class Plant(Node):
                 self.publish()
 
 
-def _spin_until(ex: Any, cond: Any, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        ex.spin_once(timeout_sec=0.01)
-    return True
-
-
 def period_us(periods: int, warmup: int, *, recorder: bool = False, processes: bool = False,
               domain_id: int = 78) -> list[float]:
     """Wall-clock microseconds of each of ``periods`` lock-step periods after ``warmup`` ones."""
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
+    with private_context(domain_id) as context:
+        return _period_us(context, periods, warmup, recorder, processes, domain_id)
+
+
+def _period_us(context: Any, periods: int, warmup: int, recorder: bool, processes: bool,
+               domain_id: int) -> list[float]:
     roles = ['reference', 'controller'] + ['recorder'] * recorder
     procs: list[subprocess.Popen[bytes]] = []
     nodes: list[Node] = []
@@ -166,18 +162,18 @@ def period_us(periods: int, warmup: int, *, recorder: bool = False, processes: b
         for node in nodes:
             ex.add_node(node)
         subscribers = 2 + recorder
-        if not _spin_until(ex, lambda: plant.state_pub.get_subscription_count() >= subscribers
+        if not spin_until(ex, lambda: plant.state_pub.get_subscription_count() >= subscribers
                            and plant.cmd_sub.get_publisher_count() >= 1, 30.0):
             raise TimeoutError('floor: roles did not match within 30 s')
         # Discovery is not symmetric: re-send the first state until it is answered.
         plant.limit = warmup + periods + 1
         for _ in range(300):
             plant.publish()
-            if _spin_until(ex, lambda: plant.k > 0, 0.1):
+            if spin_until(ex, lambda: plant.k > 0, 0.1):
                 break
         else:
             raise TimeoutError('floor: the first state was never answered')
-        if not _spin_until(ex, lambda: len(plant.times) > plant.limit, 60.0 + periods * 0.01):
+        if not spin_until(ex, lambda: len(plant.times) > plant.limit, 60.0 + periods * 0.01):
             raise TimeoutError(f'floor: stalled at period {plant.k}')
         t = plant.times[-periods - 1:]
         return [(b - a) * 1e6 for a, b in itertools.pairwise(t)]
@@ -187,7 +183,6 @@ def period_us(periods: int, warmup: int, *, recorder: bool = False, processes: b
             proc.wait(10)
         for node in nodes:
             node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def _role_main(role: str) -> None:
@@ -196,8 +191,7 @@ def _role_main(role: str) -> None:
     ex = EventsExecutor()
     ex.add_node(node)
     try:
-        while rclpy.ok():  # SIGTERM shuts the context down; this loop notices
-            ex.spin_once(timeout_sec=0.1)
+        spin_until(ex, lambda: not rclpy.ok(), slice_s=0.1)  # SIGTERM shuts the context down
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException, RCLError):
         pass  # SIGTERM may shut the context down under a callback that is about to publish
     finally:

@@ -15,6 +15,7 @@ import time
 from datetime import date
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 from hsv_ros import metrics, parameters
 from hsv_ros.scenarios import SCENARIOS
@@ -51,7 +52,7 @@ def main() -> None:
     start = time.perf_counter()
     with get_context('fork').Pool(args.jobs) as pool:
         flown = pool.map(_fly, jobs)
-    rows = {}
+    rows: dict[str, dict[str, Any]] = {}
     for name in names:
         ms = {c: m for n, c, m in flown if n == name}
         ok = [m for m in ms.values() if m['converged']]

@@ -60,13 +60,13 @@ def _summary(samples: list[float]) -> dict[str, float]:
     return {'median': statistics.median(samples), 'min': min(samples), 'max': max(samples), 'n': len(samples)}
 
 
-def compute_costs(steps: int) -> dict[str, dict[str, float]]:
+def compute_costs(steps: int) -> dict[str, Any]:
     """Microseconds per control step of the plant and of the controller (nominal scenario)."""
-    values = parameters.load_file(parameters.default_params_file())
-    plant = components.make_plant(values)
+    config = parameters.Config.of(parameters.load_file(parameters.default_params_file()))
+    plant = components.make_plant(config)
     s = plant.output()
-    ref_gen = components.make_reference(values, s.V, s.h)
-    ctl = components.make_controller(values)
+    ref_gen = components.make_reference(config, s.V, s.h)
+    ctl = components.make_controller(config)
     plant_t, ref_t, ctl_t = [], [], []
     for _ in range(steps):
         s = plant.output()
@@ -82,7 +82,7 @@ def compute_costs(steps: int) -> dict[str, dict[str, float]]:
         plant_t.append((t3 - t2) * 1e6)
     return {'plant_step_us': _summary(plant_t), 'reference_step_us': _summary(ref_t),
             'controller_step_us': _summary(ctl_t),
-            'plant_substeps': values['plant_substeps']}
+            'plant_substeps': config.plant_substeps}
 
 
 def mcap_write_cost(messages: int) -> dict[str, float]:
@@ -122,7 +122,7 @@ def throughput(duration: float, reps: int, warmup: int, periods: int) -> dict[st
     from hsv_sil import suite
 
     values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration}
-    steps = components.step_count(values)
+    steps = parameters.Config.of(values).step_count
     tmp = Path(tempfile.mkdtemp(prefix='hsv-bench-'))
 
     def direct() -> tuple[float, float]:
@@ -277,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--out', help='results file (default bench/results/<date>-<host>.json)')
     args = ap.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    size: dict[str, Any]
     if args.tiny:
         size = {'duration': 1.0, 'reps': 1, 'warmup': 0, 'pings': 50, 'periods': 100, 'compute': 100,
                 'free_run': 0.5}

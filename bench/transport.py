@@ -14,13 +14,13 @@ import time
 from typing import Any
 
 import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros.ros.cdr import serialize
+from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.ros.topics import RELIABLE
 from hsv_ros.signals import STATE
 
@@ -72,11 +72,8 @@ class Pinger(Node):
 
 
 def _spin_until(executor: Any, cond: Any, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            raise TimeoutError('ping-pong peer did not answer')
-        executor.spin_once(timeout_sec=0.01)
+    if not spin_until(executor, cond, timeout):
+        raise TimeoutError('ping-pong peer did not answer')
 
 
 def round_trips(n: int, warmup: int, executor: str = 'events', processes: int = 1,
@@ -85,8 +82,12 @@ def round_trips(n: int, warmup: int, executor: str = 'events', processes: int = 
 
     :param raw: serialized bytes both ways (raw subscriptions, ``publish(bytes)``), as the suite sends.
     """
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
+    with private_context(domain_id) as context:
+        return _round_trips(context, n, warmup, executor, processes, domain_id, raw)
+
+
+def _round_trips(context: Any, n: int, warmup: int, executor: str, processes: int, domain_id: int,
+                 raw: bool) -> list[float]:
     echo_proc = None
     nodes: list[Node] = []
     try:
@@ -119,7 +120,6 @@ def round_trips(n: int, warmup: int, executor: str = 'events', processes: int = 
             echo_proc.wait(10)
         for node in nodes:
             node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def _echo_main() -> None:
@@ -128,8 +128,7 @@ def _echo_main() -> None:
     ex = EventsExecutor()
     ex.add_node(node)
     try:
-        while rclpy.ok():  # SIGTERM shuts the context down; this loop notices
-            ex.spin_once(timeout_sec=0.1)
+        spin_until(ex, lambda: not rclpy.ok(), slice_s=0.1)  # SIGTERM shuts the context down
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:

@@ -42,6 +42,7 @@ hsv_reference_node:
 
 hsv_controller_node:
   ros__parameters:
+    controller: ii                  # implementation (hsv_ros.control.registry); ii: the I&I controller
     lam: 20.0                       # regressor filter pole lambda, rad/s
     k_V: 0.08
     r_V: 0.5205

@@ -1,11 +1,12 @@
-"""``hsv_controller_node``: the I&I controller on topics.
+"""``hsv_controller_node``: the configured controller on topics (the I&I controller by default).
 
 Holds the latest ``/hsv/state`` and ``/hsv/reference``; when both carry the same
-stamp it steps :class:`~hsv_ros.control.IIController` once and publishes
-``/hsv/actuator_cmd`` and ``/hsv/controller/internals`` with that stamp. A state
-whose stamp was already answered (the plant asking again) gets the same command
-again: the controller steps once per stamp. Gains in
-:attr:`IIController.RUNTIME_GAINS` may be changed while it runs.
+stamp it steps the controller (:class:`hsv_ros.control.base.Controller`, chosen by
+the parameter ``controller``) once and publishes ``/hsv/actuator_cmd`` and
+``/hsv/controller/internals`` (the controller's ``INTERNALS``) with that stamp. A
+state whose stamp was already answered (the plant asking again) gets the same
+command again: the controller steps once per stamp. Gains in the controller's
+``RUNTIME_GAINS`` may be changed while it runs.
 """
 from __future__ import annotations
 
@@ -15,8 +16,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.control import IIController
-from hsv_ros.parameters import CONTROLLER
+from hsv_ros.parameters import CONTROLLER, Config
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 from hsv_ros.ros import topics
@@ -26,7 +26,7 @@ from hsv_ros.ros.node_params import declare_parameters, run
 
 
 class ControllerNode(InputChecks, Node):
-    """:class:`~hsv_ros.control.IIController` between the state/reference and command topics.
+    """The configured controller between the state/reference and command topics.
 
     :ivar rejected: messages refused (malformed, non-finite, stamp going back).
     :ivar steps: controller steps taken (one per stamp).
@@ -34,8 +34,8 @@ class ControllerNode(InputChecks, Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER, **kwargs)
-        self.values = declare_parameters(self, CONTROLLER, self._apply)
-        self.controller = components.make_controller(self.values)
+        self.config = declare_parameters(self, CONTROLLER, self._apply)
+        self.controller = components.make_controller(self.config)
         self.rejected = 0
         self.steps = 0
         self._state: PlantState | None = None
@@ -46,7 +46,7 @@ class ControllerNode(InputChecks, Node):
         self._state_codec = JointStateCodec()
         self._reference_codec = JointStateCodec()
         self._command_codec = JointStateCodec(topics.COMMAND.signals)
-        self._internals_codec = JointStateCodec(topics.INTERNALS.signals)
+        self._internals_codec = JointStateCodec(self.controller.INTERNALS)
         self._command_bytes = self._internals_bytes = b''
         self._cmd_pub = self.create_publisher(JointState, topics.COMMAND.name, topics.COMMAND.qos)
         self._int_pub = self.create_publisher(JointState, topics.INTERNALS.name, topics.INTERNALS.qos)
@@ -54,8 +54,9 @@ class ControllerNode(InputChecks, Node):
         self.create_subscription(JointState, topics.REFERENCE.name, self._on_reference, topics.REFERENCE.qos,
                                  raw=True)
 
-    def _apply(self, changed: dict[str, Any]) -> None:
-        gains = {k: v for k, v in changed.items() if k in IIController.RUNTIME_GAINS}
+    def _apply(self, config: Config, changed: dict[str, Any]) -> None:
+        self.config = config
+        gains = {k: v for k, v in changed.items() if k in self.controller.RUNTIME_GAINS}
         if gains:
             self.controller.set_gains(**gains)
             self.get_logger().info('gains changed: ' + ', '.join(f'{k}={v:g}' for k, v in gains.items()))
@@ -88,15 +89,14 @@ class ControllerNode(InputChecks, Node):
 
     def _step(self) -> None:
         """Step once when state and reference of a new stamp are both held."""
-        ns = self._state_ns
-        if ns != self._ref_ns or ns <= self._stepped_ns:
+        ns, state, ref = self._state_ns, self._state, self._ref
+        if ns != self._ref_ns or ns <= self._stepped_ns or state is None or ref is None:
             return
-        out = self.controller.step(self._state, self._ref)
+        out = self.controller.step(state, ref)
         self._stepped_ns = ns
         self.steps += 1
-        internals = out.internals()
         self._command_bytes = self._command_codec.encode(ns, signals.command_values(out.command))
-        self._internals_bytes = self._internals_codec.encode(ns, [internals[n] for n in signals.INTERNALS])
+        self._internals_bytes = self._internals_codec.encode(ns, out.internal_values())
         self._publish()
 
     def _publish(self) -> None:

@@ -27,13 +27,15 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.control.controller import ActuatorCommand
-from hsv_ros.parameters import PLANT, ConfigError
+from hsv_ros.control import ActuatorCommand
+from hsv_ros.outcome import Outcome
+from hsv_ros.parameters import PLANT, Config, ConfigError
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
@@ -63,20 +65,23 @@ class PlantNode(InputChecks, Node):
     :ivar free_run_stats: command latency and lateness of a free run, once it is over.
     """
 
-    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, **kwargs: Any) -> None:
+    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, outcome: str | None = None,
+                 **kwargs: Any) -> None:
         """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step.
+        :param outcome: a file to write the run's :class:`~hsv_ros.outcome.Outcome` to when it is over.
         :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
         :raises ConfigError: a bad parameter value.
         """
         super().__init__(PLANT, **kwargs)
         self.state_subscribers = state_subscribers
+        self.outcome_path = outcome
         if self.get_parameter('use_sim_time').value:
             raise ConfigError(f'{PLANT}: use_sim_time must be false: the plant publishes /clock')
-        self.values = declare_parameters(self, PLANT, self._apply)
-        self.plant = components.make_plant(self.values)
-        self.period_ns = components.control_period_ns(self.values)
-        self.steps = components.step_count(self.values)
-        self.lockstep = self.values['lockstep']
+        self.config = declare_parameters(self, PLANT, self._apply)
+        self.plant = components.make_plant(self.config)
+        self.period_ns = self.config.control_period_ns
+        self.steps = self.config.step_count
+        self.lockstep = self.config.lockstep
         self.k = 0  # index of the last published state
         self.finished = Future()
         self.abort_reason: str | None = None
@@ -104,9 +109,9 @@ class PlantNode(InputChecks, Node):
         self._cmd_sub = self.create_subscription(
             JointState, topics.COMMAND.name,
             self._on_command_lockstep if self.lockstep else self._on_command_free_run, topics.COMMAND.qos, raw=True)
-        self._timer = None
+        self._timer: Timer | None = None
         self._start_wait = time.monotonic()
-        self._peer_timer = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
+        self._peer_timer: Timer | None = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
 
     # -- start-up ---------------------------------------------------------------
 
@@ -120,13 +125,14 @@ class PlantNode(InputChecks, Node):
     def _wait_for_peers(self) -> None:
         waited = time.monotonic() - self._start_wait
         if not self._peers_matched():
-            if waited < self.values['peer_wait_timeout']:
+            if waited < self.config.peer_wait_timeout:
                 return
             self.get_logger().warning(
                 f'peers not matched after {waited:.1f} s (state subscribers: '
                 f'{self._state_pub.get_subscription_count()}, command publishers: '
                 f'{self._cmd_sub.get_publisher_count()}); starting anyway')
-        self.destroy_timer(self._peer_timer)
+        if self._peer_timer is not None:
+            self.destroy_timer(self._peer_timer)
         self._peer_timer = None
         self._publish(self.plant.output())
         self._start_stepping()
@@ -138,15 +144,16 @@ class PlantNode(InputChecks, Node):
             period = max(WATCHDOG_PERIOD_MIN, self._retry_interval() / 2)
             self._timer = self.create_timer(period, self._watchdog, clock=self._steady)
         else:
-            period = self.period_ns * 1e-9 / self.values['real_time_factor']
+            period = self.period_ns * 1e-9 / self.config.real_time_factor
             self._timer = self.create_timer(period, self._tick, clock=self._steady)
 
     def _retry_interval(self) -> float:
         """Wall-clock s after which an unanswered state is published again."""
-        return min(RETRY_INTERVAL_MAX, self.values['command_timeout'] / 3)
+        return min(RETRY_INTERVAL_MAX, self.config.command_timeout / 3)
 
-    def _apply(self, changed: dict[str, Any]) -> None:
+    def _apply(self, config: Config, changed: dict[str, Any]) -> None:
         """Run-time parameter changes: timeouts apply at once, a new speed restarts the timer."""
+        self.config = config
         if self._timer is not None and ('real_time_factor' in changed or 'command_timeout' in changed):
             self.destroy_timer(self._timer)
             self._timer = None
@@ -193,6 +200,8 @@ class PlantNode(InputChecks, Node):
             self.get_logger().info('free run: ' + ', '.join(f'{k} {v:.6g}' for k, v in self.free_run_stats.items()))
         if abort_reason:
             self.get_logger().error(f'run aborted: {abort_reason}')
+        if self.outcome_path is not None:
+            Outcome(self.exit_code(), abort_reason, self.diverged, self.k).write(self.outcome_path)
         self.finished.set_result(abort_reason is None)
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
@@ -207,9 +216,11 @@ class PlantNode(InputChecks, Node):
             self.stale += 1
             return None
         if ns < self._last_cmd_ns:
-            return self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
+            self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
+            return None
         if ns > self.k * self.period_ns:
-            return self._reject(f'command stamp {ns} ns is ahead of the state ({self.k * self.period_ns} ns)')
+            self._reject(f'command stamp {ns} ns is ahead of the state ({self.k * self.period_ns} ns)')
+            return None
         return ns, cmd
 
     # -- lock-step --------------------------------------------------------------
@@ -230,11 +241,11 @@ class PlantNode(InputChecks, Node):
         """Wall-clock supervision of the pending command: ask again, then apply the policy."""
         now = time.monotonic()
         waited = now - self._published_at
-        timeout = self.values['command_timeout']
+        timeout = self.config.command_timeout
         if waited >= timeout:
             self.timeouts += 1
             t = self.k * self.period_ns * 1e-9
-            if self.values['timeout_policy'] == 'abort':
+            if self.config.timeout_policy == 'abort':
                 self._finish(f'no command for t={t:.3f} s within command_timeout={timeout:g} s')
                 return
             self.get_logger().warning(f'no command for t={t:.3f} s within {timeout:g} s: holding the last one',
@@ -288,8 +299,10 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument('--state-subscribers', type=int, default=STATE_SUBSCRIBERS, metavar='N',
                         help='lock-step: wait for N subscriptions of /hsv/state before the first step '
                              f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
+    parser.add_argument('--outcome', metavar='FILE',
+                        help='write how the run ended (exit code, abort reason, steps) to FILE as JSON')
     options = parser.parse_args(remove_ros_args(argv)[1:])
-    return run(partial(PlantNode, state_subscribers=options.state_subscribers), argv)
+    return run(partial(PlantNode, state_subscribers=options.state_subscribers, outcome=options.outcome), argv)
 
 
 if __name__ == '__main__':

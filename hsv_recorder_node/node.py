@@ -30,12 +30,12 @@ from collections.abc import Callable
 from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.clock import ClockType
+from rclpy.clock import ClockType, ROSClock
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -94,7 +94,7 @@ class RecorderNode(Node):
         self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
         self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
-        self._ros_clock = self.get_clock()
+        self._ros_clock = cast(ROSClock, self.get_clock())  # a node's clock is a ROSClock
         self._on_sim_time = self._ros_clock.ros_time_is_active
         self._clock_recorded = CLOCK.name in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
@@ -151,10 +151,10 @@ class RecorderNode(Node):
         leaves its ``use_sim_time`` handling in place. Falls back to rclpy's when its
         internals are not as expected.
         """
-        source = getattr(self, '_time_source', None)
-        if not callable(getattr(source, 'detach_node', None)):
+        detach = getattr(getattr(self, '_time_source', None), 'detach_node', None)
+        if not callable(detach):
             return False
-        source.detach_node()
+        detach()
         return True
 
     def _now(self) -> int:

@@ -32,7 +32,7 @@ class ReferenceNode(InputChecks, Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(REFERENCE, **kwargs)
-        self.values = declare_parameters(self, REFERENCE)
+        self.config = declare_parameters(self, REFERENCE)
         self.generator: ReferenceGenerator | None = None
         self.targets: tuple[float, float] | None = None
         self.rejected = 0
@@ -56,7 +56,7 @@ class ReferenceNode(InputChecks, Node):
                 self._reject(f'state stamp {ns} ns goes back (last {self._last_ns} ns)')
             return
         if self.generator is None:
-            self.generator = components.make_reference(self.values, state.V, state.h)
+            self.generator = components.make_reference(self.config, state.V, state.h)
             if self.targets is None:
                 self.targets = (self.generator.V_cmd, self.generator.h_cmd)
             else:

@@ -1,4 +1,4 @@
-"""Build the plant, reference generator and controller from parameter values.
+"""Build the plant, reference generator and controller from a configuration.
 
 The direct engine and the nodes construct their pieces here, so both run the
 same objects from the same parameters (see :mod:`hsv_ros.parameters`).
@@ -6,72 +6,40 @@ same objects from the same parameters (see :mod:`hsv_ros.parameters`).
 from __future__ import annotations
 
 import math
-from typing import Any
 
 from hsv_ros.actuators import Elevator, Engine
-from hsv_ros.control import ControllerParams, IIController
-from hsv_ros.parameters import defaults
+from hsv_ros.control.base import Controller
+from hsv_ros.control.registry import controller_class
+from hsv_ros.parameters import Config
 from hsv_ros.plant import Plant
 from hsv_ros.reference import ReferenceGenerator, ReferenceParams
 from hsv_ros.uncertainty import get_case
 from hsv_ros.vehicle import Vehicle
 
 
-def _merged(values: dict[str, Any]) -> dict[str, Any]:
-    return {**defaults(), **values}
-
-
-def control_period(values: dict[str, Any]) -> float:
-    """Control period in seconds."""
-    return 1.0 / _merged(values)['control_rate_hz']
-
-
-def control_period_ns(values: dict[str, Any]) -> int:
-    """Control period in integer nanoseconds (stamps are ``k * period_ns``)."""
-    return round(1e9 / _merged(values)['control_rate_hz'])
-
-
-def step_count(values: dict[str, Any]) -> int:
-    """Number of control periods in a run of ``duration``."""
-    p = _merged(values)
-    return round(p['duration'] * p['control_rate_hz'])
-
-
-def make_plant(values: dict[str, Any]) -> Plant:
+def make_plant(c: Config) -> Plant:
     """The plant of the configured uncertainty case, reset to the initial state."""
-    p = _merged(values)
-    vehicle = Vehicle(coefficients=get_case(p['uncertainty_case']).apply())
-    elevator = Elevator(p['elevator_time_constant'], math.radians(p['elevator_limit_deg']),
-                        math.radians(p['elevator_rate_limit_deg_s']))
-    engine = Engine(p['engine_wn'], p['engine_zeta'], p['beta_min'], p['beta_max'])
-    plant = Plant(vehicle=vehicle, elevator=elevator, engine=engine, dt=control_period(p),
-                  substeps=p['plant_substeps'])
-    plant.reset(p['V0'], p['h0'], p['gamma0'], p['theta0'], p['Q0'])
+    vehicle = Vehicle(coefficients=get_case(c.uncertainty_case).apply())
+    elevator = Elevator(c.elevator_time_constant, math.radians(c.elevator_limit_deg),
+                        math.radians(c.elevator_rate_limit_deg_s))
+    engine = Engine(c.engine_wn, c.engine_zeta, c.beta_min, c.beta_max)
+    plant = Plant(vehicle=vehicle, elevator=elevator, engine=engine, dt=c.control_period, substeps=c.plant_substeps)
+    plant.reset(c.V0, c.h0, c.gamma0, c.theta0, c.Q0)
     return plant
 
 
-def reference_params(values: dict[str, Any]) -> ReferenceParams:
-    p = _merged(values)
-    return ReferenceParams(k_h=p['k_h'], k_i=p['k_i'], V_wn=p['V_wn'], V_zeta=p['V_zeta'],
-                           h_wn=p['h_wn'], h_zeta=p['h_zeta'])
+def reference_params(c: Config) -> ReferenceParams:
+    return ReferenceParams(k_h=c.k_h, k_i=c.k_i, V_wn=c.V_wn, V_zeta=c.V_zeta, h_wn=c.h_wn, h_zeta=c.h_zeta)
 
 
-def make_reference(values: dict[str, Any], V0: float, h0: float) -> ReferenceGenerator:
+def make_reference(c: Config, V0: float, h0: float) -> ReferenceGenerator:
     """Reference generator at rest at ``V0, h0`` with the configured step targets."""
-    p = _merged(values)
-    gen = ReferenceGenerator(reference_params(p), control_period(p))
+    gen = ReferenceGenerator(reference_params(c), c.control_period)
     gen.reset(V0, h0)
-    gen.set_targets(V0 + p['V_step'], h0 + p['h_step'])
+    gen.set_targets(V0 + c.V_step, h0 + c.h_step)
     return gen
 
 
-def controller_params(values: dict[str, Any]) -> ControllerParams:
-    p = _merged(values)
-    return ControllerParams(lam=p['lam'], k_V=p['k_V'], r_V=p['r_V'], k_gamma=p['k_gamma'],
-                            r_gamma=p['r_gamma'], k_theta=p['k_theta'], k_Q=p['k_Q'], r_Q=p['r_Q'],
-                            command_filter_wn=p['command_filter_wn'])
-
-
-def make_controller(values: dict[str, Any]) -> IIController:
-    """The I&I controller with all estimates at zero."""
-    return IIController(controller_params(values), control_period(values))
+def make_controller(c: Config) -> Controller:
+    """The configured controller (parameter ``controller``) with all estimates at zero."""
+    return controller_class(c.controller).from_config(c)

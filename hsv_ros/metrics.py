@@ -6,11 +6,12 @@ stamps. ``final_*`` is the maximum over the last ``final_window`` seconds.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from hsv_ros.parameters import defaults
+from hsv_ros.parameters import Config
 from hsv_ros.run_record import RunRecord
 from hsv_ros.signals import TOPIC_REFERENCE, TOPIC_STATE
 
@@ -35,24 +36,25 @@ def _time_where(mask: np.ndarray, dt: float) -> float:
     return float(np.count_nonzero(mask)) * dt
 
 
-def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str, Any]:
+def compute(record: RunRecord, values: Mapping[str, Any] | Config | None = None) -> dict[str, Any]:
     """Per-run metrics (SI units unless the key says ``deg``).
 
     :param record: a lock-step run (state and reference at the same stamps).
-    :param values: the run's parameters (for actuator limits and the expected length).
+    :param values: the run's parameters (for actuator limits and the expected length);
+        default: the record's ``meta['parameters']``.
     """
-    p = {**defaults(), **(values if values is not None else record.meta.get('parameters', {}))}
+    p = Config.of(values if values is not None else record.meta.get('parameters', {}))
     t, s, r = _aligned(record)
-    dt = 1.0 / p['control_rate_hz']
-    expected = round(p['duration'] * p['control_rate_hz'])
+    dt = p.control_period
+    expected = p.step_count
     e_V = s['V'] - r['V_c']
     e_h = s['h'] - r['h_c']
     final = t >= (t[-1] - FINAL_WINDOW) if len(t) else t.astype(bool)
     finite = bool(len(t)) and all(np.all(np.isfinite(v)) for v in s.values())
     beta = s['beta']
     tol = 1e-9
-    at_upper = beta >= p['beta_max'] - tol
-    at_lower = beta <= p['beta_min'] + tol
+    at_upper = beta >= p.beta_max - tol
+    at_lower = beta <= p.beta_min + tol
 
     def peak(x: np.ndarray) -> float:
         return float(np.max(np.abs(x))) if len(x) else math.nan
@@ -74,8 +76,8 @@ def compute(record: RunRecord, values: dict[str, Any] | None = None) -> dict[str
         'beta_max': float(np.max(beta)) if len(t) else math.nan,
         'beta_saturated_s': _time_where(at_upper | at_lower, dt),
         'beta_upper_saturated_s': _time_where(at_upper, dt),
-        'V_c_98pct_s': _settle_time(t, r['V_c'], p['V_step']),
-        'h_c_98pct_s': _settle_time(t, r['h_c'], p['h_step']),
+        'V_c_98pct_s': _settle_time(t, r['V_c'], p.V_step),
+        'h_c_98pct_s': _settle_time(t, r['h_c'], p.h_step),
     }
     out['completed'] = bool(finite and len(t) >= expected and not record.meta.get('diverged')
                             and not record.meta.get('aborted'))

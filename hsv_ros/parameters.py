@@ -1,8 +1,10 @@
-"""Every tunable parameter of hsv_ros, declared once.
+"""Every tunable parameter of hsv_ros, declared once: the fields of :class:`Config`.
 
 The same table drives the YAML parameter file (``config/hsv_params.yaml``, a ROS 2
 ``--params-file``), the direct engine and the ROS nodes' ``ParameterDescriptor``s,
-so a value means the same thing wherever it is read.
+so a value means the same thing wherever it is read. Parameters reach the code as
+one :class:`Config`: typed, validated, built from values over the defaults by
+:meth:`Config.of` (the only place where values and defaults meet).
 
 The YAML layout is the ROS 2 one: ``<node>: {ros__parameters: {...}}``, with
 ``/**`` for parameters every node shares (the control rate).
@@ -11,7 +13,8 @@ from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import dataclass, fields
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +43,7 @@ class ParamSpec:
     positive: bool = False  #: strictly > 0
     read_only: bool = True  #: changing it mid-run makes no sense
     choices: tuple[str, ...] = ()
+    check: Callable[[str], object] | None = None  #: a string's further check; raises ValueError
 
     def validate(self, value: Any) -> Any:
         """Return ``value`` converted to the parameter's type, or raise ``ValueError`` saying why."""
@@ -53,8 +57,8 @@ class ParamSpec:
                 raise ValueError(f'must be a string, got {value!r}')
             if self.choices and value not in self.choices:
                 raise ValueError(f'must be one of {", ".join(self.choices)}, got {value!r}')
-            if self.name == 'uncertainty_case':
-                get_case(value)
+            if self.check is not None:
+                self.check(value)
             return value
         if kind is float and isinstance(value, str):
             # YAML 1.1 reads ``1.5e8`` as a string; rcl's parameter parser reads a double. Do as rcl.
@@ -87,70 +91,145 @@ def require_positive(params: Any, what: str) -> None:
             raise ValueError(f'{what} parameter {f.name} must be finite and > 0, got {value}')
 
 
-def _p(name: str, section: str, default: Any, description: str, **kw: Any) -> ParamSpec:
-    return ParamSpec(name, section, default, description, **kw)
-
-
-SPECS: tuple[ParamSpec, ...] = (
-    _p('control_rate_hz', COMMON, 100.0, 'Control rate: plant, reference and controller step at it (Hz).',
-       low=1.0, high=10000.0),
-    # Plant: vehicle, actuators, uncertainty, initial state, stepping.
-    _p('uncertainty_case', PLANT, 'nominal',
-       'Aerodynamic uncertainty case: nominal, plus40, minus40, thrust_low_drag_high, '
-       'moment_low_lift_high, thrust_low, lift_low_drag_high or random<seed>.'),
-    _p('plant_substeps', PLANT, 2, 'RK4 steps per control period.', low=1, high=1000),
-    _p('duration', PLANT, 200.0, 'Simulated run length (s).', positive=True),
-    _p('V0', PLANT, 4590.3, 'Initial velocity (m/s).', positive=True),
-    _p('h0', PLANT, 33528.0, 'Initial altitude (m).', low=0.0),
-    _p('gamma0', PLANT, 0.0, 'Initial flight-path angle (rad).', low=-0.5, high=0.5),
-    _p('theta0', PLANT, 0.0, 'Initial pitch angle (rad).', low=-0.5, high=0.5),
-    _p('Q0', PLANT, 0.0, 'Initial pitch rate (rad/s).', low=-0.5, high=0.5),
-    _p('elevator_time_constant', PLANT, 0.05, 'Elevator first-order lag time constant (s).', positive=True),
-    _p('elevator_limit_deg', PLANT, 20.0, 'Elevator deflection limit (deg).', positive=True, high=90.0),
-    _p('elevator_rate_limit_deg_s', PLANT, 50.0, 'Elevator rate limit (deg/s).', positive=True),
-    _p('engine_wn', PLANT, 20.0, 'Engine natural frequency (rad/s).', positive=True),
-    _p('engine_zeta', PLANT, 0.7, 'Engine damping ratio.', positive=True),
-    _p('beta_min', PLANT, 0.05, 'Lower limit of the fuel equivalence ratio.', low=0.0),
-    _p('beta_max', PLANT, 1.5, 'Upper limit of the fuel equivalence ratio.', positive=True),
-    _p('lockstep', PLANT, True, 'Lock-step (wait for each command) instead of free-run on a wall-clock timer.'),
-    _p('real_time_factor', PLANT, 1.0, 'Free-run speed as a multiple of real time.', positive=True, read_only=False),
-    _p('command_timeout', PLANT, 5.0, 'Lock-step: wall-clock seconds to wait for a command before the timeout policy.',
-       positive=True, read_only=False),
-    _p('timeout_policy', PLANT, 'abort',
-       'Lock-step, when a command times out: hold (apply the last command and go on) or abort (end the run).',
-       choices=('hold', 'abort'), read_only=False),
-    _p('peer_wait_timeout', PLANT, 30.0, 'Wall-clock seconds to wait for reference and controller to match.',
-       positive=True),
-    # Reference generator: prefilter and (3).
-    _p('k_h', REFERENCE, 1.1437e-4, 'Altitude gain k_h of (3) (1/m).', positive=True),
-    _p('k_i', REFERENCE, 2.6687e-5, 'Integral gain k_i of (3) (1/(m s)).', positive=True),
-    _p('V_wn', REFERENCE, 0.1, 'Velocity prefilter natural frequency (rad/s).', positive=True),
-    _p('V_zeta', REFERENCE, 0.9, 'Velocity prefilter damping ratio.', positive=True),
-    _p('h_wn', REFERENCE, 0.05, 'Altitude prefilter natural frequency (rad/s).', positive=True),
-    _p('h_zeta', REFERENCE, 0.9, 'Altitude prefilter damping ratio.', positive=True),
-    _p('V_step', REFERENCE, 100.0, 'Velocity step command relative to the initial velocity (m/s).',
-       low=-1000.0, high=1000.0),
-    _p('h_step', REFERENCE, 1000.0, 'Altitude step command relative to the initial altitude (m).',
-       low=-10000.0, high=10000.0),
-    # Controller: the I&I gains of Section 3.
-    _p('lam', CONTROLLER, 20.0, 'Regressor filter pole lambda of (5)-(7), (21)-(24), (36)-(38), (44)-(45) (rad/s).',
-       positive=True),
-    _p('k_V', CONTROLLER, 0.08, 'Velocity error gain k_V of (4) (1/s).', positive=True, read_only=False),
-    _p('r_V', CONTROLLER, 0.5205, 'Velocity adaptation gain r_V of (17).', positive=True, read_only=False),
-    _p('k_gamma', CONTROLLER, 0.3, 'FPA error gain k_gamma of (20) (1/s).', positive=True, read_only=False),
-    _p('r_gamma', CONTROLLER, 1.538e8, 'FPA adaptation gain r_gamma of (32).', positive=True, read_only=False),
-    _p('k_theta', CONTROLLER, 0.25, 'Pitch error gain k_theta of (35) (1/s).', positive=True, read_only=False),
-    _p('k_Q', CONTROLLER, 3.0, 'Pitch-rate error gain k_Q of (43) (1/s).', positive=True, read_only=False),
-    _p('r_Q', CONTROLLER, 10.62, 'Pitch-rate adaptation gain r_Q of (53).', positive=True, read_only=False),
-    _p('command_filter_wn', CONTROLLER, 25.0, 'Bandwidth of the third-order command filter on theta_c (rad/s).',
-       positive=True),
-)
-
-SPEC_BY_NAME = {s.name: s for s in SPECS}
-
-
 class ConfigError(ValueError):
     """A parameter file or value that cannot be used; the message says what and where."""
+
+
+def _registered(name: str) -> object:
+    """The controller class registered as ``name``; raises ValueError for an unknown name."""
+    from hsv_ros.control.registry import controller_class  # the controllers import this module
+
+    return controller_class(name)
+
+
+def _p(section: str, default: Any, description: str, **kw: Any) -> Any:
+    """A field of :class:`Config`: its default and, in its metadata, the rest of its table entry."""
+    return field(default=default, metadata={'section': section, 'description': description, **kw})
+
+
+@dataclass(frozen=True)
+class Config:
+    """Every parameter at one value: the table (a field each) and one validated configuration.
+
+    Build one with :meth:`of` (values over the defaults, checked) or ``Config()`` (the
+    defaults); change one with :meth:`replace`. Any instance is valid: construction
+    checks every value against its table entry and the cross-checks.
+    """
+
+    control_rate_hz: float = _p(COMMON, 100.0, 'Control rate: plant, reference and controller step at it (Hz).',
+        low=1.0, high=10000.0)
+    # Plant: vehicle, actuators, uncertainty, initial state, stepping.
+    uncertainty_case: str = _p(PLANT, 'nominal',
+        'Aerodynamic uncertainty case: nominal, plus40, minus40, thrust_low_drag_high, '
+        'moment_low_lift_high, thrust_low, lift_low_drag_high or random<seed>.', check=get_case)
+    plant_substeps: int = _p(PLANT, 2, 'RK4 steps per control period.', low=1, high=1000)
+    duration: float = _p(PLANT, 200.0, 'Simulated run length (s).', positive=True)
+    V0: float = _p(PLANT, 4590.3, 'Initial velocity (m/s).', positive=True)
+    h0: float = _p(PLANT, 33528.0, 'Initial altitude (m).', low=0.0)
+    gamma0: float = _p(PLANT, 0.0, 'Initial flight-path angle (rad).', low=-0.5, high=0.5)
+    theta0: float = _p(PLANT, 0.0, 'Initial pitch angle (rad).', low=-0.5, high=0.5)
+    Q0: float = _p(PLANT, 0.0, 'Initial pitch rate (rad/s).', low=-0.5, high=0.5)
+    elevator_time_constant: float = _p(PLANT, 0.05, 'Elevator first-order lag time constant (s).', positive=True)
+    elevator_limit_deg: float = _p(PLANT, 20.0, 'Elevator deflection limit (deg).', positive=True, high=90.0)
+    elevator_rate_limit_deg_s: float = _p(PLANT, 50.0, 'Elevator rate limit (deg/s).', positive=True)
+    engine_wn: float = _p(PLANT, 20.0, 'Engine natural frequency (rad/s).', positive=True)
+    engine_zeta: float = _p(PLANT, 0.7, 'Engine damping ratio.', positive=True)
+    beta_min: float = _p(PLANT, 0.05, 'Lower limit of the fuel equivalence ratio.', low=0.0)
+    beta_max: float = _p(PLANT, 1.5, 'Upper limit of the fuel equivalence ratio.', positive=True)
+    lockstep: bool = _p(PLANT, True, 'Lock-step (wait for each command) instead of free-run on a wall-clock timer.')
+    real_time_factor: float = _p(PLANT, 1.0, 'Free-run speed as a multiple of real time.', positive=True,
+        read_only=False)
+    command_timeout: float = _p(PLANT, 5.0,
+        'Lock-step: wall-clock seconds to wait for a command before the timeout policy.', positive=True,
+        read_only=False)
+    timeout_policy: str = _p(PLANT, 'abort',
+        'Lock-step, when a command times out: hold (apply the last command and go on) or abort (end the run).',
+        choices=('hold', 'abort'), read_only=False)
+    peer_wait_timeout: float = _p(PLANT, 30.0, 'Wall-clock seconds to wait for reference and controller to match.',
+        positive=True)
+    # Reference generator: prefilter and (3).
+    k_h: float = _p(REFERENCE, 1.1437e-4, 'Altitude gain k_h of (3) (1/m).', positive=True)
+    k_i: float = _p(REFERENCE, 2.6687e-5, 'Integral gain k_i of (3) (1/(m s)).', positive=True)
+    V_wn: float = _p(REFERENCE, 0.1, 'Velocity prefilter natural frequency (rad/s).', positive=True)
+    V_zeta: float = _p(REFERENCE, 0.9, 'Velocity prefilter damping ratio.', positive=True)
+    h_wn: float = _p(REFERENCE, 0.05, 'Altitude prefilter natural frequency (rad/s).', positive=True)
+    h_zeta: float = _p(REFERENCE, 0.9, 'Altitude prefilter damping ratio.', positive=True)
+    V_step: float = _p(REFERENCE, 100.0, 'Velocity step command relative to the initial velocity (m/s).',
+        low=-1000.0, high=1000.0)
+    h_step: float = _p(REFERENCE, 1000.0, 'Altitude step command relative to the initial altitude (m).',
+        low=-10000.0, high=10000.0)
+    # Controller: which one, and the I&I gains of Section 3.
+    controller: str = _p(CONTROLLER, 'ii', 'Controller implementation: a name registered in '
+                         'hsv_ros.control.registry (ii: the I&I controller of Section 3).', check=_registered)
+    lam: float = _p(CONTROLLER, 20.0,
+        'Regressor filter pole lambda of (5)-(7), (21)-(24), (36)-(38), (44)-(45) (rad/s).', positive=True)
+    k_V: float = _p(CONTROLLER, 0.08, 'Velocity error gain k_V of (4) (1/s).', positive=True, read_only=False)
+    r_V: float = _p(CONTROLLER, 0.5205, 'Velocity adaptation gain r_V of (17).', positive=True, read_only=False)
+    k_gamma: float = _p(CONTROLLER, 0.3, 'FPA error gain k_gamma of (20) (1/s).', positive=True, read_only=False)
+    r_gamma: float = _p(CONTROLLER, 1.538e8, 'FPA adaptation gain r_gamma of (32).', positive=True, read_only=False)
+    k_theta: float = _p(CONTROLLER, 0.25, 'Pitch error gain k_theta of (35) (1/s).', positive=True, read_only=False)
+    k_Q: float = _p(CONTROLLER, 3.0, 'Pitch-rate error gain k_Q of (43) (1/s).', positive=True, read_only=False)
+    r_Q: float = _p(CONTROLLER, 10.62, 'Pitch-rate adaptation gain r_Q of (53).', positive=True, read_only=False)
+    command_filter_wn: float = _p(CONTROLLER, 25.0, 'Bandwidth of the third-order command filter on theta_c (rad/s).',
+        positive=True)
+
+    def __post_init__(self) -> None:
+        for spec in SPECS:
+            try:
+                object.__setattr__(self, spec.name, spec.validate(getattr(self, spec.name)))
+            except ValueError as exc:
+                raise ConfigError(f'{spec.name} {exc}') from None
+        if not self.beta_min < self.beta_max:
+            raise ConfigError(f'beta_min ({self.beta_min}) must be < beta_max ({self.beta_max})')
+
+    @classmethod
+    def of(cls, values: Mapping[str, Any] | Config | None = None, where: str = 'parameters') -> Config:
+        """The configuration with ``values`` over the defaults (a Config is returned as it is).
+
+        :raises ConfigError: an unknown name or a bad value, saying ``where``.
+        """
+        if isinstance(values, Config):
+            return values
+        return cls(**validate(values or {}, where))
+
+    def replace(self, **changes: Any) -> Config:
+        """This configuration with ``changes``.
+
+        :raises ConfigError: an unknown name or a bad value.
+        """
+        return replace(self, **validate(changes))
+
+    def values(self) -> dict[str, Any]:
+        """``{name: value}`` of every parameter."""
+        return {spec.name: getattr(self, spec.name) for spec in SPECS}
+
+    def section(self, node: str) -> dict[str, Any]:
+        """``{name: value}`` of the parameters ``node`` declares (:func:`specs_for`)."""
+        return {spec.name: getattr(self, spec.name) for spec in specs_for(node)}
+
+    @property
+    def control_period(self) -> float:
+        """Control period in seconds."""
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def control_period_ns(self) -> int:
+        """Control period in integer nanoseconds (stamps are ``k * control_period_ns``)."""
+        return round(1e9 / self.control_rate_hz)
+
+    @property
+    def step_count(self) -> int:
+        """Number of control periods in a run of ``duration``."""
+        return round(self.duration * self.control_rate_hz)
+
+
+def _spec(f: Any) -> ParamSpec:
+    meta = dict(f.metadata)
+    return ParamSpec(f.name, meta.pop('section'), f.default, meta.pop('description'), **meta)
+
+
+SPECS: tuple[ParamSpec, ...] = tuple(_spec(f) for f in fields(Config))
+SPEC_BY_NAME = {s.name: s for s in SPECS}
 
 
 def specs_for(node: str) -> list[ParamSpec]:
@@ -163,7 +242,7 @@ def defaults() -> dict[str, Any]:
     return {s.name: s.default for s in SPECS}
 
 
-def validate(values: dict[str, Any], where: str = 'parameters') -> dict[str, Any]:
+def validate(values: Mapping[str, Any], where: str = 'parameters') -> dict[str, Any]:
     """Check names and values; cross-checks included (``beta_min < beta_max``).
 
     :raises ConfigError: naming the first bad parameter and why.
@@ -177,9 +256,9 @@ def validate(values: dict[str, Any], where: str = 'parameters') -> dict[str, Any
             out[name] = spec.validate(value)
         except ValueError as exc:
             raise ConfigError(f'{where}: {name} {exc}') from None
-    merged = {**defaults(), **out}
-    if not merged['beta_min'] < merged['beta_max']:
-        raise ConfigError(f'{where}: beta_min ({merged["beta_min"]}) must be < beta_max ({merged["beta_max"]})')
+    low, high = (out.get(name, SPEC_BY_NAME[name].default) for name in ('beta_min', 'beta_max'))
+    if not low < high:
+        raise ConfigError(f'{where}: beta_min ({low}) must be < beta_max ({high})')
     return out
 
 
@@ -225,12 +304,11 @@ def load_file(path: str | Path) -> dict[str, Any]:
     return values
 
 
-def ros_parameter_file(values: dict[str, Any]) -> dict[str, Any]:
-    """Values (over defaults) laid out as a ROS 2 parameter file mapping."""
-    merged = {**defaults(), **values}
+def ros_parameter_file(config: Config) -> dict[str, Any]:
+    """A configuration laid out as a ROS 2 parameter file mapping."""
     out: dict[str, Any] = {}
     for spec in SPECS:
-        out.setdefault(spec.section, {'ros__parameters': {}})['ros__parameters'][spec.name] = merged[spec.name]
+        out.setdefault(spec.section, {'ros__parameters': {}})['ros__parameters'][spec.name] = getattr(config, spec.name)
     return out
 
 

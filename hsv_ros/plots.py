@@ -18,7 +18,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hsv_ros.parameters import defaults
+from hsv_ros.parameters import Config
 from hsv_ros.run_record import RunRecord
 from hsv_ros.signals import TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE
 
@@ -31,8 +31,8 @@ def _style(case: str, i: int) -> dict[str, Any]:
     return {'color': 'k' if case == 'nominal' else f'C{i}', 'lw': 1.2, 'label': case}
 
 
-def _limits(record: RunRecord) -> dict[str, float]:
-    return {**defaults(), **record.meta.get('parameters', {})}
+def _limits(record: RunRecord) -> Config:
+    return Config.of(record.meta.get('parameters', {}))
 
 
 def fig1(runs: dict[str, RunRecord], path: Path) -> Path:
@@ -90,9 +90,9 @@ def fig3(runs: dict[str, RunRecord], path: Path) -> Path:
         s = rec[TOPIC_STATE]
         ax[0].plot(s.t, s['delta_e'] * DEG, **_style(case, i))
         ax[1].plot(s.t, s['beta'], **_style(case, i))
-    for y in (-limits['elevator_limit_deg'], limits['elevator_limit_deg']):
+    for y in (-limits.elevator_limit_deg, limits.elevator_limit_deg):
         ax[0].axhline(y, color='gray', ls=':', lw=1.0)
-    for y in (limits['beta_min'], limits['beta_max']):
+    for y in (limits.beta_min, limits.beta_max):
         ax[1].axhline(y, color='gray', ls=':', lw=1.0)
     ax[0].set_ylabel('delta_e (deg)')
     ax[1].set_ylabel('beta')

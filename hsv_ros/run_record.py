@@ -1,6 +1,7 @@
 """Time histories of a run, topic by topic, whatever engine produced them."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,9 +29,9 @@ class TraceBuilder:
     def __init__(self, names: tuple[str, ...]) -> None:
         self.names = names
         self.t: list[float] = []
-        self.rows: list[list[float]] = []
+        self.rows: list[Sequence[float]] = []
 
-    def append(self, t: float, row: list[float]) -> None:
+    def append(self, t: float, row: Sequence[float]) -> None:
         self.t.append(t)
         self.rows.append(row)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from hsv_ros.control.controller import ActuatorCommand
+from hsv_ros.control.base import ActuatorCommand
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 
@@ -25,17 +25,9 @@ REFERENCE = ('V_c', 'V_c_dot', 'h_c', 'h_c_dot', 'gamma_c', 'gamma_c_dot')
 COMMAND = ('delta_e_cmd', 'beta_cmd')
 SETPOINT = ('h_cmd', 'V_cmd')
 
-#: Names of ``/hsv/controller/internals`` in publication order.
-INTERNALS = (
-    'u_V', 'u_Vf', 'V_err_f',
-    'u_gamma', 'u_gamma_f', 'gamma_err_f',
-    'theta_c', 'theta_c_f', 'theta_c_dot', 'theta_err_f', 'Q_c', 'Q_c_dot',
-    'u_Q', 'u_Qf', 'Q_err_f',
-    *(f'P_V_{i}' for i in range(5)), 'P_gamma_0', *(f'P_Q_{i}' for i in range(7)),
-)
-
-SIGNALS = {TOPIC_STATE: STATE, TOPIC_REFERENCE: REFERENCE, TOPIC_COMMAND: COMMAND,
-           TOPIC_INTERNALS: INTERNALS, TOPIC_SETPOINT: SETPOINT}
+#: Signal names of the topics whose schema is fixed. The names of ``/hsv/controller/internals``
+#: are declared by the controller that publishes them (:attr:`hsv_ros.control.base.Controller.INTERNALS`).
+SIGNALS = {TOPIC_STATE: STATE, TOPIC_REFERENCE: REFERENCE, TOPIC_COMMAND: COMMAND, TOPIC_SETPOINT: SETPOINT}
 
 
 class SignalError(ValueError):

@@ -58,7 +58,7 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
         record = simulate(values, progress=progress)
         if record_path is not None:
             from hsv_ros.ros.run_bag import run_metadata, write_run
-            write_run(record, record_path, run_metadata(values, engine, values['uncertainty_case'], scenario))
+            write_run(record, record_path, run_metadata(values, engine, scenario))
         return record
     from hsv_sil import suite
     return suite.run(engine, values, record_path=record_path, progress=progress, scenario=scenario)

@@ -15,13 +15,14 @@ from typing import Any
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from hsv_ros import components, signals
+from hsv_ros import signals
+from hsv_ros.parameters import Config
 from hsv_ros.ros import topics
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.spin import spin_until
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
-#: Topics a run records, in the order of :data:`hsv_ros.signals.SIGNALS`.
+#: Topics a run records, in the order of :data:`hsv_ros.signals.SIGNALS` (the internals last).
 RECORDED = (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name, topics.INTERNALS.name)
 #: Answers to a state: a lock-step step is complete when all of them are in.
 ANSWERS = RECORDED[1:]
@@ -45,13 +46,15 @@ class Collector:
     recorder runs in the same process, from the recorder's (its taps): then no sample
     is delivered twice.
 
+    :param internals: signal names of ``/hsv/controller/internals`` (the run's controller's ``INTERNALS``).
     :param progress: called with the simulated time every ``every`` states.
     :ivar first_state_at: monotonic time the first state was taken (``None`` before).
     :ivar last_state_at: monotonic time the latest state was taken: the run stepped
         ``last_state_at - first_state_at`` seconds of wall time (to a polling period).
     """
 
-    def __init__(self, *, progress: Progress | None = None, every: int = 1) -> None:
+    def __init__(self, internals: tuple[str, ...], *, progress: Progress | None = None, every: int = 1) -> None:
+        self.names = {**{topic: signals.SIGNALS[topic] for topic in RECORDED[:-1]}, topics.INTERNALS.name: internals}
         self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
         self._pending: dict[str, list[bytes]] = {topic: [] for topic in RECORDED}
         self._codecs = {topic: JointStateCodec() for topic in RECORDED}
@@ -112,7 +115,7 @@ class Collector:
         :raises SilError: a message whose signals cannot be read (the nodes never send one).
         """
         for topic, pending in self._pending.items():
-            names = signals.SIGNALS[topic]
+            names = self.names[topic]
             seen, codec = self.samples[topic], self._codecs[topic]
             for data in pending:
                 try:
@@ -144,7 +147,7 @@ class Collector:
         """The samples as traces."""
         traces = {}
         for topic in RECORDED:
-            builder = TraceBuilder(signals.SIGNALS[topic])
+            builder = TraceBuilder(self.names[topic])
             for ns in sorted(self.samples[topic]):
                 builder.append(ns * 1e-9, list(self.samples[topic][ns]))
             traces[topic] = builder.build()
@@ -174,12 +177,12 @@ def drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
     spin_until(executor, done, slice_s=POLL_PERIOD, each=collector.poll)
 
 
-def final_state_ns(p: dict[str, Any]) -> int:
+def final_state_ns(p: Config) -> int:
     """Stamp of the last state a full run publishes: ``t_{N-1}``."""
-    return (components.step_count(p) - 1) * components.control_period_ns(p)
+    return (p.step_count - 1) * p.control_period_ns
 
 
-def finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_id: int, started: float,
+def finish_record(collector: Collector, engine: str, p: Config, domain_id: int, started: float,
                   aborted: str | None, **extra: Any) -> RunRecord:
     """The record of a finished run, with ``meta``; a lock-step state trace must have no gaps.
 
@@ -189,14 +192,14 @@ def finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_i
 
     :raises SilError: a lock-step run with a state missing.
     """
-    period = components.control_period_ns(p)
+    period = p.control_period_ns
     final_ns = final_state_ns(p)
     last = collector.last_state_ns()
     states = len(collector.samples[topics.STATE.name])
-    if p['lockstep'] and (last is None or states != last // period + 1):
+    if p.lockstep and (last is None or states != last // period + 1):
         raise SilError(f'lock-step run recorded with gaps: {states} states up to {last} ns')
     record = collector.record({})
-    record.meta = {'engine': engine, 'parameters': p, 'steps': len(record[topics.COMMAND.name]),
+    record.meta = {'engine': engine, 'parameters': p.values(), 'steps': len(record[topics.COMMAND.name]),
                    'aborted': aborted, 'diverged': aborted is None and (last is None or last < final_ns),
                    'complete': last is not None and collector.complete(last),
                    'domain_id': domain_id, 'wall_time': time.monotonic() - started,

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 from rclpy.context import Context
@@ -14,8 +14,8 @@ from hsv_controller_node.node import ControllerNode
 from hsv_plant_node.node import PlantNode
 from hsv_recorder_node.node import RecorderNode
 from hsv_reference_node.node import ReferenceNode
-from hsv_ros import components, parameters
-from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
+from hsv_ros.control.registry import controller_class
+from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE, Config
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import (
@@ -30,17 +30,17 @@ from hsv_sil.collector import (
 )
 
 
-def _overrides(node: str, values: dict[str, Any]) -> list[Parameter]:
-    return [Parameter(s.name, value=values[s.name]) for s in parameters.specs_for(node)]
+def _overrides(node: str, config: Config) -> list[Parameter]:
+    return [Parameter(name, value=value) for name, value in config.section(node).items()]
 
 
-def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
+def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = None,
                extra_nodes: Iterable[Callable[[Context], Node]] = (),
                recorder: Callable[[Context], RecorderNode] | None = None,
                progress: Progress | None = None) -> RunRecord:
     """One SIL run with all nodes in this process on one ``EventsExecutor`` in a private ``Context``.
 
-    :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
+    :param values: parameter values over the defaults, or a configuration (see :mod:`hsv_ros.parameters`).
     :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
     :param extra_nodes: factories ``(context) -> Node`` of further nodes to spin with the run;
         they are created before the plant, so the plant waits for them to match.
@@ -54,13 +54,14 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
     :raises ConfigError: a bad parameter value.
     :raises SilError: a lock-step run whose samples did not all arrive.
     """
-    p = {**parameters.defaults(), **parameters.validate(values)}
+    p = Config.of(values)
     started = time.monotonic()
     with private_context(domain_id) as context:
         nodes: list[Node] = []
         executor = None
         try:
-            collector = Collector(progress=progress, every=components.step_count(p) // 100)
+            collector = Collector(controller_class(p.controller).INTERNALS, progress=progress,
+                                  every=p.step_count // 100)
             rec = recorder(context) if recorder is not None else None
             if rec is not None:
                 nodes.append(rec)

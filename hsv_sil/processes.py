@@ -12,6 +12,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +20,10 @@ import yaml
 from rclpy.node import Node
 
 import hsv_ros
-from hsv_ros import components, parameters
-from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
+from hsv_ros import parameters
+from hsv_ros.control.registry import controller_class
+from hsv_ros.outcome import Outcome
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
@@ -60,7 +63,7 @@ def _tail(path: Path, lines: int = 5) -> str:
     return ' | '.join(text[-lines:])
 
 
-def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progress: Progress | None = None,
+def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None = None, progress: Progress | None = None,
                   record_path: str | Path | None = None, scenario: str = '') -> RunRecord:
     """One SIL run with each node its own OS process; the collector runs in this one.
 
@@ -72,7 +75,7 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
     recorder) before its first step. When the plant process has exited and its samples
     are in, the others get SIGINT.
 
-    :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
+    :param values: parameter values over the defaults, or a configuration (see :mod:`hsv_ros.parameters`).
     :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
     :param progress: called now and then with the simulated time.
     :param record_path: also run ``hsv_recorder_node`` writing this MCAP file.
@@ -81,7 +84,7 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
     :raises ConfigError: a bad parameter value.
     :raises SilError: a node that failed or would not stop, or a lock-step run recorded with gaps.
     """
-    p = {**parameters.defaults(), **parameters.validate(values)}
+    p = Config.of(values)
     started = time.monotonic()
     procs: dict[str, subprocess.Popen[bytes]] = {}
     collector_node = None
@@ -104,21 +107,24 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             return None
 
         try:
-            collector = Collector(progress=progress, every=components.step_count(p) // 100)
+            collector = Collector(controller_class(p.controller).INTERNALS, progress=progress,
+                                  every=p.step_count // 100)
             collector_node = Node(COLLECTOR, context=context)  # polled, not spun: this process sleeps
             collector.subscribe(collector_node, polled=True)
             start(REFERENCE, node_command(REFERENCE, params_file))
             start(CONTROLLER, node_command(CONTROLLER, params_file))
             if record_path is not None:
                 meta_file = Path(tmp) / 'metadata.yaml'
-                meta_file.write_text(yaml.safe_dump(run_metadata(p, 'processes', p['uncertainty_case'], scenario)))
+                meta_file.write_text(yaml.safe_dump(run_metadata(p, 'processes', scenario)))
                 start(RECORDER, [*node_command(RECORDER, None), '-p', f'output:={Path(record_path).resolve()}',
                                  '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true'])
             if not spin_until(None, lambda: collector.matched(ANSWERS) or failure() is not None,
-                              p['peer_wait_timeout'], slice_s=POLL_PERIOD, each=collector.poll) or failure():
+                              p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) or failure():
                 raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')
             subscribers = 3 + (record_path is not None)
-            start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers)))
+            outcome_file = Path(tmp) / 'outcome.json'
+            start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers),
+                                      '--outcome', str(outcome_file)))
             spin_until(None, lambda: procs[PLANT].poll() is not None or failure() is not None, slice_s=POLL_PERIOD,
                        each=collector.poll)
             if failure():
@@ -126,11 +132,10 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             code = procs[PLANT].returncode
             drain(None, collector, final_state_ns(p) if code == 0 else None)
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
-            aborted = None
-            if code == 1:
-                aborted = next((line.split('aborted: ', 1)[1] for line in logs[PLANT].read_text().splitlines()
-                                if 'aborted: ' in line), 'aborted')
-            return finish_record(collector, 'processes', p, domain_id, started, aborted, exit_codes=codes)
+            outcome = Outcome.read(outcome_file)
+            if outcome is None or outcome.exit_code != code:
+                raise SilError(f'{PLANT} exited with code {code} without an outcome: {_tail(logs[PLANT])}')
+            return finish_record(collector, 'processes', p, domain_id, started, outcome.aborted, exit_codes=codes)
         finally:
             for proc in procs.values():
                 if proc.poll() is None:

@@ -11,6 +11,7 @@ unless told otherwise. :func:`run` picks the engine and adds the recorder.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from hsv_recorder_node.node import NODE_NAME, RecorderNode
-from hsv_ros import parameters
+from hsv_ros.parameters import Config
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import Progress
@@ -27,7 +28,7 @@ from hsv_sil.inproc import run_inproc
 from hsv_sil.processes import run_processes
 
 
-def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None = None,
+def run(engine: str, values: Mapping[str, Any] | Config, *, record_path: str | Path | None = None,
         progress: Progress | None = None, domain_id: int | None = None, scenario: str = '') -> RunRecord:
     """One SIL run with ``engine`` ``inproc`` or ``processes``, optionally recorded to MCAP.
 
@@ -48,8 +49,7 @@ def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None =
         rclpy.logging.set_logger_level(NODE_NAME, rclpy.logging.LoggingSeverity.WARN)
         node = RecorderNode(context=context, parameter_overrides=[
             Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True)])
-        merged = {**parameters.defaults(), **values}
-        for name, data in run_metadata(merged, engine, merged['uncertainty_case'], scenario).items():
+        for name, data in run_metadata(values, engine, scenario).items():
             node.add_metadata(name, data)
         return node
 

@@ -27,12 +27,7 @@ def ros_domain_id() -> int:
 @pytest.fixture
 def ros_context(ros_domain_id: int) -> Iterator[object]:
     """An initialized ``rclpy.context.Context`` on the test's own domain, shut down afterwards."""
-    import rclpy
-    from rclpy.context import Context
+    from hsv_ros.ros.spin import private_context
 
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain_id)
-    try:
+    with private_context(ros_domain_id) as context:
         yield context
-    finally:
-        rclpy.try_shutdown(context=context)

@@ -101,15 +101,9 @@ class Harness:
 
     def spin_until(self, condition: Callable[[], bool], timeout: float = 5.0) -> bool:
         """Spin until ``condition()`` or ``timeout`` s; return whether it came true."""
-        from rclpy.task import Future
+        from hsv_ros.ros.spin import spin_until
 
-        never = Future()
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_until_future_complete(never, timeout_sec=0.01)
-        return True
+        return spin_until(self.executor, condition, timeout)
 
     def settle(self, duration: float = 0.1) -> None:
         """Spin for ``duration`` s so that anything in flight is handled (to show that nothing came)."""

@@ -42,6 +42,8 @@ from hsv_ros.ros.run_bag import parameters_from_metadata, read_run, run_metadata
 from hsv_ros.run_record import RunRecord
 from hsv_ros.simulation import simulate
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 STORE = get_typestore(Stores.ROS2_JAZZY)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
@@ -55,7 +57,7 @@ def run() -> RunRecord:
 @pytest.fixture(scope='module')
 def run_file(run: RunRecord, tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp('bag') / 'run.mcap'
-    write_run(run, path, run_metadata(run.meta['parameters'], 'direct', 'nominal', 'test'))
+    write_run(run, path, run_metadata(run.meta['parameters'], 'direct', 'test'))
     return path
 
 
@@ -372,7 +374,7 @@ def test_info_text_reads_like_ros2_bag_info(run_file: Path) -> None:
 
 def test_run_metadata_round_trip() -> None:
     values = {'k_V': 0.1234567890123, 'lockstep': False, 'plant_substeps': 3, 'uncertainty_case': 'plus40'}
-    meta = run_metadata(values, 'ros', 'plus40', 'paper')
+    meta = run_metadata(values, 'ros', 'paper')
     assert set(meta['hsv_run']) == {'scenario', 'uncertainty_case', 'engine', 'start_time', 'hsv_ros_version',
                                     'git_revision'}
     assert re.fullmatch(r'[0-9a-f]{40}|unknown', meta['hsv_run']['git_revision'])

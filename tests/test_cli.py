@@ -11,6 +11,8 @@ import pytest
 
 from hsv_sil.cli import main
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 
 def png_size(path: Path) -> tuple[int, int]:
     data = path.read_bytes()

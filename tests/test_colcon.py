@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 from ros_fixtures import REPO, wait_for
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 EXECUTABLES = ('hsv', 'hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node', 'hsv_recorder_node')
 VENV = Path(sys.prefix)
 COLCON = VENV / 'bin' / 'colcon'

@@ -8,6 +8,8 @@ import sys
 import pytest
 from ros_fixtures import REPO
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 PROFILE = REPO / 'config' / 'fastdds.xml'
 ENV_NAMES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 

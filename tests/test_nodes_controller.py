@@ -7,13 +7,16 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import CONTROLLER, defaults
+from hsv_ros.control import IIController
+from hsv_ros.parameters import CONTROLLER, Config, defaults
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
-PERIOD = components.control_period_ns(defaults())
+PERIOD = Config().control_period_ns
 
 
 def state(k: int) -> list[float]:
@@ -26,14 +29,15 @@ def reference(k: int) -> list[float]:
 
 def expected(steps: list[tuple[list[float], list[float]]], **gains: float) -> list[tuple[dict, dict]]:
     """Command and internals of the controller stepped directly on ``(state, reference)`` pairs."""
-    controller = components.make_controller(defaults())
+    controller = components.make_controller(Config())
     out = []
     for k, (s, r) in enumerate(steps):
         if k == 1 and gains:
             controller.set_gains(**gains)
         t = k * PERIOD * 1e-9
         result = controller.step(PlantState(t, *s), Reference(t, *r))
-        out.append((dict(zip(signals.COMMAND, signals.command_values(result.command))), result.internals()))
+        out.append((dict(zip(signals.COMMAND, signals.command_values(result.command))),
+                    dict(zip(IIController.INTERNALS, result.internal_values()))))
     return out
 
 
@@ -72,7 +76,7 @@ def test_steps_once_state_and_reference_of_a_stamp_are_in(harness: Harness, cont
     assert [ns for ns, _ in answers(harness)] == [0, PERIOD, 2 * PERIOD]
     assert [c for _, c in answers(harness)] == [c for c, _ in want]
     internals = harness.received[signals.TOPIC_INTERNALS]
-    assert [list(v) for _, v in internals] == [list(signals.INTERNALS)] * 3
+    assert [list(v) for _, v in internals] == [list(IIController.INTERNALS)] * 3
     assert [v for _, v in internals] == [i for _, i in want]
     assert controller.steps == 3 and controller.rejected == 0
 

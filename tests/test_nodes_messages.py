@@ -9,10 +9,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
+from hsv_ros.control import IIController
 from hsv_ros.ros.messages import JointStateCodec, clock, clock_bytes, joint_state, stamp, stamp_ns
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
-@pytest.mark.parametrize('names', [signals.STATE, signals.REFERENCE, signals.COMMAND, signals.INTERNALS, (),
+
+@pytest.mark.parametrize('names', [signals.STATE, signals.REFERENCE, signals.COMMAND, IIController.INTERNALS, (),
                                    ('a',), ('abc', 'de', 'fffffff')])
 def test_encode_gives_what_rclpy_reads(names: tuple[str, ...]) -> None:
     codec = JointStateCodec(names)
@@ -56,7 +59,7 @@ def test_clock_bytes_are_a_clock_message(ns: int) -> None:
     assert deserialize_message(clock_bytes(ns), Clock) == clock(ns)
 
 
-@pytest.mark.parametrize('names', [signals.STATE, signals.COMMAND, signals.INTERNALS])
+@pytest.mark.parametrize('names', [signals.STATE, signals.COMMAND, IIController.INTERNALS])
 def test_encode_is_exact_cdr_that_strict_readers_accept(names: tuple[str, ...]) -> None:
     """No stray tail bytes, zeroed padding: byte-equal to the exact serialization; rosbags reads it."""
     from rosbags.typesys import Stores, get_typestore

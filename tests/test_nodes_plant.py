@@ -8,11 +8,13 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import PLANT, ConfigError, defaults
+from hsv_ros.parameters import PLANT, Config, ConfigError, defaults
+
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
-PERIOD = components.control_period_ns(defaults())
+PERIOD = Config().control_period_ns
 COMMAND = [0.01, 0.3]
 
 
@@ -44,7 +46,7 @@ def states(h: Harness) -> list[tuple[int, dict[str, float]]]:
 
 
 def direct_states(commands: list[list[float]]) -> list[dict[str, float]]:
-    p = components.make_plant({'duration': 0.05})
+    p = components.make_plant(Config.of({'duration': 0.05}))
     out = [dict(zip(signals.STATE, signals.state_values(p.output())))]
     for c in commands:
         p.step(*c)
@@ -128,16 +130,16 @@ def test_missing_controller_gets_the_timeout_policy(harness: Harness, policy: st
 
 def test_runtime_parameters(harness: Harness, plant) -> None:
     [ok] = harness.set_parameters(PLANT, {'command_timeout': 2.0})
-    assert ok.successful and plant.values['command_timeout'] == 2.0
+    assert ok.successful and plant.config.command_timeout == 2.0
     [ok] = harness.set_parameters(PLANT, {'timeout_policy': 'hold'})
-    assert ok.successful and plant.values['timeout_policy'] == 'hold'
+    assert ok.successful and plant.config.timeout_policy == 'hold'
     for name, value, why in [('command_timeout', -1.0, 'command_timeout must be > 0'),
                              ('timeout_policy', 'later', 'timeout_policy must be one of hold, abort'),
                              ('real_time_factor', 0.0, 'real_time_factor must be > 0'),
                              ('duration', 1.0, 'read-only')]:
         [result] = harness.set_parameters(PLANT, {name: value})
         assert not result.successful and why in result.reason, (name, result.reason)
-    assert plant.values['command_timeout'] == 2.0 and plant.values['duration'] == 0.05
+    assert plant.config.command_timeout == 2.0 and plant.config.duration == 0.05
 
 
 @pytest.mark.parametrize(('values', 'named'), [

@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 from ros_fixtures import PYTHON, node_env, start_node, stop, wait_for
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 MODULES = {'plant': 'hsv_plant_node.node', 'reference': 'hsv_reference_node.node',
            'controller': 'hsv_controller_node.node'}
 

@@ -7,13 +7,15 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import defaults
+from hsv_ros.parameters import Config, defaults
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import topics
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
-PERIOD = components.control_period_ns(defaults())
+PERIOD = Config().control_period_ns
 
 
 def state(k: int, h_offset: float = 0.0) -> list[float]:
@@ -24,7 +26,7 @@ def state(k: int, h_offset: float = 0.0) -> list[float]:
 def expected(states: list[list[float]], targets: tuple[float, float] | None = None) -> list[dict[str, float]]:
     """What the generator gives for ``states`` (k = 0, 1, ...) stepped directly."""
     first = states[0]
-    gen = components.make_reference(defaults(), first[0], first[1])
+    gen = components.make_reference(Config(), first[0], first[1])
     if targets is not None:
         gen.set_targets(*targets)
     out = []
@@ -112,7 +114,7 @@ def test_setpoint_changes_the_targets(harness: Harness, reference, before_first_
         send_setpoint()
         step(harness, 1, states[1], 2)
         step(harness, 2, states[2], 3)
-        gen = components.make_reference(defaults(), states[0][0], states[0][1])
+        gen = components.make_reference(Config(), states[0][0], states[0][1])
         got = [v for _, v in harness.received[signals.TOPIC_REFERENCE]]
         for k, values in enumerate(states):
             if k == 1:

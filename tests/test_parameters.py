@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from hsv_ros import components, parameters
-from hsv_ros.control import ControllerParams
+from hsv_ros.control import ControllerParams, IIController
 from hsv_ros.reference import ReferenceParams
 
 
@@ -19,8 +19,8 @@ def test_shipped_file_loads_and_matches_the_table():
 
 def test_dataclass_defaults_equal_the_table():
     d = parameters.defaults()
-    assert components.controller_params({}) == ControllerParams()
-    assert components.reference_params({}) == ReferenceParams()
+    assert IIController.from_config(parameters.Config()).params == ControllerParams()
+    assert components.reference_params(parameters.Config()) == ReferenceParams()
     for f in dataclasses.fields(ControllerParams):
         assert getattr(ControllerParams(), f.name) == d[f.name]
 
@@ -66,7 +66,7 @@ def test_other_nodes_sections_are_ignored(tmp_path):
 def test_ros_parameter_file_round_trips(tmp_path):
     import yaml
     f = tmp_path / 'p.yaml'
-    f.write_text(yaml.safe_dump(parameters.ros_parameter_file({'k_V': 0.1})))
+    f.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of({'k_V': 0.1}))))
     assert parameters.load_file(f) == {**parameters.defaults(), 'k_V': 0.1}
 
 

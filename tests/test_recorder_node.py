@@ -6,7 +6,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,22 +23,15 @@ from hsv_recorder_node.node import RecorderNode
 from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagReader, type_hash
 from hsv_ros.ros.messages import joint_state
+from hsv_ros.ros.spin import spin_until
 from hsv_ros.signals import STATE, TOPIC_CLOCK, TOPIC_STATE
+
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 #: The checkout: ``python -m hsv_recorder_node.node`` must find the package whatever pytest's working directory.
 CHECKOUT = Path(__file__).resolve().parents[1]
-
-
-def spin_until(executor: EventsExecutor, done: Callable[[], bool], timeout: float = 10.0) -> bool:
-    """Spin until ``done()`` or the deadline; True if it came true."""
-    deadline = time.monotonic() + timeout
-    while not done():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.05)
-    return True
 
 
 def state_rows(count: int) -> list[list[float]]:
@@ -74,13 +66,13 @@ def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> N
         executor.add_node(rec)
         executor.add_node(source)
         publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
-        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, 10.0), 'recorder never matched'
         rec.add_metadata('hsv_run', {'engine': 'test'})
         before = time.time_ns()
         for k, row in enumerate(state_rows(count)):
             publisher.publish(joint_state(k * 10_000_000, STATE, row))
             if (k + 1) % batch == 0:
-                assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == k + 1), rec.counts
+                assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == k + 1, 10.0), rec.counts
         after = time.time_ns()
         rec.close()
     finally:
@@ -108,7 +100,7 @@ def test_close_takes_what_dds_already_delivered(ros_context: Context, tmp_path: 
     try:
         executor.add_node(source)  # the recorder is never spun
         publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
-        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, 10.0), 'recorder never matched'
         for k, row in enumerate(state_rows(count)):
             publisher.publish(joint_state(k * 10_000_000, STATE, row))
         assert publisher.wait_for_all_acked(Duration(seconds=5))
@@ -148,13 +140,13 @@ def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context:
         clock_pub = source.create_publisher(Clock, TOPIC_CLOCK, topics.CLOCK_QOS)
         state_pub = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
         assert spin_until(executor, lambda: state_pub.get_subscription_count() > 0
-                          and clock_pub.get_subscription_count() > 0), 'recorder never matched'
+                          and clock_pub.get_subscription_count() > 0, 10.0), 'recorder never matched'
         rows = state_rows(5)
         for k, row in enumerate(rows):
             clock_pub.publish(clock(7_000_000_000 + k * 10_000_000))
-            assert spin_until(executor, lambda: rec.counts[TOPIC_CLOCK] == k + 1)
+            assert spin_until(executor, lambda: rec.counts[TOPIC_CLOCK] == k + 1, 10.0)
             state_pub.publish(joint_state(k, STATE, row))  # the stamp says nothing about the log time
-            assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == k + 1)
+            assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == k + 1, 10.0)
         # One /clock subscription, the recording one; the node's own clock follows it.
         assert source.count_subscribers(TOPIC_CLOCK) == 1
         assert rec.get_clock().now().nanoseconds == 7_040_000_000
@@ -220,10 +212,10 @@ def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -
         executor.add_node(rec)
         executor.add_node(source)
         publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
-        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0), 'recorder never matched'
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, 10.0), 'recorder never matched'
         for k in sent:
             publisher.publish(joint_state(k * 10_000_000, STATE, state_rows(1)[0]))
-        assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == len(sent))
+        assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == len(sent), 10.0)
         assert rec.gaps()[TOPIC_STATE] == 4
         rec.close()
     finally:

@@ -12,6 +12,8 @@ import pytest
 from hsv_ros import signals
 from hsv_ros.simulation import simulate
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 VALUES = {'duration': 1.0, 'uncertainty_case': 'minus40'}
 
 
@@ -20,7 +22,7 @@ def direct_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from hsv_ros.ros.run_bag import run_metadata, write_run
 
     path = tmp_path_factory.mktemp('replay') / 'direct.mcap'
-    write_run(simulate(VALUES), path, run_metadata(VALUES, 'direct', 'minus40', 'test'))
+    write_run(simulate(VALUES), path, run_metadata(VALUES, 'direct', 'test'))
     return path
 
 
@@ -60,6 +62,7 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
 
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.messages import stamp_ns
+    from hsv_ros.ros.spin import spin_until
     from hsv_ros.ros.topics import RELIABLE
     from hsv_sil.replay import Player, PlayOptions
 
@@ -79,15 +82,11 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
                                   remaps={signals.TOPIC_STATE: '/replayed/state'},
                                   clock_hz=50.0, start_offset=0.5, wait_for_subscribers=10.0)
             player = Player(player_node, reader, options, warn=warnings.append)
-            deadline = time.monotonic() + 10
-            while not player.publishers[signals.TOPIC_STATE].get_subscription_count() and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.01)
+            spin_until(executor, lambda: player.publishers[signals.TOPIC_STATE].get_subscription_count() > 0, 10.0)
             started = time.perf_counter()
             count = player.play()
             wall = time.perf_counter() - started
-        deadline = time.monotonic() + 5
-        while (len(got) < count or not clocks) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
+        spin_until(executor, lambda: len(got) >= count and bool(clocks), 5.0)
     finally:
         executor.shutdown()
         listener.destroy_node()

@@ -7,6 +7,8 @@ import pytest
 from hsv_ros import signals
 from hsv_ros.simulation import simulate
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 RECORDED = (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)
 
 

@@ -1,4 +1,5 @@
-"""I&I adaptive controller of the paper's Section 3."""
-from hsv_ros.control.controller import ActuatorCommand, ControllerParams, IIController
+"""Controllers: the interface (:mod:`~hsv_ros.control.base`), the registry, and the I&I controller of Section 3."""
+from hsv_ros.control.base import ActuatorCommand, Controller, ControlOutput
+from hsv_ros.control.controller import ControllerParams, IIController
 
-__all__ = ['ActuatorCommand', 'ControllerParams', 'IIController']
+__all__ = ['ActuatorCommand', 'ControlOutput', 'Controller', 'ControllerParams', 'IIController']

@@ -36,13 +36,15 @@ fast against the FPA loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from typing import ClassVar
 
 import numpy as np
 
+from hsv_ros.control.base import ActuatorCommand
 from hsv_ros.control.ii_module import IIModule, ModuleOutput
 from hsv_ros.filters import FirstOrderLag, binomial_third_order
-from hsv_ros.parameters import require_positive
+from hsv_ros.parameters import Config, require_positive
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 from hsv_ros.vehicle import VehicleConstants
@@ -93,15 +95,6 @@ class ControllerParams:
 
 
 @dataclass(frozen=True)
-class ActuatorCommand:
-    """What the controller publishes on ``/hsv/actuator_cmd`` (before actuator limits)."""
-
-    t: float
-    delta_e_cmd: float
-    beta_cmd: float
-
-
-@dataclass(frozen=True)
 class ControllerOutput:
     """Command plus the internals published on ``/hsv/controller/internals``."""
 
@@ -116,29 +109,50 @@ class ControllerOutput:
     Q_c_dot: float
     theta_err_f: float
 
+    def internal_values(self) -> list[float]:
+        """The internals in the order of :attr:`IIController.INTERNALS`."""
+        v, g, q = self.velocity, self.fpa, self.pitch_rate
+        return [v.u, v.u_f, v.e_f, g.u, g.u_f, g.e_f, self.theta_c, self.theta_c_f, self.theta_c_dot,
+                self.theta_err_f, self.Q_c, self.Q_c_dot, q.u, q.u_f, q.e_f,
+                *v.estimate.tolist(), *g.estimate.tolist(), *q.estimate.tolist()]
+
     def internals(self) -> dict[str, float]:
         """Named internals (names documented in the README)."""
-        d = {
-            'u_V': self.velocity.u, 'u_Vf': self.velocity.u_f, 'V_err_f': self.velocity.e_f,
-            'u_gamma': self.fpa.u, 'u_gamma_f': self.fpa.u_f, 'gamma_err_f': self.fpa.e_f,
-            'theta_c': self.theta_c, 'theta_c_f': self.theta_c_f, 'theta_c_dot': self.theta_c_dot,
-            'theta_err_f': self.theta_err_f, 'Q_c': self.Q_c, 'Q_c_dot': self.Q_c_dot,
-            'u_Q': self.pitch_rate.u, 'u_Qf': self.pitch_rate.u_f, 'Q_err_f': self.pitch_rate.e_f,
-        }
-        for prefix, est in (('P_V', self.velocity.estimate), ('P_gamma', self.fpa.estimate),
-                            ('P_Q', self.pitch_rate.estimate)):
-            d.update({f'{prefix}_{i}': float(v) for i, v in enumerate(est)})
-        return d
+        return dict(zip(IIController.INTERNALS, self.internal_values()))
 
 
 class IIController:
-    """The three adaptive modules and the backstepping step, stepped at the control rate."""
+    """The three adaptive modules and the backstepping step, stepped at the control rate.
+
+    Implements :class:`hsv_ros.control.base.Controller` (registered as ``ii``).
+    """
+
+    #: Names of ``/hsv/controller/internals`` in publication order (documented in the README).
+    INTERNALS: ClassVar[tuple[str, ...]] = (
+        'u_V', 'u_Vf', 'V_err_f',
+        'u_gamma', 'u_gamma_f', 'gamma_err_f',
+        'theta_c', 'theta_c_f', 'theta_c_dot', 'theta_err_f', 'Q_c', 'Q_c_dot',
+        'u_Q', 'u_Qf', 'Q_err_f',
+        *(f'P_V_{i}' for i in range(5)), 'P_gamma_0', *(f'P_Q_{i}' for i in range(7)),
+    )
+    #: Gains that may change mid-run (applied from the next step on); the rest set filter poles.
+    RUNTIME_GAINS: ClassVar[tuple[str, ...]] = ('k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q')
 
     def __init__(self, params: ControllerParams, dt: float, constants: VehicleConstants | None = None) -> None:
         self.params = params
         self.dt = dt
         self.constants = constants or VehicleConstants()
-        p = params
+        self.reset()
+
+    @classmethod
+    def from_config(cls, config: Config) -> IIController:
+        """The controller with the configured gains, every estimate at zero."""
+        params = ControllerParams(**{f.name: getattr(config, f.name) for f in fields(ControllerParams)})
+        return cls(params, config.control_period)
+
+    def reset(self) -> None:
+        """Every estimate, regressor filter and command filter back to zero (the gains stay)."""
+        p, dt = self.params, self.dt
         self.velocity = IIModule(5, p.k_V, p.r_V, p.lam, dt)
         self.fpa = IIModule(1, p.k_gamma, p.r_gamma, p.lam, dt)
         self.pitch_rate = IIModule(7, p.k_Q, p.r_Q, p.lam, dt)
@@ -146,9 +160,6 @@ class IIController:
         self.theta_err_f = 0.0
         self.command_filter = binomial_third_order(p.command_filter_wn, dt)
         self.started = False
-
-    #: Gains that may change mid-run (applied from the next step on); the rest set filter poles.
-    RUNTIME_GAINS = ('k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q')
 
     def set_gains(self, **gains: float) -> None:
         """Change error and adaptation gains mid-run; estimates and filter states are kept.

@@ -5,9 +5,12 @@ A rejected sample never reaches the core; the node keeps going on its last good 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 from hsv_ros.ros.messages import JointStateCodec
+
+if TYPE_CHECKING:
+    from rclpy.impl.rcutils_logger import RcutilsLogger
 
 LOG_THROTTLE = 1.0  #: s between repeated warnings of one kind
 
@@ -19,9 +22,12 @@ class InputChecks:
 
     rejected: int = 0
 
+    if TYPE_CHECKING:  # provided by rclpy's Node, which the nodes also derive from
+        def get_logger(self) -> RcutilsLogger: ...
+
     def _reject(self, why: str) -> None:
         self.rejected += 1
-        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)  # type: ignore[attr-defined]
+        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)
 
     def _checked(self, codec: JointStateCodec, data: bytes, convert: Callable[..., T],
                  what: str) -> tuple[int, T] | None:

@@ -77,7 +77,7 @@ class JointStateCodec:
         self._template = bytearray(serialize(joint_state(0, self.names, [0.0] * len(self.names))))
         self._key = b''  # frame_id and name bytes of the last decoded layout
         self._key_names: tuple[str, ...] = ()
-        self._key_values: struct.Struct | None = None
+        self._key_values = _NO_VALUES
         self._key_offset = 0
         self.decode(bytes(self._template))
         self._values = self._key_values
@@ -146,6 +146,7 @@ def clock_bytes(ns: int) -> bytes:
 
 
 _STAMP = struct.Struct('<iI')
+_NO_VALUES = struct.Struct('<')  #: before the first decode (never used: no layout matches yet)
 _U32 = struct.Struct('<I')
 _NAMES_AT = 12  #: offset of ``frame_id``: after the header (4) and the stamp (8)
 _CLOCK_HEADER = b'\x00\x01\x00\x00'

@@ -13,7 +13,7 @@ import math
 import signal
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -25,7 +25,7 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from hsv_ros import parameters
-from hsv_ros.parameters import SPEC_BY_NAME, ConfigError, ParamSpec
+from hsv_ros.parameters import SPEC_BY_NAME, Config, ConfigError, ParamSpec
 from hsv_ros.ros.spin import spin_until
 
 #: Exit codes of the node executables.
@@ -52,9 +52,9 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
                             additional_constraints=_constraints(spec))
     if spec.low is not None or spec.high is not None:
         if type(spec.default) is int:
-            low = -2**63 if spec.low is None else int(spec.low)
-            high = 2**63 - 1 if spec.high is None else int(spec.high)
-            d.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+            first = -2**63 if spec.low is None else int(spec.low)
+            last = 2**63 - 1 if spec.high is None else int(spec.high)
+            d.integer_range = [IntegerRange(from_value=first, to_value=last, step=1)]
         else:
             low = -math.inf if spec.low is None else float(spec.low)
             high = math.inf if spec.high is None else float(spec.high)
@@ -63,16 +63,17 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 
 def declare_parameters(node: Node, section: str,
-                       apply: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Declare the parameters of ``section`` (plus the common ones) and return their checked values.
+                       apply: Callable[[Config, dict[str, Any]], None] | None = None) -> Config:
+    """Declare the parameters of ``section`` (plus the common ones) and return the node's configuration.
 
     After declaration an on-set callback validates every change with the table and a
     post-set callback passes accepted changes of our parameters to ``apply``.
 
     :param node: the node declaring them.
     :param section: a node name of :mod:`hsv_ros.parameters` (``hsv_plant_node`` ...).
-    :param apply: called with ``{name: value}`` of accepted run-time changes.
-    :return: ``{name: value}`` of every declared parameter, validated.
+    :param apply: called with the new configuration and ``{name: value}`` of the
+        accepted run-time changes.
+    :return: the declared parameters' values over the defaults, validated.
     :raises ConfigError: naming the node, the parameter and why its start-up value is unusable.
     """
     where = node.get_name()
@@ -87,7 +88,7 @@ def declare_parameters(node: Node, section: str,
             values[spec.name] = spec.validate(value)
         except ValueError as exc:
             raise ConfigError(f'{where}: {spec.name} {exc}') from None
-    parameters.validate(values, where)
+    current = [Config.of(values, where)]
 
     def check(params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -102,13 +103,24 @@ def declare_parameters(node: Node, section: str,
 
     def changed(params: list[Parameter]) -> None:
         ours = {p.name: SPEC_BY_NAME[p.name].validate(p.value) for p in params if p.name in values}
-        values.update(ours)
-        if ours and apply is not None:
-            apply(ours)
+        if ours:
+            current[0] = current[0].replace(**ours)
+            if apply is not None:
+                apply(current[0], ours)
 
     node.add_on_set_parameters_callback(check)
     node.add_post_set_parameters_callback(changed)
-    return values
+    return current[0]
+
+
+@runtime_checkable
+class FinishingNode(Protocol):
+    """A node that ends its process itself (the plant): when ``finished`` completes, with ``exit_code()``."""
+
+    finished: Future
+    abort_reason: str | None
+
+    def exit_code(self) -> int: ...
 
 
 def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -151,11 +163,18 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
             raise ExternalShutdownException() from None
         executor = EventsExecutor()
         executor.add_node(node)
-        finished = getattr(node, 'finished', None)
-        spin_until(executor, until=Future() if finished is None else finished, slice_s=SPIN_SLICE)
-        if finished is not None:
+        finished = node.finished if isinstance(node, FinishingNode) else None
+        try:
+            spin_until(executor, until=Future() if finished is None else finished, slice_s=SPIN_SLICE)
+        except Exception:
+            # A callback that a signal's shutdown of the context overtook (between its start
+            # and its publish) fails with RCLError: that is a stop, not a crash.
+            if rclpy.ok():
+                raise
+            raise ExternalShutdownException() from None
+        if isinstance(node, FinishingNode):
             code = node.exit_code()
-            if getattr(node, 'abort_reason', None):
+            if node.abort_reason:
                 print(f'{node.get_name()}: aborted: {node.abort_reason}', file=sys.stderr)
     except ConfigError as exc:
         print(exc, file=sys.stderr)

@@ -20,7 +20,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
-from hsv_ros.parameters import NODES, SPEC_BY_NAME, defaults, specs_for
+from hsv_ros.parameters import NODES, SPEC_BY_NAME, Config, specs_for
 from hsv_ros.ros.bag import HSV_ROS_VERSION, BagReader, BagWriter
 from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import clock, joint_state, seconds_to_ns, stamp_ns
@@ -122,23 +122,24 @@ def _format(value: Any) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def run_metadata(values: Mapping[str, Any], engine: str, case: str, scenario: str) -> dict[str, dict[str, str]]:
+def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str) -> dict[str, dict[str, str]]:
     """The metadata records a run file carries: ``hsv_run`` (how) and ``hsv_parameters`` (with what).
 
     ``hsv_parameters`` lists every parameter (``values`` over the defaults) the way
     the nodes declare them, keyed ``<node>.<name>`` (the common ``control_rate_hz``
     under each node); floats keep every digit (``repr``), booleans are ``true``/``false``.
     """
-    merged = {**defaults(), **values}
+    config = Config.of(values)
     run = {
         'scenario': scenario,
-        'uncertainty_case': case,
+        'uncertainty_case': config.uncertainty_case,
         'engine': engine,
         'start_time': datetime.now(UTC).isoformat(timespec='seconds'),
         'hsv_ros_version': HSV_ROS_VERSION,
         'git_revision': git_revision(),
     }
-    parameters = {f'{node}.{spec.name}': _format(merged[spec.name]) for node in NODES for spec in specs_for(node)}
+    parameters = {f'{node}.{spec.name}': _format(getattr(config, spec.name)) for node in NODES
+                  for spec in specs_for(node)}
     return {RUN_RECORD: run, PARAMETERS_RECORD: parameters}
 
 

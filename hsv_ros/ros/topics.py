@@ -42,7 +42,7 @@ class Topic:
 
     :ivar qos: what its publisher offers (and its subscribers in the suite ask for).
     :ivar signals: names of the values a JointState topic carries, in publication order
-        (empty for ``/clock``).
+        (empty for ``/clock``, and for the internals, whose names the controller declares).
     """
 
     name: str
@@ -55,7 +55,8 @@ CLOCK = Topic(signals.TOPIC_CLOCK, CLOCK_TYPE, CLOCK_QOS)
 STATE = Topic(signals.TOPIC_STATE, JOINT_STATE, RELIABLE, signals.STATE)
 REFERENCE = Topic(signals.TOPIC_REFERENCE, JOINT_STATE, RELIABLE, signals.REFERENCE)
 COMMAND = Topic(signals.TOPIC_COMMAND, JOINT_STATE, RELIABLE, signals.COMMAND)
-INTERNALS = Topic(signals.TOPIC_INTERNALS, JOINT_STATE, RELIABLE, signals.INTERNALS)
+#: Its signal names are the controller's (:attr:`hsv_ros.control.base.Controller.INTERNALS`).
+INTERNALS = Topic(signals.TOPIC_INTERNALS, JOINT_STATE, RELIABLE)
 SETPOINT = Topic(signals.TOPIC_SETPOINT, JOINT_STATE, SETPOINT_QOS, signals.SETPOINT)
 
 #: Every topic by name, in the publication order within one control period (DESIGN.md "Stepping").

@@ -37,7 +37,7 @@ def _whole_records(stream: io.BufferedReader, size: int) -> Iterator[bytes]:
 def _parse(record: bytes) -> list[Any]:
     """The records one whole record holds (a chunk holds several); CRCs are checked."""
     reader = StreamReader(io.BytesIO(record), skip_magic=True, validate_crcs=True)
-    out = []
+    out: list[Any] = []
     with contextlib.suppress(EndOfFile):
         out.extend(reader.records)
     return out

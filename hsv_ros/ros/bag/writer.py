@@ -27,7 +27,7 @@ def _available_codec(requested: str) -> str:
     """The requested chunk compression, or the next one whose Python module is installed."""
     if requested not in _FALLBACK:
         raise BagError(f'unknown compression {requested!r} (zstd, lz4 or none)')
-    return next(c for c in _FALLBACK[requested] if _CODECS[c][1] is None or find_spec(_CODECS[c][1]))
+    return next(c for c in _FALLBACK[requested] if (module := _CODECS[c][1]) is None or find_spec(module))
 
 
 @dataclass

@@ -1,0 +1,103 @@
+"""The controller interface: a second controller, defined and registered here, flies through the engines.
+
+Nothing outside this file knows :class:`PitchHold`: the ``controller`` parameter picks
+it, the direct engine and the in-process node suite step it through
+:class:`hsv_ros.control.base.Controller`, and the internals' schema is its own.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
+
+import pytest
+from test_sil_runs import assert_bitwise_equal
+
+from hsv_ros import components, signals
+from hsv_ros.control import ActuatorCommand, IIController
+from hsv_ros.control.registry import register
+from hsv_ros.parameters import Config, ConfigError
+from hsv_ros.plant import PlantState
+from hsv_ros.reference import Reference
+from hsv_ros.simulation import simulate
+
+VALUES = {'controller': 'pitch_hold', 'duration': 2.0}
+
+
+@dataclass(frozen=True)
+class HoldOutput:
+    command: ActuatorCommand
+    values: list[float]
+
+    def internal_values(self) -> Sequence[float]:
+        return self.values
+
+
+class PitchHold:
+    """Holds the pitch angle at zero with a PD elevator law and a fixed throttle; counts its steps."""
+
+    INTERNALS: ClassVar[tuple[str, ...]] = ('theta_err', 'steps')
+    RUNTIME_GAINS: ClassVar[tuple[str, ...]] = ('k_theta',)
+    BETA = 0.2
+
+    def __init__(self, k_theta: float) -> None:
+        self.k_theta = k_theta
+        self.reset()
+
+    @classmethod
+    def from_config(cls, config: Config) -> PitchHold:
+        return cls(config.k_theta)
+
+    def step(self, s: PlantState, ref: Reference) -> HoldOutput:
+        self.steps += 1
+        delta_e = -self.k_theta * s.theta - 0.5 * s.Q
+        return HoldOutput(ActuatorCommand(s.t, delta_e, self.BETA), [s.theta, float(self.steps)])
+
+    def set_gains(self, **gains: float) -> None:
+        if set(gains) - set(self.RUNTIME_GAINS):
+            raise ValueError(f'not a runtime gain: {sorted(gains)}')
+        self.k_theta = gains.get('k_theta', self.k_theta)
+
+    def reset(self) -> None:
+        self.steps = 0
+
+
+register('pitch_hold', PitchHold)
+
+
+def test_the_controller_parameter_picks_a_registered_controller() -> None:
+    assert isinstance(components.make_controller(Config()), IIController)
+    assert isinstance(components.make_controller(Config.of(VALUES)), PitchHold)
+    with pytest.raises(ConfigError, match=r"controller must be a registered controller .*got 'nonsense'"):
+        Config.of({'controller': 'nonsense'})
+
+
+def test_the_direct_engine_flies_it_with_its_own_internals() -> None:
+    record = simulate(VALUES)
+    internals, commands, states = (record[t] for t in (signals.TOPIC_INTERNALS, signals.TOPIC_COMMAND,
+                                                        signals.TOPIC_STATE))
+    assert internals.names == PitchHold.INTERNALS and len(internals) == 200 and not record.meta['diverged']
+    assert list(internals['steps']) == [float(k + 1) for k in range(200)]
+    expected = [-0.25 * theta - 0.5 * Q for theta, Q in zip(states['theta'], states['Q'])]
+    assert list(commands['delta_e_cmd']) == expected and set(commands['beta_cmd']) == {PitchHold.BETA}
+
+
+def test_reset_brings_a_controller_back_to_its_start() -> None:
+    config = Config()
+    s = PlantState(0.0, 4590.3, 33528.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0.2, 0.0)
+    r = Reference(0.0, 4600.0, 0.5, 33600.0, 1.0, 1e-4, 0.0)
+    for cls in (IIController, PitchHold):
+        fresh, used = cls.from_config(config), cls.from_config(config)
+        for _ in range(5):
+            used.step(s, r)
+        used.reset()
+        assert list(used.step(s, r).internal_values()) == list(fresh.step(s, r).internal_values()), cls
+
+
+@pytest.mark.ros
+def test_the_in_process_suite_flies_it_bit_for_bit(ros_domain_id: int) -> None:
+    from hsv_sil.inproc import run_inproc
+
+    record = run_inproc(VALUES, domain_id=ros_domain_id)
+    assert_bitwise_equal(record, simulate(VALUES))
+    assert record[signals.TOPIC_INTERNALS].names == PitchHold.INTERNALS
