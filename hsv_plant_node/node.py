@@ -24,6 +24,7 @@ from functools import partial
 from typing import Any
 
 import numpy as np
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
@@ -165,8 +166,13 @@ class PlantNode(InputChecks, Node):
         """Publish ``/clock`` and the state ``s`` at the current step."""
         ns = self.k * self.period_ns
         self._state_bytes = self._state_codec.encode(ns, signals.state_values(s))
-        self._clock_pub.publish(clock_bytes(ns))
-        self._state_pub.publish(self._state_bytes)
+        try:
+            self._clock_pub.publish(clock_bytes(ns))
+            self._state_pub.publish(self._state_bytes)
+        except RCLError:
+            if self.context.ok():
+                raise
+            return  # SIGINT/SIGTERM shut the context down under this callback: the node is stopping
         self._published_at = now = time.monotonic()
         self._next_retry = now + self._retry_interval()
         if not self.lockstep:

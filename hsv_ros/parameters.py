@@ -237,11 +237,6 @@ def specs_for(node: str) -> list[ParamSpec]:
     return [s for s in SPECS if s.section in (COMMON, node)]
 
 
-def defaults() -> dict[str, Any]:
-    """Every parameter at its default value."""
-    return {s.name: s.default for s in SPECS}
-
-
 def validate(values: Mapping[str, Any], where: str = 'parameters') -> dict[str, Any]:
     """Check names and values; cross-checks included (``beta_min < beta_max``).
 

@@ -9,6 +9,7 @@ import sys
 import time
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -68,8 +69,8 @@ def expected_stamps(run: RunRecord) -> dict[str, list[int]]:
     return stamps
 
 
-def ns(stamp: object) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec  # type: ignore[attr-defined]
+def ns(stamp: Any) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def test_rosbags_reads_the_bare_file(run: RunRecord, run_file: Path) -> None:
@@ -269,7 +270,7 @@ def test_writer_errors(tmp_path: Path) -> None:
         with pytest.raises(BagError, match='was not added'):
             bag.write('/nope', b'', 0)
         with pytest.raises(TypeError):
-            bag.add_metadata('m', {'k': 1})  # type: ignore[dict-item]
+            bag.add_metadata('m', {'k': 1})
     with pytest.raises(BagError, match='already closed'):
         bag.write('/nope', b'', 0)
 
@@ -316,6 +317,7 @@ def test_recover_keeps_every_chunk_that_ends_before_the_cut(compression: str, tm
 
 SIGKILL_WRITER = '''
 import os, sys
+from hsv_ros import signals
 from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagWriter
 from hsv_ros.ros.cdr import serialize
@@ -325,10 +327,10 @@ def state_message(i):  # as in test_bag.state_message
 path = sys.argv[1]
 with BagWriter(path, compression='zstd', chunk_size=4096) as bag:
     bag.add_metadata('hsv_run', {'engine': 'test'})
-    bag.add_topic('/hsv/state', 'sensor_msgs/msg/JointState', topics.RELIABLE)
+    bag.add_topic(signals.TOPIC_STATE, topics.JOINT_STATE, topics.RELIABLE)
     size, i = os.path.getsize(path), 0
     while True:
-        bag.write('/hsv/state', state_message(i), i * 10_000_000)
+        bag.write(signals.TOPIC_STATE, state_message(i), i * 10_000_000)
         i += 1
         if os.path.getsize(path) != size:  # a chunk reached the file: messages 0..i-1 are on disk
             size = os.path.getsize(path)

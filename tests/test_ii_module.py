@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from hsv_ros import signals
 from hsv_ros.control import ii_module
 from hsv_ros.control.ii_module import IIModule
 from hsv_ros.simulation import simulate
@@ -16,7 +17,7 @@ PAIRS = (('u_V', 'u_Vf'), ('u_gamma', 'u_gamma_f'), ('u_Q', 'u_Qf'))
 def _identity_errors(case='minus40'):
     """max |u - (u_f' + lambda u_f)| / max |u| per module along a 1 kHz closed-loop run."""
     rec = simulate({'duration': 10.0, 'control_rate_hz': 1000.0, 'plant_substeps': 1, 'uncertainty_case': case})
-    internals, dt = rec['/hsv/controller/internals'], 1e-3
+    internals, dt = rec[signals.TOPIC_INTERNALS], 1e-3
     out = {}
     for u_name, uf_name in PAIRS:
         u, u_f = internals[u_name][1:-1], internals[uf_name]
@@ -93,6 +94,6 @@ def test_printed_eq34_loses_control_and_the_corrected_form_does_not(monkeypatch)
 
     monkeypatch.setattr(ii_module.IIModule, 'step', printed_34)
     printed = simulate(values)
-    alpha = lambda rec: np.degrees(np.max(np.abs(rec['/hsv/state']['alpha'])))  # noqa: E731
+    alpha = lambda rec: np.degrees(np.max(np.abs(rec[signals.TOPIC_STATE]['alpha'])))  # noqa: E731
     assert alpha(corrected) < 5.0
     assert alpha(printed) > 90.0

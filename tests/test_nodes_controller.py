@@ -8,7 +8,7 @@ from ros_fixtures import Harness
 
 from hsv_ros import components, signals
 from hsv_ros.control import IIController
-from hsv_ros.parameters import CONTROLLER, Config, defaults
+from hsv_ros.parameters import CONTROLLER, Config
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 
@@ -156,4 +156,4 @@ def test_bad_runtime_parameter_is_refused_with_a_reason(harness: Harness, contro
     assert not result.successful
     assert why in result.reason
     assert controller.controller.params == before
-    assert controller.get_parameter(name).value == defaults()[name]
+    assert controller.get_parameter(name).value == getattr(Config(), name)

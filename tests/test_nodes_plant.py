@@ -8,7 +8,7 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import PLANT, Config, ConfigError, defaults
+from hsv_ros.parameters import PLANT, Config, ConfigError
 
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
@@ -119,7 +119,7 @@ def test_missing_controller_gets_the_timeout_policy(harness: Harness, policy: st
         assert plant.abort_reason is None and plant.exit_code() == 0
         assert plant.k == 3 and plant.timeouts == 3
         assert elapsed >= 0.2 + 3 * 0.3
-        held = direct_states([[0.0, defaults()['beta_min']]] * 2)  # the actuators held where they started
+        held = direct_states([[0.0, Config().beta_min]] * 2)  # the actuators held where they started
         assert harness.spin_until(lambda: len(states(harness)) >= 3)
         assert [v for _, v in states(harness)] == held
     else:

@@ -7,7 +7,7 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import Config, defaults
+from hsv_ros.parameters import Config
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import topics
 
@@ -130,4 +130,4 @@ def test_bad_setpoint_is_ignored(harness: Harness, reference) -> None:
     harness.send(signals.TOPIC_SETPOINT, 0, ['h_cmd'], [35000.0], qos=topics.SETPOINT_QOS)
     assert harness.spin_until(lambda: reference.rejected == 1)
     assert (reference.generator.V_cmd, reference.generator.h_cmd) == before
-    assert before == (state(0)[0] + defaults()['V_step'], state(0)[1] + defaults()['h_step'])
+    assert before == (state(0)[0] + Config().V_step, state(0)[1] + Config().h_step)

@@ -13,12 +13,12 @@ from hsv_ros.reference import ReferenceParams
 def test_shipped_file_loads_and_matches_the_table():
     values = parameters.load_file(parameters.default_params_file())
     assert set(values) == {s.name for s in parameters.SPECS}
-    assert values == {**parameters.defaults(), **values}
-    assert values == parameters.defaults(), 'config/hsv_params.yaml and hsv_ros/parameters.py disagree'
+    assert values == {**parameters.Config().values(), **values}
+    assert values == parameters.Config().values(), 'config/hsv_params.yaml and hsv_ros/parameters.py disagree'
 
 
 def test_dataclass_defaults_equal_the_table():
-    d = parameters.defaults()
+    d = parameters.Config().values()
     assert IIController.from_config(parameters.Config()).params == ControllerParams()
     assert components.reference_params(parameters.Config()) == ReferenceParams()
     for f in dataclasses.fields(ControllerParams):
@@ -67,7 +67,7 @@ def test_ros_parameter_file_round_trips(tmp_path):
     import yaml
     f = tmp_path / 'p.yaml'
     f.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of({'k_V': 0.1}))))
-    assert parameters.load_file(f) == {**parameters.defaults(), 'k_V': 0.1}
+    assert parameters.load_file(f) == parameters.Config.of({'k_V': 0.1}).values()
 
 
 def test_core_never_imports_rclpy():

@@ -24,7 +24,7 @@ from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagReader, type_hash
 from hsv_ros.ros.messages import joint_state
 from hsv_ros.ros.spin import spin_until
-from hsv_ros.signals import STATE, TOPIC_CLOCK, TOPIC_STATE
+from hsv_ros.signals import STATE, TOPIC_CLOCK, TOPIC_REFERENCE, TOPIC_STATE
 
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
@@ -117,8 +117,8 @@ def test_close_takes_what_dds_already_delivered(ros_context: Context, tmp_path: 
 def test_tapping_a_topic_that_is_not_recorded_is_refused(ros_context: Context, tmp_path: Path) -> None:
     rec = recorder(ros_context, tmp_path / 'tapped.mcap')
     try:
-        with pytest.raises(ValueError, match='/hsv/reference: not recorded'):
-            rec.tap('/hsv/reference', print)
+        with pytest.raises(ValueError, match=f'{TOPIC_REFERENCE}: not recorded'):
+            rec.tap(TOPIC_REFERENCE, print)
     finally:
         rec.destroy_node()
 

@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from hsv_ros import signals
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import ReferenceGenerator, ReferenceParams
 from hsv_ros.simulation import simulate
@@ -34,7 +35,7 @@ def test_prefilter_step_response_is_second_order():
 
 def test_prefilters_reach_98_percent_by_100_s():
     rec = simulate({'duration': 100.0})
-    ref = rec['/hsv/reference']
+    ref = rec[signals.TOPIC_REFERENCE]
     assert (ref['V_c'][-1] - ref['V_c'][0]) / 100.0 >= 0.98
     assert (ref['h_c'][-1] - ref['h_c'][0]) / 1000.0 >= 0.98
 
@@ -42,7 +43,7 @@ def test_prefilters_reach_98_percent_by_100_s():
 def test_fpa_command_matches_eq3_and_its_derivative():
     """gamma_c of (3) from the logged signals, and gamma_c' against a finite difference of gamma_c."""
     rec = simulate({'duration': 30.0, 'control_rate_hz': 1000.0, 'plant_substeps': 1})
-    ref, st = rec['/hsv/reference'], rec['/hsv/state']
+    ref, st = rec[signals.TOPIC_REFERENCE], rec[signals.TOPIC_STATE]
     p = ReferenceParams()
     e_h = st['h'] - ref['h_c']
     integral = np.concatenate([[0.0], np.cumsum(e_h[:-1]) * 1e-3])

@@ -63,7 +63,7 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.messages import stamp_ns
     from hsv_ros.ros.spin import spin_until
-    from hsv_ros.ros.topics import RELIABLE
+    from hsv_ros.ros.topics import CLOCK_QOS, RELIABLE
     from hsv_sil.replay import Player, PlayOptions
 
     listener = Node('listener', context=ros_context)
@@ -71,7 +71,7 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
     clocks: list[int] = []
     listener.create_subscription(JointState, '/replayed/state', got.append, RELIABLE)
     listener.create_subscription(JointState, signals.TOPIC_REFERENCE, got.append, RELIABLE)
-    listener.create_subscription(Clock, '/clock', lambda m: clocks.append(stamp_ns(m.clock)), 10)
+    listener.create_subscription(Clock, signals.TOPIC_CLOCK, lambda m: clocks.append(stamp_ns(m.clock)), CLOCK_QOS)
     player_node = Node('player', context=ros_context)
     executor = EventsExecutor(context=ros_context)
     executor.add_node(listener)
@@ -126,9 +126,9 @@ def test_topic_of_unknown_type_is_skipped_with_a_warning(tmp_path: Path, ros_con
     path = tmp_path / 'mixed.mcap'
     with BagWriter(path) as bag:
         bag.add_topic('/odd', 'no_such_msgs/msg/Thing', topic_type_hash='RIHS01_' + '0' * 64, definition='int32 x\n')
-        bag.add_topic('/hsv/state', 'sensor_msgs/msg/JointState')
+        bag.add_topic(signals.TOPIC_STATE, 'sensor_msgs/msg/JointState')
         bag.write('/odd', b'\x00\x01\x00\x00\x05\x00\x00\x00', 0)
-        bag.write('/hsv/state', serialize(joint_state(0, ('V',), [1.0])), 1)
+        bag.write(signals.TOPIC_STATE, serialize(joint_state(0, ('V',), [1.0])), 1)
     node = Node('player', context=ros_context)
     warnings: list[str] = []
     try:
