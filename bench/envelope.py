@@ -123,22 +123,22 @@ def feasibility(values: dict[str, Any]) -> dict[str, float]:
     start and at the target; ``asked_max``/``asked_min``: the extremes of ``V_c' + g h_c' / V_c`` of the
     ungoverned reference (a climb costs ``g h' / V`` of acceleration at constant thrust).
     """
-    p = {**parameters.defaults(), **values}
+    p = parameters.Config.of(values)
     vehicle = components.make_plant(p).vehicle
     out: dict[str, float] = {}
-    for where, V, h in (('start', p['V0'], p['h0']), ('target', p['V0'] + p['V_step'], p['h0'] + p['h_step'])):
+    for where, V, h in (('start', p.V0, p.h0), ('target', p.V0 + p.V_step, p.h0 + p.h_step)):
         try:
             point = trim(vehicle, V, h)
         except RuntimeError:
             out[f'trim_beta_{where}'] = math.nan
             continue
         out[f'trim_beta_{where}'] = point.beta
-        for bound, beta in (('max', p['beta_max']), ('min', p['beta_min'])):
+        for bound, beta in (('max', p.beta_max), ('min', p.beta_min)):
             out[f'accel_{bound}_{where}'] = vehicle.derivatives(point.state(), point.delta_e, beta)[0]
     s0 = components.make_plant(p).output()
-    gen = components.make_reference({**p, 'paper_literal': True}, s0)  # its V_c, h_c do not depend on the state
+    gen = components.make_reference(p.replace(paper_literal=True), s0)  # its V_c, h_c do not depend on the state
     asked = []
-    for _ in range(components.step_count(p)):
+    for _ in range(p.step_count):
         r = gen.step(s0)
         asked.append(r.V_c_dot + G0 * r.h_c_dot / r.V_c)
     out['asked_max'], out['asked_min'] = max(asked), min(asked)

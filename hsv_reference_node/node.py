@@ -34,8 +34,8 @@ class ReferenceNode(InputChecks, Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(REFERENCE, **kwargs)
-        self.values = declare_parameters(self, REFERENCE)
-        self.generator: ReferenceGenerator = components.make_reference(self.values)
+        self.config = declare_parameters(self, REFERENCE)
+        self.generator: ReferenceGenerator = components.make_reference(self.config)
         self.started = False
         self.targets: tuple[float, float] | None = None
         self.rejected = 0
@@ -59,7 +59,7 @@ class ReferenceNode(InputChecks, Node):
                 self._reject(f'state stamp {ns} ns goes back (last {self._last_ns} ns)')
             return
         if not self.started:
-            components.start_reference(self.generator, self.values, state)
+            components.start_reference(self.generator, self.config, state)
             self.started = True
             if self.targets is None:
                 self.targets = (self.generator.V_cmd, self.generator.h_cmd)

@@ -14,6 +14,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hsv_ros.parameters import Config
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -75,6 +79,10 @@ class ActuatorLimits:
     elevator: float = math.radians(20.0)
     beta_min: float = 0.05
     beta_max: float = 1.5
+
+    @classmethod
+    def from_config(cls, c: Config) -> ActuatorLimits:
+        return cls(math.radians(c.elevator_limit_deg), c.beta_min, c.beta_max)
 
     def saturation(self, delta_e: float, beta: float) -> tuple[int, int]:
         """``(engine, elevator)``: ``+1`` for an output at (or beyond) its upper limit, ``-1`` at the

@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 from hsv_ros.plant import PlantState
+
+if TYPE_CHECKING:
+    from hsv_ros.parameters import Config
 
 #: Every departure reason starts with this.
 PREFIX = 'left the envelope'
@@ -36,10 +39,10 @@ class Envelope:
     h_max: float = 60000.0
 
     @classmethod
-    def from_values(cls, p: dict[str, Any]) -> Envelope:
-        """The envelope of the parameter values ``envelope_*``."""
-        return cls(p['envelope_alpha_deg'], p['envelope_Q_deg_s'], p['envelope_V_min'], p['envelope_V_max'],
-                   p['envelope_h_min'], p['envelope_h_max'])
+    def from_config(cls, c: Config) -> Envelope:
+        """The envelope of the parameters ``envelope_*``."""
+        return cls(c.envelope_alpha_deg, c.envelope_Q_deg_s, c.envelope_V_min, c.envelope_V_max,
+                   c.envelope_h_min, c.envelope_h_max)
 
     def departure(self, s: PlantState) -> str | None:
         """Why ``s`` is outside the envelope, or ``None`` when it is inside."""
@@ -65,4 +68,4 @@ def _reason(name: str, value: str, unit: str, t: float) -> str:
 
 def is_departure(reason: str | None) -> bool:
     """``reason`` says the run left the envelope (as opposed to an abort)."""
-    return bool(reason) and reason.startswith(PREFIX)
+    return reason is not None and reason.startswith(PREFIX)

@@ -11,7 +11,7 @@ from hsv_ros import components, metrics, signals
 from hsv_ros.control.ii_module import IIModule
 from hsv_ros.filters import second_order
 from hsv_ros.governor import GovernedPrefilter
-from hsv_ros.parameters import defaults
+from hsv_ros.parameters import Config
 from hsv_ros.plant import PlantState
 from hsv_ros.simulation import simulate
 
@@ -80,21 +80,21 @@ def test_governed_prefilter_waits_for_a_vehicle_that_cannot_follow() -> None:
 ])
 def test_the_generator_governs_only_at_a_limit_that_holds_the_vehicle_back(beta: float, V: float,
                                                                              V_governed: float) -> None:
-    gen = components.make_reference(defaults(), state())
+    gen = components.make_reference(Config(), state())
     ref = gen.step(state(V=V, beta=beta))
     assert ref.V_governed == V_governed and ref.h_governed == 0.0
-    paper = components.make_reference({'paper_literal': True}, state()).step(state(V=V, beta=beta))
+    paper = components.make_reference(Config(paper_literal=True), state()).step(state(V=V, beta=beta))
     assert paper.V_governed == 0.0
 
 
 @pytest.mark.parametrize('gamma0', [-0.01, 0.005, 0.02])
 def test_bumpless_start_begins_at_the_vehicles_flight_path(gamma0: float) -> None:
     s0 = state(gamma=gamma0)
-    ref = components.make_reference(defaults(), s0).step(s0)
+    ref = components.make_reference(Config(), s0).step(s0)
     assert ref.gamma_c == pytest.approx(gamma0, abs=1e-15)
     assert ref.gamma_c_dot == pytest.approx(0.0, abs=1e-15)
     assert ref.h_c_dot == s0.V * math.sin(gamma0) and ref.h_c == s0.h and ref.V_c == s0.V
-    paper = components.make_reference({'paper_literal': True}, s0).step(s0)
+    paper = components.make_reference(Config(paper_literal=True), s0).step(s0)
     assert paper.gamma_c == 0.0 and paper.h_c_dot == 0.0  # the paper's start: a step of -gamma0 in gamma_c
 
 
@@ -150,12 +150,12 @@ def test_normalised_adaptation_schedules_r_on_the_dynamic_pressure() -> None:
     for h0 in (33528.0, 36000.0):
         ratio = math.exp(-(h0 - 33528.0) / 7315.2)  # qbar / q_ref at the same speed
         values = {'h0': h0}
-        controller = components.make_controller(values)
-        s0 = components.make_plant(values).output()
-        controller.step(s0, components.make_reference(values, s0).step(s0))
-        assert controller.pitch_rate.r == pytest.approx(defaults()['r_Q'] / ratio**2, rel=1e-4)
-        assert controller.fpa.r == pytest.approx(defaults()['r_gamma'] * ratio, rel=1e-4)
-    assert components.make_controller({'h0': 36000.0, 'paper_literal': True}).options.q_ref == 0.0
+        controller = components.make_controller(Config.of(values))
+        s0 = components.make_plant(Config.of(values)).output()
+        controller.step(s0, components.make_reference(Config.of(values), s0).step(s0))
+        assert controller.pitch_rate.r == pytest.approx(Config().r_Q / ratio**2, rel=1e-4)
+        assert controller.fpa.r == pytest.approx(Config().r_gamma * ratio, rel=1e-4)
+    assert components.make_controller(Config(h0=36000.0, paper_literal=True)).options.q_ref == 0.0
 
 
 def test_low_dynamic_pressure_converges() -> None:

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from hsv_ros import metrics, signals
-from hsv_ros.parameters import defaults
 from hsv_ros.run_record import RunRecord, TopicTrace
 
 
@@ -25,7 +24,7 @@ def record(V: np.ndarray, V_c: np.ndarray, delta_e_deg: float = 0.0, beta: float
     ref[:, signals.REFERENCE.index('h_c')] = h
     if V_governed is not None:
         ref[:, signals.REFERENCE.index('V_governed')] = V_governed
-    values = {**defaults(), 'duration': n * 0.01, 'V0': float(V[0]), 'h0': 33528.0, 'V_step': 100.0, 'h_step': 0.0}
+    values = {'duration': n * 0.01, 'V0': float(V[0]), 'h0': 33528.0, 'V_step': 100.0, 'h_step': 0.0}
     topics = {signals.TOPIC_STATE: TopicTrace(signals.STATE, t, state),
               signals.TOPIC_REFERENCE: TopicTrace(signals.REFERENCE, t, ref)}
     return RunRecord(topics, {'parameters': values}), values
