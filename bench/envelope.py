@@ -216,6 +216,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--grid', action='append', choices=('G1', 'G2', 'G3', 'paper', *MAPS), required=True)
     ap.add_argument('--case', action='append', choices=CASES, help='only these cases (default: all ten)')
+    ap.add_argument('--only', help='only the points whose label contains this (then nothing is written)')
     ap.add_argument('--jobs', type=int, default=2)
     ap.add_argument('--set', action='append', default=[], metavar='NAME:=VALUE',
                     help='override a parameter for every run (then nothing is written)')
@@ -225,9 +226,10 @@ def main() -> None:
         name, _, text = item.partition(':=')
         overrides[name] = json.loads(text) if text not in ('true', 'false') else text == 'true'
     parameters.validate(overrides, '--set')
-    write = not overrides
+    write = not overrides and not args.only
     for grid in args.grid:
-        jobs = [(grid, label, case, {**ov, **overrides}) for label, ov in points(grid) for case in args.case or CASES]
+        jobs = [(grid, label, case, {**ov, **overrides}) for label, ov in points(grid) for case in args.case or CASES
+                if not args.only or args.only in label]
         start = time.perf_counter()
         with get_context('fork').Pool(args.jobs) as pool:
             rows = []

@@ -85,10 +85,15 @@ class ActuatorLimits:
         return cls(math.radians(c.elevator_limit_deg), c.beta_min, c.beta_max)
 
     def saturation(self, delta_e: float, beta: float) -> tuple[int, int]:
-        """``(engine, elevator)``: ``+1`` for an output at (or beyond) its upper limit, ``-1`` at the
-        lower one, ``0`` inside. The outputs are clipped to the limits, so "at" is exact equality."""
+        """``(engine, elevator)``: ``+1`` for an output at its upper limit, ``-1`` at the lower one,
+        ``0`` inside. "At" means within :data:`AT_LIMIT` of it: an output held at a clipped command
+        approaches the limit asymptotically (lag, second-order engine) and may never reach it."""
         return _side(beta, self.beta_min, self.beta_max), _side(delta_e, -self.elevator, self.elevator)
 
 
+#: How close to a limit an actuator output counts as sitting at it (beta, rad).
+AT_LIMIT = 1e-6
+
+
 def _side(x: float, lo: float, hi: float) -> int:
-    return 1 if x >= hi else -1 if x <= lo else 0
+    return 1 if x >= hi - AT_LIMIT else -1 if x <= lo + AT_LIMIT else 0
