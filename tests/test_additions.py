@@ -73,6 +73,7 @@ def test_governed_prefilter_waits_for_a_vehicle_that_cannot_follow() -> None:
 
 @pytest.mark.parametrize(('beta', 'V', 'V_governed'), [
     (1.5, 4589.0, 1.0),  # at the upper limit, behind the reference: wait
+    (1.5 - 1e-9, 4589.0, 1.0),  # an engine held at a clipped command only approaches the limit
     (1.5, 4591.0, 0.0),  # at the upper limit but ahead: the limit does not stop it catching up
     (0.05, 4591.0, 1.0),  # at the lower limit, ahead of (above) the reference: wait
     (0.05, 4589.0, 0.0),
