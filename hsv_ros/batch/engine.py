@@ -1,0 +1,180 @@
+"""Fly a batch of runs together: ``state -> reference -> command -> plant`` for all runs per period.
+
+:func:`simulate_batch` is the batch counterpart of :func:`hsv_ros.simulation.simulate`:
+the same pieces are built for each run by :mod:`hsv_ros.components`, their
+parameters and initial states gathered into columns, and every control period
+does what the direct engine does for one run. A run whose state stops being
+finite stops (its column is dropped) without disturbing the others. Runs are
+grouped by what must be shared (control rate, substeps, duration); the results
+come back in input order.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from itertools import groupby
+from typing import Any
+
+import numpy as np
+
+from hsv_ros import components, signals
+from hsv_ros.batch.loop import BatchController, BatchReference
+from hsv_ros.batch.metrics import OnlineMetrics
+from hsv_ros.batch.plant import BatchPlant
+from hsv_ros.parameters import SPECS, defaults
+from hsv_ros.run_record import RunRecord, TopicTrace
+
+#: Parameters the batch engine reads (through :mod:`hsv_ros.components`).
+IMPLEMENTED = frozenset({
+    'control_rate_hz', 'uncertainty_case', 'plant_substeps', 'duration', 'V0', 'h0', 'gamma0', 'theta0', 'Q0',
+    'elevator_time_constant', 'elevator_limit_deg', 'elevator_rate_limit_deg_s', 'engine_wn', 'engine_zeta',
+    'beta_min', 'beta_max', 'k_h', 'k_i', 'V_wn', 'V_zeta', 'h_wn', 'h_zeta', 'V_step', 'h_step',
+    'lam', 'k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q', 'command_filter_wn'})
+#: Parameters of the ROS nodes' stepping only: they do not change what a run computes.
+NOT_APPLICABLE = frozenset({'lockstep', 'real_time_factor', 'command_timeout', 'timeout_policy',
+                            'peer_wait_timeout'})
+#: Runs that must be stepped in separate batches when these differ.
+SHARED = ('control_rate_hz', 'plant_substeps', 'duration')
+
+
+class UnsupportedError(ValueError):
+    """A run the batch engine cannot fly as the direct engine would."""
+
+
+def unsupported_parameters() -> list[str]:
+    """Parameters of the table the batch engine does not implement (empty: it implements them all)."""
+    return sorted(s.name for s in SPECS if s.name not in IMPLEMENTED | NOT_APPLICABLE)
+
+
+def check_supported() -> None:
+    """:raises UnsupportedError: naming the parameters the batch engine does not implement."""
+    missing = unsupported_parameters()
+    if missing:
+        raise UnsupportedError(f'the batch engine does not implement parameter(s) {", ".join(missing)}; '
+                               'fly with --engine direct')
+
+
+@dataclass
+class BatchRun:
+    """One run's outcome: its metrics (:func:`hsv_ros.metrics.compute` keys) and, if asked, its record."""
+
+    metrics: dict[str, Any]
+    diverged: bool
+    record: RunRecord | None = None
+
+
+class _History:
+    """Every signal of every sample, for :func:`simulate_batch` with ``record=True`` (tests, re-plots)."""
+
+    def __init__(self, n: int, steps: int) -> None:
+        self.rows = {topic: np.full((steps, len(names), n), np.nan) for topic, names in signals.SIGNALS.items()
+                     if topic != signals.TOPIC_SETPOINT}
+
+    def add(self, k: int, cols: np.ndarray, state: np.ndarray, reference: np.ndarray, command: np.ndarray,
+            internals: np.ndarray) -> None:
+        for topic, values in ((signals.TOPIC_STATE, state), (signals.TOPIC_REFERENCE, reference),
+                              (signals.TOPIC_COMMAND, command), (signals.TOPIC_INTERNALS, internals)):
+            self.rows[topic][k][:, cols] = values
+
+    def record(self, i: int, samples: int, stamps: np.ndarray, meta: dict[str, Any]) -> RunRecord:
+        return RunRecord({topic: TopicTrace(signals.SIGNALS[topic], stamps[:samples].copy(),
+                                            values[:samples, :, i].copy())
+                          for topic, values in self.rows.items()}, meta)
+
+
+def _shared(make: Callable[[dict[str, Any]], Any], values: list[dict[str, Any]], names: tuple[str, ...]) -> list:
+    """``make(p)`` for each run, built once per distinct value of ``names`` (filters cost an ``expm``)."""
+    built: dict[tuple, Any] = {}
+    return [built.setdefault(key, make(p)) if (key := tuple(p[n] for n in names)) not in built else built[key]
+            for p in values]
+
+
+def _fly_group(values: list[dict[str, Any]], record: bool,
+               progress: Callable[[int], None] | None) -> list[BatchRun]:
+    plants = [components.make_plant(p) for p in values]
+    plant = BatchPlant(plants)
+    reference = BatchReference(_shared(
+        lambda p: components.make_reference(p, p['V0'], p['h0']), values,
+        ('control_rate_hz', 'V0', 'h0', 'V_step', 'h_step', 'k_h', 'k_i', 'V_wn', 'V_zeta', 'h_wn', 'h_zeta')))
+    controller = BatchController(_shared(
+        components.make_controller, values,
+        ('control_rate_hz', 'lam', 'k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q', 'command_filter_wn')))
+    n_runs = len(values)
+    steps = components.step_count(values[0])
+    online = OnlineMetrics(values, plant.period_ns)
+    history = _History(n_runs, steps) if record else None
+    stamps = np.array([k * plant.period_ns * 1e-9 for k in range(steps)])
+    active = np.arange(n_runs)  #: original index of each column
+    samples = np.zeros(n_runs, dtype=np.int64)
+    diverged = np.zeros(n_runs, dtype=bool)
+    results: list[BatchRun | None] = [None] * n_runs
+
+    def finish(cols: np.ndarray, k: int, bad: bool) -> None:
+        for c in cols:
+            i = int(active[c])
+            samples[i], diverged[i] = k, bad
+            results[i] = BatchRun(online.result(int(c), k, bad), bad)
+
+    def drop(stopped: np.ndarray) -> None:
+        nonlocal active
+        keep = ~stopped
+        for part in (plant, reference, controller, online):
+            part.take(keep)
+        active = active[keep]
+
+    with np.errstate(all='ignore'):
+        for k in range(steps):
+            s = plant.output()
+            total = s.sum(axis=0)
+            if not np.all(np.isfinite(total)):
+                stopped = ~np.all(np.isfinite(s), axis=0)
+                if stopped.any():
+                    finish(np.nonzero(stopped)[0], k, True)
+                    drop(stopped)
+                    s = s[:, ~stopped]
+                    if not len(active):
+                        break
+            aero = plant.aero(plant.x)
+            ref = reference.step(s, aero)
+            online.add(k, s, ref)
+            command, internals = controller.step(s, aero, ref, internals=history is not None)
+            if history is not None:
+                history.add(k, active, s, ref, command, internals)
+            plant.step(command[0], command[1], aero)
+            if progress is not None:
+                progress(k)
+        else:
+            s = plant.output()
+            finish(np.arange(len(active)), steps, False)
+            for c in np.nonzero(~np.all(np.isfinite(s), axis=0))[0]:
+                i = int(active[c])
+                diverged[i] = True
+                results[i] = BatchRun(online.result(int(c), steps, True), True)
+    out = []
+    for i, run in enumerate(results):
+        assert run is not None
+        if history is not None:
+            meta = {'engine': 'batch', 'parameters': values[i], 'steps': int(samples[i]),
+                    'diverged': bool(diverged[i])}
+            run.record = history.record(i, int(samples[i]), stamps, meta)
+        out.append(run)
+    return out
+
+
+def simulate_batch(runs: Sequence[dict[str, Any]], record: bool = False,
+                   progress: Callable[[int], None] | None = None) -> list[BatchRun]:
+    """Fly every run (parameter values over defaults) and return their outcomes in input order.
+
+    :param record: also keep every signal of every sample (a :class:`RunRecord` per run).
+    :param progress: called after each control period ``k`` of a group with ``k``.
+    :raises UnsupportedError: if the parameter table has parameters this engine does not implement.
+    """
+    check_supported()
+    merged = [{**defaults(), **v} for v in runs]
+    order = sorted(range(len(merged)), key=lambda i: tuple(merged[i][k] for k in SHARED))
+    out: list[BatchRun | None] = [None] * len(merged)
+    for _, group in groupby(order, key=lambda i: tuple(merged[i][k] for k in SHARED)):
+        idx = list(group)
+        for i, run in zip(idx, _fly_group([merged[i] for i in idx], record, progress)):
+            out[i] = run
+    return out  # type: ignore[return-value]
