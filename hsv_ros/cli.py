@@ -1,4 +1,4 @@
-"""The ``hsv`` tool: ``hsv sil``, ``hsv info``, ``hsv replay``, ``hsv plot``.
+"""The ``hsv`` tool: ``hsv sil``, ``hsv info``, ``hsv replay``, ``hsv plot``, ``hsv campaign``.
 
 ROS-dependent subcommands import the ROS glue lazily, so ``hsv sil --engine
 direct`` and ``hsv --help`` work without touching rclpy.
@@ -251,6 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument('files', nargs='+', metavar='FILE.mcap')
     plot.add_argument('--out', required=True, help='folder for fig1.png, fig2.png, fig3.png')
     plot.set_defaults(func=cmd_plot)
+
+    from hsv_ros.campaign.cli import add_parser as add_campaign
+    add_campaign(sub)
     return parser
 
 

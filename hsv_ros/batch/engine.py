@@ -21,7 +21,7 @@ from hsv_ros import components, signals
 from hsv_ros.batch.loop import BatchController, BatchReference
 from hsv_ros.batch.metrics import OnlineMetrics
 from hsv_ros.batch.plant import BatchPlant
-from hsv_ros.parameters import SPECS, defaults
+from hsv_ros.parameters import SPECS, ConfigError, defaults
 from hsv_ros.run_record import RunRecord, TopicTrace
 
 #: Parameters the batch engine reads (through :mod:`hsv_ros.components`).
@@ -37,7 +37,7 @@ NOT_APPLICABLE = frozenset({'lockstep', 'real_time_factor', 'command_timeout', '
 SHARED = ('control_rate_hz', 'plant_substeps', 'duration')
 
 
-class UnsupportedError(ValueError):
+class UnsupportedError(ConfigError):
     """A run the batch engine cannot fly as the direct engine would."""
 
 

@@ -1,0 +1,188 @@
+"""``hsv campaign``: fly many runs (cases x grids x samples) and write their report.
+
+Every input is checked before anything flies; bad input is one line and exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from hsv_ros.campaign import execute, report
+from hsv_ros.campaign.spec import SAMPLING, CampaignSpec, Run, expand_cases, load_spec
+from hsv_ros.parameters import ConfigError
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``campaign`` to the ``hsv`` subcommands."""
+    p = sub.add_parser('campaign', help='fly many runs (cases x grids x samples) and report them',
+                       description=__doc__.splitlines()[0])
+    p.add_argument('--spec', metavar='FILE.yaml', help='campaign spec (the options below override it)')
+    p.add_argument('--cases', action='append', metavar='LIST',
+                   help='uncertainty cases, comma-separated, ranges such as random0-999 (default: nominal)')
+    p.add_argument('--grid', action='append', default=[], metavar='NAME=V1,V2,...',
+                   help='fly every value of a parameter (repeatable: the product of all grids)')
+    p.add_argument('--sample', action='append', default=[], metavar='NAME=LO:HI',
+                   help='draw a real parameter in [LO, HI] (repeatable; with --samples)')
+    p.add_argument('--samples', type=int, metavar='N', help='number of sampled points')
+    p.add_argument('--seed', type=int, metavar='S', help='seed of the draws (default 0)')
+    p.add_argument('--sampling', choices=SAMPLING, help='Latin hypercube (default) or independent uniform draws')
+    p.add_argument('-p', '--set', action='append', default=[], metavar='NAME:=VALUE',
+                   help='override one parameter for every run (repeatable)')
+    p.add_argument('--params', help='ROS 2 parameter file (default: config/hsv_params.yaml)')
+    p.add_argument('--duration', type=float, help='run length in s')
+    p.add_argument('--engine', choices=execute.ENGINES, default='batch',
+                   help='batch: numpy arrays over runs (default); direct: one run at a time')
+    p.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
+                   help='worker processes of the embedded Dask LocalCluster (default: one per core); '
+                        '0: fly in this process, without Dask')
+    p.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='fly on this running Dask cluster instead')
+    p.add_argument('--chunk-size', type=int, metavar='N', help='runs per task (default: batch up to '
+                   f'{execute.DEFAULT_CHUNK}, spread over the workers)')
+    p.add_argument('--out', help='output folder (default: runs/campaign-<timestamp>)')
+    p.add_argument('--mcap-worst', type=int, default=0, metavar='K',
+                   help='re-fly the K worst runs with the direct engine and record them to MCAP')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p.set_defaults(func=cmd_campaign)
+
+
+def _pairs(items: list[str], option: str, sep: str) -> dict[str, str]:
+    out = {}
+    for item in items:
+        name, found, text = item.partition(sep)
+        if not found or not name.strip():
+            raise ConfigError(f'{option} {item!r}: expected NAME{sep}...')
+        out[name.strip()] = text
+    return out
+
+
+def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
+    """The campaign of the command line (over ``--spec``), validated."""
+    base = load_spec(args.spec) if args.spec else CampaignSpec()
+    data: dict[str, Any] = {'cases': base.cases, 'grid': dict(base.grid), 'sample': dict(base.sample),
+                            'samples': base.samples, 'seed': base.seed, 'sampling': base.sampling,
+                            'set': dict(base.set), 'params': base.params, 'duration': base.duration}
+    if args.cases:
+        data['cases'] = expand_cases(args.cases)
+    for name, text in _pairs(args.grid, '--grid', '=').items():
+        data['grid'][name] = [v for v in text.split(',') if v.strip()]
+    for name, text in _pairs(args.sample, '--sample', '=').items():
+        data['sample'][name] = text
+    data['set'].update(_pairs(args.set, '-p', ':='))
+    for key in ('samples', 'seed', 'sampling', 'params', 'duration'):
+        if getattr(args, key) is not None:
+            data[key] = getattr(args, key)
+    return CampaignSpec.from_mapping(data, 'hsv campaign')
+
+
+def _machine() -> dict[str, Any]:
+    return {'host': socket.gethostname(), 'platform': platform.platform(), 'cpus': os.cpu_count(),
+            'python': platform.python_version()}
+
+
+def _provenance() -> dict[str, str]:
+    from hsv_ros.ros.bag import HSV_ROS_VERSION
+    from hsv_ros.ros.run_bag import git_revision
+    return {'hsv_ros_version': HSV_ROS_VERSION, 'git_revision': git_revision(),
+            'code_fingerprint': execute.code_fingerprint()}
+
+
+class _Bar:
+    """tqdm over runs on stderr (when it is a terminal), fed with the absolute number of runs done."""
+
+    def __init__(self, total: int, quiet: bool) -> None:
+        from tqdm import tqdm
+        self.bar = tqdm(total=total, unit='run', disable=quiet or not sys.stderr.isatty(), file=sys.stderr,
+                        dynamic_ncols=True,
+                        bar_format='{l_bar}{bar}| {n:.0f}/{total} runs [{elapsed}<{remaining}, {rate_fmt}]')
+
+    def __call__(self, done: float) -> None:
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _fly(args: argparse.Namespace, runs: list[Run]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    values = [r.values for r in runs]
+    bar = _Bar(len(runs), args.quiet)
+    try:
+        if args.jobs == 0 and args.scheduler is None:
+            size = args.chunk_size or execute.default_chunk_size(len(runs), 1, args.engine)
+            return execute.fly(values, args.engine, size, None, bar), {
+                'scheduler': 'in process', 'workers': 1, 'chunk_size': size}
+        with execute.dask_client(args.scheduler, args.jobs) as client:
+            workers = execute.check_workers(client)
+            size = args.chunk_size or execute.default_chunk_size(len(runs), workers, args.engine)
+            return execute.fly(values, args.engine, size, client, bar), {
+                'scheduler': args.scheduler or f'LocalCluster ({args.jobs} processes)', 'workers': workers,
+                'chunk_size': size}
+    finally:
+        bar.close()
+
+
+def record_worst(spec: CampaignSpec, runs: list[Run], table: list[dict[str, Any]], k: int, out: Path) -> list[str]:
+    """Re-fly the ``k`` worst runs with the direct engine into ``out/worst/<run>-<case>.mcap``.
+
+    :return: lines saying where each went and how its metrics compare with the campaign's.
+    """
+    from hsv_ros import metrics
+    from hsv_ros.ros.run_bag import run_metadata, write_run
+    from hsv_ros.simulation import simulate
+    folder = out / 'worst'
+    folder.mkdir(exist_ok=True)
+    lines = []
+    for row in report.worst(table, k):
+        run = runs[row['index']]
+        record = simulate(run.values)
+        path = folder / f'{run.index}-{run.case}.mcap'
+        write_run(record, path, run_metadata(run.values, 'direct', run.case, 'campaign'))
+        again = metrics.compute(record, run.values)
+        worst_rel = max((abs(again[n] - row[n]) / max(abs(row[n]), 1e-300) for n in again
+                         if isinstance(again[n], float) and math.isfinite(again[n])), default=0.0)
+        lines.append(f'{path}: run {run.index} ({row["outcome"]}), direct-engine metrics within '
+                     f'{worst_rel:.1e} of the campaign\'s')
+    return lines
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    if args.jobs < 0:
+        raise ConfigError(f'--jobs must be >= 0, got {args.jobs}')
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise ConfigError(f'--chunk-size must be >= 1, got {args.chunk_size}')
+    if args.mcap_worst < 0:
+        raise ConfigError(f'--mcap-worst must be >= 0, got {args.mcap_worst}')
+    spec = spec_from_args(args)
+    runs = spec.runs()
+    if args.engine == 'batch':
+        from hsv_ros.batch.engine import check_supported
+        check_supported()
+    out = Path(args.out or f'runs/campaign-{time.strftime("%Y%m%d-%H%M%S")}')
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    results, where = _fly(args, runs)
+    wall = time.perf_counter() - start
+    table = report.rows(runs, results)
+    document = {'spec': spec.to_dict(), 'engine': args.engine, **where, 'machine': _machine(), **_provenance(),
+                'wall_time_s': wall, 'duration_s': runs[0].values['duration'] if runs else 0.0,
+                'parameters': spec.base_values(), 'runs': table}
+    report.write_json(out / 'campaign.json', document)
+    report.write_csv(out / 'runs.csv', table)
+    figures = [str(p) for p in report.figures(table, spec.varied_names(), out)]
+    (out / 'report.md').write_text(report.report_markdown(document, table, runs, spec, figures))
+    c = report.counts(table)
+    print(f'{len(table)} runs, engine {args.engine}, {where["workers"]} worker(s): {wall:.1f} s wall '
+          f'({len(table) / wall:.1f} runs/s); converged {c["converged"]}, not converged {c["not converged"]}, '
+          f'diverged {c["diverged"]}')
+    print(report.percentile_table(table))
+    if args.mcap_worst:
+        for line in record_worst(spec, runs, table, args.mcap_worst, out):
+            print(line)
+    print(f'results: {out}/campaign.json, {out}/runs.csv, {out}/report.md; figures: {", ".join(figures)}')
+    return 0

@@ -1,0 +1,129 @@
+"""Fly a campaign's runs in chunks: in this process, on an embedded Dask LocalCluster, or on a cluster.
+
+A chunk is a list of runs flown by one engine call (:func:`fly_chunk`); on Dask
+each chunk is one task, so a worker that dies loses nothing: the scheduler runs
+its chunks again elsewhere. A run's result does not depend on which chunk or
+worker flew it (``tests/test_batch.py``, ``tests/test_campaign.py``).
+"""
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from hsv_ros.parameters import ConfigError
+
+ENGINES = ('batch', 'direct')
+DEFAULT_CHUNK = 500  #: runs per batch chunk: numpy's per-call cost is paid once for all of them
+RETRIES = 3  #: times a chunk that raised is tried again (a lost worker does not count)
+
+Progress = Callable[[float], None]
+
+
+def fly_chunk(runs: Sequence[dict[str, Any]], engine: str, progress: Progress | None = None) -> list[dict[str, Any]]:
+    """The metrics (:func:`hsv_ros.metrics.compute` keys) of each run, flown by ``engine``.
+
+    :param progress: called with the fraction of this chunk done (batch: per control period).
+    """
+    if engine == 'batch':
+        from hsv_ros import components
+        from hsv_ros.batch.engine import simulate_batch
+        steps = max(1, max(components.step_count(v) for v in runs))
+        report = None if progress is None else (lambda k: progress((k + 1) / steps))
+        return [r.metrics for r in simulate_batch(runs, progress=report)]
+    from hsv_ros import metrics
+    from hsv_ros.simulation import simulate
+    out = []
+    for i, values in enumerate(runs):
+        out.append(metrics.compute(simulate(values), values))
+        if progress is not None:
+            progress((i + 1) / len(runs))
+    return out
+
+
+def chunks(n: int, size: int) -> list[range]:
+    return [range(i, min(n, i + size)) for i in range(0, n, size)]
+
+
+def default_chunk_size(n_runs: int, workers: int, engine: str) -> int:
+    """Batch: as few chunks as workers (at most :data:`DEFAULT_CHUNK` runs each); direct: small chunks."""
+    if engine == 'direct':
+        return max(1, min(8, math.ceil(n_runs / max(1, 4 * workers))))
+    return max(1, min(DEFAULT_CHUNK, math.ceil(n_runs / max(1, workers))))
+
+
+def code_fingerprint() -> str:
+    """A hash of this hsv_ros's source files: workers must fly the same code as the client."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob('*.py')):
+        h.update(str(path.relative_to(root)).encode() + b'\0' + path.read_bytes() + b'\0')
+    return h.hexdigest()[:16]
+
+
+class ClusterError(ConfigError):
+    """A Dask cluster that cannot fly the campaign (unreachable, no workers, other code)."""
+
+
+@contextmanager
+def dask_client(scheduler: str | None, jobs: int) -> Iterator[Any]:
+    """A ``distributed.Client``: on an embedded LocalCluster of ``jobs`` worker processes bound to
+    localhost, or connected to ``scheduler`` (``tcp://HOST:PORT``)."""
+    from distributed import Client, LocalCluster
+    if scheduler is None:
+        with LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host='127.0.0.1',
+                          dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR) as cluster, \
+                Client(cluster) as client:
+            yield client
+        return
+    try:
+        client = Client(scheduler, timeout=10)
+    except (OSError, TimeoutError) as exc:
+        raise ClusterError(f'cannot reach the Dask scheduler at {scheduler}: {exc}') from None
+    with client:
+        yield client
+
+
+def check_workers(client: Any) -> int:
+    """Number of workers, each checked to run this hsv_ros. :raises ClusterError: otherwise."""
+    mine = code_fingerprint()
+    theirs = client.run(code_fingerprint)
+    if not theirs:
+        raise ClusterError(f'the Dask cluster at {client.scheduler.address} has no workers')
+    other = sorted(w for w, f in theirs.items() if f != mine)
+    if other:
+        raise ClusterError(f'worker(s) {", ".join(other)} run other hsv_ros sources than this client '
+                           f'(fingerprint {mine}); install this revision on them')
+    return len(theirs)
+
+
+def fly(runs: Sequence[dict[str, Any]], engine: str, chunk_size: int, client: Any | None,
+        progress: Callable[[float], None]) -> list[dict[str, Any]]:
+    """Metrics of every run, in order; chunks flown here (``client`` None) or as Dask tasks.
+
+    :param progress: called with the number of runs done so far (fractional within a local chunk).
+    """
+    parts = chunks(len(runs), chunk_size)
+    results: list[list[dict[str, Any]] | None] = [None] * len(parts)
+    if client is None:
+        done = 0
+        for i, part in enumerate(parts):
+            base, n = done, len(part)
+            results[i] = fly_chunk([runs[j] for j in part], engine, lambda f: progress(base + f * n))
+            done += n
+            progress(done)
+    else:
+        from distributed import as_completed
+        futures = {client.submit(fly_chunk, [runs[j] for j in part], engine, key=f'hsv-chunk-{i}-{id(runs)}',
+                                 retries=RETRIES, pure=False): i for i, part in enumerate(parts)}
+        done = 0
+        for future in as_completed(futures):
+            i = futures[future]
+            results[i] = future.result()
+            done += len(parts[i])
+            progress(done)
+    return [m for part in results for m in part]  # type: ignore[union-attr]

@@ -1,0 +1,174 @@
+"""A flown campaign on disk: ``campaign.json``, ``runs.csv``, ``report.md`` and figures.
+
+Each run's row: its index and case, every varied parameter, every metric of
+:func:`hsv_ros.metrics.compute`, its ``outcome`` (``converged``, ``not
+converged`` or ``diverged``) and, unless it converged, the ``reason``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shlex
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hsv_ros.campaign.spec import CampaignSpec, Run
+
+#: Metrics quoted as percentiles in report.md.
+ERROR_METRICS = ('peak_abs_V_error', 'final_abs_V_error', 'rms_V_error', 'peak_abs_h_error', 'final_abs_h_error',
+                 'rms_h_error', 'max_abs_alpha_deg', 'max_abs_Q_deg_s', 'beta_saturated_s', 'beta_upper_saturated_s')
+PERCENTILES = (50, 90, 99)
+#: The paper scenario's acceptance bounds (tests/test_acceptance.py): a run's badness is its worst ratio.
+V_SCALE, H_SCALE = 2.0, 30.0  #: m/s, m
+WORST = 10
+
+
+def outcome(m: dict[str, Any]) -> tuple[str, str | None]:
+    """``(outcome, reason)`` of a run from its metrics."""
+    if not m['completed']:
+        return 'diverged', f'state stopped being finite: {m["samples"]} samples, t < {m["duration_s"]:.2f} s'
+    if not m['converged']:
+        return 'not converged', (f'final |V - V_c| = {m["final_abs_V_error"]:.3g} m/s, final |h - h_c| = '
+                                 f'{m["final_abs_h_error"]:.3g} m, max |alpha| = {m["max_abs_alpha_deg"]:.3g} deg')
+    return 'converged', None
+
+
+def rows(runs: list[Run], results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One flat row per run (campaign.json's ``runs``, runs.csv's lines)."""
+    out = []
+    for run, m in zip(runs, results):
+        kind, reason = outcome(m)
+        out.append({'index': run.index, 'case': run.case, **run.varied, **m, 'outcome': kind, 'reason': reason})
+    return out
+
+
+def badness(row: dict[str, Any]) -> tuple[int, float]:
+    """Sort key of the worst runs: diverged, then not converged, then the larger normalised peak error."""
+    rank = {'diverged': 2, 'not converged': 1, 'converged': 0}[row['outcome']]
+    peak = max(row['peak_abs_V_error'] / V_SCALE, row['peak_abs_h_error'] / H_SCALE)
+    return rank, peak if math.isfinite(peak) else math.inf
+
+
+def worst(table: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
+    return sorted(table, key=badness, reverse=True)[:k]
+
+
+def reproduce_command(spec: CampaignSpec, run: Run) -> str:
+    """The ``hsv sil`` command that flies ``run`` alone with the direct engine."""
+    words = ['hsv', 'sil', '--engine', 'direct', '--case', run.case, '--duration', repr(run.values['duration'])]
+    if spec.params:
+        words += ['--params', spec.params]
+    for name, value in {**spec.set, **run.varied}.items():
+        if name != 'duration':
+            words += ['-p', f'{name}:={_text(value)}']
+    return shlex.join(words + ['--out', f'runs/campaign-run-{run.index}'])
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def write_json(path: Path, document: dict[str, Any]) -> None:
+    path.write_text(json.dumps(document, indent=1) + '\n')
+
+
+def write_csv(path: Path, table: list[dict[str, Any]]) -> None:
+    names = list(dict.fromkeys(k for row in table for k in row))
+    with path.open('w', newline='') as f:
+        writer = csv.DictWriter(f, fieldnames=names)
+        writer.writeheader()
+        writer.writerows({k: repr(v) if isinstance(v, float) else v for k, v in row.items()} for row in table)
+
+
+def counts(table: list[dict[str, Any]]) -> dict[str, int]:
+    return {kind: sum(r['outcome'] == kind for r in table) for kind in ('converged', 'not converged', 'diverged')}
+
+
+def percentile_table(table: list[dict[str, Any]]) -> str:
+    """Markdown: min, percentiles and max of every error metric over the runs that completed."""
+    done = [r for r in table if r['outcome'] != 'diverged']
+    head = ['metric', 'min', *(f'p{p}' for p in PERCENTILES), 'max']
+    lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    for name in ERROR_METRICS:
+        x = np.array([r[name] for r in done], dtype=float)
+        x = x[np.isfinite(x)]
+        cells = [f'{v:.4g}' for v in (x.min(), *np.percentile(x, PERCENTILES), x.max())] if len(x) else ['-'] * 5
+        lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def report_markdown(document: dict[str, Any], table: list[dict[str, Any]], runs: list[Run], spec: CampaignSpec,
+                    figures: list[str]) -> str:
+    c = counts(table)
+    varied = spec.varied_names()
+    lines = [
+        '# Campaign report', '',
+        f'{len(table)} runs ({len(spec.cases)} case(s)'
+        + (f' x {", ".join(varied)}' if varied else '') + f'), {document["duration_s"]:g} s each, '
+        f'engine {document["engine"]}, {document["workers"]} worker(s) ({document["scheduler"]}): '
+        f'{document["wall_time_s"]:.1f} s wall, {len(table) / document["wall_time_s"]:.1f} runs/s.', '',
+        f'- converged: {c["converged"]}', f'- not converged: {c["not converged"]}', f'- diverged: {c["diverged"]}', '',
+        f'## Error metrics over the {len(table) - c["diverged"]} runs that completed', '',
+        percentile_table(table), '',
+        f'## The {min(WORST, len(table))} worst runs', '',
+        'Diverged first, then not converged, then by max(peak |V - V_c| / 2 m/s, peak |h - h_c| / 30 m).', '',
+        '| run | case | ' + ''.join(f'{n} | ' for n in varied)
+        + 'outcome | peak dV m/s | peak dh m | max alpha deg | reproduce alone |',
+        '|' + '---|' * (7 + len(varied)),
+    ]
+    for row in worst(table, WORST):
+        run = runs[row['index']]
+        lines.append(f'| {row["index"]} | {row["case"]} | ' + ''.join(f'{row[n]:.6g} | ' for n in varied)
+                     + f'{row["outcome"]} | {row["peak_abs_V_error"]:.4g} | {row["peak_abs_h_error"]:.4g} | '
+                     f'{row["max_abs_alpha_deg"]:.3g} | `{reproduce_command(spec, run)}` |')
+    if figures:
+        lines += ['', '## Figures', ''] + [f'![{Path(f).stem}]({Path(f).name})' for f in figures]
+    return '\n'.join(lines) + '\n'
+
+
+def figures(table: list[dict[str, Any]], varied: list[str], out: Path) -> list[Path]:
+    """``peak_errors.png`` (histograms) and, with two varied parameters, ``map.png`` (outcome map)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    paths = []
+    done = [r for r in table if r['outcome'] != 'diverged']
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, name, unit in zip(axes, ('peak_abs_V_error', 'peak_abs_h_error'), ('m/s', 'm')):
+        x = np.array([r[name] for r in done], dtype=float)
+        ax.hist(x[np.isfinite(x)], bins=min(50, max(5, len(x) // 5)), color='tab:blue')
+        ax.set_xlabel(f'{name} ({unit})')
+        ax.set_ylabel('runs')
+    fig.suptitle(f'Peak tracking errors of the {len(done)} runs that completed ({len(table) - len(done)} diverged)')
+    fig.tight_layout()
+    paths.append(out / 'peak_errors.png')
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    if len(varied) >= 2:
+        x_name, y_name = varied[:2]
+        points: dict[tuple[float, float], list[dict[str, Any]]] = {}
+        for r in table:
+            points.setdefault((r[x_name], r[y_name]), []).append(r)
+        xy = np.array(list(points), dtype=float)
+        share = np.array([sum(r['outcome'] == 'converged' for r in rs) / len(rs) for rs in points.values()])
+        lost = np.array([any(r['outcome'] == 'diverged' for r in rs) for rs in points.values()])
+        fig, ax = plt.subplots(figsize=(6.4, 5))
+        sc = ax.scatter(xy[:, 0], xy[:, 1], c=share, cmap='RdYlGn', vmin=0, vmax=1, s=60, edgecolors='k')
+        if lost.any():
+            ax.scatter(xy[lost, 0], xy[lost, 1], marker='x', c='k', s=30, label='a run diverged')
+            ax.legend(loc='best')
+        fig.colorbar(sc, ax=ax, label='share of runs converged')
+        ax.set_xlabel(x_name)
+        ax.set_ylabel(y_name)
+        per = len(table) // max(1, len(points))
+        ax.set_title(f'Outcome over {x_name} and {y_name} ({per} run(s) a point)')
+        fig.tight_layout()
+        paths.append(out / 'map.png')
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    return paths

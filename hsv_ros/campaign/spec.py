@@ -1,0 +1,259 @@
+"""What a campaign flies: cases, grids, sampled parameters and common overrides, checked before flying.
+
+The runs are the product ``cases x grid_1 x ... x grid_n x samples``: every case
+at every grid point with every sampled point. Samples are uniform or Latin
+hypercube draws (``scipy.stats.qmc``) from ``numpy.random.default_rng(seed)``,
+so a spec names its runs exactly. A spec comes from the command line or a YAML
+file with the same keys (``config/campaigns/*.yaml``)::
+
+    cases: [nominal, random0-99]
+    grid: {V_step: [-100, 100], h_step: [-1000, 1000]}
+    sample: {k_V: [0.04, 0.16]}
+    samples: 50
+    seed: 1
+    sampling: lhs
+    set: {V_wn: 0.06}
+    duration: 200
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from hsv_ros import parameters
+from hsv_ros.parameters import ConfigError
+
+SAMPLING = ('lhs', 'uniform')
+_RANGE = re.compile(r'^([A-Za-z_]+?)(\d+)-(?:\1)?(\d+)$')
+KEYS = ('cases', 'grid', 'sample', 'samples', 'seed', 'sampling', 'set', 'params', 'duration')
+
+
+def expand_cases(items: list[str], where: str = '--cases') -> list[str]:
+    """``['nominal', 'random0-3']`` -> ``['nominal', 'random0', ..., 'random3']``, each name checked.
+
+    :raises ConfigError: an unknown case or a range that runs backwards.
+    """
+    out: list[str] = []
+    for item in items:
+        for name in (n.strip() for n in str(item).split(',')):
+            if not name:
+                raise ConfigError(f'{where}: empty case name in {item!r}')
+            m = _RANGE.match(name)
+            if m:
+                prefix, lo, hi = m.group(1), int(m.group(2)), int(m.group(3))
+                if hi < lo:
+                    raise ConfigError(f'{where}: range {name!r} runs backwards')
+                out.extend(f'{prefix}{i}' for i in range(lo, hi + 1))
+            else:
+                out.append(name)
+    for name in dict.fromkeys(out):
+        parameters.validate({'uncertainty_case': name}, where)
+    return out
+
+
+def _spec_of(name: str, where: str) -> parameters.ParamSpec:
+    spec = parameters.SPEC_BY_NAME.get(name)
+    if spec is None:
+        raise ConfigError(f'{where}: unknown parameter {name!r}')
+    if name == 'uncertainty_case':
+        raise ConfigError(f'{where}: fly uncertainty cases with --cases (cases:), not as a parameter')
+    return spec
+
+
+def _value(name: str, value: Any, where: str) -> Any:
+    if isinstance(value, str):
+        value = yaml.safe_load(value)
+    return parameters.validate({name: value}, where)[name]
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a campaign: its index, case, the values it varies and every value it flies with."""
+
+    index: int
+    case: str
+    varied: dict[str, Any]
+    values: dict[str, Any]
+
+
+@dataclass
+class CampaignSpec:
+    """A validated campaign: build with :meth:`from_mapping` (YAML) or the command line."""
+
+    cases: list[str] = field(default_factory=lambda: ['nominal'])
+    grid: dict[str, list[Any]] = field(default_factory=dict)
+    sample: dict[str, tuple[float, float]] = field(default_factory=dict)
+    samples: int = 0
+    seed: int = 0
+    sampling: str = 'lhs'
+    set: dict[str, Any] = field(default_factory=dict)
+    params: str | None = None
+    duration: float | None = None
+
+    @classmethod
+    def from_mapping(cls, data: Any, where: str) -> CampaignSpec:
+        """A spec from a YAML mapping with the keys of :data:`KEYS`.
+
+        :raises ConfigError: an unknown key, parameter or value, an empty grid, a bad range.
+        """
+        if not isinstance(data, dict):
+            raise ConfigError(f'{where}: a campaign spec is a mapping of {", ".join(KEYS)}')
+        unknown = sorted(set(data) - set(KEYS))
+        if unknown:
+            raise ConfigError(f'{where}: unknown key(s) {", ".join(unknown)} (known: {", ".join(KEYS)})')
+        cases = data.get('cases', ['nominal'])
+        grid = data.get('grid') or {}
+        sample = data.get('sample') or {}
+        overrides = data.get('set') or {}
+        for key, value in (('grid', grid), ('sample', sample), ('set', overrides)):
+            if not isinstance(value, dict):
+                raise ConfigError(f'{where}: {key} must map parameter names to values')
+        spec = cls(
+            cases=expand_cases(cases if isinstance(cases, list) else [cases], f'{where}: cases'),
+            grid={n: v if isinstance(v, list) else [v] for n, v in grid.items()},
+            sample={n: _bounds(n, v, f'{where}: sample') for n, v in sample.items()},
+            samples=_integer(data.get('samples', 0), f'{where}: samples'),
+            seed=_integer(data.get('seed', 0), f'{where}: seed'),
+            sampling=data.get('sampling', 'lhs'),
+            set=dict(overrides),
+            params=data.get('params'),
+            duration=data.get('duration'))
+        spec.check(where)
+        return spec
+
+    def check(self, where: str = 'campaign') -> None:
+        """Validate every name and value (also each run's combination, in :meth:`runs`).
+
+        :raises ConfigError: with one line saying what and where.
+        """
+        if not self.cases:
+            raise ConfigError(f'{where}: no cases to fly')
+        if self.sampling not in SAMPLING:
+            raise ConfigError(f'{where}: sampling must be one of {", ".join(SAMPLING)}, got {self.sampling!r}')
+        for name, values in self.grid.items():
+            _spec_of(name, f'{where}: grid')
+            if not values:
+                raise ConfigError(f'{where}: grid {name} has no values')
+            self.grid[name] = [_value(name, v, f'{where}: grid {name}') for v in values]
+        for name, (lo, hi) in self.sample.items():
+            spec = _spec_of(name, f'{where}: sample')
+            if type(spec.default) is not float:
+                raise ConfigError(f'{where}: sample {name}: only real-valued parameters can be sampled '
+                                  f'(grid it instead)')
+            _value(name, lo, f'{where}: sample {name} lower bound')
+            _value(name, hi, f'{where}: sample {name} upper bound')
+            if not lo < hi:
+                raise ConfigError(f'{where}: sample {name}: lower bound {lo} must be < upper bound {hi}')
+        if self.sample and self.samples < 1:
+            raise ConfigError(f'{where}: sampled parameters need samples >= 1')
+        if self.samples and not self.sample:
+            raise ConfigError(f'{where}: samples = {self.samples} but no parameter to sample')
+        both = sorted(set(self.grid) & set(self.sample))
+        if both:
+            raise ConfigError(f'{where}: {", ".join(both)} both gridded and sampled')
+        if self.duration is not None:
+            self.duration = _value('duration', self.duration, f'{where}: duration')
+        self.set = parameters.validate({n: _value(n, v, f'{where}: set') if isinstance(v, str) else v
+                                        for n, v in self.set.items()}, f'{where}: set')
+
+    def base_values(self) -> dict[str, Any]:
+        """Values every run shares: the parameter file, the overrides, the duration."""
+        values = {**parameters.defaults(), **parameters.load_file(self.params or parameters.default_params_file())}
+        values.update(self.set)
+        if self.duration is not None:
+            values['duration'] = self.duration
+        return values
+
+    def sample_points(self) -> np.ndarray:
+        """The sampled values, shape ``(samples, len(sample))``."""
+        if not self.sample:
+            return np.zeros((1, 0))
+        rng = np.random.default_rng(self.seed)
+        d = len(self.sample)
+        if self.sampling == 'lhs':
+            from scipy.stats import qmc
+            unit = qmc.LatinHypercube(d=d, seed=rng).random(self.samples)
+        else:
+            unit = rng.uniform(size=(self.samples, d))
+        lo = np.array([b[0] for b in self.sample.values()], dtype=float)
+        hi = np.array([b[1] for b in self.sample.values()], dtype=float)
+        return lo + unit * (hi - lo)
+
+    def varied_names(self) -> list[str]:
+        return [*self.grid, *self.sample]
+
+    def runs(self) -> list[Run]:
+        """Every run of the campaign, each one's values validated together.
+
+        :raises ConfigError: a combination that is not admissible (e.g. ``beta_min >= beta_max``).
+        """
+        base = self.base_values()
+        points = self.sample_points()
+        out = []
+        for case, grid_point, sample_point in itertools.product(
+                self.cases, itertools.product(*self.grid.values()), points):
+            varied = dict(zip(self.grid, grid_point))
+            varied.update({n: float(v) for n, v in zip(self.sample, sample_point)})
+            values = {**base, **varied, 'uncertainty_case': case}
+            # Each value is checked already; what is left is the cross-check of the actuator interval.
+            parameters.validate({'beta_min': values['beta_min'], 'beta_max': values['beta_max']},
+                                f'run {len(out)} ({case}, {_describe(varied)})')
+            out.append(Run(len(out), case, varied, values))
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d['sample'] = {n: list(b) for n, b in self.sample.items()}
+        return d
+
+
+def _describe(varied: dict[str, Any]) -> str:
+    return ', '.join(f'{n} = {v}' for n, v in varied.items()) or 'no varied parameter'
+
+
+def _integer(value: Any, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ConfigError(f'{where}: must be an integer >= 0, got {value!r}')
+    return value
+
+
+def _bounds(name: str, value: Any, where: str) -> tuple[float, float]:
+    """``[lo, hi]`` or ``'lo:hi'`` -> ``(lo, hi)``."""
+    if isinstance(value, str):
+        lo, sep, hi = value.partition(':')
+        if not sep:
+            raise ConfigError(f'{where}: {name}={value!r}: expected LO:HI')
+        value = [lo, hi]
+    if not (isinstance(value, (list, tuple)) and len(value) == 2):
+        raise ConfigError(f'{where}: {name}: expected [LO, HI] or LO:HI, got {value!r}')
+    try:
+        lo, hi = (float(yaml.safe_load(v)) if isinstance(v, str) else float(v) for v in value)
+    except (TypeError, ValueError, yaml.YAMLError):
+        raise ConfigError(f'{where}: {name}: bounds must be numbers, got {value!r}') from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ConfigError(f'{where}: {name}: bounds must be finite, got {value!r}')
+    return lo, hi
+
+
+def load_spec(path: str | Path) -> CampaignSpec:
+    """Read a campaign YAML file. :raises ConfigError: unreadable, not YAML, or a bad spec."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: not valid YAML: {str(exc).splitlines()[0]}') from None
+    spec = CampaignSpec.from_mapping(data or {}, str(path))
+    if spec.params is not None and not Path(spec.params).is_absolute():
+        relative = path.parent / spec.params
+        if relative.is_file():
+            spec.params = str(relative)
+    return spec

@@ -1,0 +1,137 @@
+"""``hsv campaign``: input checked before flying, outputs, and results independent of where runs fly."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+
+import pytest
+
+from hsv_ros import cli
+from hsv_ros.campaign import execute
+from hsv_ros.campaign.spec import CampaignSpec, expand_cases
+
+TINY = ['--cases', 'nominal,random0-2', '--grid', 'V_step=-100,100', '--duration', '1.5', '--quiet']
+
+
+def _campaign(tmp_path, name, *args):
+    out = tmp_path / name
+    assert cli.main(['campaign', *TINY, '--out', str(out), *args]) == 0
+    return json.loads((out / 'campaign.json').read_text()), out
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--grid', 'k_Z=1,2'], "unknown parameter 'k_Z'"),
+    (['--grid', 'k_V=0.1,-1'], 'k_V must be > 0'),
+    (['--grid', 'k_V='], 'grid k_V has no values'),
+    (['--grid', 'plant_substeps=1,2.5'], 'must be an integer'),
+    (['--sample', 'k_V=0.2:0.1', '--samples', '4'], 'lower bound 0.2 must be < upper bound 0.1'),
+    (['--sample', 'k_V=0.1', '--samples', '4'], 'expected LO:HI'),
+    (['--sample', 'plant_substeps=1:3', '--samples', '4'], 'only real-valued parameters'),
+    (['--sample', 'k_V=0.1:0.2'], 'need samples >= 1'),
+    (['--cases', 'random5-2'], "range 'random5-2' runs backwards"),
+    (['--cases', 'nominal,bogus'], "unknown uncertainty case 'bogus'"),
+    (['-p', 'beta_min:=2.0'], 'beta_min (2.0) must be < beta_max'),
+    (['--grid', 'uncertainty_case=nominal'], 'with --cases'),
+    (['--duration', '-1'], 'duration must be > 0'),
+    (['--spec', '/nonexistent.yaml'], 'cannot read'),
+])
+def test_bad_input_is_one_line_and_exit_2_before_flying(tmp_path, capsys, args, message):
+    out = tmp_path / 'out'
+    assert cli.main(['campaign', '--duration', '1', '--quiet', '--out', str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count('\n') == 1 and err.startswith('hsv campaign: ')
+    assert not out.exists()
+
+
+def test_a_bad_spec_file_names_the_file(tmp_path, capsys):
+    spec = tmp_path / 'bad.yaml'
+    spec.write_text('cases: [nominal]\ngrids: {k_V: [1]}\n')
+    assert cli.main(['campaign', '--spec', str(spec), '--out', str(tmp_path / 'o')]) == 2
+    assert f'{spec}: unknown key(s) grids' in capsys.readouterr().err
+
+
+def test_cases_ranges_and_the_run_product():
+    assert expand_cases(['nominal,random3-5', 'plus40']) == ['nominal', 'random3', 'random4', 'random5', 'plus40']
+    spec = CampaignSpec.from_mapping({'cases': ['nominal', 'minus40'], 'grid': {'V_step': [-100, 100], 'lam': [20]},
+                                      'sample': {'k_V': [0.05, 0.1]}, 'samples': 3, 'seed': 4, 'duration': 2},
+                                     'test')
+    runs = spec.runs()
+    assert len(runs) == 2 * 2 * 1 * 3
+    assert [r.index for r in runs] == list(range(12))
+    assert all(0.05 <= r.values['k_V'] <= 0.1 and r.values['duration'] == 2.0 for r in runs)
+    lhs = sorted(r.values['k_V'] for r in runs[:3])  # Latin hypercube: one draw in each third
+    assert [int((k - 0.05) / 0.05 * 3) for k in lhs] == [0, 1, 2]
+    assert spec.runs() == runs  # seeded: the same runs every time
+
+
+def test_outputs_and_the_command_that_reproduces_a_run(tmp_path):
+    doc, out = _campaign(tmp_path, 'c', '--jobs', '0', '--mcap-worst', '1')
+    runs = doc['runs']
+    assert len(runs) == 8 and {r['case'] for r in runs} == {'nominal', 'random0', 'random1', 'random2'}
+    assert all({'V_step', 'peak_abs_V_error', 'converged', 'outcome', 'reason'} <= r.keys() for r in runs)
+    assert doc['spec']['grid'] == {'V_step': [-100.0, 100.0]} and doc['wall_time_s'] > 0
+    with (out / 'runs.csv').open() as f:
+        table = list(csv.DictReader(f))
+    assert [float(r['peak_abs_h_error']) for r in table] == [r['peak_abs_h_error'] for r in runs]
+    text = (out / 'report.md').read_text()
+    assert '- converged: ' in text and '| peak_abs_V_error |' in text
+    assert (out / 'peak_errors.png').stat().st_size > 10000
+    worst = next(line for line in text.splitlines() if line.startswith('| ') and '`hsv sil' in line)
+    command = worst.split('`')[1].split()
+    index = int(worst.split('|')[1])
+    assert command[:2] == ['hsv', 'sil']
+    command[-1] = str(tmp_path / 'alone')
+    assert cli.main([*command[1:], '--no-record']) in (0, 1)
+    alone = json.loads((tmp_path / 'alone' / 'metrics.json').read_text())
+    (m,) = alone.values()
+    assert all(m[k] == pytest.approx(runs[index][k], rel=1e-9, nan_ok=True) for k in m)
+    from hsv_ros.ros.run_bag import read_run
+    (mcap,) = (out / 'worst').glob('*.mcap')
+    assert mcap.name == f'{index}-{runs[index]["case"]}.mcap'
+    assert len(read_run(mcap)['/hsv/state']) == 150
+
+
+def test_the_direct_engine_gives_the_batch_engine_s_numbers(tmp_path):
+    batch, _ = _campaign(tmp_path, 'b', '--jobs', '0')
+    direct, _ = _campaign(tmp_path, 'd', '--jobs', '0', '--engine', 'direct')
+    for b, d in zip(batch['runs'], direct['runs']):
+        assert b.keys() == d.keys() and b['outcome'] == d['outcome']
+        assert all(b[k] == pytest.approx(d[k], rel=1e-9, nan_ok=True) for k in b if isinstance(b[k], float))
+
+
+@pytest.fixture(scope='module')
+def cluster():
+    """Two Dask worker processes on localhost, shared by the tests of this module."""
+    from distributed import Client, LocalCluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host='127.0.0.1',
+                      dashboard_address='127.0.0.1:0') as c, Client(c) as client:
+        yield c.scheduler_address, client
+
+
+def test_same_runs_bit_for_bit_in_process_one_worker_and_two(tmp_path, cluster):
+    address, _ = cluster
+    here, _ = _campaign(tmp_path, 'here', '--jobs', '0')
+    one, _ = _campaign(tmp_path, 'one', '--jobs', '1', '--chunk-size', '3')
+    two, _ = _campaign(tmp_path, 'two', '--scheduler', address, '--chunk-size', '1')
+    assert (one['workers'], two['workers']) == (1, 2)
+    assert json.dumps(here['runs']) == json.dumps(one['runs']) == json.dumps(two['runs'])
+
+
+def test_a_worker_killed_mid_campaign_loses_no_run(cluster):
+    _, client = cluster
+    runs = [{'uncertainty_case': f'random{i}', 'duration': 4.0} for i in range(8)]
+    expected = execute.fly(runs, 'batch', 8, None, lambda done: None)
+    pids = list(client.run(os.getpid).values())
+    killed = []
+
+    def kill_one(done):
+        if not killed:
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(done)
+
+    got = execute.fly(runs, 'batch', 1, client, kill_one)
+    assert killed and killed[0] < len(runs)
+    assert pids[0] not in client.run(os.getpid).values()  # the nanny started a new worker
+    assert json.dumps(got) == json.dumps(expected)
