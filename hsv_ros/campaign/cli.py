@@ -65,9 +65,10 @@ def _pairs(items: list[str], option: str, sep: str) -> dict[str, str]:
 def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
     """The campaign of the command line (over ``--spec``), validated."""
     base = load_spec(args.spec) if args.spec else CampaignSpec()
-    data: dict[str, Any] = {'cases': base.cases, 'grid': dict(base.grid), 'sample': dict(base.sample),
-                            'samples': base.samples, 'seed': base.seed, 'sampling': base.sampling,
-                            'set': dict(base.set), 'params': base.params, 'duration': base.duration}
+    data: dict[str, Any] = {'cases': base.cases, 'variants': dict(base.variants), 'grid': dict(base.grid),
+                            'sample': dict(base.sample), 'samples': base.samples, 'seed': base.seed,
+                            'sampling': base.sampling, 'set': dict(base.set), 'params': base.params,
+                            'duration': base.duration}
     if args.cases:
         data['cases'] = expand_cases(args.cases)
     for name, text in _pairs(args.grid, '--grid', '=').items():

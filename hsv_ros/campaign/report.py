@@ -41,7 +41,9 @@ def rows(runs: list[Run], results: list[dict[str, Any]]) -> list[dict[str, Any]]
     out = []
     for run, m in zip(runs, results):
         kind, reason = outcome(m)
-        out.append({'index': run.index, 'case': run.case, **run.varied, **m, 'outcome': kind, 'reason': reason})
+        variant = {} if run.variant is None else {'variant': run.variant}
+        out.append({'index': run.index, 'case': run.case, **variant, **run.varied, **m, 'outcome': kind,
+                    'reason': reason})
     return out
 
 
@@ -109,6 +111,7 @@ def report_markdown(document: dict[str, Any], table: list[dict[str, Any]], runs:
     lines = [
         '# Campaign report', '',
         f'{len(table)} runs ({len(spec.cases)} case(s)'
+        + (f' x {len(spec.variants)} variants' if spec.variants else '')
         + (f' x {", ".join(varied)}' if varied else '') + f'), {document["duration_s"]:g} s each, '
         f'engine {document["engine"]}, {document["workers"]} worker(s) ({document["scheduler"]}): '
         f'{document["wall_time_s"]:.1f} s wall, {len(table) / document["wall_time_s"]:.1f} runs/s.', '',
@@ -117,13 +120,14 @@ def report_markdown(document: dict[str, Any], table: list[dict[str, Any]], runs:
         percentile_table(table), '',
         f'## The {min(WORST, len(table))} worst runs', '',
         'Diverged first, then not converged, then by max(peak |V - V_c| / 2 m/s, peak |h - h_c| / 30 m).', '',
-        '| run | case | ' + ''.join(f'{n} | ' for n in varied)
+        '| run | case | ' + ('variant | ' if spec.variants else '') + ''.join(f'{n} | ' for n in varied)
         + 'outcome | peak dV m/s | peak dh m | max alpha deg | reproduce alone |',
-        '|' + '---|' * (7 + len(varied)),
+        '|' + '---|' * (7 + bool(spec.variants) + len(varied)),
     ]
     for row in worst(table, WORST):
         run = runs[row['index']]
-        lines.append(f'| {row["index"]} | {row["case"]} | ' + ''.join(f'{row[n]:.6g} | ' for n in varied)
+        lines.append(f'| {row["index"]} | {row["case"]} | ' + (f'{run.variant} | ' if spec.variants else '')
+                     + ''.join(f'{row[n]:.6g} | ' for n in varied)
                      + f'{row["outcome"]} | {row["peak_abs_V_error"]:.4g} | {row["peak_abs_h_error"]:.4g} | '
                      f'{row["max_abs_alpha_deg"]:.3g} | `{reproduce_command(spec, run)}` |')
     if figures:

@@ -1,7 +1,8 @@
 """What a campaign flies: cases, grids, sampled parameters and common overrides, checked before flying.
 
-The runs are the product ``cases x grid_1 x ... x grid_n x samples``: every case
-at every grid point with every sampled point. Samples are uniform or Latin
+The runs are the product ``cases x variants x grid_1 x ... x grid_n x samples``:
+every case, under every variant (a named set of overrides, for studies that
+change several parameters together), at every grid point with every sampled point. Samples are uniform or Latin
 hypercube draws (``scipy.stats.qmc``) from ``numpy.random.default_rng(seed)``,
 so a spec names its runs exactly. A spec comes from the command line or a YAML
 file with the same keys (``config/campaigns/*.yaml``)::
@@ -13,6 +14,7 @@ file with the same keys (``config/campaigns/*.yaml``)::
     seed: 1
     sampling: lhs
     set: {V_wn: 0.06}
+    variants: {baseline: {}, slow V prefilter: {V_wn: 0.06, V_zeta: 1.0}}
     duration: 200
 """
 from __future__ import annotations
@@ -32,7 +34,7 @@ from hsv_ros.parameters import ConfigError
 
 SAMPLING = ('lhs', 'uniform')
 _RANGE = re.compile(r'^([A-Za-z_]+?)(\d+)-(?:\1)?(\d+)$')
-KEYS = ('cases', 'grid', 'sample', 'samples', 'seed', 'sampling', 'set', 'params', 'duration')
+KEYS = ('cases', 'variants', 'grid', 'sample', 'samples', 'seed', 'sampling', 'set', 'params', 'duration')
 
 
 def expand_cases(items: list[str], where: str = '--cases') -> list[str]:
@@ -79,7 +81,8 @@ class Run:
 
     index: int
     case: str
-    varied: dict[str, Any]
+    variant: str | None
+    varied: dict[str, Any]  #: the variant's overrides, then the grid and sampled values
     values: dict[str, Any]
 
 
@@ -88,6 +91,7 @@ class CampaignSpec:
     """A validated campaign: build with :meth:`from_mapping` (YAML) or the command line."""
 
     cases: list[str] = field(default_factory=lambda: ['nominal'])
+    variants: dict[str, dict[str, Any]] = field(default_factory=dict)
     grid: dict[str, list[Any]] = field(default_factory=dict)
     sample: dict[str, tuple[float, float]] = field(default_factory=dict)
     samples: int = 0
@@ -112,11 +116,16 @@ class CampaignSpec:
         grid = data.get('grid') or {}
         sample = data.get('sample') or {}
         overrides = data.get('set') or {}
-        for key, value in (('grid', grid), ('sample', sample), ('set', overrides)):
+        variants = data.get('variants') or {}
+        for key, value in (('grid', grid), ('sample', sample), ('set', overrides), ('variants', variants)):
             if not isinstance(value, dict):
-                raise ConfigError(f'{where}: {key} must map parameter names to values')
+                raise ConfigError(f'{where}: {key} must map names to values')
+        for name, body in variants.items():
+            if not isinstance(body, dict):
+                raise ConfigError(f'{where}: variant {name!r} must map parameter names to values')
         spec = cls(
             cases=expand_cases(cases if isinstance(cases, list) else [cases], f'{where}: cases'),
+            variants={str(n): dict(v) for n, v in variants.items()},
             grid={n: v if isinstance(v, list) else [v] for n, v in grid.items()},
             sample={n: _bounds(n, v, f'{where}: sample') for n, v in sample.items()},
             samples=_integer(data.get('samples', 0), f'{where}: samples'),
@@ -137,6 +146,15 @@ class CampaignSpec:
             raise ConfigError(f'{where}: no cases to fly')
         if self.sampling not in SAMPLING:
             raise ConfigError(f'{where}: sampling must be one of {", ".join(SAMPLING)}, got {self.sampling!r}')
+        for variant, body in self.variants.items():
+            for name in body:
+                _spec_of(name, f'{where}: variant {variant!r}')
+            self.variants[variant] = parameters.validate(
+                {n: _value(n, v, f'{where}: variant {variant!r}') for n, v in body.items()},
+                f'{where}: variant {variant!r}')
+            clash = sorted(set(body) & (set(self.grid) | set(self.sample)))
+            if clash:
+                raise ConfigError(f'{where}: variant {variant!r} sets {", ".join(clash)}, which is also varied')
         for name, values in self.grid.items():
             _spec_of(name, f'{where}: grid')
             if not values:
@@ -197,15 +215,16 @@ class CampaignSpec:
         base = self.base_values()
         points = self.sample_points()
         out = []
-        for case, grid_point, sample_point in itertools.product(
-                self.cases, itertools.product(*self.grid.values()), points):
-            varied = dict(zip(self.grid, grid_point))
+        variants: dict[str | None, dict[str, Any]] = dict(self.variants) if self.variants else {None: {}}
+        for case, variant, grid_point, sample_point in itertools.product(
+                self.cases, variants, itertools.product(*self.grid.values()), points):
+            varied = {**variants[variant], **dict(zip(self.grid, grid_point))}
             varied.update({n: float(v) for n, v in zip(self.sample, sample_point)})
             values = {**base, **varied, 'uncertainty_case': case}
             # Each value is checked already; what is left is the cross-check of the actuator interval.
             parameters.validate({'beta_min': values['beta_min'], 'beta_max': values['beta_max']},
                                 f'run {len(out)} ({case}, {_describe(varied)})')
-            out.append(Run(len(out), case, varied, values))
+            out.append(Run(len(out), case, variant, varied, values))
         return out
 
     def to_dict(self) -> dict[str, Any]:
