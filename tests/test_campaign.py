@@ -60,8 +60,9 @@ def test_cases_ranges_and_the_run_product():
     runs = spec.runs()
     assert len(runs) == 2 * 2 * 1 * 3
     assert [r.index for r in runs] == list(range(12))
-    assert all(0.05 <= r.values['k_V'] <= 0.1 and r.values['duration'] == 2.0 for r in runs)
-    lhs = sorted(r.values['k_V'] for r in runs[:3])  # Latin hypercube: one draw in each third
+    base = spec.base_values()
+    assert all(0.05 <= r.values(base)['k_V'] <= 0.1 and r.values(base)['duration'] == 2.0 for r in runs)
+    lhs = sorted(r.varied['k_V'] for r in runs[:3])  # Latin hypercube: one draw in each third
     assert [int((k - 0.05) / 0.05 * 3) for k in lhs] == [0, 1, 2]
     assert spec.runs() == runs  # seeded: the same runs every time
 
@@ -121,8 +122,9 @@ def test_same_runs_bit_for_bit_in_process_one_worker_and_two(tmp_path, cluster):
 
 def test_a_worker_killed_mid_campaign_loses_no_run(cluster):
     _, client = cluster
-    runs = [{'uncertainty_case': f'random{i}', 'duration': 4.0} for i in range(8)]
-    expected = execute.fly(runs, 'batch', 8, None, lambda done: None)
+    base = {'duration': 4.0}
+    runs = [{'uncertainty_case': f'random{i}'} for i in range(8)]
+    expected = execute.fly(base, runs, 'batch', 8, None, lambda done: None)
     pids = list(client.run(os.getpid).values())
     killed = []
 
@@ -131,7 +133,26 @@ def test_a_worker_killed_mid_campaign_loses_no_run(cluster):
             os.kill(pids[0], signal.SIGKILL)
             killed.append(done)
 
-    got = execute.fly(runs, 'batch', 1, client, kill_one)
+    got = execute.fly(base, runs, 'batch', 1, client, kill_one)
     assert killed and killed[0] < len(runs)
     assert pids[0] not in client.run(os.getpid).values()  # the nanny started a new worker
     assert json.dumps(got) == json.dumps(expected)
+
+
+def test_variants_and_the_study_specs_check_out():
+    from pathlib import Path
+
+    from hsv_ros.campaign.spec import load_spec
+    folder = Path(__file__).resolve().parents[1] / 'config' / 'campaigns'
+    specs = {p.stem: load_spec(p) for p in folder.glob('*.yaml')}
+    study = specs['robustness']
+    runs = study.runs()
+    assert len(runs) == 27 * 8 and len(specs['paper-monte-carlo'].runs()) == 1000
+    lam = [r for r in runs if r.variant == 'lambda 10']
+    assert len(lam) == 27 and all(r.varied == {'lam': 10.0} for r in lam)
+    assert len(specs['gains-map'].runs()) == 5 * 40
+
+
+def test_a_variant_may_not_set_what_a_grid_varies():
+    with pytest.raises(ValueError, match="variant 'a' sets lam, which is also varied"):
+        CampaignSpec.from_mapping({'variants': {'a': {'lam': 10}}, 'grid': {'lam': [20, 30]}}, 'test')

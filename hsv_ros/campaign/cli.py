@@ -110,25 +110,26 @@ class _Bar:
         self.bar.close()
 
 
-def _fly(args: argparse.Namespace, runs: list[Run]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    values = [r.values for r in runs]
+def _fly(args: argparse.Namespace, base: dict[str, Any], runs: list[Run]) -> tuple[list[dict[str, Any]], dict]:
+    overrides = [r.overrides() for r in runs]
     bar = _Bar(len(runs), args.quiet)
     try:
         if args.jobs == 0 and args.scheduler is None:
             size = args.chunk_size or execute.default_chunk_size(len(runs), 1, args.engine)
-            return execute.fly(values, args.engine, size, None, bar), {
+            return execute.fly(base, overrides, args.engine, size, None, bar), {
                 'scheduler': 'in process', 'workers': 1, 'chunk_size': size}
         with execute.dask_client(args.scheduler, args.jobs) as client:
             workers = execute.check_workers(client)
             size = args.chunk_size or execute.default_chunk_size(len(runs), workers, args.engine)
-            return execute.fly(values, args.engine, size, client, bar), {
+            return execute.fly(base, overrides, args.engine, size, client, bar), {
                 'scheduler': args.scheduler or f'LocalCluster ({args.jobs} processes)', 'workers': workers,
                 'chunk_size': size}
     finally:
         bar.close()
 
 
-def record_worst(spec: CampaignSpec, runs: list[Run], table: list[dict[str, Any]], k: int, out: Path) -> list[str]:
+def record_worst(base: dict[str, Any], runs: list[Run], table: list[dict[str, Any]], k: int,
+                 out: Path) -> list[str]:
     """Re-fly the ``k`` worst runs with the direct engine into ``out/worst/<run>-<case>.mcap``.
 
     :return: lines saying where each went and how its metrics compare with the campaign's.
@@ -141,10 +142,11 @@ def record_worst(spec: CampaignSpec, runs: list[Run], table: list[dict[str, Any]
     lines = []
     for row in report.worst(table, k):
         run = runs[row['index']]
-        record = simulate(run.values)
+        values = run.values(base)
+        record = simulate(values)
         path = folder / f'{run.index}-{run.case}.mcap'
-        write_run(record, path, run_metadata(run.values, 'direct', run.case, 'campaign'))
-        again = metrics.compute(record, run.values)
+        write_run(record, path, run_metadata(values, 'direct', run.case, 'campaign'))
+        again = metrics.compute(record, values)
         worst_rel = max((abs(again[n] - row[n]) / max(abs(row[n]), 1e-300) for n in again
                          if isinstance(again[n], float) and math.isfinite(again[n])), default=0.0)
         lines.append(f'{path}: run {run.index} ({row["outcome"]}), direct-engine metrics within '
@@ -161,18 +163,18 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         raise ConfigError(f'--mcap-worst must be >= 0, got {args.mcap_worst}')
     spec = spec_from_args(args)
     runs = spec.runs()
+    base = spec.base_values()
     if args.engine == 'batch':
         from hsv_ros.batch.engine import check_supported
         check_supported()
     out = Path(args.out or f'runs/campaign-{time.strftime("%Y%m%d-%H%M%S")}')
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    results, where = _fly(args, runs)
+    results, where = _fly(args, base, runs)
     wall = time.perf_counter() - start
     table = report.rows(runs, results)
     document = {'spec': spec.to_dict(), 'engine': args.engine, **where, 'machine': _machine(), **_provenance(),
-                'wall_time_s': wall, 'duration_s': runs[0].values['duration'] if runs else 0.0,
-                'parameters': spec.base_values(), 'runs': table}
+                'wall_time_s': wall, 'duration_s': base['duration'], 'parameters': base, 'runs': table}
     report.write_json(out / 'campaign.json', document)
     report.write_csv(out / 'runs.csv', table)
     figures = [str(p) for p in report.figures(table, spec.varied_names(), out)]
@@ -183,7 +185,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
           f'diverged {c["diverged"]}')
     print(report.percentile_table(table))
     if args.mcap_worst:
-        for line in record_worst(spec, runs, table, args.mcap_worst, out):
+        for line in record_worst(base, runs, table, args.mcap_worst, out):
             print(line)
     print(f'results: {out}/campaign.json, {out}/runs.csv, {out}/report.md; figures: {", ".join(figures)}')
     return 0

@@ -24,11 +24,13 @@ RETRIES = 3  #: times a chunk that raised is tried again (a lost worker does not
 Progress = Callable[[float], None]
 
 
-def fly_chunk(runs: Sequence[dict[str, Any]], engine: str, progress: Progress | None = None) -> list[dict[str, Any]]:
-    """The metrics (:func:`hsv_ros.metrics.compute` keys) of each run, flown by ``engine``.
+def fly_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine: str,
+              progress: Progress | None = None) -> list[dict[str, Any]]:
+    """The metrics (:func:`hsv_ros.metrics.compute` keys) of each run ``{**base, **overrides[i]}``.
 
     :param progress: called with the fraction of this chunk done (batch: per control period).
     """
+    runs = [{**base, **o} for o in overrides]
     if engine == 'batch':
         from hsv_ros import components
         from hsv_ros.batch.engine import simulate_batch
@@ -101,9 +103,10 @@ def check_workers(client: Any) -> int:
     return len(theirs)
 
 
-def fly(runs: Sequence[dict[str, Any]], engine: str, chunk_size: int, client: Any | None,
+def fly(base: dict[str, Any], runs: Sequence[dict[str, Any]], engine: str, chunk_size: int, client: Any | None,
         progress: Callable[[float], None]) -> list[dict[str, Any]]:
-    """Metrics of every run, in order; chunks flown here (``client`` None) or as Dask tasks.
+    """Metrics of every run (``runs[i]`` over ``base``), in order; chunks flown here (``client`` None)
+    or as Dask tasks.
 
     :param progress: called with the number of runs done so far (fractional within a local chunk).
     """
@@ -112,13 +115,13 @@ def fly(runs: Sequence[dict[str, Any]], engine: str, chunk_size: int, client: An
     if client is None:
         done = 0
         for i, part in enumerate(parts):
-            base, n = done, len(part)
-            results[i] = fly_chunk([runs[j] for j in part], engine, lambda f: progress(base + f * n))
+            done_before, n = done, len(part)
+            results[i] = fly_chunk(base, [runs[j] for j in part], engine, lambda f: progress(done_before + f * n))
             done += n
             progress(done)
     else:
         from distributed import as_completed
-        futures = {client.submit(fly_chunk, [runs[j] for j in part], engine, key=f'hsv-chunk-{i}-{id(runs)}',
+        futures = {client.submit(fly_chunk, base, [runs[j] for j in part], engine, key=f'hsv-chunk-{i}-{id(runs)}',
                                  retries=RETRIES, pure=False): i for i, part in enumerate(parts)}
         done = 0
         for future in as_completed(futures):

@@ -77,13 +77,23 @@ def _value(name: str, value: Any, where: str) -> Any:
 
 @dataclass(frozen=True)
 class Run:
-    """One run of a campaign: its index, case, the values it varies and every value it flies with."""
+    """One run of a campaign: its index, case, variant and the values it varies.
+
+    What it flies with is :meth:`overrides` over the campaign's base values
+    (:meth:`CampaignSpec.base_values`): a run carries only what differs, so a
+    hundred thousand of them stay small.
+    """
 
     index: int
     case: str
     variant: str | None
     varied: dict[str, Any]  #: the variant's overrides, then the grid and sampled values
-    values: dict[str, Any]
+
+    def overrides(self) -> dict[str, Any]:
+        return {**self.varied, 'uncertainty_case': self.case}
+
+    def values(self, base: dict[str, Any]) -> dict[str, Any]:
+        return {**base, **self.overrides()}
 
 
 @dataclass
@@ -213,6 +223,7 @@ class CampaignSpec:
         :raises ConfigError: a combination that is not admissible (e.g. ``beta_min >= beta_max``).
         """
         base = self.base_values()
+        parameters.validate({'beta_min': base['beta_min'], 'beta_max': base['beta_max']}, 'campaign')
         points = self.sample_points()
         out = []
         variants: dict[str | None, dict[str, Any]] = dict(self.variants) if self.variants else {None: {}}
@@ -220,11 +231,13 @@ class CampaignSpec:
                 self.cases, variants, itertools.product(*self.grid.values()), points):
             varied = {**variants[variant], **dict(zip(self.grid, grid_point))}
             varied.update({n: float(v) for n, v in zip(self.sample, sample_point)})
-            values = {**base, **varied, 'uncertainty_case': case}
-            # Each value is checked already; what is left is the cross-check of the actuator interval.
-            parameters.validate({'beta_min': values['beta_min'], 'beta_max': values['beta_max']},
-                                f'run {len(out)} ({case}, {_describe(varied)})')
-            out.append(Run(len(out), case, variant, varied, values))
+            run = Run(len(out), case, variant, varied)
+            if {'beta_min', 'beta_max'} & set(varied):
+                # Each value is checked already; what is left is the cross-check of the actuator interval.
+                values = run.values(base)
+                parameters.validate({'beta_min': values['beta_min'], 'beta_max': values['beta_max']},
+                                    f'run {run.index} ({case}, {_describe(varied)})')
+            out.append(run)
         return out
 
     def to_dict(self) -> dict[str, Any]:
