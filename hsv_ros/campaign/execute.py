@@ -47,6 +47,25 @@ def fly_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine:
     return out
 
 
+PROGRESS_TOPIC = 'hsv-campaign-progress'
+REPORTS_PER_CHUNK = 50  #: progress events a chunk sends the client while it flies
+
+
+def fly_chunk_on_worker(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine: str,
+                        tag: str) -> list[dict[str, Any]]:
+    """:func:`fly_chunk` as a Dask task that tells the client how far it got (``tag``, fraction done)."""
+    from distributed import get_worker
+    worker = get_worker()
+    last = [0.0]
+
+    def report(fraction: float) -> None:
+        if fraction - last[0] >= 1.0 / REPORTS_PER_CHUNK:
+            last[0] = fraction
+            worker.log_event(PROGRESS_TOPIC, (tag, fraction))
+
+    return fly_chunk(base, overrides, engine, report)
+
+
 def chunks(n: int, size: int) -> list[range]:
     return [range(i, min(n, i + size)) for i in range(0, n, size)]
 
@@ -120,13 +139,33 @@ def fly(base: dict[str, Any], runs: Sequence[dict[str, Any]], engine: str, chunk
             done += n
             progress(done)
     else:
+        import threading
+        import uuid
+
         from distributed import as_completed
-        futures = {client.submit(fly_chunk, base, [runs[j] for j in part], engine, key=f'hsv-chunk-{i}-{id(runs)}',
-                                 retries=RETRIES, pure=False): i for i, part in enumerate(parts)}
-        done = 0
-        for future in as_completed(futures):
-            i = futures[future]
-            results[i] = future.result()
-            done += len(parts[i])
-            progress(done)
+        campaign = uuid.uuid4().hex[:8]
+        fraction = [0.0] * len(parts)  # of each chunk, as its worker last reported
+        lock = threading.Lock()
+
+        def on_event(event: tuple[float, tuple[str, float]]) -> None:
+            tag, f = event[1]
+            mine, _, index = tag.rpartition('-')
+            if mine == campaign:
+                with lock:
+                    fraction[int(index)] = f
+                    progress(sum(f * len(p) for f, p in zip(fraction, parts)))
+
+        client.subscribe_topic(PROGRESS_TOPIC, on_event)
+        try:
+            futures = {client.submit(fly_chunk_on_worker, base, [runs[j] for j in part], engine, f'{campaign}-{i}',
+                                     key=f'hsv-chunk-{campaign}-{i}', retries=RETRIES, pure=False): i
+                       for i, part in enumerate(parts)}
+            for future in as_completed(futures):
+                i = futures[future]
+                results[i] = future.result()
+                with lock:
+                    fraction[i] = 1.0
+                    progress(sum(f * len(p) for f, p in zip(fraction, parts)))
+        finally:
+            client.unsubscribe_topic(PROGRESS_TOPIC)
     return [m for part in results for m in part]  # type: ignore[union-attr]
