@@ -90,7 +90,7 @@ def _shared(make: Callable[[dict[str, Any]], Any], values: list[dict[str, Any]],
 
 
 def _fly_group(values: list[dict[str, Any]], record: bool,
-               progress: Callable[[int], None] | None) -> list[BatchRun]:
+               progress: Callable[[int, int], None] | None) -> list[BatchRun]:
     plants = [components.make_plant(p) for p in values]
     plant = BatchPlant(plants)
     reference = BatchReference(_shared(
@@ -142,7 +142,7 @@ def _fly_group(values: list[dict[str, Any]], record: bool,
                 history.add(k, active, s, ref, command, internals)
             plant.step(command[0], command[1], aero)
             if progress is not None:
-                progress(k)
+                progress(k + 1, steps)
         else:
             s = plant.output()
             finish(np.arange(len(active)), steps, False)
@@ -161,20 +161,28 @@ def _fly_group(values: list[dict[str, Any]], record: bool,
     return out
 
 
+def _share(progress: Callable[[float], None], before: int, runs: int, total: int) -> Callable[[int, int], None]:
+    """A group's ``(k, steps)`` progress as the fraction of a batch's run-steps done."""
+    return lambda k, steps: progress((before + k * runs) / total)
+
+
 def simulate_batch(runs: Sequence[dict[str, Any]], record: bool = False,
-                   progress: Callable[[int], None] | None = None) -> list[BatchRun]:
+                   progress: Callable[[float], None] | None = None) -> list[BatchRun]:
     """Fly every run (parameter values over defaults) and return their outcomes in input order.
 
     :param record: also keep every signal of every sample (a :class:`RunRecord` per run).
-    :param progress: called after each control period ``k`` of a group with ``k``.
+    :param progress: called after each control period with the fraction of the work done
+        (control periods times runs, over all groups).
     :raises UnsupportedError: if the parameter table has parameters this engine does not implement.
     """
     check_supported()
     merged = [{**defaults(), **v} for v in runs]
     order = sorted(range(len(merged)), key=lambda i: tuple(merged[i][k] for k in SHARED))
     out: list[BatchRun | None] = [None] * len(merged)
-    for _, group in groupby(order, key=lambda i: tuple(merged[i][k] for k in SHARED)):
-        idx = list(group)
-        for i, run in zip(idx, _fly_group([merged[i] for i in idx], record, progress)):
+    groups = [list(g) for _, g in groupby(order, key=lambda i: tuple(merged[i][k] for k in SHARED))]
+    work = [len(idx) * components.step_count(merged[idx[0]]) for idx in groups]
+    for g, idx in enumerate(groups):
+        report = None if progress is None else _share(progress, sum(work[:g]), len(idx), sum(work))
+        for i, run in zip(idx, _fly_group([merged[i] for i in idx], record, report)):
             out[i] = run
     return out  # type: ignore[return-value]

@@ -32,11 +32,8 @@ def fly_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine:
     """
     runs = [{**base, **o} for o in overrides]
     if engine == 'batch':
-        from hsv_ros import components
         from hsv_ros.batch.engine import simulate_batch
-        steps = max(1, max(components.step_count(v) for v in runs))
-        report = None if progress is None else (lambda k: progress((k + 1) / steps))
-        return [r.metrics for r in simulate_batch(runs, progress=report)]
+        return [r.metrics for r in simulate_batch(runs, progress=progress)]
     from hsv_ros import metrics
     from hsv_ros.simulation import simulate
     out = []

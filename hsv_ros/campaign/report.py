@@ -58,9 +58,9 @@ def worst(table: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
     return sorted(table, key=badness, reverse=True)[:k]
 
 
-def reproduce_command(spec: CampaignSpec, run: Run, duration: float) -> str:
+def reproduce_command(spec: CampaignSpec, run: Run, base: dict[str, Any]) -> str:
     """The ``hsv sil`` command that flies ``run`` alone with the direct engine."""
-    words = ['hsv', 'sil', '--engine', 'direct', '--case', run.case, '--duration', repr(duration)]
+    words = ['hsv', 'sil', '--engine', 'direct', '--case', run.case, '--duration', repr(run.values(base)['duration'])]
     if spec.params:
         words += ['--params', spec.params]
     for name, value in {**spec.set, **run.varied}.items():
@@ -129,7 +129,7 @@ def report_markdown(document: dict[str, Any], table: list[dict[str, Any]], runs:
         lines.append(f'| {row["index"]} | {row["case"]} | ' + (f'{run.variant} | ' if spec.variants else '')
                      + ''.join(f'{row[n]:.6g} | ' for n in varied)
                      + f'{row["outcome"]} | {row["peak_abs_V_error"]:.4g} | {row["peak_abs_h_error"]:.4g} | '
-                     f'{row["max_abs_alpha_deg"]:.3g} | `{reproduce_command(spec, run, document["duration_s"])}` |')
+                     f'{row["max_abs_alpha_deg"]:.3g} | `{reproduce_command(spec, run, document["parameters"])}` |')
     if figures:
         lines += ['', '## Figures', ''] + [f'![{Path(f).stem}]({Path(f).name})' for f in figures]
     return '\n'.join(lines) + '\n'
