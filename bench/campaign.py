@@ -29,7 +29,7 @@ import tracemalloc
 from datetime import date
 from pathlib import Path
 
-from hsv_ros import cli
+from hsv_sil import cli
 
 RESULTS = Path(__file__).resolve().parent / 'results'
 TARGETS = {'wall_s': 60.0, 'speedup_vs_scalar': 20.0}

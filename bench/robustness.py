@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from hsv_ros import cli
+from hsv_sil import cli
 
 SPEC = Path(__file__).resolve().parents[1] / 'config' / 'campaigns' / 'robustness.yaml'
 

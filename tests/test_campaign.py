@@ -8,9 +8,9 @@ import signal
 
 import pytest
 
-from hsv_ros import cli
-from hsv_ros.campaign import execute
-from hsv_ros.campaign.spec import CampaignSpec, expand_cases
+from hsv_sil import cli
+from hsv_sil.campaign import execute
+from hsv_sil.campaign.spec import CampaignSpec, expand_cases
 
 TINY = ['--cases', 'nominal,random0-2', '--grid', 'V_step=-100,100', '--duration', '1.5', '--quiet']
 
@@ -142,7 +142,7 @@ def test_a_worker_killed_mid_campaign_loses_no_run(cluster):
 def test_variants_and_the_study_specs_check_out():
     from pathlib import Path
 
-    from hsv_ros.campaign.spec import load_spec
+    from hsv_sil.campaign.spec import load_spec
     folder = Path(__file__).resolve().parents[1] / 'config' / 'campaigns'
     specs = {p.stem: load_spec(p) for p in folder.glob('*.yaml')}
     study = specs['robustness']

@@ -14,9 +14,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hsv_ros.campaign import execute, report
-from hsv_ros.campaign.spec import SAMPLING, CampaignSpec, Run, expand_cases, load_spec
 from hsv_ros.parameters import ConfigError
+from hsv_sil.campaign import execute, report
+from hsv_sil.campaign.spec import SAMPLING, CampaignSpec, Run, expand_cases, load_spec
 
 
 def add_parser(sub: Any) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from hsv_ros.campaign.spec import CampaignSpec, Run
+from hsv_sil.campaign.spec import CampaignSpec, Run
 
 #: Metrics quoted as percentiles in report.md.
 ERROR_METRICS = ('peak_abs_V_error', 'final_abs_V_error', 'rms_V_error', 'peak_abs_h_error', 'final_abs_h_error',

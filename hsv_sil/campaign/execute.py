@@ -75,11 +75,13 @@ def default_chunk_size(n_runs: int, workers: int, engine: str) -> int:
 
 
 def code_fingerprint() -> str:
-    """A hash of this hsv_ros's source files: workers must fly the same code as the client."""
-    root = Path(__file__).resolve().parents[1]
+    """A hash of the source files a worker runs (the core and this package): workers must fly the
+    same code as the client."""
+    import hsv_ros
     h = hashlib.sha256()
-    for path in sorted(root.rglob('*.py')):
-        h.update(str(path.relative_to(root)).encode() + b'\0' + path.read_bytes() + b'\0')
+    for package in (Path(hsv_ros.__file__).parent, Path(__file__).resolve().parents[1]):
+        for path in sorted(package.rglob('*.py')):
+            h.update(f'{package.name}/{path.relative_to(package)}'.encode() + b'\0' + path.read_bytes() + b'\0')
     return h.hexdigest()[:16]
 
 
