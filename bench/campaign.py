@@ -12,7 +12,7 @@
 Prints a table and writes ``bench/results/campaign-<date>-<host>.json``.
 
     .venv/bin/python bench/campaign.py                 # about a minute plus the scalar subset
-    .venv/bin/python bench/campaign.py --runs 100 --scalar-runs 4 --duration 20   # smoke
+    .venv/bin/python bench/campaign.py --runs 100 --scalar-runs 4 --duration 20   # a quick look
 """
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ import math
 import os
 import platform
 import socket
-import sys
 import tempfile
 import time
 import tracemalloc
@@ -60,7 +59,8 @@ def main() -> None:
     ap.add_argument('--runs', type=int, default=1000)
     ap.add_argument('--scalar-runs', type=int, default=20)
     ap.add_argument('--duration', type=float, default=200.0)
-    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
+    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1, help='Dask worker processes (0: in process)')
+    ap.add_argument('--out', type=Path, help='result file (default: bench/results/campaign-<date>-<host>.json)')
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         batch_wall, batch = _campaign(Path(tmp) / 'batch', args.runs, args.duration, args.jobs, 'batch')
@@ -72,9 +72,10 @@ def main() -> None:
     for b, d in pairs:
         assert b['case'] == d['case'] and b['outcome'] == d['outcome'], (b['case'], b['outcome'], d['outcome'])
     for k, v in scalar['runs'][0].items():
-        if isinstance(v, float):
-            scale = max(abs(d[k]) for _, d in pairs if math.isfinite(d[k]))
-            diff = max(abs(b[k] - d[k]) for b, d in pairs if math.isfinite(d[k]))
+        finite = [(b[k], d[k]) for b, d in pairs if isinstance(v, float) and math.isfinite(d[k])]
+        if finite:
+            scale = max(abs(d) for _, d in finite)
+            diff = max(abs(b - d) for b, d in finite)
             differences[k] = diff / scale if scale > 0 else diff
     worst_metric = max(differences, key=differences.get)
     worst_rel = differences[worst_metric]
@@ -111,10 +112,9 @@ def main() -> None:
     for name, value, target in rows:
         print(f'| {name:{width}} | {value} | {target} |')
     RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f'campaign-{date.today()}-{socket.gethostname()}.json'
+    path = args.out or RESULTS / f'campaign-{date.today()}-{socket.gethostname()}.json'
     path.write_text(json.dumps(result, indent=2) + '\n')
     print(f'\nwrote {path}')
-    sys.exit(0)
 
 
 if __name__ == '__main__':

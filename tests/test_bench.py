@@ -40,3 +40,16 @@ def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path) -> None
     assert '| inproc |' in result.stdout
     listed = subprocess.run(['git', 'worktree', 'list'], cwd=ROOT, capture_output=True, text=True).stdout
     assert 'hsv-compare-' not in listed  # the temporary worktree is gone
+
+
+def test_campaign_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
+    out = tmp_path / 'campaign.json'
+    result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'campaign.py'), '--runs', '3', '--scalar-runs', '2',
+                             '--duration', '0.5', '--jobs', '0', '--out', str(out)],
+                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    data = json.loads(out.read_text())
+    assert (data['runs'], data['sim_seconds']) == (3, 0.5)
+    assert all(data[k] > 0 for k in ('wall_s', 'runs_per_s', 'scalar_runs_per_s', 'speedup_vs_scalar'))
+    assert data['max_rel_metric_difference_batch_vs_direct'] < 1e-9
+    assert '| speed-up' in result.stdout
