@@ -54,6 +54,21 @@ def chunk_memory_per_run(runs: int = 500, duration: float = 1.0) -> float:
     return peak / runs
 
 
+def client_memory(runs: int, metrics: dict) -> float:
+    """Peak bytes the command holds for ``runs`` runs: the runs of the spec and their result rows."""
+    from hsv_sil.campaign import report
+    from hsv_sil.campaign.spec import CampaignSpec
+    tracemalloc.start()
+    spec = CampaignSpec.from_mapping({'cases': [f'random0-{runs - 1}'], 'duration': 200}, 'bench')
+    planned = spec.runs()
+    table = report.rows(planned, [{k: (v + i * 1e-9 if isinstance(v, float) else v) for k, v in metrics.items()}
+                                  for i in range(runs)])
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    del table
+    return peak
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--runs', type=int, default=1000)
@@ -66,6 +81,7 @@ def main() -> None:
         batch_wall, batch = _campaign(Path(tmp) / 'batch', args.runs, args.duration, args.jobs, 'batch')
         scalar_wall, scalar = _campaign(Path(tmp) / 'direct', args.scalar_runs, args.duration, args.jobs, 'direct')
         row_bytes = len(json.dumps(batch['runs'][0]))
+        one = {k: v for k, v in batch['runs'][0].items() if k not in ('index', 'case', 'outcome', 'reason')}
     # Per metric: the largest difference relative to the metric's largest magnitude over these runs.
     differences: dict[str, float] = {}
     pairs = list(zip(batch['runs'], scalar['runs']))
@@ -92,7 +108,8 @@ def main() -> None:
         'max_rel_metric_difference_batch_vs_direct': worst_rel, 'worst_metric': worst_metric,
         'rel_metric_differences_batch_vs_direct': differences,
         'batch_chunk_bytes_per_run': chunk_memory_per_run(),
-        'result_row_json_bytes': row_bytes, 'targets': TARGETS,
+        'result_row_json_bytes': row_bytes, 'client_bytes_100k_runs': client_memory(100_000, one),
+        'targets': TARGETS,
     }
     rows = [
         ('runs x simulated s', f'{args.runs} x {args.duration:g} s', ''),
@@ -105,6 +122,8 @@ def main() -> None:
         ('batch vs direct: largest metric difference', f'{worst_rel:.1e} of max |{worst_metric}|', ''),
         ('batch chunk memory per run', f'{result["batch_chunk_bytes_per_run"] / 1024:.0f} KiB', ''),
         ('result per run (JSON)', f'{row_bytes} B', ''),
+        ('command memory for 100 000 runs (spec + results)', f'{result["client_bytes_100k_runs"] / 2**20:.0f} MiB',
+         'a few hundred MiB'),
         ('load average at the end', ' '.join(f'{x:.1f}' for x in os.getloadavg()), ''),
     ]
     width = max(len(r[0]) for r in rows)

@@ -15,9 +15,9 @@ from hsv_sil.campaign.spec import CampaignSpec, expand_cases
 TINY = ['--cases', 'nominal,random0-2', '--grid', 'V_step=-100,100', '--duration', '1.5', '--quiet']
 
 
-def _campaign(tmp_path, name, *args):
+def _campaign(tmp_path, name, *args, plot=False):
     out = tmp_path / name
-    assert cli.main(['campaign', *TINY, '--out', str(out), *args]) == 0
+    assert cli.main(['campaign', *TINY, '--out', str(out), *args, *([] if plot else ['--no-plot'])]) == 0
     return json.loads((out / 'campaign.json').read_text()), out
 
 
@@ -68,7 +68,7 @@ def test_cases_ranges_and_the_run_product():
 
 
 def test_outputs_and_the_command_that_reproduces_a_run(tmp_path):
-    doc, out = _campaign(tmp_path, 'c', '--jobs', '0', '--mcap-worst', '1')
+    doc, out = _campaign(tmp_path, 'c', '--jobs', '0', '--mcap-worst', '1', plot=True)
     runs = doc['runs']
     assert len(runs) == 8 and {r['case'] for r in runs} == {'nominal', 'random0', 'random1', 'random2'}
     assert all({'V_step', 'peak_abs_V_error', 'converged', 'outcome', 'reason'} <= r.keys() for r in runs)

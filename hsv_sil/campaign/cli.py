@@ -48,6 +48,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument('--out', help='output folder (default: runs/campaign-<timestamp>)')
     p.add_argument('--mcap-worst', type=int, default=0, metavar='K',
                    help='re-fly the K worst runs with the direct engine and record them to MCAP')
+    p.add_argument('--no-plot', action='store_true', help='no figures')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     p.set_defaults(func=cmd_campaign)
 
@@ -177,7 +178,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                 'wall_time_s': wall, 'duration_s': base['duration'], 'parameters': base, 'runs': table}
     report.write_json(out / 'campaign.json', document)
     report.write_csv(out / 'runs.csv', table)
-    figures = [str(p) for p in report.figures(table, spec.varied_names(), out)]
+    figures = [] if args.no_plot else [str(p) for p in report.figures(table, spec.varied_names(), out)]
     (out / 'report.md').write_text(report.report_markdown(document, table, runs, spec, figures))
     c = report.counts(table)
     print(f'{len(table)} runs, engine {args.engine}, {where["workers"]} worker(s): {wall:.1f} s wall '
@@ -187,5 +188,6 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.mcap_worst:
         for line in record_worst(base, runs, table, args.mcap_worst, out):
             print(line)
-    print(f'results: {out}/campaign.json, {out}/runs.csv, {out}/report.md; figures: {", ".join(figures)}')
+    print(f'results: {out}/campaign.json, {out}/runs.csv, {out}/report.md'
+          + (f'; figures: {", ".join(figures)}' if figures else ''))
     return 0
