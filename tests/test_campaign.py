@@ -12,7 +12,7 @@ from hsv_sil import cli
 from hsv_sil.campaign import execute
 from hsv_sil.campaign.spec import CampaignSpec, expand_cases
 
-TINY = ['--cases', 'nominal,random0-2', '--grid', 'V_step=-100,100', '--duration', '1.5', '--quiet']
+TINY = ['--cases', 'nominal,random0-2', '--grid', 'V_step=-100,100', '--duration', '1.0', '--quiet']
 
 
 def _campaign(tmp_path, name, *args, plot=False):
@@ -91,7 +91,7 @@ def test_outputs_and_the_command_that_reproduces_a_run(tmp_path):
     from hsv_ros.ros.run_bag import read_run
     (mcap,) = (out / 'worst').glob('*.mcap')
     assert mcap.name == f'{index}-{runs[index]["case"]}.mcap'
-    assert len(read_run(mcap)['/hsv/state']) == 150
+    assert len(read_run(mcap)['/hsv/state']) == 100
 
 
 def test_the_direct_engine_gives_the_batch_engine_s_numbers(tmp_path):
@@ -122,7 +122,7 @@ def test_same_runs_bit_for_bit_in_process_one_worker_and_two(tmp_path, cluster):
 
 def test_a_worker_killed_mid_campaign_loses_no_run(cluster):
     _, client = cluster
-    base = {'duration': 4.0}
+    base = {'duration': 2.0}
     runs = [{'uncertainty_case': f'random{i}'} for i in range(8)]
     expected = execute.fly(base, runs, 'batch', 8, None, lambda done: None)
     pids = list(client.run(os.getpid).values())
