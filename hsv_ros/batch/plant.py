@@ -19,14 +19,13 @@ def clip(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.minimum(np.maximum(x, lo), hi)
 
 
-def density(c: VehicleConstants, h: np.ndarray) -> np.ndarray:
-    """``rho(h)`` as :meth:`VehicleConstants.density`."""
-    return c.rho0 * np.exp(-h / c.h_scale)
-
-
 def dynamic_pressure_area(c: VehicleConstants, V: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """``qbar S`` as ``VehicleConstants.dynamic_pressure(V, h) * S``."""
-    return 0.5 * density(c, h) * V * V * c.S
+    """``qbar S`` as ``VehicleConstants.dynamic_pressure(V, h) * S``, ``0.5 rho0 exp(-h / h_scale) V^2 S``.
+
+    The same bits in two operations fewer: halving is exact, so ``0.5 * (rho0 * e)``
+    equals ``(0.5 * rho0) * e``, and ``(-h) / s`` equals ``h / (-s)``.
+    """
+    return (0.5 * c.rho0) * np.exp(h / -c.h_scale) * V * V * c.S
 
 
 @dataclass(frozen=True)
@@ -59,13 +58,20 @@ class BatchPlant:
 
         self.coef = {f.name: column(lambda p, n=f.name: getattr(p.vehicle.coefficients, n))
                      for f in fields(Coefficients)}
+        k = self.coef
+        # The three quadratics in alpha of (2), C_D, C_M(alpha) and C_M(Q)'s factor, evaluated at once.
+        self.quad2 = np.array([k['C_Da2'], k['C_Ma2'], k['C_MQa2']])
+        self.quad1 = np.array([k['C_Da'], k['C_Ma'], k['C_MQa']])
+        self.quad0 = np.array([k['C_D0'], k['C_M0'], k['C_MQ0']])
         self.tau = column(lambda p: p.elevator.time_constant)
         self.de_limit = column(lambda p: p.elevator.limit)
-        self.de_low = -self.de_limit
         self.de_rate_limit = column(lambda p: p.elevator.rate_limit)
         self.de_rate_low = -self.de_rate_limit
         self.beta_min = column(lambda p: p.engine.beta_min)
         self.beta_max = column(lambda p: p.engine.beta_max)
+        #: Limits of the actuator states ``[delta_e, beta]`` (rows 5 and 6 of the state).
+        self.out_low = np.array([-self.de_limit, self.beta_min])
+        self.out_high = np.array([self.de_limit, self.beta_max])
         # Engine.acceleration: -2.0 * zeta * wn * beta_dot - wn * wn * (beta - beta_cmd).
         self.damping_term = column(lambda p: -2.0 * p.engine.damping * p.engine.natural_frequency)
         self.wn2 = column(lambda p: p.engine.natural_frequency * p.engine.natural_frequency)
@@ -75,10 +81,9 @@ class BatchPlant:
     def take(self, keep: np.ndarray) -> None:
         """Keep only the runs (columns) selected by ``keep``."""
         self.coef = {n: v[keep] for n, v in self.coef.items()}
-        for name in ('tau', 'de_limit', 'de_low', 'de_rate_limit', 'de_rate_low', 'beta_min', 'beta_max',
-                     'damping_term', 'wn2'):
-            setattr(self, name, getattr(self, name)[keep])
-        self.x = self.x[:, keep]
+        for name, value in list(vars(self).items()):
+            if isinstance(value, np.ndarray):
+                setattr(self, name, value[..., keep])
 
     @property
     def t(self) -> float:
@@ -97,13 +102,16 @@ class BatchPlant:
         c, k = self.constants, self.coef
         v, q, de, b, b_dot = x[0], x[4], x[5], x[6], x[7]
         alpha, r, qbar_s = a.alpha, a.r, a.qbar_s
-        delta_e = clip(de, self.de_low, self.de_limit)
-        beta = clip(b, self.beta_min, self.beta_max)
+        delta_e, beta = clip(x[5:7], self.out_low, self.out_high)
         lift = qbar_s * (k['C_La'] * alpha)
-        drag = qbar_s * ((k['C_Da2'] * alpha + k['C_Da']) * alpha + k['C_D0'])
-        thrust = qbar_s * np.where(beta < 1.0, k['C_Tb'] * beta, k['C_T0_hi'] + k['C_Tb_hi'] * beta)
-        cm_alpha = (k['C_Ma2'] * alpha + k['C_Ma']) * alpha + k['C_M0']
-        cm_q = c.cbar / (2.0 * v) * q * ((k['C_MQa2'] * alpha + k['C_MQa']) * alpha + k['C_MQ0'])
+        c_D, cm_alpha, cm_q_factor = (self.quad2 * alpha + self.quad1) * alpha + self.quad0
+        drag = qbar_s * c_D
+        c_T = k['C_Tb'] * beta
+        upper = beta >= 1.0  # Coefficients.C_T's upper piece (rare: no np.where unless needed)
+        if upper.any():
+            c_T = np.where(upper, k['C_T0_hi'] + k['C_Tb_hi'] * beta, c_T)
+        thrust = qbar_s * c_T
+        cm_q = c.cbar / (2.0 * v) * q * cm_q_factor
         moment = qbar_s * c.cbar * (cm_alpha + cm_q + k['c_e'] * (delta_e - alpha))
         rr = r * r
         d = np.empty_like(x)
@@ -122,8 +130,7 @@ class BatchPlant:
 
         :param at_sample: :meth:`aero` of the current state (the first stage starts from it).
         """
-        de_cmd = clip(delta_e_cmd, self.de_low, self.de_limit)
-        b_cmd = clip(beta_cmd, self.beta_min, self.beta_max)
+        de_cmd, b_cmd = clip(np.array([delta_e_cmd, beta_cmd]), self.out_low, self.out_high)
         h = self.dt / self.substeps
         half = 0.5 * h
         sixth = h / 6.0
@@ -145,6 +152,6 @@ class BatchPlant:
 
     def output(self) -> np.ndarray:
         """``Plant.output`` as rows in :data:`hsv_ros.signals.STATE` order."""
-        v, gamma, h, theta, q, de, b, b_dot = self.x
-        return np.array([v, h, gamma, theta, q, theta - gamma, clip(de, self.de_low, self.de_limit),
-                         clip(b, self.beta_min, self.beta_max), b_dot])
+        v, gamma, h, theta, q, _, _, b_dot = self.x
+        delta_e, beta = clip(self.x[5:7], self.out_low, self.out_high)
+        return np.array([v, h, gamma, theta, q, theta - gamma, delta_e, beta, b_dot])
