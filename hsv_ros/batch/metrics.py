@@ -34,6 +34,7 @@ class OnlineMetrics:
         self.period_ns = period_ns
         self.expected = round(p0['duration'] * p0['control_rate_hz'])
         self.window = math.ceil(FINAL_WINDOW / self.dt) + 2
+        self._slots: dict[int, list[int]] = {}
         self.ring = np.zeros((2, self.window, n))
         self.upper = np.array([p['beta_max'] - SATURATION_TOL for p in values])
         self.lower = np.array([p['beta_min'] + SATURATION_TOL for p in values])
@@ -99,6 +100,15 @@ class OnlineMetrics:
     def _stamp(self, k: int) -> float:
         return k * self.period_ns * 1e-9
 
+    def _final_slots(self, samples: int) -> list[int]:
+        """Ring slots of the samples ``t >= t_last - FINAL_WINDOW`` of a run of ``samples`` samples."""
+        if samples not in self._slots:
+            last = self._stamp(samples - 1)
+            first = max(0, samples - self.window)
+            self._slots[samples] = [k % self.window for k in range(first, samples)
+                                    if self._stamp(k) >= last - FINAL_WINDOW]
+        return self._slots[samples]
+
     def _settle(self, below: int, step: float, samples: int) -> float:
         if step == 0:
             return 0.0
@@ -111,10 +121,7 @@ class OnlineMetrics:
         if samples == 0:
             raise ValueError('a run without samples has no metrics')
         dt = self.dt
-        last = self._stamp(samples - 1)
-        first = max(0, samples - self.window)
-        in_window = [k for k in range(first, samples) if self._stamp(k) >= last - FINAL_WINDOW]
-        slots = [k % self.window for k in in_window]
+        slots = self._final_slots(samples)
         out = {
             'samples': samples,
             'duration_s': round(samples * dt, 9),
