@@ -19,7 +19,9 @@ from hsv_ros.parameters import ConfigError
 
 ENGINES = ('batch', 'direct')
 DEFAULT_CHUNK = 500  #: runs per batch chunk: numpy's per-call cost is paid once for all of them
-RETRIES = 3  #: times a chunk that raised is tried again (a lost worker does not count)
+RETRIES = 3  #: times a chunk that raised is tried again (a lost worker counts against Dask's allowed-failures)
+PROGRESS_TOPIC = 'hsv-campaign-progress'
+REPORTS_PER_CHUNK = 50  #: progress events a chunk sends the client while it flies
 
 Progress = Callable[[float], None]
 
@@ -42,10 +44,6 @@ def fly_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine:
         if progress is not None:
             progress((i + 1) / len(runs))
     return out
-
-
-PROGRESS_TOPIC = 'hsv-campaign-progress'
-REPORTS_PER_CHUNK = 50  #: progress events a chunk sends the client while it flies
 
 
 def fly_chunk_on_worker(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine: str,
@@ -126,45 +124,56 @@ def fly(base: dict[str, Any], runs: Sequence[dict[str, Any]], engine: str, chunk
     """Metrics of every run (``runs[i]`` over ``base``), in order; chunks flown here (``client`` None)
     or as Dask tasks.
 
-    :param progress: called with the number of runs done so far (fractional within a local chunk).
+    :param progress: called with the number of runs done so far (fractional: chunks report as they fly).
     """
-    parts = chunks(len(runs), chunk_size)
-    results: list[list[dict[str, Any]] | None] = [None] * len(parts)
-    if client is None:
-        done = 0
-        for i, part in enumerate(parts):
-            done_before, n = done, len(part)
-            results[i] = fly_chunk(base, [runs[j] for j in part], engine, lambda f: progress(done_before + f * n))
-            done += n
-            progress(done)
-    else:
-        import threading
-        import uuid
+    parts = [[runs[j] for j in part] for part in chunks(len(runs), chunk_size)]
+    flown = _fly_here(base, parts, engine, progress) if client is None else _fly_on_dask(
+        base, parts, engine, client, progress)
+    return [m for part in flown for m in part]
 
-        from distributed import as_completed
-        campaign = uuid.uuid4().hex[:8]
-        fraction = [0.0] * len(parts)  # of each chunk, as its worker last reported
-        lock = threading.Lock()
 
-        def on_event(event: tuple[float, tuple[str, float]]) -> None:
-            tag, f = event[1]
-            mine, _, index = tag.rpartition('-')
-            if mine == campaign:
-                with lock:
-                    fraction[int(index)] = f
-                    progress(sum(f * len(p) for f, p in zip(fraction, parts)))
+def _fly_here(base: dict[str, Any], parts: list[list[dict[str, Any]]], engine: str,
+              progress: Callable[[float], None]) -> list[list[dict[str, Any]]]:
+    out = []
+    for part in parts:
+        done = sum(len(p) for p in out)
+        out.append(fly_chunk(base, part, engine, lambda f: progress(done + f * len(part))))
+        progress(done + len(part))
+    return out
 
-        client.subscribe_topic(PROGRESS_TOPIC, on_event)
-        try:
-            futures = {client.submit(fly_chunk_on_worker, base, [runs[j] for j in part], engine, f'{campaign}-{i}',
-                                     key=f'hsv-chunk-{campaign}-{i}', retries=RETRIES, pure=False): i
-                       for i, part in enumerate(parts)}
-            for future in as_completed(futures):
-                i = futures[future]
-                results[i] = future.result()
-                with lock:
-                    fraction[i] = 1.0
-                    progress(sum(f * len(p) for f, p in zip(fraction, parts)))
-        finally:
-            client.unsubscribe_topic(PROGRESS_TOPIC)
-    return [m for part in results for m in part]  # type: ignore[union-attr]
+
+def _fly_on_dask(base: dict[str, Any], parts: list[list[dict[str, Any]]], engine: str, client: Any,
+                 progress: Callable[[float], None]) -> list[list[dict[str, Any]]]:
+    import threading
+    import uuid
+
+    from distributed import as_completed
+    campaign = uuid.uuid4().hex[:8]
+    fraction = [0.0] * len(parts)  # of each chunk, as its worker last reported
+    lock = threading.Lock()
+
+    def advance(i: int, f: float) -> None:
+        with lock:
+            if fraction[i] < 1.0:  # a chunk's last event may arrive after its result
+                fraction[i] = f
+                progress(sum(f * len(p) for f, p in zip(fraction, parts)))
+
+    def on_event(event: tuple[float, tuple[str, float]]) -> None:
+        tag, f = event[1]
+        mine, _, index = tag.rpartition('-')
+        if mine == campaign:
+            advance(int(index), f)
+
+    results: list[list[dict[str, Any]]] = [[] for _ in parts]
+    client.subscribe_topic(PROGRESS_TOPIC, on_event)
+    try:
+        futures = {client.submit(fly_chunk_on_worker, base, part, engine, f'{campaign}-{i}',
+                                 key=f'hsv-chunk-{campaign}-{i}', retries=RETRIES, pure=False): i
+                   for i, part in enumerate(parts)}
+        for future in as_completed(futures):
+            i = futures[future]
+            results[i] = future.result()
+            advance(i, 1.0)
+    finally:
+        client.unsubscribe_topic(PROGRESS_TOPIC)
+    return results
