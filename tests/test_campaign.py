@@ -34,6 +34,8 @@ def _campaign(tmp_path, name, *args, plot=False):
     (['--cases', 'nominal,bogus'], "unknown uncertainty case 'bogus'"),
     (['-p', 'beta_min:=2.0'], 'beta_min (2.0) must be < beta_max'),
     (['--grid', 'uncertainty_case=nominal'], 'with --cases'),
+    (['-p', 'uncertainty_case:=plus40'], 'with --cases'),
+    (['-p', 'k_Z:=1'], "set: unknown parameter 'k_Z'"),
     (['--duration', '-1'], 'duration must be > 0'),
     (['--spec', '/nonexistent.yaml'], 'cannot read'),
 ])
@@ -43,6 +45,15 @@ def test_bad_input_is_one_line_and_exit_2_before_flying(tmp_path, capsys, args, 
     err = capsys.readouterr().err
     assert message in err and err.count('\n') == 1 and err.startswith('hsv campaign: ')
     assert not out.exists()
+
+
+def test_the_command_line_overrides_the_spec_file(tmp_path):
+    spec = tmp_path / 'spec.yaml'
+    spec.write_text('cases: [nominal, plus40]\ngrid: {V_step: [50, 100]}\nset: {k_V: 0.1}\nduration: 5\n')
+    doc, _ = _campaign(tmp_path, 'o', '--spec', str(spec), '--jobs', '0', '-p', 'k_V:=0.09')
+    assert [(r['case'], r['V_step']) for r in doc['runs']] == [
+        (c, v) for c in ('nominal', 'random0', 'random1', 'random2') for v in (-100.0, 100.0)]
+    assert doc['parameters']['k_V'] == 0.09 and doc['duration_s'] == 1.0
 
 
 def test_a_bad_spec_file_names_the_file(tmp_path, capsys):

@@ -188,6 +188,8 @@ class CampaignSpec:
             raise ConfigError(f'{where}: {", ".join(both)} both gridded and sampled')
         if self.duration is not None:
             self.duration = _value('duration', self.duration, f'{where}: duration')
+        for name in self.set:
+            _spec_of(name, f'{where}: set')
         self.set = parameters.validate({n: _value(n, v, f'{where}: set') if isinstance(v, str) else v
                                         for n, v in self.set.items()}, f'{where}: set')
 
