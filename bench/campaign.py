@@ -93,7 +93,7 @@ def main() -> None:
             scale = max(abs(d) for _, d in finite)
             diff = max(abs(b - d) for b, d in finite)
             differences[k] = diff / scale if scale > 0 else diff
-    worst_metric = max(differences, key=differences.get)
+    worst_metric = max(differences, key=lambda k: differences[k])
     worst_rel = differences[worst_metric]
     runs_per_s = args.runs / batch_wall
     scalar_runs_per_s = args.scalar_runs / scalar_wall

@@ -120,3 +120,9 @@ def test_a_parameter_it_does_not_implement_is_refused(monkeypatch):
     monkeypatch.setattr(engine, 'SPECS', (*parameters.SPECS, extra))
     with pytest.raises(engine.UnsupportedError, match=r'reference_governor.*--engine direct'):
         engine.simulate_batch([SHORT])
+
+
+def test_a_controller_it_does_not_implement_is_refused(monkeypatch):
+    monkeypatch.setattr(engine, 'ONLY', {'controller': ('another',)})
+    with pytest.raises(engine.UnsupportedError, match=r'flies controller another only, not ii; fly with --engine'):
+        engine.simulate_batch([SHORT])

@@ -10,10 +10,10 @@ come back in input order.
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import groupby
-from typing import Any
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -21,11 +21,12 @@ from hsv_ros import components, signals
 from hsv_ros.batch.loop import BatchController, BatchReference
 from hsv_ros.batch.metrics import OnlineMetrics
 from hsv_ros.batch.plant import BatchPlant
-from hsv_ros.parameters import SPECS, ConfigError, defaults
+from hsv_ros.control import IIController
+from hsv_ros.parameters import SPECS, Config, ConfigError
 from hsv_ros.run_record import RunRecord, TopicTrace
 
 #: Parameters the batch engine reads (through :mod:`hsv_ros.components`).
-IMPLEMENTED = frozenset({
+IMPLEMENTED = frozenset({'controller',
     'control_rate_hz', 'uncertainty_case', 'plant_substeps', 'duration', 'V0', 'h0', 'gamma0', 'theta0', 'Q0',
     'elevator_time_constant', 'elevator_limit_deg', 'elevator_rate_limit_deg_s', 'engine_wn', 'engine_zeta',
     'beta_min', 'beta_max', 'k_h', 'k_i', 'V_wn', 'V_zeta', 'h_wn', 'h_zeta', 'V_step', 'h_step',
@@ -33,6 +34,8 @@ IMPLEMENTED = frozenset({
 #: Parameters of the ROS nodes' stepping only: they do not change what a run computes.
 NOT_APPLICABLE = frozenset({'lockstep', 'real_time_factor', 'command_timeout', 'timeout_policy',
                             'peer_wait_timeout'})
+#: Values the batch engine can fly of parameters that choose an implementation.
+ONLY = {'controller': ('ii',)}
 #: Runs that must be stepped in separate batches when these differ.
 SHARED = ('control_rate_hz', 'plant_substeps', 'duration')
 
@@ -46,12 +49,18 @@ def unsupported_parameters() -> list[str]:
     return sorted(s.name for s in SPECS if s.name not in IMPLEMENTED | NOT_APPLICABLE)
 
 
-def check_supported() -> None:
-    """:raises UnsupportedError: naming the parameters the batch engine does not implement."""
+def check_supported(configs: Sequence[Config] = ()) -> None:
+    """:raises UnsupportedError: naming the parameters (or the values of ``configs``) the batch engine
+        does not implement."""
     missing = unsupported_parameters()
     if missing:
         raise UnsupportedError(f'the batch engine does not implement parameter(s) {", ".join(missing)}; '
                                'fly with --engine direct')
+    for name, allowed in ONLY.items():
+        other = sorted({getattr(c, name) for c in configs} - set(allowed))
+        if other:
+            raise UnsupportedError(f'the batch engine flies {name} {", ".join(allowed)} only, not '
+                                   f'{", ".join(other)}; fly with --engine direct')
 
 
 @dataclass
@@ -66,9 +75,12 @@ class BatchRun:
 class _History:
     """Every signal of every sample, for :func:`simulate_batch` with ``record=True`` (tests, re-plots)."""
 
+    NAMES: ClassVar[dict[str, tuple[str, ...]]] = {
+        signals.TOPIC_STATE: signals.STATE, signals.TOPIC_REFERENCE: signals.REFERENCE,
+        signals.TOPIC_COMMAND: signals.COMMAND, signals.TOPIC_INTERNALS: IIController.INTERNALS}
+
     def __init__(self, n: int, steps: int) -> None:
-        self.rows = {topic: np.full((steps, len(names), n), np.nan) for topic, names in signals.SIGNALS.items()
-                     if topic != signals.TOPIC_SETPOINT}
+        self.rows = {topic: np.full((steps, len(names), n), np.nan) for topic, names in self.NAMES.items()}
 
     def add(self, k: int, cols: np.ndarray, state: np.ndarray, reference: np.ndarray, command: np.ndarray,
             internals: np.ndarray) -> None:
@@ -77,30 +89,43 @@ class _History:
             self.rows[topic][k][:, cols] = values
 
     def record(self, i: int, samples: int, stamps: np.ndarray, meta: dict[str, Any]) -> RunRecord:
-        return RunRecord({topic: TopicTrace(signals.SIGNALS[topic], stamps[:samples].copy(),
+        return RunRecord({topic: TopicTrace(self.NAMES[topic], stamps[:samples].copy(),
                                             values[:samples, :, i].copy())
                           for topic, values in self.rows.items()}, meta)
 
 
-def _shared(make: Callable[[dict[str, Any]], Any], values: list[dict[str, Any]], names: tuple[str, ...]) -> list:
-    """``make(p)`` for each run, built once per distinct value of ``names`` (filters cost an ``expm``)."""
-    built: dict[tuple, Any] = {}
-    return [built.setdefault(key, make(p)) if (key := tuple(p[n] for n in names)) not in built else built[key]
-            for p in values]
+T = TypeVar('T')
 
 
-def _fly_group(values: list[dict[str, Any]], record: bool,
-               progress: Callable[[int, int], None] | None) -> list[BatchRun]:
-    plants = [components.make_plant(p) for p in values]
+def _shared(make: Callable[[Config], T], values: list[Config], names: tuple[str, ...]) -> list[T]:
+    """``make(c)`` for each run, built once per distinct value of ``names`` (filters cost an ``expm``)."""
+    built: dict[tuple[Any, ...], T] = {}
+    out = []
+    for c in values:
+        key = tuple(getattr(c, n) for n in names)
+        if key not in built:
+            built[key] = make(c)
+        out.append(built[key])
+    return out
+
+
+def _ii_controller(c: Config) -> IIController:
+    controller = components.make_controller(c)
+    assert isinstance(controller, IIController)  # check_supported admits no other
+    return controller
+
+
+def _fly_group(values: list[Config], record: bool, progress: Callable[[int, int], None] | None) -> list[BatchRun]:
+    plants = [components.make_plant(c) for c in values]
     plant = BatchPlant(plants)
     reference = BatchReference(_shared(
-        lambda p: components.make_reference(p, p['V0'], p['h0']), values,
+        lambda c: components.make_reference(c, c.V0, c.h0), values,
         ('control_rate_hz', 'V0', 'h0', 'V_step', 'h_step', 'k_h', 'k_i', 'V_wn', 'V_zeta', 'h_wn', 'h_zeta')))
     controller = BatchController(_shared(
-        components.make_controller, values,
+        _ii_controller, values,
         ('control_rate_hz', 'lam', 'k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q', 'command_filter_wn')))
     n_runs = len(values)
-    steps = components.step_count(values[0])
+    steps = values[0].step_count
     online = OnlineMetrics(values, plant.period_ns)
     history = _History(n_runs, steps) if record else None
     stamps = np.array([k * plant.period_ns * 1e-9 for k in range(steps)])
@@ -138,7 +163,7 @@ def _fly_group(values: list[dict[str, Any]], record: bool,
             ref = reference.step(s, aero)
             online.add(k, s, ref)
             command, internals = controller.step(s, aero, ref, internals=history is not None)
-            if history is not None:
+            if history is not None and internals is not None:
                 history.add(k, active, s, ref, command, internals)
             plant.step(command[0], command[1], aero)
             if progress is not None:
@@ -154,7 +179,7 @@ def _fly_group(values: list[dict[str, Any]], record: bool,
     for i, run in enumerate(results):
         assert run is not None
         if history is not None:
-            meta = {'engine': 'batch', 'parameters': values[i], 'steps': int(samples[i]),
+            meta = {'engine': 'batch', 'parameters': values[i].values(), 'steps': int(samples[i]),
                     'diverged': bool(diverged[i])}
             run.record = history.record(i, int(samples[i]), stamps, meta)
         out.append(run)
@@ -166,21 +191,27 @@ def _share(progress: Callable[[float], None], before: int, runs: int, total: int
     return lambda k, steps: progress((before + k * runs) / total)
 
 
-def simulate_batch(runs: Sequence[dict[str, Any]], record: bool = False,
+def simulate_batch(runs: Sequence[Mapping[str, Any] | Config], record: bool = False,
                    progress: Callable[[float], None] | None = None) -> list[BatchRun]:
     """Fly every run (parameter values over defaults) and return their outcomes in input order.
 
     :param record: also keep every signal of every sample (a :class:`RunRecord` per run).
     :param progress: called after each control period with the fraction of the work done
         (control periods times runs, over all groups).
-    :raises UnsupportedError: if the parameter table has parameters this engine does not implement.
+    :raises UnsupportedError: if the parameter table has parameters this engine does not implement,
+        or a run asks for a value of one it does not (another controller).
+    :raises ConfigError: a bad parameter value.
     """
-    check_supported()
-    merged = [{**defaults(), **v} for v in runs]
-    order = sorted(range(len(merged)), key=lambda i: tuple(merged[i][k] for k in SHARED))
+    merged = [Config.of(v) for v in runs]
+    check_supported(merged)
+
+    def shared(i: int) -> tuple[Any, ...]:
+        return tuple(getattr(merged[i], k) for k in SHARED)
+
+    order = sorted(range(len(merged)), key=shared)
     out: list[BatchRun | None] = [None] * len(merged)
-    groups = [list(g) for _, g in groupby(order, key=lambda i: tuple(merged[i][k] for k in SHARED))]
-    work = [len(idx) * components.step_count(merged[idx[0]]) for idx in groups]
+    groups = [list(g) for _, g in groupby(order, key=shared)]
+    work = [len(idx) * merged[idx[0]].step_count for idx in groups]
     for g, idx in enumerate(groups):
         report = None if progress is None else _share(progress, sum(work[:g]), len(idx), sum(work))
         for i, run in zip(idx, _fly_group([merged[i] for i in idx], record, report)):

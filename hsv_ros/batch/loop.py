@@ -7,6 +7,8 @@ products over a regressor are written as sums in index order.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 from hsv_ros.batch.plant import Aero
@@ -17,7 +19,7 @@ from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.vehicle import VehicleConstants
 
 
-def _column(values) -> np.ndarray:
+def _column(values: Iterable[float]) -> np.ndarray:
     return np.array(list(values), dtype=float)
 
 
@@ -28,7 +30,8 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     (pairwise summation applies only along the contiguous axis); ``tests/test_batch.py``
     checks that this is still so.
     """
-    return (a * b).sum(axis=0)
+    out: np.ndarray = (a * b).sum(axis=0)
+    return out
 
 
 class BatchFilter:
@@ -101,7 +104,8 @@ class BatchModule:
             setattr(self, name, getattr(self, name)[keep])
         self.phi_f, self.P_hat = self.phi_f[:, keep], self.P_hat[:, keep]
 
-    def step(self, e: np.ndarray, phi: np.ndarray, c: np.ndarray | float = 0.0):
+    def step(self, e: np.ndarray, phi: np.ndarray,
+             c: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         k, r, lam = self.k, self.r, self.lam
         e_f, phi_f = self.e_f, self.phi_f
         estimate = self.P_hat + r * e_f * phi_f
@@ -147,7 +151,7 @@ class BatchController:
         """``IIController.step`` from the state rows ``s`` (whose plant :meth:`~BatchPlant.aero` is ``a``).
 
         :return: the command rows ``[delta_e_cmd, beta_cmd]`` and, if asked, the internals rows in
-            :data:`hsv_ros.signals.INTERNALS` order.
+            :attr:`IIController.INTERNALS` order.
         """
         c = self.constants
         V, gamma, theta, Q, alpha = s[0], s[2], s[3], s[4], s[5]

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from hsv_ros.metrics import CONVERGED_ALPHA_DEG, CONVERGED_H_ERROR, CONVERGED_V_ERROR, FINAL_WINDOW
+from hsv_ros.parameters import Config
 
 #: Rows of the state and reference arrays the metrics read.
 _V, _H, _Q, _ALPHA, _DELTA_E, _BETA = 0, 1, 4, 5, 6, 7
@@ -23,23 +24,23 @@ SATURATION_TOL = 1e-9  #: as in :func:`hsv_ros.metrics.compute`
 class OnlineMetrics:
     """Accumulates the metrics of a batch of runs; :meth:`result` gives one run's dict.
 
-    :param values: each run's parameter values (merged with defaults).
+    :param values: each run's configuration.
     :param period_ns: control period in integer nanoseconds (stamps ``k * period_ns * 1e-9``).
     """
 
-    def __init__(self, values: list[dict[str, Any]], period_ns: int) -> None:
+    def __init__(self, values: list[Config], period_ns: int) -> None:
         n = len(values)
         p0 = values[0]
-        self.dt = 1.0 / p0['control_rate_hz']
+        self.dt = p0.control_period
         self.period_ns = period_ns
-        self.expected = round(p0['duration'] * p0['control_rate_hz'])
+        self.expected = p0.step_count
         self.window = math.ceil(FINAL_WINDOW / self.dt) + 2
         self._slots: dict[int, list[int]] = {}
         self.ring = np.zeros((2, self.window, n))
-        self.upper = np.array([p['beta_max'] - SATURATION_TOL for p in values])
-        self.lower = np.array([p['beta_min'] + SATURATION_TOL for p in values])
-        self.V_step = np.array([float(p['V_step']) for p in values])
-        self.h_step = np.array([float(p['h_step']) for p in values])
+        self.upper = np.array([p.beta_max - SATURATION_TOL for p in values])
+        self.lower = np.array([p.beta_min + SATURATION_TOL for p in values])
+        self.V_step = np.array([float(p.V_step) for p in values])
+        self.h_step = np.array([float(p.h_step) for p in values])
         self.samples = 0
         zeros = np.zeros(n)
         self.peak_V = zeros.copy()

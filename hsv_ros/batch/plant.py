@@ -6,6 +6,7 @@ all runs share the control period and the number of substeps.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -16,7 +17,8 @@ from hsv_ros.vehicle import Coefficients, VehicleConstants
 
 def clip(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """``lo if x < lo else hi if x > hi else x`` elementwise: the same bits (NaN passes, as there)."""
-    return np.minimum(np.maximum(x, lo), hi)
+    out: np.ndarray = np.minimum(np.maximum(x, lo), hi)
+    return out
 
 
 def dynamic_pressure_area(c: VehicleConstants, V: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -25,7 +27,8 @@ def dynamic_pressure_area(c: VehicleConstants, V: np.ndarray, h: np.ndarray) -> 
     The same bits in two operations fewer: halving is exact, so ``0.5 * (rho0 * e)``
     equals ``(0.5 * rho0) * e``, and ``(-h) / s`` equals ``h / (-s)``.
     """
-    return (0.5 * c.rho0) * np.exp(h / -c.h_scale) * V * V * c.S
+    qbar_s: np.ndarray = (0.5 * c.rho0) * np.exp(h / -c.h_scale) * V * V * c.S
+    return qbar_s
 
 
 @dataclass(frozen=True)
@@ -53,10 +56,10 @@ class BatchPlant:
                for p in plants):
             raise ValueError('a batch shares the control period, the substeps and the vehicle constants')
 
-        def column(get) -> np.ndarray:
+        def column(get: Callable[[Plant], float]) -> np.ndarray:
             return np.array([get(p) for p in plants], dtype=float)
 
-        self.coef = {f.name: column(lambda p, n=f.name: getattr(p.vehicle.coefficients, n))
+        self.coef = {f.name: np.array([getattr(p.vehicle.coefficients, f.name) for p in plants], dtype=float)
                      for f in fields(Coefficients)}
         k = self.coef
         # The three quadratics in alpha of (2), C_D, C_M(alpha) and C_M(Q)'s factor, evaluated at once.

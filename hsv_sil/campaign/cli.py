@@ -99,7 +99,7 @@ class _Bar:
     """tqdm over runs on stderr (when it is a terminal), fed with the absolute number of runs done."""
 
     def __init__(self, total: int, quiet: bool) -> None:
-        from tqdm import tqdm
+        from tqdm import tqdm  # type: ignore[import-untyped]
         self.bar = tqdm(total=total, unit='run', disable=quiet or not sys.stderr.isatty(), file=sys.stderr,
                         dynamic_ncols=True,
                         bar_format='{l_bar}{bar}| {n:.0f}/{total} runs [{elapsed}<{remaining}, {rate_fmt}]')
@@ -146,7 +146,7 @@ def record_worst(base: dict[str, Any], runs: list[Run], table: list[dict[str, An
         values = run.values(base)
         record = simulate(values)
         path = folder / f'{run.index}-{run.case}.mcap'
-        write_run(record, path, run_metadata(values, 'direct', run.case, 'campaign'))
+        write_run(record, path, run_metadata(values, 'direct', 'campaign'))
         again = metrics.compute(record, values)
         worst_rel = max((abs(again[n] - row[n]) / max(abs(row[n]), 1e-300) for n in again
                          if isinstance(again[n], float) and math.isfinite(again[n])), default=0.0)

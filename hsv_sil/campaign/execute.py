@@ -134,7 +134,7 @@ def fly(base: dict[str, Any], runs: Sequence[dict[str, Any]], engine: str, chunk
 
 def _fly_here(base: dict[str, Any], parts: list[list[dict[str, Any]]], engine: str,
               progress: Callable[[float], None]) -> list[list[dict[str, Any]]]:
-    out = []
+    out: list[list[dict[str, Any]]] = []
     for part in parts:
         done = sum(len(p) for p in out)
         out.append(fly_chunk(base, part, engine, lambda f: progress(done + f * len(part))))

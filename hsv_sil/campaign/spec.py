@@ -195,7 +195,8 @@ class CampaignSpec:
 
     def base_values(self) -> dict[str, Any]:
         """Values every run shares: the parameter file, the overrides, the duration."""
-        values = {**parameters.defaults(), **parameters.load_file(self.params or parameters.default_params_file())}
+        values = {**parameters.Config().values(),
+                  **parameters.load_file(self.params or parameters.default_params_file())}
         values.update(self.set)
         if self.duration is not None:
             values['duration'] = self.duration
@@ -227,8 +228,9 @@ class CampaignSpec:
         base = self.base_values()
         parameters.validate({'beta_min': base['beta_min'], 'beta_max': base['beta_max']}, 'campaign')
         points = self.sample_points()
-        out = []
-        variants: dict[str | None, dict[str, Any]] = dict(self.variants) if self.variants else {None: {}}
+        out: list[Run] = []
+        named: dict[str | None, dict[str, Any]] = dict(self.variants.items())
+        variants = named if named else {None: {}}
         for case, variant, grid_point, sample_point in itertools.product(
                 self.cases, variants, itertools.product(*self.grid.values()), points):
             varied = {**variants[variant], **dict(zip(self.grid, grid_point))}
@@ -261,10 +263,10 @@ def _integer(value: Any, where: str) -> int:
 def _bounds(name: str, value: Any, where: str) -> tuple[float, float]:
     """``[lo, hi]`` or ``'lo:hi'`` -> ``(lo, hi)``."""
     if isinstance(value, str):
-        lo, sep, hi = value.partition(':')
+        low, sep, high = value.partition(':')
         if not sep:
             raise ConfigError(f'{where}: {name}={value!r}: expected LO:HI')
-        value = [lo, hi]
+        value = [low, high]
     if not (isinstance(value, (list, tuple)) and len(value) == 2):
         raise ConfigError(f'{where}: {name}: expected [LO, HI] or LO:HI, got {value!r}')
     try:
