@@ -16,13 +16,13 @@ from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
 from hsv_ros.control import IIController
-from hsv_ros.parameters import CONTROLLER
+from hsv_ros.parameters import CONTROLLER, specs_for
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 from hsv_ros.ros import qos
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import declare_parameters, run
+from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 
 
 class ControllerNode(InputChecks, Node):
@@ -33,7 +33,7 @@ class ControllerNode(InputChecks, Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(CONTROLLER, **kwargs)
+        super().__init__(CONTROLLER, **user_overrides(CONTROLLER, [s.name for s in specs_for(CONTROLLER)], kwargs))
         self.values = declare_parameters(self, CONTROLLER, self._apply)
         self.controller = components.make_controller(self.values)
         self.rejected = 0
@@ -52,6 +52,9 @@ class ControllerNode(InputChecks, Node):
         self._int_pub = self.create_publisher(JointState, signals.TOPIC_INTERNALS, qos.RELIABLE)
         self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
         self.create_subscription(JointState, signals.TOPIC_REFERENCE, self._on_reference, qos.RELIABLE, raw=True)
+        changed = non_defaults(self.values)
+        self.get_logger().info(f'I&I controller at {self.values["control_rate_hz"]:g} Hz: '
+                               + (f'differs from the defaults: {changed}' if changed else 'default gains'))
 
     def _apply(self, changed: dict[str, Any]) -> None:
         gains = {k: v for k, v in changed.items() if k in IIController.RUNTIME_GAINS}

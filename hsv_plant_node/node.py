@@ -13,11 +13,14 @@ Publishes ``/clock`` and ``/hsv/state`` and applies ``/hsv/actuator_cmd``
   measured (:attr:`PlantNode.free_run_stats`).
 
 The node itself runs on the steady clock, never on sim time: it is the clock.
+It logs one line at start (what it will fly) and one at the end (how the run went);
+it also keeps the latest ``/hsv/reference`` to say whether the run converged.
 """
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 import time
 from functools import partial
@@ -27,18 +30,17 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from hsv_ros import components, signals
+from hsv_ros import components, metrics, signals
 from hsv_ros.control.controller import ActuatorCommand
-from hsv_ros.parameters import PLANT, ConfigError
+from hsv_ros.parameters import PLANT, ConfigError, specs_for
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import qos
+from hsv_ros.ros import command_line, qos
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
-from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, run
+from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, non_defaults, run, user_overrides
 
 #: Peers the plant waits for: reference and controller subscribe to the state
 #: (more when a recorder or collector must see every sample), the controller
@@ -68,7 +70,7 @@ class PlantNode(InputChecks, Node):
         :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
         :raises ConfigError: a bad parameter value.
         """
-        super().__init__(PLANT, **kwargs)
+        super().__init__(PLANT, **user_overrides(PLANT, [s.name for s in specs_for(PLANT)], kwargs))
         self.state_subscribers = state_subscribers
         if self.get_parameter('use_sim_time').value:
             raise ConfigError(f'{PLANT}: use_sim_time must be false: the plant publishes /clock')
@@ -98,15 +100,35 @@ class PlantNode(InputChecks, Node):
         self._publish_times: dict[int, float] = {}
         self._missed = 0
         self._late = 0
+        self._stepping_since: float | None = None
+        self._recent_states: dict[int, tuple[float, ...]] = {}  # last two published states, by stamp
+        self._last_reference = b''
 
         self._clock_pub = self.create_publisher(ClockMsg, signals.TOPIC_CLOCK, qos.CLOCK)
         self._state_pub = self.create_publisher(JointState, signals.TOPIC_STATE, qos.RELIABLE)
         self._cmd_sub = self.create_subscription(
             JointState, signals.TOPIC_COMMAND,
             self._on_command_lockstep if self.lockstep else self._on_command_free_run, qos.RELIABLE, raw=True)
+        self.create_subscription(JointState, signals.TOPIC_REFERENCE, self._keep_reference, qos.LATEST, raw=True)
         self._timer = None
         self._start_wait = time.monotonic()
         self._peer_timer = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
+        self.get_logger().info(self.plan())
+
+    def plan(self) -> str:
+        """One line: what this plant will fly."""
+        v = self.values
+        if self.lockstep:
+            stepping = (f'lock-step (command_timeout {v["command_timeout"]:g} s, then {v["timeout_policy"]})')
+        else:
+            stepping = f'free-run at {v["real_time_factor"]:g}x real time'
+        line = (f'flying {v["uncertainty_case"]} for {v["duration"]:g} s at {v["control_rate_hz"]:g} Hz '
+                f'({self.steps} steps), {stepping}, from V0 {v["V0"]:g} m/s, h0 {v["h0"]:g} m, '
+                f'gamma0 {v["gamma0"]:g} rad, theta0 {v["theta0"]:g} rad, Q0 {v["Q0"]:g} rad/s')
+        others = non_defaults(v, exclude=('uncertainty_case', 'duration', 'control_rate_hz', 'lockstep',
+                                          'command_timeout', 'timeout_policy', 'real_time_factor',
+                                          'V0', 'h0', 'gamma0', 'theta0', 'Q0'))
+        return line + (f'; also {others}' if others else '')
 
     # -- start-up ---------------------------------------------------------------
 
@@ -128,6 +150,7 @@ class PlantNode(InputChecks, Node):
                 f'{self._cmd_sub.get_publisher_count()}); starting anyway')
         self.destroy_timer(self._peer_timer)
         self._peer_timer = None
+        self._stepping_since = time.monotonic()
         self._publish(self.plant.output())
         self._start_stepping()
 
@@ -157,7 +180,10 @@ class PlantNode(InputChecks, Node):
     def _publish(self, s: PlantState) -> None:
         """Publish ``/clock`` and the state ``s`` at the current step."""
         ns = self.k * self.period_ns
-        self._state_bytes = self._state_codec.encode(ns, signals.state_values(s))
+        values = signals.state_values(s)
+        self._recent_states.pop(ns - 2 * self.period_ns, None)
+        self._recent_states[ns] = values
+        self._state_bytes = self._state_codec.encode(ns, values)
         self._clock_pub.publish(clock_bytes(ns))
         self._state_pub.publish(self._state_bytes)
         self._published_at = now = time.monotonic()
@@ -193,7 +219,59 @@ class PlantNode(InputChecks, Node):
             self.get_logger().info('free run: ' + ', '.join(f'{k} {v:.6g}' for k, v in self.free_run_stats.items()))
         if abort_reason:
             self.get_logger().error(f'run aborted: {abort_reason}')
+        self.get_logger().info(self.outcome())
         self.finished.set_result(abort_reason is None)
+
+    def _keep_reference(self, data: bytes) -> None:
+        self._last_reference = data
+
+    def _pace(self) -> str:
+        """Steps so far, simulated and wall time, real-time factor."""
+        wall = time.monotonic() - self._stepping_since if self._stepping_since is not None else 0.0
+        simulated = self.k * self.period_ns * 1e-9
+        factor = f'real-time factor {simulated / wall:.3g}' if wall > 0 else 'real-time factor n/a'
+        return f'{self.k} of {self.steps} steps ({simulated:g} s simulated) in {wall:.3f} s wall, {factor}'
+
+    def _convergence(self) -> str:
+        """Tracking at the last stamp with both a state and a reference (:mod:`hsv_ros.metrics` bounds)."""
+        if not self._last_reference:
+            return 'convergence unknown (no reference received)'
+        try:
+            ns, names, values = JointStateCodec().decode(self._last_reference)
+            ref = dict(zip(names, values))
+            state = dict(zip(signals.STATE, self._recent_states[ns]))
+            e_V, e_h = abs(state['V'] - ref['V_c']), abs(state['h'] - ref['h_c'])
+        except (ValueError, KeyError):
+            return 'convergence unknown (no reference for a recent state)'
+        converged = (e_V <= metrics.CONVERGED_V_ERROR and e_h <= metrics.CONVERGED_H_ERROR
+                     and abs(math.degrees(state['alpha'])) <= metrics.CONVERGED_ALPHA_DEG and not self.diverged
+                     and self.k >= self.steps)
+        return (f'{"converged" if converged else "not converged"} (at t={ns * 1e-9:g} s: |V - V_c| {e_V:.3g} m/s, '
+                f'|h - h_c| {e_h:.3g} m)')
+
+    def outcome(self) -> str:
+        """One line: how the run went (steps, wall time, real-time factor, convergence, completeness)."""
+        if self.abort_reason:
+            head = 'run aborted'
+        elif self.diverged:
+            head = 'run diverged'
+        elif self.finished.done() or self.k >= self.steps:
+            head = 'run over'
+        else:
+            head = 'run stopped early'
+        if self.lockstep:
+            answered = ('every state answered in time' if not self.timeouts
+                        else f'incomplete: {self.timeouts} states not answered in time (command held or run aborted)')
+        else:
+            answered = f'{self._missed} commands missed, {self._late} late'
+        return f'{head}: {self._pace()}, {self._convergence()}, {answered}'
+
+    def interrupt(self, signum: int) -> None:
+        """The run was stopped by ``signum`` before its end: say so (on the console: /rosout is gone)."""
+        from rclpy.logging import get_logger
+
+        get_logger(f'{PLANT}.console').warning(
+            f'run interrupted by {signal.Signals(signum).name}, incomplete: {self._pace()}')
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
         """A checked command and its stamp, or ``None`` (not stepping, rejected, or a repeat)."""
@@ -279,7 +357,8 @@ class PlantNode(InputChecks, Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the plant node; exit code 0 when the run is over, 1 when aborted, 2 on a bad parameter.
+    """Run the plant node; exit code 0 when the run is over, 1 when aborted, 2 on a bad parameter,
+    130 or 143 when SIGINT or SIGTERM stopped it before the end.
 
     :param args: command line with the program name (default ``sys.argv``); ``--ros-args`` pass to rclpy.
     """
@@ -288,8 +367,8 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument('--state-subscribers', type=int, default=STATE_SUBSCRIBERS, metavar='N',
                         help='lock-step: wait for N subscriptions of /hsv/state before the first step '
                              f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
-    options = parser.parse_args(remove_ros_args(argv)[1:])
-    return run(partial(PlantNode, state_subscribers=options.state_subscribers), argv)
+    options = parser.parse_args(command_line.program_args(argv)[1:])
+    return run(partial(PlantNode, state_subscribers=options.state_subscribers), argv, owns_run=True)
 
 
 if __name__ == '__main__':

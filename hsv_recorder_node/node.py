@@ -45,10 +45,11 @@ from rclpy.time import Time
 from hsv_ros.parameters import ConfigError
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.messages import TOPIC_TYPES, message_class
-from hsv_ros.ros.node_params import run
+from hsv_ros.ros.node_params import run, user_overrides
 
 NODE_NAME = 'hsv_recorder_node'
 CLOCK_TOPIC = '/clock'
+PARAMETERS = ('output', 'topics', 'compression', 'metadata')  #: what the recorder declares
 
 #: What the recorder subscribes with: every sample of a lock-step run must arrive.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -77,7 +78,7 @@ class RecorderNode(Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **user_overrides(NODE_NAME, PARAMETERS, kwargs))
         default_output = datetime.now(UTC).strftime('hsv_%Y%m%d_%H%M%S.mcap')
         output = self._declare('output', default_output, 'MCAP file to write (overwritten if it exists).')
         topics = self._declare('topics', list(TOPIC_TYPES), 'Topics to record; each must be one of the hsv topics.')

@@ -14,12 +14,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import REFERENCE
+from hsv_ros.parameters import REFERENCE, specs_for
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import qos
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import declare_parameters, run
+from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 
 
 class ReferenceNode(InputChecks, Node):
@@ -31,7 +31,7 @@ class ReferenceNode(InputChecks, Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(REFERENCE, **kwargs)
+        super().__init__(REFERENCE, **user_overrides(REFERENCE, [s.name for s in specs_for(REFERENCE)], kwargs))
         self.values = declare_parameters(self, REFERENCE)
         self.generator: ReferenceGenerator | None = None
         self.targets: tuple[float, float] | None = None
@@ -43,6 +43,11 @@ class ReferenceNode(InputChecks, Node):
         self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
         self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
         self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT)
+        v = self.values
+        changed = non_defaults(v, exclude=('V_step', 'h_step'))
+        self.get_logger().info(f'reference at {v["control_rate_hz"]:g} Hz: steps of V {v["V_step"]:+g} m/s and '
+                               f'h {v["h_step"]:+g} m from the first state; '
+                               + (f'differs from the defaults: {changed}' if changed else 'default prefilters and (3)'))
 
     def _on_state(self, data: bytes) -> None:
         checked = self._checked(self._state_codec, data, signals.state_from, 'state')

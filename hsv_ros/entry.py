@@ -3,8 +3,8 @@
 A program's module imports rclpy, numpy and scipy before anything else (about half a
 second), and its ``main`` builds a parser before it handles signals. A Ctrl-C in that
 time used to end in a traceback; here it gives the exit code the program gives for a
-Ctrl-C once it runs: 0 for a node (:func:`hsv_ros.ros.node_params.run`), 130 for
-``hsv``. This module imports nothing heavy.
+Ctrl-C once it runs: 0 for a serving node, 130 for the plant (its run did not end, see
+:func:`hsv_ros.ros.node_params.run`) and for ``hsv``. This module imports nothing heavy.
 """
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def hsv() -> int:
 
 
 def plant_node() -> int:
-    return _start('hsv_plant_node.node', 0)
+    return _start('hsv_plant_node.node', 130)
 
 
 def reference_node() -> int:

@@ -183,8 +183,15 @@ def validate(values: dict[str, Any], where: str = 'parameters') -> dict[str, Any
     return out
 
 
-def load_file(path: str | Path) -> dict[str, Any]:
-    """Read a ROS 2 parameter YAML file into validated parameter values.
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """What is wrong and where, on one line."""
+    mark = getattr(exc, 'problem_mark', None)
+    where = f'line {mark.line + 1}, column {mark.column + 1}: ' if mark is not None else ''
+    return where + (getattr(exc, 'problem', None) or ' '.join(str(exc).split()))
+
+
+def load_sections(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameter YAML file into validated values per hsv section (``/**`` and the nodes).
 
     Sections other than ``/**`` and the hsv nodes are ignored (a file may carry
     parameters of other nodes); within an hsv section every name must be known.
@@ -197,19 +204,19 @@ def load_file(path: str | Path) -> dict[str, Any]:
     except OSError as exc:
         raise ConfigError(f'{path}: cannot read: {exc.strerror}') from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {exc}') from None
+        raise ConfigError(f'{path}: not valid YAML: {_yaml_problem(exc)}') from None
     if data is None:
         return {}
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: expected a mapping of node names to {{ros__parameters: ...}}')
-    values: dict[str, Any] = {}
+    sections: dict[str, dict[str, Any]] = {}
     for section, body in data.items():
         if section not in (COMMON, *NODES, RECORDER):
             continue
         if not isinstance(body, dict) or not isinstance(body.get('ros__parameters', {}), dict):
             raise ConfigError(f'{path}: section {section!r} must hold a ros__parameters mapping')
-        params = body.get('ros__parameters') or {}
-        for name, value in params.items():
+        values = sections.setdefault(section, {})
+        for name, value in (body.get('ros__parameters') or {}).items():
             spec = SPEC_BY_NAME.get(name)
             if spec is None:
                 if section == RECORDER or name == 'use_sim_time':
@@ -221,8 +228,16 @@ def load_file(path: str | Path) -> dict[str, Any]:
                 values[name] = spec.validate(value)
             except ValueError as exc:
                 raise ConfigError(f'{path}: {section}.{name} {exc}') from None
-    validate(values, str(path))
-    return values
+    validate({k: v for values in sections.values() for k, v in values.items()}, str(path))
+    return sections
+
+
+def load_file(path: str | Path) -> dict[str, Any]:
+    """Read a ROS 2 parameter YAML file into validated parameter values (see :func:`load_sections`).
+
+    :raises ConfigError: unreadable file, bad YAML, wrong layout or bad value, with the file and key.
+    """
+    return {k: v for values in load_sections(path).values() for k, v in values.items()}
 
 
 def ros_parameter_file(values: dict[str, Any]) -> dict[str, Any]:

@@ -28,18 +28,19 @@ def test_bad_start_up_parameter_exits_with_one_line_naming_it(ros_domain_id: int
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_signal_stops_a_free_running_plant_cleanly(ros_domain_id: int, tmp_path: Path, sig: int) -> None:
+def test_signal_stops_a_free_running_plant_with_128_plus_the_signal(ros_domain_id: int, tmp_path: Path, sig: int) -> None:
     log = tmp_path / 'plant.log'
     proc = start_node(MODULES['plant'], ros_domain_id, '--ros-args', '-p', 'lockstep:=false', '-p',
                       'peer_wait_timeout:=0.1', '-p', 'duration:=100.0', log=log)
     try:
-        assert wait_for(lambda: 'starting anyway' in log.read_text(), 20.0), log.read_text()
+        assert wait_for(lambda: 'flying nominal' in log.read_text(), 20.0), log.read_text()
         proc.send_signal(sig)
-        assert stop(proc) == 0
+        assert stop(proc) == 128 + sig, log.read_text()  # the run had not ended: 130, 143
     finally:
         if proc.poll() is None:
             proc.kill()
     output = log.read_text()
+    assert f'run interrupted by {signal.Signals(sig).name}, incomplete' in output, output
     assert 'Traceback' not in output and 'FATAL' not in output and 'Exception' not in output, output
 
 
@@ -68,7 +69,7 @@ OURS = ('hsv_ros/entry.py', *(f'/{p}/' for p in ('hsv_ros', 'hsv_plant_node', 'h
 
 
 @pytest.mark.parametrize(('program', 'args', 'code'), [
-    ('hsv_plant_node', ['--ros-args', '-p', 'duration:=0.5'], 0),
+    ('hsv_plant_node', ['--ros-args', '-p', 'duration:=0.5'], 130),
     ('hsv_reference_node', [], 0),
     ('hsv_controller_node', [], 0),
     ('hsv_recorder_node', ['--ros-args', '-p', 'output:={tmp}/r.mcap'], 0),

@@ -6,30 +6,145 @@ shows what the table says. Values are checked with :meth:`ParamSpec.validate` at
 start-up (a bad value is a :class:`~hsv_ros.parameters.ConfigError` naming it) and
 at run time (an on-set callback rejects it with the reason); accepted run-time
 changes reach the node through an ``apply`` callback.
+
+What the user typed takes effect: :func:`user_overrides` re-reads the node's command
+line (:mod:`hsv_ros.ros.command_line`), so ``-p name:=value`` beats a parameter
+file's node section, and a whole number given for a double (``-p duration:=30``,
+``ros2 param set node k_V 1``) is taken as that number.
 """
 from __future__ import annotations
 
 import math
 import signal
 import sys
-from collections.abc import Callable
+import weakref
+from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 import rclpy
+import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
+from rclpy.utilities import get_default_context
 
 from hsv_ros import parameters
-from hsv_ros.parameters import SPEC_BY_NAME, ConfigError, ParamSpec
+from hsv_ros.parameters import COMMON, SPEC_BY_NAME, ConfigError, ParamSpec
+from hsv_ros.ros import command_line
 
-#: Exit codes of the node executables.
+#: Exit codes of the node executables; a run stopped by a signal exits ``128 + signal``.
 EXIT_OK, EXIT_ABORTED, EXIT_CONFIG = 0, 1, 2
 SPIN_SLICE = 1.0  #: s; see :func:`spin`
+
+#: The command line each context was initialised with (:func:`init`); rclpy keeps none.
+_context_args: weakref.WeakKeyDictionary[Any, list[str]] = weakref.WeakKeyDictionary()
+
+
+def init(args: list[str] | None = None, *, context: Any = None, domain_id: int | None = None) -> None:
+    """``rclpy.init`` that remembers ``args`` for the nodes of ``context`` (see :func:`user_overrides`)."""
+    rclpy.init(args=args, context=context, domain_id=domain_id)
+    _context_args[context if context is not None else get_default_context()] = list(
+        sys.argv if args is None else args)
+
+
+def _arguments(kwargs: dict[str, Any]) -> command_line.RosArguments:
+    """The node's ROS arguments: its context's command line (:func:`init`, else ``sys.argv``), then ``cli_args``."""
+    context = kwargs.get('context') or get_default_context()
+    global_args = _context_args.get(context, sys.argv) if kwargs.get('use_global_arguments', True) else []
+    try:
+        return command_line.parse(global_args) + command_line.parse(kwargs.get('cli_args'))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def _file_sections(path: str, node: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(/**, node)`` parameters of a parameter file, as written (rcl has read it already)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f'{path}: {exc}') from None
+
+    def section(name: str) -> dict[str, Any]:
+        body = data.get(name) if isinstance(data, dict) else None
+        values = body.get('ros__parameters') if isinstance(body, dict) else None
+        return values if isinstance(values, dict) else {}
+
+    return section(COMMON), {**section(node), **section('/' + node)}
+
+
+def coerce(name: str, value: Any) -> Any:
+    """``value`` in the type of the hsv parameter ``name``: a whole number for a double is that number.
+
+    rcl reads ``-5`` as an INTEGER and rclpy then refuses it for a DOUBLE parameter for its
+    type, not for its value; so is ``1.5e8`` in YAML 1.1 a string. Anything else is unchanged.
+    """
+    spec = SPEC_BY_NAME.get(name)
+    if spec is None or type(spec.default) is not float or isinstance(value, bool):
+        return value
+    if isinstance(value, int):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def user_overrides(node: str, names: Iterable[str], kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` for ``Node.__init__`` with the command line's values of ``names`` as parameter overrides.
+
+    Precedence as :mod:`hsv_ros.ros.command_line` says; ``parameter_overrides`` already in
+    ``kwargs`` (in-process runs, tests) win over all of them.
+
+    :param node: the node's name.
+    :param names: the parameters it declares.
+    :raises ConfigError: a ``-p node:name:=value`` for a parameter this node does not have.
+    """
+    names = set(names)
+    arguments = _arguments(kwargs)
+    values: dict[str, Any] = {}
+    node_values: dict[str, Any] = {}
+    for path in arguments.params_files:
+        common, own = _file_sections(path, node)
+        values.update(common)
+        node_values.update(own)
+    plain, qualified = arguments.for_node(node)
+    unknown = sorted(set(qualified) - names - {'use_sim_time'})
+    if unknown:
+        raise ConfigError(f'{node}: unknown parameter {unknown[0]!r} (-p {node}:{unknown[0]}:=...)')
+    merged = {**values, **node_values, **plain, **qualified}
+    overrides = [Parameter(name, value=coerce(name, merged[name])) for name in names if name in merged]
+    return {**kwargs, 'parameter_overrides': [*overrides, *(kwargs.get('parameter_overrides') or [])]}
+
+
+def check_command_line(args: list[str] | None) -> None:
+    """Refuse what would make ``rclpy.init`` fail or a node ignore a value, with one line.
+
+    Every parameter file must exist, be valid YAML and, in its hsv sections
+    (:func:`hsv_ros.parameters.load_sections`), hold only known parameters with good values.
+
+    :raises ConfigError: naming the file and key, or the bad argument.
+    """
+    try:
+        arguments = command_line.parse(sys.argv if args is None else args)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    for path in arguments.params_files:
+        parameters.load_sections(path)
+
+
+def non_defaults(values: dict[str, Any], exclude: Iterable[str] = ()) -> str:
+    """``name=value (default d)`` of every parameter in ``values`` that is not at its default, or ``''``."""
+    skip = set(exclude)
+    return ', '.join(f'{name}={value!r} (default {SPEC_BY_NAME[name].default!r})' for name, value in values.items()
+                     if name not in skip and name in SPEC_BY_NAME and value != SPEC_BY_NAME[name].default)
 
 
 def _constraints(spec: ParamSpec) -> str:
@@ -105,6 +220,10 @@ def declare_parameters(node: Node, section: str,
         if ours and apply is not None:
             apply(ours)
 
+    def convert(params: list[Parameter]) -> list[Parameter]:
+        return [Parameter(p.name, value=coerce(p.name, p.value)) if p.name in values else p for p in params]
+
+    node.add_pre_set_parameters_callback(convert)
     node.add_on_set_parameters_callback(check)
     node.add_post_set_parameters_callback(changed)
     return values
@@ -124,33 +243,41 @@ def spin(executor: Any, until: Future | None = None) -> None:
         executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE)
 
 
-def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Body of every node's ``main``: init, build, spin on an EventsExecutor, shut down.
+def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_run: bool = False) -> int:
+    """Body of every node's ``main``: check the command line, init, build, spin on an EventsExecutor, shut down.
 
     The node may offer ``finished`` (an ``rclpy.task.Future``): spinning then ends when it
     completes and ``exit_code()`` gives the exit code (an ``abort_reason`` is printed). No
     wait for acknowledgements before exit: on this machine a published sample is in
     the readers' queues when ``publish`` returns (shared memory, synchronous writes),
     while ``wait_for_all_acked`` waits for the writer's next heartbeat, up to 3 s.
-    A bad start-up parameter prints one line to stderr and gives :data:`EXIT_CONFIG`.
+    A bad start-up parameter, a missing or broken parameter file or an unknown key in an
+    hsv section of one prints one line to stderr and gives :data:`EXIT_CONFIG`.
 
-    SIGINT and SIGTERM give :data:`EXIT_OK`: rclpy's handler shuts the context down and
-    then calls Python's SIGINT handler, whose KeyboardInterrupt would land wherever Python
-    is, possibly inside a callback (the EventsExecutor then logs a FATAL); with a Python
-    handler that only notes it SIGINT ends the spin at a safe point, as SIGTERM does. A
-    SIGINT during ``rclpy.init``, before rclpy's handler exists, is noted and stops the
-    node before it is built (it used to be lost, and the node ran on).
+    SIGINT and SIGTERM end the spin at a safe point: rclpy's handler shuts the context down
+    and then calls the Python handler, which here only notes the signal (a KeyboardInterrupt
+    could land inside a callback, where the EventsExecutor logs a FATAL). A signal during
+    ``rclpy.init``, before rclpy's handler exists, is noted and stops the node before it is
+    built. A node that serves (reference, controller, recorder) exits :data:`EXIT_OK`; the
+    node that ``owns_run`` (the plant) exits ``128 + signal`` (130, 143) when the run had not
+    ended, after its ``interrupt(signum)`` said so.
 
     :return: the process exit code.
     """
     interrupted: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(signum))
-    rclpy.init(args=args)
+    previous = {sig: signal.signal(sig, lambda signum, frame: interrupted.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     executor = None
     code = EXIT_OK
     try:
-        if interrupted:  # a Ctrl-C before rclpy's own handler was in place (rclpy.init takes ~0.1 s)
+        check_command_line(args)
+        try:
+            init(args)
+        except (_rclpy.RCLError, _rclpy.RCLInvalidROSArgsError, _rclpy.UnknownROSArgsError) as exc:
+            # rcl's text ends with where in rcl it failed: ", at /project/src/...".
+            raise ConfigError(f'invalid ROS arguments: {str(exc).splitlines()[0].split(", at /")[0]}') from None
+        if interrupted:  # a signal before rclpy's own handler was in place (rclpy.init takes ~0.1 s)
             raise ExternalShutdownException()
         try:
             node = make_node()
@@ -165,7 +292,15 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         executor = EventsExecutor()
         executor.add_node(node)
         finished = getattr(node, 'finished', None)
-        spin(executor, finished)
+        try:
+            spin(executor, finished)
+        except ExternalShutdownException:
+            raise
+        except Exception:
+            # A signal's shutdown can fail a callback that was publishing at that moment.
+            if rclpy.ok() and not interrupted:
+                raise
+            raise ExternalShutdownException() from None
         if finished is not None:
             code = node.exit_code()
             if getattr(node, 'abort_reason', None):
@@ -174,12 +309,22 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         print(exc, file=sys.stderr)
         code = EXIT_CONFIG
     except (KeyboardInterrupt, ExternalShutdownException):
+        signum = interrupted[0] if interrupted else signal.SIGINT
         code = EXIT_OK
+        if owns_run:
+            finished = getattr(node, 'finished', None)
+            if finished is not None and finished.done():
+                code = node.exit_code()
+            else:
+                code = 128 + signum
+                if node is not None:
+                    node.interrupt(signum)
     finally:
         if executor is not None:
             executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code

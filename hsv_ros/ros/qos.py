@@ -14,3 +14,7 @@ SETPOINT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 #: /clock as the plant publishes it (rclpy's sim-time subscription is BEST_EFFORT depth 1).
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: The latest sample only (what the plant keeps of the reference for its outcome line).
+LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
