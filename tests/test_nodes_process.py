@@ -27,6 +27,23 @@ def test_bad_start_up_parameter_exits_with_one_line_naming_it(ros_domain_id: int
     assert 'Traceback' not in result.stderr
 
 
+@pytest.mark.parametrize(('node', 'text', 'named'), [
+    ('plant', 'hsv_plant_node:\n  ros__parameters: {duration: [1\n', 'not valid YAML: line 3'),
+    ('controller', None, 'cannot read: No such file'),
+    ('reference', 'hsv_plant_node:\n  ros__parameters: {durration: 3.0}\n', 'hsv_plant_node.durration: unknown'),
+], ids=['broken', 'missing', 'unknown_key'])
+def test_bad_params_file_exits_2_with_one_line_naming_it(ros_domain_id: int, tmp_path: Path, node: str,
+                                                        text: str | None, named: str) -> None:
+    f = tmp_path / 'params.yaml'
+    if text is not None:
+        f.write_text(text)
+    result = subprocess.run([PYTHON, '-m', MODULES[node], '--ros-args', '--params-file', str(f)],
+                            env=node_env(ros_domain_id), capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0] and str(f) in lines[0], result.stderr
+
+
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_signal_stops_a_free_running_plant_with_128_plus_the_signal(ros_domain_id: int, tmp_path: Path, sig: int) -> None:
     log = tmp_path / 'plant.log'
