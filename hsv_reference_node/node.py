@@ -5,6 +5,12 @@ generator is built on the first state, at rest at its ``V, h``, with the targets
 ``V + V_step, h + h_step``; a ``/hsv/setpoint`` (``h_cmd, V_cmd``, absolute)
 replaces the targets at run time. A state whose stamp was already answered (the
 plant asking again) gets the same reference again: the generator steps once per stamp.
+
+Setpoints are taken from any publisher: ``ros2 topic pub`` (VOLATILE, matched by a
+VOLATILE subscription only) and one that keeps its last setpoint for late joiners
+(TRANSIENT_LOCAL, whose kept sample only a TRANSIENT_LOCAL subscription gets), so the
+node subscribes with both; a TRANSIENT_LOCAL publisher's setpoint then arrives twice,
+and a message equal to the last one is a repeat, not a new setpoint.
 """
 from __future__ import annotations
 
@@ -42,7 +48,9 @@ class ReferenceNode(InputChecks, Node):
         self._reference_bytes = b''
         self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
         self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
-        self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT)
+        self._last_setpoint: tuple[object, ...] | None = None
+        for profile in (qos.SETPOINT, qos.SETPOINT_VOLATILE):
+            self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, profile)
         v = self.values
         changed = non_defaults(v, exclude=('V_step', 'h_step'))
         self.get_logger().info(f'reference at {v["control_rate_hz"]:g} Hz: steps of V {v["V_step"]:+g} m/s and '
@@ -73,6 +81,10 @@ class ReferenceNode(InputChecks, Node):
 
     def _on_setpoint(self, msg: JointState) -> None:
         # Setpoints come from an operator or a scenario, not on sim time: their stamp is not checked.
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec, tuple(msg.name), tuple(msg.position))
+        if key == self._last_setpoint:
+            return  # the same sample through the second subscription
+        self._last_setpoint = key
         try:
             self.targets = signals.setpoint_from(msg.name, msg.position)
         except signals.SignalError as exc:

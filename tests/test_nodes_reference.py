@@ -93,13 +93,17 @@ def test_repeated_stamp_is_answered_again_without_stepping_twice(harness: Harnes
     assert reference.rejected == 0
 
 
+@pytest.mark.parametrize('profile', [qos.SETPOINT, qos.SETPOINT_VOLATILE], ids=['transient_local', 'volatile'])
 @pytest.mark.parametrize('before_first_state', [True, False])
-def test_setpoint_changes_the_targets(harness: Harness, reference, before_first_state: bool) -> None:
+def test_setpoint_changes_the_targets(harness: Harness, reference, before_first_state: bool, profile) -> None:
+    """From a publisher that keeps its setpoint and from one that does not (``ros2 topic pub``'s default)."""
     targets = (4800.0, 35000.0)  # V_cmd, h_cmd: absolute
     states = [state(k) for k in range(3)]
 
     def send_setpoint() -> None:
-        harness.send(signals.TOPIC_SETPOINT, 0, signals.SETPOINT, [targets[1], targets[0]], qos=qos.SETPOINT)
+        publisher = harness.publisher(signals.TOPIC_SETPOINT, qos=profile)
+        assert harness.spin_until(lambda: publisher.get_subscription_count() > 0), 'setpoint publisher unmatched'
+        harness.send(signals.TOPIC_SETPOINT, 0, signals.SETPOINT, [targets[1], targets[0]], qos=profile)
         assert harness.spin_until(lambda: reference.targets == targets), 'setpoint not applied'
 
     if before_first_state:
@@ -120,6 +124,16 @@ def test_setpoint_changes_the_targets(harness: Harness, reference, before_first_
             ref = gen.step(PlantState(k * PERIOD * 1e-9, *values))
             assert got[k] == dict(zip(signals.REFERENCE, signals.reference_values(ref)))
     assert (reference.generator.V_cmd, reference.generator.h_cmd) == targets
+
+
+def test_setpoint_kept_by_its_publisher_is_honoured_by_a_reference_started_later(harness: Harness) -> None:
+    from hsv_reference_node.node import ReferenceNode
+
+    harness.send(signals.TOPIC_SETPOINT, 0, signals.SETPOINT, [35000.0, 4800.0], qos=qos.SETPOINT)
+    harness.settle(0.2)  # published with nobody listening
+    node = harness.add(ReferenceNode(context=harness.context))
+    assert harness.spin_until(lambda: node.targets == (4800.0, 35000.0)), 'kept setpoint not honoured'
+    assert node.rejected == 0
 
 
 def test_bad_setpoint_is_ignored(harness: Harness, reference) -> None:
