@@ -43,6 +43,7 @@ from rclpy.subscription import Subscription
 from rclpy.time import Time
 
 from hsv_ros.parameters import ConfigError
+from hsv_ros.ros import qos
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.messages import TOPIC_TYPES, message_class
 from hsv_ros.ros.node_params import run, user_overrides
@@ -51,8 +52,9 @@ NODE_NAME = 'hsv_recorder_node'
 CLOCK_TOPIC = '/clock'
 PARAMETERS = ('output', 'topics', 'compression', 'metadata')  #: what the recorder declares
 
-#: What the recorder subscribes with: every sample of a lock-step run must arrive.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+#: What the recorder subscribes with: every sample of a lock-step run must arrive (as deep as
+#: the suite's writers, :data:`hsv_ros.ros.qos.DEPTH`).
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos.DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 

@@ -45,7 +45,8 @@ def test_bad_params_file_exits_2_with_one_line_naming_it(ros_domain_id: int, tmp
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_signal_stops_a_free_running_plant_with_128_plus_the_signal(ros_domain_id: int, tmp_path: Path, sig: int) -> None:
+def test_signal_stops_a_free_running_plant_with_128_plus_the_signal(ros_domain_id: int, tmp_path: Path,
+                                                                   sig: int) -> None:
     log = tmp_path / 'plant.log'
     proc = start_node(MODULES['plant'], ros_domain_id, '--ros-args', '-p', 'lockstep:=false', '-p',
                       'peer_wait_timeout:=0.1', '-p', 'duration:=100.0', log=log)

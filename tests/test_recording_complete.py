@@ -1,0 +1,69 @@
+"""A lock-step recording is complete on every topic, /clock included, even when the recorder stalls.
+
+The recorder is a separate process frozen with SIGSTOP for the whole run (a recorder
+starved of CPU): nothing acknowledges the suite's samples until it resumes, so every
+writer must still hold them then (before: /clock lost all but its last 10).
+"""
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+from ros_fixtures import Harness, start_node, stop
+
+from hsv_ros import signals
+from hsv_ros.ros.messages import TOPIC_TYPES, message_class, stamp_ns
+
+pytest_plugins = ['ros_fixtures']  # the harness fixture
+
+STEPS = 1000  #: well beyond the old /clock depth (10) and state depth (100)
+
+
+def recorded_stamps(path: Path) -> dict[str, set[int]]:
+    """Distinct header stamps per topic, read with the ``mcap`` package and rclpy's deserializer."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    out: dict[str, set[int]] = {}
+    with open(path, 'rb') as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            msg = deserialize_message(message.data, message_class(TOPIC_TYPES[channel.topic]))
+            stamp = msg.clock if channel.topic == signals.TOPIC_CLOCK else msg.header.stamp
+            out.setdefault(channel.topic, set()).add(stamp_ns(stamp))
+    return out
+
+
+def test_a_stalled_recorder_loses_nothing_in_lockstep(harness: Harness, ros_domain_id: int, tmp_path: Path) -> None:
+    from rclpy.parameter import Parameter
+
+    from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PlantNode
+    from hsv_reference_node.node import ReferenceNode
+
+    output = tmp_path / 'run.mcap'
+    recorder = start_node('hsv_recorder_node.node', ros_domain_id, '--ros-args', '-p', f'output:={output}',
+                          '-p', 'use_sim_time:=true', log=tmp_path / 'recorder.log')
+    try:
+        harness.add(ReferenceNode(context=harness.context))
+        harness.add(ControllerNode(context=harness.context))
+        plant = harness.add(PlantNode(context=harness.context, state_subscribers=3, parameter_overrides=[
+            Parameter('duration', value=STEPS / 100.0), Parameter('peer_wait_timeout', value=20.0)]))
+        assert harness.spin_until(lambda: plant.k > 0 or plant.finished.done(), 30.0), 'the run did not start'
+        recorder.send_signal(signal.SIGSTOP)
+        try:
+            assert harness.spin_until(plant.finished.done, 60.0), 'the run did not end'
+        finally:
+            recorder.send_signal(signal.SIGCONT)
+        assert plant.exit_code() == 0 and plant.k == STEPS
+        harness.settle(1.0)  # the recorder catches up: the writers re-send what it has not acknowledged
+        recorder.send_signal(signal.SIGINT)
+        assert stop(recorder) == 0, (tmp_path / 'recorder.log').read_text()
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait()
+    every = {k * plant.period_ns for k in range(STEPS)}
+    stamps = recorded_stamps(output)
+    for topic in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+                  signals.TOPIC_INTERNALS):
+        assert stamps.get(topic) == every, f'{topic}: {len(every - stamps.get(topic, set()))} stamps missing'
