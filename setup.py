@@ -16,6 +16,8 @@ setup(
         ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
     install_requires=['setuptools'],
+    # colcon test runs pytest only for a package that declares it (else unittest: "Ran 0 tests").
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='hsv_ros developers',
     maintainer_email='hsv_ros@example.com',

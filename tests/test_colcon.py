@@ -29,6 +29,9 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """``colcon build`` of a copy of the repository; the install base."""
     if not COLCON.exists() or shutil.which('git') is None:
         pytest.skip('colcon or git not available')
+    toplevel = subprocess.run(['git', 'rev-parse', '--show-toplevel'], cwd=REPO, capture_output=True, text=True)
+    if toplevel.returncode != 0 or Path(toplevel.stdout.strip()).resolve() != REPO.resolve():
+        pytest.skip('not a git checkout of hsv_ros (e.g. under colcon test): nothing to copy from')
     base = tmp_path_factory.mktemp('colcon')
     for name in sources():
         target = base / 'src' / name
@@ -72,6 +75,27 @@ def test_install_layout(install: Path) -> None:
     assert (prefix / 'share' / 'hsv_ros' / 'config' / 'fastdds.xml').is_file()
     assert (prefix / 'share' / 'hsv_ros' / 'launch' / 'sil.launch.py').is_file()
     assert (prefix / 'share' / 'hsv_ros' / 'package.xml').is_file()
+
+
+def test_colcon_test_runs_pytest_and_test_result_counts_it(install: Path) -> None:
+    """``colcon test`` uses pytest (not unittest's "Ran 0 tests"); a tiny selection keeps it fast here."""
+    import re
+
+    base = install.parent
+    selection = 'tests/test_parameters.py'
+    env = {**os.environ, 'AMENT_PREFIX_PATH': str(VENV)}
+    result = subprocess.run([str(COLCON), '--log-base', str(base / 'log'), 'test', '--packages-select', 'hsv_ros',
+                             '--base-paths', str(base / 'src'), '--build-base', str(base / 'build'),
+                             '--install-base', str(install), '--test-result-base', str(base / 'test_results'),
+                             '--pytest-args', selection], cwd=base, env=env, capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = subprocess.run([str(COLCON), 'test-result', '--test-result-base', str(base / 'test_results'),
+                              '--verbose'], cwd=base, capture_output=True, text=True, timeout=60).stdout
+    collected = subprocess.run([sys.executable, '-m', 'pytest', '--collect-only', '-q', selection], cwd=REPO,
+                               capture_output=True, text=True, timeout=120).stdout
+    expected = int(re.search(r'(\d+) tests? collected', collected).group(1))
+    assert f'Summary: {expected} tests, 0 errors, 0 failures, 0 skipped' in summary, summary
 
 
 def test_installed_package_is_what_the_executables_import(install: Path, ros_domain_id: int) -> None:
