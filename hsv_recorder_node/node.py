@@ -14,7 +14,16 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
   EventsExecutor cannot call a callback with the message info that carries the
   source timestamp, and the sample's own time travels in its header anyway;
 - on SIGINT/SIGTERM or :meth:`RecorderNode.close` it takes what DDS already
-  delivered but no callback has handled yet, then finishes the file.
+  delivered but no callback has handled yet, then finishes the file;
+- how the run was made: unless its caller attaches the run's records (``metadata``
+  file, :meth:`RecorderNode.add_metadata`), it reads the parameters of the plant,
+  reference and controller through their parameter services once they are discovered
+  (as ``ros2 param dump`` does) and writes the records ``hsv sil`` writes
+  (:func:`hsv_ros.ros.run_bag.run_metadata`, engine ``nodes``), so ``hsv info`` and
+  ``hsv replay --verify-controller`` work on any recording of a suite run;
+- ``hsv_recording`` at the end: per topic messages, stamps and missing stamps, and
+  ``complete`` (``true`` when every stamp of the plant's run, t = 0 to its last
+  state, is in every topic's recording).
 
 Parameters: ``output`` (file; default ``hsv_<UTC time>.mcap``), ``topics`` (default:
 every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
@@ -35,22 +44,30 @@ from typing import Any
 import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.clock import ClockType
+from rcl_interfaces.srv import GetParameters
+from rclpy.client import Client
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
+from rclpy.task import Future
 from rclpy.time import Time
 
-from hsv_ros.parameters import ConfigError
+from hsv_ros import components, signals
+from hsv_ros.parameters import NODES, ConfigError, specs_for
 from hsv_ros.ros import qos
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.messages import TOPIC_TYPES, message_class
 from hsv_ros.ros.node_params import run, user_overrides
+from hsv_ros.ros.run_bag import PARAMETERS_RECORD, parameters_from_metadata, run_metadata
 
 NODE_NAME = 'hsv_recorder_node'
 CLOCK_TOPIC = '/clock'
 PARAMETERS = ('output', 'topics', 'compression', 'metadata')  #: what the recorder declares
+READ_PERIOD = 0.1  #: s (steady clock) between looks for the suite's parameter services
+ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
 
 #: What the recorder subscribes with: every sample of a lock-step run must arrive (as deep as
 #: the suite's writers, :data:`hsv_ros.ros.qos.DEPTH`).
@@ -96,8 +113,18 @@ class RecorderNode(Node):
             self._bag = BagWriter(output, compression=compression)
         except BagError as exc:
             raise ConfigError(f'{NODE_NAME}: output: {exc}') from None
+        self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
+        self._peer_values: dict[str, dict[str, Any]] = {}
+        self._queries: dict[str, Future] = {}
+        self._param_clients: dict[str, Client] = {}
+        self._read_timer = None
         for name, data in records.items():
-            self._bag.add_metadata(name, data)
+            self.add_metadata(name, data)
+        if self._run_values is None:
+            self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters')
+                                   for node in NODES}
+            self._read_timer = self.create_timer(READ_PERIOD, self._read_parameters,
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._counts = dict.fromkeys(topics, 0)
         self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
         self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
@@ -130,8 +157,50 @@ class RecorderNode(Node):
         return dict(self._counts)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        """Attach an MCAP metadata record (e.g. :func:`hsv_ros.ros.run_bag.run_metadata`); on disk at once."""
+        """Attach an MCAP metadata record (e.g. :func:`hsv_ros.ros.run_bag.run_metadata`); on disk at once.
+
+        The run's ``hsv_parameters`` record given here replaces reading the nodes' parameters.
+        """
         self._bag.add_metadata(name, data)
+        if name == PARAMETERS_RECORD:
+            self._run_values = parameters_from_metadata({name: data})
+            self._stop_reading()
+
+    def _stop_reading(self) -> None:
+        if self._read_timer is not None:
+            self.destroy_timer(self._read_timer)
+            self._read_timer = None
+        for client in self._param_clients.values():
+            self.destroy_client(client)
+        self._param_clients = {}
+        self._queries = {}
+
+    def _read_parameters(self) -> None:
+        """Ask every discovered suite node for its parameters, once; write the records when all answered."""
+        for node, client in self._param_clients.items():
+            if node in self._peer_values or node in self._queries or not client.service_is_ready():
+                continue
+            request = GetParameters.Request(names=[spec.name for spec in specs_for(node)])
+            self._queries[node] = future = client.call_async(request)
+            future.add_done_callback(partial(self._got_parameters, node))
+
+    def _got_parameters(self, node: str, future: Future) -> None:
+        if node not in self._queries:
+            return  # reading was stopped meanwhile
+        names = [spec.name for spec in specs_for(node)]
+        self._peer_values[node] = {name: parameter_value_to_python(value)
+                                   for name, value in zip(names, future.result().values)}
+        if len(self._peer_values) < len(NODES):
+            return
+        values = {k: v for node in NODES for k, v in self._peer_values[node].items()}
+        rates = {node: self._peer_values[node]['control_rate_hz'] for node in NODES}
+        if len(set(rates.values())) > 1:
+            self.get_logger().warning('the nodes run at different control rates: '
+                                      + ', '.join(f'{n} {r:g} Hz' for n, r in rates.items()))
+        for name, data in run_metadata(values, ENGINE, values['uncertainty_case'], '').items():
+            self.add_metadata(name, data)
+        self.get_logger().info(f'run parameters read from {", ".join(NODES)}: {values["uncertainty_case"]}, '
+                               f'{values["duration"]:g} s')
 
     def records(self, topic: str) -> bool:
         """``topic`` is one of the recorded topics."""
@@ -233,10 +302,13 @@ class RecorderNode(Node):
                 self._receive(topic, taken[0])
             self.destroy_subscription(subscription)
         self._recording = {}
+        self._stop_reading()
         gaps = self.gaps()
+        complete, why = self._completeness(gaps)
         self._bag.add_metadata('hsv_recording', {
-            topic: f'{self._counts[topic]} messages, {len(set(self._stamps[topic]))} stamps, {gaps[topic]} missing'
-            for topic in self._counts})
+            **{topic: f'{self._counts[topic]} messages, {len(set(self._stamps[topic]))} stamps, '
+                      f'{gaps[topic]} missing' for topic in self._counts},
+            'complete': 'true' if complete else 'false', 'completeness': why})
         self._bag.close()
         # After SIGINT the context (and with it /rosout) is gone: then say it on the console only.
         logger = self.get_logger() if self.context.ok() else rclpy.logging.get_logger(f'{NODE_NAME}.console')
@@ -245,6 +317,26 @@ class RecorderNode(Node):
         if lost:
             logger.warning('stamps missing (dropped or never sent): '
                            + ', '.join(f'{t}: {n}' for t, n in lost.items()))
+        if not complete:
+            logger.warning(f'recording incomplete: {why}')
+
+    def _completeness(self, gaps: dict[str, int]) -> tuple[bool, str]:
+        """Whether every stamp of the run, t = 0 to the plant's last state, is in every recorded topic."""
+        if self._run_values is None:
+            return False, 'run parameters unknown (the plant, reference or controller never answered)'
+        p = {name: self._run_values[name] for name in ('duration', 'control_rate_hz') if name in self._run_values}
+        steps = components.step_count(p)
+        final_ns = (steps - 1) * components.control_period_ns(p)
+        for topic, stamps in self._stamps.items():
+            if topic == signals.TOPIC_SETPOINT:
+                continue
+            if not stamps:
+                return False, f'{topic}: nothing recorded'
+            first, last = min(stamps), max(stamps)
+            if first != 0 or last != final_ns or gaps[topic]:
+                return False, (f'{topic}: stamps {first * 1e-9:g} to {last * 1e-9:g} s with {gaps[topic]} missing, '
+                               f'expected 0 to {final_ns * 1e-9:g} s ({steps} steps)')
+        return True, f'every topic holds all {steps} steps'
 
     def destroy_node(self) -> None:
         self.close()

@@ -4,7 +4,12 @@
 
 The plant owns simulation time and ends the run; its exit shuts the launch down.
 With ``record:=true`` the plant also waits for the recorder's subscription, so the
-recording starts with the first state.
+recording starts with the first state, and the recorder reads every node's
+parameters into the file.
+
+Launch arguments reach the nodes as node-qualified ``-p node:name:=value`` rules,
+which beat the parameter file's sections (``parameters=[{...}]`` would land under
+``/**``, which a file's node section beats).
 """
 from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
 from launch.conditions import IfCondition
@@ -12,22 +17,27 @@ from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
 from launch import LaunchDescription
+
+PLANT, REFERENCE, CONTROLLER, RECORDER = ('hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node',
+                                          'hsv_recorder_node')
+
+
+def rule(node: str, name: str) -> list:
+    """``-p node:name:=<launch argument name>``."""
+    return ['-p', [f'{node}:{name}:=', LaunchConfiguration(name)]]
 
 
 def generate_launch_description() -> LaunchDescription:
     params_file = LaunchConfiguration('params_file')
     record = LaunchConfiguration('record')
     plant = Node(
-        package='hsv_ros', executable='hsv_plant_node', name='hsv_plant_node', output='screen',
+        package='hsv_ros', executable=PLANT, name=PLANT, output='screen',
         arguments=['--state-subscribers', PythonExpression(["'3' if '", record, "'.lower() == 'true' else '2'"])],
-        parameters=[params_file, {
-            'uncertainty_case': LaunchConfiguration('uncertainty_case'),
-            'duration': ParameterValue(LaunchConfiguration('duration'), value_type=float),
-        }])
+        parameters=[params_file],
+        ros_arguments=[*rule(PLANT, 'uncertainty_case'), *rule(PLANT, 'duration')])
     return LaunchDescription([
         DeclareLaunchArgument('params_file', description='ROS 2 parameter file of the suite',
                               default_value=PathJoinSubstitution([FindPackageShare('hsv_ros'), 'config',
@@ -40,13 +50,10 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('output', default_value='hsv_sil.mcap', description='MCAP file when record:=true'),
         plant,
         # Reference and controller take their time from the stamps of their inputs: no /clock needed.
-        Node(package='hsv_ros', executable='hsv_reference_node', name='hsv_reference_node', output='screen',
-             parameters=[params_file]),
-        Node(package='hsv_ros', executable='hsv_controller_node', name='hsv_controller_node', output='screen',
-             parameters=[params_file]),
-        Node(package='hsv_ros', executable='hsv_recorder_node', name='hsv_recorder_node', output='screen',
-             condition=IfCondition(record),
-             parameters=[{'output': LaunchConfiguration('output'), 'use_sim_time': True}]),
+        Node(package='hsv_ros', executable=REFERENCE, name=REFERENCE, output='screen', parameters=[params_file]),
+        Node(package='hsv_ros', executable=CONTROLLER, name=CONTROLLER, output='screen', parameters=[params_file]),
+        Node(package='hsv_ros', executable=RECORDER, name=RECORDER, output='screen', condition=IfCondition(record),
+             ros_arguments=[*rule(RECORDER, 'output'), '-p', f'{RECORDER}:use_sim_time:=true']),
         RegisterEventHandler(OnProcessExit(target_action=plant,
                                            on_exit=[EmitEvent(event=Shutdown(reason='the plant ended the run'))])),
     ])

@@ -55,7 +55,9 @@ def _check_recording(path: Path, values: dict, steps: int) -> None:
         assert {t: i.count for t, i in bag.topics.items()} == dict.fromkeys(
             (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
              signals.TOPIC_INTERNALS), steps)
-        assert all(v.endswith(' 0 missing') for v in bag.metadata['hsv_recording'].values())
+        recording = bag.metadata['hsv_recording']
+        assert all(recording[t].endswith(' 0 missing') for t in bag.topics)
+        assert recording['complete'] == 'true', recording['completeness']
         assert bag.metadata['hsv_run']['engine'] == 'inproc'
     direct = simulate(values)
     store = get_typestore(Stores.ROS2_JAZZY)

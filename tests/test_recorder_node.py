@@ -211,8 +211,12 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
 
 def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -> None:
     """A free run may drop samples: the recorder counts the holes and says so in the file."""
+    from hsv_ros.ros.run_bag import run_metadata
+
     path = tmp_path / 'gappy.mcap'
     rec = recorder(ros_context, path)
+    for name, data in run_metadata({'duration': 0.1}, 'inproc', 'nominal', '').items():  # a run of 10 steps
+        rec.add_metadata(name, data)
     source = rclpy.create_node('state_source', context=ros_context)
     executor = EventsExecutor(context=ros_context)
     sent = [0, 1, 2, 5, 6, 9]  # steps 3, 4, 7 and 8 never published
@@ -231,4 +235,7 @@ def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -
         source.destroy_node()
         rec.destroy_node()
     with BagReader(path) as bag:
-        assert bag.metadata['hsv_recording'][TOPIC_STATE] == '6 messages, 6 stamps, 4 missing'
+        recording = bag.metadata['hsv_recording']
+    assert recording[TOPIC_STATE] == '6 messages, 6 stamps, 4 missing'
+    assert recording['complete'] == 'false' and '4 missing, expected 0 to 0.09 s (10 steps)' in recording[
+        'completeness']

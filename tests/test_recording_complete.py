@@ -1,8 +1,10 @@
-"""A lock-step recording is complete on every topic, /clock included, even when the recorder stalls.
+"""A recorder started on its own: complete on every topic, /clock included, and it knows the run.
 
 The recorder is a separate process frozen with SIGSTOP for the whole run (a recorder
 starved of CPU): nothing acknowledges the suite's samples until it resumes, so every
-writer must still hold them then (before: /clock lost all but its last 10).
+writer must still hold them then (before: /clock lost all but its last 10). Nobody
+tells it the run's parameters: it reads them from the nodes' parameter services, so
+the file serves ``hsv replay --verify-controller``.
 """
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ def recorded_stamps(path: Path) -> dict[str, set[int]]:
     return out
 
 
-def test_a_stalled_recorder_loses_nothing_in_lockstep(harness: Harness, ros_domain_id: int, tmp_path: Path) -> None:
+def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_parameters(harness: Harness, ros_domain_id: int, tmp_path: Path) -> None:
     from rclpy.parameter import Parameter
 
     from hsv_controller_node.node import ControllerNode
@@ -47,7 +49,8 @@ def test_a_stalled_recorder_loses_nothing_in_lockstep(harness: Harness, ros_doma
         harness.add(ReferenceNode(context=harness.context))
         harness.add(ControllerNode(context=harness.context))
         plant = harness.add(PlantNode(context=harness.context, state_subscribers=3, parameter_overrides=[
-            Parameter('duration', value=STEPS / 100.0), Parameter('peer_wait_timeout', value=20.0)]))
+            Parameter('duration', value=STEPS / 100.0), Parameter('peer_wait_timeout', value=20.0),
+            Parameter('uncertainty_case', value='minus40')]))
         assert harness.spin_until(lambda: plant.k > 0 or plant.finished.done(), 30.0), 'the run did not start'
         recorder.send_signal(signal.SIGSTOP)
         try:
@@ -67,3 +70,16 @@ def test_a_stalled_recorder_loses_nothing_in_lockstep(harness: Harness, ros_doma
     for topic in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
                   signals.TOPIC_INTERNALS):
         assert stamps.get(topic) == every, f'{topic}: {len(every - stamps.get(topic, set()))} stamps missing'
+
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.replay import verify_controller
+    from hsv_ros.ros.run_bag import parameters_from_metadata
+
+    with BagReader(output) as bag:
+        meta = bag.metadata
+    assert meta['hsv_run']['engine'] == 'nodes' and meta['hsv_run']['uncertainty_case'] == 'minus40'
+    values = parameters_from_metadata(meta)
+    assert values['duration'] == STEPS / 100.0 and values['k_V'] == 0.08
+    assert meta['hsv_recording']['complete'] == 'true', meta['hsv_recording']
+    result = verify_controller(output, domain_id=ros_domain_id)
+    assert result.ok and result.steps == STEPS
