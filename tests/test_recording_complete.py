@@ -35,7 +35,8 @@ def recorded_stamps(path: Path) -> dict[str, set[int]]:
     return out
 
 
-def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_parameters(harness: Harness, ros_domain_id: int, tmp_path: Path) -> None:
+def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_parameters(
+        harness: Harness, ros_domain_id: int, tmp_path: Path) -> None:
     from rclpy.parameter import Parameter
 
     from hsv_controller_node.node import ControllerNode
