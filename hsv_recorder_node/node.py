@@ -20,7 +20,10 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
   reference and controller through their parameter services once they are discovered
   (as ``ros2 param dump`` does) and writes the records ``hsv sil`` writes
   (:func:`hsv_ros.ros.run_bag.run_metadata`, engine ``nodes``), so ``hsv info`` and
-  ``hsv replay --verify-controller`` work on any recording of a suite run;
+  ``hsv replay --verify-controller`` work on any recording of a suite run. It
+  subscribes once it has them (at most ``parameter_wait`` s later): a plant that waits
+  for the recorder's subscription, as the launch file's does, is then still there to
+  be asked (a short lock-step run is over in a fraction of a second);
 - ``hsv_recording`` at the end: per topic messages, stamps and missing stamps, and
   ``complete`` (``true`` when every stamp of the plant's run, t = 0 to its last
   state, is in every topic's recording).
@@ -65,7 +68,7 @@ from hsv_ros.ros.run_bag import PARAMETERS_RECORD, parameters_from_metadata, run
 
 NODE_NAME = 'hsv_recorder_node'
 CLOCK_TOPIC = '/clock'
-PARAMETERS = ('output', 'topics', 'compression', 'metadata')  #: what the recorder declares
+PARAMETERS = ('output', 'topics', 'compression', 'metadata', 'parameter_wait')  #: what the recorder declares
 READ_PERIOD = 0.1  #: s (steady clock) between looks for the suite's parameter services
 ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
 
@@ -104,6 +107,9 @@ class RecorderNode(Node):
         compression = self._declare('compression', 'zstd', 'Chunk compression: zstd, lz4 or none.')
         metadata = self._declare('metadata', '', 'YAML file of MCAP metadata records to attach '
                                  '({record name: {key: value}}), e.g. how the run was made; empty for none.')
+        self._parameter_wait = float(self._declare(
+            'parameter_wait', 10.0, 'Without metadata: s to wait for the parameters of the plant, reference and '
+            'controller before recording (0: record at once; they are read when they come).'))
         unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:
             raise ConfigError(f'{NODE_NAME}: cannot record {", ".join(unknown)}: type unknown '
@@ -113,18 +119,15 @@ class RecorderNode(Node):
             self._bag = BagWriter(output, compression=compression)
         except BagError as exc:
             raise ConfigError(f'{NODE_NAME}: output: {exc}') from None
+        self._topics = topics
+        self._recording: dict[str, Subscription] = {}
+        self._closed = False
         self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
         self._peer_values: dict[str, dict[str, Any]] = {}
         self._queries: dict[str, Future] = {}
         self._param_clients: dict[str, Client] = {}
         self._read_timer = None
-        for name, data in records.items():
-            self.add_metadata(name, data)
-        if self._run_values is None:
-            self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters')
-                                   for node in NODES}
-            self._read_timer = self.create_timer(READ_PERIOD, self._read_parameters,
-                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._read_deadline = time.monotonic() + self._parameter_wait
         self._counts = dict.fromkeys(topics, 0)
         self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
         self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
@@ -133,11 +136,28 @@ class RecorderNode(Node):
         self._on_sim_time = self._ros_clock.ros_time_is_active
         self._clock_recorded = CLOCK_TOPIC in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
-        self._recording: dict[str, Subscription] = {
+        for name, data in records.items():
+            self.add_metadata(name, data)
+        if self._run_values is None:
+            self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters')
+                                   for node in NODES}
+            self._read_timer = self.create_timer(READ_PERIOD, self._read_parameters,
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+            if self._parameter_wait > 0:
+                self.get_logger().info(f'recording to {self._bag.path} once {", ".join(NODES)} have told '
+                                       f'their parameters (at most {self._parameter_wait:g} s)')
+            else:
+                self._subscribe()
+
+    def _subscribe(self) -> None:
+        """Start recording (once)."""
+        if self._recording or self._closed:
+            return
+        self._recording = {
             topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
                                             partial(self._receive, topic), RECORD_QOS, raw=True)
-            for topic in topics}
-        self.get_logger().info(f'recording {len(topics)} topics to {self._bag.path}')
+            for topic in self._topics}
+        self.get_logger().info(f'recording {len(self._topics)} topics to {self._bag.path}')
 
     def _declare(self, name: str, default: Any, description: str) -> Any:
         descriptor = ParameterDescriptor(description=description, read_only=True)
@@ -165,6 +185,7 @@ class RecorderNode(Node):
         if name == PARAMETERS_RECORD:
             self._run_values = parameters_from_metadata({name: data})
             self._stop_reading()
+            self._subscribe()
 
     def _stop_reading(self) -> None:
         if self._read_timer is not None:
@@ -177,6 +198,11 @@ class RecorderNode(Node):
 
     def _read_parameters(self) -> None:
         """Ask every discovered suite node for its parameters, once; write the records when all answered."""
+        if not self._recording and time.monotonic() > self._read_deadline:
+            missing = ', '.join(n for n in NODES if n not in self._peer_values)
+            self.get_logger().warning(f'no parameters from {missing} after {self._parameter_wait:g} s: '
+                                      'recording without them for now')
+            self._subscribe()
         for node, client in self._param_clients.items():
             if node in self._peer_values or node in self._queries or not client.service_is_ready():
                 continue
@@ -294,8 +320,9 @@ class RecorderNode(Node):
 
     def close(self) -> None:
         """Record what DDS already delivered, stop subscribing and finish the file. Idempotent."""
-        if not self._recording:
+        if self._closed:
             return
+        self._closed = True
         for topic, subscription in self._recording.items():
             # Taking directly works after the context shut down (SIGINT), when no executor spins any more.
             while (taken := subscription.handle.take_message(subscription.msg_type, True)) is not None:

@@ -98,6 +98,43 @@ def test_colcon_test_runs_pytest_and_test_result_counts_it(install: Path) -> Non
     assert f'Summary: {expected} tests, 0 errors, 0 failures, 0 skipped' in summary, summary
 
 
+LAUNCH = """
+import sys
+from launch import LaunchDescription, LaunchService
+from launch.actions import IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+from launch_ros.substitutions import FindPackageShare
+from launch.substitutions import PathJoinSubstitution
+
+service = LaunchService()
+service.include_launch_description(LaunchDescription([IncludeLaunchDescription(
+    PythonLaunchDescriptionSource(PathJoinSubstitution([FindPackageShare('hsv_ros'), 'launch', 'sil.launch.py'])),
+    launch_arguments=[a.split(':=', 1) for a in sys.argv[1:]])]))
+sys.exit(service.run())
+"""
+
+
+def test_launch_arguments_take_effect(install: Path, ros_domain_id: int, tmp_path: Path) -> None:
+    """``ros2 launch hsv_ros sil.launch.py uncertainty_case:=minus40 duration:=0.5 record:=true``, through
+    launch's own LaunchService: the plant flies what was asked and the recording says so."""
+    pytest.importorskip('launch_ros', reason='launch and launch_ros are not installed (no wheels)')
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.run_bag import parameters_from_metadata
+
+    output = tmp_path / 'launched.mcap'
+    result = subprocess.run([sys.executable, '-c', LAUNCH, 'uncertainty_case:=minus40', 'duration:=0.5',
+                             'record:=true', f'output:={output}'], env=installed_env(install, ros_domain_id),
+                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    log = result.stdout + result.stderr
+    assert result.returncode == 0, log
+    assert 'flying minus40 for 0.5 s at 100 Hz (50 steps)' in log, log
+    with BagReader(output) as bag:
+        meta, states = bag.metadata, bag.topics['/hsv/state'].count
+    values = parameters_from_metadata(meta)
+    assert (values['uncertainty_case'], values['duration'], states) == ('minus40', 0.5, 50)
+    assert meta['hsv_recording']['complete'] == 'true', meta['hsv_recording']
+
+
 def test_installed_package_is_what_the_executables_import(install: Path, ros_domain_id: int) -> None:
     env = installed_env(install, ros_domain_id)
     code = 'import hsv_ros, hsv_plant_node.node; print(hsv_ros.__file__)'

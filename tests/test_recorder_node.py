@@ -60,7 +60,8 @@ def recorded_states(path: Path) -> list[tuple[int, list[float]]]:
 
 def recorder(context: Context, path: Path) -> RecorderNode:
     return RecorderNode(context=context, parameter_overrides=[
-        Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK])])
+        Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK]),
+        Parameter('parameter_wait', value=0.0)])  # no suite here: record at once
 
 
 def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> None:
@@ -139,7 +140,7 @@ def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context:
     path = tmp_path / 'sim.mcap'
     rec = RecorderNode(context=ros_context, parameter_overrides=[
         Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK]),
-        Parameter('use_sim_time', value=True)])
+        Parameter('use_sim_time', value=True), Parameter('parameter_wait', value=0.0)])
     source = rclpy.create_node('clock_source', context=ros_context)
     executor = EventsExecutor(context=ros_context)
     try:
@@ -178,7 +179,8 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
                                                         ros_domain_id: int, tmp_path: Path) -> None:
     path, count = tmp_path / 'process.mcap', 90  # within the publisher's depth; the signal lands mid-stream
     process = subprocess.Popen(
-        [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p', f'output:={path}'],
+        [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p', f'output:={path}',
+         '-p', 'parameter_wait:=0.0'],
         env={**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)}, cwd=CHECKOUT, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
     source = rclpy.create_node('state_source', context=ros_context)
