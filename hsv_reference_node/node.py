@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -49,8 +50,12 @@ class ReferenceNode(InputChecks, Node):
         self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
         self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
         self._last_setpoint: tuple[object, ...] | None = None
-        for profile in (qos.SETPOINT, qos.SETPOINT_VOLATILE):
-            self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, profile)
+        # The TRANSIENT_LOCAL one would warn of every VOLATILE publisher ("no messages will be
+        # received"), which the VOLATILE one does receive: only the other one may warn.
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
+        self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT,
+                                 event_callbacks=quiet)
+        self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT_VOLATILE)
         v = self.values
         changed = non_defaults(v, exclude=('V_step', 'h_step'))
         self.get_logger().info(f'reference at {v["control_rate_hz"]:g} Hz: steps of V {v["V_step"]:+g} m/s and '
