@@ -17,7 +17,9 @@
    included) and the stepping alone (first state to last) count.
 4. Bounds: ``direct / (direct + floor)`` per period, within a repetition, is the
    best ratio any rclpy implementation of the contract could reach on this machine.
-5. Free-run at 1x real time: command latency (stamp age at the plant) and missed deadlines.
+5. Free-run at 1x real time: command latency (stamp age at the plant), missed and late
+   commands, on the machine as it is ("idle") and with :data:`BUSY` processes spinning
+   a core each ("loaded": what a few CLI tools or a build beside the suite do).
 
 Results go to ``bench/results/<date>-<host>.json``.
 
@@ -32,6 +34,7 @@ import os
 import platform
 import socket
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -52,6 +55,8 @@ from hsv_ros.simulation import simulate
 TARGETS = {'inproc_recorded_vs_direct': 0.7, 'processes_vs_direct': 0.4, 'direct_rtf': 50.0}
 #: Messages a recorder writes per lock-step period (/clock, state, reference, command, internals).
 RECORDED_PER_PERIOD = 5
+#: Busy processes beside a "loaded" free run (the 2 cores of these machines).
+BUSY = 2
 
 RESULTS = Path(__file__).resolve().parent / 'results'
 
@@ -187,15 +192,23 @@ def bounds(direct_us: float, floor_us: dict[str, float], mcap_us: float) -> dict
             'processes_vs_direct': direct_us / (direct_us + floor_us['processes'])}
 
 
-def free_run(duration: float) -> dict[str, Any]:
-    """Free-run at 1x real time: the plant's latency statistics."""
+def free_run(duration: float, busy: int = 0) -> dict[str, Any]:
+    """Free-run at 1x real time with ``busy`` processes spinning beside it: the plant's latency statistics."""
     from hsv_ros.ros import sil
     values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration,
               'lockstep': False, 'real_time_factor': 1.0}
-    t0 = time.perf_counter()
-    record = sil.run_inproc(values)
-    stats = dict(record.meta.get('free_run_stats') or {})
-    stats['wall_time_s'] = time.perf_counter() - t0
+    load = os.getloadavg()[0]
+    spinners = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(busy)]
+    try:
+        t0 = time.perf_counter()
+        record = sil.run_inproc(values)
+        stats = dict(record.meta.get('free_run_stats') or {})
+        stats['wall_time_s'] = time.perf_counter() - t0
+    finally:
+        for spinner in spinners:
+            spinner.kill()
+            spinner.wait()
+    stats.update(busy_processes=busy, load_average_before=load)
     return stats
 
 
@@ -258,12 +271,15 @@ def table(r: dict[str, Any]) -> str:
         if key in TARGETS:
             text += f'; {_met(r["ratios"][key], TARGETS[key])}'
         rows.append((f'ratio: {label}', text))
-    if fr.get('latency_median') is not None:
-        rows.append(('free-run 1x: command latency (stamp age at the plant) median / p99 / max',
-                     f'{fr["latency_median"] * 1e6:.0f} / {fr["latency_p99"] * 1e6:.0f} / '
-                     f'{fr["latency_max"] * 1e6:.0f} us'))
-        rows.append(('free-run 1x: missed deadlines (no command by the next step) / late commands',
-                     f'{fr["missed"]} / {fr["late"]} of {fr["steps"]} steps'))
+    for key, label in (('idle', 'idle'), ('loaded', f'{BUSY} busy processes')):
+        run = fr.get(key, {})
+        if run.get('latency_median') is None:
+            continue
+        rows.append((f'free-run 1x, {label}: command latency (stamp age at the plant) median / p99 / max',
+                     f'{run["latency_median"] * 1e6:.0f} / {run["latency_p99"] * 1e6:.0f} / '
+                     f'{run["latency_max"] * 1e6:.0f} us (load average before {run["load_average_before"]:.1f})'))
+        rows.append((f'free-run 1x, {label}: missed deadlines (no command by the next step) / late commands',
+                     f'{run["missed"]} / {run["late"]} of {run["steps"]} steps'))
     width = max(len(a) for a, _ in rows)
     lines = [f'| {"measurement".ljust(width)} | median (min-max) |', f'|{"-" * (width + 2)}|---|']
     lines += [f'| {a.ljust(width)} | {b} |' for a, b in rows]
@@ -293,8 +309,8 @@ def main(argv: list[str] | None = None) -> int:
     results['compute'] = compute_costs(size['compute'])
     print('throughput', file=sys.stderr)
     results['throughput'] = th = throughput(size['duration'], size['reps'], size['warmup'], size['periods'])
-    print('free run', file=sys.stderr)
-    results['free_run'] = free_run(size['free_run'])
+    print('free run, idle and loaded', file=sys.stderr)
+    results['free_run'] = {'idle': free_run(size['free_run']), 'loaded': free_run(size['free_run'], BUSY)}
     results.update({f'{name}_rtf': th[name]['rtf']['median'] for name in ENGINES})
     results['ratios'] = th['ratios']
     results['stepping_ratios'] = th['stepping_ratios']

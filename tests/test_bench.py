@@ -25,6 +25,8 @@ def test_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
     assert data['transport']['two_processes_events_raw']['median'] > 0
     assert all(data['floor'][k]['median'] > 0 for k in ('inproc', 'inproc_recorder', 'processes'))
     assert '| throughput: direct engine' in result.stdout and '| floor: same, 3 processes' in result.stdout
+    assert [data['free_run'][k]['busy_processes'] for k in ('idle', 'loaded')] == [0, 2]
+    assert all(data['free_run'][k]['steps'] > 0 for k in ('idle', 'loaded'))
 
 
 def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path) -> None:
