@@ -29,7 +29,7 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
   state, is in every topic's recording).
 
 Parameters: ``output`` (file; default ``hsv_<UTC time>.mcap``), ``topics`` (default:
-every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
+every topic of :data:`hsv_ros.ros.topics.TOPICS`), ``compression``
 (``zstd``, ``lz4`` or ``none``).
 """
 from __future__ import annotations
@@ -53,29 +53,22 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.task import Future
 from rclpy.time import Time
 
 from hsv_ros import components, signals
 from hsv_ros.parameters import NODES, ConfigError, specs_for
-from hsv_ros.ros import qos
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
-from hsv_ros.ros.messages import TOPIC_TYPES, message_class
+from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
 from hsv_ros.ros.run_bag import PARAMETERS_RECORD, parameters_from_metadata, run_metadata
+from hsv_ros.ros.topics import CLOCK, RECORDING, TOPICS
 
 NODE_NAME = 'hsv_recorder_node'
-CLOCK_TOPIC = '/clock'
 PARAMETERS = ('output', 'topics', 'compression', 'metadata', 'parameter_wait')  #: what the recorder declares
 READ_PERIOD = 0.1  #: s (steady clock) between looks for the suite's parameter services
 ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
-
-#: What the recorder subscribes with: every sample of a lock-step run must arrive (as deep as
-#: the suite's writers, :data:`hsv_ros.ros.qos.DEPTH`).
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos.DEPTH,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def _metadata_records(path: str) -> dict[str, dict[str, str]]:
@@ -103,17 +96,17 @@ class RecorderNode(Node):
         super().__init__(NODE_NAME, **user_overrides(NODE_NAME, PARAMETERS, kwargs))
         default_output = datetime.now(UTC).strftime('hsv_%Y%m%d_%H%M%S.mcap')
         output = self._declare('output', default_output, 'MCAP file to write (overwritten if it exists).')
-        topics = self._declare('topics', list(TOPIC_TYPES), 'Topics to record; each must be one of the hsv topics.')
+        topics = self._declare('topics', list(TOPICS), 'Topics to record; each must be one of the hsv topics.')
         compression = self._declare('compression', 'zstd', 'Chunk compression: zstd, lz4 or none.')
         metadata = self._declare('metadata', '', 'YAML file of MCAP metadata records to attach '
                                  '({record name: {key: value}}), e.g. how the run was made; empty for none.')
         self._parameter_wait = float(self._declare(
             'parameter_wait', 10.0, 'Without metadata: s to wait for the parameters of the plant, reference and '
             'controller before recording (0: record at once; they are read when they come).'))
-        unknown = [t for t in topics if t not in TOPIC_TYPES]
+        unknown = [t for t in topics if t not in TOPICS]
         if unknown:
             raise ConfigError(f'{NODE_NAME}: cannot record {", ".join(unknown)}: type unknown '
-                              f'(known: {", ".join(TOPIC_TYPES)})')
+                              f'(known: {", ".join(TOPICS)})')
         records = _metadata_records(metadata) if metadata else {}
         try:
             self._bag = BagWriter(output, compression=compression)
@@ -134,7 +127,7 @@ class RecorderNode(Node):
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
         self._ros_clock = self.get_clock()
         self._on_sim_time = self._ros_clock.ros_time_is_active
-        self._clock_recorded = CLOCK_TOPIC in topics
+        self._clock_recorded = CLOCK.name in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
         for name, data in records.items():
             self.add_metadata(name, data)
@@ -154,8 +147,8 @@ class RecorderNode(Node):
         if self._recording or self._closed:
             return
         self._recording = {
-            topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
-                                            partial(self._receive, topic), RECORD_QOS, raw=True)
+            topic: self.create_subscription(message_class(TOPICS[topic].type_name), topic,
+                                            partial(self._receive, topic), RECORDING, raw=True)
             for topic in self._topics}
         self.get_logger().info(f'recording {len(self._topics)} topics to {self._bag.path}')
 
@@ -236,7 +229,7 @@ class RecorderNode(Node):
         """Also hand every recorded message of ``topic`` (its CDR bytes) to ``sink``, once written.
 
         A node in the same process that needs the samples takes them here instead of
-        subscribing a second time (:func:`hsv_ros.ros.sil.run_inproc`).
+        subscribing a second time (:func:`hsv_sil.inproc.run_inproc`).
 
         :raises ValueError: a topic that is not recorded.
         """
@@ -287,7 +280,7 @@ class RecorderNode(Node):
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
             stamp_ns = sec * 1_000_000_000 + nanosec
             self._stamps[topic].append(stamp_ns)
-            if topic == CLOCK_TOPIC:
+            if topic == CLOCK.name:
                 self._tick(stamp_ns)
         if self._counts[topic] == 0:
             self._add_topic(topic)
@@ -312,7 +305,7 @@ class RecorderNode(Node):
         return out
 
     def _add_topic(self, topic: str) -> None:
-        type_name = TOPIC_TYPES[topic]
+        type_name = TOPICS[topic].type_name
         publishers = self.get_publishers_info_by_topic(topic)
         hashes = [str(p.topic_type_hash) for p in publishers if str(p.topic_type_hash).startswith('RIHS')]
         self._bag.add_topic(topic, type_name, [p.qos_profile for p in publishers],

@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from hsv_ros import components, signals
 from hsv_ros.parameters import REFERENCE, specs_for
 from hsv_ros.reference import ReferenceGenerator
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
@@ -45,17 +45,17 @@ class ReferenceNode(InputChecks, Node):
         self.rejected = 0
         self._last_ns = -1
         self._state_codec = JointStateCodec()
-        self._reference_codec = JointStateCodec(signals.REFERENCE)
+        self._reference_codec = JointStateCodec(topics.REFERENCE.signals)
         self._reference_bytes = b''
-        self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
-        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
+        self._pub = self.create_publisher(JointState, topics.REFERENCE.name, topics.REFERENCE.qos)
+        self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
         self._last_setpoint: tuple[object, ...] | None = None
         # The TRANSIENT_LOCAL one would warn of every VOLATILE publisher ("no messages will be
         # received"), which the VOLATILE one does receive: only the other one may warn.
         quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
-        self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT,
+        self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT.qos,
                                  event_callbacks=quiet)
-        self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT_VOLATILE)
+        self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT_VOLATILE)
         v = self.values
         changed = non_defaults(v, exclude=('V_step', 'h_step'))
         self.get_logger().info(f'reference at {v["control_rate_hz"]:g} Hz: steps of V {v["V_step"]:+g} m/s and '

@@ -9,7 +9,7 @@ from ros_fixtures import Harness
 from hsv_ros import components, signals
 from hsv_ros.parameters import defaults
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
@@ -93,7 +93,8 @@ def test_repeated_stamp_is_answered_again_without_stepping_twice(harness: Harnes
     assert reference.rejected == 0
 
 
-@pytest.mark.parametrize('profile', [qos.SETPOINT, qos.SETPOINT_VOLATILE], ids=['transient_local', 'volatile'])
+@pytest.mark.parametrize('profile', [topics.SETPOINT_QOS, topics.SETPOINT_VOLATILE],
+                         ids=['transient_local', 'volatile'])
 @pytest.mark.parametrize('before_first_state', [True, False])
 def test_setpoint_changes_the_targets(harness: Harness, reference, before_first_state: bool, profile) -> None:
     """From a publisher that keeps its setpoint and from one that does not (``ros2 topic pub``'s default)."""
@@ -129,7 +130,7 @@ def test_setpoint_changes_the_targets(harness: Harness, reference, before_first_
 def test_setpoint_kept_by_its_publisher_is_honoured_by_a_reference_started_later(harness: Harness) -> None:
     from hsv_reference_node.node import ReferenceNode
 
-    harness.send(signals.TOPIC_SETPOINT, 0, signals.SETPOINT, [35000.0, 4800.0], qos=qos.SETPOINT)
+    harness.send(signals.TOPIC_SETPOINT, 0, signals.SETPOINT, [35000.0, 4800.0], qos=topics.SETPOINT_QOS)
     harness.settle(0.2)  # published with nobody listening
     node = harness.add(ReferenceNode(context=harness.context))
     assert harness.spin_until(lambda: node.targets == (4800.0, 35000.0)), 'kept setpoint not honoured'
@@ -139,7 +140,7 @@ def test_setpoint_kept_by_its_publisher_is_honoured_by_a_reference_started_later
 def test_bad_setpoint_is_ignored(harness: Harness, reference) -> None:
     step(harness, 0, state(0), 1)
     before = (reference.generator.V_cmd, reference.generator.h_cmd)
-    harness.send(signals.TOPIC_SETPOINT, 0, ['h_cmd'], [35000.0], qos=qos.SETPOINT)
+    harness.send(signals.TOPIC_SETPOINT, 0, ['h_cmd'], [35000.0], qos=topics.SETPOINT_QOS)
     assert harness.spin_until(lambda: reference.rejected == 1)
     assert (reference.generator.V_cmd, reference.generator.h_cmd) == before
     assert before == (state(0)[0] + defaults()['V_step'], state(0)[1] + defaults()['h_step'])

@@ -14,7 +14,8 @@ from pathlib import Path
 from ros_fixtures import Harness, start_node, stop
 
 from hsv_ros import signals
-from hsv_ros.ros.messages import TOPIC_TYPES, message_class, stamp_ns
+from hsv_ros.ros.messages import message_class, stamp_ns
+from hsv_ros.ros.topics import TOPICS
 
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
@@ -29,7 +30,7 @@ def recorded_stamps(path: Path) -> dict[str, set[int]]:
     out: dict[str, set[int]] = {}
     with open(path, 'rb') as f:
         for _, channel, message in make_reader(f).iter_messages():
-            msg = deserialize_message(message.data, message_class(TOPIC_TYPES[channel.topic]))
+            msg = deserialize_message(message.data, message_class(TOPICS[channel.topic].type_name))
             stamp = msg.clock if channel.topic == signals.TOPIC_CLOCK else msg.header.stamp
             out.setdefault(channel.topic, set()).add(stamp_ns(stamp))
     return out
@@ -73,8 +74,8 @@ def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_paramet
         assert stamps.get(topic) == every, f'{topic}: {len(every - stamps.get(topic, set()))} stamps missing'
 
     from hsv_ros.ros.bag import BagReader
-    from hsv_ros.ros.replay import verify_controller
     from hsv_ros.ros.run_bag import parameters_from_metadata
+    from hsv_sil.verify import verify_controller
 
     with BagReader(output) as bag:
         meta = bag.metadata

@@ -37,10 +37,11 @@ from rclpy.utilities import get_default_context
 from hsv_ros import parameters
 from hsv_ros.parameters import COMMON, SPEC_BY_NAME, ConfigError, ParamSpec
 from hsv_ros.ros import command_line
+from hsv_ros.ros.spin import spin_until
 
 #: Exit codes of the node executables; a run stopped by a signal exits ``128 + signal``.
 EXIT_OK, EXIT_ABORTED, EXIT_CONFIG = 0, 1, 2
-SPIN_SLICE = 1.0  #: s; see :func:`spin`
+SPIN_SLICE = 1.0  #: s a node's executor waits for its end at a time
 
 #: The command line each context was initialised with (:func:`init`); rclpy keeps none.
 _context_args: weakref.WeakKeyDictionary[Any, list[str]] = weakref.WeakKeyDictionary()
@@ -229,20 +230,6 @@ def declare_parameters(node: Node, section: str,
     return values
 
 
-def spin(executor: Any, until: Future | None = None) -> None:
-    """Spin ``executor`` until ``until`` completes (forever when ``None``).
-
-    rclpy 7.1.6's ``EventsExecutor.spin()`` and ``spin_until_future_complete()``
-    without a timeout busy-wait holding the GIL and run no callback, so it always
-    gets a finite one here.
-
-    :raises ExternalShutdownException: the context was shut down (SIGTERM).
-    """
-    future = Future() if until is None else until
-    while not future.done():
-        executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE)
-
-
 def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_run: bool = False) -> int:
     """Body of every node's ``main``: check the command line, init, build, spin on an EventsExecutor, shut down.
 
@@ -293,11 +280,12 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
         executor.add_node(node)
         finished = getattr(node, 'finished', None)
         try:
-            spin(executor, finished)
+            spin_until(executor, until=Future() if finished is None else finished, slice_s=SPIN_SLICE)
         except ExternalShutdownException:
             raise
         except Exception:
-            # A signal's shutdown can fail a callback that was publishing at that moment.
+            # A callback that a signal's shutdown of the context overtook (between its start
+            # and its publish) fails with RCLError: that is a stop, not a crash.
             if rclpy.ok() and not interrupted:
                 raise
             raise ExternalShutdownException() from None
