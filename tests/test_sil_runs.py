@@ -130,8 +130,11 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
     graph: dict[str, object] = {}
 
     def recorder(context) -> RecorderNode:
+        # Subscribing at once: the probe's state subscription would let the plant start before a
+        # recorder that first reads the suite's parameters has subscribed.
         return RecorderNode(context=context, parameter_overrides=[
-            Parameter('output', value=str(path)), Parameter('use_sim_time', value=True)])
+            Parameter('output', value=str(path)), Parameter('use_sim_time', value=True),
+            Parameter('parameter_wait', value=0.0)])
 
     values = {'duration': 1.0, 'uncertainty_case': 'minus40'}
     record = run_inproc(values, domain_id=ros_domain_id, recorder=recorder, extra_nodes=[graph_probe(graph)])
