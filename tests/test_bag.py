@@ -174,12 +174,13 @@ def test_offered_qos_profiles_are_what_rosbags_expects(run_file: Path) -> None:
     with Reader(run_file) as reader:
         profiles = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
     state, = profiles[signals.TOPIC_STATE]
-    assert (state.history, state.depth, state.reliability) == (QosHistory.KEEP_LAST, 100, QosReliability.RELIABLE)
+    assert (state.history, state.depth, state.reliability) == (QosHistory.KEEP_LAST, topics.DEPTH,
+                                                                     QosReliability.RELIABLE)
 
 
 def test_qos_yaml_is_the_rosbag2_v9_text() -> None:
     assert qos_yaml([topics.RELIABLE]) == (
-        '- history: keep_last\n  depth: 100\n  reliability: reliable\n  durability: volatile\n'
+        f'- history: keep_last\n  depth: {topics.DEPTH}\n  reliability: reliable\n  durability: volatile\n'
         '  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 0\n    nsec: 0\n'
         '  liveliness: system_default\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n'
         '  avoid_ros_namespace_conventions: false')
