@@ -113,7 +113,7 @@ def test_offered_qos_is_matched() -> None:
     assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL and latched.depth == 1
     from rclpy.qos import qos_profile_sensor_data
     mixed = qos_from_offered(qos_yaml([RELIABLE, qos_profile_sensor_data]))
-    assert mixed.reliability == ReliabilityPolicy.BEST_EFFORT and mixed.depth == 100
+    assert mixed.reliability == ReliabilityPolicy.BEST_EFFORT and mixed.depth == RELIABLE.depth
 
 
 def test_topic_of_unknown_type_is_skipped_with_a_warning(tmp_path: Path, ros_context: object) -> None:
