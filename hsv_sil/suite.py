@@ -42,6 +42,9 @@ def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None =
                              scenario=scenario)
     if engine != 'inproc':
         raise ValueError(f'unknown SIL engine {engine!r} (inproc or processes)')
+    # hsv sil reports the run itself: the nodes' start and outcome lines would interleave with it.
+    for node in parameters.NODES:
+        rclpy.logging.set_logger_level(node, rclpy.logging.LoggingSeverity.WARN)
 
     def recorder(context: Context) -> RecorderNode:
         # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.

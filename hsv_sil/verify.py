@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -112,6 +113,8 @@ def _verify(context: Any, controller_values: dict[str, Any], stamps: list[int], 
         executor = EventsExecutor(context=context)
         params = [Parameter(k, value=v) for k, v in controller_values.items()]
         params.append(Parameter('use_sim_time', value=True))
+        # The verdict is this command's output; the controller's start line would only interleave.
+        rclpy.logging.set_logger_level(CONTROLLER, rclpy.logging.LoggingSeverity.WARN)
         controller = ControllerNode(context=context, parameter_overrides=params)
         driver = _Driver(context=context)
         nodes += [controller, driver]
