@@ -60,6 +60,9 @@ def test_integrates_one_period_per_command_of_the_pending_stamp(harness: Harness
     assert harness.spin_until(plant.finished.done)
     assert plant.finished.result() is True and plant.abort_reason is None and plant.exit_code() == 0
     assert plant.k == 5  # five periods integrated; a run of N steps publishes N states
+    outcome = plant.outcome()  # the line the plant logs at the end
+    assert outcome.startswith('run over: 5 of 5 steps (0.05 s simulated) in ') and 'real-time factor' in outcome
+    assert outcome.endswith('every state answered in time') and 'convergence unknown' in outcome  # no reference
     harness.settle()
     assert [ns for ns, _ in states(harness)] == [k * PERIOD for k in range(5)]
     assert [v for _, v in states(harness)] == direct_states([COMMAND] * 4)
@@ -116,6 +119,7 @@ def test_missing_controller_gets_the_timeout_policy(harness: Harness, policy: st
     if policy == 'hold':
         assert plant.abort_reason is None and plant.exit_code() == 0
         assert plant.k == 3 and plant.timeouts == 3
+        assert plant.outcome().endswith('incomplete: 3 states not answered in time (command held or run aborted)')
         assert elapsed >= 0.2 + 3 * 0.3
         held = direct_states([[0.0, defaults()['beta_min']]] * 2)  # the actuators held where they started
         assert harness.spin_until(lambda: len(states(harness)) >= 3)
