@@ -14,7 +14,8 @@ Publishes ``/clock`` and ``/hsv/state`` and applies ``/hsv/actuator_cmd``
 
 The node itself runs on the steady clock, never on sim time: it is the clock.
 It logs one line at start (what it will fly) and one at the end (how the run went);
-it also keeps the latest ``/hsv/reference`` to say whether the run converged.
+to say whether the run converged as :func:`hsv_ros.metrics.compute` would, it keeps
+the states and ``/hsv/reference`` messages of the final window (decoded at the end).
 """
 from __future__ import annotations
 
@@ -101,8 +102,13 @@ class PlantNode(InputChecks, Node):
         self._missed = 0
         self._late = 0
         self._stepping_since: float | None = None
-        self._recent_states: dict[int, tuple[float, ...]] = {}  # last two published states, by stamp
-        self._last_reference = b''
+        # What the convergence verdict needs (hsv_ros.metrics): states and references of the final
+        # window, by stamp (references stay encoded until the end), and the peak |alpha| of the run.
+        final_ns = (self.steps - 1) * self.period_ns
+        self._window_from_ns = final_ns - round(metrics.FINAL_WINDOW * 1e9)
+        self._window_states: dict[int, tuple[float, ...]] = {}
+        self._window_references: list[bytes] = []
+        self._peak_alpha = 0.0
 
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos)
         self._state_pub = self.create_publisher(JointState, topics.STATE.name, topics.STATE.qos)
@@ -181,8 +187,9 @@ class PlantNode(InputChecks, Node):
         """Publish ``/clock`` and the state ``s`` at the current step."""
         ns = self.k * self.period_ns
         values = signals.state_values(s)
-        self._recent_states.pop(ns - 2 * self.period_ns, None)
-        self._recent_states[ns] = values
+        self._peak_alpha = max(self._peak_alpha, abs(s.alpha))
+        if ns >= self._window_from_ns:
+            self._window_states[ns] = values
         self._state_bytes = self._state_codec.encode(ns, values)
         self._clock_pub.publish(clock_bytes(ns))
         self._state_pub.publish(self._state_bytes)
@@ -223,7 +230,8 @@ class PlantNode(InputChecks, Node):
         self.finished.set_result(abort_reason is None)
 
     def _keep_reference(self, data: bytes) -> None:
-        self._last_reference = data
+        if self.k * self.period_ns >= self._window_from_ns:  # the reference of a state in the window
+            self._window_references.append(data)
 
     def _pace(self) -> str:
         """Steps so far, simulated and wall time, real-time factor."""
@@ -233,21 +241,29 @@ class PlantNode(InputChecks, Node):
         return f'{self.k} of {self.steps} steps ({simulated:g} s simulated) in {wall:.3f} s wall, {factor}'
 
     def _convergence(self) -> str:
-        """Tracking at the last stamp with both a state and a reference (:mod:`hsv_ros.metrics` bounds)."""
-        if not self._last_reference:
-            return 'convergence unknown (no reference received)'
-        try:
-            ns, names, values = JointStateCodec().decode(self._last_reference)
-            ref = dict(zip(names, values))
-            state = dict(zip(signals.STATE, self._recent_states[ns]))
-            e_V, e_h = abs(state['V'] - ref['V_c']), abs(state['h'] - ref['h_c'])
-        except (ValueError, KeyError):
-            return 'convergence unknown (no reference for a recent state)'
-        converged = (e_V <= metrics.CONVERGED_V_ERROR and e_h <= metrics.CONVERGED_H_ERROR
-                     and abs(math.degrees(state['alpha'])) <= metrics.CONVERGED_ALPHA_DEG and not self.diverged
-                     and self.k >= self.steps)
-        return (f'{"converged" if converged else "not converged"} (at t={ns * 1e-9:g} s: |V - V_c| {e_V:.3g} m/s, '
-                f'|h - h_c| {e_h:.3g} m)')
+        """The verdict of :func:`hsv_ros.metrics.compute`: finished, finite, and within its bounds
+        (peak |V - V_c| and |h - h_c| over the final window, peak |alpha| over the run)."""
+        codec = JointStateCodec()
+        e_V = e_h = 0.0
+        matched = 0
+        for data in self._window_references:
+            try:
+                ns, names, values = codec.decode(data)
+                state = self._window_states[ns]
+                V_c, h_c = signals.lookup(names, values, ('V_c', 'h_c'))
+            except (ValueError, KeyError):  # a reference of no state of the window, or not one at all
+                continue
+            e_V = max(e_V, abs(state[signals.STATE.index('V')] - V_c))
+            e_h = max(e_h, abs(state[signals.STATE.index('h')] - h_c))
+            matched += 1
+        if not matched:
+            return 'convergence unknown (no reference received for the final window)'
+        alpha_deg = math.degrees(self._peak_alpha)
+        converged = (self.k >= self.steps and not self.diverged and not self.abort_reason
+                     and e_V <= metrics.CONVERGED_V_ERROR and e_h <= metrics.CONVERGED_H_ERROR
+                     and alpha_deg <= metrics.CONVERGED_ALPHA_DEG)
+        return (f'{"converged" if converged else "not converged"} (final {metrics.FINAL_WINDOW:g} s: '
+                f'|V - V_c| <= {e_V:.3g} m/s, |h - h_c| <= {e_h:.3g} m; |alpha| <= {alpha_deg:.3g} deg)')
 
     def outcome(self) -> str:
         """One line: how the run went (steps, wall time, real-time factor, convergence, completeness)."""
