@@ -153,3 +153,24 @@ def test_bad_start_up_parameter_is_a_config_error_naming_it(harness: Harness, va
                                                            named: str) -> None:
     with pytest.raises(ConfigError, match=named):
         make_plant(harness, **values)
+
+
+@pytest.mark.parametrize(('duration', 'converged'), [(1.0, True), (5.0, False)])
+def test_outcome_gives_the_metrics_verdict(harness: Harness, duration: float, converged: bool) -> None:
+    """The plant's last line says converged or not as ``hsv_ros.metrics`` does for the same run
+    (1 s: the references have hardly moved; 5 s: the altitude error is still 14 m)."""
+    from hsv_controller_node.node import ControllerNode
+    from hsv_reference_node.node import ReferenceNode
+    from hsv_ros import metrics
+    from hsv_ros.simulation import simulate
+
+    harness.add(ReferenceNode(context=harness.context))
+    harness.add(ControllerNode(context=harness.context))
+    plant = make_plant(harness, subscribers=2, duration=duration)
+    assert harness.spin_until(plant.finished.done, 30.0), 'the run did not end'
+    m = metrics.compute(simulate({'duration': duration}))
+    assert m['converged'] is converged
+    verdict = 'converged' if m['converged'] else 'not converged'
+    assert (f', {verdict} (final 20 s: |V - V_c| <= {m["final_abs_V_error"]:.3g} m/s, '
+            f'|h - h_c| <= {m["final_abs_h_error"]:.3g} m; |alpha| <= {m["max_abs_alpha_deg"]:.3g} deg)'
+            in plant.outcome()), plant.outcome()
