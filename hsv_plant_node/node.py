@@ -28,15 +28,18 @@ from functools import partial
 from typing import Any
 
 import numpy as np
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, metrics, signals
-from hsv_ros.control.controller import ActuatorCommand
-from hsv_ros.parameters import PLANT, ConfigError, specs_for
+from hsv_ros.control import ActuatorCommand
+from hsv_ros.outcome import Outcome
+from hsv_ros.parameters import PLANT, Config, ConfigError, specs_for
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import command_line, topics
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
@@ -66,20 +69,23 @@ class PlantNode(InputChecks, Node):
     :ivar free_run_stats: command latency and lateness of a free run, once it is over.
     """
 
-    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, **kwargs: Any) -> None:
+    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, outcome: str | None = None,
+                 **kwargs: Any) -> None:
         """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step.
+        :param outcome: a file to write the run's :class:`~hsv_ros.outcome.Outcome` to when it is over.
         :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
         :raises ConfigError: a bad parameter value.
         """
         super().__init__(PLANT, **user_overrides(PLANT, [s.name for s in specs_for(PLANT)], kwargs))
         self.state_subscribers = state_subscribers
+        self.outcome_path = outcome
         if self.get_parameter('use_sim_time').value:
             raise ConfigError(f'{PLANT}: use_sim_time must be false: the plant publishes /clock')
-        self.values = declare_parameters(self, PLANT, self._apply)
-        self.plant = components.make_plant(self.values)
-        self.period_ns = components.control_period_ns(self.values)
-        self.steps = components.step_count(self.values)
-        self.lockstep = self.values['lockstep']
+        self.config = declare_parameters(self, PLANT, self._apply)
+        self.plant = components.make_plant(self.config)
+        self.period_ns = self.config.control_period_ns
+        self.steps = self.config.step_count
+        self.lockstep = self.config.lockstep
         self.k = 0  # index of the last published state
         self.finished = Future()
         self.abort_reason: str | None = None
@@ -106,7 +112,7 @@ class PlantNode(InputChecks, Node):
         # window, by stamp (references stay encoded until the end), and the peak |alpha| of the run.
         final_ns = (self.steps - 1) * self.period_ns
         self._window_from_ns = final_ns - round(metrics.FINAL_WINDOW * 1e9)
-        self._window_states: dict[int, tuple[float, ...]] = {}
+        self._window_states: dict[int, list[float]] = {}
         self._window_references: list[bytes] = []
         self._peak_alpha = 0.0
 
@@ -116,24 +122,24 @@ class PlantNode(InputChecks, Node):
             JointState, topics.COMMAND.name,
             self._on_command_lockstep if self.lockstep else self._on_command_free_run, topics.COMMAND.qos, raw=True)
         self.create_subscription(JointState, topics.REFERENCE.name, self._keep_reference, topics.LATEST, raw=True)
-        self._timer = None
+        self._timer: Timer | None = None
         self._start_wait = time.monotonic()
-        self._peer_timer = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
+        self._peer_timer: Timer | None = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
         self.get_logger().info(self.plan())
 
     def plan(self) -> str:
         """One line: what this plant will fly."""
-        v = self.values
+        c = self.config
         if self.lockstep:
-            stepping = (f'lock-step (command_timeout {v["command_timeout"]:g} s, then {v["timeout_policy"]})')
+            stepping = f'lock-step (command_timeout {c.command_timeout:g} s, then {c.timeout_policy})'
         else:
-            stepping = f'free-run at {v["real_time_factor"]:g}x real time'
-        line = (f'flying {v["uncertainty_case"]} for {v["duration"]:g} s at {v["control_rate_hz"]:g} Hz '
-                f'({self.steps} steps), {stepping}, from V0 {v["V0"]:g} m/s, h0 {v["h0"]:g} m, '
-                f'gamma0 {v["gamma0"]:g} rad, theta0 {v["theta0"]:g} rad, Q0 {v["Q0"]:g} rad/s')
-        others = non_defaults(v, exclude=('uncertainty_case', 'duration', 'control_rate_hz', 'lockstep',
-                                          'command_timeout', 'timeout_policy', 'real_time_factor',
-                                          'V0', 'h0', 'gamma0', 'theta0', 'Q0'))
+            stepping = f'free-run at {c.real_time_factor:g}x real time'
+        line = (f'flying {c.uncertainty_case} for {c.duration:g} s at {c.control_rate_hz:g} Hz '
+                f'({self.steps} steps), {stepping}, from V0 {c.V0:g} m/s, h0 {c.h0:g} m, '
+                f'gamma0 {c.gamma0:g} rad, theta0 {c.theta0:g} rad, Q0 {c.Q0:g} rad/s')
+        others = non_defaults(c, PLANT, exclude=(
+            'uncertainty_case', 'duration', 'control_rate_hz', 'lockstep', 'command_timeout', 'timeout_policy',
+            'real_time_factor', 'V0', 'h0', 'gamma0', 'theta0', 'Q0'))
         return line + (f'; also {others}' if others else '')
 
     # -- start-up ---------------------------------------------------------------
@@ -148,13 +154,14 @@ class PlantNode(InputChecks, Node):
     def _wait_for_peers(self) -> None:
         waited = time.monotonic() - self._start_wait
         if not self._peers_matched():
-            if waited < self.values['peer_wait_timeout']:
+            if waited < self.config.peer_wait_timeout:
                 return
             self.get_logger().warning(
                 f'peers not matched after {waited:.1f} s (state subscribers: '
                 f'{self._state_pub.get_subscription_count()}, command publishers: '
                 f'{self._cmd_sub.get_publisher_count()}); starting anyway')
-        self.destroy_timer(self._peer_timer)
+        if self._peer_timer is not None:
+            self.destroy_timer(self._peer_timer)
         self._peer_timer = None
         self._stepping_since = time.monotonic()
         self._publish(self.plant.output())
@@ -167,15 +174,16 @@ class PlantNode(InputChecks, Node):
             period = max(WATCHDOG_PERIOD_MIN, self._retry_interval() / 2)
             self._timer = self.create_timer(period, self._watchdog, clock=self._steady)
         else:
-            period = self.period_ns * 1e-9 / self.values['real_time_factor']
+            period = self.period_ns * 1e-9 / self.config.real_time_factor
             self._timer = self.create_timer(period, self._tick, clock=self._steady)
 
     def _retry_interval(self) -> float:
         """Wall-clock s after which an unanswered state is published again."""
-        return min(RETRY_INTERVAL_MAX, self.values['command_timeout'] / 3)
+        return min(RETRY_INTERVAL_MAX, self.config.command_timeout / 3)
 
-    def _apply(self, changed: dict[str, Any]) -> None:
+    def _apply(self, config: Config, changed: dict[str, Any]) -> None:
         """Run-time parameter changes: timeouts apply at once, a new speed restarts the timer."""
+        self.config = config
         if self._timer is not None and ('real_time_factor' in changed or 'command_timeout' in changed):
             self.destroy_timer(self._timer)
             self._timer = None
@@ -191,8 +199,13 @@ class PlantNode(InputChecks, Node):
         if ns >= self._window_from_ns:
             self._window_states[ns] = values
         self._state_bytes = self._state_codec.encode(ns, values)
-        self._clock_pub.publish(clock_bytes(ns))
-        self._state_pub.publish(self._state_bytes)
+        try:
+            self._clock_pub.publish(clock_bytes(ns))
+            self._state_pub.publish(self._state_bytes)
+        except RCLError:
+            if self.context.ok():
+                raise
+            return  # SIGINT/SIGTERM shut the context down under this callback: the node is stopping
         self._published_at = now = time.monotonic()
         self._next_retry = now + self._retry_interval()
         if not self.lockstep:
@@ -226,7 +239,9 @@ class PlantNode(InputChecks, Node):
             self.get_logger().info('free run: ' + ', '.join(f'{k} {v:.6g}' for k, v in self.free_run_stats.items()))
         if abort_reason:
             self.get_logger().error(f'run aborted: {abort_reason}')
-        self.get_logger().info(self.outcome())
+        self.get_logger().info(self.outcome_line())
+        if self.outcome_path is not None:
+            Outcome(self.exit_code(), abort_reason, self.diverged, self.k).write(self.outcome_path)
         self.finished.set_result(abort_reason is None)
 
     def _keep_reference(self, data: bytes) -> None:
@@ -265,7 +280,7 @@ class PlantNode(InputChecks, Node):
         return (f'{"converged" if converged else "not converged"} (final {metrics.FINAL_WINDOW:g} s: '
                 f'|V - V_c| <= {e_V:.3g} m/s, |h - h_c| <= {e_h:.3g} m; |alpha| <= {alpha_deg:.3g} deg)')
 
-    def outcome(self) -> str:
+    def outcome_line(self) -> str:
         """One line: how the run went (steps, wall time, real-time factor, convergence, completeness)."""
         if self.abort_reason:
             head = 'run aborted'
@@ -301,9 +316,11 @@ class PlantNode(InputChecks, Node):
             self.stale += 1
             return None
         if ns < self._last_cmd_ns:
-            return self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
+            self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
+            return None
         if ns > self.k * self.period_ns:
-            return self._reject(f'command stamp {ns} ns is ahead of the state ({self.k * self.period_ns} ns)')
+            self._reject(f'command stamp {ns} ns is ahead of the state ({self.k * self.period_ns} ns)')
+            return None
         return ns, cmd
 
     # -- lock-step --------------------------------------------------------------
@@ -324,11 +341,11 @@ class PlantNode(InputChecks, Node):
         """Wall-clock supervision of the pending command: ask again, then apply the policy."""
         now = time.monotonic()
         waited = now - self._published_at
-        timeout = self.values['command_timeout']
+        timeout = self.config.command_timeout
         if waited >= timeout:
             self.timeouts += 1
             t = self.k * self.period_ns * 1e-9
-            if self.values['timeout_policy'] == 'abort':
+            if self.config.timeout_policy == 'abort':
                 self._finish(f'no command for t={t:.3f} s within command_timeout={timeout:g} s')
                 return
             self.get_logger().warning(f'no command for t={t:.3f} s within {timeout:g} s: holding the last one',
@@ -383,8 +400,11 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument('--state-subscribers', type=int, default=STATE_SUBSCRIBERS, metavar='N',
                         help='lock-step: wait for N subscriptions of /hsv/state before the first step '
                              f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
+    parser.add_argument('--outcome', metavar='FILE',
+                        help='write how the run ended (exit code, abort reason, steps) to FILE as JSON')
     options = parser.parse_args(command_line.program_args(argv)[1:])
-    return run(partial(PlantNode, state_subscribers=options.state_subscribers), argv, owns_run=True)
+    return run(partial(PlantNode, state_subscribers=options.state_subscribers, outcome=options.outcome), argv,
+               owns_run=True)
 
 
 if __name__ == '__main__':

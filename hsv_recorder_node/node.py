@@ -42,14 +42,14 @@ from collections.abc import Callable
 from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.srv import GetParameters
 from rclpy.client import Client
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, ROSClock
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
@@ -57,8 +57,8 @@ from rclpy.subscription import Subscription
 from rclpy.task import Future
 from rclpy.time import Time
 
-from hsv_ros import components, signals
-from hsv_ros.parameters import NODES, ConfigError, specs_for
+from hsv_ros import signals
+from hsv_ros.parameters import NODES, Config, ConfigError, specs_for
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
@@ -125,7 +125,7 @@ class RecorderNode(Node):
         self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
         self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
-        self._ros_clock = self.get_clock()
+        self._ros_clock = cast(ROSClock, self.get_clock())  # a node's clock is a ROSClock
         self._on_sim_time = self._ros_clock.ros_time_is_active
         self._clock_recorded = CLOCK.name in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
@@ -216,7 +216,7 @@ class RecorderNode(Node):
         if len(set(rates.values())) > 1:
             self.get_logger().warning('the nodes run at different control rates: '
                                       + ', '.join(f'{n} {r:g} Hz' for n, r in rates.items()))
-        for name, data in run_metadata(values, ENGINE, values['uncertainty_case'], '').items():
+        for name, data in run_metadata(values, ENGINE, '').items():
             self.add_metadata(name, data)
         self.get_logger().info(f'run parameters read from {", ".join(NODES)}: {values["uncertainty_case"]}, '
                                f'{values["duration"]:g} s')
@@ -247,10 +247,10 @@ class RecorderNode(Node):
         leaves its ``use_sim_time`` handling in place. Falls back to rclpy's when its
         internals are not as expected.
         """
-        source = getattr(self, '_time_source', None)
-        if not callable(getattr(source, 'detach_node', None)):
+        detach = getattr(getattr(self, '_time_source', None), 'detach_node', None)
+        if not callable(detach):
             return False
-        source.detach_node()
+        detach()
         return True
 
     def _now(self) -> int:
@@ -344,9 +344,10 @@ class RecorderNode(Node):
         """Whether every stamp of the run, t = 0 to the plant's last state, is in every recorded topic."""
         if self._run_values is None:
             return False, 'run parameters unknown (the plant, reference or controller never answered)'
-        p = {name: self._run_values[name] for name in ('duration', 'control_rate_hz') if name in self._run_values}
-        steps = components.step_count(p)
-        final_ns = (steps - 1) * components.control_period_ns(p)
+        run = Config.of({name: self._run_values[name] for name in ('duration', 'control_rate_hz')
+                         if name in self._run_values})
+        steps = run.step_count
+        final_ns = (steps - 1) * run.control_period_ns
         for topic, stamps in self._stamps.items():
             if topic == signals.TOPIC_SETPOINT:
                 continue

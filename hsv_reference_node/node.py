@@ -39,7 +39,7 @@ class ReferenceNode(InputChecks, Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(REFERENCE, **user_overrides(REFERENCE, [s.name for s in specs_for(REFERENCE)], kwargs))
-        self.values = declare_parameters(self, REFERENCE)
+        self.config = declare_parameters(self, REFERENCE)
         self.generator: ReferenceGenerator | None = None
         self.targets: tuple[float, float] | None = None
         self.rejected = 0
@@ -56,10 +56,10 @@ class ReferenceNode(InputChecks, Node):
         self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT.qos,
                                  event_callbacks=quiet)
         self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT_VOLATILE)
-        v = self.values
-        changed = non_defaults(v, exclude=('V_step', 'h_step'))
-        self.get_logger().info(f'reference at {v["control_rate_hz"]:g} Hz: steps of V {v["V_step"]:+g} m/s and '
-                               f'h {v["h_step"]:+g} m from the first state; '
+        c = self.config
+        changed = non_defaults(c, REFERENCE, exclude=('V_step', 'h_step'))
+        self.get_logger().info(f'reference at {c.control_rate_hz:g} Hz: steps of V {c.V_step:+g} m/s and '
+                               f'h {c.h_step:+g} m from the first state; '
                                + (f'differs from the defaults: {changed}' if changed else 'default prefilters and (3)'))
 
     def _on_state(self, data: bytes) -> None:
@@ -74,7 +74,7 @@ class ReferenceNode(InputChecks, Node):
                 self._reject(f'state stamp {ns} ns goes back (last {self._last_ns} ns)')
             return
         if self.generator is None:
-            self.generator = components.make_reference(self.values, state.V, state.h)
+            self.generator = components.make_reference(self.config, state.V, state.h)
             if self.targets is None:
                 self.targets = (self.generator.V_cmd, self.generator.h_cmd)
             else:

@@ -9,6 +9,7 @@ import sys
 import time
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -42,6 +43,8 @@ from hsv_ros.ros.run_bag import parameters_from_metadata, read_run, run_metadata
 from hsv_ros.run_record import RunRecord
 from hsv_ros.simulation import simulate
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 STORE = get_typestore(Stores.ROS2_JAZZY)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
@@ -55,7 +58,7 @@ def run() -> RunRecord:
 @pytest.fixture(scope='module')
 def run_file(run: RunRecord, tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp('bag') / 'run.mcap'
-    write_run(run, path, run_metadata(run.meta['parameters'], 'direct', 'nominal', 'test'))
+    write_run(run, path, run_metadata(run.meta['parameters'], 'direct', 'test'))
     return path
 
 
@@ -66,8 +69,8 @@ def expected_stamps(run: RunRecord) -> dict[str, list[int]]:
     return stamps
 
 
-def ns(stamp: object) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec  # type: ignore[attr-defined]
+def ns(stamp: Any) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def test_rosbags_reads_the_bare_file(run: RunRecord, run_file: Path) -> None:
@@ -268,7 +271,7 @@ def test_writer_errors(tmp_path: Path) -> None:
         with pytest.raises(BagError, match='was not added'):
             bag.write('/nope', b'', 0)
         with pytest.raises(TypeError):
-            bag.add_metadata('m', {'k': 1})  # type: ignore[dict-item]
+            bag.add_metadata('m', {'k': 1})
     with pytest.raises(BagError, match='already closed'):
         bag.write('/nope', b'', 0)
 
@@ -315,6 +318,7 @@ def test_recover_keeps_every_chunk_that_ends_before_the_cut(compression: str, tm
 
 SIGKILL_WRITER = '''
 import os, sys
+from hsv_ros import signals
 from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagWriter
 from hsv_ros.ros.cdr import serialize
@@ -324,10 +328,10 @@ def state_message(i):  # as in test_bag.state_message
 path = sys.argv[1]
 with BagWriter(path, compression='zstd', chunk_size=4096) as bag:
     bag.add_metadata('hsv_run', {'engine': 'test'})
-    bag.add_topic('/hsv/state', 'sensor_msgs/msg/JointState', topics.RELIABLE)
+    bag.add_topic(signals.TOPIC_STATE, topics.JOINT_STATE, topics.RELIABLE)
     size, i = os.path.getsize(path), 0
     while True:
-        bag.write('/hsv/state', state_message(i), i * 10_000_000)
+        bag.write(signals.TOPIC_STATE, state_message(i), i * 10_000_000)
         i += 1
         if os.path.getsize(path) != size:  # a chunk reached the file: messages 0..i-1 are on disk
             size = os.path.getsize(path)
@@ -373,7 +377,7 @@ def test_info_text_reads_like_ros2_bag_info(run_file: Path) -> None:
 
 def test_run_metadata_round_trip() -> None:
     values = {'k_V': 0.1234567890123, 'lockstep': False, 'plant_substeps': 3, 'uncertainty_case': 'plus40'}
-    meta = run_metadata(values, 'ros', 'plus40', 'paper')
+    meta = run_metadata(values, 'ros', 'paper')
     assert set(meta['hsv_run']) == {'scenario', 'uncertainty_case', 'engine', 'start_time', 'hsv_ros_version',
                                     'git_revision'}
     assert re.fullmatch(r'[0-9a-f]{40}|unknown', meta['hsv_run']['git_revision'])

@@ -8,11 +8,13 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import PLANT, ConfigError, defaults
+from hsv_ros.parameters import PLANT, Config, ConfigError
+
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
-PERIOD = components.control_period_ns(defaults())
+PERIOD = Config().control_period_ns
 COMMAND = [0.01, 0.3]
 
 
@@ -44,7 +46,7 @@ def states(h: Harness) -> list[tuple[int, dict[str, float]]]:
 
 
 def direct_states(commands: list[list[float]]) -> list[dict[str, float]]:
-    p = components.make_plant({'duration': 0.05})
+    p = components.make_plant(Config.of({'duration': 0.05}))
     out = [dict(zip(signals.STATE, signals.state_values(p.output())))]
     for c in commands:
         p.step(*c)
@@ -60,7 +62,7 @@ def test_integrates_one_period_per_command_of_the_pending_stamp(harness: Harness
     assert harness.spin_until(plant.finished.done)
     assert plant.finished.result() is True and plant.abort_reason is None and plant.exit_code() == 0
     assert plant.k == 5  # five periods integrated; a run of N steps publishes N states
-    outcome = plant.outcome()  # the line the plant logs at the end
+    outcome = plant.outcome_line()  # the line the plant logs at the end
     assert outcome.startswith('run over: 5 of 5 steps (0.05 s simulated) in ') and 'real-time factor' in outcome
     assert outcome.endswith('every state answered in time') and 'convergence unknown' in outcome  # no reference
     harness.settle()
@@ -119,9 +121,9 @@ def test_missing_controller_gets_the_timeout_policy(harness: Harness, policy: st
     if policy == 'hold':
         assert plant.abort_reason is None and plant.exit_code() == 0
         assert plant.k == 3 and plant.timeouts == 3
-        assert plant.outcome().endswith('incomplete: 3 states not answered in time (command held or run aborted)')
+        assert plant.outcome_line().endswith('incomplete: 3 states not answered in time (command held or run aborted)')
         assert elapsed >= 0.2 + 3 * 0.3
-        held = direct_states([[0.0, defaults()['beta_min']]] * 2)  # the actuators held where they started
+        held = direct_states([[0.0, Config().beta_min]] * 2)  # the actuators held where they started
         assert harness.spin_until(lambda: len(states(harness)) >= 3)
         assert [v for _, v in states(harness)] == held
     else:
@@ -132,16 +134,16 @@ def test_missing_controller_gets_the_timeout_policy(harness: Harness, policy: st
 
 def test_runtime_parameters(harness: Harness, plant) -> None:
     [ok] = harness.set_parameters(PLANT, {'command_timeout': 2.0})
-    assert ok.successful and plant.values['command_timeout'] == 2.0
+    assert ok.successful and plant.config.command_timeout == 2.0
     [ok] = harness.set_parameters(PLANT, {'timeout_policy': 'hold'})
-    assert ok.successful and plant.values['timeout_policy'] == 'hold'
+    assert ok.successful and plant.config.timeout_policy == 'hold'
     for name, value, why in [('command_timeout', -1.0, 'command_timeout must be > 0'),
                              ('timeout_policy', 'later', 'timeout_policy must be one of hold, abort'),
                              ('real_time_factor', 0.0, 'real_time_factor must be > 0'),
                              ('duration', 1.0, 'read-only')]:
         [result] = harness.set_parameters(PLANT, {name: value})
         assert not result.successful and why in result.reason, (name, result.reason)
-    assert plant.values['command_timeout'] == 2.0 and plant.values['duration'] == 0.05
+    assert plant.config.command_timeout == 2.0 and plant.config.duration == 0.05
 
 
 @pytest.mark.parametrize(('values', 'named'), [
@@ -173,4 +175,4 @@ def test_outcome_gives_the_metrics_verdict(harness: Harness, duration: float, co
     verdict = 'converged' if m['converged'] else 'not converged'
     assert (f', {verdict} (final 20 s: |V - V_c| <= {m["final_abs_V_error"]:.3g} m/s, '
             f'|h - h_c| <= {m["final_abs_h_error"]:.3g} m; |alpha| <= {m["max_abs_alpha_deg"]:.3g} deg)'
-            in plant.outcome()), plant.outcome()
+            in plant.outcome_line()), plant.outcome_line()

@@ -20,7 +20,7 @@ import sys
 import weakref
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import rclpy
 import yaml
@@ -35,7 +35,7 @@ from rclpy.task import Future
 from rclpy.utilities import get_default_context
 
 from hsv_ros import parameters
-from hsv_ros.parameters import COMMON, SPEC_BY_NAME, ConfigError, ParamSpec
+from hsv_ros.parameters import COMMON, SPEC_BY_NAME, Config, ConfigError, ParamSpec
 from hsv_ros.ros import command_line
 from hsv_ros.ros.spin import spin_until
 
@@ -141,11 +141,13 @@ def check_command_line(args: list[str] | None) -> None:
         parameters.load_sections(path)
 
 
-def non_defaults(values: dict[str, Any], exclude: Iterable[str] = ()) -> str:
-    """``name=value (default d)`` of every parameter in ``values`` that is not at its default, or ``''``."""
+def non_defaults(config: Config, section: str, exclude: Iterable[str] = ()) -> str:
+    """``name=value (default d)`` of every parameter of ``section`` (and the common ones) not at its default."""
     skip = set(exclude)
-    return ', '.join(f'{name}={value!r} (default {SPEC_BY_NAME[name].default!r})' for name, value in values.items()
-                     if name not in skip and name in SPEC_BY_NAME and value != SPEC_BY_NAME[name].default)
+    values = config.values()
+    return ', '.join(f'{spec.name}={values[spec.name]!r} (default {spec.default!r})'
+                     for spec in parameters.specs_for(section)
+                     if spec.name not in skip and values[spec.name] != spec.default)
 
 
 def _constraints(spec: ParamSpec) -> str:
@@ -167,9 +169,9 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
                             additional_constraints=_constraints(spec))
     if spec.low is not None or spec.high is not None:
         if type(spec.default) is int:
-            low = -2**63 if spec.low is None else int(spec.low)
-            high = 2**63 - 1 if spec.high is None else int(spec.high)
-            d.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+            first = -2**63 if spec.low is None else int(spec.low)
+            last = 2**63 - 1 if spec.high is None else int(spec.high)
+            d.integer_range = [IntegerRange(from_value=first, to_value=last, step=1)]
         else:
             low = -math.inf if spec.low is None else float(spec.low)
             high = math.inf if spec.high is None else float(spec.high)
@@ -178,16 +180,17 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 
 def declare_parameters(node: Node, section: str,
-                       apply: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Declare the parameters of ``section`` (plus the common ones) and return their checked values.
+                       apply: Callable[[Config, dict[str, Any]], None] | None = None) -> Config:
+    """Declare the parameters of ``section`` (plus the common ones) and return the node's configuration.
 
     After declaration an on-set callback validates every change with the table and a
     post-set callback passes accepted changes of our parameters to ``apply``.
 
     :param node: the node declaring them.
     :param section: a node name of :mod:`hsv_ros.parameters` (``hsv_plant_node`` ...).
-    :param apply: called with ``{name: value}`` of accepted run-time changes.
-    :return: ``{name: value}`` of every declared parameter, validated.
+    :param apply: called with the new configuration and ``{name: value}`` of the
+        accepted run-time changes.
+    :return: the declared parameters' values over the defaults, validated.
     :raises ConfigError: naming the node, the parameter and why its start-up value is unusable.
     """
     where = node.get_name()
@@ -202,7 +205,7 @@ def declare_parameters(node: Node, section: str,
             values[spec.name] = spec.validate(value)
         except ValueError as exc:
             raise ConfigError(f'{where}: {spec.name} {exc}') from None
-    parameters.validate(values, where)
+    current = [Config.of(values, where)]
 
     def check(params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -217,9 +220,10 @@ def declare_parameters(node: Node, section: str,
 
     def changed(params: list[Parameter]) -> None:
         ours = {p.name: SPEC_BY_NAME[p.name].validate(p.value) for p in params if p.name in values}
-        values.update(ours)
-        if ours and apply is not None:
-            apply(ours)
+        if ours:
+            current[0] = current[0].replace(**ours)
+            if apply is not None:
+                apply(current[0], ours)
 
     def convert(params: list[Parameter]) -> list[Parameter]:
         return [Parameter(p.name, value=coerce(p.name, p.value)) if p.name in values else p for p in params]
@@ -227,7 +231,20 @@ def declare_parameters(node: Node, section: str,
     node.add_pre_set_parameters_callback(convert)
     node.add_on_set_parameters_callback(check)
     node.add_post_set_parameters_callback(changed)
-    return values
+    return current[0]
+
+
+@runtime_checkable
+class FinishingNode(Protocol):
+    """A node that ends its process itself (the plant): when ``finished`` completes, with ``exit_code()``."""
+
+    finished: Future
+    abort_reason: str | None
+
+    def exit_code(self) -> int: ...
+
+    def interrupt(self, signum: int) -> None:
+        """The run was stopped by ``signum`` before its end: say so."""
 
 
 def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_run: bool = False) -> int:
@@ -278,7 +295,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
             raise ExternalShutdownException() from None
         executor = EventsExecutor()
         executor.add_node(node)
-        finished = getattr(node, 'finished', None)
+        finished = node.finished if isinstance(node, FinishingNode) else None
         try:
             spin_until(executor, until=Future() if finished is None else finished, slice_s=SPIN_SLICE)
         except ExternalShutdownException:
@@ -289,9 +306,9 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
             if rclpy.ok() and not interrupted:
                 raise
             raise ExternalShutdownException() from None
-        if finished is not None:
+        if isinstance(node, FinishingNode):
             code = node.exit_code()
-            if getattr(node, 'abort_reason', None):
+            if node.abort_reason:
                 print(f'{node.get_name()}: aborted: {node.abort_reason}', file=sys.stderr)
     except ConfigError as exc:
         print(exc, file=sys.stderr)
@@ -300,12 +317,11 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
         signum = interrupted[0] if interrupted else signal.SIGINT
         code = EXIT_OK
         if owns_run:
-            finished = getattr(node, 'finished', None)
-            if finished is not None and finished.done():
+            if isinstance(node, FinishingNode) and node.finished.done():
                 code = node.exit_code()
             else:
                 code = 128 + signum
-                if node is not None:
+                if isinstance(node, FinishingNode):
                     node.interrupt(signum)
     finally:
         if executor is not None:
