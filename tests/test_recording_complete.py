@@ -38,6 +38,7 @@ def recorded_stamps(path: Path) -> dict[str, set[int]]:
 
 def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_parameters(
         harness: Harness, ros_domain_id: int, tmp_path: Path) -> None:
+    from rclpy.duration import Duration
     from rclpy.parameter import Parameter
 
     from hsv_controller_node.node import ControllerNode
@@ -48,11 +49,19 @@ def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_paramet
     recorder = start_node('hsv_recorder_node.node', ros_domain_id, '--ros-args', '-p', f'output:={output}',
                           '-p', 'use_sim_time:=true', log=tmp_path / 'recorder.log')
     try:
-        harness.add(ReferenceNode(context=harness.context))
-        harness.add(ControllerNode(context=harness.context))
-        plant = harness.add(PlantNode(context=harness.context, state_subscribers=3, parameter_overrides=[
-            Parameter('duration', value=STEPS / 100.0), Parameter('peer_wait_timeout', value=20.0),
+        reference = harness.add(ReferenceNode(context=harness.context))
+        controller = harness.add(ControllerNode(context=harness.context))
+        # Four state subscribers: the run starts when the probe subscribes too, once every suite
+        # publisher has matched the recorder (that the plant waits for the recorder on every topic
+        # is the start-up matching of the reliability issue; a loaded machine matched some late).
+        plant = harness.add(PlantNode(context=harness.context, state_subscribers=4, parameter_overrides=[
+            Parameter('duration', value=STEPS / 100.0), Parameter('peer_wait_timeout', value=30.0),
             Parameter('uncertainty_case', value='minus40')]))
+        readers = {plant._clock_pub: 1, plant._state_pub: 3, reference._pub: 2, controller._cmd_pub: 2,
+                   controller._int_pub: 1}  # the recorder's included
+        assert harness.spin_until(lambda: all(p.get_subscription_count() >= n for p, n in readers.items()), 30.0), \
+            'the recorder did not match every topic'
+        harness.listen(signals.TOPIC_STATE)
         assert harness.spin_until(lambda: plant.k > 0 or plant.finished.done(), 30.0), 'the run did not start'
         recorder.send_signal(signal.SIGSTOP)
         try:
@@ -60,7 +69,11 @@ def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_paramet
         finally:
             recorder.send_signal(signal.SIGCONT)
         assert plant.exit_code() == 0 and plant.k == STEPS
-        harness.settle(1.0)  # the recorder catches up: the writers re-send what it has not acknowledged
+        # The recorder catches up: the writers re-send what it has not acknowledged (at their next
+        # heartbeat, up to 3 s later), and keep it until it has.
+        for node in harness.nodes:
+            for publisher in node.publishers:
+                assert publisher.wait_for_all_acked(Duration(seconds=20)), f'{publisher.topic_name} unacknowledged'
         recorder.send_signal(signal.SIGINT)
         assert stop(recorder) == 0, (tmp_path / 'recorder.log').read_text()
     finally:
@@ -71,7 +84,7 @@ def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_paramet
     stamps = recorded_stamps(output)
     for topic in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
                   signals.TOPIC_INTERNALS):
-        assert stamps.get(topic) == every, f'{topic}: {len(every - stamps.get(topic, set()))} stamps missing'
+        assert stamps.get(topic) == every, {t: len(every - s) for t, s in stamps.items()}
 
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.run_bag import parameters_from_metadata
