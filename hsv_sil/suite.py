@@ -20,7 +20,7 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from hsv_recorder_node.node import NODE_NAME, RecorderNode
-from hsv_ros.parameters import Config
+from hsv_ros.parameters import NODES, Config
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import Progress
@@ -43,6 +43,9 @@ def run(engine: str, values: Mapping[str, Any] | Config, *, record_path: str | P
                              scenario=scenario)
     if engine != 'inproc':
         raise ValueError(f'unknown SIL engine {engine!r} (inproc or processes)')
+    # hsv sil reports the run itself: the nodes' start and outcome lines would interleave with it.
+    for node in NODES:
+        rclpy.logging.set_logger_level(node, rclpy.logging.LoggingSeverity.WARN)
 
     def recorder(context: Context) -> RecorderNode:
         # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.

@@ -62,6 +62,9 @@ def test_integrates_one_period_per_command_of_the_pending_stamp(harness: Harness
     assert harness.spin_until(plant.finished.done)
     assert plant.finished.result() is True and plant.abort_reason is None and plant.exit_code() == 0
     assert plant.k == 5  # five periods integrated; a run of N steps publishes N states
+    outcome = plant.outcome_line()  # the line the plant logs at the end
+    assert outcome.startswith('run over: 5 of 5 steps (0.05 s simulated) in ') and 'real-time factor' in outcome
+    assert outcome.endswith('every state answered in time') and 'convergence unknown' in outcome  # no reference
     harness.settle()
     assert [ns for ns, _ in states(harness)] == [k * PERIOD for k in range(5)]
     assert [v for _, v in states(harness)] == direct_states([COMMAND] * 4)
@@ -118,6 +121,7 @@ def test_missing_controller_gets_the_timeout_policy(harness: Harness, policy: st
     if policy == 'hold':
         assert plant.abort_reason is None and plant.exit_code() == 0
         assert plant.k == 3 and plant.timeouts == 3
+        assert plant.outcome_line().endswith('incomplete: 3 states not answered in time (command held or run aborted)')
         assert elapsed >= 0.2 + 3 * 0.3
         held = direct_states([[0.0, Config().beta_min]] * 2)  # the actuators held where they started
         assert harness.spin_until(lambda: len(states(harness)) >= 3)
@@ -151,3 +155,24 @@ def test_bad_start_up_parameter_is_a_config_error_naming_it(harness: Harness, va
                                                            named: str) -> None:
     with pytest.raises(ConfigError, match=named):
         make_plant(harness, **values)
+
+
+@pytest.mark.parametrize(('duration', 'converged'), [(1.0, True), (5.0, False)])
+def test_outcome_gives_the_metrics_verdict(harness: Harness, duration: float, converged: bool) -> None:
+    """The plant's last line says converged or not as ``hsv_ros.metrics`` does for the same run
+    (1 s: the references have hardly moved; 5 s: the altitude error is still 14 m)."""
+    from hsv_controller_node.node import ControllerNode
+    from hsv_reference_node.node import ReferenceNode
+    from hsv_ros import metrics
+    from hsv_ros.simulation import simulate
+
+    harness.add(ReferenceNode(context=harness.context))
+    harness.add(ControllerNode(context=harness.context))
+    plant = make_plant(harness, subscribers=2, duration=duration)
+    assert harness.spin_until(plant.finished.done, 30.0), 'the run did not end'
+    m = metrics.compute(simulate({'duration': duration}))
+    assert m['converged'] is converged
+    verdict = 'converged' if m['converged'] else 'not converged'
+    assert (f', {verdict} (final 20 s: |V - V_c| <= {m["final_abs_V_error"]:.3g} m/s, '
+            f'|h - h_c| <= {m["final_abs_h_error"]:.3g} m; |alpha| <= {m["max_abs_alpha_deg"]:.3g} deg)'
+            in plant.outcome_line()), plant.outcome_line()
