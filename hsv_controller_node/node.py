@@ -16,13 +16,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import CONTROLLER, Config
+from hsv_ros.parameters import CONTROLLER, Config, specs_for
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import declare_parameters, run
+from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 
 
 class ControllerNode(InputChecks, Node):
@@ -33,7 +33,7 @@ class ControllerNode(InputChecks, Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(CONTROLLER, **kwargs)
+        super().__init__(CONTROLLER, **user_overrides(CONTROLLER, [s.name for s in specs_for(CONTROLLER)], kwargs))
         self.config = declare_parameters(self, CONTROLLER, self._apply)
         self.controller = components.make_controller(self.config)
         self.rejected = 0
@@ -53,6 +53,9 @@ class ControllerNode(InputChecks, Node):
         self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
         self.create_subscription(JointState, topics.REFERENCE.name, self._on_reference, topics.REFERENCE.qos,
                                  raw=True)
+        changed = non_defaults(self.config, CONTROLLER)
+        self.get_logger().info(f'I&I controller at {self.config.control_rate_hz:g} Hz: '
+                               + (f'differs from the defaults: {changed}' if changed else 'default gains'))
 
     def _apply(self, config: Config, changed: dict[str, Any]) -> None:
         self.config = config

@@ -13,11 +13,15 @@ Publishes ``/clock`` and ``/hsv/state`` and applies ``/hsv/actuator_cmd``
   measured (:attr:`PlantNode.free_run_stats`).
 
 The node itself runs on the steady clock, never on sim time: it is the clock.
+It logs one line at start (what it will fly) and one at the end (how the run went);
+to say whether the run converged as :func:`hsv_ros.metrics.compute` would, it keeps
+the states and ``/hsv/reference`` messages of the final window (decoded at the end).
 """
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 import time
 from functools import partial
@@ -29,20 +33,19 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.timer import Timer
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from hsv_ros import components, signals
+from hsv_ros import components, metrics, signals
 from hsv_ros.control import ActuatorCommand
 from hsv_ros.envelope import Envelope
 from hsv_ros.outcome import Outcome
-from hsv_ros.parameters import PLANT, Config, ConfigError
+from hsv_ros.parameters import PLANT, Config, ConfigError, specs_for
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import topics
+from hsv_ros.ros import command_line, topics
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
-from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, run
+from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, non_defaults, run, user_overrides
 
 #: Peers the plant waits for: reference and controller subscribe to the state
 #: (more when a recorder or collector must see every sample), the controller
@@ -75,7 +78,7 @@ class PlantNode(InputChecks, Node):
         :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
         :raises ConfigError: a bad parameter value.
         """
-        super().__init__(PLANT, **kwargs)
+        super().__init__(PLANT, **user_overrides(PLANT, [s.name for s in specs_for(PLANT)], kwargs))
         self.state_subscribers = state_subscribers
         self.outcome_path = outcome
         if self.get_parameter('use_sim_time').value:
@@ -107,15 +110,40 @@ class PlantNode(InputChecks, Node):
         self._publish_times: dict[int, float] = {}
         self._missed = 0
         self._late = 0
+        self._stepping_since: float | None = None
+        # What the convergence verdict needs (hsv_ros.metrics): states and references of the final
+        # window, by stamp (references stay encoded until the end), and the peak |alpha| of the run.
+        final_ns = (self.steps - 1) * self.period_ns
+        self._window_from_ns = final_ns - round(metrics.FINAL_WINDOW * 1e9)
+        self._window_states: dict[int, list[float]] = {}
+        self._window_references: list[bytes] = []
+        self._peak_alpha = 0.0
 
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos)
         self._state_pub = self.create_publisher(JointState, topics.STATE.name, topics.STATE.qos)
         self._cmd_sub = self.create_subscription(
             JointState, topics.COMMAND.name,
             self._on_command_lockstep if self.lockstep else self._on_command_free_run, topics.COMMAND.qos, raw=True)
+        self.create_subscription(JointState, topics.REFERENCE.name, self._keep_reference, topics.LATEST, raw=True)
         self._timer: Timer | None = None
         self._start_wait = time.monotonic()
         self._peer_timer: Timer | None = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
+        self.get_logger().info(self.plan())
+
+    def plan(self) -> str:
+        """One line: what this plant will fly."""
+        c = self.config
+        if self.lockstep:
+            stepping = f'lock-step (command_timeout {c.command_timeout:g} s, then {c.timeout_policy})'
+        else:
+            stepping = f'free-run at {c.real_time_factor:g}x real time'
+        line = (f'flying {c.uncertainty_case} for {c.duration:g} s at {c.control_rate_hz:g} Hz '
+                f'({self.steps} steps), {stepping}, from V0 {c.V0:g} m/s, h0 {c.h0:g} m, '
+                f'gamma0 {c.gamma0:g} rad, theta0 {c.theta0:g} rad, Q0 {c.Q0:g} rad/s')
+        others = non_defaults(c, PLANT, exclude=(
+            'uncertainty_case', 'duration', 'control_rate_hz', 'lockstep', 'command_timeout', 'timeout_policy',
+            'real_time_factor', 'V0', 'h0', 'gamma0', 'theta0', 'Q0'))
+        return line + (f'; also {others}' if others else '')
 
     # -- start-up ---------------------------------------------------------------
 
@@ -138,6 +166,7 @@ class PlantNode(InputChecks, Node):
         if self._peer_timer is not None:
             self.destroy_timer(self._peer_timer)
         self._peer_timer = None
+        self._stepping_since = time.monotonic()
         if self._inside(self.plant.output()):
             self._publish(self.plant.output())
             self._start_stepping()
@@ -169,7 +198,11 @@ class PlantNode(InputChecks, Node):
     def _publish(self, s: PlantState) -> None:
         """Publish ``/clock`` and the state ``s`` at the current step."""
         ns = self.k * self.period_ns
-        self._state_bytes = self._state_codec.encode(ns, signals.state_values(s))
+        values = signals.state_values(s)
+        self._peak_alpha = max(self._peak_alpha, abs(s.alpha))
+        if ns >= self._window_from_ns:
+            self._window_states[ns] = values
+        self._state_bytes = self._state_codec.encode(ns, values)
         try:
             self._clock_pub.publish(clock_bytes(ns))
             self._state_pub.publish(self._state_bytes)
@@ -216,9 +249,70 @@ class PlantNode(InputChecks, Node):
             self.get_logger().info('free run: ' + ', '.join(f'{k} {v:.6g}' for k, v in self.free_run_stats.items()))
         if abort_reason:
             self.get_logger().error(f'run {"ended" if self.diverged else "aborted"}: {abort_reason}')
+        self.get_logger().info(self.outcome_line())
         if self.outcome_path is not None:
             Outcome(self.exit_code(), abort_reason, self.diverged, self.k).write(self.outcome_path)
         self.finished.set_result(abort_reason is None)
+
+    def _keep_reference(self, data: bytes) -> None:
+        if self.k * self.period_ns >= self._window_from_ns:  # the reference of a state in the window
+            self._window_references.append(data)
+
+    def _pace(self) -> str:
+        """Steps so far, simulated and wall time, real-time factor."""
+        wall = time.monotonic() - self._stepping_since if self._stepping_since is not None else 0.0
+        simulated = self.k * self.period_ns * 1e-9
+        factor = f'real-time factor {simulated / wall:.3g}' if wall > 0 else 'real-time factor n/a'
+        return f'{self.k} of {self.steps} steps ({simulated:g} s simulated) in {wall:.3f} s wall, {factor}'
+
+    def _convergence(self) -> str:
+        """The verdict of :func:`hsv_ros.metrics.compute`: finished, finite, and within its bounds
+        (peak |V - V_c| and |h - h_c| over the final window, peak |alpha| over the run)."""
+        codec = JointStateCodec()
+        e_V = e_h = 0.0
+        matched = 0
+        for data in self._window_references:
+            try:
+                ns, names, values = codec.decode(data)
+                state = self._window_states[ns]
+                V_c, h_c = signals.lookup(names, values, ('V_c', 'h_c'))
+            except (ValueError, KeyError):  # a reference of no state of the window, or not one at all
+                continue
+            e_V = max(e_V, abs(state[signals.STATE.index('V')] - V_c))
+            e_h = max(e_h, abs(state[signals.STATE.index('h')] - h_c))
+            matched += 1
+        if not matched:
+            return 'convergence unknown (no reference received for the final window)'
+        alpha_deg = math.degrees(self._peak_alpha)
+        converged = (self.k >= self.steps and not self.diverged and not self.abort_reason
+                     and e_V <= metrics.CONVERGED_V_ERROR and e_h <= metrics.CONVERGED_H_ERROR
+                     and alpha_deg <= metrics.CONVERGED_ALPHA_DEG)
+        return (f'{"converged" if converged else "not converged"} (final {metrics.FINAL_WINDOW:g} s: '
+                f'|V - V_c| <= {e_V:.3g} m/s, |h - h_c| <= {e_h:.3g} m; |alpha| <= {alpha_deg:.3g} deg)')
+
+    def outcome_line(self) -> str:
+        """One line: how the run went (steps, wall time, real-time factor, convergence, completeness)."""
+        if self.abort_reason:
+            head = 'run aborted'
+        elif self.diverged:
+            head = 'run diverged'
+        elif self.finished.done() or self.k >= self.steps:
+            head = 'run over'
+        else:
+            head = 'run stopped early'
+        if self.lockstep:
+            answered = ('every state answered in time' if not self.timeouts
+                        else f'incomplete: {self.timeouts} states not answered in time (command held or run aborted)')
+        else:
+            answered = f'{self._missed} commands missed, {self._late} late'
+        return f'{head}: {self._pace()}, {self._convergence()}, {answered}'
+
+    def interrupt(self, signum: int) -> None:
+        """The run was stopped by ``signum`` before its end: say so (on the console: /rosout is gone)."""
+        from rclpy.logging import get_logger
+
+        get_logger(f'{PLANT}.console').warning(
+            f'run interrupted by {signal.Signals(signum).name}, incomplete: {self._pace()}')
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
         """A checked command and its stamp, or ``None`` (not stepping, rejected, or a repeat)."""
@@ -307,7 +401,7 @@ class PlantNode(InputChecks, Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the plant node; exit code 0 when the run is over, 1 when aborted or out of the envelope,
-    2 on a bad parameter.
+    2 on a bad parameter, 130 or 143 when SIGINT or SIGTERM stopped it before the end.
 
     :param args: command line with the program name (default ``sys.argv``); ``--ros-args`` pass to rclpy.
     """
@@ -318,8 +412,9 @@ def main(args: list[str] | None = None) -> int:
                              f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
     parser.add_argument('--outcome', metavar='FILE',
                         help='write how the run ended (exit code, abort reason, steps) to FILE as JSON')
-    options = parser.parse_args(remove_ros_args(argv)[1:])
-    return run(partial(PlantNode, state_subscribers=options.state_subscribers, outcome=options.outcome), argv)
+    options = parser.parse_args(command_line.program_args(argv)[1:])
+    return run(partial(PlantNode, state_subscribers=options.state_subscribers, outcome=options.outcome), argv,
+               owns_run=True)
 
 
 if __name__ == '__main__':

@@ -52,7 +52,8 @@ def recorded_states(path: Path) -> list[tuple[int, list[float]]]:
 
 def recorder(context: Context, path: Path) -> RecorderNode:
     return RecorderNode(context=context, parameter_overrides=[
-        Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK])])
+        Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK]),
+        Parameter('parameter_wait', value=0.0)])  # no suite here: record at once
 
 
 def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> None:
@@ -131,7 +132,7 @@ def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context:
     path = tmp_path / 'sim.mcap'
     rec = RecorderNode(context=ros_context, parameter_overrides=[
         Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK]),
-        Parameter('use_sim_time', value=True)])
+        Parameter('use_sim_time', value=True), Parameter('parameter_wait', value=0.0)])
     source = rclpy.create_node('clock_source', context=ros_context)
     executor = EventsExecutor(context=ros_context)
     try:
@@ -170,7 +171,8 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
                                                         ros_domain_id: int, tmp_path: Path) -> None:
     path, count = tmp_path / 'process.mcap', 90  # within the publisher's depth; the signal lands mid-stream
     process = subprocess.Popen(
-        [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p', f'output:={path}'],
+        [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p', f'output:={path}',
+         '-p', 'parameter_wait:=0.0'],
         env={**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)}, cwd=CHECKOUT, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
     source = rclpy.create_node('state_source', context=ros_context)
@@ -203,8 +205,12 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
 
 def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -> None:
     """A free run may drop samples: the recorder counts the holes and says so in the file."""
+    from hsv_ros.ros.run_bag import run_metadata
+
     path = tmp_path / 'gappy.mcap'
     rec = recorder(ros_context, path)
+    for name, data in run_metadata({'duration': 0.1}, 'inproc', '').items():  # a run of 10 steps
+        rec.add_metadata(name, data)
     source = rclpy.create_node('state_source', context=ros_context)
     executor = EventsExecutor(context=ros_context)
     sent = [0, 1, 2, 5, 6, 9]  # steps 3, 4, 7 and 8 never published
@@ -223,4 +229,7 @@ def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -
         source.destroy_node()
         rec.destroy_node()
     with BagReader(path) as bag:
-        assert bag.metadata['hsv_recording'][TOPIC_STATE] == '6 messages, 6 stamps, 4 missing'
+        recording = bag.metadata['hsv_recording']
+    assert recording[TOPIC_STATE] == '6 messages, 6 stamps, 4 missing'
+    assert recording['complete'] == 'false' and '4 missing, expected 0 to 0.09 s (10 steps)' in recording[
+        'completeness']
