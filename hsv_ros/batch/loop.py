@@ -11,10 +11,12 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from hsv_ros.actuators import AT_LIMIT, ActuatorLimits
 from hsv_ros.batch.plant import Aero
 from hsv_ros.control import IIController
 from hsv_ros.control.ii_module import IIModule
 from hsv_ros.filters import StateSpaceFilter
+from hsv_ros.governor import GovernedPrefilter
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.vehicle import VehicleConstants
 
@@ -49,39 +51,115 @@ class BatchFilter:
         self.x = (self.ad * self.x).sum(axis=1) + self.bd * u
 
 
+class BatchLimits:
+    """:class:`~hsv_ros.actuators.ActuatorLimits` per run: which actuator output sits at a limit."""
+
+    def __init__(self, limits: list[ActuatorLimits]) -> None:
+        # _side's thresholds, computed as there: hi - AT_LIMIT and lo + AT_LIMIT.
+        self.beta_high = _column(m.beta_max - AT_LIMIT for m in limits)
+        self.beta_low = _column(m.beta_min + AT_LIMIT for m in limits)
+        self.de_high = _column(m.elevator - AT_LIMIT for m in limits)
+        self.de_low = _column(-m.elevator + AT_LIMIT for m in limits)
+
+    def take(self, keep: np.ndarray) -> None:
+        for name in ('beta_high', 'beta_low', 'de_high', 'de_low'):
+            setattr(self, name, getattr(self, name)[keep])
+
+    def saturation(self, delta_e: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``ActuatorLimits.saturation``: ``(engine, elevator)`` rows of ``+1``, ``-1`` or ``0``."""
+        return _side(beta, self.beta_low, self.beta_high), _side(delta_e, self.de_low, self.de_high)
+
+
+def _side(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    out: np.ndarray = np.where(x >= high, 1.0, np.where(x <= low, -1.0, 0.0))
+    return out
+
+
+class BatchPrefilter:
+    """:class:`~hsv_ros.governor.GovernedPrefilter` per run: the paper's prefilter plus the gated CRM term."""
+
+    def __init__(self, prefilters: list[GovernedPrefilter]) -> None:
+        self.gain = _column(p.gain for p in prefilters)
+        self.filter = BatchFilter([p.filter for p in prefilters])
+        self.governed_ad = np.array([p.governed[0] for p in prefilters], dtype=float).transpose(1, 2, 0).copy()
+        self.governed_bd = np.array([p.governed[1] for p in prefilters], dtype=float).transpose(1, 2, 0).copy()
+
+    def take(self, keep: np.ndarray) -> None:
+        self.gain = self.gain[keep]
+        self.filter.take(keep)
+        self.governed_ad, self.governed_bd = self.governed_ad[..., keep], self.governed_bd[..., keep]
+
+    def output(self, y: np.ndarray, governed: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """``(y_c, y_c')``; ``governed`` ``None`` when no run is."""
+        y_c, x_2 = self.filter.x
+        if governed is None:
+            return y_c, x_2
+        return y_c, np.where(governed, x_2 + self.gain * (y - y_c), x_2)
+
+    def advance(self, u: np.ndarray, y: np.ndarray, governed: np.ndarray | None) -> None:
+        x = self.filter.x
+        self.filter.advance(u)
+        if governed is not None:
+            ad, bd = self.governed_ad, self.governed_bd
+            # ad @ x + bd @ [u, y]
+            waiting = (ad * x).sum(axis=1) + (bd[:, 0] * u + bd[:, 1] * y)
+            self.filter.x = np.where(governed, waiting, self.filter.x)
+
+
 class BatchReference:
-    """:class:`~hsv_ros.reference.ReferenceGenerator` per run."""
+    """:class:`~hsv_ros.reference.ReferenceGenerator` per run, each started as the direct engine starts it."""
 
     def __init__(self, generators: list[ReferenceGenerator]) -> None:
         self.dt = generators[0].dt
         self.k_h = _column(g.params.k_h for g in generators)
         self.k_i = _column(g.params.k_i for g in generators)
-        self.V_filter = BatchFilter([g.V_filter for g in generators])
-        self.h_filter = BatchFilter([g.h_filter for g in generators])
+        self.governor = np.array([g.options.governor for g in generators])
+        self.V_filter = BatchPrefilter([g.V_filter for g in generators])
+        self.h_filter = BatchPrefilter([g.h_filter for g in generators])
         self.V_cmd = _column(g.V_cmd for g in generators)
         self.h_cmd = _column(g.h_cmd for g in generators)
         self.integral = _column(g.integral for g in generators)
 
     def take(self, keep: np.ndarray) -> None:
-        for name in ('k_h', 'k_i', 'V_cmd', 'h_cmd', 'integral'):
+        for name in ('k_h', 'k_i', 'governor', 'V_cmd', 'h_cmd', 'integral'):
             setattr(self, name, getattr(self, name)[keep])
         self.V_filter.take(keep)
         self.h_filter.take(keep)
 
-    def step(self, s: np.ndarray, a: Aero) -> np.ndarray:
-        """``ReferenceGenerator.step``: rows ``[V_c, V_c_dot, h_c, h_c_dot, gamma_c, gamma_c_dot]``."""
+    def _governed(self, s: np.ndarray, engine: np.ndarray,
+                  elevator: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``ReferenceGenerator._governed`` per run; ``None`` for a prefilter no run governs now."""
+        if not self.governor.any():
+            return None, None
+        V_lag = self.V_filter.filter.x[0] - s[0]
+        h_lag = self.h_filter.filter.x[0] - s[1]
+        V_gov = self.governor & (engine * V_lag > 0.0)
+        h_gov = self.governor & (elevator * h_lag > 0.0)
+        return (V_gov if V_gov.any() else None), (h_gov if h_gov.any() else None)
+
+    def step(self, s: np.ndarray, a: Aero, engine: np.ndarray, elevator: np.ndarray) -> np.ndarray:
+        """``ReferenceGenerator.step``: rows in :data:`hsv_ros.signals.REFERENCE` order.
+
+        :param engine, elevator: :meth:`BatchLimits.saturation` of the state ``s``.
+        """
         V, h = s[0], s[1]
-        V_c, V_c_dot = self.V_filter.x
-        h_c, h_c_dot = self.h_filter.x
+        V_gov, h_gov = self._governed(s, engine, elevator)
+        V_c, V_c_dot = self.V_filter.output(V, V_gov)
+        h_c, h_c_dot = self.h_filter.output(h, h_gov)
         e_h = h - h_c
         e_h_dot = V * a.sin_g - h_c_dot
         sigma = self.k_h * e_h + self.k_i * self.integral
         gamma_c = -np.arctan(sigma)
-        gamma_c_dot = -(self.k_h * e_h_dot + self.k_i * e_h) / (1.0 + sigma * sigma)
-        ref = np.array([V_c, V_c_dot, h_c, h_c_dot, gamma_c, gamma_c_dot])
-        self.integral = self.integral + self.dt * e_h
-        self.V_filter.advance(self.V_cmd)
-        self.h_filter.advance(self.h_cmd)
+        integrated = e_h if h_gov is None else np.where(h_gov, 0.0, e_h)
+        gamma_c_dot = -(self.k_h * e_h_dot + self.k_i * integrated) / (1.0 + sigma * sigma)
+        zeros = np.zeros_like(V)
+        ref = np.array([V_c, V_c_dot, h_c, h_c_dot, gamma_c, gamma_c_dot,
+                        zeros if V_gov is None else V_gov.astype(float),
+                        zeros if h_gov is None else h_gov.astype(float)])
+        advanced = self.integral + self.dt * e_h
+        self.integral = advanced if h_gov is None else np.where(h_gov, self.integral, advanced)
+        self.V_filter.advance(self.V_cmd, V, V_gov)
+        self.h_filter.advance(self.h_cmd, h, h_gov)
         return ref
 
 
@@ -104,8 +182,10 @@ class BatchModule:
             setattr(self, name, getattr(self, name)[keep])
         self.phi_f, self.P_hat = self.phi_f[:, keep], self.P_hat[:, keep]
 
-    def step(self, e: np.ndarray, phi: np.ndarray,
-             c: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def step(self, e: np.ndarray, phi: np.ndarray, c: np.ndarray | float = 0.0,
+             saturation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``IIModule.step``; ``saturation`` rows of ``+1``/``-1``/``0`` (``None``: no run's actuator
+        sits at a limit, or the paper's law)."""
         k, r, lam = self.k, self.r, self.lam
         e_f, phi_f = self.e_f, self.phi_f
         estimate = self.P_hat + r * e_f * phi_f
@@ -114,6 +194,13 @@ class BatchModule:
         u = -_dot(phi, estimate) - r * phi_f_sq * (k * e_f + c + e_f_dot)
         u_f = -_dot(phi_f, estimate)
         P_hat_dot = r * ((k * e_f + c + lam * e_f) * phi_f - e_f * phi)
+        if saturation is not None:
+            toward = -_dot(phi, P_hat_dot)
+            windup = saturation * toward > 0.0
+            if windup.any():
+                removed = (toward / _dot(phi, phi)) * phi
+                P_hat_dot = np.where(windup, P_hat_dot + removed, P_hat_dot)
+                u = np.where(windup, u - _dot(phi_f, removed), u)
         self.P_hat = self.P_hat + self.dt * P_hat_dot
         self.e_f = self.a * e_f + self.b * e
         self.phi_f = self.a * phi_f + self.b * phi
@@ -131,6 +218,12 @@ class BatchController:
         self.k_gamma = _column(c.params.k_gamma for c in controllers)
         self.k_theta = _column(c.params.k_theta for c in controllers)
         self.k_Q = _column(c.params.k_Q for c in controllers)
+        self.saturation_aware = np.array([c.options.saturation_aware for c in controllers])
+        # Normalised adaptation (q_ref > 0): r_gamma qbar / q_ref and r_Q (q_ref / qbar)^2, as there.
+        self.normalised = np.array([c.options.q_ref != 0.0 for c in controllers])
+        self.q_ref = _column(c.options.q_ref for c in controllers)
+        self.r_gamma = _column(c.params.r_gamma for c in controllers)
+        self.r_Q = _column(c.params.r_Q for c in controllers)
         self.velocity = BatchModule([c.velocity for c in controllers])
         self.fpa = BatchModule([c.fpa for c in controllers])
         self.pitch_rate = BatchModule([c.pitch_rate for c in controllers])
@@ -140,16 +233,26 @@ class BatchController:
         self.command_filter = BatchFilter([c.command_filter for c in controllers])
         self.started = controllers[0].started
 
+    _PER_RUN = ('k_V', 'k_gamma', 'k_theta', 'k_Q', 'saturation_aware', 'normalised', 'q_ref', 'r_gamma', 'r_Q',
+                'lag_a', 'lag_b', 'theta_err_f')
+
     def take(self, keep: np.ndarray) -> None:
-        for name in ('k_V', 'k_gamma', 'k_theta', 'k_Q', 'lag_a', 'lag_b', 'theta_err_f'):
+        for name in self._PER_RUN:
             setattr(self, name, getattr(self, name)[keep])
         for part in (self.velocity, self.fpa, self.pitch_rate, self.command_filter):
             part.take(keep)
 
-    def step(self, s: np.ndarray, a: Aero, ref: np.ndarray,
+    def _scheduled(self, scheduled: np.ndarray, constant: np.ndarray) -> np.ndarray:
+        """A normalised run's gain ``scheduled``, the others' ``constant``."""
+        if self.normalised.all():
+            return scheduled
+        return np.where(self.normalised, scheduled, constant) if self.normalised.any() else constant
+
+    def step(self, s: np.ndarray, a: Aero, ref: np.ndarray, engine: np.ndarray, elevator: np.ndarray,
              internals: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """``IIController.step`` from the state rows ``s`` (whose plant :meth:`~BatchPlant.aero` is ``a``).
 
+        :param engine, elevator: :meth:`BatchLimits.saturation` of the state ``s``.
         :return: the command rows ``[delta_e_cmd, beta_cmd]`` and, if asked, the internals rows in
             :attr:`IIController.INTERNALS` order.
         """
@@ -158,17 +261,22 @@ class BatchController:
         V_c, V_c_dot, gamma_c, gamma_c_dot = ref[0], ref[1], ref[4], ref[5]
         cos_a, qbar_s, r = a.cos_a, a.qbar_s, a.r
         qs_m = qbar_s / c.mass
+        aware = self.saturation_aware.any()
+        engine_side = _gated(self.saturation_aware, engine) if aware else None
+        elevator_side = _gated(self.saturation_aware, elevator) if aware else None
 
         V_err = V - V_c
         phi_V = np.array([qs_m * cos_a, -qs_m * alpha * alpha, -qs_m * alpha, -qs_m,
                           -(c.mu * a.sin_g / (r * r) + V_c_dot - self.k_V * (V - V_c))])
-        u_V, u_Vf, V_err_f, P_V = self.velocity.step(V_err, phi_V)
+        u_V, u_Vf, V_err_f, P_V = self.velocity.step(V_err, phi_V, saturation=engine_side)
         beta_cmd = u_V / (qs_m * cos_a)
 
+        if self.normalised.any():
+            self.fpa.r = self._scheduled(self.r_gamma * qbar_s / (self.q_ref * c.S), self.r_gamma)
         gamma_err = gamma - gamma_c
         phi_gamma = (-(c.mu - V * V * r) * a.cos_g / (V * r * r) - gamma_c_dot
                      + self.k_gamma * (gamma - gamma_c))[None]
-        u_g, u_gf, gamma_err_f, P_gamma = self.fpa.step(gamma_err, phi_gamma)
+        u_g, u_gf, gamma_err_f, P_gamma = self.fpa.step(gamma_err, phi_gamma, saturation=elevator_side)
         theta_c = gamma + u_g * V / qs_m
 
         if not self.started:
@@ -187,7 +295,9 @@ class BatchController:
         m_q = qbar_s * Q * c.cbar * c.cbar / (2.0 * V * c.Iyy)
         phi_Q = np.array([m_a * alpha * alpha, m_a * alpha, m_a, m_q * alpha * alpha, m_q * alpha, m_q,
                           self.k_Q * Q_err - Q_c_dot + theta_err])
-        u_Q, u_Qf, Q_err_f, P_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f)
+        if self.normalised.any():
+            self.pitch_rate.r = self._scheduled(self.r_Q * (self.q_ref * c.S / qbar_s) ** 2, self.r_Q)
+        u_Q, u_Qf, Q_err_f, P_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f, saturation=elevator_side)
         delta_e_cmd = u_Q * c.Iyy / (qbar_s * c.cbar)
 
         command = np.array([delta_e_cmd, beta_cmd])
@@ -196,3 +306,9 @@ class BatchController:
         return command, np.concatenate([
             np.array([u_V, u_Vf, V_err_f, u_g, u_gf, gamma_err_f, theta_c, theta_c_f, theta_c_dot,
                       theta_err_f, Q_c, Q_c_dot, u_Q, u_Qf, Q_err_f]), P_V, P_gamma, P_Q])
+
+
+def _gated(on: np.ndarray, side: np.ndarray) -> np.ndarray | None:
+    """``side`` where ``on`` (else 0); ``None`` when no run is at a limit."""
+    gated = side if on.all() else np.where(on, side, 0.0)
+    return gated if gated.any() else None
