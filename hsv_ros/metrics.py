@@ -97,11 +97,12 @@ def compute(record: RunRecord, values: Mapping[str, Any] | Config | None = None)
     out['reason'] = record.meta.get('reason') or record.meta.get('aborted')
     out['completed'] = bool(finite and len(t) >= expected and not record.meta.get('diverged')
                             and not record.meta.get('aborted'))
-    out['converged'] = bool(
+    out['tracking_converged'] = bool(  # against the references only: what the plant node can judge
         out['completed'] and out['final_abs_V_error'] <= CONVERGED_V_ERROR
         and out['final_abs_h_error'] <= CONVERGED_H_ERROR
-        and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG
-        and out['final_abs_V_cmd_error'] <= CONVERGED_V_CMD_ERROR
+        and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG)
+    out['converged'] = bool(
+        out['tracking_converged'] and out['final_abs_V_cmd_error'] <= CONVERGED_V_CMD_ERROR
         and out['final_abs_h_cmd_error'] <= CONVERGED_H_CMD_ERROR)
     return out
 
