@@ -266,7 +266,8 @@ class PlantNode(InputChecks, Node):
         return f'{self.k} of {self.steps} steps ({simulated:g} s simulated) in {wall:.3f} s wall, {factor}'
 
     def _convergence(self) -> str:
-        """The verdict of :func:`hsv_ros.metrics.compute`: finished, finite, and within its bounds
+        """The tracking verdict of :func:`hsv_ros.metrics.compute` (``tracking_converged``; its
+        ``converged`` also needs the targets, which the plant does not know): finished, finite, within its bounds
         (peak |V - V_c| and |h - h_c| over the final window, peak |alpha| over the run)."""
         codec = JointStateCodec()
         e_V = e_h = 0.0
@@ -292,10 +293,10 @@ class PlantNode(InputChecks, Node):
 
     def outcome_line(self) -> str:
         """One line: how the run went (steps, wall time, real-time factor, convergence, completeness)."""
-        if self.abort_reason:
-            head = 'run aborted'
-        elif self.diverged:
+        if self.diverged:  # left the envelope (the reason is in abort_reason)
             head = 'run diverged'
+        elif self.abort_reason:
+            head = 'run aborted'
         elif self.finished.done() or self.k >= self.steps:
             head = 'run over'
         else:

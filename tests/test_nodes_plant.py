@@ -159,7 +159,8 @@ def test_bad_start_up_parameter_is_a_config_error_naming_it(harness: Harness, va
 
 @pytest.mark.parametrize(('duration', 'converged'), [(1.0, True), (5.0, False)])
 def test_outcome_gives_the_metrics_verdict(harness: Harness, duration: float, converged: bool) -> None:
-    """The plant's last line says converged or not as ``hsv_ros.metrics`` does for the same run
+    """The plant's last line says converged or not as ``hsv_ros.metrics`` says the vehicle tracks its
+    references (``tracking_converged``; the plant does not know the targets) for the same run
     (1 s: the references have hardly moved; 5 s: the altitude error is still 14 m)."""
     from hsv_controller_node.node import ControllerNode
     from hsv_reference_node.node import ReferenceNode
@@ -171,8 +172,8 @@ def test_outcome_gives_the_metrics_verdict(harness: Harness, duration: float, co
     plant = make_plant(harness, subscribers=2, duration=duration)
     assert harness.spin_until(plant.finished.done, 30.0), 'the run did not end'
     m = metrics.compute(simulate({'duration': duration}))
-    assert m['converged'] is converged
-    verdict = 'converged' if m['converged'] else 'not converged'
+    assert m['tracking_converged'] is converged
+    verdict = 'converged' if m['tracking_converged'] else 'not converged'
     assert (f', {verdict} (final 20 s: |V - V_c| <= {m["final_abs_V_error"]:.3g} m/s, '
             f'|h - h_c| <= {m["final_abs_h_error"]:.3g} m; |alpha| <= {m["max_abs_alpha_deg"]:.3g} deg)'
             in plant.outcome_line()), plant.outcome_line()
