@@ -3,10 +3,11 @@
 :func:`simulate_batch` is the batch counterpart of :func:`hsv_ros.simulation.simulate`:
 the same pieces are built for each run by :mod:`hsv_ros.components`, their
 parameters and initial states gathered into columns, and every control period
-does what the direct engine does for one run. A run whose state stops being
-finite stops (its column is dropped) without disturbing the others. Runs are
-grouped by what must be shared (control rate, substeps, duration); the results
-come back in input order.
+does what the direct engine does for one run. A run whose state leaves its
+envelope (:mod:`hsv_ros.envelope`; a state that stops being finite is outside)
+stops with the direct engine's reason (its column is dropped) without
+disturbing the others. Runs are grouped by what must be shared (control rate,
+substeps, duration); the results come back in input order.
 """
 from __future__ import annotations
 
@@ -18,19 +19,27 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 
 from hsv_ros import components, signals
-from hsv_ros.batch.loop import BatchController, BatchReference
+from hsv_ros.actuators import ActuatorLimits
+from hsv_ros.batch.envelope import BatchEnvelope
+from hsv_ros.batch.loop import BatchController, BatchLimits, BatchReference
 from hsv_ros.batch.metrics import OnlineMetrics
 from hsv_ros.batch.plant import BatchPlant
 from hsv_ros.control import IIController
-from hsv_ros.parameters import SPECS, Config, ConfigError
+from hsv_ros.envelope import Envelope
+from hsv_ros.parameters import CONTROLLER, REFERENCE, SPECS, Config, ConfigError
+from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.run_record import RunRecord, TopicTrace
 
 #: Parameters the batch engine reads (through :mod:`hsv_ros.components`).
-IMPLEMENTED = frozenset({'controller',
+IMPLEMENTED = frozenset({'controller', 'paper_literal',
     'control_rate_hz', 'uncertainty_case', 'plant_substeps', 'duration', 'V0', 'h0', 'gamma0', 'theta0', 'Q0',
     'elevator_time_constant', 'elevator_limit_deg', 'elevator_rate_limit_deg_s', 'engine_wn', 'engine_zeta',
-    'beta_min', 'beta_max', 'k_h', 'k_i', 'V_wn', 'V_zeta', 'h_wn', 'h_zeta', 'V_step', 'h_step',
-    'lam', 'k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q', 'command_filter_wn'})
+    'beta_min', 'beta_max', 'envelope_alpha_deg', 'envelope_Q_deg_s', 'envelope_V_min', 'envelope_V_max',
+    'envelope_h_min', 'envelope_h_max',
+    'k_h', 'k_i', 'V_wn', 'V_zeta', 'h_wn', 'h_zeta', 'V_step', 'h_step',
+    'bumpless_start', 'reference_governor', 'governor_gain',
+    'lam', 'k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q', 'command_filter_wn',
+    'saturation_aware_adaptation', 'normalised_adaptation', 'adaptation_q_ref'})
 #: Parameters of the ROS nodes' stepping only: they do not change what a run computes.
 NOT_APPLICABLE = frozenset({'lockstep', 'real_time_factor', 'command_timeout', 'timeout_policy',
                             'peer_wait_timeout'})
@@ -65,7 +74,8 @@ def check_supported(configs: Sequence[Config] = ()) -> None:
 
 @dataclass
 class BatchRun:
-    """One run's outcome: its metrics (:func:`hsv_ros.metrics.compute` keys) and, if asked, its record."""
+    """One run's outcome: its metrics (:func:`hsv_ros.metrics.compute` keys, ``reason`` says why a run
+    stopped) and, if asked, its record."""
 
     metrics: dict[str, Any]
     diverged: bool
@@ -97,16 +107,30 @@ class _History:
 T = TypeVar('T')
 
 
-def _shared(make: Callable[[Config], T], values: list[Config], names: tuple[str, ...]) -> list[T]:
-    """``make(c)`` for each run, built once per distinct value of ``names`` (filters cost an ``expm``)."""
+def _shared(make: Callable[[Config], T], values: list[Config], key: Callable[[Config], tuple[Any, ...]]) -> list[T]:
+    """``make(c)`` for each run, built once per distinct ``key(c)`` (filters cost an ``expm``)."""
     built: dict[tuple[Any, ...], T] = {}
     out = []
     for c in values:
-        key = tuple(getattr(c, n) for n in names)
-        if key not in built:
-            built[key] = make(c)
-        out.append(built[key])
+        k = key(c)
+        if k not in built:
+            built[k] = make(c)
+        out.append(built[k])
     return out
+
+
+def _reference_key(c: Config) -> tuple[Any, ...]:
+    """What a reference generator is built from: its node's parameters and the initial state it starts at."""
+    return (*c.section(REFERENCE).values(), c.V0, c.h0, c.gamma0, c.theta0, c.Q0)
+
+
+def _controller_key(c: Config) -> tuple[Any, ...]:
+    return tuple(c.section(CONTROLLER).values())
+
+
+def _reference(c: Config) -> ReferenceGenerator:
+    """The direct engine's generator: started on the plant's first output."""
+    return components.make_reference(c, components.make_plant(c).output())
 
 
 def _ii_controller(c: Config) -> IIController:
@@ -116,14 +140,11 @@ def _ii_controller(c: Config) -> IIController:
 
 
 def _fly_group(values: list[Config], record: bool, progress: Callable[[int, int], None] | None) -> list[BatchRun]:
-    plants = [components.make_plant(c) for c in values]
-    plant = BatchPlant(plants)
-    reference = BatchReference(_shared(
-        lambda c: components.make_reference(c, c.V0, c.h0), values,
-        ('control_rate_hz', 'V0', 'h0', 'V_step', 'h_step', 'k_h', 'k_i', 'V_wn', 'V_zeta', 'h_wn', 'h_zeta')))
-    controller = BatchController(_shared(
-        _ii_controller, values,
-        ('control_rate_hz', 'lam', 'k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q', 'command_filter_wn')))
+    plant = BatchPlant([components.make_plant(c) for c in values])
+    reference = BatchReference(_shared(_reference, values, _reference_key))
+    controller = BatchController(_shared(_ii_controller, values, _controller_key))
+    limits = BatchLimits([ActuatorLimits.from_config(c) for c in values])
+    envelope = BatchEnvelope([Envelope.from_config(c) for c in values])
     n_runs = len(values)
     steps = values[0].step_count
     online = OnlineMetrics(values, plant.period_ns)
@@ -134,53 +155,51 @@ def _fly_group(values: list[Config], record: bool, progress: Callable[[int, int]
     diverged = np.zeros(n_runs, dtype=bool)
     results: list[BatchRun | None] = [None] * n_runs
 
-    def finish(cols: np.ndarray, k: int, bad: bool) -> None:
-        for c in cols:
-            i = int(active[c])
-            samples[i], diverged[i] = k, bad
-            results[i] = BatchRun(online.result(int(c), k, bad), bad)
+    def finish(c: int, k: int, reason: str | None) -> None:
+        i = int(active[c])
+        samples[i], diverged[i] = k, reason is not None
+        results[i] = BatchRun(online.result(c, k, reason is not None, reason), reason is not None)
 
     def drop(stopped: np.ndarray) -> None:
         nonlocal active
         keep = ~stopped
-        for part in (plant, reference, controller, online):
+        for part in (plant, reference, controller, limits, envelope, online):
             part.take(keep)
         active = active[keep]
 
     with np.errstate(all='ignore'):
         for k in range(steps):
             s = plant.output()
-            total = s.sum(axis=0)
-            if not np.all(np.isfinite(total)):
-                stopped = ~np.all(np.isfinite(s), axis=0)
-                if stopped.any():
-                    finish(np.nonzero(stopped)[0], k, True)
-                    drop(stopped)
-                    s = s[:, ~stopped]
-                    if not len(active):
-                        break
+            left = envelope.departures(s, plant.t)
+            if left:
+                stopped = np.zeros(len(active), dtype=bool)
+                for c, reason in left.items():
+                    finish(c, k, reason)
+                    stopped[c] = True
+                drop(stopped)
+                s = s[:, ~stopped]
+                if not len(active):
+                    break
             aero = plant.aero(plant.x)
-            ref = reference.step(s, aero)
+            engine, elevator = limits.saturation(s[6], s[7])
+            ref = reference.step(s, aero, engine, elevator)
             online.add(k, s, ref)
-            command, internals = controller.step(s, aero, ref, internals=history is not None)
+            command, internals = controller.step(s, aero, ref, engine, elevator, internals=history is not None)
             if history is not None and internals is not None:
                 history.add(k, active, s, ref, command, internals)
             plant.step(command[0], command[1], aero)
             if progress is not None:
                 progress(k + 1, steps)
         else:
-            s = plant.output()
-            finish(np.arange(len(active)), steps, False)
-            for c in np.nonzero(~np.all(np.isfinite(s), axis=0))[0]:
-                i = int(active[c])
-                diverged[i] = True
-                results[i] = BatchRun(online.result(int(c), steps, True), True)
+            left = envelope.departures(plant.output(), plant.t)
+            for c in range(len(active)):
+                finish(c, steps, left.get(c))
     out = []
     for i, run in enumerate(results):
         assert run is not None
         if history is not None:
             meta = {'engine': 'batch', 'parameters': values[i].values(), 'steps': int(samples[i]),
-                    'diverged': bool(diverged[i])}
+                    'diverged': bool(diverged[i]), 'reason': run.metrics['reason']}
             run.record = history.record(i, int(samples[i]), stamps, meta)
         out.append(run)
     return out

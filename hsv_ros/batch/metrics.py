@@ -1,7 +1,7 @@
 """Per-run metrics of :func:`hsv_ros.metrics.compute`, accumulated sample by sample.
 
 No time histories are kept: running peaks, sums and counts, the last sample
-index below 98 % of each reference step, and a ring of the last
+index below 98 % of each step (references and vehicle), and a ring of the last
 ``FINAL_WINDOW`` seconds of errors (the final window ends at a run's last
 sample, which for a run that stops early is only known when it stops).
 """
@@ -12,13 +12,22 @@ from typing import Any
 
 import numpy as np
 
-from hsv_ros.metrics import CONVERGED_ALPHA_DEG, CONVERGED_H_ERROR, CONVERGED_V_ERROR, FINAL_WINDOW
+from hsv_ros.metrics import (
+    CONVERGED_ALPHA_DEG,
+    CONVERGED_H_CMD_ERROR,
+    CONVERGED_H_ERROR,
+    CONVERGED_V_CMD_ERROR,
+    CONVERGED_V_ERROR,
+    FINAL_WINDOW,
+)
 from hsv_ros.parameters import Config
 
 #: Rows of the state and reference arrays the metrics read.
 _V, _H, _Q, _ALPHA, _DELTA_E, _BETA = 0, 1, 4, 5, 6, 7
-_V_C, _H_C = 0, 2
+_V_C, _H_C, _V_GOVERNED, _H_GOVERNED = 0, 2, 6, 7
 SATURATION_TOL = 1e-9  #: as in :func:`hsv_ros.metrics.compute`
+#: The signals whose time to 98 % of their step is kept: ``V_c``, ``h_c``, ``V``, ``h``.
+_SETTLING = ('V_c_98pct_s', 'h_c_98pct_s', 'V_98pct_s', 'h_98pct_s')
 
 
 class OnlineMetrics:
@@ -39,9 +48,11 @@ class OnlineMetrics:
         self.ring = np.zeros((2, self.window, n))
         self.upper = np.array([p.beta_max - SATURATION_TOL for p in values])
         self.lower = np.array([p.beta_min + SATURATION_TOL for p in values])
-        self.V_step = np.array([float(p.V_step) for p in values])
-        self.h_step = np.array([float(p.h_step) for p in values])
-        self.samples = 0
+        self.de_limit = np.array([math.radians(p.elevator_limit_deg) - SATURATION_TOL for p in values])
+        #: Steps of ``V_c``, ``h_c``, ``V``, ``h`` (rows as :data:`_SETTLING`).
+        self.steps = np.array([[float(p.V_step) for p in values], [float(p.h_step) for p in values]] * 2)
+        self.V_cmd = np.array([p.V0 + p.V_step for p in values])
+        self.h_cmd = np.array([p.h0 + p.h_step for p in values])
         zeros = np.zeros(n)
         self.peak_V = zeros.copy()
         self.peak_h = zeros.copy()
@@ -55,24 +66,28 @@ class OnlineMetrics:
         self.beta_max = np.full(n, -np.inf)
         self.n_sat = np.zeros(n, dtype=np.int64)
         self.n_upper = np.zeros(n, dtype=np.int64)
-        self.V_c0 = zeros.copy()
-        self.h_c0 = zeros.copy()
-        self.below_V = np.full(n, -1, dtype=np.int64)
-        self.below_h = np.full(n, -1, dtype=np.int64)
+        self.n_de_sat = np.zeros(n, dtype=np.int64)
+        self.n_governed = np.zeros(n, dtype=np.int64)
+        self.last_V = np.full(n, np.nan)
+        self.last_h = np.full(n, np.nan)
+        self.first = np.zeros((4, n))  #: the settling signals at sample 0
+        self.below = np.full((4, n), -1, dtype=np.int64)  #: last sample below 98 % of the step
 
-    _PER_RUN = ('upper', 'lower', 'V_step', 'h_step', 'peak_V', 'peak_h', 'sq_V', 'sq_h', 'alpha', 'Q',
-                'de_min', 'de_max', 'beta_min', 'beta_max', 'n_sat', 'n_upper', 'V_c0', 'h_c0',
-                'below_V', 'below_h')
+    _PER_RUN = ('upper', 'lower', 'de_limit', 'V_cmd', 'h_cmd', 'peak_V', 'peak_h', 'sq_V', 'sq_h', 'alpha', 'Q',
+                'de_min', 'de_max', 'beta_min', 'beta_max', 'n_sat', 'n_upper', 'n_de_sat', 'n_governed',
+                'last_V', 'last_h')
 
     def take(self, keep: np.ndarray) -> None:
         for name in self._PER_RUN:
             setattr(self, name, getattr(self, name)[keep])
         self.ring = self.ring[..., keep]
+        self.steps, self.first, self.below = self.steps[:, keep], self.first[:, keep], self.below[:, keep]
 
     def add(self, k: int, s: np.ndarray, ref: np.ndarray) -> None:
         """Sample ``k`` of every run still flying: state rows ``s``, reference rows ``ref``."""
+        settling = np.array([ref[_V_C], ref[_H_C], s[_V], s[_H]])
         if k == 0:
-            self.V_c0, self.h_c0 = ref[_V_C].copy(), ref[_H_C].copy()
+            self.first = settling
         e_V = s[_V] - ref[_V_C]
         e_h = s[_H] - ref[_H_C]
         abs_V, abs_h = np.abs(e_V), np.abs(e_h)
@@ -93,10 +108,11 @@ class OnlineMetrics:
         at_upper = beta >= self.upper
         self.n_upper += at_upper
         self.n_sat += at_upper | (beta <= self.lower)
+        self.n_de_sat += np.abs(de) >= self.de_limit
+        self.n_governed += (ref[_V_GOVERNED] != 0.0) | (ref[_H_GOVERNED] != 0.0)
+        self.last_V, self.last_h = s[_V], s[_H]
         with np.errstate(divide='ignore', invalid='ignore'):
-            self.below_V = np.where((ref[_V_C] - self.V_c0) / self.V_step < 0.98, k, self.below_V)
-            self.below_h = np.where((ref[_H_C] - self.h_c0) / self.h_step < 0.98, k, self.below_h)
-        self.samples = k + 1
+            self.below = np.where((settling - self.first) / self.steps < 0.98, k, self.below)
 
     def _stamp(self, k: int) -> float:
         return k * self.period_ns * 1e-9
@@ -111,41 +127,57 @@ class OnlineMetrics:
         return self._slots[samples]
 
     def _settle(self, below: int, step: float, samples: int) -> float:
+        if not samples:
+            return math.nan
         if step == 0:
             return 0.0
         if below < 0:
             return self._stamp(0)
         return self._stamp(below + 1) if below + 1 < samples else math.nan
 
-    def result(self, i: int, samples: int, diverged: bool) -> dict[str, Any]:
-        """Metrics of run ``i`` (its column now) after ``samples`` samples, keys as :func:`metrics.compute`."""
-        if samples == 0:
-            raise ValueError('a run without samples has no metrics')
+    def result(self, i: int, samples: int, diverged: bool, reason: str | None = None) -> dict[str, Any]:
+        """Metrics of run ``i`` (its column now) after ``samples`` samples, keys as :func:`metrics.compute`.
+
+        :param reason: why the run stopped (:mod:`hsv_ros.envelope`), ``None`` if it did not.
+        """
         dt = self.dt
-        slots = self._final_slots(samples)
+        flown = samples > 0
+
+        def of(value: float) -> float:
+            return float(value) if flown else math.nan
+
+        slots = self._final_slots(samples) if flown else []
         out = {
             'samples': samples,
             'duration_s': round(samples * dt, 9),
-            'peak_abs_V_error': float(self.peak_V[i]),
-            'final_abs_V_error': float(np.max(self.ring[0, slots, i])),
-            'rms_V_error': math.sqrt(self.sq_V[i] / samples),
-            'peak_abs_h_error': float(self.peak_h[i]),
-            'final_abs_h_error': float(np.max(self.ring[1, slots, i])),
-            'rms_h_error': math.sqrt(self.sq_h[i] / samples),
-            'max_abs_alpha_deg': math.degrees(self.alpha[i]),
-            'max_abs_Q_deg_s': math.degrees(self.Q[i]),
-            'delta_e_min_deg': math.degrees(self.de_min[i]),
-            'delta_e_max_deg': math.degrees(self.de_max[i]),
-            'beta_min': float(self.beta_min[i]),
-            'beta_max': float(self.beta_max[i]),
+            'peak_abs_V_error': of(self.peak_V[i]),
+            'final_abs_V_error': float(np.max(self.ring[0, slots, i])) if flown else math.nan,
+            'rms_V_error': math.sqrt(self.sq_V[i] / samples) if flown else math.nan,
+            'peak_abs_h_error': of(self.peak_h[i]),
+            'final_abs_h_error': float(np.max(self.ring[1, slots, i])) if flown else math.nan,
+            'rms_h_error': math.sqrt(self.sq_h[i] / samples) if flown else math.nan,
+            'max_abs_alpha_deg': math.degrees(of(self.alpha[i])),
+            'max_abs_Q_deg_s': math.degrees(of(self.Q[i])),
+            'delta_e_min_deg': math.degrees(of(self.de_min[i])),
+            'delta_e_max_deg': math.degrees(of(self.de_max[i])),
+            'beta_min': of(self.beta_min[i]),
+            'beta_max': of(self.beta_max[i]),
             'beta_saturated_s': float(self.n_sat[i]) * dt,
             'beta_upper_saturated_s': float(self.n_upper[i]) * dt,
-            'V_c_98pct_s': self._settle(int(self.below_V[i]), float(self.V_step[i]), samples),
-            'h_c_98pct_s': self._settle(int(self.below_h[i]), float(self.h_step[i]), samples),
+            'delta_e_saturated_s': float(self.n_de_sat[i]) * dt,
+            'governor_active_s': float(self.n_governed[i]) * dt,
+            'final_abs_V_cmd_error': abs(of(self.last_V[i]) - float(self.V_cmd[i])),
+            'final_abs_h_cmd_error': abs(of(self.last_h[i]) - float(self.h_cmd[i])),
         }
-        out['completed'] = bool(samples >= self.expected and not diverged)
-        out['converged'] = bool(
+        for row, name in enumerate(_SETTLING):
+            out[name] = self._settle(int(self.below[row, i]), float(self.steps[row, i]), samples)
+        out['reason'] = reason
+        out['completed'] = bool(flown and samples >= self.expected and not diverged)
+        out['tracking_converged'] = bool(
             out['completed'] and out['final_abs_V_error'] <= CONVERGED_V_ERROR
             and out['final_abs_h_error'] <= CONVERGED_H_ERROR
             and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG)
+        out['converged'] = bool(
+            out['tracking_converged'] and out['final_abs_V_cmd_error'] <= CONVERGED_V_CMD_ERROR
+            and out['final_abs_h_cmd_error'] <= CONVERGED_H_CMD_ERROR)
         return out
