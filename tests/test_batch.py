@@ -170,5 +170,7 @@ def test_the_saturation_aware_update_is_the_scalar_modules():
             out = m.step(float(e[j]), phi[:, j].copy(), saturation=int(side[j]))
             projected += bool(side[j]) and -float(phi[:, j] @ (m.P_hat - before)) == 0.0
             assert abs(out.u - u[j]) <= RTOL * max(1.0, abs(out.u)) and out.e_f == e_f[j]
+            assert abs(out.u_f - u_f[j]) <= RTOL * max(1.0, abs(out.u_f))
+            assert np.allclose(out.estimate, estimate[:, j], rtol=RTOL, atol=0.0)
             assert np.allclose(m.P_hat, batch.P_hat[:, j], rtol=RTOL, atol=0.0)
     assert projected

@@ -34,12 +34,12 @@ class BatchEnvelope:
     def departures(self, s: np.ndarray, t: float) -> dict[int, str]:
         """``{column: reason}`` of the runs whose state (rows in :data:`hsv_ros.signals.STATE` order)
         is outside their envelope at time ``t``."""
-        V, h, Q, alpha = s[0], s[1], s[4], s[5]
+        v, h, q, alpha = s[0], s[1], s[4], s[5]
         suspect = ~np.isfinite(s.sum(axis=0))
         suspect |= np.degrees(np.abs(alpha)) > self.alpha_max_deg
-        suspect |= np.degrees(np.abs(Q)) > self.Q_max_deg_s
-        suspect |= ~((self.V_min <= V) & (V <= self.V_max))
-        suspect |= ~((self.h_min <= h) & (h <= self.h_max))
+        suspect |= np.degrees(np.abs(q)) > self.Q_max_deg_s
+        suspect |= (v < self.V_min) | (v > self.V_max)  # a NaN is caught above
+        suspect |= (h < self.h_min) | (h > self.h_max)
         out = {}
         for c in np.nonzero(suspect)[0]:
             reason = self.envelopes[c].departure(PlantState(t, *(float(v) for v in s[:, c])))

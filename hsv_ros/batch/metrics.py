@@ -147,7 +147,7 @@ class OnlineMetrics:
             return float(value) if flown else math.nan
 
         slots = self._final_slots(samples) if flown else []
-        out = {
+        out: dict[str, Any] = {
             'samples': samples,
             'duration_s': round(samples * dt, 9),
             'peak_abs_V_error': of(self.peak_V[i]),
