@@ -98,7 +98,8 @@ def test_outputs_and_the_command_that_reproduces_a_run(tmp_path):
     assert cli.main([*command[1:], '--no-record']) in (0, 1)
     alone = json.loads((tmp_path / 'alone' / 'metrics.json').read_text())
     (m,) = alone.values()
-    assert all(m[k] == pytest.approx(runs[index][k], rel=1e-9, nan_ok=True) for k in m)
+    assert all(m[k] == pytest.approx(runs[index][k], rel=1e-9, nan_ok=True) for k in m if k != 'reason')
+    assert m['reason'] in (None, runs[index]['reason'])  # the row explains a run that did not converge
     from hsv_ros.ros.run_bag import read_run
     (mcap,) = (out / 'worst').glob('*.mcap')
     assert mcap.name == f'{index}-{runs[index]["case"]}.mcap'

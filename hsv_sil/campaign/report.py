@@ -19,7 +19,8 @@ from hsv_sil.campaign.spec import CampaignSpec, Run
 
 #: Metrics quoted as percentiles in report.md.
 ERROR_METRICS = ('peak_abs_V_error', 'final_abs_V_error', 'rms_V_error', 'peak_abs_h_error', 'final_abs_h_error',
-                 'rms_h_error', 'max_abs_alpha_deg', 'max_abs_Q_deg_s', 'beta_saturated_s', 'beta_upper_saturated_s')
+                 'rms_h_error', 'max_abs_alpha_deg', 'max_abs_Q_deg_s', 'beta_saturated_s', 'beta_upper_saturated_s',
+                 'delta_e_saturated_s', 'governor_active_s', 'final_abs_V_cmd_error', 'final_abs_h_cmd_error')
 PERCENTILES = (50, 90, 99)
 #: The paper scenario's acceptance bounds (tests/test_acceptance.py): a run's badness is its worst ratio.
 V_SCALE, H_SCALE = 2.0, 30.0  #: m/s, m
@@ -29,10 +30,12 @@ WORST = 10
 def outcome(m: dict[str, Any]) -> tuple[str, str | None]:
     """``(outcome, reason)`` of a run from its metrics."""
     if not m['completed']:
-        return 'diverged', f'state stopped being finite: {m["samples"]} samples, t < {m["duration_s"]:.2f} s'
+        return 'diverged', m.get('reason') or f'stopped after {m["samples"]} samples, t < {m["duration_s"]:.2f} s'
     if not m['converged']:
         return 'not converged', (f'final |V - V_c| = {m["final_abs_V_error"]:.3g} m/s, final |h - h_c| = '
-                                 f'{m["final_abs_h_error"]:.3g} m, max |alpha| = {m["max_abs_alpha_deg"]:.3g} deg')
+                                 f'{m["final_abs_h_error"]:.3g} m, max |alpha| = {m["max_abs_alpha_deg"]:.3g} deg, '
+                                 f'final |V - V_cmd| = {m["final_abs_V_cmd_error"]:.3g} m/s, final |h - h_cmd| = '
+                                 f'{m["final_abs_h_cmd_error"]:.3g} m')
     return 'converged', None
 
 
