@@ -181,10 +181,10 @@ def _fly_group(values: list[Config], record: bool, progress: Callable[[int, int]
                 if not len(active):
                     break
             aero = plant.aero(plant.x)
-            engine, elevator = limits.saturation(s[6], s[7])
-            ref = reference.step(s, aero, engine, elevator)
+            sides = limits.saturation(s)
+            ref = reference.step(s, aero, sides)
             online.add(k, s, ref)
-            command, internals = controller.step(s, aero, ref, engine, elevator, internals=history is not None)
+            command, internals = controller.step(s, aero, ref, sides, internals=history is not None)
             if history is not None and internals is not None:
                 history.add(k, active, s, ref, command, internals)
             plant.step(command[0], command[1], aero)

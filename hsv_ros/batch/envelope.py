@@ -1,12 +1,14 @@
 """Envelope protection (:mod:`hsv_ros.envelope`) for a batch of runs.
 
 Each step, every run's state is compared with its limits at once, with the
-scalar check's expressions (``|degrees(alpha)| > alpha_max`` etc.); the runs
+scalar check's arithmetic (``|degrees(alpha)| > alpha_max`` etc.); the runs
 that look outside are then judged by :meth:`hsv_ros.envelope.Envelope.departure`
 itself, which also words the reason. A comparison that flags a run the scalar
 check lets fly (a finite state whose sum overflows) costs a look, never a verdict.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -19,30 +21,31 @@ class BatchEnvelope:
 
     def __init__(self, envelopes: list[Envelope]) -> None:
         self.envelopes = envelopes
-        self.alpha_max_deg = np.array([e.alpha_max_deg for e in envelopes])
-        self.Q_max_deg_s = np.array([e.Q_max_deg_s for e in envelopes])
-        self.V_min = np.array([e.V_min for e in envelopes])
-        self.V_max = np.array([e.V_max for e in envelopes])
-        self.h_min = np.array([e.h_min for e in envelopes])
-        self.h_max = np.array([e.h_max for e in envelopes])
+        # Rows V, h, Q (deg/s), alpha (deg) of the state, scaled as Envelope.departure compares them:
+        # |x| > limit as x < -limit or x > limit (negation is exact).
+        self.low = np.array([[e.V_min, e.h_min, -e.Q_max_deg_s, -e.alpha_max_deg] for e in envelopes]).T.copy()
+        self.high = np.array([[e.V_max, e.h_max, e.Q_max_deg_s, e.alpha_max_deg] for e in envelopes]).T.copy()
 
     def take(self, keep: np.ndarray) -> None:
         self.envelopes = [e for e, k in zip(self.envelopes, keep) if k]
-        for name in ('alpha_max_deg', 'Q_max_deg_s', 'V_min', 'V_max', 'h_min', 'h_max'):
-            setattr(self, name, getattr(self, name)[keep])
+        self.low, self.high = self.low[:, keep], self.high[:, keep]
 
     def departures(self, s: np.ndarray, t: float) -> dict[int, str]:
         """``{column: reason}`` of the runs whose state (rows in :data:`hsv_ros.signals.STATE` order)
         is outside their envelope at time ``t``."""
-        v, h, q, alpha = s[0], s[1], s[4], s[5]
-        suspect = ~np.isfinite(s.sum(axis=0))
-        suspect |= np.degrees(np.abs(alpha)) > self.alpha_max_deg
-        suspect |= np.degrees(np.abs(q)) > self.Q_max_deg_s
-        suspect |= (v < self.V_min) | (v > self.V_max)  # a NaN is caught above
-        suspect |= (h < self.h_min) | (h > self.h_max)
+        x = s[_CHECKED] * _SCALE  # math.degrees is x * (180 / pi), as np.degrees
+        outside = (x < self.low) | (x > self.high)
+        finite = np.isfinite(s.sum(axis=0))
+        if not outside.any() and finite.all():
+            return {}
         out = {}
-        for c in np.nonzero(suspect)[0]:
+        for c in np.nonzero(outside.any(axis=0) | ~finite)[0]:
             reason = self.envelopes[c].departure(PlantState(t, *(float(v) for v in s[:, c])))
             if reason is not None:
                 out[int(c)] = reason
         return out
+
+
+#: Rows V, h, Q, alpha of the state and their scale to the units of the limits.
+_CHECKED = [0, 1, 4, 5]
+_SCALE = np.array([1.0, 1.0, 180.0 / math.pi, 180.0 / math.pi])[:, None]

@@ -55,24 +55,26 @@ class BatchLimits:
     """:class:`~hsv_ros.actuators.ActuatorLimits` per run: which actuator output sits at a limit."""
 
     def __init__(self, limits: list[ActuatorLimits]) -> None:
-        # _side's thresholds, computed as there: hi - AT_LIMIT and lo + AT_LIMIT.
-        self.beta_high = _column(m.beta_max - AT_LIMIT for m in limits)
-        self.beta_low = _column(m.beta_min + AT_LIMIT for m in limits)
-        self.de_high = _column(m.elevator - AT_LIMIT for m in limits)
-        self.de_low = _column(-m.elevator + AT_LIMIT for m in limits)
+        # _side's thresholds for the state rows [delta_e, beta], computed as there: hi - AT_LIMIT, lo + AT_LIMIT.
+        self.high = np.array([[m.elevator - AT_LIMIT, m.beta_max - AT_LIMIT] for m in limits]).T.copy()
+        self.low = np.array([[-m.elevator + AT_LIMIT, m.beta_min + AT_LIMIT] for m in limits]).T.copy()
 
     def take(self, keep: np.ndarray) -> None:
-        for name in ('beta_high', 'beta_low', 'de_high', 'de_low'):
-            setattr(self, name, getattr(self, name)[keep])
+        self.high, self.low = self.high[:, keep], self.low[:, keep]
 
-    def saturation(self, delta_e: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``ActuatorLimits.saturation``: ``(engine, elevator)`` rows of ``+1``, ``-1`` or ``0``."""
-        return _side(beta, self.beta_low, self.beta_high), _side(delta_e, self.de_low, self.de_high)
+    def saturation(self, s: np.ndarray) -> Sides | None:
+        """``ActuatorLimits.saturation`` of the state rows ``s``: ``(engine, elevator)`` rows of ``+1``,
+        ``-1`` or ``0``; ``None`` when no run's actuator sits at a limit (most steps)."""
+        outputs = s[6:8]
+        upper, lower = outputs >= self.high, outputs <= self.low
+        if not (upper.any() or lower.any()):
+            return None
+        side = np.where(upper, 1.0, np.where(lower, -1.0, 0.0))
+        return side[1], side[0]
 
 
-def _side(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    out: np.ndarray = np.where(x >= high, 1.0, np.where(x <= low, -1.0, 0.0))
-    return out
+#: ``(engine, elevator)`` saturation sides, one entry per run.
+Sides = tuple[np.ndarray, np.ndarray]
 
 
 class BatchPrefilter:
@@ -114,6 +116,7 @@ class BatchReference:
         self.k_h = _column(g.params.k_h for g in generators)
         self.k_i = _column(g.params.k_i for g in generators)
         self.governor = np.array([g.options.governor for g in generators])
+        self.any_governor = bool(self.governor.any())
         self.V_filter = BatchPrefilter([g.V_filter for g in generators])
         self.h_filter = BatchPrefilter([g.h_filter for g in generators])
         self.V_cmd = _column(g.V_cmd for g in generators)
@@ -123,27 +126,28 @@ class BatchReference:
     def take(self, keep: np.ndarray) -> None:
         for name in ('k_h', 'k_i', 'governor', 'V_cmd', 'h_cmd', 'integral'):
             setattr(self, name, getattr(self, name)[keep])
+        self.any_governor = bool(self.governor.any())
         self.V_filter.take(keep)
         self.h_filter.take(keep)
 
-    def _governed(self, s: np.ndarray, engine: np.ndarray,
-                  elevator: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    def _governed(self, s: np.ndarray, sides: Sides | None) -> tuple[np.ndarray | None, np.ndarray | None]:
         """``ReferenceGenerator._governed`` per run; ``None`` for a prefilter no run governs now."""
-        if not self.governor.any():
+        if sides is None or not self.any_governor:
             return None, None
+        engine, elevator = sides
         V_lag = self.V_filter.filter.x[0] - s[0]
         h_lag = self.h_filter.filter.x[0] - s[1]
         V_gov = self.governor & (engine * V_lag > 0.0)
         h_gov = self.governor & (elevator * h_lag > 0.0)
         return (V_gov if V_gov.any() else None), (h_gov if h_gov.any() else None)
 
-    def step(self, s: np.ndarray, a: Aero, engine: np.ndarray, elevator: np.ndarray) -> np.ndarray:
+    def step(self, s: np.ndarray, a: Aero, sides: Sides | None) -> np.ndarray:
         """``ReferenceGenerator.step``: rows in :data:`hsv_ros.signals.REFERENCE` order.
 
-        :param engine, elevator: :meth:`BatchLimits.saturation` of the state ``s``.
+        :param sides: :meth:`BatchLimits.saturation` of the state ``s``.
         """
         V, h = s[0], s[1]
-        V_gov, h_gov = self._governed(s, engine, elevator)
+        V_gov, h_gov = self._governed(s, sides)
         V_c, V_c_dot = self.V_filter.output(V, V_gov)
         h_c, h_c_dot = self.h_filter.output(h, h_gov)
         e_h = h - h_c
@@ -232,6 +236,7 @@ class BatchController:
         self.theta_err_f = _column(c.theta_err_f for c in controllers)
         self.command_filter = BatchFilter([c.command_filter for c in controllers])
         self.started = controllers[0].started
+        self._flags()
 
     _PER_RUN = ('k_V', 'k_gamma', 'k_theta', 'k_Q', 'saturation_aware', 'normalised', 'q_ref', 'r_gamma', 'r_Q',
                 'lag_a', 'lag_b', 'theta_err_f')
@@ -241,18 +246,26 @@ class BatchController:
             setattr(self, name, getattr(self, name)[keep])
         for part in (self.velocity, self.fpa, self.pitch_rate, self.command_filter):
             part.take(keep)
+        self._flags()
+
+    def _flags(self) -> None:
+        self.any_aware, self.all_aware = bool(self.saturation_aware.any()), bool(self.saturation_aware.all())
+        self.any_normalised, self.all_normalised = bool(self.normalised.any()), bool(self.normalised.all())
 
     def _scheduled(self, scheduled: np.ndarray, constant: np.ndarray) -> np.ndarray:
         """A normalised run's gain ``scheduled``, the others' ``constant``."""
-        if self.normalised.all():
-            return scheduled
-        return np.where(self.normalised, scheduled, constant) if self.normalised.any() else constant
+        return scheduled if self.all_normalised else np.where(self.normalised, scheduled, constant)
 
-    def step(self, s: np.ndarray, a: Aero, ref: np.ndarray, engine: np.ndarray, elevator: np.ndarray,
+    def _gated(self, side: np.ndarray) -> np.ndarray | None:
+        """A saturation-aware run's ``side``, 0 for the others; ``None`` when no such run is at a limit."""
+        gated = side if self.all_aware else np.where(self.saturation_aware, side, 0.0)
+        return gated if gated.any() else None
+
+    def step(self, s: np.ndarray, a: Aero, ref: np.ndarray, sides: Sides | None,
              internals: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """``IIController.step`` from the state rows ``s`` (whose plant :meth:`~BatchPlant.aero` is ``a``).
 
-        :param engine, elevator: :meth:`BatchLimits.saturation` of the state ``s``.
+        :param sides: :meth:`BatchLimits.saturation` of the state ``s``.
         :return: the command rows ``[delta_e_cmd, beta_cmd]`` and, if asked, the internals rows in
             :attr:`IIController.INTERNALS` order.
         """
@@ -261,9 +274,9 @@ class BatchController:
         V_c, V_c_dot, gamma_c, gamma_c_dot = ref[0], ref[1], ref[4], ref[5]
         cos_a, qbar_s, r = a.cos_a, a.qbar_s, a.r
         qs_m = qbar_s / c.mass
-        aware = self.saturation_aware.any()
-        engine_side = _gated(self.saturation_aware, engine) if aware else None
-        elevator_side = _gated(self.saturation_aware, elevator) if aware else None
+        engine_side = elevator_side = None
+        if sides is not None and self.any_aware:
+            engine_side, elevator_side = self._gated(sides[0]), self._gated(sides[1])
 
         V_err = V - V_c
         phi_V = np.array([qs_m * cos_a, -qs_m * alpha * alpha, -qs_m * alpha, -qs_m,
@@ -271,7 +284,7 @@ class BatchController:
         u_V, u_Vf, V_err_f, P_V = self.velocity.step(V_err, phi_V, saturation=engine_side)
         beta_cmd = u_V / (qs_m * cos_a)
 
-        if self.normalised.any():
+        if self.any_normalised:
             self.fpa.r = self._scheduled(self.r_gamma * qbar_s / (self.q_ref * c.S), self.r_gamma)
         gamma_err = gamma - gamma_c
         phi_gamma = (-(c.mu - V * V * r) * a.cos_g / (V * r * r) - gamma_c_dot
@@ -295,7 +308,7 @@ class BatchController:
         m_q = qbar_s * Q * c.cbar * c.cbar / (2.0 * V * c.Iyy)
         phi_Q = np.array([m_a * alpha * alpha, m_a * alpha, m_a, m_q * alpha * alpha, m_q * alpha, m_q,
                           self.k_Q * Q_err - Q_c_dot + theta_err])
-        if self.normalised.any():
+        if self.any_normalised:
             self.pitch_rate.r = self._scheduled(self.r_Q * (self.q_ref * c.S / qbar_s) ** 2, self.r_Q)
         u_Q, u_Qf, Q_err_f, P_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f, saturation=elevator_side)
         delta_e_cmd = u_Q * c.Iyy / (qbar_s * c.cbar)
@@ -307,8 +320,3 @@ class BatchController:
             np.array([u_V, u_Vf, V_err_f, u_g, u_gf, gamma_err_f, theta_c, theta_c_f, theta_c_dot,
                       theta_err_f, Q_c, Q_c_dot, u_Q, u_Qf, Q_err_f]), P_V, P_gamma, P_Q])
 
-
-def _gated(on: np.ndarray, side: np.ndarray) -> np.ndarray | None:
-    """``side`` where ``on`` (else 0); ``None`` when no run is at a limit."""
-    gated = side if on.all() else np.where(on, side, 0.0)
-    return gated if gated.any() else None

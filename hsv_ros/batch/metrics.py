@@ -109,7 +109,7 @@ class OnlineMetrics:
         self.n_upper += at_upper
         self.n_sat += at_upper | (beta <= self.lower)
         self.n_de_sat += np.abs(de) >= self.de_limit
-        self.n_governed += (ref[_V_GOVERNED] != 0.0) | (ref[_H_GOVERNED] != 0.0)
+        self.n_governed += ref[_V_GOVERNED:_H_GOVERNED + 1].any(axis=0)
         self.last_V, self.last_h = s[_V], s[_H]
         with np.errstate(divide='ignore', invalid='ignore'):
             self.below = np.where((settling - self.first) / self.steps < 0.98, k, self.below)
