@@ -1,9 +1,13 @@
-"""Reference generator (3) and I&I controller for a batch of runs.
+"""Reference generator (3) and I&I controller for a batch of runs, the additions of issue 10 included.
 
 Column ``i`` of every array is run ``i``. The equations and their operation
-order are those of :mod:`hsv_ros.reference`, :mod:`hsv_ros.control.ii_module`
-and :mod:`hsv_ros.control.controller` (see there for the derivations); dot
-products over a regressor are written as sums in index order.
+order are those of :mod:`hsv_ros.reference`, :mod:`hsv_ros.governor`,
+:mod:`hsv_ros.control.ii_module` and :mod:`hsv_ros.control.controller` (see
+there for the derivations); dot products over a regressor are written as sums
+in index order. Each run's switches are columns (``paper_literal`` already
+applied by :mod:`hsv_ros.components`); what only a run at an actuator limit
+needs (governor, projection of the update) is computed only in the steps where
+one is, and selected per run with ``np.where``.
 """
 from __future__ import annotations
 
@@ -99,11 +103,11 @@ class BatchPrefilter:
         return y_c, np.where(governed, x_2 + self.gain * (y - y_c), x_2)
 
     def advance(self, u: np.ndarray, y: np.ndarray, governed: np.ndarray | None) -> None:
+        """The paper's ``Ad x + Bd u``; a governed run's ``Ad_g x + Bd_g [u, y]``."""
         x = self.filter.x
         self.filter.advance(u)
         if governed is not None:
             ad, bd = self.governed_ad, self.governed_bd
-            # ad @ x + bd @ [u, y]
             waiting = (ad * x).sum(axis=1) + (bd[:, 0] * u + bd[:, 1] * y)
             self.filter.x = np.where(governed, waiting, self.filter.x)
 
