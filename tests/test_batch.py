@@ -117,8 +117,12 @@ def test_the_diverging_run_stops_early_without_disturbing_the_others(flown):
 
 
 def test_a_run_gets_the_same_bits_wherever_it_sits_in_a_batch():
-    """Chunks of different sizes and positions (numpy's SIMD loops treat an array's tail apart)."""
-    runs = [{**SHORT, 'duration': 1.0, 'uncertainty_case': f'random{i}'} for i in range(19)]
+    """Chunks of different sizes and positions (numpy's SIMD loops treat an array's tail apart), with
+    runs whose governor and projection act (``np.where`` over the chunk) and one that leaves the envelope."""
+    varied = ({}, {'beta_max': 0.3}, {'elevator_limit_deg': 2.0}, {'V_step': -200.0}, {'paper_literal': True})
+    runs = [{**SHORT, 'duration': 1.0, 'uncertainty_case': f'random{i}', **varied[i % len(varied)]}
+            for i in range(19)]
+    runs[7]['envelope_alpha_deg'] = 1.0
     whole = [r.metrics for r in engine.simulate_batch(runs)]
     for chunk in (runs[3:4], runs[:8], runs[5:18], runs[::-1], runs[1::2]):
         for r, run in zip(chunk, engine.simulate_batch(chunk)):
