@@ -27,6 +27,8 @@ hsv_plant_node:
     real_time_factor: 1.0           # free-run only
     command_timeout: 5.0            # lock-step: wall-clock s to wait for a command
     timeout_policy: abort           # hold | abort
+    max_held_commands: 10           # hold: periods in a row on a held command before the run is aborted
+    peer_change_policy: abort       # abort | report: controller or reference gone or restarted mid-run
     peer_wait_timeout: 30.0         # wall-clock s to wait for the other nodes to match
 
 hsv_reference_node:

@@ -4,7 +4,8 @@ Holds the latest ``/hsv/state`` and ``/hsv/reference``; when both carry the same
 stamp it steps :class:`~hsv_ros.control.IIController` once and publishes
 ``/hsv/actuator_cmd`` and ``/hsv/controller/internals`` with that stamp. A state
 whose stamp was already answered (the plant asking again) gets the same command
-again: the controller steps once per stamp. Gains in
+again: the controller steps once per stamp. Every input is checked
+(:mod:`hsv_ros.ros.inputs`): a conflicting sample stops the node with exit code 1. Gains in
 :attr:`IIController.RUNTIME_GAINS` may be changed while it runs.
 """
 from __future__ import annotations
@@ -17,10 +18,8 @@ from sensor_msgs.msg import JointState
 from hsv_ros import components, signals
 from hsv_ros.control import IIController
 from hsv_ros.parameters import CONTROLLER
-from hsv_ros.plant import PlantState
-from hsv_ros.reference import Reference
 from hsv_ros.ros import qos
-from hsv_ros.ros.inputs import InputChecks
+from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
 
@@ -28,30 +27,37 @@ from hsv_ros.ros.node_params import declare_parameters, run
 class ControllerNode(InputChecks, Node):
     """:class:`~hsv_ros.control.IIController` between the state/reference and command topics.
 
-    :ivar rejected: messages refused (malformed, non-finite, stamp going back).
+    Inputs are checked by :class:`~hsv_ros.ros.inputs.InputChecks`: a conflicting second
+    state or reference for a stamp stops the node (exit 1); a new plant run resets the
+    controller (estimates to zero, filters) as if it were new.
+
+    :ivar rejected: messages refused (too big, malformed, non-finite, stamp going back or too far ahead).
     :ivar steps: controller steps taken (one per stamp).
     """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER, **kwargs)
         self.values = declare_parameters(self, CONTROLLER, self._apply)
-        self.controller = components.make_controller(self.values)
-        self.rejected = 0
-        self.steps = 0
-        self._state: PlantState | None = None
-        self._state_ns = -1
-        self._ref: Reference | None = None
-        self._ref_ns = -1
-        self._stepped_ns = -1
-        self._state_codec = JointStateCodec()
-        self._reference_codec = JointStateCodec()
+        self._init_checks((signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
+        period = components.control_period_ns(self.values)
+        self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, period)
+        self._ref = Input(signals.TOPIC_REFERENCE, 'reference', signals.reference_from, period)
+        self._reset()
         self._command_codec = JointStateCodec(signals.COMMAND)
         self._internals_codec = JointStateCodec(signals.INTERNALS)
-        self._command_bytes = self._internals_bytes = b''
         self._cmd_pub = self.create_publisher(JointState, signals.TOPIC_COMMAND, qos.RELIABLE)
         self._int_pub = self.create_publisher(JointState, signals.TOPIC_INTERNALS, qos.RELIABLE)
         self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
         self.create_subscription(JointState, signals.TOPIC_REFERENCE, self._on_reference, qos.RELIABLE, raw=True)
+
+    def _reset(self) -> None:
+        """A new run: a fresh controller (run-time gains kept), no input, nothing answered."""
+        self.controller = components.make_controller(self.values)
+        self.steps = 0
+        self._state.reset()
+        self._ref.reset()
+        self._stepped_ns = -1
+        self._command_bytes = self._internals_bytes = b''
 
     def _apply(self, changed: dict[str, Any]) -> None:
         gains = {k: v for k, v in changed.items() if k in IIController.RUNTIME_GAINS}
@@ -60,37 +66,22 @@ class ControllerNode(InputChecks, Node):
             self.get_logger().info('gains changed: ' + ', '.join(f'{k}={v:g}' for k, v in gains.items()))
 
     def _on_state(self, data: bytes) -> None:
-        checked = self._checked(self._state_codec, data, signals.state_from, 'state')
-        if checked is None:
-            return
-        ns, state = checked
-        if ns <= self._state_ns:
-            if ns == self._stepped_ns:
-                self._publish()
-            elif ns < self._state_ns:
-                self._reject(f'state stamp {ns} ns goes back (last {self._state_ns} ns)')
-            return
-        self._state, self._state_ns = state, ns
-        self._step()
+        taken = self._take(self._state, data)
+        if taken is TAKEN:
+            self._step()
+        elif taken is REPEAT and self._state.ns == self._stepped_ns:
+            self._publish()  # the plant asking again
 
     def _on_reference(self, data: bytes) -> None:
-        checked = self._checked(self._reference_codec, data, signals.reference_from, 'reference')
-        if checked is None:
-            return
-        ns, ref = checked
-        if ns <= self._ref_ns:
-            if ns < self._ref_ns:
-                self._reject(f'reference stamp {ns} ns goes back (last {self._ref_ns} ns)')
-            return
-        self._ref, self._ref_ns = ref, ns
-        self._step()
+        if self._take(self._ref, data) is TAKEN:
+            self._step()
 
     def _step(self) -> None:
         """Step once when state and reference of a new stamp are both held."""
-        ns = self._state_ns
-        if ns != self._ref_ns or ns <= self._stepped_ns:
+        ns = self._state.ns
+        if ns != self._ref.ns or ns <= self._stepped_ns:
             return
-        out = self.controller.step(self._state, self._ref)
+        out = self.controller.step(self._state.value, self._ref.value)
         self._stepped_ns = ns
         self.steps += 1
         internals = out.internals()

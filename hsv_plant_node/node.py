@@ -7,12 +7,20 @@ Publishes ``/clock`` and ``/hsv/state`` and applies ``/hsv/actuator_cmd``
   ``state(t_k)``, waits for ``actuator_cmd(t_k)``, integrates to ``t_{k+1}`` and
   publishes again. A missing command is asked for again by re-publishing
   ``state(t_k)``; after ``command_timeout`` (wall clock) ``timeout_policy`` decides:
-  ``hold`` the last command and go on, or ``abort`` the run.
+  ``hold`` the last command and go on (at most ``max_held_commands`` in a row), or
+  ``abort`` the run.
 - free-run: a steady-clock timer steps at ``real_time_factor`` times real time with
   the latest command held; late and missing commands and the command latency are
   measured (:attr:`PlantNode.free_run_stats`).
 
 The node itself runs on the steady clock, never on sim time: it is the clock.
+
+It starts stepping once the peers it needs are there by node name (reference and
+controller, and whoever else ``--wait-for`` names) and matched. Commands are checked
+(:mod:`hsv_ros.ros.inputs`): a second, different command for the stamp it integrated
+stops the run (exit 1, naming the publishers). A controller or reference whose
+publishers disappear or change while it steps (killed, restarted) is reported and,
+with ``peer_change_policy: abort`` (the default), ends the run.
 """
 from __future__ import annotations
 
@@ -26,25 +34,24 @@ from typing import Any
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
 from hsv_ros.control.controller import ActuatorCommand
-from hsv_ros.parameters import PLANT, ConfigError
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, ConfigError
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import qos
+from hsv_ros.ros import graph, qos
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
-from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, run
+from hsv_ros.ros.node_params import declare_parameters, run
 
-#: Peers the plant waits for: reference and controller subscribe to the state
+#: Peers the plant waits for by name: reference and controller subscribe to the state
 #: (more when a recorder or collector must see every sample), the controller
 #: publishes commands.
+PEERS = (REFERENCE, CONTROLLER)
 STATE_SUBSCRIBERS = 2
-COMMAND_PUBLISHERS = 1
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
@@ -56,20 +63,25 @@ class PlantNode(InputChecks, Node):
     :ivar finished: completes when the run is over (all steps, divergence or abort).
     :ivar abort_reason: why the run was aborted, else ``None``.
     :ivar diverged: the state stopped being finite (the run ends, as in the direct engine).
-    :ivar rejected: commands refused as malformed or out of order.
+    :ivar rejected: commands refused as too big, malformed or out of order.
+    :ivar peer_changes: lines saying which peer's publishers changed while stepping, and when.
     :ivar stale: answers to a state already integrated (a repeat after a re-sent state,
         or a late answer after a ``hold`` timeout); ignored.
     :ivar timeouts: lock-step periods in which the command timed out.
     :ivar free_run_stats: command latency and lateness of a free run, once it is over.
     """
 
-    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, **kwargs: Any) -> None:
+    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, peers: tuple[str, ...] = PEERS,
+                 **kwargs: Any) -> None:
         """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step.
+        :param peers: nodes that must subscribe to ``/hsv/state`` (by name) before the first step;
+            with :data:`~hsv_ros.parameters.CONTROLLER` among them, the command publisher must be that node.
         :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
         :raises ConfigError: a bad parameter value.
         """
         super().__init__(PLANT, **kwargs)
         self.state_subscribers = state_subscribers
+        self.peers = tuple(peers)
         if self.get_parameter('use_sim_time').value:
             raise ConfigError(f'{PLANT}: use_sim_time must be false: the plant publishes /clock')
         self.values = declare_parameters(self, PLANT, self._apply)
@@ -78,17 +90,19 @@ class PlantNode(InputChecks, Node):
         self.steps = components.step_count(self.values)
         self.lockstep = self.values['lockstep']
         self.k = 0  # index of the last published state
-        self.finished = Future()
-        self.abort_reason: str | None = None
+        self._init_checks((signals.TOPIC_COMMAND, signals.TOPIC_REFERENCE, signals.TOPIC_STATE, signals.TOPIC_CLOCK),
+                          self._peer_changed)
         self.diverged = False
-        self.rejected = 0
+        self.peer_changes: list[str] = []
         self.stale = 0
         self.timeouts = 0
         self.free_run_stats: dict[str, float] | None = None
 
         s0 = self.plant.output()
         self._held = (s0.delta_e, s0.beta)  # zero-order hold before the first command: stay put
+        self._held_in_row = 0  # consecutive periods flown on a held command after a timeout
         self._last_cmd_ns = -1
+        self._last_cmd: ActuatorCommand | None = None
         self._state_codec = JointStateCodec(signals.STATE)
         self._command_codec = JointStateCodec()
         self._state_bytes = b''
@@ -110,22 +124,36 @@ class PlantNode(InputChecks, Node):
 
     # -- start-up ---------------------------------------------------------------
 
-    def _peers_matched(self) -> bool:
-        """Reference and controller matched, and every state subscriber the graph knows of."""
-        subs = self._state_pub.get_subscription_count()
-        pubs = self._cmd_sub.get_publisher_count()
-        return (subs >= max(self.state_subscribers, self.count_subscribers(signals.TOPIC_STATE))
-                and pubs >= max(COMMAND_PUBLISHERS, self.count_publishers(signals.TOPIC_COMMAND)))
+    def _missing_peers(self) -> list[str]:
+        """What the first step still waits for: each peer by name, and every endpoint matched.
+
+        The graph names the nodes subscribed to ``/hsv/state`` and ``/clock`` and
+        publishing ``/hsv/actuator_cmd``; the plant's own match counts say whether
+        every one of them has matched it (an extra subscriber does not stand in for a
+        missing one).
+        """
+        names = {i.node_name for i in self.get_subscriptions_info_by_topic(signals.TOPIC_STATE)}
+        missing = [f'{peer} on {signals.TOPIC_STATE}' for peer in self.peers if peer not in names]
+        if CONTROLLER in self.peers and not any(graph.is_expected(signals.TOPIC_COMMAND, p) for p in graph.publishers(self, signals.TOPIC_COMMAND)):
+            missing.append(f'{CONTROLLER} publishing {signals.TOPIC_COMMAND}')
+        for what, have, want in (
+                (f'{signals.TOPIC_STATE} subscriptions', self._state_pub.get_subscription_count(),
+                 max(self.state_subscribers, len(names))),
+                (f'{signals.TOPIC_CLOCK} subscriptions', self._clock_pub.get_subscription_count(),
+                 self.count_subscribers(signals.TOPIC_CLOCK)),
+                (f'{signals.TOPIC_COMMAND} publishers', self._cmd_sub.get_publisher_count(),
+                 max(1, self.count_publishers(signals.TOPIC_COMMAND)))):
+            if have < want:
+                missing.append(f'{what} matched: {have} of {want}')
+        return missing
 
     def _wait_for_peers(self) -> None:
         waited = time.monotonic() - self._start_wait
-        if not self._peers_matched():
+        missing = self._missing_peers()
+        if missing:
             if waited < self.values['peer_wait_timeout']:
                 return
-            self.get_logger().warning(
-                f'peers not matched after {waited:.1f} s (state subscribers: '
-                f'{self._state_pub.get_subscription_count()}, command publishers: '
-                f'{self._cmd_sub.get_publisher_count()}); starting anyway')
+            self.get_logger().warning(f'peers not matched after {waited:.1f} s ({"; ".join(missing)}); starting anyway')
         self.destroy_timer(self._peer_timer)
         self._peer_timer = None
         self._publish(self.plant.output())
@@ -180,6 +208,22 @@ class PlantNode(InputChecks, Node):
             return
         self._publish(s)
 
+    def _abort(self, reason: str) -> None:
+        self._finish(reason)
+
+    def _peer_changed(self, topic: str, gone: set[str], new: set[str]) -> None:
+        """The expected publishers of a watched topic changed: a peer died or restarted."""
+        if self._peer_timer is not None or self.finished.done() or topic not in _PEER_TOPICS:
+            return
+        what = 'restarted' if new else 'gone'
+        line = (f'{graph.EXPECTED_PUBLISHER[topic]} {what} at t={self.k * self.period_ns * 1e-9:.3f} s '
+                f'({topic} publishers: {len(gone)} gone, {len(new)} new)')
+        self.peer_changes.append(line)
+        if self.values['peer_change_policy'] == 'abort':
+            self._finish(line)
+        else:
+            self.get_logger().warning(line)
+
     def _finish(self, abort_reason: str | None = None) -> None:
         if self.finished.done():
             return
@@ -196,7 +240,7 @@ class PlantNode(InputChecks, Node):
         self.finished.set_result(abort_reason is None)
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
-        """A checked command and its stamp, or ``None`` (not stepping, rejected, or a repeat)."""
+        """A checked command and its stamp, or ``None`` (not stepping, rejected, a repeat or a conflict)."""
         if self.finished.done() or self._peer_timer is not None:
             return None
         checked = self._checked(self._command_codec, data, signals.command_from, 'command')
@@ -204,7 +248,10 @@ class PlantNode(InputChecks, Node):
             return None
         ns, cmd = checked
         if ns == self._last_cmd_ns:
-            self.stale += 1
+            if cmd == self._last_cmd:
+                self.stale += 1
+            else:
+                self._conflict(signals.TOPIC_COMMAND, ns)
             return None
         if ns < self._last_cmd_ns:
             return self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
@@ -222,8 +269,9 @@ class PlantNode(InputChecks, Node):
         if ns != self.k * self.period_ns:
             self.stale += 1
             return
-        self._last_cmd_ns = ns
+        self._last_cmd_ns, self._last_cmd = ns, cmd
         self._held = (cmd.delta_e_cmd, cmd.beta_cmd)
+        self._held_in_row = 0
         self._advance(*self._held)
 
     def _watchdog(self) -> None:
@@ -236,6 +284,11 @@ class PlantNode(InputChecks, Node):
             t = self.k * self.period_ns * 1e-9
             if self.values['timeout_policy'] == 'abort':
                 self._finish(f'no command for t={t:.3f} s within command_timeout={timeout:g} s')
+                return
+            self._held_in_row += 1
+            if self._held_in_row > self.values['max_held_commands']:
+                self._finish(f'no command for {self._held_in_row} periods in a row (t={t:.3f} s), more than '
+                             f'max_held_commands={self.values["max_held_commands"]}: the controller is gone')
                 return
             self.get_logger().warning(f'no command for t={t:.3f} s within {timeout:g} s: holding the last one',
                                       throttle_duration_sec=LOG_THROTTLE)
@@ -252,7 +305,7 @@ class PlantNode(InputChecks, Node):
         if checked is None:
             return
         ns, cmd = checked
-        self._last_cmd_ns = ns
+        self._last_cmd_ns, self._last_cmd = ns, cmd
         self._held = (cmd.delta_e_cmd, cmd.beta_cmd)
         sent = self._publish_times.pop(ns, None)
         if sent is not None:
@@ -271,11 +324,9 @@ class PlantNode(InputChecks, Node):
                 'latency_median': float(np.median(lat)), 'latency_p99': float(np.percentile(lat, 99)),
                 'latency_max': float(np.max(lat))}
 
-    # -- exit -------------------------------------------------------------------
 
-    def exit_code(self) -> int:
-        """Process exit code of the finished run: 0, or 1 when aborted."""
-        return EXIT_ABORTED if self.abort_reason else EXIT_OK
+#: Topics whose publishers tell that a peer is there: the controller's commands, the reference's references.
+_PEER_TOPICS = (signals.TOPIC_COMMAND, signals.TOPIC_REFERENCE)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -286,10 +337,13 @@ def main(args: list[str] | None = None) -> int:
     argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(prog='hsv_plant_node', description='The hsv plant: owns simulation time.')
     parser.add_argument('--state-subscribers', type=int, default=STATE_SUBSCRIBERS, metavar='N',
-                        help='lock-step: wait for N subscriptions of /hsv/state before the first step '
+                        help='wait for N subscriptions of /hsv/state before the first step '
                              f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
+    parser.add_argument('--wait-for', action='append', default=[], metavar='NODE',
+                        help=f'also wait for node NODE (e.g. {RECORDER}) to subscribe to /hsv/state before the '
+                             f'first step (repeatable; {", ".join(PEERS)} always)')
     options = parser.parse_args(remove_ros_args(argv)[1:])
-    return run(partial(PlantNode, state_subscribers=options.state_subscribers), argv)
+    return run(partial(PlantNode, state_subscribers=options.state_subscribers, peers=(*PEERS, *options.wait_for)), argv)
 
 
 if __name__ == '__main__':

@@ -5,6 +5,8 @@ generator is built on the first state, at rest at its ``V, h``, with the targets
 ``V + V_step, h + h_step``; a ``/hsv/setpoint`` (``h_cmd, V_cmd``, absolute)
 replaces the targets at run time. A state whose stamp was already answered (the
 plant asking again) gets the same reference again: the generator steps once per stamp.
+Every state is checked (:mod:`hsv_ros.ros.inputs`): a conflicting one stops the node
+(exit code 1); a new plant run rebuilds the generator as if the node were new.
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from hsv_ros import components, signals
 from hsv_ros.parameters import REFERENCE
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import qos
-from hsv_ros.ros.inputs import InputChecks
+from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
 
@@ -33,28 +35,30 @@ class ReferenceNode(InputChecks, Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(REFERENCE, **kwargs)
         self.values = declare_parameters(self, REFERENCE)
-        self.generator: ReferenceGenerator | None = None
-        self.targets: tuple[float, float] | None = None
-        self.rejected = 0
-        self._last_ns = -1
-        self._state_codec = JointStateCodec()
+        self._init_checks((signals.TOPIC_STATE,))
+        self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from,
+                            components.control_period_ns(self.values))
+        self._setpoint: tuple[float, float] | None = None  # targets of the last setpoint received
+        self._reset()
         self._reference_codec = JointStateCodec(signals.REFERENCE)
-        self._reference_bytes = b''
         self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
         self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
         self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT)
 
+    def _reset(self) -> None:
+        """A new run: the generator is built again on the next state (setpoint targets kept)."""
+        self.generator: ReferenceGenerator | None = None
+        self.targets = self._setpoint
+        self._state.reset()
+        self._reference_bytes = b''
+
     def _on_state(self, data: bytes) -> None:
-        checked = self._checked(self._state_codec, data, signals.state_from, 'state')
-        if checked is None:
+        taken = self._take(self._state, data)
+        if taken is REPEAT:
+            self._pub.publish(self._reference_bytes)  # the plant asking again
+        if taken is not TAKEN:
             return
-        ns, state = checked
-        if ns <= self._last_ns:
-            if ns == self._last_ns:
-                self._pub.publish(self._reference_bytes)
-            else:
-                self._reject(f'state stamp {ns} ns goes back (last {self._last_ns} ns)')
-            return
+        state = self._state.value
         if self.generator is None:
             self.generator = components.make_reference(self.values, state.V, state.h)
             if self.targets is None:
@@ -62,14 +66,13 @@ class ReferenceNode(InputChecks, Node):
             else:
                 self.generator.set_targets(*self.targets)
         ref = self.generator.step(state)
-        self._last_ns = ns
-        self._reference_bytes = self._reference_codec.encode(ns, signals.reference_values(ref))
+        self._reference_bytes = self._reference_codec.encode(self._state.ns, signals.reference_values(ref))
         self._pub.publish(self._reference_bytes)
 
     def _on_setpoint(self, msg: JointState) -> None:
         # Setpoints come from an operator or a scenario, not on sim time: their stamp is not checked.
         try:
-            self.targets = signals.setpoint_from(msg.name, msg.position)
+            self.targets = self._setpoint = signals.setpoint_from(msg.name, msg.position)
         except signals.SignalError as exc:
             self._reject(f'bad setpoint: {exc}')
             return

@@ -119,6 +119,12 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('timeout_policy', PLANT, 'abort',
        'Lock-step, when a command times out: hold (apply the last command and go on) or abort (end the run).',
        choices=('hold', 'abort'), read_only=False),
+    _p('max_held_commands', PLANT, 10,
+       'Lock-step with timeout_policy hold: periods in a row flown on a held command before the run is aborted.',
+       low=1, high=1000000, read_only=False),
+    _p('peer_change_policy', PLANT, 'abort',
+       'When the controller or reference disappears or restarts while the plant steps: abort (end the run) '
+       'or report (log it and go on).', choices=('abort', 'report'), read_only=False),
     _p('peer_wait_timeout', PLANT, 30.0, 'Wall-clock seconds to wait for reference and controller to match.',
        positive=True),
     # Reference generator: prefilter and (3).

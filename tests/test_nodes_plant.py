@@ -22,7 +22,8 @@ def make_plant(h: Harness, subscribers: int = 1, **values: object):
     from hsv_plant_node.node import PlantNode
 
     overrides = [Parameter(k, value=v) for k, v in {'duration': 0.05, **values}.items()]
-    return h.add(PlantNode(context=h.context, parameter_overrides=overrides, state_subscribers=subscribers))
+    return h.add(PlantNode(context=h.context, parameter_overrides=overrides, state_subscribers=subscribers,
+                           peers=()))
 
 
 @pytest.fixture

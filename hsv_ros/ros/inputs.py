@@ -1,37 +1,216 @@
-"""Checked input, shared by the nodes: decode, validate, or reject with a throttled warning and count it.
+"""Checked input, shared by the nodes: bound, decode, validate, order by stamp; refuse or stop.
 
-A rejected sample never reaches the core; the node keeps going on its last good input.
+A sample goes through, in this order (each step costs about a microsecond):
+
+1. **the same bytes as the last sample taken**: a repeat (the plant asking again);
+2. **size**: more than :data:`MAX_MESSAGE_BYTES` bytes or :data:`MAX_NAMES` names is
+   more than any suite message has: refused before it is decoded;
+3. **decoding and validation** (names, lengths, finiteness): refused when bad;
+4. **the stamp** (:meth:`Input.classify`): a new stamp is taken only if it is at most
+   one control period beyond the last one taken (the plant publishes every stamp, in
+   order); a stamp going back, or further ahead, is refused and never becomes the
+   last one. The first stamp of a run may be any (a node can join a running plant).
+5. **a second, different sample for the stamp taken last** is a *conflict*: somebody
+   else publishes on the topic, and the node cannot tell which sample is the plant's,
+   controller's or reference's own (a message does not say who sent it,
+   :mod:`hsv_ros.ros.graph`). The node stops with a reason that names the topic, the
+   stamp and the topic's publishers (exit code 1).
+
+A refused sample never reaches the core; the node keeps going on its last good input
+and says so in a throttled warning.
+
+A state stamped 0 that goes back is a **new run** when a new plant publishes it (an
+endpoint GID of ``hsv_plant_node`` on ``/hsv/state`` that was not there when the run
+began) or when the current run did not begin at 0: the node starts again as if it
+were new (:meth:`InputChecks._new_run`), and says so once. Any other stamp going back
+is refused.
 """
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Any
 
+from rclpy.task import Future
+
+from hsv_ros import signals
+from hsv_ros.ros import graph
 from hsv_ros.ros.messages import JointStateCodec
+from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK
 
 LOG_THROTTLE = 1.0  #: s between repeated warnings of one kind
+#: Largest suite message: /hsv/controller/internals, 27 names, is about 700 bytes.
+MAX_MESSAGE_BYTES = 4096
+MAX_NAMES = 64
+#: Consecutive stamps, each one period after the other, that make a stream ahead of the
+#: last one taken the stream to follow (a free run whose node fell behind, a gap).
+RESYNC = 3
 
-T = TypeVar('T')
+#: What :meth:`Input.classify` says about a stamp.
+NEW, SAME, BACK, AHEAD = 'new', 'same', 'back', 'ahead'
+#: What :meth:`InputChecks._take` says about a sample (else ``None``: refused, or the node stopped).
+TAKEN, REPEAT = 'taken', 'repeat'
+
+
+class Input:
+    """One input topic of a node: the last sample taken and the rule for the next stamp.
+
+    :param topic: the topic.
+    :param what: what it carries, for messages (``state``, ``command``, ...).
+    :param convert: ``(t, names, values) -> value`` (a :mod:`hsv_ros.signals` conversion).
+    :param period_ns: the control period: the largest step from one stamp to the next.
+    """
+
+    def __init__(self, topic: str, what: str, convert: Callable[..., Any], period_ns: int) -> None:
+        self.topic = topic
+        self.what = what
+        self.codec = JointStateCodec()
+        self.convert = convert
+        self.period_ns = period_ns
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the run: the next stamp may be any."""
+        self.ns = -1  #: stamp of the last sample taken (-1: none yet)
+        self.data = b''  #: its bytes
+        self.value: Any = None  #: its converted value
+        self.origin: int | None = None  #: first stamp taken in this run
+        self._ahead: tuple[int, int] | None = None  # (last refused stamp ahead, how many in a row)
+
+    def classify(self, ns: int) -> str:
+        """:data:`NEW`, :data:`SAME` (the stamp taken last), :data:`BACK` or :data:`AHEAD`."""
+        last = self.ns
+        if ns == last:
+            return SAME
+        if ns < last:
+            return BACK
+        if last < 0 or ns <= last + self.period_ns:
+            return NEW
+        run = 1 if self._ahead is None or ns != self._ahead[0] + self.period_ns else self._ahead[1] + 1
+        self._ahead = (ns, run)
+        return NEW if run >= RESYNC else AHEAD
+
+    def take(self, ns: int, data: bytes, value: Any) -> None:
+        if self.origin is None:
+            self.origin = ns
+        self.ns, self.data, self.value = ns, data, value
+        self._ahead = None
 
 
 class InputChecks:
-    """Mixin for an ``rclpy`` node: :attr:`rejected` counts what :meth:`_reject` refused."""
+    """Mixin for an ``rclpy`` node: checked inputs, refusals counted, conflicts stop the node.
+
+    Call :meth:`_init_checks` in ``__init__`` after ``Node.__init__``.
+
+    :ivar rejected: samples refused (too big, malformed, stamp going back or too far ahead).
+    :ivar finished: completes (``False``) when the node stopped on a conflict.
+    :ivar abort_reason: why it stopped, else ``None``.
+    :ivar new_runs: times the node started again for a new run of the plant.
+    """
 
     rejected: int = 0
+
+    def _init_checks(self, watched: tuple[str, ...], on_change: graph.Change | None = None) -> None:
+        """:param watched: topics whose publishers to watch (:class:`~hsv_ros.ros.graph.GraphWatch`)."""
+        self.rejected = 0
+        self.new_runs = 0
+        self.finished = Future()
+        self.abort_reason: str | None = None
+        self.graph = graph.GraphWatch(self, watched, on_change)  # type: ignore[arg-type]
+        self._run_plants: set[str] = set()  # GIDs of the plant's state publishers when the run began
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
         self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)  # type: ignore[attr-defined]
 
-    def _checked(self, codec: JointStateCodec, data: bytes, convert: Callable[..., T],
-                 what: str) -> tuple[int, T] | None:
+    def _checked(self, codec: JointStateCodec, data: bytes, convert: Callable[..., Any],
+                 what: str) -> tuple[int, Any] | None:
         """``(stamp_ns, convert(t, names, values))`` of a serialized sample, or ``None`` once rejected."""
+        if len(data) > MAX_MESSAGE_BYTES:
+            self._reject(f'bad {what}: {len(data)} bytes, more than a suite message has ({MAX_MESSAGE_BYTES})')
+            return None
         try:
             ns, names, values = codec.decode(data)
+            if len(names) > MAX_NAMES:
+                raise ValueError(f'{len(names)} names, more than a suite message has ({MAX_NAMES})')
             return ns, convert(ns * 1e-9, names, values)
         except ValueError as exc:  # SignalError included
             self._reject(f'bad {what}: {exc}')
             return None
 
+    def _take(self, inp: Input, data: bytes) -> str | None:
+        """Check one sample of ``inp``: :data:`TAKEN` (now ``inp``'s last), :data:`REPEAT`, or ``None``."""
+        if self.finished.done():
+            return None
+        if data == inp.data:
+            return REPEAT
+        checked = self._checked(inp.codec, data, inp.convert, inp.what)
+        if checked is None:
+            return None
+        ns, value = checked
+        kind = inp.classify(ns)
+        if kind is NEW:
+            if inp.origin is None and inp.topic == signals.TOPIC_STATE:
+                self._begin_run(ns)
+            inp.take(ns, data, value)
+            return TAKEN
+        if kind is SAME:
+            if value == inp.value:
+                return REPEAT
+            self._conflict(inp.topic, ns)
+            return None
+        if kind is BACK:
+            if ns == 0 and self._is_new_run(inp):
+                self._new_run()
+                return self._take(inp, data)
+            self._reject(f'{inp.what} stamp {ns} ns goes back (last {inp.ns} ns)')
+            return None
+        self._reject(f'{inp.what} stamp {ns} ns is ahead of what can have been published '
+                     f'(last {inp.ns} ns, period {inp.period_ns} ns)')
+        return None
 
-__all__ = ['LOG_THROTTLE', 'InputChecks']
+    def _conflict(self, topic: str, ns: int) -> None:
+        """Stop on two different samples of one stamp, naming topic, stamp and publishers."""
+        self._abort(f'conflict on {topic} at stamp {ns} ns: a second, different message for a stamp '
+                    f'already taken; publishers: {graph.describe(self, topic)}')  # type: ignore[arg-type]
+
+    def _abort(self, reason: str) -> None:
+        """Stop the node with ``reason``: it answers nothing more, and exits with code 1."""
+        if self.finished.done():
+            return
+        self.abort_reason = reason
+        self.get_logger().error(f'run aborted: {reason}')  # type: ignore[attr-defined]
+        self.finished.set_result(False)
+
+    def exit_code(self) -> int:
+        """Process exit code: 0, or 1 when the node stopped on a fault."""
+        return EXIT_ABORTED if self.abort_reason else EXIT_OK
+
+    # -- runs of the plant ----------------------------------------------------
+
+    def _plant_gids(self) -> set[str]:
+        return {p.gid for p in graph.publishers(self, signals.TOPIC_STATE)  # type: ignore[arg-type]
+                if graph.is_expected(signals.TOPIC_STATE, p)}
+
+    def _begin_run(self, ns: int) -> None:
+        self._run_plants = self._plant_gids()
+        if ns != 0:
+            self.get_logger().warning(  # type: ignore[attr-defined]
+                f'first state at t={ns * 1e-9:.3f} s, not 0: joined a running plant')
+
+    def _is_new_run(self, inp: Input) -> bool:
+        """A stamp 0 going back starts a new run: from a plant not there when this run began,
+        or after a run that did not begin at 0."""
+        return inp.origin != 0 or bool(self._plant_gids() - self._run_plants)
+
+    def _new_run(self) -> None:
+        """Start again as new: reset every input and the core (the node's :meth:`_reset`)."""
+        self.new_runs += 1
+        self.get_logger().info('state stamp back to 0 from a new plant run: starting again')  # type: ignore[attr-defined]
+        self._reset()
+
+    def _reset(self) -> None:
+        raise NotImplementedError
+
+
+__all__ = ['AHEAD', 'BACK', 'LOG_THROTTLE', 'MAX_MESSAGE_BYTES', 'MAX_NAMES', 'NEW', 'REPEAT', 'SAME', 'TAKEN',
+           'Input', 'InputChecks']

@@ -1,0 +1,117 @@
+"""Who publishes the suite's topics: the ROS graph watched by node name and endpoint GID.
+
+DDS security is not available with these wheels (ROS2_NOTES.md), so any process on
+the domain can publish on a suite topic, and a message carries nothing that says
+who sent it (rclpy's ``MessageInfo`` has no publisher GID). What the graph does say,
+every node can check: each suite topic has one publishing node by name
+(:data:`EXPECTED_PUBLISHER`), and its publishers' endpoint GIDs change only when a
+node restarts.
+
+:class:`GraphWatch` polls ``get_publishers_info_by_topic`` on a steady-clock timer
+(about 80 us a topic, off the message path): it warns once about every other
+publisher of a watched topic (node, GID, type) and tells its owner when the
+expected node's publishers change (a peer gone, or a new one: a restart).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from hsv_ros import signals
+from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
+from hsv_ros.ros.messages import TOPIC_TYPES
+
+#: The one node that publishes each suite topic (``/hsv/setpoint`` is anybody's: an operator's).
+EXPECTED_PUBLISHER = {
+    signals.TOPIC_CLOCK: PLANT,
+    signals.TOPIC_STATE: PLANT,
+    signals.TOPIC_REFERENCE: REFERENCE,
+    signals.TOPIC_COMMAND: CONTROLLER,
+    signals.TOPIC_INTERNALS: CONTROLLER,
+}
+WATCH_PERIOD = 0.25  #: s between two looks at the graph (steady clock)
+
+
+@dataclass(frozen=True)
+class Publisher:
+    """One publisher endpoint of a topic, as the graph shows it."""
+
+    node: str  #: fully qualified node name
+    gid: str  #: endpoint GID, hex
+    type_name: str
+
+    def __str__(self) -> str:
+        return f'{self.node} (gid {self.gid}, {self.type_name})'
+
+
+def publishers(node: Node, topic: str) -> list[Publisher]:
+    """The publishers of ``topic`` the graph of ``node`` knows of."""
+    out = []
+    for info in node.get_publishers_info_by_topic(topic):
+        ns = info.node_namespace.rstrip('/')
+        out.append(Publisher(f'{ns}/{info.node_name}', bytes(info.endpoint_gid).hex(), info.topic_type))
+    return out
+
+
+def is_expected(topic: str, pub: Publisher) -> bool:
+    """``pub`` is the suite's own publisher of ``topic``: the expected node name, the topic's type."""
+    want = EXPECTED_PUBLISHER.get(topic)
+    return (want is None or pub.node.rsplit('/', 1)[-1] == want) and pub.type_name == TOPIC_TYPES.get(topic)
+
+
+def describe(node: Node, topic: str) -> str:
+    """The publishers of ``topic`` in one line (for a reason or a warning)."""
+    pubs = publishers(node, topic)
+    return ', '.join(str(p) + ('' if is_expected(topic, p) else ' [foreign]') for p in pubs) or 'none known'
+
+
+Change = Callable[[str, set[str], set[str]], None]
+
+
+class GraphWatch:
+    """Watch the publishers of ``topics`` from ``node``.
+
+    :param on_change: called ``(topic, gone, new)`` with GID sets when the expected
+        node's publishers of a topic change after they were first seen.
+    :ivar foreign: every other publisher seen, per topic (each reported once).
+    :ivar expected: GIDs of the expected node's publishers in force, per topic.
+    """
+
+    def __init__(self, node: Node, topics: Iterable[str], on_change: Change | None = None) -> None:
+        self.node = node
+        self.topics = tuple(topics)
+        self.on_change = on_change
+        self.foreign: dict[str, set[Publisher]] = {t: set() for t in self.topics}
+        self.expected: dict[str, set[str]] = {}
+        self._timer = node.create_timer(WATCH_PERIOD, self.check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def check(self) -> None:
+        """Look at the graph once: warn about new foreign publishers, report changes of the expected ones."""
+        for topic in self.topics:
+            pubs = publishers(self.node, topic)
+            for pub in pubs:
+                if not is_expected(topic, pub) and pub not in self.foreign[topic]:
+                    self.foreign[topic].add(pub)
+                    want = EXPECTED_PUBLISHER.get(topic, 'a suite node')
+                    self.node.get_logger().warning(
+                        f'foreign publisher on {topic}: {pub}; only {want} '
+                        f'({TOPIC_TYPES.get(topic)}) should publish it')
+            gids = {p.gid for p in pubs if is_expected(topic, p)}
+            before = self.expected.get(topic)
+            if before is None:
+                if gids:
+                    self.expected[topic] = gids
+                continue
+            if gids != before:
+                self.expected[topic] = gids
+                if self.on_change is not None:
+                    self.on_change(topic, before - gids, gids - before)
+
+    def destroy(self) -> None:
+        self.node.destroy_timer(self._timer)
+
+
+__all__ = ['EXPECTED_PUBLISHER', 'WATCH_PERIOD', 'GraphWatch', 'Publisher', 'describe', 'is_expected', 'publishers']
