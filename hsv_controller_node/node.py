@@ -1,7 +1,8 @@
 """``hsv_controller_node``: the I&I controller on topics.
 
-Holds the latest ``/hsv/state`` and ``/hsv/reference``; when both carry the same
-stamp it steps :class:`~hsv_ros.control.IIController` once and publishes
+Holds the ``/hsv/state`` and ``/hsv/reference`` samples not answered yet, by stamp;
+when both of the next stamp are in it steps :class:`~hsv_ros.control.IIController`
+once and publishes
 ``/hsv/actuator_cmd`` and ``/hsv/controller/internals`` with that stamp. A state
 whose stamp was already answered (the plant asking again) gets the same command
 again: the controller steps once per stamp. Every input is checked
@@ -22,6 +23,8 @@ from hsv_ros.ros import qos
 from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
+
+MAX_PENDING = 100  #: samples waiting for their other half, per topic; the oldest goes first
 
 
 class ControllerNode(InputChecks, Node):
@@ -57,6 +60,7 @@ class ControllerNode(InputChecks, Node):
         self._state.reset()
         self._ref.reset()
         self._stepped_ns = -1
+        self._pending: dict[str, dict[int, Any]] = {signals.TOPIC_STATE: {}, signals.TOPIC_REFERENCE: {}}
         self._command_bytes = self._internals_bytes = b''
 
     def _apply(self, changed: dict[str, Any]) -> None:
@@ -68,20 +72,33 @@ class ControllerNode(InputChecks, Node):
     def _on_state(self, data: bytes) -> None:
         taken = self._take(self._state, data)
         if taken is TAKEN:
-            self._step()
+            self._hold(self._state)
         elif taken is REPEAT and self._state.ns == self._stepped_ns:
             self._publish()  # the plant asking again
 
     def _on_reference(self, data: bytes) -> None:
         if self._take(self._ref, data) is TAKEN:
-            self._step()
+            self._hold(self._ref)
 
-    def _step(self) -> None:
-        """Step once when state and reference of a new stamp are both held."""
-        ns = self._state.ns
-        if ns != self._ref.ns or ns <= self._stepped_ns:
-            return
-        out = self.controller.step(self._state.value, self._ref.value)
+    def _hold(self, inp: Input) -> None:
+        """Keep a new sample until its stamp is stepped; step every stamp whose state and reference are in.
+
+        In lock-step the plant publishes a state only once the previous one is answered,
+        so at most one stamp waits; in free-run a late reference leaves states waiting.
+        """
+        self._pending[inp.topic][inp.ns] = inp.value
+        states, refs = self._pending[signals.TOPIC_STATE], self._pending[signals.TOPIC_REFERENCE]
+        for ns in sorted(ns for ns in states if ns in refs):
+            self._step(ns, states[ns], refs[ns])
+        for pending in (states, refs):
+            for ns in [ns for ns in pending if ns <= self._stepped_ns]:
+                del pending[ns]
+            while len(pending) > MAX_PENDING:  # the other half never came (no reference node, say)
+                del pending[min(pending)]
+
+    def _step(self, ns: int, state: Any, ref: Any) -> None:
+        """Step once for stamp ``ns`` and publish the command and internals."""
+        out = self.controller.step(state, ref)
         self._stepped_ns = ns
         self.steps += 1
         internals = out.internals()

@@ -134,7 +134,8 @@ class PlantNode(InputChecks, Node):
         """
         names = {i.node_name for i in self.get_subscriptions_info_by_topic(signals.TOPIC_STATE)}
         missing = [f'{peer} on {signals.TOPIC_STATE}' for peer in self.peers if peer not in names]
-        if CONTROLLER in self.peers and not any(graph.is_expected(signals.TOPIC_COMMAND, p) for p in graph.publishers(self, signals.TOPIC_COMMAND)):
+        commanders = graph.publishers(self, signals.TOPIC_COMMAND)
+        if CONTROLLER in self.peers and not any(graph.is_expected(signals.TOPIC_COMMAND, p) for p in commanders):
             missing.append(f'{CONTROLLER} publishing {signals.TOPIC_COMMAND}')
         for what, have, want in (
                 (f'{signals.TOPIC_STATE} subscriptions', self._state_pub.get_subscription_count(),

@@ -20,6 +20,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -38,6 +39,7 @@ from hsv_ros import components, parameters, signals
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import qos
 from hsv_ros.ros.domain import pick_domain_id
+from hsv_ros.ros.inputs import NEW, SAME, Input
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
@@ -74,16 +76,27 @@ class Collector:
     recorder runs in the same process, from the recorder's (its taps): then no sample
     is delivered twice.
 
+    A sample is kept by the rules the nodes use (:class:`~hsv_ros.ros.inputs.Input`):
+    stamps at most one period ahead, none going back; a malformed one is skipped, and a
+    second, different sample of a stamp is a conflict (:attr:`conflict`): the run's
+    result cannot be trusted.
+
+    :param period_ns: the control period.
     :param progress: called with the simulated time every ``every`` states.
+    :ivar conflict: why the samples cannot be trusted, else ``None``.
+    :ivar refused: samples skipped (malformed, stamp going back or too far ahead).
     :ivar first_state_at: monotonic time the first state was taken (``None`` before).
     :ivar last_state_at: monotonic time the latest state was taken: the run stepped
         ``last_state_at - first_state_at`` seconds of wall time (to a polling period).
     """
 
-    def __init__(self, *, progress: Progress | None = None, every: int = 1) -> None:
+    def __init__(self, period_ns: int, *, progress: Progress | None = None, every: int = 1) -> None:
         self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
         self._pending: dict[str, list[bytes]] = {topic: [] for topic in RECORDED}
         self._codecs = {topic: JointStateCodec() for topic in RECORDED}
+        self._inputs = {topic: Input(topic, topic, partial(_values, topic), period_ns) for topic in RECORDED}
+        self.conflict: str | None = None
+        self.refused = 0
         self._progress = progress
         self._every = max(1, every)
         self._subs: dict[str, Any] = {}
@@ -135,20 +148,26 @@ class Collector:
         return sum(len(p) for p in self._pending.values()) + sum(len(s) for s in self.samples.values())
 
     def _absorb(self) -> None:
-        """Decode what arrived since the last call, keeping the first sample of each stamp.
-
-        :raises SilError: a message whose signals cannot be read (the nodes never send one).
-        """
+        """Decode what arrived since the last call, keeping each new stamp's sample (see the class)."""
         for topic, pending in self._pending.items():
-            names = signals.SIGNALS[topic]
-            seen, codec = self.samples[topic], self._codecs[topic]
+            seen, codec, inp = self.samples[topic], self._codecs[topic], self._inputs[topic]
             for data in pending:
+                if data == inp.data:
+                    continue  # a re-sent sample
                 try:
                     ns, msg_names, values = codec.decode(data)
-                    if ns not in seen:
-                        seen[ns] = values if msg_names == names else tuple(signals.lookup(msg_names, values, names))
-                except ValueError as exc:
-                    raise SilError(f'{topic}: {exc}') from None
+                    values = inp.convert(ns, msg_names, values)
+                except ValueError:
+                    self.refused += 1
+                    continue
+                kind = inp.classify(ns)
+                if kind is NEW:
+                    seen[ns] = values
+                    inp.take(ns, data, values)
+                elif kind is SAME and values != inp.value:
+                    self.conflict = self.conflict or f'conflict on {topic} at stamp {ns} ns: two different samples'
+                elif kind is not SAME:
+                    self.refused += 1
             pending.clear()
 
     def matched(self, topics: Iterable[str]) -> bool:
@@ -178,6 +197,12 @@ class Collector:
             traces[topic] = builder.build()
         traces[signals.TOPIC_SETPOINT] = TraceBuilder(signals.SETPOINT).build()
         return RunRecord(traces, meta)
+
+
+def _values(topic: str, _ns: int, names: tuple[str, ...], values: tuple[float, ...]) -> tuple[float, ...]:
+    """The signals of ``topic`` from a sample, in their order (checked)."""
+    wanted = signals.SIGNALS[topic]
+    return values if names == wanted and len(values) == len(wanted) else tuple(signals.lookup(names, values, wanted))
 
 
 def _unused(_data: bytes) -> None:
@@ -240,6 +265,7 @@ def _finish_record(collector: Collector, engine: str, p: dict[str, Any], domain_
     period = components.control_period_ns(p)
     final_ns = _final_state_ns(p)
     last = collector.last_state_ns()
+    aborted = aborted or collector.conflict
     states = len(collector.samples[signals.TOPIC_STATE])
     if p['lockstep'] and (last is None or states != last // period + 1):
         raise SilError(f'lock-step run recorded with gaps: {states} states up to {last} ns')
@@ -284,7 +310,8 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
     nodes: list[Node] = []
     executor = None
     try:
-        collector = Collector(progress=progress, every=components.step_count(p) // 100)
+        collector = Collector(components.control_period_ns(p), progress=progress,
+                                  every=components.step_count(p) // 100)
         rec = recorder(context) if recorder is not None else None
         if rec is not None:
             nodes.append(rec)
@@ -302,10 +329,21 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
         executor = EventsExecutor(context=context)
         for node in nodes:
             executor.add_node(node)
-        _spin_until(executor, collector, plant.finished.done, None, until=plant.finished)
+        suite = nodes[-3:]  # reference, controller, plant: each stops the run on a fault it sees
+        stopped = Future()
+
+        def over() -> bool:
+            if any(node.finished.done() for node in suite) and not stopped.done():
+                stopped.set_result(True)
+            return stopped.done()
+
+        for node in suite:
+            node.finished.add_done_callback(lambda _f: over())
+        _spin_until(executor, collector, over, None, until=stopped)
         final_ns = _final_state_ns(p) if plant.k >= plant.steps else None
         _drain(executor, collector, final_ns)
-        return _finish_record(collector, 'inproc', p, domain_id, started, plant.abort_reason,
+        aborted = next((node.abort_reason for node in suite if node.abort_reason), None)
+        return _finish_record(collector, 'inproc', p, domain_id, started, aborted,
                               free_run_stats=plant.free_run_stats)
     finally:
         if executor is not None:
@@ -378,7 +416,8 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             return None
 
         try:
-            collector = Collector(progress=progress, every=components.step_count(p) // 100)
+            collector = Collector(components.control_period_ns(p), progress=progress,
+                                  every=components.step_count(p) // 100)
             collector_node = Node(COLLECTOR, context=context)  # polled, not spun: this process sleeps
             collector.subscribe(collector_node, polled=True)
             start(REFERENCE, node_command(REFERENCE, params_file))
