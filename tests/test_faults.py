@@ -13,6 +13,8 @@ from test_sil_runs import assert_bitwise_equal
 from hsv_ros import signals
 from hsv_ros.simulation import simulate
 
+pytest_plugins = ['ros_fixtures']  # the harness fixture
+
 PERIOD = 10_000_000
 K = 20  #: the intruder strikes at t = 0.2 s
 AT = K * PERIOD
@@ -108,3 +110,141 @@ def test_a_20_mb_state_and_a_million_names_are_refused_unread(ros_domain_id: int
     record = run_with(ros_domain_id, trigger=signals.TOPIC_STATE, at_ns=AT, topic=signals.TOPIC_REFERENCE, msg=many)
     assert record.meta['aborted'] is None
     assert_bitwise_equal(record, DIRECT)
+
+
+# -- 5. start-up ----------------------------------------------------------------------------
+
+
+def test_the_plant_waits_for_the_recorder_by_name_whatever_else_subscribes(harness, tmp_path) -> None:
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PEERS, PlantNode
+    from hsv_recorder_node.node import NODE_NAME, RecorderNode
+    from hsv_reference_node.node import ReferenceNode
+    from hsv_ros.ros import qos
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.messages import JointStateCodec
+
+    context = harness.context
+    harness.listen(signals.TOPIC_STATE)
+    harness.add(ReferenceNode(context=context))
+    harness.add(ControllerNode(context=context))
+    extra = harness.add(Intruder(context, topic=signals.TOPIC_COMMAND, at_ns=-1).node)
+    extra.create_subscription(Clock, signals.TOPIC_CLOCK, lambda _m: None, qos.RELIABLE)
+    plant = harness.add(PlantNode(context=context, parameter_overrides=[Parameter('duration', value=0.1)],
+                                  state_subscribers=3, peers=(*PEERS, NODE_NAME)))
+    harness.settle(1.0)  # reference, controller and two other subscribers are there: not enough
+    assert harness.received[signals.TOPIC_STATE] == [] and plant.k == 0
+    path = tmp_path / 'late.mcap'
+    rec = harness.add(RecorderNode(context=context, parameter_overrides=[Parameter('output', value=str(path))]))
+    assert harness.spin_until(plant.finished.done, 10.0)
+    assert harness.spin_until(lambda: rec.counts[signals.TOPIC_COMMAND] == 10)
+    rec.close()
+    codec = JointStateCodec()
+    with BagReader(path) as bag:
+        assert bag.metadata['hsv_recording'][signals.TOPIC_STATE] == '10 messages, 10 stamps, 0 missing'
+        stamps = [codec.decode(m.data)[0] for m in bag.messages([signals.TOPIC_STATE])]
+    assert stamps == [k * PERIOD for k in range(10)]
+
+
+# -- 7. dead and restarted peers ----------------------------------------------------------------
+
+
+def test_held_commands_are_bounded(harness) -> None:
+    from rclpy.parameter import Parameter
+
+    from hsv_plant_node.node import PlantNode
+
+    harness.listen(signals.TOPIC_STATE)
+    harness.publisher(signals.TOPIC_COMMAND)
+    params = {'duration': 100.0, 'timeout_policy': 'hold', 'command_timeout': 0.02, 'max_held_commands': 3}
+    plant = harness.add(PlantNode(context=harness.context, peers=(), state_subscribers=1,
+                                  parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]))
+    assert harness.spin_until(plant.finished.done, 5.0), 'the plant flew on held commands'
+    assert plant.exit_code() == 1 and 'max_held_commands=3' in plant.abort_reason
+    assert plant.k == 3
+
+
+def test_a_new_plant_run_is_a_new_run(harness) -> None:
+    """Reference and controller stay; a second plant flies again: a fresh direct run, bit for bit."""
+    import numpy as np
+    from rclpy.parameter import Parameter
+
+    from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PlantNode
+    from hsv_reference_node.node import ReferenceNode
+
+    context = harness.context
+    values = {'duration': 0.2, 'uncertainty_case': 'minus40'}
+    topics = (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)
+    harness.listen(*topics)
+    ref = harness.add(ReferenceNode(context=context))
+    ctrl = harness.add(ControllerNode(context=context))
+    for run in range(2):
+        for topic in topics:
+            harness.received[topic].clear()
+        plant = harness.add(PlantNode(context=context, state_subscribers=3,
+                                      parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+        assert harness.spin_until(plant.finished.done, 10.0) and plant.exit_code() == 0, (run, plant.abort_reason)
+        assert harness.spin_until(lambda: len(harness.received[signals.TOPIC_INTERNALS]) >= 20)
+        harness.executor.remove_node(plant)
+        harness.nodes.remove(plant)
+        plant.destroy_node()
+    assert ref.new_runs == 1 and ctrl.new_runs == 1
+    direct = simulate(values)
+    for topic in topics:
+        first: dict[int, dict[str, float]] = {}
+        for ns, sample in harness.received[topic]:
+            first.setdefault(ns, sample)
+        names = direct[topic].names
+        got = np.array([[first[ns][n] for n in names] for ns in sorted(first)])
+        assert got.tobytes() == direct[topic].values.tobytes(), topic
+
+
+def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_id: int, tmp_path) -> None:
+    """SIGKILL the controller process mid-run and start another: the plant says so and stops (exit 1)."""
+    import yaml
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.task import Future
+    from ros_fixtures import start_node, stop
+    from sensor_msgs.msg import JointState
+
+    from hsv_ros import parameters
+    from hsv_ros.ros import qos
+    from hsv_ros.ros.messages import stamp_ns
+
+    params = tmp_path / 'params.yaml'
+    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(
+        {'duration': 60.0, 'timeout_policy': 'hold', 'command_timeout': 0.2, 'max_held_commands': 1000})))
+    args = ('--ros-args', '--params-file', str(params))
+    log = {name: tmp_path / f'{name}.log' for name in ('ref', 'ctrl', 'ctrl2', 'plant')}
+    procs = [start_node(f'{pkg}.node', ros_domain_id, *args, log=log[name])
+             for name, pkg in (('ref', 'hsv_reference_node'), ('ctrl', 'hsv_controller_node'),
+                               ('plant', 'hsv_plant_node'))]
+    plant = procs[2]
+    probe = Node('test_probe', context=ros_context)
+    flying = Future()
+    probe.create_subscription(JointState, signals.TOPIC_STATE,
+                              lambda m: stamp_ns(m.header.stamp) >= 10**9 and not flying.done()
+                              and flying.set_result(True), qos.RELIABLE)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(probe)
+    try:
+        executor.spin_until_future_complete(flying, timeout_sec=30.0)
+        assert flying.done() and plant.poll() is None, log['plant'].read_text()
+        procs[1].kill()
+        procs.append(start_node('hsv_controller_node.node', ros_domain_id, *args, log=log['ctrl2']))
+        assert stop(plant, 20.0) == 1
+        out = log['plant'].read_text()
+        assert 'hsv_controller_node restarted' in out or 'hsv_controller_node gone' in out, out
+        assert 'Traceback' not in out
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()

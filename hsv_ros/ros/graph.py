@@ -33,6 +33,9 @@ EXPECTED_PUBLISHER = {
     signals.TOPIC_INTERNALS: CONTROLLER,
 }
 WATCH_PERIOD = 0.25  #: s between two looks at the graph (steady clock)
+#: What the graph says before it knows an endpoint's node (its name travels separately).
+UNKNOWN = '_NODE_NAME_UNKNOWN_'
+UNRESOLVED_LOOKS = 8  #: looks at the graph after which a nameless publisher is reported anyway
 
 
 @dataclass(frozen=True)
@@ -54,6 +57,11 @@ def publishers(node: Node, topic: str) -> list[Publisher]:
         ns = info.node_namespace.rstrip('/')
         out.append(Publisher(f'{ns}/{info.node_name}', bytes(info.endpoint_gid).hex(), info.topic_type))
     return out
+
+
+def unresolved(pub: Publisher) -> bool:
+    """The graph knows the endpoint but not yet its node."""
+    return pub.node.endswith(UNKNOWN)
 
 
 def is_expected(topic: str, pub: Publisher) -> bool:
@@ -86,6 +94,7 @@ class GraphWatch:
         self.on_change = on_change
         self.foreign: dict[str, set[Publisher]] = {t: set() for t in self.topics}
         self.expected: dict[str, set[str]] = {}
+        self._nameless: dict[Publisher, int] = {}  # looks for which a publisher had no node name
         self._timer = node.create_timer(WATCH_PERIOD, self.check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def check(self) -> None:
@@ -93,6 +102,10 @@ class GraphWatch:
         for topic in self.topics:
             pubs = publishers(self.node, topic)
             for pub in pubs:
+                if unresolved(pub):
+                    self._nameless[pub] = looks = self._nameless.get(pub, 0) + 1
+                    if looks < UNRESOLVED_LOOKS:
+                        continue
                 if not is_expected(topic, pub) and pub not in self.foreign[topic]:
                     self.foreign[topic].add(pub)
                     want = EXPECTED_PUBLISHER.get(topic, 'a suite node')
@@ -114,4 +127,5 @@ class GraphWatch:
         self.node.destroy_timer(self._timer)
 
 
-__all__ = ['EXPECTED_PUBLISHER', 'WATCH_PERIOD', 'GraphWatch', 'Publisher', 'describe', 'is_expected', 'publishers']
+__all__ = ['EXPECTED_PUBLISHER', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Publisher', 'describe', 'is_expected',
+           'publishers', 'unresolved']

@@ -188,8 +188,9 @@ class InputChecks:
     # -- runs of the plant ----------------------------------------------------
 
     def _plant_gids(self) -> set[str]:
+        """GIDs of the state publishers that are, or may be (node name not known yet), the plant's."""
         return {p.gid for p in graph.publishers(self, signals.TOPIC_STATE)  # type: ignore[arg-type]
-                if graph.is_expected(signals.TOPIC_STATE, p)}
+                if graph.is_expected(signals.TOPIC_STATE, p) or graph.unresolved(p)}
 
     def _begin_run(self, ns: int) -> None:
         self._run_plants = self._plant_gids()
