@@ -6,8 +6,17 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
 - raw (still serialized) subscriptions, RELIABLE with a deep history, so that
   lock-step runs lose nothing; a publisher offering BEST_EFFORT does not match;
 - a topic's channel is created at its first message, with the offered QoS and the
-  type hash of its publishers (``get_publishers_info_by_topic``; the local .json
-  hash if the graph does not know one), as rosbag2 does;
+  type hash of the suite's own publishers of the topic's type
+  (``get_publishers_info_by_topic``: the expected node first, any other publisher of
+  that type if it is not there; the local .json hash if the graph does not know
+  one); a publisher of another type never matches and is warned about once
+  (:class:`~hsv_ros.ros.graph.GraphWatch`);
+- a message bigger than any suite message (:data:`~hsv_ros.ros.inputs.MAX_MESSAGE_BYTES`)
+  is not recorded but counted: one topic's garbage costs no other topic anything;
+- statistics take constant memory (:class:`~hsv_ros.stamp_set.StampSet`) and count
+  missing stamps from t = 0 to the last stamp of any recorded topic (``hsv_recording``);
+  every publisher seen on a recorded topic, foreign or restarted, is listed with
+  when it was seen (``hsv_publishers``);
 - ``log_time`` is the receive time on this node's clock (sim time with
   ``use_sim_time:=true``: the last ``/clock`` recorded, or the node's clock when
   ``/clock`` is not among the topics); ``publish_time`` is the receive time too: rclpy 7.1.6's
@@ -18,11 +27,11 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
 
 Parameters: ``output`` (file; default ``hsv_<UTC time>.mcap``), ``topics`` (default:
 every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
-(``zstd``, ``lz4`` or ``none``).
+(``zstd``, ``lz4`` or ``none``), ``control_rate_hz`` (the period stamps are counted
+on, as the other nodes have it).
 """
 from __future__ import annotations
 
-import itertools
 import struct
 import sys
 import time
@@ -42,10 +51,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 from rclpy.time import Time
 
-from hsv_ros.parameters import ConfigError
+from hsv_ros import components
+from hsv_ros.parameters import SPEC_BY_NAME, ConfigError
+from hsv_ros.ros import graph
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
+from hsv_ros.ros.inputs import LOG_THROTTLE, MAX_MESSAGE_BYTES
 from hsv_ros.ros.messages import TOPIC_TYPES, message_class
-from hsv_ros.ros.node_params import run
+from hsv_ros.ros.node_params import descriptor, run
+from hsv_ros.stamp_set import StampSet
 
 NODE_NAME = 'hsv_recorder_node'
 CLOCK_TOPIC = '/clock'
@@ -84,6 +97,12 @@ class RecorderNode(Node):
         compression = self._declare('compression', 'zstd', 'Chunk compression: zstd, lz4 or none.')
         metadata = self._declare('metadata', '', 'YAML file of MCAP metadata records to attach '
                                  '({record name: {key: value}}), e.g. how the run was made; empty for none.')
+        rate = SPEC_BY_NAME['control_rate_hz']
+        try:
+            period_ns = components.control_period_ns(
+                {rate.name: rate.validate(self.declare_parameter(rate.name, rate.default, descriptor(rate)).value)})
+        except (ParameterException, ValueError) as exc:
+            raise ConfigError(f'{NODE_NAME}: {rate.name}: {exc}') from None
         unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:
             raise ConfigError(f'{NODE_NAME}: cannot record {", ".join(unknown)}: type unknown '
@@ -96,13 +115,17 @@ class RecorderNode(Node):
         for name, data in records.items():
             self._bag.add_metadata(name, data)
         self._counts = dict.fromkeys(topics, 0)
-        self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
+        self._stamps = {topic: StampSet(period_ns) for topic in topics}
+        self._refused = dict.fromkeys(topics, 0)  # too big to be a suite message
         self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
         self._ros_clock = self.get_clock()
         self._on_sim_time = self._ros_clock.ros_time_is_active
         self._clock_recorded = CLOCK_TOPIC in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
+        self._first_look = time.monotonic()
+        self._seen: dict[tuple[str, graph.Publisher], list[float]] = {}  # first and last look, s since start
+        self.graph = graph.GraphWatch(self, topics, on_look=self._looked)
         self._recording: dict[str, Subscription] = {
             topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
                                             partial(self._receive, topic), RECORD_QOS, raw=True)
@@ -183,12 +206,22 @@ class RecorderNode(Node):
         if self._drives_clock and self._on_sim_time:
             self._ros_clock.set_ros_time_override(Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME))
 
+    def _looked(self, topic: str, pubs: list[graph.Publisher]) -> None:
+        """Note when each publisher of a recorded topic was seen (for ``hsv_publishers``)."""
+        now = time.monotonic() - self._first_look
+        for pub in pubs:
+            self._seen.setdefault((topic, pub), [now, now])[1] = now
+
     def _receive(self, topic: str, data: bytes) -> None:
-        stamp_ns = None
+        if len(data) > MAX_MESSAGE_BYTES:
+            self._refused[topic] += 1
+            self.get_logger().warning(f'{topic}: a message of {len(data)} bytes, more than a suite message '
+                                      f'has ({MAX_MESSAGE_BYTES}); not recorded', throttle_duration_sec=LOG_THROTTLE)
+            return
         if len(data) >= 12:  # JointState and Clock both start with a stamp (int32 sec, uint32 nanosec)
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
             stamp_ns = sec * 1_000_000_000 + nanosec
-            self._stamps[topic].append(stamp_ns)
+            self._stamps[topic].add(stamp_ns)
             if topic == CLOCK_TOPIC:
                 self._tick(stamp_ns)
         if self._counts[topic] == 0:
@@ -199,26 +232,27 @@ class RecorderNode(Node):
             sink(data)
 
     def gaps(self) -> dict[str, int]:
-        """Stamps missing per topic: holes in each topic's stamp sequence (at its smallest step).
+        """Stamps missing per periodic topic, from t = 0 to the last stamp of any of them.
 
-        In lock-step every topic has one message per step, so any hole is a lost message;
-        in free-run a hole in ``/hsv/state`` is a drop, one in ``/hsv/actuator_cmd`` may
-        also be a command the controller did not send in time.
+        In lock-step every topic has one message per step, so any missing stamp is a lost
+        message; in free-run one of ``/hsv/state`` is a drop, one of ``/hsv/actuator_cmd``
+        may also be a command the controller did not send in time. ``/hsv/setpoint`` is
+        not periodic: never missing.
         """
-        out = {}
-        for topic, stamps in self._stamps.items():
-            distinct = sorted(set(stamps))
-            steps = [b - a for a, b in itertools.pairwise(distinct)]
-            step = min(steps) if steps else 0
-            out[topic] = sum(d // step - 1 for d in steps) if step else 0
-        return out
+        periodic = {t: s for t, s in self._stamps.items() if t in graph.EXPECTED_PUBLISHER}
+        last = max((s.last for s in periodic.values()), default=-1)
+        return {topic: stamps.missing(last) if topic in periodic else 0 for topic, stamps in self._stamps.items()}
 
     def _add_topic(self, topic: str) -> None:
+        """The channel of ``topic``: type hash and QoS of the suite's publisher of its type."""
         type_name = TOPIC_TYPES[topic]
-        publishers = self.get_publishers_info_by_topic(topic)
-        hashes = [str(p.topic_type_hash) for p in publishers if str(p.topic_type_hash).startswith('RIHS')]
-        self._bag.add_topic(topic, type_name, [p.qos_profile for p in publishers],
-                            hashes[0] if hashes else type_hash(type_name))
+        infos = [p for p in self.get_publishers_info_by_topic(topic) if p.topic_type == type_name]
+        want = graph.EXPECTED_PUBLISHER.get(topic)
+        infos = [p for p in infos if p.node_name == want] or infos
+        local = type_hash(type_name)
+        hashes = {str(p.topic_type_hash) for p in infos}
+        self._bag.add_topic(topic, type_name, [p.qos_profile for p in infos], local if local in hashes or not hashes
+                            else next(iter(sorted(hashes))))
 
     def close(self) -> None:
         """Record what DDS already delivered, stop subscribing and finish the file. Idempotent."""
@@ -230,10 +264,12 @@ class RecorderNode(Node):
                 self._receive(topic, taken[0])
             self.destroy_subscription(subscription)
         self._recording = {}
+        if self.context.ok():
+            self.graph.check()
+        self.graph.destroy()
         gaps = self.gaps()
-        self._bag.add_metadata('hsv_recording', {
-            topic: f'{self._counts[topic]} messages, {len(set(self._stamps[topic]))} stamps, {gaps[topic]} missing'
-            for topic in self._counts})
+        self._bag.add_metadata('hsv_recording', {topic: self._statistics(topic, gaps[topic]) for topic in self._counts})
+        self._bag.add_metadata('hsv_publishers', self._publisher_lines())
         self._bag.close()
         # After SIGINT the context (and with it /rosout) is gone: then say it on the console only.
         logger = self.get_logger() if self.context.ok() else rclpy.logging.get_logger(f'{NODE_NAME}.console')
@@ -242,6 +278,23 @@ class RecorderNode(Node):
         if lost:
             logger.warning('stamps missing (dropped or never sent): '
                            + ', '.join(f'{t}: {n}' for t, n in lost.items()))
+
+    def _statistics(self, topic: str, missing: int) -> str:
+        stamps = self._stamps[topic]
+        line = f'{self._counts[topic]} messages, {stamps.distinct} stamps, {missing} missing'
+        if stamps.off_grid:
+            line += f', {stamps.off_grid} off the {stamps.period_ns} ns grid'
+        if self._refused[topic]:
+            line += f', {self._refused[topic]} too big (not recorded)'
+        return line
+
+    def _publisher_lines(self) -> dict[str, str]:
+        """Every publisher seen per recorded topic: node, GID, type, foreign or not, when (s after start)."""
+        out: dict[str, list[str]] = {}
+        for (topic, pub), (first, last) in sorted(self._seen.items(), key=lambda item: item[1][0]):
+            flag = '' if graph.is_expected(topic, pub) else ' [foreign]'
+            out.setdefault(topic, []).append(f'{pub}{flag} seen {first:.2f}-{last:.2f} s')
+        return {topic: '; '.join(lines) for topic, lines in out.items()}
 
     def destroy_node(self) -> None:
         self.close()

@@ -248,3 +248,60 @@ def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
+
+
+# -- 8. the recorder ---------------------------------------------------------------------------
+
+
+def test_the_recorder_keeps_the_suite_type_and_qos_and_drops_only_the_huge(harness, ros_domain_id, tmp_path) -> None:
+    """A String publisher on /hsv/reference, a 20 MB state amid 50 good ones: the channel is JointState's
+    with the suite publisher's QoS, every good sample of every topic is in, the foreigner is listed."""
+    import rclpy
+    import yaml
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from hsv_recorder_node.node import RecorderNode
+    from hsv_ros.ros import qos
+    from hsv_ros.ros.bag import BagReader, type_hash
+    from hsv_ros.ros.messages import joint_state
+
+    context = harness.context
+    path = tmp_path / 'faithful.mcap'
+    rec = harness.add(RecorderNode(context=context, parameter_overrides=[Parameter('output', value=str(path))]))
+    elsewhere = Context()  # another participant: one participant cannot have two types on a topic
+    rclpy.init(context=elsewhere, domain_id=ros_domain_id)
+    intruder = Node(NAME, context=elsewhere)
+    foreign = intruder.create_publisher(String, signals.TOPIC_REFERENCE, qos_profile_sensor_data)  # best effort
+    suite = harness.add(Node('hsv_reference_node', context=context))
+    ref_pub = suite.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
+    state_pub = harness.add(Node('hsv_plant_node', context=context)).create_publisher(
+        JointState, signals.TOPIC_STATE, qos.RELIABLE)
+    assert harness.spin_until(lambda: ref_pub.get_subscription_count() and state_pub.get_subscription_count()
+                              and foreign.get_subscription_count() == 0 and rec.graph.foreign[signals.TOPIC_REFERENCE])
+    for k in range(50):
+        state_pub.publish(joint_state(k * PERIOD, signals.STATE, STATE_K))
+        ref_pub.publish(joint_state(k * PERIOD, signals.REFERENCE, REFERENCE_K))
+        foreign.publish(String(data='x' * 1000))
+        if k == 10:
+            state_pub.publish(joint_state(k * PERIOD, ['V'], [0.0] * 2_500_000))
+    assert harness.spin_until(lambda: rec.counts[signals.TOPIC_REFERENCE] == 50 == rec.counts[signals.TOPIC_STATE])
+    rec.close()
+    with BagReader(path) as bag:
+        channel = bag.topics[signals.TOPIC_REFERENCE]
+        assert channel.type_name == 'sensor_msgs/msg/JointState'
+        assert channel.type_hash == type_hash('sensor_msgs/msg/JointState')
+        offered = yaml.safe_load(channel.offered_qos_profiles)
+        assert len(offered) == 1 and offered[0]['reliability'] == 'reliable'  # the suite's, not the String's
+        stats = bag.metadata['hsv_recording']
+        assert stats[signals.TOPIC_STATE] == '50 messages, 50 stamps, 0 missing, 1 too big (not recorded)'
+        assert stats[signals.TOPIC_REFERENCE] == '50 messages, 50 stamps, 0 missing'
+        listed = bag.metadata['hsv_publishers'][signals.TOPIC_REFERENCE]
+    intruder.destroy_node()
+    rclpy.try_shutdown(context=elsewhere)
+    assert f'/{NAME} (gid ' in listed and 'std_msgs/msg/String) [foreign]' in listed
+    assert '/hsv_reference_node (gid ' in listed

@@ -84,14 +84,17 @@ class GraphWatch:
 
     :param on_change: called ``(topic, gone, new)`` with GID sets when the expected
         node's publishers of a topic change after they were first seen.
+    :param on_look: called ``(topic, publishers)`` at every look.
     :ivar foreign: every other publisher seen, per topic (each reported once).
     :ivar expected: GIDs of the expected node's publishers in force, per topic.
     """
 
-    def __init__(self, node: Node, topics: Iterable[str], on_change: Change | None = None) -> None:
+    def __init__(self, node: Node, topics: Iterable[str], on_change: Change | None = None,
+                 on_look: Callable[[str, list[Publisher]], None] | None = None) -> None:
         self.node = node
         self.topics = tuple(topics)
         self.on_change = on_change
+        self.on_look = on_look
         self.foreign: dict[str, set[Publisher]] = {t: set() for t in self.topics}
         self.expected: dict[str, set[str]] = {}
         self._nameless: dict[Publisher, int] = {}  # looks for which a publisher had no node name
@@ -101,6 +104,8 @@ class GraphWatch:
         """Look at the graph once: warn about new foreign publishers, report changes of the expected ones."""
         for topic in self.topics:
             pubs = publishers(self.node, topic)
+            if self.on_look is not None:
+                self.on_look(topic, pubs)
             for pub in pubs:
                 if unresolved(pub):
                     self._nameless[pub] = looks = self._nameless.get(pub, 0) + 1
