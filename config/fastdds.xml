@@ -1,15 +1,12 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS participant profile of the hsv nodes: quicker discovery, dead peers noticed sooner.
+  Fast DDS participant profile of the hsv nodes: quicker discovery, nothing else.
 
   By default a Fast DDS 2.14 participant re-announces itself every 3 s, and a node
   started after its peers is often found only at a peer's next announcement, so a
   multi-process run waited up to 3 s per start. With announcements every 0.25 s
   (and ten initial ones 50 ms apart) `hsv sil --engine processes` of a 10 s
   scenario takes 2.6-3.2 s instead of 5.6-8.5 s (README, "Benchmarks").
-  A participant that stops announcing itself (a node killed with SIGKILL) is dropped
-  from the graph after its lease: 2 s here instead of 20 s, so the plant notices a
-  dead controller or reference within about 2 s (hsv_ros.ros.graph).
   hsv_ros.ros points FASTRTPS_DEFAULT_PROFILES_FILE here unless it is already set.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -18,7 +15,6 @@
       <rtps>
         <builtin>
           <discovery_config>
-            <leaseDuration><sec>2</sec><nanosec>0</nanosec></leaseDuration>
             <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
             <initialAnnouncements>
               <count>10</count>

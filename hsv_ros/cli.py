@@ -52,7 +52,8 @@ def run_values(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
     return values, cases
 
 
-def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None, progress: Any) -> Any:
+def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None, progress: Any,
+         domain_id: int | None = None) -> Any:
     if engine == 'direct':
         from hsv_ros.simulation import simulate
         record = simulate(values, progress=progress)
@@ -61,13 +62,17 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
             write_run(record, record_path, run_metadata(values, engine, values['uncertainty_case'], scenario))
         return record
     from hsv_ros.ros import sil
-    return sil.run(engine, values, record_path=record_path, progress=progress, scenario=scenario)
+    record = sil.run(engine, values, record_path=record_path, progress=progress, scenario=scenario,
+                     domain_id=domain_id)
+    if record.meta.get('aborted'):
+        print(f'hsv sil: {values["uncertainty_case"]}: aborted: {record.meta["aborted"]}', file=sys.stderr)
+    return record
 
 
 def _fly_case(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None,
-              progress: Any) -> tuple[dict[str, Any], float]:
+              progress: Any, domain_id: int | None = None) -> tuple[dict[str, Any], float]:
     start = time.perf_counter()
-    record = _fly(engine, scenario, values, record_path, progress)
+    record = _fly(engine, scenario, values, record_path, progress, domain_id)
     return metrics.compute(record, values), time.perf_counter() - start
 
 
@@ -92,7 +97,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
         progress = Progress(len(cases), values['duration'], enabled=not args.quiet)
         for i, (case, job) in enumerate(zip(cases, jobs)):
             progress.start_case(i, case)
-            results[case], timings[case] = _fly_case(*job, progress.update)
+            results[case], timings[case] = _fly_case(*job, progress.update, args.domain_id)
         progress.finish()
     (out / 'metrics.json').write_text(json.dumps(results, indent=2) + '\n')
     run_info = {'scenario': args.scenario, 'engine': args.engine, 'cases': cases,
@@ -113,6 +118,19 @@ def cmd_sil(args: argparse.Namespace) -> int:
     if failed:
         print(f'hsv sil: run(s) did not complete: {", ".join(failed)}', file=sys.stderr)
     return 1 if failed else 0
+
+
+def _sil_failure(exc: Exception) -> int:
+    """One line for whatever stopped ``hsv sil``: 2 for a domain it may not take, else 1."""
+    from hsv_ros.ros.domain import DomainError
+    from hsv_ros.ros.sil import SilError
+
+    if isinstance(exc, DomainError):
+        print(f'hsv sil: {exc}', file=sys.stderr)
+        return 2
+    what = '' if isinstance(exc, SilError) else f'{type(exc).__name__}: '
+    print(f'hsv sil: {what}{exc}'.splitlines()[0], file=sys.stderr)
+    return 1
 
 
 def _bag_errors() -> tuple[type[Exception], ...]:
@@ -220,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     sil.add_argument('--no-plot', action='store_true', help='do not draw Figs. 1-3 from the recordings')
     sil.add_argument('--jobs', type=int, default=1, help='direct engine: fly this many cases in parallel')
     sil.add_argument('--quiet', action='store_true', help='no progress output')
+    sil.add_argument('--domain-id', type=int, metavar='N',
+                     help='ROS domain of the run (default: ROS_DOMAIN_ID if exported, else a free one); '
+                          'refused if another hsv run holds it')
     sil.set_defaults(func=cmd_sil)
 
     info = sub.add_parser('info', help='what ros2 bag info prints, plus how the run was made')
@@ -266,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command in ('info', 'replay', 'plot') and isinstance(exc, _bag_errors()):
             print(f'hsv {args.command}: {exc}', file=sys.stderr)
             return 2
+        if args.command == 'sil':
+            return _sil_failure(exc)
         raise
     except KeyboardInterrupt:
         print(f'hsv {args.command}: interrupted', file=sys.stderr)

@@ -38,7 +38,7 @@ import hsv_ros
 from hsv_ros import components, parameters, signals
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import qos
-from hsv_ros.ros.domain import pick_domain_id
+from hsv_ros.ros.domain import lease
 from hsv_ros.ros.inputs import NEW, SAME, Input
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.run_record import RunRecord, TraceBuilder
@@ -285,7 +285,8 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
     """One SIL run with all nodes in this process on one ``EventsExecutor``.
 
     :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
-    :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
+    :param domain_id: ROS domain of the run (leased: :func:`~hsv_ros.ros.domain.lease`); default:
+        ``ROS_DOMAIN_ID`` if exported, else a free one.
     :param extra_nodes: factories ``(context) -> Node`` of further nodes to spin with the run;
         they are created before the plant, so the plant waits for them to match.
     :param recorder: factory of a :class:`~hsv_recorder_node.node.RecorderNode` to spin with
@@ -297,13 +298,15 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
         (s of wall time from the first state to the last) and, for a free run, free_run_stats.
     :raises ConfigError: a bad parameter value.
     :raises SilError: a lock-step run whose samples did not all arrive.
+    :raises DomainError: the domain asked for is another run's.
     """
     from hsv_controller_node.node import ControllerNode
-    from hsv_plant_node.node import PlantNode
+    from hsv_plant_node.node import PEERS, PlantNode
     from hsv_reference_node.node import ReferenceNode
 
     p = {**parameters.defaults(), **parameters.validate(values)}
-    domain_id = pick_domain_id() if domain_id is None else domain_id
+    held = lease(domain_id)
+    domain_id = held.domain_id
     started = time.monotonic()
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
@@ -324,7 +327,8 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
         nodes.extend(factory(context) for factory in extra_nodes)
         nodes.append(ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p)))
         nodes.append(ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p)))
-        plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3)
+        peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
+        plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3, peers=peers)
         nodes.append(plant)
         executor = EventsExecutor(context=context)
         for node in nodes:
@@ -351,6 +355,7 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown(context=context)
+        held.release()
 
 
 def node_command(node: str, params_file: str | Path, *args: str) -> list[str]:
@@ -384,15 +389,18 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
     are in, the others get SIGINT.
 
     :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
-    :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
+    :param domain_id: ROS domain of the run (leased: :func:`~hsv_ros.ros.domain.lease`); default:
+        ``ROS_DOMAIN_ID`` if exported, else a free one.
     :param progress: called now and then with the simulated time.
     :param record_path: also run ``hsv_recorder_node`` writing this MCAP file.
     :return: as :func:`run_inproc` (without free_run_stats), plus the exit codes in ``meta['exit_codes']``.
     :raises ConfigError: a bad parameter value.
     :raises SilError: a node that failed or would not stop, or a lock-step run recorded with gaps.
+    :raises DomainError: the domain asked for is another run's.
     """
     p = {**parameters.defaults(), **parameters.validate(values)}
-    domain_id = pick_domain_id() if domain_id is None else domain_id
+    held = lease(domain_id)
+    domain_id = held.domain_id
     started = time.monotonic()
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
@@ -428,12 +436,13 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
                 meta_file.write_text(yaml.safe_dump(run_metadata(p, 'processes', p['uncertainty_case'], scenario)))
                 start(RECORDER, [sys.executable, '-m', 'hsv_recorder_node.node', '--ros-args', '-p',
                                  f'output:={Path(record_path).resolve()}', '-p', f'metadata:={meta_file}',
-                                 '-p', 'use_sim_time:=true'])
+                                 '-p', 'use_sim_time:=true', '-p', f'control_rate_hz:={p["control_rate_hz"]!r}'])
             if not _spin_until(None, collector, lambda: collector.matched(ANSWERS) or failure() is not None,
                                time.monotonic() + p['peer_wait_timeout']) or failure():
                 raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')
             subscribers = 3 + (record_path is not None)
-            start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers)))
+            wait_for = ['--wait-for', COLLECTOR, *(['--wait-for', RECORDER] if record_path is not None else [])]
+            start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers), *wait_for))
             _spin_until(None, collector, lambda: procs[PLANT].poll() is not None or failure() is not None, None)
             if failure():
                 raise SilError(failure())
@@ -453,6 +462,7 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             if collector_node is not None:
                 collector_node.destroy_node()
             rclpy.try_shutdown(context=context)
+            held.release()
 
 
 def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None = None,
@@ -477,9 +487,10 @@ def run(engine: str, values: dict[str, Any], *, record_path: str | Path | None =
 
         # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.
         rclpy.logging.set_logger_level(NODE_NAME, rclpy.logging.LoggingSeverity.WARN)
-        node = RecorderNode(context=context, parameter_overrides=[
-            Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True)])
         merged = {**parameters.defaults(), **values}
+        node = RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True),
+            Parameter('control_rate_hz', value=merged['control_rate_hz'])])
         for name, data in run_metadata(merged, engine, merged['uncertainty_case'], scenario).items():
             node.add_metadata(name, data)
         return node

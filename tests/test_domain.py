@@ -1,0 +1,89 @@
+"""Domain leases: parallel runs never share a ROS domain; the user's choice is honoured or refused."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hsv_ros.ros import domain
+from hsv_ros.ros.domain import DomainError, lease
+
+CHECKOUT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def own_locks(tmp_path, monkeypatch):
+    """Leases under this test's own runtime directory, and no ROS_DOMAIN_ID exported."""
+    monkeypatch.setenv('XDG_RUNTIME_DIR', str(tmp_path))
+    monkeypatch.delenv(domain.ENV, raising=False)
+    return tmp_path / 'hsv_ros'
+
+
+def test_a_leased_domain_is_skipped_and_a_chosen_one_refused(own_locks) -> None:
+    with lease() as first, lease() as second:
+        assert first.domain_id != second.domain_id
+        assert domain.FIRST <= first.domain_id <= domain.LAST
+        with pytest.raises(DomainError, match=f'ROS domain {first.domain_id} is in use by another hsv run'):
+            lease(first.domain_id)
+    with lease(first.domain_id) as again:  # released: free again
+        assert again.domain_id == first.domain_id
+    assert (own_locks / f'domain-{first.domain_id}.lock').exists()
+
+
+def test_ros_domain_id_is_the_users_choice(own_locks, monkeypatch) -> None:
+    monkeypatch.setenv(domain.ENV, '42')
+    with lease() as held:
+        assert held.domain_id == 42
+        with pytest.raises(DomainError, match='ROS domain 42'):
+            lease()
+    with lease(7) as held:  # --domain-id wins over the environment
+        assert held.domain_id == 7
+    for bad, why in (('x', 'not a number'), ('300', 'must be in 0..232')):
+        monkeypatch.setenv(domain.ENV, bad)
+        with pytest.raises(DomainError, match=why):
+            lease()
+
+
+def test_a_lease_dies_with_its_process(own_locks) -> None:
+    code = 'from hsv_ros.ros.domain import lease; import os; l = lease(9); os._exit(0)'
+    subprocess.run([sys.executable, '-c', code], check=True, cwd=CHECKOUT, env={**os.environ})
+    with lease(9):
+        pass
+
+
+def test_hsv_sil_refuses_a_leased_domain_in_one_line(own_locks, tmp_path) -> None:
+    with lease(11):
+        proc = subprocess.run([sys.executable, '-m', 'hsv_ros.cli', 'sil', '--engine', 'inproc', '--duration', '0.1',
+                               '--case', 'nominal', '--domain-id', '11', '--out', str(tmp_path / 'out'), '--quiet'],
+                              capture_output=True, text=True, cwd=CHECKOUT, env={**os.environ}, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f'hsv sil: ROS domain 11 is in use by another hsv run (lock {own_locks}/domain-11.lock); choose another one']
+
+
+def test_six_parallel_process_runs_all_complete_exactly(own_locks, tmp_path) -> None:
+    """Six ``hsv sil --engine processes`` at once: each its own domain, each equal to the direct engine.
+
+    Compared through their metrics (every float of metrics.json, repr-exact): any sample of
+    another run would change them. No recorder, so that 18 node processes, not 24, share the cores;
+    peers get long to appear, as the machine may be busy.
+    """
+    from hsv_ros import metrics
+    from hsv_ros.simulation import simulate
+
+    values = {'duration': 0.3, 'uncertainty_case': 'minus40'}
+    command = [sys.executable, '-m', 'hsv_ros.cli', 'sil', '--engine', 'processes', '--duration', '0.3',
+               '--case', 'minus40', '--no-record', '--quiet', '-p', 'peer_wait_timeout:=120.0']
+    runs = [subprocess.Popen([*command, '--out', str(tmp_path / f'run{i}')], cwd=CHECKOUT, env={**os.environ},
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(6)]
+    results = [run.communicate(timeout=300) for run in runs]
+    for run, (_out, err) in zip(runs, results):
+        assert run.returncode == 0, err
+        assert 'Traceback' not in err
+    direct = json.loads(json.dumps(metrics.compute(simulate(values), values)))
+    for i in range(6):
+        assert json.loads((tmp_path / f'run{i}' / 'metrics.json').read_text())['minus40'] == direct, i
