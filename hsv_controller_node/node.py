@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from hsv_ros import components, signals
 from hsv_ros.control import IIController
 from hsv_ros.parameters import CONTROLLER
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
@@ -46,12 +46,13 @@ class ControllerNode(InputChecks, Node):
         self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, period)
         self._ref = Input(signals.TOPIC_REFERENCE, 'reference', signals.reference_from, period)
         self._reset()
-        self._command_codec = JointStateCodec(signals.COMMAND)
-        self._internals_codec = JointStateCodec(signals.INTERNALS)
-        self._cmd_pub = self.create_publisher(JointState, signals.TOPIC_COMMAND, qos.RELIABLE)
-        self._int_pub = self.create_publisher(JointState, signals.TOPIC_INTERNALS, qos.RELIABLE)
-        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
-        self.create_subscription(JointState, signals.TOPIC_REFERENCE, self._on_reference, qos.RELIABLE, raw=True)
+        self._command_codec = JointStateCodec(topics.COMMAND.signals)
+        self._internals_codec = JointStateCodec(topics.INTERNALS.signals)
+        self._cmd_pub = self.create_publisher(JointState, topics.COMMAND.name, topics.COMMAND.qos)
+        self._int_pub = self.create_publisher(JointState, topics.INTERNALS.name, topics.INTERNALS.qos)
+        self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
+        self.create_subscription(JointState, topics.REFERENCE.name, self._on_reference, topics.REFERENCE.qos,
+                                 raw=True)
 
     def _reset(self) -> None:
         """A new run: a fresh controller (run-time gains kept), no input, nothing answered."""

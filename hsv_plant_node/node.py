@@ -42,7 +42,7 @@ from hsv_ros import components, signals
 from hsv_ros.control.controller import ActuatorCommand
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, ConfigError
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import graph, qos
+from hsv_ros.ros import graph, topics
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 from hsv_ros.ros.node_params import declare_parameters, run
@@ -103,7 +103,7 @@ class PlantNode(InputChecks, Node):
         self._held_in_row = 0  # consecutive periods flown on a held command after a timeout
         self._last_cmd_ns = -1
         self._last_cmd: ActuatorCommand | None = None
-        self._state_codec = JointStateCodec(signals.STATE)
+        self._state_codec = JointStateCodec(topics.STATE.signals)
         self._command_codec = JointStateCodec()
         self._state_bytes = b''
         self._published_at = 0.0
@@ -113,11 +113,11 @@ class PlantNode(InputChecks, Node):
         self._missed = 0
         self._late = 0
 
-        self._clock_pub = self.create_publisher(ClockMsg, signals.TOPIC_CLOCK, qos.CLOCK)
-        self._state_pub = self.create_publisher(JointState, signals.TOPIC_STATE, qos.RELIABLE)
+        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK.name, topics.CLOCK.qos)
+        self._state_pub = self.create_publisher(JointState, topics.STATE.name, topics.STATE.qos)
         self._cmd_sub = self.create_subscription(
-            JointState, signals.TOPIC_COMMAND,
-            self._on_command_lockstep if self.lockstep else self._on_command_free_run, qos.RELIABLE, raw=True)
+            JointState, topics.COMMAND.name,
+            self._on_command_lockstep if self.lockstep else self._on_command_free_run, topics.COMMAND.qos, raw=True)
         self._timer = None
         self._start_wait = time.monotonic()
         self._peer_timer = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)

@@ -26,7 +26,7 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
   delivered but no callback has handled yet, then finishes the file.
 
 Parameters: ``output`` (file; default ``hsv_<UTC time>.mcap``), ``topics`` (default:
-every topic of :data:`hsv_ros.ros.messages.TOPIC_TYPES`), ``compression``
+every topic of :data:`hsv_ros.ros.topics.TOPICS`), ``compression``
 (``zstd``, ``lz4`` or ``none``), ``control_rate_hz`` (the period stamps are counted
 on, as the other nodes have it).
 """
@@ -47,7 +47,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.time import Time
 
@@ -56,16 +55,12 @@ from hsv_ros.parameters import SPEC_BY_NAME, ConfigError
 from hsv_ros.ros import graph
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.inputs import LOG_THROTTLE, MAX_MESSAGE_BYTES
-from hsv_ros.ros.messages import TOPIC_TYPES, message_class
+from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import descriptor, run
+from hsv_ros.ros.topics import CLOCK, RECORDING, TOPICS
 from hsv_ros.stamp_set import StampSet
 
 NODE_NAME = 'hsv_recorder_node'
-CLOCK_TOPIC = '/clock'
-
-#: What the recorder subscribes with: every sample of a lock-step run must arrive.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def _metadata_records(path: str) -> dict[str, dict[str, str]]:
@@ -93,7 +88,7 @@ class RecorderNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         default_output = datetime.now(UTC).strftime('hsv_%Y%m%d_%H%M%S.mcap')
         output = self._declare('output', default_output, 'MCAP file to write (overwritten if it exists).')
-        topics = self._declare('topics', list(TOPIC_TYPES), 'Topics to record; each must be one of the hsv topics.')
+        topics = self._declare('topics', list(TOPICS), 'Topics to record; each must be one of the hsv topics.')
         compression = self._declare('compression', 'zstd', 'Chunk compression: zstd, lz4 or none.')
         metadata = self._declare('metadata', '', 'YAML file of MCAP metadata records to attach '
                                  '({record name: {key: value}}), e.g. how the run was made; empty for none.')
@@ -103,10 +98,10 @@ class RecorderNode(Node):
                 {rate.name: rate.validate(self.declare_parameter(rate.name, rate.default, descriptor(rate)).value)})
         except (ParameterException, ValueError) as exc:
             raise ConfigError(f'{NODE_NAME}: {rate.name}: {exc}') from None
-        unknown = [t for t in topics if t not in TOPIC_TYPES]
+        unknown = [t for t in topics if t not in TOPICS]
         if unknown:
             raise ConfigError(f'{NODE_NAME}: cannot record {", ".join(unknown)}: type unknown '
-                              f'(known: {", ".join(TOPIC_TYPES)})')
+                              f'(known: {", ".join(TOPICS)})')
         records = _metadata_records(metadata) if metadata else {}
         try:
             self._bag = BagWriter(output, compression=compression)
@@ -121,14 +116,14 @@ class RecorderNode(Node):
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
         self._ros_clock = self.get_clock()
         self._on_sim_time = self._ros_clock.ros_time_is_active
-        self._clock_recorded = CLOCK_TOPIC in topics
+        self._clock_recorded = CLOCK.name in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
         self._first_look = time.monotonic()
         self._seen: dict[tuple[str, graph.Publisher], list[float]] = {}  # first and last look, s since start
         self.graph = graph.GraphWatch(self, topics, on_look=self._looked)
         self._recording: dict[str, Subscription] = {
-            topic: self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
-                                            partial(self._receive, topic), RECORD_QOS, raw=True)
+            topic: self.create_subscription(message_class(TOPICS[topic].type_name), topic,
+                                            partial(self._receive, topic), RECORDING, raw=True)
             for topic in topics}
         self.get_logger().info(f'recording {len(topics)} topics to {self._bag.path}')
 
@@ -161,7 +156,7 @@ class RecorderNode(Node):
         """Also hand every recorded message of ``topic`` (its CDR bytes) to ``sink``, once written.
 
         A node in the same process that needs the samples takes them here instead of
-        subscribing a second time (:func:`hsv_ros.ros.sil.run_inproc`).
+        subscribing a second time (:func:`hsv_sil.inproc.run_inproc`).
 
         :raises ValueError: a topic that is not recorded.
         """
@@ -222,7 +217,7 @@ class RecorderNode(Node):
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
             stamp_ns = sec * 1_000_000_000 + nanosec
             self._stamps[topic].add(stamp_ns)
-            if topic == CLOCK_TOPIC:
+            if topic == CLOCK.name:
                 self._tick(stamp_ns)
         if self._counts[topic] == 0:
             self._add_topic(topic)
@@ -245,7 +240,7 @@ class RecorderNode(Node):
 
     def _add_topic(self, topic: str) -> None:
         """The channel of ``topic``: type hash and QoS of the suite's publisher of its type."""
-        type_name = TOPIC_TYPES[topic]
+        type_name = TOPICS[topic].type_name
         infos = [p for p in self.get_publishers_info_by_topic(topic) if p.topic_type == type_name]
         want = graph.EXPECTED_PUBLISHER.get(topic)
         infos = [p for p in infos if p.node_name == want] or infos

@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 from hsv_ros import components, signals
 from hsv_ros.parameters import REFERENCE
 from hsv_ros.reference import ReferenceGenerator
-from hsv_ros.ros import qos
+from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, run
@@ -40,10 +40,10 @@ class ReferenceNode(InputChecks, Node):
                             components.control_period_ns(self.values))
         self._setpoint: tuple[float, float] | None = None  # targets of the last setpoint received
         self._reset()
-        self._reference_codec = JointStateCodec(signals.REFERENCE)
-        self._pub = self.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
-        self.create_subscription(JointState, signals.TOPIC_STATE, self._on_state, qos.RELIABLE, raw=True)
-        self.create_subscription(JointState, signals.TOPIC_SETPOINT, self._on_setpoint, qos.SETPOINT)
+        self._reference_codec = JointStateCodec(topics.REFERENCE.signals)
+        self._pub = self.create_publisher(JointState, topics.REFERENCE.name, topics.REFERENCE.qos)
+        self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
+        self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT.qos)
 
     def _reset(self) -> None:
         """A new run: the generator is built again on the next state (setpoint targets kept)."""

@@ -29,7 +29,7 @@ class Intruder:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        from hsv_ros.ros import qos
+        from hsv_ros.ros import topics
         from hsv_ros.ros.messages import joint_state
 
         self.node = Node(NAME, context=context)
@@ -37,8 +37,8 @@ class Intruder:
         self._at_ns = at_ns
         self._action = action
         self._msg = msg if msg is not None else joint_state(at_ns if stamp_ns is None else stamp_ns, names, values)
-        self._pub = self.node.create_publisher(type(self._msg), topic, qos.RELIABLE) if action is None else None
-        self.node.create_subscription(JointState, trigger, self._on_trigger, qos.RELIABLE)
+        self._pub = self.node.create_publisher(type(self._msg), topic, topics.RELIABLE) if action is None else None
+        self.node.create_subscription(JointState, trigger, self._on_trigger, topics.RELIABLE)
 
     def _on_trigger(self, msg: Any) -> None:
         from hsv_ros.ros.messages import stamp_ns
@@ -53,7 +53,7 @@ class Intruder:
 
 
 def factory(made: list[Intruder], **kwargs: Any) -> Callable[[Any], Any]:
-    """``(context) -> Node`` for ``run_inproc``'s ``extra_nodes``; the intruder lands in ``made``."""
+    """``(context) -> Node`` for ``hsv_sil.inproc.run_inproc``'s ``extra_nodes``; the intruder lands in ``made``."""
     def make(context: Any) -> Any:
         made.append(Intruder(context, **kwargs))
         return made[-1].node

@@ -57,7 +57,7 @@ def test_a_lease_dies_with_its_process(own_locks) -> None:
 
 def test_hsv_sil_refuses_a_leased_domain_in_one_line(own_locks, tmp_path) -> None:
     with lease(11):
-        proc = subprocess.run([sys.executable, '-m', 'hsv_ros.cli', 'sil', '--engine', 'inproc', '--duration', '0.1',
+        proc = subprocess.run([sys.executable, '-m', 'hsv_sil.cli', 'sil', '--engine', 'inproc', '--duration', '0.1',
                                '--case', 'nominal', '--domain-id', '11', '--out', str(tmp_path / 'out'), '--quiet'],
                               capture_output=True, text=True, cwd=CHECKOUT, env={**os.environ}, timeout=60)
     assert proc.returncode == 2, proc.stderr
@@ -76,7 +76,7 @@ def test_six_parallel_process_runs_all_complete_exactly(own_locks, tmp_path) -> 
     from hsv_ros.simulation import simulate
 
     values = {'duration': 0.3, 'uncertainty_case': 'minus40'}
-    command = [sys.executable, '-m', 'hsv_ros.cli', 'sil', '--engine', 'processes', '--duration', '0.3',
+    command = [sys.executable, '-m', 'hsv_sil.cli', 'sil', '--engine', 'processes', '--duration', '0.3',
                '--case', 'minus40', '--no-record', '--quiet', '-p', 'peer_wait_timeout:=120.0']
     runs = [subprocess.Popen([*command, '--out', str(tmp_path / f'run{i}')], cwd=CHECKOUT, env={**os.environ},
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(6)]

@@ -30,7 +30,7 @@ SPOOF = {
 
 
 def run_with(ros_domain_id: int, params: dict | None = None, **intruder):
-    from hsv_ros.ros.sil import run_inproc
+    from hsv_sil.inproc import run_inproc
 
     made: list[Intruder] = []
     record = run_inproc({**VALUES, **(params or {})}, domain_id=ros_domain_id,
@@ -123,7 +123,7 @@ def test_the_plant_waits_for_the_recorder_by_name_whatever_else_subscribes(harne
     from hsv_plant_node.node import PEERS, PlantNode
     from hsv_recorder_node.node import NODE_NAME, RecorderNode
     from hsv_reference_node.node import ReferenceNode
-    from hsv_ros.ros import qos
+    from hsv_ros.ros import topics
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.messages import JointStateCodec
 
@@ -132,7 +132,7 @@ def test_the_plant_waits_for_the_recorder_by_name_whatever_else_subscribes(harne
     harness.add(ReferenceNode(context=context))
     harness.add(ControllerNode(context=context))
     extra = harness.add(Intruder(context, topic=signals.TOPIC_COMMAND, at_ns=-1).node)
-    extra.create_subscription(Clock, signals.TOPIC_CLOCK, lambda _m: None, qos.RELIABLE)
+    extra.create_subscription(Clock, signals.TOPIC_CLOCK, lambda _m: None, topics.RELIABLE)
     plant = harness.add(PlantNode(context=context, parameter_overrides=[Parameter('duration', value=0.1)],
                                   state_subscribers=3, peers=(*PEERS, NODE_NAME)))
     harness.settle(1.0)  # reference, controller and two other subscribers are there: not enough
@@ -213,7 +213,7 @@ def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_
     from sensor_msgs.msg import JointState
 
     from hsv_ros import parameters
-    from hsv_ros.ros import qos
+    from hsv_ros.ros import topics
     from hsv_ros.ros.messages import stamp_ns
 
     params = tmp_path / 'params.yaml'
@@ -229,7 +229,7 @@ def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_
     flying = Future()
     probe.create_subscription(JointState, signals.TOPIC_STATE,
                               lambda m: stamp_ns(m.header.stamp) >= 10**9 and not flying.done()
-                              and flying.set_result(True), qos.RELIABLE)
+                              and flying.set_result(True), topics.RELIABLE)
     executor = EventsExecutor(context=ros_context)
     executor.add_node(probe)
     try:
@@ -266,7 +266,7 @@ def test_the_recorder_keeps_the_suite_type_and_qos_and_drops_only_the_huge(harne
     from std_msgs.msg import String
 
     from hsv_recorder_node.node import RecorderNode
-    from hsv_ros.ros import qos
+    from hsv_ros.ros import topics
     from hsv_ros.ros.bag import BagReader, type_hash
     from hsv_ros.ros.messages import joint_state
 
@@ -278,9 +278,9 @@ def test_the_recorder_keeps_the_suite_type_and_qos_and_drops_only_the_huge(harne
     intruder = Node(NAME, context=elsewhere)
     foreign = intruder.create_publisher(String, signals.TOPIC_REFERENCE, qos_profile_sensor_data)  # best effort
     suite = harness.add(Node('hsv_reference_node', context=context))
-    ref_pub = suite.create_publisher(JointState, signals.TOPIC_REFERENCE, qos.RELIABLE)
+    ref_pub = suite.create_publisher(JointState, signals.TOPIC_REFERENCE, topics.RELIABLE)
     state_pub = harness.add(Node('hsv_plant_node', context=context)).create_publisher(
-        JointState, signals.TOPIC_STATE, qos.RELIABLE)
+        JointState, signals.TOPIC_STATE, topics.RELIABLE)
     assert harness.spin_until(lambda: ref_pub.get_subscription_count() and state_pub.get_subscription_count()
                               and foreign.get_subscription_count() == 0 and rec.graph.foreign[signals.TOPIC_REFERENCE])
     for k in range(50):

@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from hsv_ros import signals
 from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
-from hsv_ros.ros.messages import TOPIC_TYPES
+from hsv_ros.ros.topics import TOPICS
 
 #: The one node that publishes each suite topic (``/hsv/setpoint`` is anybody's: an operator's).
 EXPECTED_PUBLISHER = {
@@ -67,7 +67,8 @@ def unresolved(pub: Publisher) -> bool:
 def is_expected(topic: str, pub: Publisher) -> bool:
     """``pub`` is the suite's own publisher of ``topic``: the expected node name, the topic's type."""
     want = EXPECTED_PUBLISHER.get(topic)
-    return (want is None or pub.node.rsplit('/', 1)[-1] == want) and pub.type_name == TOPIC_TYPES.get(topic)
+    right_type = topic in TOPICS and pub.type_name == TOPICS[topic].type_name
+    return right_type and (want is None or pub.node.rsplit('/', 1)[-1] == want)
 
 
 def describe(node: Node, topic: str) -> str:
@@ -116,7 +117,7 @@ class GraphWatch:
                     want = EXPECTED_PUBLISHER.get(topic, 'a suite node')
                     self.node.get_logger().warning(
                         f'foreign publisher on {topic}: {pub}; only {want} '
-                        f'({TOPIC_TYPES.get(topic)}) should publish it')
+                        f'({TOPICS[topic].type_name if topic in TOPICS else "?"}) should publish it')
             gids = {p.gid for p in pubs if is_expected(topic, p)}
             before = self.expected.get(topic)
             if before is None:

@@ -1,7 +1,7 @@
 """The ``hsv`` tool: ``hsv sil``, ``hsv info``, ``hsv replay``, ``hsv plot``.
 
-ROS-dependent subcommands import the ROS glue lazily, so ``hsv sil --engine
-direct`` and ``hsv --help`` work without touching rclpy.
+ROS-dependent subcommands import the ROS glue and the runners lazily, so ``hsv sil
+--engine direct`` and ``hsv --help`` work without touching rclpy.
 """
 from __future__ import annotations
 
@@ -61,9 +61,9 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
             from hsv_ros.ros.run_bag import run_metadata, write_run
             write_run(record, record_path, run_metadata(values, engine, values['uncertainty_case'], scenario))
         return record
-    from hsv_ros.ros import sil
-    record = sil.run(engine, values, record_path=record_path, progress=progress, scenario=scenario,
-                     domain_id=domain_id)
+    from hsv_sil import suite
+    record = suite.run(engine, values, record_path=record_path, progress=progress, scenario=scenario,
+                       domain_id=domain_id)
     if record.meta.get('aborted'):
         print(f'hsv sil: {values["uncertainty_case"]}: aborted: {record.meta["aborted"]}', file=sys.stderr)
     return record
@@ -123,7 +123,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
 def _sil_failure(exc: Exception) -> int:
     """One line for whatever stopped ``hsv sil``: 2 for a domain it may not take, else 1."""
     from hsv_ros.ros.domain import DomainError
-    from hsv_ros.ros.sil import SilError
+    from hsv_sil.collector import SilError
 
     if isinstance(exc, DomainError):
         print(f'hsv sil: {exc}', file=sys.stderr)
@@ -135,7 +135,7 @@ def _sil_failure(exc: Exception) -> int:
 
 def _bag_errors() -> tuple[type[Exception], ...]:
     from hsv_ros.ros.bag import BagError
-    from hsv_ros.ros.replay import ReplayError
+    from hsv_sil.replay import ReplayError
     return BagError, ReplayError
 
 
@@ -157,9 +157,10 @@ def _remaps(items: list[str]) -> dict[str, str]:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from hsv_ros.ros import replay
+    from hsv_sil import replay
     if args.verify_controller:
-        result = replay.verify_controller(args.file, _parse_set(args.set))
+        from hsv_sil.verify import verify_controller
+        result = verify_controller(args.file, _parse_set(args.set))
         if result.ok:
             print(f'{args.file}: controller verified: {result.steps} commands bitwise equal')
             return 0
