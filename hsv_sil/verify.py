@@ -19,11 +19,12 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hsv_controller_node.node import ControllerNode
+from hsv_ros import signals
 from hsv_ros.parameters import CONTROLLER, specs_for, validate
 from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagReader
 from hsv_ros.ros.messages import clock, stamp_ns
-from hsv_ros.ros.run_bag import parameters_from_metadata
+from hsv_ros.ros.run_bag import decode_joint_state, parameters_from_metadata
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_sil.replay import ReplayError
 
@@ -94,7 +95,13 @@ def verify_controller(path: str | Path, overrides: dict[str, Any] | None = None,
         by_stamp: dict[str, dict[int, bytes]] = {topics.STATE.name: {}, topics.REFERENCE.name: {},
                                                  topics.COMMAND.name: {}}
         for msg in reader.messages(topics=list(by_stamp)):
-            decoded = deserialize_message(msg.data, JointState)
+            decoded = decode_joint_state(reader.path, msg)
+            if msg.topic == topics.COMMAND.name:
+                try:
+                    signals.lookup(decoded.name, decoded.position, topics.COMMAND.signals)
+                except signals.SignalError as exc:
+                    raise ReplayError(f'{reader.path}: {msg.topic} message at log time {msg.log_time_ns} ns: '
+                                      f'{exc}') from None
             by_stamp[msg.topic].setdefault(stamp_ns(decoded.header.stamp), msg.data)
     controller_values = {s.name: values[s.name] for s in specs_for(CONTROLLER) if s.name in values}
     controller_values.update(validate(overrides or {}, 'verification overrides'))
@@ -131,10 +138,10 @@ def _verify(context: Any, controller_values: dict[str, Any], stamps: list[int], 
                 missing += 1
                 continue
             replayed = driver.commands.pop(ns)
-            recorded = deserialize_message(cmds[ns], JointState)
-            for name in topics.COMMAND.signals:
-                a = recorded.position[list(recorded.name).index(name)]
-                b = replayed.position[list(replayed.name).index(name)]
+            recorded = deserialize_message(cmds[ns], JointState)  # checked when read
+            want = signals.lookup(recorded.name, recorded.position, topics.COMMAND.signals)
+            got = signals.lookup(replayed.name, replayed.position, topics.COMMAND.signals)
+            for name, a, b in zip(topics.COMMAND.signals, want, got):
                 if struct.pack('>d', a) != struct.pack('>d', b):
                     return VerifyResult(i + 1, Mismatch(ns * 1e-9, name, a, b), missing)
         return VerifyResult(len(stamps), None, missing)

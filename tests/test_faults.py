@@ -305,3 +305,49 @@ def test_the_recorder_keeps_the_suite_type_and_qos_and_drops_only_the_huge(harne
     rclpy.try_shutdown(context=elsewhere)
     assert f'/{NAME} (gid ' in listed and 'std_msgs/msg/String) [foreign]' in listed
     assert '/hsv_reference_node (gid ' in listed
+
+
+# -- 6. corrupt and odd files ---------------------------------------------------------------------
+
+
+def _flip_inside_first_chunk(path) -> None:
+    from mcap.reader import make_reader
+
+    with open(path, 'rb') as f:
+        chunk = min(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    data = bytearray(path.read_bytes())
+    data[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize('command', [['info'], ['replay', '--quiet'], ['replay', '--verify-controller'],
+                                     ['plot', '--out', 'PLOTS']], ids=['info', 'replay', 'verify', 'plot'])
+def test_a_flipped_byte_in_a_chunk_is_refused_in_one_line(tmp_path, capfd, command: list[str]) -> None:
+    from hsv_ros.ros.run_bag import run_metadata, write_run
+    from hsv_sil.cli import main
+
+    path = tmp_path / 'run.mcap'
+    write_run(DIRECT, path, run_metadata(VALUES, 'direct', 'minus40', 'test'))
+    _flip_inside_first_chunk(path)
+    args = [a.replace('PLOTS', str(tmp_path / 'plots')) for a in command]
+    assert main([args[0], str(path), *args[1:]]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and 'corrupt chunk at byte' in err[0], err
+
+
+def test_a_message_lacking_a_signal_or_not_decodable_is_refused_in_one_line(tmp_path, capfd) -> None:
+    from hsv_ros.ros.bag import BagWriter
+    from hsv_ros.ros.cdr import serialize
+    from hsv_ros.ros.messages import joint_state
+    from hsv_sil.cli import main
+
+    for name, second in (('no_V.mcap', serialize(joint_state(PERIOD, signals.STATE[1:], STATE_K[1:]))),
+                         ('garbage.mcap', b'\x00\x01\x00\x00' + b'\xff' * 40)):
+        path = tmp_path / name
+        with BagWriter(path) as bag:
+            bag.add_topic(signals.TOPIC_STATE, 'sensor_msgs/msg/JointState')
+            bag.write(signals.TOPIC_STATE, serialize(joint_state(0, signals.STATE, STATE_K)), 0)
+            bag.write(signals.TOPIC_STATE, second, PERIOD)
+        assert main(['plot', str(path), '--out', str(tmp_path / 'plots')]) == 2
+        err = capfd.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(path) in err[0] and '/hsv/state message at log time 10000000 ns' in err[0], err

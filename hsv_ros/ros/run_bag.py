@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME, defaults, specs_for
-from hsv_ros.ros.bag import HSV_ROS_VERSION, BagReader, BagWriter
+from hsv_ros.ros.bag import HSV_ROS_VERSION, BagError, BagMessage, BagReader, BagWriter
 from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import clock, joint_state, seconds_to_ns, stamp_ns
 from hsv_ros.ros.topics import JOINT_STATE, RELIABLE, TOPICS
@@ -78,20 +78,24 @@ def read_run(path: str | os.PathLike[str]) -> RunRecord:
     file's metadata records by name (except ``rosbag2``), plus ``parameters``
     (typed, see :func:`parameters_from_metadata`) and ``engine`` when recorded.
 
-    :raises BagError: unreadable file; :raises SignalError: a message lacking a signal.
+    :raises BagError: unreadable file, a message that cannot be decoded or lacks a signal.
     """
     builders: dict[str, TraceBuilder] = {}
     with BagReader(path) as bag:
         topics = [t.topic for t in bag.topics.values() if t.type_name == JOINT_STATE]
         for message in bag.messages(topics):
-            msg = deserialize_message(message.data, JointState)
+            msg = decode_joint_state(bag.path, message)
             names = tuple(msg.name)
             builder = builders.get(message.topic)
             if builder is None:
                 builder = builders[message.topic] = TraceBuilder(names)
             row = list(msg.position)
             if names != builder.names:
-                row = signals.lookup(names, row, builder.names)
+                try:
+                    row = signals.lookup(names, row, builder.names)
+                except signals.SignalError as exc:
+                    raise BagError(f'{bag.path}: {message.topic} message at log time {message.log_time_ns} ns: '
+                                   f'{exc}') from None
             builder.append(stamp_ns(msg.header.stamp) * 1e-9, row)
         records = {name: data for name, data in bag.metadata.items() if name != 'rosbag2'}
     meta: dict[str, Any] = dict(records)
@@ -100,6 +104,18 @@ def read_run(path: str | os.PathLike[str]) -> RunRecord:
     if 'engine' in records.get(RUN_RECORD, {}):
         meta['engine'] = records[RUN_RECORD]['engine']
     return RunRecord({topic: b.build() for topic, b in builders.items()}, meta)
+
+
+def decode_joint_state(path: str | os.PathLike[str], message: BagMessage) -> JointState:
+    """The JointState a recorded message holds.
+
+    :raises BagError: bytes that are not one, naming the file, the topic and the log time.
+    """
+    try:
+        return deserialize_message(message.data, JointState)
+    except Exception as exc:  # Fast CDR's exceptions reach Python as several types
+        raise BagError(f'{path}: {message.topic} message at log time {message.log_time_ns} ns is not a '
+                       f'JointState ({type(exc).__name__}: {exc})'.splitlines()[0]) from None
 
 
 def git_revision() -> str:

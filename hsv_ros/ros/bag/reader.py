@@ -11,8 +11,11 @@ from types import TracebackType
 from typing import Any, NamedTuple
 
 import yaml
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import get_chunk_data_stream
 
 from hsv_ros.ros.bag.errors import MAGIC, BagError
 
@@ -45,6 +48,9 @@ _READ_ERRORS = (McapError, struct.error, ValueError, KeyError, EOFError, Unicode
 class BagReader:
     """Read a complete MCAP file (a context manager).
 
+    Opening it checks every chunk: it must decompress and match its CRC (a flipped byte
+    is found here, before anything is listed, published or drawn).
+
     :raises BagError: missing file, not MCAP, truncated (use :func:`recover`) or corrupt.
     """
 
@@ -73,7 +79,7 @@ class BagReader:
                            'hsv_ros.ros.bag.recover() salvages its complete chunks')
         self._file.seek(0)
         try:
-            self._reader: McapReader = make_reader(self._file)
+            self._reader: McapReader = make_reader(self._file, validate_crcs=True)
             header = self._reader.get_header()
             summary = self._reader.get_summary()
             records = list(self._reader.iter_metadata())
@@ -82,6 +88,7 @@ class BagReader:
         if summary is None or summary.statistics is None:
             raise BagError(f'{self.path}: MCAP file without summary statistics; '
                            'hsv_ros.ros.bag.recover() rewrites it with one')
+        self._check_chunks(summary.chunk_indexes)
         self.profile: str = header.profile
         self.library: str = header.library
         stats = summary.statistics
@@ -98,6 +105,20 @@ class BagReader:
                 channel.metadata.get('topic_type_hash', ''))
         #: Metadata records by name (a later record of the same name wins).
         self.metadata: dict[str, dict[str, str]] = {r.name: dict(r.metadata) for r in records}
+
+    def _check_chunks(self, indexes: Iterable[Any]) -> None:
+        """Every chunk decompresses and matches its CRC.
+
+        :raises BagError: naming the first chunk that does not, by its offset in the file.
+        """
+        for index in indexes:
+            try:
+                self._file.seek(index.chunk_start_offset + 1 + 8)  # past the opcode and the record length
+                get_chunk_data_stream(Chunk.read(ReadDataStream(self._file)), validate_crc=True)
+            except Exception as exc:  # zstd, lz4 and mcap each raise their own
+                raise BagError(f'{self.path}: corrupt chunk at byte {index.chunk_start_offset} '
+                               f'({type(exc).__name__}: {exc})') from None
+        self._file.seek(0)
 
     def __enter__(self) -> BagReader:
         return self
