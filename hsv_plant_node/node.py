@@ -51,6 +51,13 @@ from hsv_ros.ros.node_params import declare_parameters, run
 #: (more when a recorder or collector must see every sample), the controller
 #: publishes commands.
 PEERS = (REFERENCE, CONTROLLER)
+#: The endpoints each peer must have before the first step (``sub``scriptions, ``pub``lishers);
+#: any other peer (a recorder, a run's collector) must subscribe to ``/hsv/state``.
+NEEDS = {
+    REFERENCE: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'pub')),
+    CONTROLLER: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'sub'), (signals.TOPIC_COMMAND, 'pub'),
+                 (signals.TOPIC_INTERNALS, 'pub')),
+}
 STATE_SUBSCRIBERS = 2
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
@@ -125,21 +132,23 @@ class PlantNode(InputChecks, Node):
     # -- start-up ---------------------------------------------------------------
 
     def _missing_peers(self) -> list[str]:
-        """What the first step still waits for: each peer by name, and every endpoint matched.
+        """What the first step still waits for: each peer's endpoints by node name, and every endpoint matched.
 
-        The graph names the nodes subscribed to ``/hsv/state`` and ``/clock`` and
-        publishing ``/hsv/actuator_cmd``; the plant's own match counts say whether
-        every one of them has matched it (an extra subscriber does not stand in for a
-        missing one).
+        The graph names the nodes behind the endpoints of each topic (:data:`NEEDS`: the
+        reference and controller with all their inputs and outputs, any other peer as a
+        subscriber of ``/hsv/state``); the plant's own match counts say whether every
+        subscriber and publisher of its topics has matched it (an extra subscriber does
+        not stand in for a missing one).
         """
-        names = {i.node_name for i in self.get_subscriptions_info_by_topic(signals.TOPIC_STATE)}
-        missing = [f'{peer} on {signals.TOPIC_STATE}' for peer in self.peers if peer not in names]
-        commanders = graph.publishers(self, signals.TOPIC_COMMAND)
-        if CONTROLLER in self.peers and not any(graph.is_expected(signals.TOPIC_COMMAND, p) for p in commanders):
-            missing.append(f'{CONTROLLER} publishing {signals.TOPIC_COMMAND}')
+        infos = {(topic, kind): (self.get_subscriptions_info_by_topic if kind == 'sub'
+                                 else self.get_publishers_info_by_topic)(topic)
+                 for peer in self.peers for topic, kind in NEEDS.get(peer, ((signals.TOPIC_STATE, 'sub'),))}
+        missing = [f'{peer} {"subscribing to" if kind == "sub" else "publishing"} {topic}'
+                   for peer in self.peers for topic, kind in NEEDS.get(peer, ((signals.TOPIC_STATE, 'sub'),))
+                   if peer not in {i.node_name for i in infos[topic, kind]}]
         for what, have, want in (
                 (f'{signals.TOPIC_STATE} subscriptions', self._state_pub.get_subscription_count(),
-                 max(self.state_subscribers, len(names))),
+                 max(self.state_subscribers, self.count_subscribers(signals.TOPIC_STATE))),
                 (f'{signals.TOPIC_CLOCK} subscriptions', self._clock_pub.get_subscription_count(),
                  self.count_subscribers(signals.TOPIC_CLOCK)),
                 (f'{signals.TOPIC_COMMAND} publishers', self._cmd_sub.get_publisher_count(),
