@@ -52,7 +52,8 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
     :param progress: called now and then with the simulated time.
     :return: the recorded traces; ``meta`` has engine, steps, aborted (reason or ``None``),
         diverged, parameters, domain_id, wall_time (s, start-up included), stepping_time
-        (s of wall time from the first state to the last) and, for a free run, free_run_stats.
+        (s of wall time from the first state to the last), peer_changes (the plant's lines on peers
+        that went or restarted) and, for a free run, free_run_stats.
     :raises ConfigError: a bad parameter value.
     :raises SilError: a lock-step run whose samples did not all arrive.
     :raises DomainError: the domain asked for is another run's.
@@ -92,7 +93,7 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
             drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None)
             aborted = next((node.abort_reason for node in suite if node.abort_reason), None)
             return finish_record(collector, 'inproc', p, context.get_domain_id(), started, aborted,
-                                 free_run_stats=plant.free_run_stats)
+                                 free_run_stats=plant.free_run_stats, peer_changes=plant.peer_changes)
         finally:
             if executor is not None:
                 executor.shutdown()

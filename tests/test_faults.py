@@ -100,6 +100,7 @@ def test_a_past_stamp_zero_from_a_foreign_node_is_not_a_new_run(ros_domain_id: i
 
 
 def test_a_20_mb_state_and_a_million_names_are_refused_unread(ros_domain_id: int) -> None:
+    """On time, too: a stall of command_timeout (2 s) would abort the run."""
     from hsv_ros.ros.messages import joint_state
 
     huge = joint_state(AT, ['V'], [0.0] * 2_500_000)  # 20 MB of positions
