@@ -25,13 +25,12 @@ with ``peer_change_policy: abort`` (the default), ends the run.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
+from collections import deque
 from functools import partial
 from typing import Any
 
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
@@ -40,6 +39,7 @@ from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
 from hsv_ros.control.controller import ActuatorCommand
+from hsv_ros.histogram import LogHistogram
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, ConfigError
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import graph, topics
@@ -62,6 +62,7 @@ STATE_SUBSCRIBERS = 2
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
+PUBLISH_TIMES_KEPT = 1000  #: free run: states whose command may still come (10 s at 100 Hz)
 
 
 class PlantNode(InputChecks, Node):
@@ -115,8 +116,8 @@ class PlantNode(InputChecks, Node):
         self._state_bytes = b''
         self._published_at = 0.0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._latency: list[float] = []
-        self._publish_times: dict[int, float] = {}
+        self._latency = LogHistogram()  # constant memory however long the run
+        self._publish_times: deque[tuple[int, float]] = deque(maxlen=PUBLISH_TIMES_KEPT)
         self._missed = 0
         self._late = 0
 
@@ -201,7 +202,7 @@ class PlantNode(InputChecks, Node):
         self._published_at = now = time.monotonic()
         self._next_retry = now + self._retry_interval()
         if not self.lockstep:
-            self._publish_times[ns] = now
+            self._publish_times.append((ns, now))
 
     def _advance(self, delta_e_cmd: float, beta_cmd: float) -> None:
         """Integrate one period with the command held, then publish the new state or finish."""
@@ -317,9 +318,11 @@ class PlantNode(InputChecks, Node):
         ns, cmd = checked
         self._last_cmd_ns, self._last_cmd = ns, cmd
         self._held = (cmd.delta_e_cmd, cmd.beta_cmd)
-        sent = self._publish_times.pop(ns, None)
-        if sent is not None:
-            self._latency.append(now - sent)
+        times = self._publish_times  # commands come in stamp order: older stamps will get none
+        while times and times[0][0] < ns:
+            times.popleft()
+        if times and times[0][0] == ns:
+            self._latency.add(now - times.popleft()[1])
         if ns < self.k * self.period_ns:
             self._late += 1
 
@@ -329,10 +332,9 @@ class PlantNode(InputChecks, Node):
         self._advance(*self._held)
 
     def _stats(self) -> dict[str, float]:
-        lat = np.array(self._latency) if self._latency else np.array([math.nan])
-        return {'steps': self.k, 'commands': len(self._latency), 'missed': self._missed, 'late': self._late,
-                'latency_median': float(np.median(lat)), 'latency_p99': float(np.percentile(lat, 99)),
-                'latency_max': float(np.max(lat))}
+        lat = self._latency
+        return {'steps': self.k, 'commands': lat.count, 'missed': self._missed, 'late': self._late,
+                'latency_median': lat.quantile(0.5), 'latency_p99': lat.quantile(0.99), 'latency_max': lat.max}
 
 
 #: Topics whose publishers tell that a peer is there: the controller's commands, the reference's references.
