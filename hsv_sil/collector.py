@@ -28,6 +28,7 @@ RECORDED = (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name, topic
 #: Answers to a state: a lock-step step is complete when all of them are in.
 ANSWERS = RECORDED[1:]
 DRAIN_QUIET = 0.5  #: s without a new sample after which a finished run's traffic is over
+DRAIN_FINAL = 10.0  #: s to wait for the last samples of a run known to have published them all
 POLL_PERIOD = 0.02  #: s between two polls of the collector's subscriptions
 COLLECTOR = 'hsv_sil_collector'  #: node whose subscriptions feed the run's collector
 
@@ -181,12 +182,17 @@ def _unused(_data: bytes) -> None:
     """Callback of a polled subscription: never called."""
 
 
-def drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
+def drain(executor: Any, collector: Collector, final_ns: int | None, lockstep: bool = False) -> None:
     """Let in-flight samples arrive: until complete, or nothing new for :data:`DRAIN_QUIET`.
+
+    When a lock-step run published every state (``final_ns`` known), every answer exists
+    and nothing new for a while is a busy machine, not the end: then wait up to
+    :data:`DRAIN_FINAL` of quiet.
 
     :param executor: the run's executor, or ``None`` when the collector is polled.
     """
     count, quiet_since = collector.received(), time.monotonic()
+    quiet = DRAIN_FINAL if lockstep and final_ns is not None else DRAIN_QUIET
 
     def done() -> bool:
         nonlocal count, quiet_since
@@ -194,7 +200,7 @@ def drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
             return True
         if collector.received() != count:
             count, quiet_since = collector.received(), time.monotonic()
-        return time.monotonic() - quiet_since > DRAIN_QUIET
+        return time.monotonic() - quiet_since > quiet
 
     spin_until(executor, done, slice_s=POLL_PERIOD, each=collector.poll)
 

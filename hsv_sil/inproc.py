@@ -90,7 +90,7 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
             for node in suite:
                 node.finished.add_done_callback(lambda _f: stopped.done() or stopped.set_result(True))
             spin_until(executor, until=stopped, slice_s=POLL_PERIOD)
-            drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None)
+            drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None, p['lockstep'])
             aborted = next((node.abort_reason for node in suite if node.abort_reason), None)
             return finish_record(collector, 'inproc', p, context.get_domain_id(), started, aborted,
                                  free_run_stats=plant.free_run_stats, peer_changes=plant.peer_changes)

@@ -129,7 +129,7 @@ def run_processes(values: dict[str, Any], *, domain_id: int | None = None, progr
             if failure():
                 raise SilError(failure())
             code = procs[PLANT].returncode
-            drain(None, collector, final_state_ns(p) if code == 0 else None)
+            drain(None, collector, final_state_ns(p) if code == 0 else None, p['lockstep'])
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
             aborted = None
             if code == 1:
