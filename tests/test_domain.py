@@ -87,3 +87,16 @@ def test_six_parallel_process_runs_all_complete_exactly(own_locks, tmp_path) -> 
     direct = json.loads(json.dumps(metrics.compute(simulate(values), values)))
     for i in range(6):
         assert json.loads((tmp_path / f'run{i}' / 'metrics.json').read_text())['minus40'] == direct, i
+
+
+def test_whatever_stops_hsv_sil_is_one_line(capfd) -> None:
+    from hsv_sil.cli import _sil_failure
+    from hsv_sil.collector import SilError
+
+    assert _sil_failure(SilError('lock-step run recorded with gaps: 51 states up to 600000000 ns')) == 1
+    assert _sil_failure(RuntimeError('first line\nsecond line')) == 1
+    assert _sil_failure(DomainError('ROS domain 7 is in use by another hsv run')) == 2
+    assert capfd.readouterr().err.splitlines() == [
+        'hsv sil: lock-step run recorded with gaps: 51 states up to 600000000 ns',
+        'hsv sil: RuntimeError: first line',
+        'hsv sil: ROS domain 7 is in use by another hsv run']
