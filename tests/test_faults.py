@@ -229,7 +229,7 @@ def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_
     probe = Node('test_probe', context=ros_context)
     flying = Future()
     probe.create_subscription(JointState, signals.TOPIC_STATE,
-                              lambda m: stamp_ns(m.header.stamp) >= 10**9 and not flying.done()
+                              lambda m: stamp_ns(m.header.stamp) >= 2 * 10**8 and not flying.done()
                               and flying.set_result(True), topics.RELIABLE)
     executor = EventsExecutor(context=ros_context)
     executor.add_node(probe)
