@@ -3,7 +3,7 @@
     ros2 launch hsv_ros sil.launch.py uncertainty_case:=minus40 duration:=20.0 record:=true output:=run.mcap
 
 The plant owns simulation time and ends the run; its exit shuts the launch down.
-With ``record:=true`` the plant also waits for the recorder's subscription, so the
+With ``record:=true`` the plant also waits for the recorder (by node name), so the
 recording starts with the first state.
 """
 from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
@@ -23,7 +23,10 @@ def generate_launch_description() -> LaunchDescription:
     record = LaunchConfiguration('record')
     plant = Node(
         package='hsv_ros', executable='hsv_plant_node', name='hsv_plant_node', output='screen',
-        arguments=['--state-subscribers', PythonExpression(["'3' if '", record, "'.lower() == 'true' else '2'"])],
+        arguments=['--state-subscribers', PythonExpression(["'3' if '", record, "'.lower() == 'true' else '2'"]),
+                   # by name: another subscriber cannot stand in for the recorder (without one: a peer anyway)
+                   '--wait-for', PythonExpression(["'hsv_recorder_node' if '", record,
+                                                   "'.lower() == 'true' else 'hsv_reference_node'"])],
         parameters=[params_file, {
             'uncertainty_case': LaunchConfiguration('uncertainty_case'),
             'duration': ParameterValue(LaunchConfiguration('duration'), value_type=float),
