@@ -14,7 +14,8 @@ import argparse
 import time
 
 from hsv_reference_node.node import ReferenceNode
-from hsv_ros import components, parameters, signals
+from hsv_ros import signals
+from hsv_ros.parameters import Config
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.spin import private_context
 
@@ -33,7 +34,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--samples', type=int, default=20000)
     args = parser.parse_args()
-    period = components.control_period_ns(parameters.defaults())
+    period = Config().control_period_ns
     codec = JointStateCodec(signals.STATE)
     row = [4590.3, 33528.0, 0.0, 0.02, 0.0, 0.02, 0.001, 0.2, 0.0]
     samples = [codec.encode(k * period, row) for k in range(args.samples)]

@@ -1,13 +1,14 @@
-"""``hsv_controller_node``: the I&I controller on topics.
+"""``hsv_controller_node``: the configured controller on topics (the I&I controller by default).
 
 Holds the ``/hsv/state`` and ``/hsv/reference`` samples not answered yet, by stamp;
-when both of the next stamp are in it steps :class:`~hsv_ros.control.IIController`
-once and publishes
-``/hsv/actuator_cmd`` and ``/hsv/controller/internals`` with that stamp. A state
-whose stamp was already answered (the plant asking again) gets the same command
-again: the controller steps once per stamp. Every input is checked
-(:mod:`hsv_ros.ros.inputs`): a conflicting sample stops the node with exit code 1. Gains in
-:attr:`IIController.RUNTIME_GAINS` may be changed while it runs.
+when both of the next stamp are in it steps the controller
+(:class:`hsv_ros.control.base.Controller`, chosen by the parameter ``controller``)
+once and publishes ``/hsv/actuator_cmd`` and ``/hsv/controller/internals`` (the
+controller's ``INTERNALS``) with that stamp. A state whose stamp was already
+answered (the plant asking again) gets the same command again: the controller steps
+once per stamp. Every input is checked (:mod:`hsv_ros.ros.inputs`): a conflicting
+sample stops the node with exit code 1. Gains in the controller's ``RUNTIME_GAINS``
+may be changed while it runs.
 """
 from __future__ import annotations
 
@@ -17,8 +18,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.control import IIController
-from hsv_ros.parameters import CONTROLLER
+from hsv_ros.parameters import CONTROLLER, Config
 from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
@@ -28,7 +28,7 @@ MAX_PENDING = 100  #: samples waiting for their other half, per topic; the oldes
 
 
 class ControllerNode(InputChecks, Node):
-    """:class:`~hsv_ros.control.IIController` between the state/reference and command topics.
+    """The configured controller between the state/reference and command topics.
 
     Inputs are checked by :class:`~hsv_ros.ros.inputs.InputChecks`: a conflicting second
     state or reference for a stamp stops the node (exit 1); a new plant run resets the
@@ -40,14 +40,14 @@ class ControllerNode(InputChecks, Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER, **kwargs)
-        self.values = declare_parameters(self, CONTROLLER, self._apply)
+        self.config = declare_parameters(self, CONTROLLER, self._apply)
         self._init_checks((signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
-        period = components.control_period_ns(self.values)
+        period = self.config.control_period_ns
         self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, period)
         self._ref = Input(signals.TOPIC_REFERENCE, 'reference', signals.reference_from, period)
         self._reset()
         self._command_codec = JointStateCodec(topics.COMMAND.signals)
-        self._internals_codec = JointStateCodec(topics.INTERNALS.signals)
+        self._internals_codec = JointStateCodec(self.controller.INTERNALS)
         self._cmd_pub = self.create_publisher(JointState, topics.COMMAND.name, topics.COMMAND.qos)
         self._int_pub = self.create_publisher(JointState, topics.INTERNALS.name, topics.INTERNALS.qos)
         self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
@@ -56,7 +56,7 @@ class ControllerNode(InputChecks, Node):
 
     def _reset(self) -> None:
         """A new run: a fresh controller (run-time gains kept), no input, nothing answered."""
-        self.controller = components.make_controller(self.values)
+        self.controller = components.make_controller(self.config)
         self.steps = 0
         self._state.reset()
         self._ref.reset()
@@ -64,8 +64,9 @@ class ControllerNode(InputChecks, Node):
         self._pending: dict[str, dict[int, Any]] = {signals.TOPIC_STATE: {}, signals.TOPIC_REFERENCE: {}}
         self._command_bytes = self._internals_bytes = b''
 
-    def _apply(self, changed: dict[str, Any]) -> None:
-        gains = {k: v for k, v in changed.items() if k in IIController.RUNTIME_GAINS}
+    def _apply(self, config: Config, changed: dict[str, Any]) -> None:
+        self.config = config
+        gains = {k: v for k, v in changed.items() if k in self.controller.RUNTIME_GAINS}
         if gains:
             self.controller.set_gains(**gains)
             self.get_logger().info('gains changed: ' + ', '.join(f'{k}={v:g}' for k, v in gains.items()))
@@ -102,9 +103,8 @@ class ControllerNode(InputChecks, Node):
         out = self.controller.step(state, ref)
         self._stepped_ns = ns
         self.steps += 1
-        internals = out.internals()
         self._command_bytes = self._command_codec.encode(ns, signals.command_values(out.command))
-        self._internals_bytes = self._internals_codec.encode(ns, [internals[n] for n in signals.INTERNALS])
+        self._internals_bytes = self._internals_codec.encode(ns, out.internal_values())
         self._publish()
 
     def _publish(self) -> None:

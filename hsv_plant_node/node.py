@@ -31,16 +31,19 @@ from collections import deque
 from functools import partial
 from typing import Any
 
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.control.controller import ActuatorCommand
+from hsv_ros.control import ActuatorCommand
 from hsv_ros.histogram import LogHistogram
-from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, ConfigError
+from hsv_ros.outcome import Outcome
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config, ConfigError
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import graph, topics
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
@@ -80,23 +83,25 @@ class PlantNode(InputChecks, Node):
     """
 
     def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, peers: tuple[str, ...] = PEERS,
-                 **kwargs: Any) -> None:
+                 outcome: str | None = None, **kwargs: Any) -> None:
         """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step.
         :param peers: nodes that must subscribe to ``/hsv/state`` (by name) before the first step;
             with :data:`~hsv_ros.parameters.CONTROLLER` among them, the command publisher must be that node.
+        :param outcome: a file to write the run's :class:`~hsv_ros.outcome.Outcome` to when it is over.
         :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
         :raises ConfigError: a bad parameter value.
         """
         super().__init__(PLANT, **kwargs)
         self.state_subscribers = state_subscribers
         self.peers = tuple(peers)
+        self.outcome_path = outcome
         if self.get_parameter('use_sim_time').value:
             raise ConfigError(f'{PLANT}: use_sim_time must be false: the plant publishes /clock')
-        self.values = declare_parameters(self, PLANT, self._apply)
-        self.plant = components.make_plant(self.values)
-        self.period_ns = components.control_period_ns(self.values)
-        self.steps = components.step_count(self.values)
-        self.lockstep = self.values['lockstep']
+        self.config = declare_parameters(self, PLANT, self._apply)
+        self.plant = components.make_plant(self.config)
+        self.period_ns = self.config.control_period_ns
+        self.steps = self.config.step_count
+        self.lockstep = self.config.lockstep
         self.k = 0  # index of the last published state
         self._init_checks((signals.TOPIC_COMMAND, signals.TOPIC_REFERENCE, signals.TOPIC_STATE, signals.TOPIC_CLOCK),
                           self._peer_changed)
@@ -126,9 +131,9 @@ class PlantNode(InputChecks, Node):
         self._cmd_sub = self.create_subscription(
             JointState, topics.COMMAND.name,
             self._on_command_lockstep if self.lockstep else self._on_command_free_run, topics.COMMAND.qos, raw=True)
-        self._timer = None
+        self._timer: Timer | None = None
         self._start_wait = time.monotonic()
-        self._peer_timer = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
+        self._peer_timer: Timer | None = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
 
     # -- start-up ---------------------------------------------------------------
 
@@ -162,10 +167,11 @@ class PlantNode(InputChecks, Node):
         waited = time.monotonic() - self._start_wait
         missing = self._missing_peers()
         if missing:
-            if waited < self.values['peer_wait_timeout']:
+            if waited < self.config.peer_wait_timeout:
                 return
             self.get_logger().warning(f'peers not matched after {waited:.1f} s ({"; ".join(missing)}); starting anyway')
-        self.destroy_timer(self._peer_timer)
+        if self._peer_timer is not None:
+            self.destroy_timer(self._peer_timer)
         self._peer_timer = None
         self._publish(self.plant.output())
         self._start_stepping()
@@ -177,15 +183,16 @@ class PlantNode(InputChecks, Node):
             period = max(WATCHDOG_PERIOD_MIN, self._retry_interval() / 2)
             self._timer = self.create_timer(period, self._watchdog, clock=self._steady)
         else:
-            period = self.period_ns * 1e-9 / self.values['real_time_factor']
+            period = self.period_ns * 1e-9 / self.config.real_time_factor
             self._timer = self.create_timer(period, self._tick, clock=self._steady)
 
     def _retry_interval(self) -> float:
         """Wall-clock s after which an unanswered state is published again."""
-        return min(RETRY_INTERVAL_MAX, self.values['command_timeout'] / 3)
+        return min(RETRY_INTERVAL_MAX, self.config.command_timeout / 3)
 
-    def _apply(self, changed: dict[str, Any]) -> None:
+    def _apply(self, config: Config, changed: dict[str, Any]) -> None:
         """Run-time parameter changes: timeouts apply at once, a new speed restarts the timer."""
+        self.config = config
         if self._timer is not None and ('real_time_factor' in changed or 'command_timeout' in changed):
             self.destroy_timer(self._timer)
             self._timer = None
@@ -197,8 +204,13 @@ class PlantNode(InputChecks, Node):
         """Publish ``/clock`` and the state ``s`` at the current step."""
         ns = self.k * self.period_ns
         self._state_bytes = self._state_codec.encode(ns, signals.state_values(s))
-        self._clock_pub.publish(clock_bytes(ns))
-        self._state_pub.publish(self._state_bytes)
+        try:
+            self._clock_pub.publish(clock_bytes(ns))
+            self._state_pub.publish(self._state_bytes)
+        except RCLError:
+            if self.context.ok():
+                raise
+            return  # SIGINT/SIGTERM shut the context down under this callback: the node is stopping
         self._published_at = now = time.monotonic()
         self._next_retry = now + self._retry_interval()
         if not self.lockstep:
@@ -230,7 +242,7 @@ class PlantNode(InputChecks, Node):
         line = (f'{graph.EXPECTED_PUBLISHER[topic]} {what} at t={self.k * self.period_ns * 1e-9:.3f} s '
                 f'({topic} publishers: {len(gone)} gone, {len(new)} new)')
         self.peer_changes.append(line)
-        if self.values['peer_change_policy'] == 'abort':
+        if self.config.peer_change_policy == 'abort':
             self._finish(line)
         else:
             self.get_logger().warning(line)
@@ -248,6 +260,8 @@ class PlantNode(InputChecks, Node):
             self.get_logger().info('free run: ' + ', '.join(f'{k} {v:.6g}' for k, v in self.free_run_stats.items()))
         if abort_reason:
             self.get_logger().error(f'run aborted: {abort_reason}')
+        if self.outcome_path is not None:
+            Outcome(self.exit_code(), abort_reason, self.diverged, self.k).write(self.outcome_path)
         self.finished.set_result(abort_reason is None)
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
@@ -265,9 +279,11 @@ class PlantNode(InputChecks, Node):
                 self._conflict(signals.TOPIC_COMMAND, ns)
             return None
         if ns < self._last_cmd_ns:
-            return self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
+            self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
+            return None
         if ns > self.k * self.period_ns:
-            return self._reject(f'command stamp {ns} ns is ahead of the state ({self.k * self.period_ns} ns)')
+            self._reject(f'command stamp {ns} ns is ahead of the state ({self.k * self.period_ns} ns)')
+            return None
         return ns, cmd
 
     # -- lock-step --------------------------------------------------------------
@@ -289,17 +305,17 @@ class PlantNode(InputChecks, Node):
         """Wall-clock supervision of the pending command: ask again, then apply the policy."""
         now = time.monotonic()
         waited = now - self._published_at
-        timeout = self.values['command_timeout']
+        timeout = self.config.command_timeout
         if waited >= timeout:
             self.timeouts += 1
             t = self.k * self.period_ns * 1e-9
-            if self.values['timeout_policy'] == 'abort':
+            if self.config.timeout_policy == 'abort':
                 self._finish(f'no command for t={t:.3f} s within command_timeout={timeout:g} s')
                 return
             self._held_in_row += 1
-            if self._held_in_row > self.values['max_held_commands']:
+            if self._held_in_row > self.config.max_held_commands:
                 self._finish(f'no command for {self._held_in_row} periods in a row (t={t:.3f} s), more than '
-                             f'max_held_commands={self.values["max_held_commands"]}: the controller is gone')
+                             f'max_held_commands={self.config.max_held_commands}: the controller is gone')
                 return
             self.get_logger().warning(f'no command for t={t:.3f} s within {timeout:g} s: holding the last one',
                                       throttle_duration_sec=LOG_THROTTLE)
@@ -354,8 +370,11 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument('--wait-for', action='append', default=[], metavar='NODE',
                         help=f'also wait for node NODE (e.g. {RECORDER}) to subscribe to /hsv/state before the '
                              f'first step (repeatable; {", ".join(PEERS)} always)')
+    parser.add_argument('--outcome', metavar='FILE',
+                        help='write how the run ended (exit code, abort reason, steps) to FILE as JSON')
     options = parser.parse_args(remove_ros_args(argv)[1:])
-    return run(partial(PlantNode, state_subscribers=options.state_subscribers, peers=(*PEERS, *options.wait_for)), argv)
+    return run(partial(PlantNode, state_subscribers=options.state_subscribers, peers=(*PEERS, *options.wait_for),
+                       outcome=options.outcome), argv)
 
 
 if __name__ == '__main__':

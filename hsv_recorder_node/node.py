@@ -35,23 +35,22 @@ from __future__ import annotations
 import struct
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.clock import ClockType
+from rclpy.clock import ClockType, ROSClock
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.time import Time
 
-from hsv_ros import components
-from hsv_ros.parameters import SPEC_BY_NAME, ConfigError
+from hsv_ros.parameters import SPEC_BY_NAME, Config, ConfigError
 from hsv_ros.ros import graph
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.inputs import LOG_THROTTLE, MAX_MESSAGE_BYTES
@@ -94,8 +93,8 @@ class RecorderNode(Node):
                                  '({record name: {key: value}}), e.g. how the run was made; empty for none.')
         rate = SPEC_BY_NAME['control_rate_hz']
         try:
-            period_ns = components.control_period_ns(
-                {rate.name: rate.validate(self.declare_parameter(rate.name, rate.default, descriptor(rate)).value)})
+            period_ns = Config.of({rate.name: self.declare_parameter(rate.name, rate.default, descriptor(rate)).value},
+                                  NODE_NAME).control_period_ns
         except (ParameterException, ValueError) as exc:
             raise ConfigError(f'{NODE_NAME}: {rate.name}: {exc}') from None
         unknown = [t for t in topics if t not in TOPICS]
@@ -114,7 +113,7 @@ class RecorderNode(Node):
         self._refused = dict.fromkeys(topics, 0)  # too big to be a suite message
         self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
-        self._ros_clock = self.get_clock()
+        self._ros_clock = cast(ROSClock, self.get_clock())  # a node's clock is a ROSClock
         self._on_sim_time = self._ros_clock.ros_time_is_active
         self._clock_recorded = CLOCK.name in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
@@ -152,6 +151,10 @@ class RecorderNode(Node):
         """``topic`` is one of the recorded topics."""
         return topic in self._counts
 
+    def matched(self, topics: Iterable[str]) -> bool:
+        """Each of ``topics`` (recorded ones) has a publisher matched to this recorder."""
+        return all(self._recording[t].get_publisher_count() >= 1 for t in topics if t in self._recording)
+
     def tap(self, topic: str, sink: Callable[[bytes], None]) -> None:
         """Also hand every recorded message of ``topic`` (its CDR bytes) to ``sink``, once written.
 
@@ -174,10 +177,10 @@ class RecorderNode(Node):
         leaves its ``use_sim_time`` handling in place. Falls back to rclpy's when its
         internals are not as expected.
         """
-        source = getattr(self, '_time_source', None)
-        if not callable(getattr(source, 'detach_node', None)):
+        detach = getattr(getattr(self, '_time_source', None), 'detach_node', None)
+        if not callable(detach):
             return False
-        source.detach_node()
+        detach()
         return True
 
     def _now(self) -> int:

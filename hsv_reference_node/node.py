@@ -34,10 +34,9 @@ class ReferenceNode(InputChecks, Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(REFERENCE, **kwargs)
-        self.values = declare_parameters(self, REFERENCE)
+        self.config = declare_parameters(self, REFERENCE)
         self._init_checks((signals.TOPIC_STATE,))
-        self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from,
-                            components.control_period_ns(self.values))
+        self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, self.config.control_period_ns)
         self._setpoint: tuple[float, float] | None = None  # targets of the last setpoint received
         self._reset()
         self._reference_codec = JointStateCodec(topics.REFERENCE.signals)
@@ -60,7 +59,7 @@ class ReferenceNode(InputChecks, Node):
             return
         state = self._state.value
         if self.generator is None:
-            self.generator = components.make_reference(self.values, state.V, state.h)
+            self.generator = components.make_reference(self.config, state.V, state.h)
             if self.targets is None:
                 self.targets = (self.generator.V_cmd, self.generator.h_cmd)
             else:

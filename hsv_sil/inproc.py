@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 from rclpy.context import Context
@@ -15,33 +15,35 @@ from hsv_controller_node.node import ControllerNode
 from hsv_plant_node.node import PEERS, PlantNode
 from hsv_recorder_node.node import RecorderNode
 from hsv_reference_node.node import ReferenceNode
-from hsv_ros import components, parameters
-from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
+from hsv_ros.control.registry import controller_class
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import (
+    ANSWERS,
     COLLECTOR,
     POLL_PERIOD,
     RECORDED,
     Collector,
     Progress,
+    SilError,
     drain,
     final_state_ns,
     finish_record,
 )
 
 
-def _overrides(node: str, values: dict[str, Any]) -> list[Parameter]:
-    return [Parameter(s.name, value=values[s.name]) for s in parameters.specs_for(node)]
+def _overrides(node: str, config: Config) -> list[Parameter]:
+    return [Parameter(name, value=value) for name, value in config.section(node).items()]
 
 
-def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
+def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = None,
                extra_nodes: Iterable[Callable[[Context], Node]] = (),
                recorder: Callable[[Context], RecorderNode] | None = None,
                progress: Progress | None = None) -> RunRecord:
     """One SIL run with all nodes in this process on one ``EventsExecutor`` in a private ``Context``.
 
-    :param values: parameter values over the defaults (see :mod:`hsv_ros.parameters`).
+    :param values: parameter values over the defaults, or a configuration (see :mod:`hsv_ros.parameters`).
     :param domain_id: ROS domain of the run (leased: :func:`~hsv_ros.ros.domain.lease`); default:
         ``ROS_DOMAIN_ID`` if exported, else a free one.
     :param extra_nodes: factories ``(context) -> Node`` of further nodes to spin with the run;
@@ -58,39 +60,47 @@ def run_inproc(values: dict[str, Any], *, domain_id: int | None = None,
     :raises SilError: a lock-step run whose samples did not all arrive.
     :raises DomainError: the domain asked for is another run's.
     """
-    p = {**parameters.defaults(), **parameters.validate(values)}
+    p = Config.of(values)
     started = time.monotonic()
     with private_context(domain_id) as context:
         nodes: list[Node] = []
         executor = None
         try:
-            collector = Collector(components.control_period_ns(p), progress=progress,
-                                  every=components.step_count(p) // 100)
+            collector = Collector(p.control_period_ns, controller_class(p.controller).INTERNALS, progress=progress,
+                                  every=p.step_count // 100)
             rec = recorder(context) if recorder is not None else None
             if rec is not None:
                 nodes.append(rec)
-            if rec is not None and all(rec.records(topic) for topic in RECORDED):
+            tapped = rec is not None and all(rec.records(topic) for topic in RECORDED)
+            if rec is not None and tapped:
                 for topic, sink in collector.sinks().items():
                     rec.tap(topic, sink)
             else:
                 nodes.append(Node(COLLECTOR, context=context))
                 collector.subscribe(nodes[-1])
             nodes.extend(factory(context) for factory in extra_nodes)
-            nodes.append(ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p)))
-            nodes.append(ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p)))
-            peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
-            plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3,
-                              peers=peers)
-            nodes.append(plant)
+            reference = ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p))
+            controller = ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p))
+            nodes += [reference, controller]
             executor = EventsExecutor(context=context)
             for node in nodes:
                 executor.add_node(node)
-            suite = nodes[-3:]  # reference, controller, plant: each stops the run on a fault it sees
+            # The answers' first samples must reach whoever keeps them: the plant starts once they matched.
+            if not spin_until(executor, lambda: (rec.matched(ANSWERS) if rec is not None and tapped
+                                                 else collector.matched(ANSWERS)), p.peer_wait_timeout):
+                raise SilError('the run\'s collector did not match reference and controller within peer_wait_timeout')
+            peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
+            plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3,
+                              peers=peers)
+            # reference, controller, plant: each stops the run on a fault it sees
+            suite: list[ReferenceNode | ControllerNode | PlantNode] = [reference, controller, plant]
+            nodes.append(plant)
+            executor.add_node(plant)
             stopped = Future()
             for node in suite:
                 node.finished.add_done_callback(lambda _f: stopped.done() or stopped.set_result(True))
             spin_until(executor, until=stopped, slice_s=POLL_PERIOD)
-            drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None, p['lockstep'])
+            drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None, p.lockstep)
             aborted = next((node.abort_reason for node in suite if node.abort_reason), None)
             return finish_record(collector, 'inproc', p, context.get_domain_id(), started, aborted,
                                  free_run_stats=plant.free_run_stats, peer_changes=plant.peer_changes)

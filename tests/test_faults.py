@@ -218,8 +218,8 @@ def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_
     from hsv_ros.ros.messages import stamp_ns
 
     params = tmp_path / 'params.yaml'
-    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(
-        {'duration': 60.0, 'timeout_policy': 'hold', 'command_timeout': 0.2, 'max_held_commands': 1000})))
+    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(
+        {'duration': 60.0, 'timeout_policy': 'hold', 'command_timeout': 0.2, 'max_held_commands': 1000}))))
     args = ('--ros-args', '--params-file', str(params))
     log = {name: tmp_path / f'{name}.log' for name in ('ref', 'ctrl', 'ctrl2', 'plant')}
     procs = [start_node(f'{pkg}.node', ros_domain_id, *args, log=log[name])
@@ -328,7 +328,7 @@ def test_a_flipped_byte_in_a_chunk_is_refused_in_one_line(tmp_path, capfd, comma
     from hsv_sil.cli import main
 
     path = tmp_path / 'run.mcap'
-    write_run(DIRECT, path, run_metadata(VALUES, 'direct', 'minus40', 'test'))
+    write_run(DIRECT, path, run_metadata(VALUES, 'direct', 'test'))
     _flip_inside_first_chunk(path)
     args = [a.replace('PLOTS', str(tmp_path / 'plots')) for a in command]
     assert main([args[0], str(path), *args[1:]]) == 2
