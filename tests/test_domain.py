@@ -65,8 +65,11 @@ def test_hsv_sil_refuses_a_leased_domain_in_one_line(own_locks, tmp_path) -> Non
         f'hsv sil: ROS domain 11 is in use by another hsv run (lock {own_locks}/domain-11.lock); choose another one']
 
 
-def test_six_parallel_process_runs_all_complete_exactly(own_locks, tmp_path) -> None:
+def test_six_parallel_process_runs_all_complete_exactly(tmp_path) -> None:
     """Six ``hsv sil --engine processes`` at once: each its own domain, each equal to the direct engine.
+
+    With the user's real lock directory: the runs must also keep clear of any other hsv
+    run on this machine (a private one let them land on a running soak's domain).
 
     Compared through their metrics (every float of metrics.json, repr-exact): any sample of
     another run would change them. No recorder, so that 18 node processes, not 24, share the cores;
@@ -78,7 +81,8 @@ def test_six_parallel_process_runs_all_complete_exactly(own_locks, tmp_path) -> 
     values = {'duration': 0.3, 'uncertainty_case': 'minus40'}
     command = [sys.executable, '-m', 'hsv_sil.cli', 'sil', '--engine', 'processes', '--duration', '0.3',
                '--case', 'minus40', '--no-record', '--quiet', '-p', 'peer_wait_timeout:=120.0']
-    runs = [subprocess.Popen([*command, '--out', str(tmp_path / f'run{i}')], cwd=CHECKOUT, env={**os.environ},
+    env = {k: v for k, v in os.environ.items() if k != domain.ENV}  # no user's choice: each leases its own
+    runs = [subprocess.Popen([*command, '--out', str(tmp_path / f'run{i}')], cwd=CHECKOUT, env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(6)]
     results = [run.communicate(timeout=300) for run in runs]
     for run, (_out, err) in zip(runs, results):
