@@ -18,11 +18,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import CONTROLLER, Config
+from hsv_ros.parameters import CONTROLLER, Config, specs_for
 from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import declare_parameters, run
+from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 
 MAX_PENDING = 100  #: samples waiting for their other half, per topic; the oldest goes first
 
@@ -39,7 +39,7 @@ class ControllerNode(InputChecks, Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(CONTROLLER, **kwargs)
+        super().__init__(CONTROLLER, **user_overrides(CONTROLLER, [s.name for s in specs_for(CONTROLLER)], kwargs))
         self.config = declare_parameters(self, CONTROLLER, self._apply)
         self._init_checks((signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
         period = self.config.control_period_ns
@@ -53,6 +53,9 @@ class ControllerNode(InputChecks, Node):
         self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
         self.create_subscription(JointState, topics.REFERENCE.name, self._on_reference, topics.REFERENCE.qos,
                                  raw=True)
+        changed = non_defaults(self.config, CONTROLLER)
+        self.get_logger().info(f'I&I controller at {self.config.control_rate_hz:g} Hz: '
+                               + (f'differs from the defaults: {changed}' if changed else 'default gains'))
 
     def _reset(self) -> None:
         """A new run: a fresh controller (run-time gains kept), no input, nothing answered."""

@@ -60,6 +60,11 @@ class StampSet:
             del self._lo[i + 1]
 
     @property
+    def first(self) -> int:
+        """Index ``k`` of the earliest on-grid stamp, ``-1`` if none."""
+        return self._lo[0] if self._lo else -1
+
+    @property
     def last(self) -> int:
         """Index ``k`` of the latest on-grid stamp, ``-1`` if none."""
         return self._hi[-1] if self._hi else -1

@@ -85,9 +85,14 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             executor = EventsExecutor(context=context)
             for node in nodes:
                 executor.add_node(node)
-            # The answers' first samples must reach whoever keeps them: the plant starts once they matched.
-            if not spin_until(executor, lambda: (rec.matched(ANSWERS) if rec is not None and tapped
-                                                 else collector.matched(ANSWERS)), p.peer_wait_timeout):
+            # The answers' first samples must reach whoever keeps them: the plant starts once they matched
+            # (a recorder still reading the run's parameters subscribes all at once later: the plant waits for it).
+            def answers_matched() -> bool:
+                if rec is not None and tapped:
+                    return not rec.recording or rec.matched(ANSWERS)
+                return collector.matched(ANSWERS)
+
+            if not spin_until(executor, answers_matched, p.peer_wait_timeout):
                 raise SilError('the run\'s collector did not match reference and controller within peer_wait_timeout')
             peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
             plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3,

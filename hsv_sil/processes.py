@@ -119,8 +119,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                 meta_file = Path(tmp) / 'metadata.yaml'
                 meta_file.write_text(yaml.safe_dump(run_metadata(p, 'processes', scenario)))
                 start(RECORDER, [*node_command(RECORDER, None), '-p', f'output:={Path(record_path).resolve()}',
-                                 '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true',
-                                 '-p', f'control_rate_hz:={p.control_rate_hz!r}'])
+                                 '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true'])
             if not spin_until(None, lambda: collector.matched(ANSWERS) or failure() is not None,
                               p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) or failure():
                 raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')

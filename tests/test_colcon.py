@@ -31,6 +31,9 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """``colcon build`` of a copy of the repository; the install base."""
     if not COLCON.exists() or shutil.which('git') is None:
         pytest.skip('colcon or git not available')
+    toplevel = subprocess.run(['git', 'rev-parse', '--show-toplevel'], cwd=REPO, capture_output=True, text=True)
+    if toplevel.returncode != 0 or Path(toplevel.stdout.strip()).resolve() != REPO.resolve():
+        pytest.skip('not a git checkout of hsv_ros (e.g. under colcon test): nothing to copy from')
     base = tmp_path_factory.mktemp('colcon')
     for name in sources():
         target = base / 'src' / name
@@ -74,6 +77,64 @@ def test_install_layout(install: Path) -> None:
     assert (prefix / 'share' / 'hsv_ros' / 'config' / 'fastdds.xml').is_file()
     assert (prefix / 'share' / 'hsv_ros' / 'launch' / 'sil.launch.py').is_file()
     assert (prefix / 'share' / 'hsv_ros' / 'package.xml').is_file()
+
+
+def test_colcon_test_runs_pytest_and_test_result_counts_it(install: Path) -> None:
+    """``colcon test`` uses pytest (not unittest's "Ran 0 tests"); a tiny selection keeps it fast here."""
+    import re
+
+    base = install.parent
+    selection = 'tests/test_parameters.py'
+    env = {**os.environ, 'AMENT_PREFIX_PATH': str(VENV)}
+    result = subprocess.run([str(COLCON), '--log-base', str(base / 'log'), 'test', '--packages-select', 'hsv_ros',
+                             '--base-paths', str(base / 'src'), '--build-base', str(base / 'build'),
+                             '--install-base', str(install), '--test-result-base', str(base / 'test_results'),
+                             '--pytest-args', selection], cwd=base, env=env, capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = subprocess.run([str(COLCON), 'test-result', '--test-result-base', str(base / 'test_results'),
+                              '--verbose'], cwd=base, capture_output=True, text=True, timeout=60).stdout
+    collected = subprocess.run([sys.executable, '-m', 'pytest', '--collect-only', '-q', selection], cwd=REPO,
+                               capture_output=True, text=True, timeout=120).stdout
+    expected = int(re.search(r'(\d+) tests? collected', collected).group(1))
+    assert f'Summary: {expected} tests, 0 errors, 0 failures, 0 skipped' in summary, summary
+
+
+LAUNCH = """
+import sys
+from launch import LaunchDescription, LaunchService
+from launch.actions import IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+from launch_ros.substitutions import FindPackageShare
+from launch.substitutions import PathJoinSubstitution
+
+service = LaunchService()
+service.include_launch_description(LaunchDescription([IncludeLaunchDescription(
+    PythonLaunchDescriptionSource(PathJoinSubstitution([FindPackageShare('hsv_ros'), 'launch', 'sil.launch.py'])),
+    launch_arguments=[a.split(':=', 1) for a in sys.argv[1:]])]))
+sys.exit(service.run())
+"""
+
+
+def test_launch_arguments_take_effect(install: Path, ros_domain_id: int, tmp_path: Path) -> None:
+    """``ros2 launch hsv_ros sil.launch.py uncertainty_case:=minus40 duration:=0.5 record:=true``, through
+    launch's own LaunchService: the plant flies what was asked and the recording says so."""
+    pytest.importorskip('launch_ros', reason='launch and launch_ros are not installed (no wheels)')
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.run_bag import parameters_from_metadata
+
+    output = tmp_path / 'launched.mcap'
+    result = subprocess.run([sys.executable, '-c', LAUNCH, 'uncertainty_case:=minus40', 'duration:=0.5',
+                             'record:=true', f'output:={output}'], env=installed_env(install, ros_domain_id),
+                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    log = result.stdout + result.stderr
+    assert result.returncode == 0, log
+    assert 'flying minus40 for 0.5 s at 100 Hz (50 steps)' in log, log
+    with BagReader(output) as bag:
+        meta, states = bag.metadata, bag.topics['/hsv/state'].count
+    values = parameters_from_metadata(meta)
+    assert (values['uncertainty_case'], values['duration'], states) == ('minus40', 0.5, 50)
+    assert meta['hsv_recording']['complete'] == 'true', meta['hsv_recording']
 
 
 def test_installed_package_is_what_the_executables_import(install: Path, ros_domain_id: int) -> None:

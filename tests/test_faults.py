@@ -273,7 +273,8 @@ def test_the_recorder_keeps_the_suite_type_and_qos_and_drops_only_the_huge(harne
 
     context = harness.context
     path = tmp_path / 'faithful.mcap'
-    rec = harness.add(RecorderNode(context=context, parameter_overrides=[Parameter('output', value=str(path))]))
+    rec = harness.add(RecorderNode(context=context, parameter_overrides=[
+        Parameter('output', value=str(path)), Parameter('parameter_wait', value=0.0)]))  # no suite nodes to ask
     elsewhere = Context()  # another participant: one participant cannot have two types on a topic
     rclpy.init(context=elsewhere, domain_id=ros_domain_id)
     intruder = Node(NAME, context=elsewhere)
