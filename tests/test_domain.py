@@ -23,23 +23,47 @@ def own_locks(tmp_path, monkeypatch):
     return tmp_path / 'hsv_ros'
 
 
-def test_a_leased_domain_is_skipped_and_a_chosen_one_refused(own_locks) -> None:
+def hold_elsewhere(domain_id: int, tmp_path: Path) -> subprocess.Popen[str]:
+    """Another process holding the lease of ``domain_id`` until killed."""
+    code = f'from hsv_ros.ros.domain import lease; import sys, time; l = lease({domain_id}); print(1, flush=True); ' \
+           'time.sleep(60)'
+    proc = subprocess.Popen([sys.executable, '-c', code], cwd=CHECKOUT, env={**os.environ}, stdout=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == '1'
+    return proc
+
+
+def test_a_leased_domain_is_skipped_and_a_chosen_one_refused(own_locks, tmp_path) -> None:
     with lease() as first, lease() as second:
-        assert first.domain_id != second.domain_id
+        assert first.domain_id != second.domain_id  # never one this process holds
         assert domain.FIRST <= first.domain_id <= domain.LAST
-        with pytest.raises(DomainError, match=f'ROS domain {first.domain_id} is in use by another hsv run'):
-            lease(first.domain_id)
-    with lease(first.domain_id) as again:  # released: free again
-        assert again.domain_id == first.domain_id
-    assert (own_locks / f'domain-{first.domain_id}.lock').exists()
+        with lease(first.domain_id) as again:  # the same process chose it again: its own
+            assert again.domain_id == first.domain_id
+    other = hold_elsewhere(5, tmp_path)
+    try:
+        with pytest.raises(DomainError, match='ROS domain 5 is in use by another hsv run'):
+            lease(5)
+        with lease() as picked:
+            assert picked.domain_id != 5
+    finally:
+        other.kill()
+        other.wait()
+    with lease(5) as free_again:  # its holder is gone
+        assert free_again.domain_id == 5
+    assert (own_locks / 'domain-5.lock').exists()
 
 
-def test_ros_domain_id_is_the_users_choice(own_locks, monkeypatch) -> None:
+def test_ros_domain_id_is_the_users_choice(own_locks, monkeypatch, tmp_path) -> None:
     monkeypatch.setenv(domain.ENV, '42')
     with lease() as held:
         assert held.domain_id == 42
+    other = hold_elsewhere(42, tmp_path)
+    try:
         with pytest.raises(DomainError, match='ROS domain 42'):
             lease()
+    finally:
+        other.kill()
+        other.wait()
     with lease(7) as held:  # --domain-id wins over the environment
         assert held.domain_id == 7
     for bad, why in (('x', 'not a number'), ('300', 'must be in 0..232')):

@@ -7,7 +7,9 @@ or an exported ``ROS_DOMAIN_ID``) is honoured and refused with one line if anoth
 run holds it; otherwise the first free id of ``FIRST..LAST`` is taken, starting at a
 place that depends on the process id (so parallel starts rarely try the same ids).
 Only hsv runs take leases: other ROS programs on the domain are not seen here (the
-nodes detect them, :mod:`hsv_ros.ros.graph`).
+nodes detect them, :mod:`hsv_ros.ros.graph`). Within one process a chosen id may be
+leased again (a test's context and the run it starts on the same domain); an id picked
+automatically is never one this process holds.
 """
 from __future__ import annotations
 
@@ -36,17 +38,26 @@ def lock_dir() -> Path:
     return base
 
 
+#: Domain ids this process holds: ``[lock file descriptor, leases]``.
+_HELD: dict[int, list[int]] = {}
+
+
 class DomainLease:
     """A domain id held by this process until :meth:`release` (a context manager)."""
 
-    def __init__(self, domain_id: int, fd: int) -> None:
+    def __init__(self, domain_id: int) -> None:
         self.domain_id = domain_id
-        self._fd: int | None = fd
+        self._held = True
 
     def release(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)  # closing drops the lock
-            self._fd = None
+        if not self._held:
+            return
+        self._held = False
+        entry = _HELD[self.domain_id]
+        entry[1] -= 1
+        if not entry[1]:
+            os.close(entry[0])  # closing drops the lock
+            del _HELD[self.domain_id]
 
     def __enter__(self) -> DomainLease:
         return self
@@ -55,15 +66,25 @@ class DomainLease:
         self.release()
 
 
-def try_lease(domain_id: int) -> DomainLease | None:
-    """The lease of ``domain_id``, or ``None`` if another run holds it."""
+def try_lease(domain_id: int, *, shared: bool = False) -> DomainLease | None:
+    """The lease of ``domain_id``, or ``None`` if another run holds it.
+
+    :param shared: a lease this process holds already may be taken again.
+    """
+    entry = _HELD.get(domain_id)
+    if entry is not None:
+        if not shared:
+            return None
+        entry[1] += 1
+        return DomainLease(domain_id)
     fd = os.open(lock_dir() / f'domain-{domain_id}.lock', os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
         return None
-    return DomainLease(domain_id, fd)
+    _HELD[domain_id] = [fd, 1]
+    return DomainLease(domain_id)
 
 
 def chosen_domain_id(domain_id: int | None = None) -> int | None:
@@ -94,7 +115,7 @@ def lease(domain_id: int | None = None) -> DomainLease:
     """
     chosen = chosen_domain_id(domain_id)
     if chosen is not None:
-        held = try_lease(chosen)
+        held = try_lease(chosen, shared=True)
         if held is None:
             raise DomainError(f'ROS domain {chosen} is in use by another hsv run '
                               f'(lock {lock_dir() / f"domain-{chosen}.lock"}); choose another one')
