@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 from ros_fixtures import PYTHON, node_env, start_node, stop, wait_for
 
+from hsv_ros.outcome import Outcome
+
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
 MODULES = {'plant': 'hsv_plant_node.node', 'reference': 'hsv_reference_node.node',
@@ -27,6 +29,16 @@ def test_bad_start_up_parameter_exits_with_one_line_naming_it(ros_domain_id: int
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and named in lines[0], result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def test_an_aborted_plant_hands_its_outcome_over_as_data(ros_domain_id: int, tmp_path: Path) -> None:
+    """No controller: the command times out, the plant aborts (exit 1) and writes why to --outcome."""
+    outcome = tmp_path / 'outcome.json'
+    result = subprocess.run([PYTHON, '-m', MODULES['plant'], '--outcome', str(outcome), '--ros-args', '-p',
+                             'peer_wait_timeout:=0.1', '-p', 'command_timeout:=0.3'],
+                            env=node_env(ros_domain_id), capture_output=True, text=True, timeout=30)
+    assert result.returncode == 1, result.stderr
+    assert Outcome.read(outcome) == Outcome(1, 'no command for t=0.000 s within command_timeout=0.3 s', False, 0)
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
