@@ -77,6 +77,7 @@ def _fly_case_quietly(job: tuple[str, str, dict[str, Any], Path | None]) -> tupl
 
 def cmd_sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
+    duration = parameters.Config.of(values).duration  # a --params file need not set it
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.engine, args.scenario, {**values, 'uncertainty_case': case},
@@ -89,7 +90,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
             for case, (m, wall) in zip(cases, pool.map(_fly_case_quietly, jobs)):
                 results[case], timings[case] = m, wall
     else:
-        progress = Progress(len(cases), values['duration'], enabled=not args.quiet)
+        progress = Progress(len(cases), duration, enabled=not args.quiet)
         for i, (case, job) in enumerate(zip(cases, jobs)):
             progress.start_case(i, case)
             results[case], timings[case] = _fly_case(*job, progress.update)
@@ -104,8 +105,8 @@ def cmd_sil(args: argparse.Namespace) -> int:
     if not args.no_record and not args.no_plot:
         figures = _figures([out / f'{c}.mcap' for c in cases], out)
     total = sum(timings.values())
-    print(f'\n{len(cases)} case(s), {values["duration"]:.0f} s each, engine {args.engine}: '
-          f'{total:.1f} s of compute ({len(cases) * values["duration"] / total:.0f}x real time)')
+    print(f'\n{len(cases)} case(s), {duration:.0f} s each, engine {args.engine}: '
+          f'{total:.1f} s of compute ({len(cases) * duration / total:.0f}x real time)')
     print(f'results: {out}/metrics.json' + ('' if args.no_record else f'; recordings: {out}/<case>.mcap'))
     if figures:
         print('figures (from the recordings): ' + ', '.join(str(f) for f in figures))
