@@ -5,21 +5,28 @@ generator is built on the first state, at rest at its ``V, h``, with the targets
 ``V + V_step, h + h_step``; a ``/hsv/setpoint`` (``h_cmd, V_cmd``, absolute)
 replaces the targets at run time. A state whose stamp was already answered (the
 plant asking again) gets the same reference again: the generator steps once per stamp.
+
+Setpoints are taken from any publisher: ``ros2 topic pub`` (VOLATILE, matched by a
+VOLATILE subscription only) and one that keeps its last setpoint for late joiners
+(TRANSIENT_LOCAL, whose kept sample only a TRANSIENT_LOCAL subscription gets), so the
+node subscribes with both; a TRANSIENT_LOCAL publisher's setpoint then arrives twice,
+and a message equal to the last one is a repeat, not a new setpoint.
 """
 from __future__ import annotations
 
 from typing import Any
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import REFERENCE
+from hsv_ros.parameters import REFERENCE, specs_for
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import topics
 from hsv_ros.ros.inputs import InputChecks
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import declare_parameters, run
+from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 
 
 class ReferenceNode(InputChecks, Node):
@@ -31,7 +38,7 @@ class ReferenceNode(InputChecks, Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(REFERENCE, **kwargs)
+        super().__init__(REFERENCE, **user_overrides(REFERENCE, [s.name for s in specs_for(REFERENCE)], kwargs))
         self.config = declare_parameters(self, REFERENCE)
         self.generator: ReferenceGenerator | None = None
         self.targets: tuple[float, float] | None = None
@@ -42,7 +49,18 @@ class ReferenceNode(InputChecks, Node):
         self._reference_bytes = b''
         self._pub = self.create_publisher(JointState, topics.REFERENCE.name, topics.REFERENCE.qos)
         self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
-        self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT.qos)
+        self._last_setpoint: tuple[object, ...] | None = None
+        # The TRANSIENT_LOCAL one would warn of every VOLATILE publisher ("no messages will be
+        # received"), which the VOLATILE one does receive: only the other one may warn.
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
+        self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT.qos,
+                                 event_callbacks=quiet)
+        self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT_VOLATILE)
+        c = self.config
+        changed = non_defaults(c, REFERENCE, exclude=('V_step', 'h_step'))
+        self.get_logger().info(f'reference at {c.control_rate_hz:g} Hz: steps of V {c.V_step:+g} m/s and '
+                               f'h {c.h_step:+g} m from the first state; '
+                               + (f'differs from the defaults: {changed}' if changed else 'default prefilters and (3)'))
 
     def _on_state(self, data: bytes) -> None:
         checked = self._checked(self._state_codec, data, signals.state_from, 'state')
@@ -68,6 +86,10 @@ class ReferenceNode(InputChecks, Node):
 
     def _on_setpoint(self, msg: JointState) -> None:
         # Setpoints come from an operator or a scenario, not on sim time: their stamp is not checked.
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec, tuple(msg.name), tuple(msg.position))
+        if key == self._last_setpoint:
+            return  # the same sample through the second subscription
+        self._last_setpoint = key
         try:
             self.targets = signals.setpoint_from(msg.name, msg.position)
         except signals.SignalError as exc:

@@ -1,0 +1,103 @@
+"""A recorder started on its own: complete on every topic, /clock included, and it knows the run.
+
+The recorder is a separate process frozen with SIGSTOP for the whole run (a recorder
+starved of CPU): nothing acknowledges the suite's samples until it resumes, so every
+writer must still hold them then (before: /clock lost all but its last 10). Nobody
+tells it the run's parameters: it reads them from the nodes' parameter services, so
+the file serves ``hsv replay --verify-controller``.
+"""
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import pytest
+from ros_fixtures import Harness, start_node, stop
+
+from hsv_ros import signals
+from hsv_ros.ros.messages import message_class, stamp_ns
+from hsv_ros.ros.topics import TOPICS
+
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
+pytest_plugins = ['ros_fixtures']  # the harness fixture
+
+STEPS = 1000  #: well beyond the old /clock depth (10) and state depth (100)
+
+
+def recorded_stamps(path: Path) -> dict[str, set[int]]:
+    """Distinct header stamps per topic, read with the ``mcap`` package and rclpy's deserializer."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    out: dict[str, set[int]] = {}
+    with open(path, 'rb') as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            msg = deserialize_message(message.data, message_class(TOPICS[channel.topic].type_name))
+            stamp = msg.clock if channel.topic == signals.TOPIC_CLOCK else msg.header.stamp
+            out.setdefault(channel.topic, set()).add(stamp_ns(stamp))
+    return out
+
+
+def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_parameters(
+        harness: Harness, ros_domain_id: int, tmp_path: Path) -> None:
+    from rclpy.duration import Duration
+    from rclpy.parameter import Parameter
+
+    from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PlantNode
+    from hsv_reference_node.node import ReferenceNode
+
+    output = tmp_path / 'run.mcap'
+    recorder = start_node('hsv_recorder_node.node', ros_domain_id, '--ros-args', '-p', f'output:={output}',
+                          '-p', 'use_sim_time:=true', log=tmp_path / 'recorder.log')
+    try:
+        reference = harness.add(ReferenceNode(context=harness.context))
+        controller = harness.add(ControllerNode(context=harness.context))
+        # Four state subscribers: the run starts when the probe subscribes too, once every suite
+        # publisher has matched the recorder (that the plant waits for the recorder on every topic
+        # is the start-up matching of the reliability issue; a loaded machine matched some late).
+        plant = harness.add(PlantNode(context=harness.context, state_subscribers=4, parameter_overrides=[
+            Parameter('duration', value=STEPS / 100.0), Parameter('peer_wait_timeout', value=30.0),
+            Parameter('uncertainty_case', value='minus40')]))
+        readers = {plant._clock_pub: 1, plant._state_pub: 3, reference._pub: 2, controller._cmd_pub: 2,
+                   controller._int_pub: 1}  # the recorder's included
+        assert harness.spin_until(lambda: all(p.get_subscription_count() >= n for p, n in readers.items()), 30.0), \
+            'the recorder did not match every topic'
+        harness.listen(signals.TOPIC_STATE)
+        assert harness.spin_until(lambda: plant.k > 0 or plant.finished.done(), 30.0), 'the run did not start'
+        recorder.send_signal(signal.SIGSTOP)
+        try:
+            assert harness.spin_until(plant.finished.done, 60.0), 'the run did not end'
+        finally:
+            recorder.send_signal(signal.SIGCONT)
+        assert plant.exit_code() == 0 and plant.k == STEPS
+        # The recorder catches up: the writers re-send what it has not acknowledged (at their next
+        # heartbeat, up to 3 s later), and keep it until it has.
+        for node in harness.nodes:
+            for publisher in node.publishers:
+                assert publisher.wait_for_all_acked(Duration(seconds=20)), f'{publisher.topic_name} unacknowledged'
+        recorder.send_signal(signal.SIGINT)
+        assert stop(recorder) == 0, (tmp_path / 'recorder.log').read_text()
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait()
+    every = {k * plant.period_ns for k in range(STEPS)}
+    stamps = recorded_stamps(output)
+    for topic in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+                  signals.TOPIC_INTERNALS):
+        assert stamps.get(topic) == every, {t: len(every - s) for t, s in stamps.items()}
+
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.run_bag import parameters_from_metadata
+    from hsv_sil.verify import verify_controller
+
+    with BagReader(output) as bag:
+        meta = bag.metadata
+    assert meta['hsv_run']['engine'] == 'nodes' and meta['hsv_run']['uncertainty_case'] == 'minus40'
+    values = parameters_from_metadata(meta)
+    assert values['duration'] == STEPS / 100.0 and values['k_V'] == 0.08
+    assert meta['hsv_recording']['complete'] == 'true', meta['hsv_recording']
+    result = verify_controller(output, domain_id=ros_domain_id)
+    assert result.ok and result.steps == STEPS
