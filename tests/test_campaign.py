@@ -78,6 +78,7 @@ def test_cases_ranges_and_the_run_product():
     assert spec.runs() == runs  # seeded: the same runs every time
 
 
+@pytest.mark.ros  # --mcap-worst writes MCAP with rclpy's serializer
 def test_outputs_and_the_command_that_reproduces_a_run(tmp_path):
     doc, out = _campaign(tmp_path, 'c', '--jobs', '0', '--mcap-worst', '1', plot=True)
     runs = doc['runs']
