@@ -11,11 +11,14 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
+import pytest
 from ros_fixtures import Harness, start_node, stop
 
 from hsv_ros import signals
 from hsv_ros.ros.messages import message_class, stamp_ns
 from hsv_ros.ros.topics import TOPICS
+
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
