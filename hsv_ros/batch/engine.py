@@ -33,7 +33,7 @@ IMPLEMENTED = frozenset({'controller',
     'lam', 'k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q', 'command_filter_wn'})
 #: Parameters of the ROS nodes' stepping only: they do not change what a run computes.
 NOT_APPLICABLE = frozenset({'lockstep', 'real_time_factor', 'command_timeout', 'timeout_policy',
-                            'peer_wait_timeout'})
+                            'max_held_commands', 'peer_change_policy', 'peer_wait_timeout'})
 #: Values the batch engine can fly of parameters that choose an implementation.
 ONLY = {'controller': ('ii',)}
 #: Runs that must be stepped in separate batches when these differ.
