@@ -49,6 +49,7 @@ class Intruder:
         if self._action is not None:
             self._action()
         else:
+            assert self._pub is not None
             self._pub.publish(self._msg)
 
 

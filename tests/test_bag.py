@@ -9,7 +9,7 @@ import sys
 import time
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -19,9 +19,10 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.duration import Infinite
 from rclpy.qos import HistoryPolicy, QoSProfile
-from rosbags.interfaces import QosHistory, QosReliability
+from rosbags.interfaces import ConnectionExtRosbag2, QosHistory, QosReliability
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.stores.ros2_jazzy import rosgraph_msgs__msg__Clock, sensor_msgs__msg__JointState
 
 from hsv_ros import signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME
@@ -74,18 +75,20 @@ def ns(stamp: Any) -> int:
 
 
 def test_rosbags_reads_the_bare_file(run: RunRecord, run_file: Path) -> None:
-    got = defaultdict(list)
+    got: defaultdict[str, list[tuple[int, object]]] = defaultdict(list)
     with Reader(run_file) as reader:
         for connection, timestamp, raw in reader.messages():
             got[connection.topic].append((timestamp, STORE.deserialize_cdr(raw, connection.msgtype)))
     stamps = expected_stamps(run)
     assert set(got) == set(stamps)
-    assert [ns(m.clock) for _, m in got[signals.TOPIC_CLOCK]] == stamps[signals.TOPIC_CLOCK]
+    clocks = [cast(rosgraph_msgs__msg__Clock, m) for _, m in got[signals.TOPIC_CLOCK]]
+    assert [ns(m.clock) for m in clocks] == stamps[signals.TOPIC_CLOCK]
     for topic, trace in run.topics.items():
         assert [t for t, _ in got[topic]] == stamps[topic]  # log time = stamp (sim time)
-        assert [ns(m.header.stamp) for _, m in got[topic]] == stamps[topic]
-        assert all(list(m.name) == list(trace.names) for _, m in got[topic])
-        assert np.array_equal(np.array([m.position for _, m in got[topic]]), trace.values)
+        states = [cast(sensor_msgs__msg__JointState, m) for _, m in got[topic]]
+        assert [ns(m.header.stamp) for m in states] == stamps[topic]
+        assert all(list(m.name) == list(trace.names) for m in states)
+        assert np.array_equal(np.array([m.position for m in states]), trace.values)
 
 
 def test_mcap_ros2_decoder_reads_the_file(run: RunRecord, run_file: Path) -> None:
@@ -93,6 +96,7 @@ def test_mcap_ros2_decoder_reads_the_file(run: RunRecord, run_file: Path) -> Non
     with run_file.open('rb') as f:
         for schema, channel, message, decoded in make_reader(
                 f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            assert schema is not None
             assert (schema.encoding, channel.message_encoding) == ('ros2msg', 'cdr')
             got[channel.topic].append((message.log_time, message.publish_time, decoded))
     stamps = expected_stamps(run)
@@ -147,7 +151,9 @@ def rosbag2_concatenation(type_name: str, dependencies: list[str]) -> str:
 def test_schema_text_is_the_rosbag2_concatenation(type_name: str, dependencies: list[str], run_file: Path) -> None:
     assert schema_text(type_name) == rosbag2_concatenation(type_name, dependencies)
     with run_file.open('rb') as f:
-        schemas = {s.name: s for s in make_reader(f).get_summary().schemas.values()}
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    schemas = {s.name: s for s in summary.schemas.values()}
     assert schemas[type_name].encoding == 'ros2msg'
     assert schemas[type_name].data.decode() == schema_text(type_name)
 
@@ -165,17 +171,19 @@ def test_header_channels_and_hashes(run_file: Path) -> None:
         header, summary = reader.get_header(), reader.get_summary()
     assert header.profile == 'ros2'
     assert header.library.startswith('hsv_ros ')
+    assert summary is not None
     for channel in summary.channels.values():
         schema = summary.schemas[channel.schema_id]
         assert channel.message_encoding == 'cdr'
         assert set(channel.metadata) == {'offered_qos_profiles', 'topic_type_hash'}
         assert channel.metadata['topic_type_hash'] == STORE.hash_rihs01(schema.name) == type_hash(schema.name)
+    assert summary.statistics is not None
     assert summary.statistics.message_count > 0 and summary.chunk_indexes
 
 
 def test_offered_qos_profiles_are_what_rosbags_expects(run_file: Path) -> None:
     with Reader(run_file) as reader:
-        profiles = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+        profiles = {c.topic: cast(ConnectionExtRosbag2, c.ext).offered_qos_profiles for c in reader.connections}
     state, = profiles[signals.TOPIC_STATE]
     assert (state.history, state.depth, state.reliability) == (QosHistory.KEEP_LAST, topics.DEPTH,
                                                                      QosReliability.RELIABLE)
@@ -199,6 +207,7 @@ def test_rosbag2_metadata_record(run: RunRecord, run_file: Path) -> None:
         channel_qos = {t: yaml.safe_load(info.offered_qos_profiles) for t, info in bag.topics.items()}
         counts = {t: info.count for t, info in bag.topics.items()}
         total = bag.message_count
+    assert meta is not None
     assert meta['version'] == 9 and meta['ros_distro'] == 'jazzy' and meta['storage_identifier'] == 'mcap'
     assert meta['message_count'] == total
     assert meta['starting_time'] == {'nanoseconds_since_epoch': 0}
@@ -254,6 +263,7 @@ def test_bad_files_raise_one_line_bag_errors(kind: str, run_file: Path, tmp_path
     if content == 'half':
         content = run_file.read_bytes()[: run_file.stat().st_size // 2]
     if content is not None:
+        assert isinstance(content, bytes)
         path.write_bytes(content)
     for read in (BagReader, read_run, info_text):
         with pytest.raises(BagError) as caught:
@@ -270,8 +280,9 @@ def test_writer_errors(tmp_path: Path) -> None:
     with BagWriter(tmp_path / 'x.mcap') as bag:
         with pytest.raises(BagError, match='was not added'):
             bag.write('/nope', b'', 0)
+        not_strings: dict[str, Any] = {'k': 1}  # wrong on purpose: the writer must refuse it
         with pytest.raises(TypeError):
-            bag.add_metadata('m', {'k': 1})
+            bag.add_metadata('m', not_strings)
     with pytest.raises(BagError, match='already closed'):
         bag.write('/nope', b'', 0)
 
@@ -301,8 +312,10 @@ def test_recover_keeps_every_chunk_that_ends_before_the_cut(compression: str, tm
     write_numbered(complete, 400, compression, chunk_size=2048)
     data = complete.read_bytes()
     with complete.open('rb') as f:
-        chunks = [(c.chunk_start_offset + c.chunk_length, (c.message_end_time - c.message_start_time) // 10_000_000 + 1)
-                  for c in make_reader(f).get_summary().chunk_indexes]
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    chunks = [(c.chunk_start_offset + c.chunk_length, (c.message_end_time - c.message_start_time) // 10_000_000 + 1)
+              for c in summary.chunk_indexes]
     assert len(chunks) > 5
     ends = [end for end, _ in chunks]
     cuts = sorted({c for end in ends for c in (end - 1, end, end + 1)} | set(range(100, len(data), 997)))
@@ -342,6 +355,7 @@ with BagWriter(path, compression='zstd', chunk_size=4096) as bag:
 def test_sigkilled_writer_loses_no_completed_chunk(tmp_path: Path) -> None:
     path, out = tmp_path / 'killed.mcap', tmp_path / 'recovered.mcap'
     writer = subprocess.Popen([sys.executable, '-c', SIGKILL_WRITER, str(path)], stdout=subprocess.PIPE, text=True)
+    assert writer.stdout is not None
     durable, deadline = 0, time.monotonic() + 30
     try:
         while durable < 3000 and time.monotonic() < deadline:
@@ -400,4 +414,6 @@ def test_recover_of_a_complete_file_keeps_its_metadata(run_file: Path, tmp_path:
     with BagReader(tmp_path / 'again.mcap') as again:
         assert {k: v for k, v in again.metadata.items() if k != 'rosbag2'} == \
             {k: v for k, v in records.items() if k != 'rosbag2'}
-        assert again.bag_metadata['relative_file_paths'] == ['again.mcap']
+        again_meta = again.bag_metadata
+        assert again_meta is not None
+        assert again_meta['relative_file_paths'] == ['again.mcap']

@@ -96,7 +96,9 @@ def test_colcon_test_runs_pytest_and_test_result_counts_it(install: Path) -> Non
                               '--verbose'], cwd=base, capture_output=True, text=True, timeout=60).stdout
     collected = subprocess.run([sys.executable, '-m', 'pytest', '--collect-only', '-q', selection], cwd=REPO,
                                capture_output=True, text=True, timeout=120).stdout
-    expected = int(re.search(r'(\d+) tests? collected', collected).group(1))
+    match = re.search(r'(\d+) tests? collected', collected)
+    assert match is not None, collected
+    expected = int(match.group(1))
     assert f'Summary: {expected} tests, 0 errors, 0 failures, 0 skipped' in summary, summary
 
 

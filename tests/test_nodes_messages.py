@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import random
+from typing import cast
 
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -63,6 +64,7 @@ def test_clock_bytes_are_a_clock_message(ns: int) -> None:
 def test_encode_is_exact_cdr_that_strict_readers_accept(names: tuple[str, ...]) -> None:
     """No stray tail bytes, zeroed padding: byte-equal to the exact serialization; rosbags reads it."""
     from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState
 
     from hsv_ros.ros.cdr import serialize
 
@@ -70,5 +72,6 @@ def test_encode_is_exact_cdr_that_strict_readers_accept(names: tuple[str, ...]) 
     values = [float(i) + 0.5 for i in range(len(names))]
     data = codec.encode(123_456_789, values)
     assert data == serialize(joint_state(123_456_789, names, values))
-    msg = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(data, 'sensor_msgs/msg/JointState')
+    msg = cast(sensor_msgs__msg__JointState,
+               get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(data, 'sensor_msgs/msg/JointState'))
     assert list(msg.name) == list(names) and list(msg.position) == values
