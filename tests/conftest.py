@@ -5,8 +5,12 @@ import itertools
 import os
 import sys
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import pytest
+
+if TYPE_CHECKING:  # rclpy only after the environment below
+    from rclpy.context import Context
 
 # Before anything imports rclpy or ament_index_python: the wheels set neither (ROS2_NOTES.md).
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
@@ -25,7 +29,7 @@ def ros_domain_id() -> int:
 
 
 @pytest.fixture
-def ros_context(ros_domain_id: int) -> Iterator[object]:
+def ros_context(ros_domain_id: int) -> Iterator[Context]:
     """An initialized ``rclpy.context.Context`` on the test's own domain, shut down afterwards."""
     from hsv_ros.ros.spin import private_context
 

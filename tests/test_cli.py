@@ -6,6 +6,7 @@ import struct
 import subprocess
 import sys
 from pathlib import Path
+from typing import cast
 
 import pytest
 
@@ -48,6 +49,7 @@ def _check_recording(path: Path, values: dict, steps: int) -> None:
     values an independent reader (rosbags, its own CDR decoder) finds equal the direct engine's."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState
 
     from hsv_ros import signals
     from hsv_ros.ros.bag import BagReader
@@ -63,11 +65,12 @@ def _check_recording(path: Path, values: dict, steps: int) -> None:
         assert bag.metadata['hsv_run']['engine'] == 'inproc'
     direct = simulate(values)
     store = get_typestore(Stores.ROS2_JAZZY)
-    got = {t: [] for t in (signals.TOPIC_STATE, signals.TOPIC_COMMAND)}
+    got: dict[str, list[list[float]]] = {t: [] for t in (signals.TOPIC_STATE, signals.TOPIC_COMMAND)}
     with Reader(path) as reader:
         conns = [c for c in reader.connections if c.topic in got]
         for conn, _, raw in reader.messages(connections=conns):
-            got[conn.topic].append(list(store.deserialize_cdr(raw, conn.msgtype).position))
+            msg = cast(sensor_msgs__msg__JointState, store.deserialize_cdr(raw, conn.msgtype))
+            got[conn.topic].append(list(msg.position))
     for topic, rows in got.items():
         assert rows == direct[topic].values.tolist(), topic
 

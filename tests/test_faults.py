@@ -228,9 +228,11 @@ def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_
     plant = procs[2]
     probe = Node('test_probe', context=ros_context)
     flying = Future()
-    probe.create_subscription(JointState, signals.TOPIC_STATE,
-                              lambda m: stamp_ns(m.header.stamp) >= 2 * 10**8 and not flying.done()
-                              and flying.set_result(True), topics.RELIABLE)
+
+    def on_state(m: JointState) -> None:
+        if stamp_ns(m.header.stamp) >= 2 * 10**8 and not flying.done():
+            flying.set_result(True)
+    probe.create_subscription(JointState, signals.TOPIC_STATE, on_state, topics.RELIABLE)
     executor = EventsExecutor(context=ros_context)
     executor.add_node(probe)
     try:
@@ -316,7 +318,9 @@ def _flip_inside_first_chunk(path) -> None:
     from mcap.reader import make_reader
 
     with open(path, 'rb') as f:
-        chunk = min(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    chunk = min(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     data = bytearray(path.read_bytes())
     data[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 0xFF
     path.write_bytes(bytes(data))

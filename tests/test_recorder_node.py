@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState
 from sensor_msgs.msg import JointState
 
 from hsv_recorder_node.node import RecorderNode
@@ -44,7 +46,7 @@ def recorded_states(path: Path) -> list[tuple[int, list[float]]]:
         connections = [c for c in reader.connections if c.topic == TOPIC_STATE]
         out = []
         for connection, _, raw in reader.messages(connections=connections):
-            msg = STORE.deserialize_cdr(raw, connection.msgtype)
+            msg = cast(sensor_msgs__msg__JointState, STORE.deserialize_cdr(raw, connection.msgtype))
             assert list(msg.name) == list(STATE)
             out.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, list(msg.position)))
     return out
@@ -200,7 +202,9 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
     assert [s for s, _ in states] == [k * 10_000_000 for k in range(count)]
     assert np.array_equal([p for _, p in states], state_rows(count))
     with BagReader(path) as bag:
-        assert bag.bag_metadata['topics_with_message_count'][0]['message_count'] == count
+        meta = bag.bag_metadata
+        assert meta is not None
+        assert meta['topics_with_message_count'][0]['message_count'] == count
 
 
 def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -> None:

@@ -6,11 +6,15 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
 from hsv_ros import signals
 from hsv_ros.simulation import simulate
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
 
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
@@ -54,7 +58,7 @@ def test_verify_controller_fails_when_a_gain_changes(inproc_file: Path) -> None:
     assert 'delta_e_cmd' in line or 'beta_cmd' in line
 
 
-def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Path, ros_context: object) -> None:
+def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Path, ros_context: Context) -> None:
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
@@ -71,7 +75,10 @@ def test_player_publishes_with_recorded_timing_topics_and_remap(direct_file: Pat
     clocks: list[int] = []
     listener.create_subscription(JointState, '/replayed/state', got.append, RELIABLE)
     listener.create_subscription(JointState, signals.TOPIC_REFERENCE, got.append, RELIABLE)
-    listener.create_subscription(Clock, signals.TOPIC_CLOCK, lambda m: clocks.append(stamp_ns(m.clock)), CLOCK_QOS)
+
+    def on_clock(m: Clock) -> None:
+        clocks.append(stamp_ns(m.clock))
+    listener.create_subscription(Clock, signals.TOPIC_CLOCK, on_clock, CLOCK_QOS)
     player_node = Node('player', context=ros_context)
     executor = EventsExecutor(context=ros_context)
     executor.add_node(listener)
@@ -115,7 +122,7 @@ def test_offered_qos_is_matched() -> None:
     assert mixed.reliability == ReliabilityPolicy.BEST_EFFORT and mixed.depth == RELIABLE.depth
 
 
-def test_topic_of_unknown_type_is_skipped_with_a_warning(tmp_path: Path, ros_context: object) -> None:
+def test_topic_of_unknown_type_is_skipped_with_a_warning(tmp_path: Path, ros_context: Context) -> None:
     from rclpy.node import Node
 
     from hsv_ros.ros.bag import BagReader, BagWriter

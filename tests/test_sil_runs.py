@@ -1,6 +1,8 @@
 """SIL runs on real DDS against the direct engine: lock-step is exact, free-run is measured."""
 from __future__ import annotations
 
+from typing import TypedDict
+
 import numpy as np
 import pytest
 
@@ -99,7 +101,13 @@ def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id:
         assert parameters_from_metadata(bag.metadata)['uncertainty_case'] == 'plus40'
 
 
-def graph_probe(graph: dict[str, object]):
+class Graph(TypedDict, total=False):
+    """What the probe notes at the first state."""
+    nodes: list[str]
+    clock_subscribers: int
+
+
+def graph_probe(graph: Graph):
     """Factory of a node that notes, at the first state, the graph's node names and /clock subscribers."""
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -129,7 +137,7 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
     from hsv_sil.inproc import run_inproc
 
     path = tmp_path / 'inproc.mcap'
-    graph: dict[str, object] = {}
+    graph: Graph = {}
 
     def recorder(context) -> RecorderNode:
         # Subscribing at once: the probe's state subscription would let the plant start before a
@@ -155,7 +163,7 @@ def test_without_a_recorder_the_run_subscribes_itself(ros_domain_id: int) -> Non
     from hsv_sil.collector import COLLECTOR
     from hsv_sil.inproc import run_inproc
 
-    graph: dict[str, object] = {}
+    graph: Graph = {}
     record = run_inproc({'duration': 0.3}, domain_id=ros_domain_id, extra_nodes=[graph_probe(graph)])
     assert len(record[signals.TOPIC_STATE]) == 30
     assert COLLECTOR in graph['nodes'] and graph['clock_subscribers'] == 0
