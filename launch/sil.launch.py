@@ -19,7 +19,9 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, Pyth
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-from launch import LaunchDescription
+# mypy, run from the repository root, takes this launch/ directory for the (untyped, here not installed)
+# ROS 2 launch package; the import is fine where ros2 launch runs the file.
+from launch import LaunchDescription  # type: ignore[attr-defined]
 
 PLANT, REFERENCE, CONTROLLER, RECORDER = ('hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node',
                                           'hsv_recorder_node')
