@@ -1,12 +1,14 @@
 """``hsv_controller_node``: the configured controller on topics (the I&I controller by default).
 
-Holds the latest ``/hsv/state`` and ``/hsv/reference``; when both carry the same
-stamp it steps the controller (:class:`hsv_ros.control.base.Controller`, chosen by
-the parameter ``controller``) once and publishes ``/hsv/actuator_cmd`` and
-``/hsv/controller/internals`` (the controller's ``INTERNALS``) with that stamp. A
-state whose stamp was already answered (the plant asking again) gets the same
-command again: the controller steps once per stamp. Gains in the controller's
-``RUNTIME_GAINS`` may be changed while it runs.
+Holds the ``/hsv/state`` and ``/hsv/reference`` samples not answered yet, by stamp;
+when both of the next stamp are in it steps the controller
+(:class:`hsv_ros.control.base.Controller`, chosen by the parameter ``controller``)
+once and publishes ``/hsv/actuator_cmd`` and ``/hsv/controller/internals`` (the
+controller's ``INTERNALS``) with that stamp. A state whose stamp was already
+answered (the plant asking again) gets the same command again: the controller steps
+once per stamp. Every input is checked (:mod:`hsv_ros.ros.inputs`): a conflicting
+sample stops the node with exit code 1. Gains in the controller's ``RUNTIME_GAINS``
+may be changed while it runs.
 """
 from __future__ import annotations
 
@@ -17,37 +19,35 @@ from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
 from hsv_ros.parameters import CONTROLLER, Config, specs_for
-from hsv_ros.plant import PlantState
-from hsv_ros.reference import Reference
 from hsv_ros.ros import topics
-from hsv_ros.ros.inputs import InputChecks
+from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
+
+MAX_PENDING = 100  #: samples waiting for their other half, per topic; the oldest goes first
 
 
 class ControllerNode(InputChecks, Node):
     """The configured controller between the state/reference and command topics.
 
-    :ivar rejected: messages refused (malformed, non-finite, stamp going back).
+    Inputs are checked by :class:`~hsv_ros.ros.inputs.InputChecks`: a conflicting second
+    state or reference for a stamp stops the node (exit 1); a new plant run resets the
+    controller (estimates to zero, filters) as if it were new.
+
+    :ivar rejected: messages refused (too big, malformed, non-finite, stamp going back or too far ahead).
     :ivar steps: controller steps taken (one per stamp).
     """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER, **user_overrides(CONTROLLER, [s.name for s in specs_for(CONTROLLER)], kwargs))
         self.config = declare_parameters(self, CONTROLLER, self._apply)
-        self.controller = components.make_controller(self.config)
-        self.rejected = 0
-        self.steps = 0
-        self._state: PlantState | None = None
-        self._state_ns = -1
-        self._ref: Reference | None = None
-        self._ref_ns = -1
-        self._stepped_ns = -1
-        self._state_codec = JointStateCodec()
-        self._reference_codec = JointStateCodec()
+        self._init_checks((signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
+        period = self.config.control_period_ns
+        self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, period)
+        self._ref = Input(signals.TOPIC_REFERENCE, 'reference', signals.reference_from, period)
+        self._reset()
         self._command_codec = JointStateCodec(topics.COMMAND.signals)
         self._internals_codec = JointStateCodec(self.controller.INTERNALS)
-        self._command_bytes = self._internals_bytes = b''
         self._cmd_pub = self.create_publisher(JointState, topics.COMMAND.name, topics.COMMAND.qos)
         self._int_pub = self.create_publisher(JointState, topics.INTERNALS.name, topics.INTERNALS.qos)
         self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
@@ -57,6 +57,16 @@ class ControllerNode(InputChecks, Node):
         self.get_logger().info(f'I&I controller at {self.config.control_rate_hz:g} Hz: '
                                + (f'differs from the defaults: {changed}' if changed else 'default gains'))
 
+    def _reset(self) -> None:
+        """A new run: a fresh controller (run-time gains kept), no input, nothing answered."""
+        self.controller = components.make_controller(self.config)
+        self.steps = 0
+        self._state.reset()
+        self._ref.reset()
+        self._stepped_ns = -1
+        self._pending: dict[str, dict[int, Any]] = {signals.TOPIC_STATE: {}, signals.TOPIC_REFERENCE: {}}
+        self._command_bytes = self._internals_bytes = b''
+
     def _apply(self, config: Config, changed: dict[str, Any]) -> None:
         self.config = config
         gains = {k: v for k, v in changed.items() if k in self.controller.RUNTIME_GAINS}
@@ -65,36 +75,34 @@ class ControllerNode(InputChecks, Node):
             self.get_logger().info('gains changed: ' + ', '.join(f'{k}={v:g}' for k, v in gains.items()))
 
     def _on_state(self, data: bytes) -> None:
-        checked = self._checked(self._state_codec, data, signals.state_from, 'state')
-        if checked is None:
-            return
-        ns, state = checked
-        if ns <= self._state_ns:
-            if ns == self._stepped_ns:
-                self._publish()
-            elif ns < self._state_ns:
-                self._reject(f'state stamp {ns} ns goes back (last {self._state_ns} ns)')
-            return
-        self._state, self._state_ns = state, ns
-        self._step()
+        taken = self._take(self._state, data)
+        if taken is TAKEN:
+            self._hold(self._state)
+        elif taken is REPEAT and self._state.ns == self._stepped_ns:
+            self._publish()  # the plant asking again
 
     def _on_reference(self, data: bytes) -> None:
-        checked = self._checked(self._reference_codec, data, signals.reference_from, 'reference')
-        if checked is None:
-            return
-        ns, ref = checked
-        if ns <= self._ref_ns:
-            if ns < self._ref_ns:
-                self._reject(f'reference stamp {ns} ns goes back (last {self._ref_ns} ns)')
-            return
-        self._ref, self._ref_ns = ref, ns
-        self._step()
+        if self._take(self._ref, data) is TAKEN:
+            self._hold(self._ref)
 
-    def _step(self) -> None:
-        """Step once when state and reference of a new stamp are both held."""
-        ns, state, ref = self._state_ns, self._state, self._ref
-        if ns != self._ref_ns or ns <= self._stepped_ns or state is None or ref is None:
-            return
+    def _hold(self, inp: Input) -> None:
+        """Keep a new sample until its stamp is stepped; step every stamp whose state and reference are in.
+
+        In lock-step the plant publishes a state only once the previous one is answered,
+        so at most one stamp waits; in free-run a late reference leaves states waiting.
+        """
+        self._pending[inp.topic][inp.ns] = inp.value
+        states, refs = self._pending[signals.TOPIC_STATE], self._pending[signals.TOPIC_REFERENCE]
+        for ns in sorted(ns for ns in states if ns in refs):
+            self._step(ns, states[ns], refs[ns])
+        for pending in (states, refs):
+            for ns in [ns for ns in pending if ns <= self._stepped_ns]:
+                del pending[ns]
+            while len(pending) > MAX_PENDING:  # the other half never came (no reference node, say)
+                del pending[min(pending)]
+
+    def _step(self, ns: int, state: Any, ref: Any) -> None:
+        """Step once for stamp ``ns`` and publish the command and internals."""
         out = self.controller.step(state, ref)
         self._stepped_ns = ns
         self.steps += 1

@@ -7,12 +7,20 @@ Publishes ``/clock`` and ``/hsv/state`` and applies ``/hsv/actuator_cmd``
   ``state(t_k)``, waits for ``actuator_cmd(t_k)``, integrates to ``t_{k+1}`` and
   publishes again. A missing command is asked for again by re-publishing
   ``state(t_k)``; after ``command_timeout`` (wall clock) ``timeout_policy`` decides:
-  ``hold`` the last command and go on, or ``abort`` the run.
+  ``hold`` the last command and go on (at most ``max_held_commands`` in a row), or
+  ``abort`` the run.
 - free-run: a steady-clock timer steps at ``real_time_factor`` times real time with
   the latest command held; late and missing commands and the command latency are
   measured (:attr:`PlantNode.free_run_stats`).
 
 The node itself runs on the steady clock, never on sim time: it is the clock.
+
+It starts stepping once the peers it needs are there by node name (reference and
+controller, and whoever else ``--wait-for`` names) and matched. Commands are checked
+(:mod:`hsv_ros.ros.inputs`): a second, different command for the stamp it integrated
+stops the run (exit 1, naming the publishers). A controller or reference whose
+publishers disappear or change while it steps (killed, restarted) is reported and,
+with ``peer_change_policy: abort`` (the default), ends the run.
 It logs one line at start (what it will fly) and one at the end (how the run went);
 to say whether the run converged as :func:`hsv_ros.metrics.compute` would, it keeps
 the states and ``/hsv/reference`` messages of the final window (decoded at the end).
@@ -24,14 +32,13 @@ import math
 import signal
 import sys
 import time
+from collections import deque
 from functools import partial
 from typing import Any
 
-import numpy as np
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.task import Future
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -39,22 +46,31 @@ from sensor_msgs.msg import JointState
 from hsv_ros import components, metrics, signals
 from hsv_ros.control import ActuatorCommand
 from hsv_ros.envelope import Envelope
+from hsv_ros.histogram import LogHistogram
 from hsv_ros.outcome import Outcome
-from hsv_ros.parameters import PLANT, Config, ConfigError, specs_for
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config, ConfigError, specs_for
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import command_line, topics
+from hsv_ros.ros import command_line, graph, topics
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
-from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_parameters, non_defaults, run, user_overrides
+from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 
-#: Peers the plant waits for: reference and controller subscribe to the state
+#: Peers the plant waits for by name: reference and controller subscribe to the state
 #: (more when a recorder or collector must see every sample), the controller
 #: publishes commands.
+PEERS = (REFERENCE, CONTROLLER)
+#: The endpoints each peer must have before the first step (``sub``scriptions, ``pub``lishers);
+#: any other peer (a recorder, a run's collector) must subscribe to ``/hsv/state``.
+NEEDS = {
+    REFERENCE: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'pub')),
+    CONTROLLER: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'sub'), (signals.TOPIC_COMMAND, 'pub'),
+                 (signals.TOPIC_INTERNALS, 'pub')),
+}
 STATE_SUBSCRIBERS = 2
-COMMAND_PUBLISHERS = 1
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
+PUBLISH_TIMES_KEPT = 1000  #: free run: states whose command may still come (10 s at 100 Hz)
 
 
 class PlantNode(InputChecks, Node):
@@ -64,22 +80,26 @@ class PlantNode(InputChecks, Node):
     :ivar abort_reason: why the run was aborted, else ``None``.
     :ivar diverged: the state left the envelope (:mod:`hsv_ros.envelope`); the run ends, as in
         the direct engine, with the reason in :attr:`abort_reason` and exit code 1.
-    :ivar rejected: commands refused as malformed or out of order.
+    :ivar rejected: commands refused as too big, malformed or out of order.
+    :ivar peer_changes: lines saying which peer's publishers changed while stepping, and when.
     :ivar stale: answers to a state already integrated (a repeat after a re-sent state,
         or a late answer after a ``hold`` timeout); ignored.
     :ivar timeouts: lock-step periods in which the command timed out.
     :ivar free_run_stats: command latency and lateness of a free run, once it is over.
     """
 
-    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, outcome: str | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, peers: tuple[str, ...] = PEERS,
+                 outcome: str | None = None, **kwargs: Any) -> None:
         """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step.
+        :param peers: nodes that must subscribe to ``/hsv/state`` (by name) before the first step;
+            with :data:`~hsv_ros.parameters.CONTROLLER` among them, the command publisher must be that node.
         :param outcome: a file to write the run's :class:`~hsv_ros.outcome.Outcome` to when it is over.
         :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
         :raises ConfigError: a bad parameter value.
         """
         super().__init__(PLANT, **user_overrides(PLANT, [s.name for s in specs_for(PLANT)], kwargs))
         self.state_subscribers = state_subscribers
+        self.peers = tuple(peers)
         self.outcome_path = outcome
         if self.get_parameter('use_sim_time').value:
             raise ConfigError(f'{PLANT}: use_sim_time must be false: the plant publishes /clock')
@@ -90,24 +110,26 @@ class PlantNode(InputChecks, Node):
         self.steps = self.config.step_count
         self.lockstep = self.config.lockstep
         self.k = 0  # index of the last published state
-        self.finished = Future()
-        self.abort_reason: str | None = None
+        self._init_checks((signals.TOPIC_COMMAND, signals.TOPIC_REFERENCE, signals.TOPIC_STATE, signals.TOPIC_CLOCK),
+                          self._peer_changed)
         self.diverged = False
-        self.rejected = 0
+        self.peer_changes: list[str] = []
         self.stale = 0
         self.timeouts = 0
         self.free_run_stats: dict[str, float] | None = None
 
         s0 = self.plant.output()
         self._held = (s0.delta_e, s0.beta)  # zero-order hold before the first command: stay put
+        self._held_in_row = 0  # consecutive periods flown on a held command after a timeout
         self._last_cmd_ns = -1
+        self._last_cmd: ActuatorCommand | None = None
         self._state_codec = JointStateCodec(topics.STATE.signals)
         self._command_codec = JointStateCodec()
         self._state_bytes = b''
         self._published_at = 0.0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._latency: list[float] = []
-        self._publish_times: dict[int, float] = {}
+        self._latency = LogHistogram()  # constant memory however long the run
+        self._publish_times: deque[tuple[int, float]] = deque(maxlen=PUBLISH_TIMES_KEPT)
         self._missed = 0
         self._late = 0
         self._stepping_since: float | None = None
@@ -147,22 +169,39 @@ class PlantNode(InputChecks, Node):
 
     # -- start-up ---------------------------------------------------------------
 
-    def _peers_matched(self) -> bool:
-        """Reference and controller matched, and every state subscriber the graph knows of."""
-        subs = self._state_pub.get_subscription_count()
-        pubs = self._cmd_sub.get_publisher_count()
-        return (subs >= max(self.state_subscribers, self.count_subscribers(topics.STATE.name))
-                and pubs >= max(COMMAND_PUBLISHERS, self.count_publishers(topics.COMMAND.name)))
+    def _missing_peers(self) -> list[str]:
+        """What the first step still waits for: each peer's endpoints by node name, and every endpoint matched.
+
+        The graph names the nodes behind the endpoints of each topic (:data:`NEEDS`: the
+        reference and controller with all their inputs and outputs, any other peer as a
+        subscriber of ``/hsv/state``); the plant's own match counts say whether every
+        subscriber and publisher of its topics has matched it (an extra subscriber does
+        not stand in for a missing one).
+        """
+        infos = {(topic, kind): (self.get_subscriptions_info_by_topic if kind == 'sub'
+                                 else self.get_publishers_info_by_topic)(topic)
+                 for peer in self.peers for topic, kind in NEEDS.get(peer, ((signals.TOPIC_STATE, 'sub'),))}
+        missing = [f'{peer} {"subscribing to" if kind == "sub" else "publishing"} {topic}'
+                   for peer in self.peers for topic, kind in NEEDS.get(peer, ((signals.TOPIC_STATE, 'sub'),))
+                   if peer not in {i.node_name for i in infos[topic, kind]}]
+        for what, have, want in (
+                (f'{signals.TOPIC_STATE} subscriptions', self._state_pub.get_subscription_count(),
+                 max(self.state_subscribers, self.count_subscribers(signals.TOPIC_STATE))),
+                (f'{signals.TOPIC_CLOCK} subscriptions', self._clock_pub.get_subscription_count(),
+                 self.count_subscribers(signals.TOPIC_CLOCK)),
+                (f'{signals.TOPIC_COMMAND} publishers', self._cmd_sub.get_publisher_count(),
+                 max(1, self.count_publishers(signals.TOPIC_COMMAND)))):
+            if have < want:
+                missing.append(f'{what} matched: {have} of {want}')
+        return missing
 
     def _wait_for_peers(self) -> None:
         waited = time.monotonic() - self._start_wait
-        if not self._peers_matched():
+        missing = self._missing_peers()
+        if missing:
             if waited < self.config.peer_wait_timeout:
                 return
-            self.get_logger().warning(
-                f'peers not matched after {waited:.1f} s (state subscribers: '
-                f'{self._state_pub.get_subscription_count()}, command publishers: '
-                f'{self._cmd_sub.get_publisher_count()}); starting anyway')
+            self.get_logger().warning(f'peers not matched after {waited:.1f} s ({"; ".join(missing)}); starting anyway')
         if self._peer_timer is not None:
             self.destroy_timer(self._peer_timer)
         self._peer_timer = None
@@ -213,7 +252,7 @@ class PlantNode(InputChecks, Node):
         self._published_at = now = time.monotonic()
         self._next_retry = now + self._retry_interval()
         if not self.lockstep:
-            self._publish_times[ns] = now
+            self._publish_times.append((ns, now))
 
     def _advance(self, delta_e_cmd: float, beta_cmd: float) -> None:
         """Integrate one period with the command held, then publish the new state or finish."""
@@ -235,6 +274,22 @@ class PlantNode(InputChecks, Node):
         self.diverged = True
         self._finish(reason)
         return False
+
+    def _abort(self, reason: str) -> None:
+        self._finish(reason)
+
+    def _peer_changed(self, topic: str, gone: set[str], new: set[str]) -> None:
+        """The expected publishers of a watched topic changed: a peer died or restarted."""
+        if self._peer_timer is not None or self.finished.done() or topic not in _PEER_TOPICS:
+            return
+        what = 'restarted' if new else 'gone'
+        line = (f'{graph.EXPECTED_PUBLISHER[topic]} {what} at t={self.k * self.period_ns * 1e-9:.3f} s '
+                f'({topic} publishers: {len(gone)} gone, {len(new)} new)')
+        self.peer_changes.append(line)
+        if self.config.peer_change_policy == 'abort':
+            self._finish(line)
+        else:
+            self.get_logger().warning(line)
 
     def _finish(self, abort_reason: str | None = None) -> None:
         if self.finished.done():
@@ -316,7 +371,7 @@ class PlantNode(InputChecks, Node):
             f'run interrupted by {signal.Signals(signum).name}, incomplete: {self._pace()}')
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
-        """A checked command and its stamp, or ``None`` (not stepping, rejected, or a repeat)."""
+        """A checked command and its stamp, or ``None`` (not stepping, rejected, a repeat or a conflict)."""
         if self.finished.done() or self._peer_timer is not None:
             return None
         checked = self._checked(self._command_codec, data, signals.command_from, 'command')
@@ -324,7 +379,10 @@ class PlantNode(InputChecks, Node):
             return None
         ns, cmd = checked
         if ns == self._last_cmd_ns:
-            self.stale += 1
+            if cmd == self._last_cmd:
+                self.stale += 1
+            else:
+                self._conflict(signals.TOPIC_COMMAND, ns)
             return None
         if ns < self._last_cmd_ns:
             self._reject(f'command stamp {ns} ns goes back (last {self._last_cmd_ns} ns)')
@@ -344,8 +402,9 @@ class PlantNode(InputChecks, Node):
         if ns != self.k * self.period_ns:
             self.stale += 1
             return
-        self._last_cmd_ns = ns
+        self._last_cmd_ns, self._last_cmd = ns, cmd
         self._held = (cmd.delta_e_cmd, cmd.beta_cmd)
+        self._held_in_row = 0
         self._advance(*self._held)
 
     def _watchdog(self) -> None:
@@ -358,6 +417,11 @@ class PlantNode(InputChecks, Node):
             t = self.k * self.period_ns * 1e-9
             if self.config.timeout_policy == 'abort':
                 self._finish(f'no command for t={t:.3f} s within command_timeout={timeout:g} s')
+                return
+            self._held_in_row += 1
+            if self._held_in_row > self.config.max_held_commands:
+                self._finish(f'no command for {self._held_in_row} periods in a row (t={t:.3f} s), more than '
+                             f'max_held_commands={self.config.max_held_commands}: the controller is gone')
                 return
             self.get_logger().warning(f'no command for t={t:.3f} s within {timeout:g} s: holding the last one',
                                       throttle_duration_sec=LOG_THROTTLE)
@@ -374,11 +438,13 @@ class PlantNode(InputChecks, Node):
         if checked is None:
             return
         ns, cmd = checked
-        self._last_cmd_ns = ns
+        self._last_cmd_ns, self._last_cmd = ns, cmd
         self._held = (cmd.delta_e_cmd, cmd.beta_cmd)
-        sent = self._publish_times.pop(ns, None)
-        if sent is not None:
-            self._latency.append(now - sent)
+        times = self._publish_times  # commands come in stamp order: older stamps will get none
+        while times and times[0][0] < ns:
+            times.popleft()
+        if times and times[0][0] == ns:
+            self._latency.add(now - times.popleft()[1])
         if ns < self.k * self.period_ns:
             self._late += 1
 
@@ -388,16 +454,13 @@ class PlantNode(InputChecks, Node):
         self._advance(*self._held)
 
     def _stats(self) -> dict[str, float]:
-        lat = np.array(self._latency) if self._latency else np.array([math.nan])
-        return {'steps': self.k, 'commands': len(self._latency), 'missed': self._missed, 'late': self._late,
-                'latency_median': float(np.median(lat)), 'latency_p99': float(np.percentile(lat, 99)),
-                'latency_max': float(np.max(lat))}
+        lat = self._latency
+        return {'steps': self.k, 'commands': lat.count, 'missed': self._missed, 'late': self._late,
+                'latency_median': lat.quantile(0.5), 'latency_p99': lat.quantile(0.99), 'latency_max': lat.max}
 
-    # -- exit -------------------------------------------------------------------
 
-    def exit_code(self) -> int:
-        """Process exit code of the finished run: 0, or 1 when aborted or out of the envelope."""
-        return EXIT_ABORTED if self.abort_reason else EXIT_OK
+#: Topics whose publishers tell that a peer is there: the controller's commands, the reference's references.
+_PEER_TOPICS = (signals.TOPIC_COMMAND, signals.TOPIC_REFERENCE)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -409,13 +472,16 @@ def main(args: list[str] | None = None) -> int:
     argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(prog='hsv_plant_node', description='The hsv plant: owns simulation time.')
     parser.add_argument('--state-subscribers', type=int, default=STATE_SUBSCRIBERS, metavar='N',
-                        help='lock-step: wait for N subscriptions of /hsv/state before the first step '
+                        help='wait for N subscriptions of /hsv/state before the first step '
                              f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
+    parser.add_argument('--wait-for', action='append', default=[], metavar='NODE',
+                        help=f'also wait for node NODE (e.g. {RECORDER}) to subscribe to /hsv/state before the '
+                             f'first step (repeatable; {", ".join(PEERS)} always)')
     parser.add_argument('--outcome', metavar='FILE',
                         help='write how the run ended (exit code, abort reason, steps) to FILE as JSON')
     options = parser.parse_args(command_line.program_args(argv)[1:])
-    return run(partial(PlantNode, state_subscribers=options.state_subscribers, outcome=options.outcome), argv,
-               owns_run=True)
+    return run(partial(PlantNode, state_subscribers=options.state_subscribers, peers=(*PEERS, *options.wait_for),
+                       outcome=options.outcome), argv, owns_run=True)
 
 
 if __name__ == '__main__':

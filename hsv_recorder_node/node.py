@@ -6,8 +6,13 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
 - raw (still serialized) subscriptions, RELIABLE with a deep history, so that
   lock-step runs lose nothing; a publisher offering BEST_EFFORT does not match;
 - a topic's channel is created at its first message, with the offered QoS and the
-  type hash of its publishers (``get_publishers_info_by_topic``; the local .json
-  hash if the graph does not know one), as rosbag2 does;
+  type hash of the suite's own publishers of the topic's type
+  (``get_publishers_info_by_topic``: the expected node first, any other publisher of
+  that type if it is not there; the local .json hash if the graph does not know
+  one); a publisher of another type never matches and is warned about once
+  (:class:`~hsv_ros.ros.graph.GraphWatch`);
+- a message bigger than any suite message (:data:`~hsv_ros.ros.inputs.MAX_MESSAGE_BYTES`)
+  is not recorded but counted: one topic's garbage costs no other topic anything;
 - ``log_time`` is the receive time on this node's clock (sim time with
   ``use_sim_time:=true``: the last ``/clock`` recorded, or the node's clock when
   ``/clock`` is not among the topics); ``publish_time`` is the receive time too: rclpy 7.1.6's
@@ -24,9 +29,12 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
   subscribes once it has them (at most ``parameter_wait`` s later): a plant that waits
   for the recorder's subscription, as the launch file's does, is then still there to
   be asked (a short lock-step run is over in a fraction of a second);
-- ``hsv_recording`` at the end: per topic messages, stamps and missing stamps, and
-  ``complete`` (``true`` when every stamp of the plant's run, t = 0 to its last
-  state, is in every topic's recording).
+- ``hsv_recording`` at the end: per topic messages, stamps and missing stamps (from
+  t = 0 to the last stamp of any recorded topic; in constant memory,
+  :class:`~hsv_ros.stamp_set.StampSet`), stamps off the period grid and messages too
+  big, and ``complete`` (``true`` when every stamp of the plant's run, t = 0 to its
+  last state, is in every topic's recording); ``hsv_publishers``: every publisher
+  seen on a recorded topic, foreign or restarted, with when it was seen.
 
 Parameters: ``output`` (file; default ``hsv_<UTC time>.mcap``), ``topics`` (default:
 every topic of :data:`hsv_ros.ros.topics.TOPICS`), ``compression``
@@ -34,11 +42,10 @@ every topic of :data:`hsv_ros.ros.topics.TOPICS`), ``compression``
 """
 from __future__ import annotations
 
-import itertools
 import struct
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
@@ -59,11 +66,14 @@ from rclpy.time import Time
 
 from hsv_ros import signals
 from hsv_ros.parameters import NODES, Config, ConfigError, specs_for
+from hsv_ros.ros import graph
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
+from hsv_ros.ros.inputs import LOG_THROTTLE, MAX_MESSAGE_BYTES
 from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
 from hsv_ros.ros.run_bag import PARAMETERS_RECORD, parameters_from_metadata, run_metadata
 from hsv_ros.ros.topics import CLOCK, RECORDING, TOPICS
+from hsv_ros.stamp_set import StampSet
 
 NODE_NAME = 'hsv_recorder_node'
 PARAMETERS = ('output', 'topics', 'compression', 'metadata', 'parameter_wait')  #: what the recorder declares
@@ -122,7 +132,11 @@ class RecorderNode(Node):
         self._read_timer = None
         self._read_deadline = time.monotonic() + self._parameter_wait
         self._counts = dict.fromkeys(topics, 0)
-        self._stamps: dict[str, list[int]] = {topic: [] for topic in topics}
+        self._stamps = {topic: StampSet(Config().control_period_ns) for topic in topics}  # again at _subscribe
+        self._refused = dict.fromkeys(topics, 0)  # too big to be a suite message
+        self._first_look = time.monotonic()
+        self._seen: dict[tuple[str, graph.Publisher], list[float]] = {}  # first and last look, s since start
+        self.graph = graph.GraphWatch(self, topics, on_look=self._looked)
         self._taps: dict[str, list[Callable[[bytes], None]]] = {topic: [] for topic in topics}
         self._sim_ns: int | None = None  # stamp of the last recorded /clock
         self._ros_clock = cast(ROSClock, self.get_clock())  # a node's clock is a ROSClock
@@ -146,6 +160,9 @@ class RecorderNode(Node):
         """Start recording (once)."""
         if self._recording or self._closed:
             return
+        rate = Config.of({'control_rate_hz': self._run_values['control_rate_hz']} if self._run_values
+                         and 'control_rate_hz' in self._run_values else {})
+        self._stamps = {topic: StampSet(rate.control_period_ns) for topic in self._topics}  # on the run's period
         self._recording = {
             topic: self.create_subscription(message_class(TOPICS[topic].type_name), topic,
                                             partial(self._receive, topic), RECORDING, raw=True)
@@ -221,6 +238,15 @@ class RecorderNode(Node):
         self.get_logger().info(f'run parameters read from {", ".join(NODES)}: {values["uncertainty_case"]}, '
                                f'{values["duration"]:g} s')
 
+    @property
+    def recording(self) -> bool:
+        """Subscribed to its topics (once it has the run's parameters, or gave up waiting for them)."""
+        return bool(self._recording)
+
+    def matched(self, topics: Iterable[str]) -> bool:
+        """Each of ``topics`` that is recorded has a publisher matched to this recorder's subscription."""
+        return all(self._recording[t].get_publisher_count() >= 1 for t in topics if t in self._recording)
+
     def records(self, topic: str) -> bool:
         """``topic`` is one of the recorded topics."""
         return topic in self._counts
@@ -274,12 +300,22 @@ class RecorderNode(Node):
         if self._drives_clock and self._on_sim_time:
             self._ros_clock.set_ros_time_override(Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME))
 
+    def _looked(self, topic: str, pubs: list[graph.Publisher]) -> None:
+        """Note when each publisher of a recorded topic was seen (for ``hsv_publishers``)."""
+        now = time.monotonic() - self._first_look
+        for pub in pubs:
+            self._seen.setdefault((topic, pub), [now, now])[1] = now
+
     def _receive(self, topic: str, data: bytes) -> None:
-        stamp_ns = None
+        if len(data) > MAX_MESSAGE_BYTES:
+            self._refused[topic] += 1
+            self.get_logger().warning(f'{topic}: a message of {len(data)} bytes, more than a suite message '
+                                      f'has ({MAX_MESSAGE_BYTES}); not recorded', throttle_duration_sec=LOG_THROTTLE)
+            return
         if len(data) >= 12:  # JointState and Clock both start with a stamp (int32 sec, uint32 nanosec)
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
             stamp_ns = sec * 1_000_000_000 + nanosec
-            self._stamps[topic].append(stamp_ns)
+            self._stamps[topic].add(stamp_ns)
             if topic == CLOCK.name:
                 self._tick(stamp_ns)
         if self._counts[topic] == 0:
@@ -290,26 +326,27 @@ class RecorderNode(Node):
             sink(data)
 
     def gaps(self) -> dict[str, int]:
-        """Stamps missing per topic: holes in each topic's stamp sequence (at its smallest step).
+        """Stamps missing per periodic topic, from t = 0 to the last stamp of any of them.
 
-        In lock-step every topic has one message per step, so any hole is a lost message;
-        in free-run a hole in ``/hsv/state`` is a drop, one in ``/hsv/actuator_cmd`` may
-        also be a command the controller did not send in time.
+        In lock-step every topic has one message per step, so any missing stamp is a lost
+        message; in free-run one of ``/hsv/state`` is a drop, one of ``/hsv/actuator_cmd``
+        may also be a command the controller did not send in time. ``/hsv/setpoint`` is
+        not periodic: never missing.
         """
-        out = {}
-        for topic, stamps in self._stamps.items():
-            distinct = sorted(set(stamps))
-            steps = [b - a for a, b in itertools.pairwise(distinct)]
-            step = min(steps) if steps else 0
-            out[topic] = sum(d // step - 1 for d in steps) if step else 0
-        return out
+        periodic = {t: s for t, s in self._stamps.items() if t in graph.EXPECTED_PUBLISHER}
+        last = max((s.last for s in periodic.values()), default=-1)
+        return {topic: stamps.missing(last) if topic in periodic else 0 for topic, stamps in self._stamps.items()}
 
     def _add_topic(self, topic: str) -> None:
+        """The channel of ``topic``: type hash and QoS of the suite's publisher of its type."""
         type_name = TOPICS[topic].type_name
-        publishers = self.get_publishers_info_by_topic(topic)
-        hashes = [str(p.topic_type_hash) for p in publishers if str(p.topic_type_hash).startswith('RIHS')]
-        self._bag.add_topic(topic, type_name, [p.qos_profile for p in publishers],
-                            hashes[0] if hashes else type_hash(type_name))
+        infos = [p for p in self.get_publishers_info_by_topic(topic) if p.topic_type == type_name]
+        want = graph.EXPECTED_PUBLISHER.get(topic)
+        infos = [p for p in infos if p.node_name == want] or infos
+        local = type_hash(type_name)
+        hashes = {str(p.topic_type_hash) for p in infos}
+        self._bag.add_topic(topic, type_name, [p.qos_profile for p in infos], local if local in hashes or not hashes
+                            else next(iter(sorted(hashes))))
 
     def close(self) -> None:
         """Record what DDS already delivered, stop subscribing and finish the file. Idempotent."""
@@ -323,12 +360,15 @@ class RecorderNode(Node):
             self.destroy_subscription(subscription)
         self._recording = {}
         self._stop_reading()
+        if self.context.ok():
+            self.graph.check()
+        self.graph.destroy()
         gaps = self.gaps()
         complete, why = self._completeness(gaps)
         self._bag.add_metadata('hsv_recording', {
-            **{topic: f'{self._counts[topic]} messages, {len(set(self._stamps[topic]))} stamps, '
-                      f'{gaps[topic]} missing' for topic in self._counts},
+            **{topic: self._statistics(topic, gaps[topic]) for topic in self._counts},
             'complete': 'true' if complete else 'false', 'completeness': why})
+        self._bag.add_metadata('hsv_publishers', self._publisher_lines())
         self._bag.close()
         # After SIGINT the context (and with it /rosout) is gone: then say it on the console only.
         logger = self.get_logger() if self.context.ok() else rclpy.logging.get_logger(f'{NODE_NAME}.console')
@@ -351,13 +391,30 @@ class RecorderNode(Node):
         for topic, stamps in self._stamps.items():
             if topic == signals.TOPIC_SETPOINT:
                 continue
-            if not stamps:
+            if not stamps.distinct:
                 return False, f'{topic}: nothing recorded'
-            first, last = min(stamps), max(stamps)
+            first, last = stamps.first * stamps.period_ns, stamps.last * stamps.period_ns
             if first != 0 or last != final_ns or gaps[topic]:
                 return False, (f'{topic}: stamps {first * 1e-9:g} to {last * 1e-9:g} s with {gaps[topic]} missing, '
                                f'expected 0 to {final_ns * 1e-9:g} s ({steps} steps)')
         return True, f'every topic holds all {steps} steps'
+
+    def _statistics(self, topic: str, missing: int) -> str:
+        stamps = self._stamps[topic]
+        line = f'{self._counts[topic]} messages, {stamps.distinct} stamps, {missing} missing'
+        if stamps.off_grid:
+            line += f', {stamps.off_grid} off the {stamps.period_ns} ns grid'
+        if self._refused[topic]:
+            line += f', {self._refused[topic]} too big (not recorded)'
+        return line
+
+    def _publisher_lines(self) -> dict[str, str]:
+        """Every publisher seen per recorded topic: node, GID, type, foreign or not, when (s after start)."""
+        out: dict[str, list[str]] = {}
+        for (topic, pub), (first, last) in sorted(self._seen.items(), key=lambda item: item[1][0]):
+            flag = '' if graph.is_expected(topic, pub) else ' [foreign]'
+            out.setdefault(topic, []).append(f'{pub}{flag} seen {first:.2f}-{last:.2f} s')
+        return {topic: '; '.join(lines) for topic, lines in out.items()}
 
     def destroy_node(self) -> None:
         self.close()

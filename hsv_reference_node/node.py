@@ -1,11 +1,13 @@
 """``hsv_reference_node``: prefilters and the altitude-to-FPA law (3) on topics.
 
 Answers every ``/hsv/state`` with ``/hsv/reference`` of the same stamp. The
-generator is built on the first state, started from it (at rest at its ``V, h``,
+generator is built at start-up and started on the first state (at rest at its ``V, h``,
 or with ``bumpless_start`` from its rates and flight-path angle too), with the targets
 ``V + V_step, h + h_step``; a ``/hsv/setpoint`` (``h_cmd, V_cmd``, absolute)
 replaces the targets at run time. A state whose stamp was already answered (the
 plant asking again) gets the same reference again: the generator steps once per stamp.
+Every state is checked (:mod:`hsv_ros.ros.inputs`): a conflicting one stops the node
+(exit code 1); a new plant run rebuilds the generator as if the node were new.
 
 Setpoints are taken from any publisher: ``ros2 topic pub`` (VOLATILE, matched by a
 VOLATILE subscription only) and one that keeps its last setpoint for late joiners
@@ -25,7 +27,7 @@ from hsv_ros import components, signals
 from hsv_ros.parameters import REFERENCE, specs_for
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import topics
-from hsv_ros.ros.inputs import InputChecks
+from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 
@@ -42,14 +44,11 @@ class ReferenceNode(InputChecks, Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(REFERENCE, **user_overrides(REFERENCE, [s.name for s in specs_for(REFERENCE)], kwargs))
         self.config = declare_parameters(self, REFERENCE)
-        self.generator: ReferenceGenerator = components.make_reference(self.config)
-        self.started = False
-        self.targets: tuple[float, float] | None = None
-        self.rejected = 0
-        self._last_ns = -1
-        self._state_codec = JointStateCodec()
+        self._init_checks((signals.TOPIC_STATE,))
+        self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, self.config.control_period_ns)
+        self._setpoint: tuple[float, float] | None = None  # targets of the last setpoint received
+        self._reset()
         self._reference_codec = JointStateCodec(topics.REFERENCE.signals)
-        self._reference_bytes = b''
         self._pub = self.create_publisher(JointState, topics.REFERENCE.name, topics.REFERENCE.qos)
         self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
         self._last_setpoint: tuple[object, ...] | None = None
@@ -65,17 +64,21 @@ class ReferenceNode(InputChecks, Node):
                                f'h {c.h_step:+g} m from the first state; '
                                + (f'differs from the defaults: {changed}' if changed else 'default prefilters and (3)'))
 
+    def _reset(self) -> None:
+        """A new run: a new generator, started on the next state (setpoint targets kept)."""
+        self.generator: ReferenceGenerator = components.make_reference(self.config)
+        self.started = False
+        self.targets = self._setpoint
+        self._state.reset()
+        self._reference_bytes = b''
+
     def _on_state(self, data: bytes) -> None:
-        checked = self._checked(self._state_codec, data, signals.state_from, 'state')
-        if checked is None:
+        taken = self._take(self._state, data)
+        if taken is REPEAT:
+            self._pub.publish(self._reference_bytes)  # the plant asking again
+        if taken is not TAKEN:
             return
-        ns, state = checked
-        if ns <= self._last_ns:
-            if ns == self._last_ns:
-                self._pub.publish(self._reference_bytes)
-            else:
-                self._reject(f'state stamp {ns} ns goes back (last {self._last_ns} ns)')
-            return
+        state = self._state.value
         if not self.started:
             components.start_reference(self.generator, self.config, state)
             self.started = True
@@ -84,8 +87,7 @@ class ReferenceNode(InputChecks, Node):
             else:
                 self.generator.set_targets(*self.targets)
         ref = self.generator.step(state)
-        self._last_ns = ns
-        self._reference_bytes = self._reference_codec.encode(ns, signals.reference_values(ref))
+        self._reference_bytes = self._reference_codec.encode(self._state.ns, signals.reference_values(ref))
         self._pub.publish(self._reference_bytes)
 
     def _on_setpoint(self, msg: JointState) -> None:
@@ -95,7 +97,7 @@ class ReferenceNode(InputChecks, Node):
             return  # the same sample through the second subscription
         self._last_setpoint = key
         try:
-            self.targets = signals.setpoint_from(msg.name, msg.position)
+            self.targets = self._setpoint = signals.setpoint_from(msg.name, msg.position)
         except signals.SignalError as exc:
             self._reject(f'bad setpoint: {exc}')
             return

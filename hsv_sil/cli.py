@@ -52,7 +52,8 @@ def run_values(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
     return values, cases
 
 
-def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None, progress: Any) -> Any:
+def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None, progress: Any,
+         domain_id: int | None = None) -> Any:
     if engine == 'direct':
         from hsv_ros.simulation import simulate
         record = simulate(values, progress=progress)
@@ -61,13 +62,17 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
             write_run(record, record_path, run_metadata(values, engine, scenario))
         return record
     from hsv_sil import suite
-    return suite.run(engine, values, record_path=record_path, progress=progress, scenario=scenario)
+    record = suite.run(engine, values, record_path=record_path, progress=progress, scenario=scenario,
+                       domain_id=domain_id)
+    if record.meta.get('aborted'):
+        print(f'hsv sil: {values["uncertainty_case"]}: aborted: {record.meta["aborted"]}', file=sys.stderr)
+    return record
 
 
 def _fly_case(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None,
-              progress: Any) -> tuple[dict[str, Any], float]:
+              progress: Any, domain_id: int | None = None) -> tuple[dict[str, Any], float]:
     start = time.perf_counter()
-    record = _fly(engine, scenario, values, record_path, progress)
+    record = _fly(engine, scenario, values, record_path, progress, domain_id)
     return metrics.compute(record, values), time.perf_counter() - start
 
 
@@ -77,6 +82,7 @@ def _fly_case_quietly(job: tuple[str, str, dict[str, Any], Path | None]) -> tupl
 
 def cmd_sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
+    duration = parameters.Config.of(values).duration  # a --params file need not set it
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.engine, args.scenario, {**values, 'uncertainty_case': case},
@@ -89,10 +95,10 @@ def cmd_sil(args: argparse.Namespace) -> int:
             for case, (m, wall) in zip(cases, pool.map(_fly_case_quietly, jobs)):
                 results[case], timings[case] = m, wall
     else:
-        progress = Progress(len(cases), values['duration'], enabled=not args.quiet)
+        progress = Progress(len(cases), duration, enabled=not args.quiet)
         for i, (case, job) in enumerate(zip(cases, jobs)):
             progress.start_case(i, case)
-            results[case], timings[case] = _fly_case(*job, progress.update)
+            results[case], timings[case] = _fly_case(*job, progress.update, args.domain_id)
         progress.finish()
     (out / 'metrics.json').write_text(json.dumps(results, indent=2) + '\n')
     run_info = {'scenario': args.scenario, 'engine': args.engine, 'cases': cases,
@@ -104,8 +110,8 @@ def cmd_sil(args: argparse.Namespace) -> int:
     if not args.no_record and not args.no_plot:
         figures = _figures([out / f'{c}.mcap' for c in cases], out)
     total = sum(timings.values())
-    print(f'\n{len(cases)} case(s), {values["duration"]:.0f} s each, engine {args.engine}: '
-          f'{total:.1f} s of compute ({len(cases) * values["duration"] / total:.0f}x real time)')
+    print(f'\n{len(cases)} case(s), {duration:.0f} s each, engine {args.engine}: '
+          f'{total:.1f} s of compute ({len(cases) * duration / total:.0f}x real time)')
     print(f'results: {out}/metrics.json' + ('' if args.no_record else f'; recordings: {out}/<case>.mcap'))
     if figures:
         print('figures (from the recordings): ' + ', '.join(str(f) for f in figures))
@@ -113,6 +119,19 @@ def cmd_sil(args: argparse.Namespace) -> int:
     for case in failed:
         print(f'hsv sil: {case}: {results[case]["reason"] or "did not complete"}', file=sys.stderr)
     return 1 if failed else 0
+
+
+def _sil_failure(exc: Exception) -> int:
+    """One line for whatever stopped ``hsv sil``: 2 for a domain it may not take, else 1."""
+    from hsv_ros.ros.domain import DomainError
+    from hsv_sil.collector import SilError
+
+    if isinstance(exc, DomainError):
+        print(f'hsv sil: {exc}', file=sys.stderr)
+        return 2
+    what = '' if isinstance(exc, SilError) else f'{type(exc).__name__}: '
+    print(f'hsv sil: {what}{exc}'.splitlines()[0], file=sys.stderr)
+    return 1
 
 
 def _bag_errors() -> tuple[type[Exception], ...]:
@@ -221,6 +240,9 @@ def build_parser() -> argparse.ArgumentParser:
     sil.add_argument('--no-plot', action='store_true', help='do not draw Figs. 1-3 from the recordings')
     sil.add_argument('--jobs', type=int, default=1, help='direct engine: fly this many cases in parallel')
     sil.add_argument('--quiet', action='store_true', help='no progress output')
+    sil.add_argument('--domain-id', type=int, metavar='N',
+                     help='ROS domain of the run (default: ROS_DOMAIN_ID if exported, else a free one); '
+                          'refused if another hsv run holds it')
     sil.set_defaults(func=cmd_sil)
 
     info = sub.add_parser('info', help='what ros2 bag info prints, plus how the run was made')
@@ -270,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command in ('info', 'replay', 'plot') and isinstance(exc, _bag_errors()):
             print(f'hsv {args.command}: {exc}', file=sys.stderr)
             return 2
+        if args.command == 'sil':
+            return _sil_failure(exc)
         raise
     except KeyboardInterrupt:
         print(f'hsv {args.command}: interrupted', file=sys.stderr)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
+from functools import partial
 from typing import Any
 
 from rclpy.node import Node
@@ -19,6 +20,7 @@ from hsv_ros import signals
 from hsv_ros.envelope import is_departure
 from hsv_ros.parameters import Config
 from hsv_ros.ros import topics
+from hsv_ros.ros.inputs import NEW, SAME, Input
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.spin import spin_until
 from hsv_ros.run_record import RunRecord, TraceBuilder
@@ -28,6 +30,7 @@ RECORDED = (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name, topic
 #: Answers to a state: a lock-step step is complete when all of them are in.
 ANSWERS = RECORDED[1:]
 DRAIN_QUIET = 0.5  #: s without a new sample after which a finished run's traffic is over
+DRAIN_FINAL = 10.0  #: s to wait for the last samples of a run known to have published them all
 POLL_PERIOD = 0.02  #: s between two polls of the collector's subscriptions
 COLLECTOR = 'hsv_sil_collector'  #: node whose subscriptions feed the run's collector
 
@@ -47,18 +50,31 @@ class Collector:
     recorder runs in the same process, from the recorder's (its taps): then no sample
     is delivered twice.
 
+    A sample is kept by the rules the nodes use (:class:`~hsv_ros.ros.inputs.Input`):
+    stamps at most one period ahead, none going back; a malformed one is skipped, and a
+    second, different sample of a stamp is a conflict (:attr:`conflict`): the run's
+    result cannot be trusted.
+
+    :param period_ns: the control period.
     :param internals: signal names of ``/hsv/controller/internals`` (the run's controller's ``INTERNALS``).
     :param progress: called with the simulated time every ``every`` states.
+    :ivar conflict: why the samples cannot be trusted, else ``None``.
+    :ivar refused: samples skipped (malformed, stamp going back or too far ahead).
     :ivar first_state_at: monotonic time the first state was taken (``None`` before).
     :ivar last_state_at: monotonic time the latest state was taken: the run stepped
         ``last_state_at - first_state_at`` seconds of wall time (to a polling period).
     """
 
-    def __init__(self, internals: tuple[str, ...], *, progress: Progress | None = None, every: int = 1) -> None:
+    def __init__(self, period_ns: int, internals: tuple[str, ...], *, progress: Progress | None = None,
+                 every: int = 1) -> None:
         self.names = {**{topic: signals.SIGNALS[topic] for topic in RECORDED[:-1]}, topics.INTERNALS.name: internals}
         self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
         self._pending: dict[str, list[bytes]] = {topic: [] for topic in RECORDED}
         self._codecs = {topic: JointStateCodec() for topic in RECORDED}
+        self._inputs = {topic: Input(topic, topic, partial(_values, self.names[topic]), period_ns)
+                        for topic in RECORDED}
+        self.conflict: str | None = None
+        self.refused = 0
         self._progress = progress
         self._every = max(1, every)
         self._subs: dict[str, Any] = {}
@@ -111,20 +127,26 @@ class Collector:
         return sum(len(p) for p in self._pending.values()) + sum(len(s) for s in self.samples.values())
 
     def _absorb(self) -> None:
-        """Decode what arrived since the last call, keeping the first sample of each stamp.
-
-        :raises SilError: a message whose signals cannot be read (the nodes never send one).
-        """
+        """Decode what arrived since the last call, keeping each new stamp's sample (see the class)."""
         for topic, pending in self._pending.items():
-            names = self.names[topic]
-            seen, codec = self.samples[topic], self._codecs[topic]
+            seen, codec, inp = self.samples[topic], self._codecs[topic], self._inputs[topic]
             for data in pending:
+                if data == inp.data:
+                    continue  # a re-sent sample
                 try:
                     ns, msg_names, values = codec.decode(data)
-                    if ns not in seen:
-                        seen[ns] = values if msg_names == names else tuple(signals.lookup(msg_names, values, names))
-                except ValueError as exc:
-                    raise SilError(f'{topic}: {exc}') from None
+                    values = inp.convert(ns, msg_names, values)
+                except ValueError:
+                    self.refused += 1
+                    continue
+                kind = inp.classify(ns)
+                if kind is NEW:
+                    seen[ns] = values
+                    inp.take(ns, data, values)
+                elif kind is SAME and values != inp.value:
+                    self.conflict = self.conflict or f'conflict on {topic} at stamp {ns} ns: two different samples'
+                elif kind is not SAME:
+                    self.refused += 1
             pending.clear()
 
     def matched(self, names: Iterable[str]) -> bool:
@@ -156,16 +178,26 @@ class Collector:
         return RunRecord(traces, meta)
 
 
+def _values(wanted: tuple[str, ...], _ns: int, names: tuple[str, ...], values: tuple[float, ...]) -> tuple[float, ...]:
+    """The signals ``wanted`` from a sample, in their order (checked)."""
+    return values if names == wanted and len(values) == len(wanted) else tuple(signals.lookup(names, values, wanted))
+
+
 def _unused(_data: bytes) -> None:
     """Callback of a polled subscription: never called."""
 
 
-def drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
+def drain(executor: Any, collector: Collector, final_ns: int | None, lockstep: bool = False) -> None:
     """Let in-flight samples arrive: until complete, or nothing new for :data:`DRAIN_QUIET`.
+
+    When a lock-step run published every state (``final_ns`` known), every answer exists
+    and nothing new for a while is a busy machine, not the end: then wait up to
+    :data:`DRAIN_FINAL` of quiet.
 
     :param executor: the run's executor, or ``None`` when the collector is polled.
     """
     count, quiet_since = collector.received(), time.monotonic()
+    quiet = DRAIN_FINAL if lockstep and final_ns is not None else DRAIN_QUIET
 
     def done() -> bool:
         nonlocal count, quiet_since
@@ -173,7 +205,7 @@ def drain(executor: Any, collector: Collector, final_ns: int | None) -> None:
             return True
         if collector.received() != count:
             count, quiet_since = collector.received(), time.monotonic()
-        return time.monotonic() - quiet_since > DRAIN_QUIET
+        return time.monotonic() - quiet_since > quiet
 
     spin_until(executor, done, slice_s=POLL_PERIOD, each=collector.poll)
 
@@ -197,6 +229,7 @@ def finish_record(collector: Collector, engine: str, p: Config, domain_id: int, 
     period = p.control_period_ns
     final_ns = final_state_ns(p)
     last = collector.last_state_ns()
+    aborted = aborted or collector.conflict
     states = len(collector.samples[topics.STATE.name])
     if p.lockstep and (last is None or states != last // period + 1):
         raise SilError(f'lock-step run recorded with gaps: {states} states up to {last} ns')

@@ -9,21 +9,24 @@ from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
 from hsv_controller_node.node import ControllerNode
-from hsv_plant_node.node import PlantNode
+from hsv_plant_node.node import PEERS, PlantNode
 from hsv_recorder_node.node import RecorderNode
 from hsv_reference_node.node import ReferenceNode
 from hsv_ros.control.registry import controller_class
-from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE, Config
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import (
+    ANSWERS,
     COLLECTOR,
     POLL_PERIOD,
     RECORDED,
     Collector,
     Progress,
+    SilError,
     drain,
     final_state_ns,
     finish_record,
@@ -41,7 +44,8 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
     """One SIL run with all nodes in this process on one ``EventsExecutor`` in a private ``Context``.
 
     :param values: parameter values over the defaults, or a configuration (see :mod:`hsv_ros.parameters`).
-    :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
+    :param domain_id: ROS domain of the run (leased: :func:`~hsv_ros.ros.domain.lease`); default:
+        ``ROS_DOMAIN_ID`` if exported, else a free one.
     :param extra_nodes: factories ``(context) -> Node`` of further nodes to spin with the run;
         they are created before the plant, so the plant waits for them to match.
     :param recorder: factory of a :class:`~hsv_recorder_node.node.RecorderNode` to spin with
@@ -50,9 +54,11 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
     :param progress: called now and then with the simulated time.
     :return: the recorded traces; ``meta`` has engine, steps, aborted (reason or ``None``),
         diverged, parameters, domain_id, wall_time (s, start-up included), stepping_time
-        (s of wall time from the first state to the last) and, for a free run, free_run_stats.
+        (s of wall time from the first state to the last), peer_changes (the plant's lines on peers
+        that went or restarted) and, for a free run, free_run_stats.
     :raises ConfigError: a bad parameter value.
     :raises SilError: a lock-step run whose samples did not all arrive.
+    :raises DomainError: the domain asked for is another run's.
     """
     p = Config.of(values)
     started = time.monotonic()
@@ -60,29 +66,49 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
         nodes: list[Node] = []
         executor = None
         try:
-            collector = Collector(controller_class(p.controller).INTERNALS, progress=progress,
+            collector = Collector(p.control_period_ns, controller_class(p.controller).INTERNALS, progress=progress,
                                   every=p.step_count // 100)
             rec = recorder(context) if recorder is not None else None
             if rec is not None:
                 nodes.append(rec)
-            if rec is not None and all(rec.records(topic) for topic in RECORDED):
+            tapped = rec is not None and all(rec.records(topic) for topic in RECORDED)
+            if rec is not None and tapped:
                 for topic, sink in collector.sinks().items():
                     rec.tap(topic, sink)
             else:
                 nodes.append(Node(COLLECTOR, context=context))
                 collector.subscribe(nodes[-1])
             nodes.extend(factory(context) for factory in extra_nodes)
-            nodes.append(ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p)))
-            nodes.append(ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p)))
-            plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3)
-            nodes.append(plant)
+            reference = ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p))
+            controller = ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p))
+            nodes += [reference, controller]
             executor = EventsExecutor(context=context)
             for node in nodes:
                 executor.add_node(node)
-            spin_until(executor, until=plant.finished, slice_s=POLL_PERIOD)
-            drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None)
-            return finish_record(collector, 'inproc', p, context.get_domain_id(), started, plant.abort_reason,
-                                 free_run_stats=plant.free_run_stats)
+            # The answers' first samples must reach whoever keeps them: the plant starts once they matched
+            # (a recorder still reading the run's parameters subscribes all at once later: the plant waits for it).
+            def answers_matched() -> bool:
+                if rec is not None and tapped:
+                    return not rec.recording or rec.matched(ANSWERS)
+                return collector.matched(ANSWERS)
+
+            if not spin_until(executor, answers_matched, p.peer_wait_timeout):
+                raise SilError('the run\'s collector did not match reference and controller within peer_wait_timeout')
+            peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
+            plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3,
+                              peers=peers)
+            # reference, controller, plant: each stops the run on a fault it sees
+            suite: list[ReferenceNode | ControllerNode | PlantNode] = [reference, controller, plant]
+            nodes.append(plant)
+            executor.add_node(plant)
+            stopped = Future()
+            for node in suite:
+                node.finished.add_done_callback(lambda _f: stopped.done() or stopped.set_result(True))
+            spin_until(executor, until=stopped, slice_s=POLL_PERIOD)
+            drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None, p.lockstep)
+            aborted = next((node.abort_reason for node in suite if node.abort_reason), None)
+            return finish_record(collector, 'inproc', p, context.get_domain_id(), started, aborted,
+                                 free_run_stats=plant.free_run_stats, peer_changes=plant.peer_changes)
         finally:
             if executor is not None:
                 executor.shutdown()

@@ -76,13 +76,15 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
     are in, the others get SIGINT.
 
     :param values: parameter values over the defaults, or a configuration (see :mod:`hsv_ros.parameters`).
-    :param domain_id: ROS domain of the run; default: :func:`~hsv_ros.ros.domain.pick_domain_id`.
+    :param domain_id: ROS domain of the run (leased: :func:`~hsv_ros.ros.domain.lease`); default:
+        ``ROS_DOMAIN_ID`` if exported, else a free one.
     :param progress: called now and then with the simulated time.
     :param record_path: also run ``hsv_recorder_node`` writing this MCAP file.
     :return: as :func:`~hsv_sil.inproc.run_inproc` (without free_run_stats), plus the exit codes
         in ``meta['exit_codes']``.
     :raises ConfigError: a bad parameter value.
     :raises SilError: a node that failed or would not stop, or a lock-step run recorded with gaps.
+    :raises DomainError: the domain asked for is another run's.
     """
     p = Config.of(values)
     started = time.monotonic()
@@ -107,7 +109,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
             return None
 
         try:
-            collector = Collector(controller_class(p.controller).INTERNALS, progress=progress,
+            collector = Collector(p.control_period_ns, controller_class(p.controller).INTERNALS, progress=progress,
                                   every=p.step_count // 100)
             collector_node = Node(COLLECTOR, context=context)  # polled, not spun: this process sleeps
             collector.subscribe(collector_node, polled=True)
@@ -122,15 +124,16 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                               p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) or failure():
                 raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')
             subscribers = 3 + (record_path is not None)
+            wait_for = ['--wait-for', COLLECTOR, *(['--wait-for', RECORDER] if record_path is not None else [])]
             outcome_file = Path(tmp) / 'outcome.json'
-            start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers),
+            start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers), *wait_for,
                                       '--outcome', str(outcome_file)))
             spin_until(None, lambda: procs[PLANT].poll() is not None or failure() is not None, slice_s=POLL_PERIOD,
                        each=collector.poll)
             if failure():
                 raise SilError(failure())
             code = procs[PLANT].returncode
-            drain(None, collector, final_state_ns(p) if code == 0 else None)
+            drain(None, collector, final_state_ns(p) if code == 0 else None, p.lockstep)
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
             outcome = Outcome.read(outcome_file)
             if outcome is None or outcome.exit_code != code:

@@ -3,7 +3,7 @@
     ros2 launch hsv_ros sil.launch.py uncertainty_case:=minus40 duration:=20.0 record:=true output:=run.mcap
 
 The plant owns simulation time and ends the run; its exit shuts the launch down.
-With ``record:=true`` the plant also waits for the recorder's subscription, so the
+With ``record:=true`` the plant also waits for the recorder (by node name), so the
 recording starts with the first state, and the recorder reads every node's
 parameters into the file.
 
@@ -19,7 +19,9 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, Pyth
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-from launch import LaunchDescription
+# mypy, run from the repository root, takes this launch/ directory for the (untyped, here not installed)
+# ROS 2 launch package; the import is fine where ros2 launch runs the file.
+from launch import LaunchDescription  # type: ignore[attr-defined]
 
 PLANT, REFERENCE, CONTROLLER, RECORDER = ('hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node',
                                           'hsv_recorder_node')
@@ -35,7 +37,10 @@ def generate_launch_description() -> LaunchDescription:
     record = LaunchConfiguration('record')
     plant = Node(
         package='hsv_ros', executable=PLANT, name=PLANT, output='screen',
-        arguments=['--state-subscribers', PythonExpression(["'3' if '", record, "'.lower() == 'true' else '2'"])],
+        arguments=['--state-subscribers', PythonExpression(["'3' if '", record, "'.lower() == 'true' else '2'"]),
+                   # by name: another subscriber cannot stand in for the recorder (without one: a peer anyway)
+                   '--wait-for', PythonExpression(["'hsv_recorder_node' if '", record,
+                                                   "'.lower() == 'true' else 'hsv_reference_node'"])],
         parameters=[params_file],
         ros_arguments=[*rule(PLANT, 'uncertainty_case'), *rule(PLANT, 'duration')])
     return LaunchDescription([

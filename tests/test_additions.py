@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hsv_ros import components, metrics, signals
+from hsv_ros.control import IIController
 from hsv_ros.control.ii_module import IIModule
 from hsv_ros.filters import second_order
 from hsv_ros.governor import GovernedPrefilter
@@ -152,11 +153,13 @@ def test_normalised_adaptation_schedules_r_on_the_dynamic_pressure() -> None:
         ratio = math.exp(-(h0 - 33528.0) / 7315.2)  # qbar / q_ref at the same speed
         values = {'h0': h0}
         controller = components.make_controller(Config.of(values))
+        assert isinstance(controller, IIController)
         s0 = components.make_plant(Config.of(values)).output()
         controller.step(s0, components.make_reference(Config.of(values), s0).step(s0))
         assert controller.pitch_rate.r == pytest.approx(Config().r_Q / ratio**2, rel=1e-4)
         assert controller.fpa.r == pytest.approx(Config().r_gamma * ratio, rel=1e-4)
-    assert components.make_controller(Config(h0=36000.0, paper_literal=True)).options.q_ref == 0.0
+    literal = components.make_controller(Config(h0=36000.0, paper_literal=True))
+    assert isinstance(literal, IIController) and literal.options.q_ref == 0.0
 
 
 def test_low_dynamic_pressure_converges() -> None:

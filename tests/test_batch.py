@@ -9,6 +9,7 @@ neighbours in a batch.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ from hsv_ros.simulation import simulate
 RTOL = 1e-9
 SHORT = {'duration': 2.0}
 DIVERGING = {'uncertainty_case': 'nominal', 'engine_wn': 5000.0, 'plant_substeps': 1}  # RK4 unstable: inf in 0.7 s
-RUNS = [
+RUNS: list[dict[str, Any]] = [
     *({'uncertainty_case': c} for c in PAPER_CASES),
     *({'uncertainty_case': f'random{i}'} for i in range(10)),
     *({'uncertainty_case': c, 'V_step': -100.0, 'h_step': -1000.0} for c in ('nominal', 'minus40', 'random3')),

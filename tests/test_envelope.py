@@ -61,9 +61,10 @@ def test_hsv_sil_exits_1_and_prints_the_reason(tmp_path) -> None:
 def test_lockstep_processes_stop_the_same_way(ros_domain_id: int, tmp_path) -> None:
     """The plant process ends the run at the same state (exit 1, reason logged once), the recording is
     closed and valid, and the samples equal the direct engine's."""
+    from test_sil_runs import assert_bitwise_equal
+
     from hsv_ros.ros.bag import BagReader
     from hsv_sil.suite import run
-    from tests.test_sil_runs import assert_bitwise_equal
 
     path = tmp_path / 'left.mcap'
     record = run('processes', TIGHT, record_path=path, domain_id=ros_domain_id)
@@ -76,8 +77,9 @@ def test_lockstep_processes_stop_the_same_way(ros_domain_id: int, tmp_path) -> N
 
 
 def test_lockstep_inproc_logs_the_reason_once(ros_domain_id: int, capfd: pytest.CaptureFixture[str]) -> None:
+    from test_sil_runs import assert_bitwise_equal
+
     from hsv_sil.inproc import run_inproc
-    from tests.test_sil_runs import assert_bitwise_equal
 
     record = run_inproc(TIGHT, domain_id=ros_domain_id)
     assert record.meta['diverged'] and record.meta['reason'] == TIGHT_REASON

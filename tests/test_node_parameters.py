@@ -17,6 +17,8 @@ from ros_fixtures import REPO
 from hsv_ros.parameters import CONTROLLER, PLANT, ConfigError
 from hsv_ros.ros import command_line
 
+pytestmark = pytest.mark.ros  # needs rclpy and DDS
+
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
 PARAMS = str(REPO / 'config' / 'hsv_params.yaml')

@@ -10,7 +10,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.task import Future
 
-from hsv_ros.ros.domain import pick_domain_id
+from hsv_ros.ros.domain import lease
 
 SLICE = 0.01  #: s an executor spins at most before the condition is checked again
 
@@ -58,13 +58,16 @@ def spin_until(executor: Any, condition: Callable[[], bool] | None = None, timeo
 
 @contextmanager
 def private_context(domain_id: int | None = None) -> Iterator[Context]:
-    """An initialized rclpy ``Context`` of its own on ``domain_id``, shut down on exit.
+    """An initialized rclpy ``Context`` of its own on a leased domain, shut down on exit.
 
-    :param domain_id: ROS domain; ``None``: one of :func:`hsv_ros.ros.domain.pick_domain_id`.
+    :param domain_id: ROS domain (the user's choice); ``None``: ``ROS_DOMAIN_ID`` if exported,
+        else a free one (:func:`hsv_ros.ros.domain.lease`). The lease is held until exit.
+    :raises DomainError: the domain asked for is another run's.
     """
-    context = Context()
-    rclpy.init(context=context, domain_id=pick_domain_id() if domain_id is None else domain_id)
-    try:
-        yield context
-    finally:
-        rclpy.try_shutdown(context=context)
+    with lease(domain_id) as held:
+        context = Context()
+        rclpy.init(context=context, domain_id=held.domain_id)
+        try:
+            yield context
+        finally:
+            rclpy.try_shutdown(context=context)

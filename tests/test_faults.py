@@ -1,0 +1,359 @@
+"""The fault matrix: a real rclpy intruder against the real nodes, and what must come of it.
+
+Each test is one row of the README's "What the suite survives". A fault either leaves
+the run bit-for-bit equal to the direct engine or stops it with a reason (never a
+wrong result with exit 0). Runs are short (0.5 s simulated, in process).
+"""
+from __future__ import annotations
+
+import pytest
+from intruder import NAME, Intruder, factory
+from test_sil_runs import assert_bitwise_equal
+
+from hsv_ros import signals
+from hsv_ros.simulation import simulate
+
+pytest_plugins = ['ros_fixtures']  # the harness fixture
+
+PERIOD = 10_000_000
+K = 20  #: the intruder strikes at t = 0.2 s
+AT = K * PERIOD
+VALUES = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 2.0}
+DIRECT = simulate(VALUES)
+STATE_K = list(DIRECT[signals.TOPIC_STATE].values[K])
+REFERENCE_K = list(DIRECT[signals.TOPIC_REFERENCE].values[K])
+SPOOF = {
+    signals.TOPIC_COMMAND: (signals.COMMAND, [0.349, 1.5]),
+    signals.TOPIC_REFERENCE: (signals.REFERENCE, [*REFERENCE_K[:2], REFERENCE_K[2] + 500.0, *REFERENCE_K[3:]]),
+    signals.TOPIC_STATE: (signals.STATE, [STATE_K[0] + 50.0, *STATE_K[1:]]),
+}
+
+
+def run_with(ros_domain_id: int, params: dict | None = None, **intruder):
+    from hsv_sil.inproc import run_inproc
+
+    made: list[Intruder] = []
+    record = run_inproc({**VALUES, **(params or {})}, domain_id=ros_domain_id,
+                        extra_nodes=[factory(made, **intruder)])
+    assert made[0].sent == 1, 'the intruder never struck'
+    return record
+
+
+def spoof(topic: str, stamp_ns: int = AT) -> dict:
+    names, values = SPOOF[topic]
+    return {'topic': topic, 'names': names, 'values': values, 'stamp_ns': stamp_ns}
+
+
+# -- 1. foreign publishers -----------------------------------------------------------
+
+
+@pytest.mark.parametrize(('topic', 'trigger'), [
+    (signals.TOPIC_COMMAND, signals.TOPIC_STATE),  # race: the forged command is in before the controller's
+    (signals.TOPIC_COMMAND, signals.TOPIC_COMMAND),  # late: after the controller's
+    (signals.TOPIC_REFERENCE, signals.TOPIC_STATE),  # race: before the reference node's
+    (signals.TOPIC_REFERENCE, signals.TOPIC_REFERENCE),  # late
+    (signals.TOPIC_STATE, signals.TOPIC_STATE),  # late (the plant's state comes first by construction)
+], ids=['command-race', 'command-late', 'reference-race', 'reference-late', 'state-late'])
+def test_a_forged_sample_for_a_taken_stamp_stops_the_run_naming_the_publishers(
+        ros_domain_id: int, topic: str, trigger: str) -> None:
+    record = run_with(ros_domain_id, trigger=trigger, at_ns=AT, **spoof(topic))
+    reason = record.meta['aborted']
+    assert reason is not None, 'a forged sample went unnoticed'
+    assert f'conflict on {topic} at stamp {AT} ns' in reason
+    assert f'/{NAME} ' in reason and '[foreign]' in reason and graph_name(topic) in reason
+
+
+def graph_name(topic: str) -> str:
+    from hsv_ros.ros.graph import EXPECTED_PUBLISHER
+
+    return f'/{EXPECTED_PUBLISHER[topic]} '
+
+
+# -- 2. stamps that could wedge a node ------------------------------------------------
+
+
+@pytest.mark.parametrize('ahead_ns', [10**9, 1000 * 10**9], ids=['+1s', '+1000s'])
+@pytest.mark.parametrize('topic', [signals.TOPIC_STATE, signals.TOPIC_REFERENCE])
+def test_a_future_stamp_is_refused_and_the_run_stays_exact(ros_domain_id: int, topic: str, ahead_ns: int) -> None:
+    record = run_with(ros_domain_id, trigger=signals.TOPIC_STATE, at_ns=AT, **spoof(topic, AT + ahead_ns))
+    assert record.meta['aborted'] is None
+    assert_bitwise_equal(record, DIRECT)
+
+
+@pytest.mark.parametrize('topic', [signals.TOPIC_STATE, signals.TOPIC_REFERENCE])
+def test_the_next_stamp_forged_is_refused_or_stops_the_run(ros_domain_id: int, topic: str) -> None:
+    """+1 period is a stamp the plant may publish next: taken if it comes first, then a conflict."""
+    record = run_with(ros_domain_id, trigger=signals.TOPIC_STATE, at_ns=AT, **spoof(topic, AT + PERIOD))
+    if record.meta['aborted'] is None:
+        assert_bitwise_equal(record, DIRECT)
+    else:
+        assert f'conflict on {topic} at stamp {AT + PERIOD} ns' in record.meta['aborted']
+
+
+def test_a_past_stamp_zero_from_a_foreign_node_is_not_a_new_run(ros_domain_id: int) -> None:
+    record = run_with(ros_domain_id, trigger=signals.TOPIC_STATE, at_ns=AT, **spoof(signals.TOPIC_STATE, 0))
+    assert record.meta['aborted'] is None
+    assert_bitwise_equal(record, DIRECT)
+
+
+# -- 3. size ------------------------------------------------------------------------------
+
+
+def test_a_20_mb_state_and_a_million_names_are_refused_unread(ros_domain_id: int) -> None:
+    """On time, too: a stall of command_timeout (2 s) would abort the run."""
+    from hsv_ros.ros.messages import joint_state
+
+    huge = joint_state(AT, ['V'], [0.0] * 2_500_000)  # 20 MB of positions
+    record = run_with(ros_domain_id, trigger=signals.TOPIC_STATE, at_ns=AT, topic=signals.TOPIC_STATE, msg=huge)
+    assert record.meta['aborted'] is None
+    assert_bitwise_equal(record, DIRECT)
+    many = joint_state(AT, [f'n{i}' for i in range(1_000_000)], [])
+    record = run_with(ros_domain_id, trigger=signals.TOPIC_STATE, at_ns=AT, topic=signals.TOPIC_REFERENCE, msg=many)
+    assert record.meta['aborted'] is None
+    assert_bitwise_equal(record, DIRECT)
+
+
+# -- 5. start-up ----------------------------------------------------------------------------
+
+
+def test_the_plant_waits_for_the_recorder_by_name_whatever_else_subscribes(harness, tmp_path) -> None:
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PEERS, PlantNode
+    from hsv_recorder_node.node import NODE_NAME, RecorderNode
+    from hsv_reference_node.node import ReferenceNode
+    from hsv_ros.ros import topics
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.messages import JointStateCodec
+
+    context = harness.context
+    harness.listen(signals.TOPIC_STATE)
+    harness.add(ReferenceNode(context=context))
+    harness.add(ControllerNode(context=context))
+    extra = harness.add(Intruder(context, topic=signals.TOPIC_COMMAND, at_ns=-1).node)
+    extra.create_subscription(Clock, signals.TOPIC_CLOCK, lambda _m: None, topics.RELIABLE)
+    plant = harness.add(PlantNode(context=context, parameter_overrides=[Parameter('duration', value=0.1)],
+                                  state_subscribers=3, peers=(*PEERS, NODE_NAME)))
+    harness.settle(1.0)  # reference, controller and two other subscribers are there: not enough
+    assert harness.received[signals.TOPIC_STATE] == [] and plant.k == 0
+    path = tmp_path / 'late.mcap'
+    rec = harness.add(RecorderNode(context=context, parameter_overrides=[Parameter('output', value=str(path))]))
+    assert harness.spin_until(plant.finished.done, 10.0)
+    assert harness.spin_until(lambda: rec.counts[signals.TOPIC_COMMAND] == 10)
+    rec.close()
+    codec = JointStateCodec()
+    with BagReader(path) as bag:
+        assert bag.metadata['hsv_recording'][signals.TOPIC_STATE].endswith(' messages, 10 stamps, 0 missing')
+        stamps = [codec.decode(m.data)[0] for m in bag.messages([signals.TOPIC_STATE])]
+    assert stamps == [k * PERIOD for k in range(10)]
+
+
+# -- 7. dead and restarted peers ----------------------------------------------------------------
+
+
+def test_held_commands_are_bounded(harness) -> None:
+    from rclpy.parameter import Parameter
+
+    from hsv_plant_node.node import PlantNode
+
+    harness.listen(signals.TOPIC_STATE)
+    harness.publisher(signals.TOPIC_COMMAND)
+    params = {'duration': 100.0, 'timeout_policy': 'hold', 'command_timeout': 0.02, 'max_held_commands': 3}
+    plant = harness.add(PlantNode(context=harness.context, peers=(), state_subscribers=1,
+                                  parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]))
+    assert harness.spin_until(plant.finished.done, 5.0), 'the plant flew on held commands'
+    assert plant.exit_code() == 1 and 'max_held_commands=3' in plant.abort_reason
+    assert plant.k == 3
+
+
+def test_a_new_plant_run_is_a_new_run(harness) -> None:
+    """Reference and controller stay; a second plant flies again: a fresh direct run, bit for bit."""
+    import numpy as np
+    from rclpy.parameter import Parameter
+
+    from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PlantNode
+    from hsv_reference_node.node import ReferenceNode
+
+    context = harness.context
+    values = {'duration': 0.2, 'uncertainty_case': 'minus40'}
+    topics = (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)
+    harness.listen(*topics)
+    ref = harness.add(ReferenceNode(context=context))
+    ctrl = harness.add(ControllerNode(context=context))
+    for run in range(2):
+        for topic in topics:
+            harness.received[topic].clear()
+        plant = harness.add(PlantNode(context=context, state_subscribers=3,
+                                      parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+        assert harness.spin_until(plant.finished.done, 10.0) and plant.exit_code() == 0, (run, plant.abort_reason)
+        assert harness.spin_until(lambda: len(harness.received[signals.TOPIC_INTERNALS]) >= 20)
+        harness.executor.remove_node(plant)
+        harness.nodes.remove(plant)
+        plant.destroy_node()
+    assert ref.new_runs == 1 and ctrl.new_runs == 1
+    direct = simulate(values)
+    for topic in topics:
+        first: dict[int, dict[str, float]] = {}
+        for ns, sample in harness.received[topic]:
+            first.setdefault(ns, sample)
+        names = direct[topic].names
+        got = np.array([[first[ns][n] for n in names] for ns in sorted(first)])
+        assert got.tobytes() == direct[topic].values.tobytes(), topic
+
+
+def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_id: int, tmp_path) -> None:
+    """SIGKILL the controller process mid-run and start another: the plant says so and stops (exit 1)."""
+    import yaml
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.task import Future
+    from ros_fixtures import start_node, stop
+    from sensor_msgs.msg import JointState
+
+    from hsv_ros import parameters
+    from hsv_ros.ros import topics
+    from hsv_ros.ros.messages import stamp_ns
+
+    params = tmp_path / 'params.yaml'
+    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(
+        {'duration': 60.0, 'timeout_policy': 'hold', 'command_timeout': 0.2, 'max_held_commands': 1000}))))
+    args = ('--ros-args', '--params-file', str(params))
+    log = {name: tmp_path / f'{name}.log' for name in ('ref', 'ctrl', 'ctrl2', 'plant')}
+    procs = [start_node(f'{pkg}.node', ros_domain_id, *args, log=log[name])
+             for name, pkg in (('ref', 'hsv_reference_node'), ('ctrl', 'hsv_controller_node'),
+                               ('plant', 'hsv_plant_node'))]
+    plant = procs[2]
+    probe = Node('test_probe', context=ros_context)
+    flying = Future()
+
+    def on_state(m: JointState) -> None:
+        if stamp_ns(m.header.stamp) >= 2 * 10**8 and not flying.done():
+            flying.set_result(True)
+    probe.create_subscription(JointState, signals.TOPIC_STATE, on_state, topics.RELIABLE)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(probe)
+    try:
+        executor.spin_until_future_complete(flying, timeout_sec=30.0)
+        assert flying.done() and plant.poll() is None, log['plant'].read_text()
+        procs[1].kill()
+        procs.append(start_node('hsv_controller_node.node', ros_domain_id, *args, log=log['ctrl2']))
+        assert stop(plant, 20.0) == 1
+        out = log['plant'].read_text()
+        assert 'hsv_controller_node restarted' in out or 'hsv_controller_node gone' in out, out
+        assert 'Traceback' not in out
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
+# -- 8. the recorder ---------------------------------------------------------------------------
+
+
+def test_the_recorder_keeps_the_suite_type_and_qos_and_drops_only_the_huge(harness, ros_domain_id, tmp_path) -> None:
+    """A String publisher on /hsv/reference, a 20 MB state amid 50 good ones: the channel is JointState's
+    with the suite publisher's QoS, every good sample of every topic is in, the foreigner is listed."""
+    import rclpy
+    import yaml
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from hsv_recorder_node.node import RecorderNode
+    from hsv_ros.ros import topics
+    from hsv_ros.ros.bag import BagReader, type_hash
+    from hsv_ros.ros.messages import joint_state
+
+    context = harness.context
+    path = tmp_path / 'faithful.mcap'
+    rec = harness.add(RecorderNode(context=context, parameter_overrides=[
+        Parameter('output', value=str(path)), Parameter('parameter_wait', value=0.0)]))  # no suite nodes to ask
+    elsewhere = Context()  # another participant: one participant cannot have two types on a topic
+    rclpy.init(context=elsewhere, domain_id=ros_domain_id)
+    intruder = Node(NAME, context=elsewhere)
+    foreign = intruder.create_publisher(String, signals.TOPIC_REFERENCE, qos_profile_sensor_data)  # best effort
+    suite = harness.add(Node('hsv_reference_node', context=context))
+    ref_pub = suite.create_publisher(JointState, signals.TOPIC_REFERENCE, topics.RELIABLE)
+    state_pub = harness.add(Node('hsv_plant_node', context=context)).create_publisher(
+        JointState, signals.TOPIC_STATE, topics.RELIABLE)
+    assert harness.spin_until(lambda: ref_pub.get_subscription_count() and state_pub.get_subscription_count()
+                              and foreign.get_subscription_count() == 0 and rec.graph.foreign[signals.TOPIC_REFERENCE])
+    for k in range(50):
+        state_pub.publish(joint_state(k * PERIOD, signals.STATE, STATE_K))
+        ref_pub.publish(joint_state(k * PERIOD, signals.REFERENCE, REFERENCE_K))
+        foreign.publish(String(data='x' * 1000))
+        if k == 10:
+            state_pub.publish(joint_state(k * PERIOD, ['V'], [0.0] * 2_500_000))
+    assert harness.spin_until(lambda: rec.counts[signals.TOPIC_REFERENCE] == 50 == rec.counts[signals.TOPIC_STATE])
+    rec.close()
+    with BagReader(path) as bag:
+        channel = bag.topics[signals.TOPIC_REFERENCE]
+        assert channel.type_name == 'sensor_msgs/msg/JointState'
+        assert channel.type_hash == type_hash('sensor_msgs/msg/JointState')
+        offered = yaml.safe_load(channel.offered_qos_profiles)
+        assert len(offered) == 1 and offered[0]['reliability'] == 'reliable'  # the suite's, not the String's
+        stats = bag.metadata['hsv_recording']
+        assert stats[signals.TOPIC_STATE] == '50 messages, 50 stamps, 0 missing, 1 too big (not recorded)'
+        assert stats[signals.TOPIC_REFERENCE] == '50 messages, 50 stamps, 0 missing'
+        listed = bag.metadata['hsv_publishers'][signals.TOPIC_REFERENCE]
+    intruder.destroy_node()
+    rclpy.try_shutdown(context=elsewhere)
+    assert f'/{NAME} (gid ' in listed and 'std_msgs/msg/String) [foreign]' in listed
+    assert '/hsv_reference_node (gid ' in listed
+
+
+# -- 6. corrupt and odd files ---------------------------------------------------------------------
+
+
+def _flip_inside_first_chunk(path) -> None:
+    from mcap.reader import make_reader
+
+    with open(path, 'rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    chunk = min(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    data = bytearray(path.read_bytes())
+    data[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize('command', [['info'], ['replay', '--quiet'], ['replay', '--verify-controller'],
+                                     ['plot', '--out', 'PLOTS']], ids=['info', 'replay', 'verify', 'plot'])
+def test_a_flipped_byte_in_a_chunk_is_refused_in_one_line(tmp_path, capfd, command: list[str]) -> None:
+    from hsv_ros.ros.run_bag import run_metadata, write_run
+    from hsv_sil.cli import main
+
+    path = tmp_path / 'run.mcap'
+    write_run(DIRECT, path, run_metadata(VALUES, 'direct', 'test'))
+    _flip_inside_first_chunk(path)
+    args = [a.replace('PLOTS', str(tmp_path / 'plots')) for a in command]
+    assert main([args[0], str(path), *args[1:]]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and 'corrupt chunk at byte' in err[0], err
+
+
+def test_a_message_lacking_a_signal_or_not_decodable_is_refused_in_one_line(tmp_path, capfd) -> None:
+    from hsv_ros.ros.bag import BagWriter
+    from hsv_ros.ros.cdr import serialize
+    from hsv_ros.ros.messages import joint_state
+    from hsv_sil.cli import main
+
+    for name, second in (('no_V.mcap', serialize(joint_state(PERIOD, signals.STATE[1:], STATE_K[1:]))),
+                         ('garbage.mcap', b'\x00\x01\x00\x00' + b'\xff' * 40)):
+        path = tmp_path / name
+        with BagWriter(path) as bag:
+            bag.add_topic(signals.TOPIC_STATE, 'sensor_msgs/msg/JointState')
+            bag.write(signals.TOPIC_STATE, serialize(joint_state(0, signals.STATE, STATE_K)), 0)
+            bag.write(signals.TOPIC_STATE, second, PERIOD)
+        assert main(['plot', str(path), '--out', str(tmp_path / 'plots')]) == 2
+        err = capfd.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(path) in err[0] and '/hsv/state message at log time 10000000 ns' in err[0], err
