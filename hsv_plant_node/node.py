@@ -54,6 +54,7 @@ from hsv_ros.ros import command_line, graph, topics
 from hsv_ros.ros.inputs import LOG_THROTTLE, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
+from hsv_ros.ros.spin import quiet_after_shutdown
 
 #: Peers the plant waits for by name: reference and controller subscribe to the state
 #: (more when a recorder or collector must see every sample), the controller
@@ -149,7 +150,8 @@ class PlantNode(InputChecks, Node):
         self.create_subscription(JointState, topics.REFERENCE.name, self._keep_reference, topics.LATEST, raw=True)
         self._timer: Timer | None = None
         self._start_wait = time.monotonic()
-        self._peer_timer: Timer | None = self.create_timer(PEER_POLL_PERIOD, self._wait_for_peers, clock=self._steady)
+        self._peer_timer: Timer | None = self.create_timer(
+            PEER_POLL_PERIOD, quiet_after_shutdown(self.context, self._wait_for_peers), clock=self._steady)
         self.get_logger().info(self.plan())
 
     def plan(self) -> str:
@@ -215,10 +217,12 @@ class PlantNode(InputChecks, Node):
             return
         if self.lockstep:
             period = max(WATCHDOG_PERIOD_MIN, self._retry_interval() / 2)
-            self._timer = self.create_timer(period, self._watchdog, clock=self._steady)
+            self._timer = self.create_timer(period, quiet_after_shutdown(self.context, self._watchdog),
+                                            clock=self._steady)
         else:
             period = self.period_ns * 1e-9 / self.config.real_time_factor
-            self._timer = self.create_timer(period, self._tick, clock=self._steady)
+            self._timer = self.create_timer(period, quiet_after_shutdown(self.context, self._tick),
+                                            clock=self._steady)
 
     def _retry_interval(self) -> float:
         """Wall-clock s after which an unanswered state is published again."""

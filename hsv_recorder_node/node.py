@@ -72,6 +72,7 @@ from hsv_ros.ros.inputs import LOG_THROTTLE, MAX_MESSAGE_BYTES
 from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
 from hsv_ros.ros.run_bag import PARAMETERS_RECORD, parameters_from_metadata, run_metadata
+from hsv_ros.ros.spin import quiet_after_shutdown
 from hsv_ros.ros.topics import CLOCK, RECORDING, TOPICS
 from hsv_ros.stamp_set import StampSet
 
@@ -148,7 +149,7 @@ class RecorderNode(Node):
         if self._run_values is None:
             self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters')
                                    for node in NODES}
-            self._read_timer = self.create_timer(READ_PERIOD, self._read_parameters,
+            self._read_timer = self.create_timer(READ_PERIOD, quiet_after_shutdown(self.context, self._read_parameters),
                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
             if self._parameter_wait > 0:
                 self.get_logger().info(f'recording to {self._bag.path} once {", ".join(NODES)} have told '

@@ -22,6 +22,7 @@ from rclpy.node import Node
 
 from hsv_ros import signals
 from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
+from hsv_ros.ros.spin import quiet_after_shutdown
 from hsv_ros.ros.topics import TOPICS
 
 #: The one node that publishes each suite topic (``/hsv/setpoint`` is anybody's: an operator's).
@@ -99,7 +100,8 @@ class GraphWatch:
         self.foreign: dict[str, set[Publisher]] = {t: set() for t in self.topics}
         self.expected: dict[str, set[str]] = {}
         self._nameless: dict[Publisher, int] = {}  # looks for which a publisher had no node name
-        self._timer = node.create_timer(WATCH_PERIOD, self.check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._timer = node.create_timer(WATCH_PERIOD, quiet_after_shutdown(node.context, self.check),
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def check(self) -> None:
         """Look at the graph once: warn about new foreign publishers, report changes of the expected ones."""

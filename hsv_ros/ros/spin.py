@@ -1,4 +1,5 @@
-"""Spinning and contexts, done one way everywhere: :func:`spin_until` and :func:`private_context`."""
+"""Spinning and contexts, done one way everywhere: :func:`spin_until`, :func:`private_context`
+and :func:`quiet_after_shutdown`."""
 from __future__ import annotations
 
 import time
@@ -7,6 +8,7 @@ from contextlib import contextmanager
 from typing import Any
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.context import Context
 from rclpy.task import Future
 
@@ -71,3 +73,21 @@ def private_context(domain_id: int | None = None) -> Iterator[Context]:
             yield context
         finally:
             rclpy.try_shutdown(context=context)
+
+
+def quiet_after_shutdown(context: Context, callback: Callable[[], None]) -> Callable[[], None]:
+    """``callback`` (a timer's) that ends quietly when a signal shut ``context`` down under it.
+
+    SIGINT/SIGTERM make rclpy shut the context down at once, possibly while a timer
+    callback runs: its next graph query or publish then raises ``RCLError`` (context
+    invalid), which the executor would log as a FATAL exception of the node. That is a
+    stop, not a crash; any error while the context is still valid is raised as before.
+    """
+    def guarded() -> None:
+        try:
+            callback()
+        except RCLError:
+            if context.ok():
+                raise
+
+    return guarded
