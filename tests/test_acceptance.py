@@ -12,6 +12,8 @@ from hsv_ros import metrics, parameters
 from hsv_ros.scenarios import SCENARIOS
 from hsv_ros.simulation import simulate
 
+pytestmark = pytest.mark.slow
+
 CASES = SCENARIOS['paper'].cases + SCENARIOS['random'].cases
 
 

@@ -79,6 +79,7 @@ def test_a_lease_dies_with_its_process(own_locks) -> None:
         pass
 
 
+@pytest.mark.ros
 def test_hsv_sil_refuses_a_leased_domain_in_one_line(own_locks, tmp_path) -> None:
     with lease(11):
         proc = subprocess.run([sys.executable, '-m', 'hsv_sil.cli', 'sil', '--engine', 'inproc', '--duration', '0.1',
@@ -89,6 +90,7 @@ def test_hsv_sil_refuses_a_leased_domain_in_one_line(own_locks, tmp_path) -> Non
         f'hsv sil: ROS domain 11 is in use by another hsv run (lock {own_locks}/domain-11.lock); choose another one']
 
 
+@pytest.mark.ros
 def test_six_parallel_process_runs_all_complete_exactly(tmp_path) -> None:
     """Six ``hsv sil --engine processes`` at once: each its own domain, each equal to the direct engine.
 
@@ -117,6 +119,7 @@ def test_six_parallel_process_runs_all_complete_exactly(tmp_path) -> None:
         assert json.loads((tmp_path / f'run{i}' / 'metrics.json').read_text())['minus40'] == direct, i
 
 
+@pytest.mark.ros
 def test_whatever_stops_hsv_sil_is_one_line(capfd) -> None:
     from hsv_sil.cli import _sil_failure
     from hsv_sil.collector import SilError

@@ -58,6 +58,7 @@ def test_hsv_sil_exits_1_and_prints_the_reason(tmp_path) -> None:
     assert done.stderr.strip() == f'hsv sil: nominal: {TIGHT_REASON}'
 
 
+@pytest.mark.ros
 def test_lockstep_processes_stop_the_same_way(ros_domain_id: int, tmp_path) -> None:
     """The plant process ends the run at the same state (exit 1, reason logged once), the recording is
     closed and valid, and the samples equal the direct engine's."""
@@ -76,6 +77,7 @@ def test_lockstep_processes_stop_the_same_way(ros_domain_id: int, tmp_path) -> N
         assert all(bag.topics[t].count == 45 for t in (signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND))
 
 
+@pytest.mark.ros
 def test_lockstep_inproc_logs_the_reason_once(ros_domain_id: int, capfd: pytest.CaptureFixture[str]) -> None:
     from test_sil_runs import assert_bitwise_equal
 
@@ -87,6 +89,7 @@ def test_lockstep_inproc_logs_the_reason_once(ros_domain_id: int, capfd: pytest.
     assert capfd.readouterr().err.count('left the envelope') == 1
 
 
+@pytest.mark.ros
 def test_free_run_stops_the_same_way(ros_domain_id: int) -> None:
     from hsv_sil.inproc import run_inproc
 

@@ -13,6 +13,8 @@ from test_sil_runs import assert_bitwise_equal
 from hsv_ros import signals
 from hsv_ros.simulation import simulate
 
+pytestmark = pytest.mark.ros  # every fault drives real nodes (or rclpy to read a file)
+
 pytest_plugins = ['ros_fixtures']  # the harness fixture
 
 PERIOD = 10_000_000
