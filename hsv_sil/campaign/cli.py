@@ -80,7 +80,7 @@ def spec_from_args(args: argparse.Namespace) -> CampaignSpec:
     for key in ('samples', 'seed', 'sampling', 'params', 'duration'):
         if getattr(args, key) is not None:
             data[key] = getattr(args, key)
-    return CampaignSpec.from_mapping(data, 'hsv campaign')
+    return CampaignSpec.from_mapping(data, 'command line')
 
 
 def _machine() -> dict[str, Any]:
