@@ -16,7 +16,10 @@ Publishes ``/clock`` and ``/hsv/state`` and applies ``/hsv/actuator_cmd``
 The node itself runs on the steady clock, never on sim time: it is the clock.
 
 It starts stepping once the peers it needs are there by node name (reference and
-controller, and whoever else ``--wait-for`` names) and matched. Commands are checked
+controller, and whoever else ``--wait-for`` names) and matched; a recorder it waits
+for must also have said (on :data:`~hsv_ros.ros.topics.READY`) that it matched the
+suite's publishers, those the plant sees, on every topic it records, else the run
+ends before its first step (exit 1) after ``peer_wait_timeout``. Commands are checked
 (:mod:`hsv_ros.ros.inputs`): a second, different command for the stamp it integrated
 stops the run (exit 1, naming the publishers). A controller or reference whose
 publishers disappear or change while it steps (killed, restarted) is reported and,
@@ -42,6 +45,7 @@ from rclpy.node import Node
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from hsv_ros import components, metrics, signals
 from hsv_ros.control import ActuatorCommand
@@ -61,11 +65,12 @@ from hsv_ros.ros.spin import quiet_after_shutdown
 #: publishes commands.
 PEERS = (REFERENCE, CONTROLLER)
 #: The endpoints each peer must have before the first step (``sub``scriptions, ``pub``lishers);
-#: any other peer (a recorder, a run's collector) must subscribe to ``/hsv/state``.
+#: any other peer (a run's collector) must subscribe to ``/hsv/state``.
 NEEDS = {
     REFERENCE: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'pub')),
     CONTROLLER: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'sub'), (signals.TOPIC_COMMAND, 'pub'),
                  (signals.TOPIC_INTERNALS, 'pub')),
+    RECORDER: ((signals.TOPIC_STATE, 'sub'), (topics.READY.name, 'pub')),
 }
 STATE_SUBSCRIBERS = 2
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
@@ -148,6 +153,9 @@ class PlantNode(InputChecks, Node):
             JointState, topics.COMMAND.name,
             self._on_command_lockstep if self.lockstep else self._on_command_free_run, topics.COMMAND.qos, raw=True)
         self.create_subscription(JointState, topics.REFERENCE.name, self._keep_reference, topics.LATEST, raw=True)
+        self._recorder_matches: dict[str, set[str]] | None = None  # what the recorder said it matched
+        if RECORDER in self.peers:
+            self.create_subscription(String, topics.READY.name, self._on_recorder_ready, topics.READY.qos)
         self._timer: Timer | None = None
         self._start_wait = time.monotonic()
         self._peer_timer: Timer | None = self.create_timer(
@@ -197,11 +205,30 @@ class PlantNode(InputChecks, Node):
                 missing.append(f'{what} matched: {have} of {want}')
         return missing
 
+    def _on_recorder_ready(self, msg: String) -> None:
+        try:
+            self._recorder_matches = graph.announced(msg.data)
+        except ValueError as exc:
+            self.get_logger().warning(f'bad {topics.READY.name}: {exc}; ignored', throttle_duration_sec=LOG_THROTTLE)
+
+    def _recorder_unmatched(self) -> list[str]:
+        """The topics on which the recorder has not said it matched every publisher of the suite the plant sees."""
+        said = self._recorder_matches
+        if said is None:
+            return [f'{RECORDER} saying on {topics.READY.name} that it matched the suite publishers']
+        return [f'{RECORDER} matched to {graph.EXPECTED_PUBLISHER[topic]} on {topic}' for topic, gids in said.items()
+                if not {p.gid for p in graph.publishers(self, topic) if graph.is_expected(topic, p)} <= gids]
+
     def _wait_for_peers(self) -> None:
         waited = time.monotonic() - self._start_wait
         missing = self._missing_peers()
-        if missing:
+        unrecorded = self._recorder_unmatched() if RECORDER in self.peers else []
+        if missing or unrecorded:
             if waited < self.config.peer_wait_timeout:
+                return
+            if unrecorded:
+                self._finish(f'{RECORDER} not ready after {waited:.1f} s, the recording would lack the first '
+                             f'samples (waiting for {"; ".join(unrecorded + missing)})')
                 return
             self.get_logger().warning(f'peers not matched after {waited:.1f} s ({"; ".join(missing)}); starting anyway')
         if self._peer_timer is not None:

@@ -29,6 +29,11 @@ mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
   subscribes once it has them (at most ``parameter_wait`` s later): a plant that waits
   for the recorder's subscription, as the launch file's does, is then still there to
   be asked (a short lock-step run is over in a fraction of a second);
+- once each of its subscriptions has matched the suite's publishers of its topic (by
+  node name, whatever else publishes: :func:`~hsv_ros.ros.graph.suite_matches`), it
+  says so on :data:`~hsv_ros.ros.topics.READY` with their GIDs, and again whenever they
+  change (a new plant): a plant that waits for the recorder starts stepping only then,
+  so the recording holds ``t = 0`` of every topic;
 - ``hsv_recording`` at the end: per topic messages, stamps and missing stamps (from
   t = 0 to the last stamp of any recorded topic; in constant memory,
   :class:`~hsv_ros.stamp_set.StampSet`), stamps off the period grid and messages too
@@ -45,7 +50,7 @@ from __future__ import annotations
 import struct
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
@@ -63,6 +68,8 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.subscription import Subscription
 from rclpy.task import Future
 from rclpy.time import Time
+from rclpy.timer import Timer
+from std_msgs.msg import String
 
 from hsv_ros import signals
 from hsv_ros.parameters import NODES, Config, ConfigError, specs_for
@@ -73,12 +80,13 @@ from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
 from hsv_ros.ros.run_bag import PARAMETERS_RECORD, parameters_from_metadata, run_metadata
 from hsv_ros.ros.spin import quiet_after_shutdown
-from hsv_ros.ros.topics import CLOCK, RECORDING, TOPICS
+from hsv_ros.ros.topics import CLOCK, READY, RECORDING, TOPICS
 from hsv_ros.stamp_set import StampSet
 
 NODE_NAME = 'hsv_recorder_node'
 PARAMETERS = ('output', 'topics', 'compression', 'metadata', 'parameter_wait')  #: what the recorder declares
 READ_PERIOD = 0.1  #: s (steady clock) between looks for the suite's parameter services
+MATCH_PERIOD = 0.01  #: s (steady clock) between looks at its matches until it has said it is ready
 ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
 
 
@@ -144,13 +152,15 @@ class RecorderNode(Node):
         self._on_sim_time = self._ros_clock.ros_time_is_active
         self._clock_recorded = CLOCK.name in topics
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
+        self._ready_pub = self.create_publisher(String, READY.name, READY.qos)
+        self._announced: dict[str, set[str]] | None = None
+        self._match_timer = self._steady_timer(MATCH_PERIOD, self._announce)
         for name, data in records.items():
             self.add_metadata(name, data)
         if self._run_values is None:
             self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters')
                                    for node in NODES}
-            self._read_timer = self.create_timer(READ_PERIOD, quiet_after_shutdown(self.context, self._read_parameters),
-                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._read_timer = self._steady_timer(READ_PERIOD, self._read_parameters)
             if self._parameter_wait > 0:
                 self.get_logger().info(f'recording to {self._bag.path} once {", ".join(NODES)} have told '
                                        f'their parameters (at most {self._parameter_wait:g} s)')
@@ -244,9 +254,28 @@ class RecorderNode(Node):
         """Subscribed to its topics (once it has the run's parameters, or gave up waiting for them)."""
         return bool(self._recording)
 
-    def matched(self, topics: Iterable[str]) -> bool:
-        """Each of ``topics`` that is recorded has a publisher matched to this recorder's subscription."""
-        return all(self._recording[t].get_publisher_count() >= 1 for t in topics if t in self._recording)
+    def _announce(self) -> None:
+        """Say on :data:`READY` which suite publishers every recording subscription has matched, when that
+        changes (then look again only as often as the graph watch does)."""
+        matches = {}
+        for topic, subscription in self._recording.items():
+            if topic in graph.EXPECTED_PUBLISHER:
+                gids = graph.suite_matches(self, subscription)
+                if gids is None:
+                    return
+                matches[topic] = gids
+        if not self._recording or matches == self._announced:
+            return
+        if self._announced is None:
+            self.destroy_timer(self._match_timer)
+            self._match_timer = self._steady_timer(graph.WATCH_PERIOD, self._announce)
+            self.get_logger().info(f'matched the suite publishers of {", ".join(matches) or "no topic"}')
+        self._announced = matches
+        self._ready_pub.publish(String(data=graph.announcement(matches)))
+
+    def _steady_timer(self, period: float, callback: Callable[[], None]) -> Timer:
+        return self.create_timer(period, quiet_after_shutdown(self.context, callback),
+                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def records(self, topic: str) -> bool:
         """``topic`` is one of the recorded topics."""
@@ -361,6 +390,7 @@ class RecorderNode(Node):
             self.destroy_subscription(subscription)
         self._recording = {}
         self._stop_reading()
+        self.destroy_timer(self._match_timer)
         if self.context.ok():
             self.graph.check()
         self.graph.destroy()

@@ -86,13 +86,8 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             for node in nodes:
                 executor.add_node(node)
             # The answers' first samples must reach whoever keeps them: the plant starts once they matched
-            # (a recorder still reading the run's parameters subscribes all at once later: the plant waits for it).
-            def answers_matched() -> bool:
-                if rec is not None and tapped:
-                    return not rec.recording or rec.matched(ANSWERS)
-                return collector.matched(ANSWERS)
-
-            if not spin_until(executor, answers_matched, p.peer_wait_timeout):
+            # (a recorder says so itself, and the plant waits for it: PlantNode).
+            if not tapped and not spin_until(executor, lambda: collector.matched(ANSWERS), p.peer_wait_timeout):
                 raise SilError('the run\'s collector did not match reference and controller within peer_wait_timeout')
             peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
             plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p), state_subscribers=3,

@@ -82,14 +82,53 @@ def test_a_future_stamp_is_refused_and_the_run_stays_exact(ros_domain_id: int, t
     assert_bitwise_equal(record, DIRECT)
 
 
-@pytest.mark.parametrize('topic', [signals.TOPIC_STATE, signals.TOPIC_REFERENCE])
-def test_the_next_stamp_forged_is_refused_or_stops_the_run(ros_domain_id: int, topic: str) -> None:
-    """+1 period is a stamp the plant may publish next: taken if it comes first, then a conflict."""
-    record = run_with(ros_domain_id, trigger=signals.TOPIC_STATE, at_ns=AT, **spoof(topic, AT + PERIOD))
-    if record.meta['aborted'] is None:
+@pytest.mark.parametrize(('topic', 'trigger'), [
+    (signals.TOPIC_STATE, signals.TOPIC_STATE),  # race: sent as state(t_k) goes out, before the plant's next
+    (signals.TOPIC_REFERENCE, signals.TOPIC_STATE),
+    (signals.TOPIC_STATE, signals.TOPIC_COMMAND),  # late: sent as command(t_k) goes out, t_k answered by all
+    (signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND),
+], ids=['state-race', 'reference-race', 'state-late', 'reference-late'])
+def test_the_next_stamp_forged_is_refused_or_stops_the_run(ros_domain_id: int, topic: str, trigger: str) -> None:
+    """+1 period is the stamp the plant publishes next, and nothing tells the forged sample from the
+    plant's (no publisher GID, :func:`test_rclpy_says_not_who_sent_a_message`): refused while it is two
+    periods ahead of a node (not the run's next stamp yet there), else taken, and the real one is a
+    conflict that stops the run. Once every node answered t_k (late), always the conflict."""
+    record = run_with(ros_domain_id, trigger=trigger, at_ns=AT, **spoof(topic, AT + PERIOD))
+    reason = record.meta['aborted']
+    if reason is None and trigger == signals.TOPIC_STATE:
         assert_bitwise_equal(record, DIRECT)
     else:
-        assert f'conflict on {topic} at stamp {AT + PERIOD} ns' in record.meta['aborted']
+        assert reason is not None and f'conflict on {topic} at stamp {AT + PERIOD} ns' in reason, reason
+        assert f'/{NAME} ' in reason and '[foreign]' in reason and graph_name(topic) in reason
+
+
+def test_rclpy_says_not_who_sent_a_message(ros_context) -> None:
+    """Why a forged sample of a plausible stamp cannot be ignored: rclpy 7.1 (Jazzy) hands a callback no
+    publisher GID (``MessageInfo.publisher_gid`` came with rclpy 9.1, Kilted). Fails once it does: then
+    each node can take an input from its expected publisher's endpoint only (``graph.publishers``)."""
+    from rclpy.executors import SingleThreadedExecutor  # the EventsExecutor cannot call (msg, info) at all
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from hsv_ros.ros import topics
+    from hsv_ros.ros.messages import joint_state
+
+    node = Node(NAME, context=ros_context)
+    infos: list[dict] = []
+    node.create_subscription(JointState, signals.TOPIC_STATE, lambda _msg, info: infos.append(info), topics.RELIABLE)
+    pub = node.create_publisher(JointState, signals.TOPIC_STATE, topics.RELIABLE)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    try:
+        for _ in range(200):
+            if not infos:
+                pub.publish(joint_state(0, signals.STATE, STATE_K))
+                executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    assert infos and set(infos[0]) == {'source_timestamp', 'received_timestamp', 'publication_sequence_number',
+                                       'reception_sequence_number'}
 
 
 def test_a_past_stamp_zero_from_a_foreign_node_is_not_a_new_run(ros_domain_id: int) -> None:
@@ -150,6 +189,82 @@ def test_the_plant_waits_for_the_recorder_by_name_whatever_else_subscribes(harne
         assert bag.metadata['hsv_recording'][signals.TOPIC_STATE].endswith(' messages, 10 stamps, 0 missing')
         stamps = [codec.decode(m.data)[0] for m in bag.messages([signals.TOPIC_STATE])]
     assert stamps == [k * PERIOD for k in range(10)]
+
+
+def test_a_recorder_that_starts_last_records_t0_of_every_topic(ros_domain_id: int, tmp_path) -> None:
+    """As processes, the recorder started last (a newcomer is discovered in up to ~3 s, its matches come one
+    by one): the plant steps once the recorder said it matched every suite publisher, so the file holds
+    t = 0 of every topic and says 0 missing (counted from t = 0), read back by an independent reader."""
+    import signal
+
+    import yaml
+    from ros_fixtures import start_node, stop, wait_for
+    from test_recording_complete import recorded_stamps
+
+    from hsv_recorder_node.node import NODE_NAME
+    from hsv_ros import parameters
+    from hsv_ros.ros.bag import BagReader
+
+    steps = 30
+    params = tmp_path / 'params.yaml'
+    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(
+        {'duration': steps / 100.0, 'peer_wait_timeout': 60.0}))))
+    args = ('--ros-args', '--params-file', str(params))
+    log = {name: tmp_path / f'{name}.log' for name in ('ref', 'ctrl', 'plant', 'rec')}
+    procs = [start_node('hsv_reference_node.node', ros_domain_id, *args, log=log['ref']),
+             start_node('hsv_controller_node.node', ros_domain_id, *args, log=log['ctrl']),
+             start_node('hsv_plant_node.node', ros_domain_id, '--wait-for', NODE_NAME, *args, log=log['plant'])]
+    output = tmp_path / 'late.mcap'
+    try:
+        assert wait_for(lambda: 'flying' in log['plant'].read_text(), 60.0), log['plant'].read_text()
+        procs.append(start_node('hsv_recorder_node.node', ros_domain_id, '--ros-args', '-p', f'output:={output}',
+                                '-p', 'use_sim_time:=true', log=log['rec']))
+        assert stop(procs[2], 90.0) == 0, log['plant'].read_text()
+        procs[3].send_signal(signal.SIGINT)
+        assert stop(procs[3]) == 0, log['rec'].read_text()
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    every = {k * PERIOD for k in range(steps)}
+    stamps = recorded_stamps(output)
+    topics = (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+              signals.TOPIC_INTERNALS)
+    assert {t: stamps.get(t) == every for t in topics} == dict.fromkeys(topics, True), stamps
+    with BagReader(output) as bag:
+        stats = bag.metadata['hsv_recording']
+    assert all(stats[t].endswith(f' {steps} stamps, 0 missing') for t in topics), stats
+    assert stats['complete'] == 'true', stats
+
+
+def test_a_plant_whose_recorder_never_says_ready_stops_before_its_first_step(harness) -> None:
+    """A node named like the recorder subscribes to the state and has a READY publisher, but never says it
+    matched: after peer_wait_timeout the plant ends the run unstepped, exit 1, with the reason in one line."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PEERS, PlantNode
+    from hsv_recorder_node.node import NODE_NAME
+    from hsv_reference_node.node import ReferenceNode
+    from hsv_ros.ros import topics
+
+    context = harness.context
+    harness.add(ReferenceNode(context=context))
+    harness.add(ControllerNode(context=context))
+    silent = harness.add(Node(NODE_NAME, context=context))
+    silent.create_subscription(JointState, signals.TOPIC_STATE, lambda _m: None, topics.RELIABLE)
+    silent.create_publisher(String, topics.READY.name, topics.READY.qos)
+    plant = harness.add(PlantNode(context=context, peers=(*PEERS, NODE_NAME), state_subscribers=3,
+                                  parameter_overrides=[Parameter('peer_wait_timeout', value=1.0)]))
+    assert harness.spin_until(plant.finished.done, 10.0)
+    assert plant.k == 0 and plant.exit_code() == 1
+    reason = plant.abort_reason
+    assert reason.startswith(f'{NODE_NAME} not ready after ') and 'would lack the first samples' in reason, reason
+    assert f'{NODE_NAME} saying on {topics.READY.name}' in reason and '\n' not in reason
 
 
 # -- 7. dead and restarted peers ----------------------------------------------------------------

@@ -2,15 +2,24 @@
 
 DDS security is not available with these wheels (ROS2_NOTES.md), so any process on
 the domain can publish on a suite topic, and a message carries nothing that says
-who sent it (rclpy's ``MessageInfo`` has no publisher GID). What the graph does say,
-every node can check: each suite topic has one publishing node by name
-(:data:`EXPECTED_PUBLISHER`), and its publishers' endpoint GIDs change only when a
-node restarts.
+who sent it: rclpy 7.1.6 (Jazzy) gives a two-argument callback a ``MessageInfo`` of
+``source_timestamp``, ``received_timestamp``, ``publication_sequence_number`` and
+``reception_sequence_number`` only, with the ``SingleThreadedExecutor``; its
+``EventsExecutor`` cannot call one at all (``SystemError: null argument to internal
+routine``). ``publisher_gid`` came with rclpy 9.1 (Kilted). So a node cannot take a
+sample from one endpoint and ignore another's (``tests/test_faults.py``,
+``test_rclpy_says_not_who_sent_a_message``). What the graph does say, every node can
+check: each suite topic has one publishing node by name (:data:`EXPECTED_PUBLISHER`),
+and its publishers' endpoint GIDs change only when a node restarts.
 
 :class:`GraphWatch` polls ``get_publishers_info_by_topic`` on a steady-clock timer
 (about 80 us a topic, off the message path): it warns once about every other
 publisher of a watched topic (node, GID, type) and tells its owner when the
 expected node's publishers change (a peer gone, or a new one: a restart).
+
+:func:`suite_matches` says whether a subscription has matched the suite's publishers
+of its topic (the recorder's word to the plant, :func:`announcement`, on
+:data:`~hsv_ros.ros.topics.READY`): only a subscriber knows what it has matched.
 """
 from __future__ import annotations
 
@@ -19,6 +28,8 @@ from dataclasses import dataclass
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
+from rclpy.subscription import Subscription
 
 from hsv_ros import signals
 from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
@@ -135,5 +146,42 @@ class GraphWatch:
         self.node.destroy_timer(self._timer)
 
 
-__all__ = ['EXPECTED_PUBLISHER', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Publisher', 'describe', 'is_expected',
-           'publishers', 'unresolved']
+def suite_matches(node: Node, subscription: Subscription) -> set[str] | None:
+    """GIDs of the expected node's publishers of the subscription's topic, once it has matched them, else ``None``.
+
+    A subscription's match count says how many publishers it has matched, not which:
+    it has matched the suite's own when the graph shows the expected node publishing
+    the topic and the count reaches every publisher the graph shows that can match it
+    (the topic's type, RELIABLE), whatever other publishers there are.
+    """
+    topic = subscription.topic_name
+    want, type_name = EXPECTED_PUBLISHER[topic], TOPICS[topic].type_name
+    infos = [i for i in node.get_publishers_info_by_topic(topic)
+             if i.topic_type == type_name and i.qos_profile.reliability == ReliabilityPolicy.RELIABLE]
+    gids = {bytes(i.endpoint_gid).hex() for i in infos if i.node_name == want}
+    return gids if gids and subscription.get_publisher_count() >= len(infos) else None
+
+
+def announcement(matches: dict[str, set[str]]) -> str:
+    """The text of a word on :data:`~hsv_ros.ros.topics.READY`: one line ``<topic> <gid> ...`` per topic."""
+    return '\n'.join(f'{topic} {" ".join(sorted(gids))}' for topic, gids in sorted(matches.items()))
+
+
+def announced(text: str) -> dict[str, set[str]]:
+    """The matches an :func:`announcement` says.
+
+    :raises ValueError: not one: a line without GIDs, a topic of no suite publisher, a GID not hex.
+    """
+    matches = {}
+    for line in text.splitlines():
+        topic, *gids = line.split() or ['']
+        if topic not in EXPECTED_PUBLISHER or not gids:
+            raise ValueError(f'{line[:80]!r} is not "<suite topic> <gid> ..."')
+        for gid in gids:
+            bytes.fromhex(gid)
+        matches[topic] = set(gids)
+    return matches
+
+
+__all__ = ['EXPECTED_PUBLISHER', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Publisher', 'announced', 'announcement',
+           'describe', 'is_expected', 'publishers', 'suite_matches', 'unresolved']

@@ -49,6 +49,7 @@ LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+STRING_TYPE = 'std_msgs/msg/String'
 
 
 @dataclass(frozen=True)
@@ -76,3 +77,8 @@ SETPOINT = Topic(signals.TOPIC_SETPOINT, JOINT_STATE, SETPOINT_QOS, signals.SETP
 
 #: Every topic by name, in the publication order within one control period (DESIGN.md "Stepping").
 TOPICS: dict[str, Topic] = {t.name: t for t in (CLOCK, STATE, REFERENCE, COMMAND, INTERNALS, SETPOINT)}
+
+#: The recorder's word to the plant that it has matched the suite's publishers of every topic it
+#: records (:func:`hsv_ros.ros.graph.announcement`): not a sample stream, so neither recorded nor
+#: replayed (not in :data:`TOPICS`); kept for a plant that starts later, the latest word only.
+READY = Topic('/hsv/recorder/ready', STRING_TYPE, SETPOINT_QOS)
