@@ -71,6 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         before = Path(tmp) / 'before'
         subprocess.run(['git', 'worktree', 'add', '--detach', str(before), args.revision], cwd=ROOT, check=True,
                        capture_output=True)
+        print(f'before: {args.revision} in {before} (a temporary worktree)', file=sys.stderr)
         try:
             trees = {'before': before, 'after': ROOT}
             walls: dict[str, dict[str, list[float]]] = {t: {e: [] for e in engines} for t in trees}

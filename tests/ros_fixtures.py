@@ -148,7 +148,14 @@ def start_node(module: str, domain_id: int, *args: str, log: Path) -> subprocess
                                 stderr=subprocess.STDOUT)
 
 
-def stop(proc: subprocess.Popen[bytes], timeout: float = 10.0) -> int:
+#: s a node process gets to exit: a deadline, not a speed (destroying a DDS participant takes
+#: seconds on a machine loaded by other test runs).
+EXIT_DEADLINE = 30.0
+#: s a node process gets to start (import rclpy, discovery) on a loaded machine.
+START_DEADLINE = 60.0
+
+
+def stop(proc: subprocess.Popen[bytes], timeout: float = EXIT_DEADLINE) -> int:
     """Wait for ``proc`` to exit (killing it after ``timeout``) and return its exit code."""
     try:
         return proc.wait(timeout=timeout)

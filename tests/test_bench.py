@@ -1,5 +1,6 @@
 """Smoke test of the benchmark script on a tiny size, so that it cannot rot (no timing asserted)."""
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -35,15 +36,20 @@ def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path) -> None
     if shutil.which('git') is None or not (ROOT / '.git').exists():
         pytest.skip('not a git checkout')
     out = tmp_path / 'compare.json'
+    tmp = (tmp_path / 'tmp').resolve()  # its own temporary worktree: other checkouts may compare meanwhile
+    tmp.mkdir()
     result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'compare.py'), 'HEAD', '--duration', '0.2',
                              '--reps', '1', '--engines', 'inproc', '--out', str(out)],
-                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+                            capture_output=True, text=True, timeout=300, cwd=ROOT,
+                            env={**os.environ, 'TMPDIR': str(tmp)})
     assert result.returncode == 0, result.stderr[-3000:]
     data = json.loads(out.read_text())
     assert set(data['speedup']) == {'direct', 'inproc'} and all(v > 0 for v in data['speedup'].values())
     assert '| inproc |' in result.stdout
     listed = subprocess.run(['git', 'worktree', 'list'], cwd=ROOT, capture_output=True, text=True).stdout
-    assert 'hsv-compare-' not in listed  # the temporary worktree is gone
+    before = Path(result.stderr.split('before: HEAD in ', 1)[1].split()[0])
+    assert before.parent.parent == tmp and not before.exists()  # the temporary worktree is gone
+    assert str(before) not in listed
 
 
 def test_campaign_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:

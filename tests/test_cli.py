@@ -45,8 +45,9 @@ def test_demo_pipeline_on_a_short_scenario(tmp_path: Path, capfd: pytest.Capture
 
 
 def _check_recording(path: Path, values: dict, steps: int) -> None:
-    """A lock-step ROS recording: one message per step on every topic, nothing missing, and the
-    values an independent reader (rosbags, its own CDR decoder) finds equal the direct engine's."""
+    """A lock-step ROS recording: every step once on every topic (a state the plant sent again, twice and
+    the same), nothing missing, and the values an independent reader (rosbags, its own CDR decoder) finds
+    equal the direct engine's."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
     from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState
@@ -56,22 +57,23 @@ def _check_recording(path: Path, values: dict, steps: int) -> None:
     from hsv_ros.simulation import simulate
 
     with BagReader(path) as bag:
-        assert {t: i.count for t, i in bag.topics.items()} == dict.fromkeys(
-            (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
-             signals.TOPIC_INTERNALS), steps)
+        assert bag.topics.keys() == {signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE,
+                                     signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS}
         recording = bag.metadata['hsv_recording']
-        assert all(recording[t].endswith(' 0 missing') for t in bag.topics)
+        assert all(recording[t].endswith(f' {steps} stamps, 0 missing') for t in bag.topics), recording
         assert recording['complete'] == 'true', recording['completeness']
         assert bag.metadata['hsv_run']['engine'] == 'inproc'
     direct = simulate(values)
     store = get_typestore(Stores.ROS2_JAZZY)
-    got: dict[str, list[list[float]]] = {t: [] for t in (signals.TOPIC_STATE, signals.TOPIC_COMMAND)}
+    by_stamp: dict[str, dict[int, list[float]]] = {t: {} for t in (signals.TOPIC_STATE, signals.TOPIC_COMMAND)}
     with Reader(path) as reader:
-        conns = [c for c in reader.connections if c.topic in got]
+        conns = [c for c in reader.connections if c.topic in by_stamp]
         for conn, _, raw in reader.messages(connections=conns):
             msg = cast(sensor_msgs__msg__JointState, store.deserialize_cdr(raw, conn.msgtype))
-            got[conn.topic].append(list(msg.position))
-    for topic, rows in got.items():
+            ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            assert by_stamp[conn.topic].setdefault(ns, list(msg.position)) == list(msg.position), (conn.topic, ns)
+    for topic, samples in by_stamp.items():
+        rows = [samples[ns] for ns in sorted(samples)]
         assert rows == direct[topic].values.tolist(), topic
 
 

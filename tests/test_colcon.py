@@ -133,9 +133,10 @@ def test_launch_arguments_take_effect(install: Path, ros_domain_id: int, tmp_pat
     assert result.returncode == 0, log
     assert 'flying minus40 for 0.5 s at 100 Hz (50 steps)' in log, log
     with BagReader(output) as bag:
-        meta, states = bag.metadata, bag.topics['/hsv/state'].count
+        meta = bag.metadata
     values = parameters_from_metadata(meta)
-    assert (values['uncertainty_case'], values['duration'], states) == ('minus40', 0.5, 50)
+    assert (values['uncertainty_case'], values['duration']) == ('minus40', 0.5)
+    assert meta['hsv_recording']['/hsv/state'].endswith(' 50 stamps, 0 missing'), meta['hsv_recording']
     assert meta['hsv_recording']['complete'] == 'true', meta['hsv_recording']
 
 

@@ -1,7 +1,6 @@
 """Domain leases: parallel runs never share a ROS domain; the user's choice is honoured or refused."""
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -97,16 +96,17 @@ def test_six_parallel_process_runs_all_complete_exactly(tmp_path) -> None:
     With the user's real lock directory: the runs must also keep clear of any other hsv
     run on this machine (a private one let them land on a running soak's domain).
 
-    Compared through their metrics (every float of metrics.json, repr-exact): any sample of
-    another run would change them. No recorder, so that 18 node processes, not 24, share the cores;
-    peers get long to appear, as the machine may be busy.
+    Each run's recording (its own recorder process: 24 node processes share the cores) is read
+    back by an independent reader and compared sample by sample, bit for bit, with the direct
+    engine: any sample of another run, or one missing at t = 0, would show. Peers get long to
+    appear, as the machine may be busy.
     """
-    from hsv_ros import metrics
+    from test_recording_complete import assert_recording_equals
+
     from hsv_ros.simulation import simulate
 
-    values = {'duration': 0.3, 'uncertainty_case': 'minus40'}
-    command = [sys.executable, '-m', 'hsv_sil.cli', 'sil', '--engine', 'processes', '--duration', '0.3',
-               '--case', 'minus40', '--no-record', '--quiet', '-p', 'peer_wait_timeout:=120.0']
+    command = [sys.executable, '-m', 'hsv_sil.cli', 'sil', '--engine', 'processes', '--duration', '0.2',
+               '--case', 'minus40', '--no-plot', '--quiet', '-p', 'peer_wait_timeout:=120.0']
     env = {k: v for k, v in os.environ.items() if k != domain.ENV}  # no user's choice: each leases its own
     runs = [subprocess.Popen([*command, '--out', str(tmp_path / f'run{i}')], cwd=CHECKOUT, env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(6)]
@@ -114,9 +114,9 @@ def test_six_parallel_process_runs_all_complete_exactly(tmp_path) -> None:
     for run, (_out, err) in zip(runs, results):
         assert run.returncode == 0, err
         assert 'Traceback' not in err
-    direct = json.loads(json.dumps(metrics.compute(simulate(values), values)))
+    direct = simulate({'duration': 0.2, 'uncertainty_case': 'minus40'})
     for i in range(6):
-        assert json.loads((tmp_path / f'run{i}' / 'metrics.json').read_text())['minus40'] == direct, i
+        assert_recording_equals(tmp_path / f'run{i}' / 'minus40.mcap', direct)
 
 
 @pytest.mark.ros

@@ -6,7 +6,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from ros_fixtures import PYTHON, node_env, start_node, stop, wait_for
+from ros_fixtures import EXIT_DEADLINE, PYTHON, START_DEADLINE, node_env, start_node, stop, wait_for
 
 from hsv_ros.outcome import Outcome
 
@@ -65,7 +65,7 @@ def test_signal_stops_a_free_running_plant_with_128_plus_the_signal(ros_domain_i
     proc = start_node(MODULES['plant'], ros_domain_id, '--ros-args', '-p', 'lockstep:=false', '-p',
                       'peer_wait_timeout:=0.1', '-p', 'duration:=100.0', log=log)
     try:
-        assert wait_for(lambda: 'flying nominal' in log.read_text(), 20.0), log.read_text()
+        assert wait_for(lambda: 'flying nominal' in log.read_text(), START_DEADLINE), log.read_text()
         proc.send_signal(sig)
         assert stop(proc) == 128 + sig, log.read_text()  # the run had not ended: 130, 143
     finally:
@@ -85,7 +85,8 @@ def test_signal_stops_a_waiting_controller_cleanly(ros_context, ros_domain_id: i
     proc = start_node(MODULES['controller'], ros_domain_id, log=log)
     watcher = Node('test_watcher', context=ros_context)
     try:
-        assert wait_for(lambda: 'hsv_controller_node' in watcher.get_node_names(), 20.0), 'controller not up'
+        assert wait_for(lambda: 'hsv_controller_node' in watcher.get_node_names(), START_DEADLINE), \
+            'controller not up'
         proc.send_signal(sig)
         assert stop(proc) == 0
     finally:
@@ -130,7 +131,7 @@ def test_ctrl_c_while_starting_exits_quietly(ros_domain_id: int, tmp_path: Path,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         time.sleep(delay + 0.15 * attempt)
         proc.send_signal(signal.SIGINT)
-        out, exited = _communicate(proc, 10)
+        out, exited = _communicate(proc, EXIT_DEADLINE)
         if not exited:
             proc.send_signal(signal.SIGINT)  # a signal Python's start-up swallowed: ask again
             out, exited = _communicate(proc, 10)  # (all the output: communicate loses none)

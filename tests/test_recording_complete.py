@@ -25,18 +25,45 @@ pytest_plugins = ['ros_fixtures']  # the harness fixture
 STEPS = 1000  #: well beyond the old /clock depth (10) and state depth (100)
 
 
-def recorded_stamps(path: Path) -> dict[str, set[int]]:
-    """Distinct header stamps per topic, read with the ``mcap`` package and rclpy's deserializer."""
+def recorded_samples(path: Path) -> dict[str, dict[int, tuple[tuple[str, ...], tuple[float, ...]]]]:
+    """Per topic, ``{stamp: (names, values)}`` of every message, read with the ``mcap`` package and rclpy's
+    deserializer; a stamp recorded twice (the plant asking again) must be the same sample twice."""
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
 
-    out: dict[str, set[int]] = {}
+    out: dict[str, dict[int, tuple[tuple[str, ...], tuple[float, ...]]]] = {}
     with open(path, 'rb') as f:
         for _, channel, message in make_reader(f).iter_messages():
             msg = deserialize_message(message.data, message_class(TOPICS[channel.topic].type_name))
-            stamp = msg.clock if channel.topic == signals.TOPIC_CLOCK else msg.header.stamp
-            out.setdefault(channel.topic, set()).add(stamp_ns(stamp))
+            if channel.topic == signals.TOPIC_CLOCK:
+                ns, sample = stamp_ns(msg.clock), ((), ())
+            else:
+                ns, sample = stamp_ns(msg.header.stamp), (tuple(msg.name), tuple(msg.position))
+            kept = out.setdefault(channel.topic, {}).setdefault(ns, sample)
+            assert kept == sample, f'{path}: two different {channel.topic} samples at {ns} ns'
     return out
+
+
+def recorded_stamps(path: Path) -> dict[str, set[int]]:
+    """Distinct stamps per topic (:func:`recorded_samples`)."""
+    return {topic: set(samples) for topic, samples in recorded_samples(path).items()}
+
+
+def assert_recording_equals(path: Path, direct) -> None:
+    """Every sample of every signal topic of the recording, once per stamp, bit for bit the direct run's."""
+    import numpy as np
+    from test_sil_runs import RECORDED
+
+    from hsv_ros.ros.messages import seconds_to_ns
+
+    samples = recorded_samples(path)
+    for topic in RECORDED:
+        trace, got = direct[topic], samples.get(topic, {})
+        stamps = [seconds_to_ns(t) for t in trace.t]
+        assert sorted(got) == stamps, f'{path}: {topic}: {len(got)} stamps, direct {len(stamps)}'
+        assert all(got[ns][0] == trace.names for ns in stamps), f'{path}: {topic}: names'
+        values = np.array([got[ns][1] for ns in stamps])
+        assert values.tobytes() == trace.values.tobytes(), f'{path}: {topic}: values differ'
 
 
 def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_parameters(

@@ -66,24 +66,31 @@ def test_extra_nodes_spin_with_the_run_and_are_destroyed(ros_domain_id: int) -> 
     from sensor_msgs.msg import JointState
 
     from hsv_ros.ros import topics
+    from hsv_ros.ros.messages import JointStateCodec
     from hsv_sil.inproc import run_inproc
 
-    counted: list[int] = []
+    counted: dict[int, bytes] = {}  # stamp: the state (a state re-sent when its command was slow is the same)
     made: list[Node] = []
+
+    def count(data: bytes) -> None:
+        ns = JointStateCodec().decode(data)[0]
+        assert counted.setdefault(ns, data) == data, f'two different states at {ns} ns'
 
     def counter(context) -> Node:
         node = Node('test_counter', context=context)
-        node.create_subscription(JointState, signals.TOPIC_STATE, lambda msg: counted.append(1), topics.RELIABLE)
+        node.create_subscription(JointState, signals.TOPIC_STATE, count, topics.RELIABLE, raw=True)
         made.append(node)
         return node
 
     record = run_inproc({'duration': 0.2}, domain_id=ros_domain_id, extra_nodes=[counter])
-    assert len(counted) == len(record[signals.TOPIC_STATE]) == 20
+    assert sorted(counted) == [k * 10_000_000 for k in range(20)] and len(record[signals.TOPIC_STATE]) == 20
     assert len(made) == 1 and not made[0].context.ok()  # the run's context is gone with it
 
 
 def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id: int, tmp_path) -> None:
     """The recorder as its own process: one message per step on every topic, and the run's metadata."""
+    from test_recording_complete import assert_recording_equals, recorded_stamps
+
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.run_bag import parameters_from_metadata
     from hsv_sil.suite import run
@@ -92,10 +99,12 @@ def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id:
     values = {'duration': 0.5, 'uncertainty_case': 'plus40'}
     record = run('processes', values, record_path=path, domain_id=ros_domain_id, scenario='test')
     assert len(record[signals.TOPIC_STATE]) == 50
+    assert_recording_equals(path, simulate(values))  # every sample from t = 0, each stamp once (a re-send twice)
+    assert recorded_stamps(path)[signals.TOPIC_CLOCK] == {k * 10_000_000 for k in range(50)}
     with BagReader(path) as bag:
-        assert {t: i.count for t, i in bag.topics.items()} == dict.fromkeys(
-            (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
-             signals.TOPIC_INTERNALS), 50)
+        assert bag.topics.keys() == {signals.TOPIC_CLOCK, *RECORDED}
+        recording = bag.metadata['hsv_recording']
+        assert all(recording[t].endswith(' 50 stamps, 0 missing') for t in bag.topics), recording
         assert bag.metadata['hsv_run']['engine'] == 'processes'
         assert bag.metadata['hsv_run']['scenario'] == 'test'
         assert parameters_from_metadata(bag.metadata)['uncertainty_case'] == 'plus40'
@@ -130,9 +139,11 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
     """With a recorder in process the run takes its samples from it: no collector node, one delivery
     per sample; one subscription of /clock in all (the recorder's); the file is logged on sim time."""
     from rclpy.parameter import Parameter
+    from test_recording_complete import assert_recording_equals, recorded_stamps
 
     from hsv_recorder_node.node import RecorderNode
     from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.messages import JointStateCodec
     from hsv_sil.collector import COLLECTOR
     from hsv_sil.inproc import run_inproc
 
@@ -152,11 +163,13 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
     assert 'hsv_recorder_node' in graph['nodes'] and COLLECTOR not in graph['nodes']
     assert graph['clock_subscribers'] == 1  # the recorder's; its sim-time clock follows what it records
     assert 0 < record.meta['stepping_time'] < record.meta['wall_time']
+    assert_recording_equals(path, simulate(values))  # each stamp once (a state re-sent: twice, the same)
     with BagReader(path) as bag:
         states = list(bag.messages([signals.TOPIC_STATE]))
-        assert {t: i.count for t, i in bag.topics.items() if t != signals.TOPIC_SETPOINT} == dict.fromkeys(
-            (signals.TOPIC_CLOCK, *RECORDED), 100)
-    assert [m.log_time_ns for m in states] == [k * 10_000_000 for k in range(100)]
+        assert recorded_stamps(path)[signals.TOPIC_CLOCK] == {k * 10_000_000 for k in range(100)}
+    # log time is the sim time of the last /clock: a state's own stamp (a re-sent state's too)
+    assert all(m.log_time_ns == JointStateCodec().decode(m.data)[0] for m in states)
+    assert sorted({m.log_time_ns for m in states}) == [k * 10_000_000 for k in range(100)]
 
 
 def test_without_a_recorder_the_run_subscribes_itself(ros_domain_id: int) -> None:
