@@ -304,6 +304,19 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
     return where + (getattr(exc, 'problem', None) or ' '.join(str(exc).split()))
 
 
+def read_yaml(path: str | Path) -> Any:
+    """The contents of a YAML file (``None`` for an empty one).
+
+    :raises ConfigError: ``<path>: cannot read: <why>`` or ``<path>: not valid YAML: line L, column C: <what>``.
+    """
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: not valid YAML: {_yaml_problem(exc)}') from None
+
+
 def load_sections(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameter YAML file into validated values per hsv section (``/**`` and the nodes).
 
@@ -313,12 +326,7 @@ def load_sections(path: str | Path) -> dict[str, dict[str, Any]]:
     :raises ConfigError: unreadable file, bad YAML, wrong layout or bad value, with the file and key.
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f'{path}: cannot read: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {_yaml_problem(exc)}') from None
+    data = read_yaml(path)
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -30,7 +30,7 @@ import numpy as np
 import yaml
 
 from hsv_ros import parameters
-from hsv_ros.parameters import ConfigError
+from hsv_ros.parameters import ConfigError, read_yaml
 
 SAMPLING = ('lhs', 'uniform')
 _RANGE = re.compile(r'^([A-Za-z_]+?)(\d+)-(?:\1)?(\d+)$')
@@ -281,12 +281,7 @@ def _bounds(name: str, value: Any, where: str) -> tuple[float, float]:
 def load_spec(path: str | Path) -> CampaignSpec:
     """Read a campaign YAML file. :raises ConfigError: unreadable, not YAML, or a bad spec."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f'{path}: cannot read: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {str(exc).splitlines()[0]}') from None
+    data = read_yaml(path)
     spec = CampaignSpec.from_mapping(data or {}, str(path))
     if spec.params is not None and not Path(spec.params).is_absolute():
         relative = path.parent / spec.params
