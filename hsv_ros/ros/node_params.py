@@ -19,11 +19,9 @@ import signal
 import sys
 import weakref
 from collections.abc import Callable, Iterable
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import rclpy
-import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -66,10 +64,7 @@ def _arguments(kwargs: dict[str, Any]) -> command_line.RosArguments:
 
 def _file_sections(path: str, node: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(/**, node)`` parameters of a parameter file, as written (rcl has read it already)."""
-    try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f'{path}: {exc}') from None
+    data = parameters.read_yaml(path) or {}
 
     def section(name: str) -> dict[str, Any]:
         body = data.get(name) if isinstance(data, dict) else None
