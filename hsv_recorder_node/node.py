@@ -48,11 +48,9 @@ import time
 from collections.abc import Callable, Iterable
 from datetime import UTC, datetime
 from functools import partial
-from pathlib import Path
 from typing import Any, cast
 
 import rclpy
-import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.srv import GetParameters
 from rclpy.client import Client
@@ -65,7 +63,7 @@ from rclpy.task import Future
 from rclpy.time import Time
 
 from hsv_ros import signals
-from hsv_ros.parameters import NODES, Config, ConfigError, specs_for
+from hsv_ros.parameters import NODES, Config, ConfigError, read_yaml, specs_for
 from hsv_ros.ros import graph
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.inputs import LOG_THROTTLE, MAX_MESSAGE_BYTES
@@ -88,9 +86,9 @@ def _metadata_records(path: str) -> dict[str, dict[str, str]]:
     :raises ConfigError: unreadable file or another layout, naming the file.
     """
     try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f'{NODE_NAME}: metadata file {path}: {exc}') from None
+        data = read_yaml(path)
+    except ConfigError as exc:
+        raise ConfigError(f'{NODE_NAME}: metadata file {exc}') from None
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
         raise ConfigError(f'{NODE_NAME}: metadata file {path}: expected {{record name: {{key: value}}}}')
     return {str(name): {str(k): str(v) for k, v in record.items()} for name, record in data.items()}
