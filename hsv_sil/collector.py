@@ -17,6 +17,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
+from hsv_ros.control.registry import controller_class
 from hsv_ros.envelope import is_departure
 from hsv_ros.parameters import Config
 from hsv_ros.ros import topics
@@ -81,6 +82,12 @@ class Collector:
         self._polled: list[tuple[Any, Callable[[bytes], None]]] = []
         self.first_state_at: float | None = None
         self.last_state_at: float | None = None
+
+    @classmethod
+    def for_run(cls, p: Config, progress: Progress | None = None) -> Collector:
+        """The collector of a run of ``p``: its controller's internals, ``progress`` every 1 % of the steps."""
+        return cls(p.control_period_ns, controller_class(p.controller).INTERNALS, progress=progress,
+                   every=p.step_count // 100)
 
     def sinks(self) -> dict[str, Callable[[bytes], None]]:
         """One callable per recorded topic that takes a sample's bytes."""
@@ -187,17 +194,19 @@ def _unused(_data: bytes) -> None:
     """Callback of a polled subscription: never called."""
 
 
-def drain(executor: Any, collector: Collector, final_ns: int | None, lockstep: bool = False) -> None:
-    """Let in-flight samples arrive: until complete, or nothing new for :data:`DRAIN_QUIET`.
+def drain(executor: Any, collector: Collector, p: Config, ran_to_end: bool) -> None:
+    """Let in-flight samples of a run of ``p`` arrive: until complete, or nothing new for :data:`DRAIN_QUIET`.
 
-    When a lock-step run published every state (``final_ns`` known), every answer exists
+    When a lock-step run published every state (``ran_to_end``), every answer exists
     and nothing new for a while is a busy machine, not the end: then wait up to
     :data:`DRAIN_FINAL` of quiet.
 
     :param executor: the run's executor, or ``None`` when the collector is polled.
+    :param ran_to_end: the plant published the state of :func:`final_state_ns`.
     """
+    final_ns = final_state_ns(p) if ran_to_end else None
     count, quiet_since = collector.received(), time.monotonic()
-    quiet = DRAIN_FINAL if lockstep and final_ns is not None else DRAIN_QUIET
+    quiet = DRAIN_FINAL if p.lockstep and ran_to_end else DRAIN_QUIET
 
     def done() -> bool:
         nonlocal count, quiet_since

@@ -15,7 +15,6 @@ from hsv_controller_node.node import ControllerNode
 from hsv_plant_node.node import PEERS, PlantNode
 from hsv_recorder_node.node import RecorderNode
 from hsv_reference_node.node import ReferenceNode
-from hsv_ros.control.registry import controller_class
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
@@ -28,7 +27,6 @@ from hsv_sil.collector import (
     Progress,
     SilError,
     drain,
-    final_state_ns,
     finish_record,
 )
 
@@ -66,8 +64,7 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
         nodes: list[Node] = []
         executor = None
         try:
-            collector = Collector(p.control_period_ns, controller_class(p.controller).INTERNALS, progress=progress,
-                                  every=p.step_count // 100)
+            collector = Collector.for_run(p, progress)
             rec = recorder(context) if recorder is not None else None
             if rec is not None:
                 nodes.append(rec)
@@ -105,7 +102,7 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             for node in suite:
                 node.finished.add_done_callback(lambda _f: stopped.done() or stopped.set_result(True))
             spin_until(executor, until=stopped, slice_s=POLL_PERIOD)
-            drain(executor, collector, final_state_ns(p) if plant.k >= plant.steps else None, p.lockstep)
+            drain(executor, collector, p, ran_to_end=plant.k >= plant.steps)
             aborted = next((node.abort_reason for node in suite if node.abort_reason), None)
             return finish_record(collector, 'inproc', p, context.get_domain_id(), started, aborted,
                                  free_run_stats=plant.free_run_stats, peer_changes=plant.peer_changes)

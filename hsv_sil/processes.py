@@ -21,7 +21,6 @@ from rclpy.node import Node
 
 import hsv_ros
 from hsv_ros import parameters
-from hsv_ros.control.registry import controller_class
 from hsv_ros.outcome import Outcome
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config
 from hsv_ros.ros.run_bag import run_metadata
@@ -35,7 +34,6 @@ from hsv_sil.collector import (
     Progress,
     SilError,
     drain,
-    final_state_ns,
     finish_record,
 )
 
@@ -109,8 +107,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
             return None
 
         try:
-            collector = Collector(p.control_period_ns, controller_class(p.controller).INTERNALS, progress=progress,
-                                  every=p.step_count // 100)
+            collector = Collector.for_run(p, progress)
             collector_node = Node(COLLECTOR, context=context)  # polled, not spun: this process sleeps
             collector.subscribe(collector_node, polled=True)
             start(REFERENCE, node_command(REFERENCE, params_file))
@@ -133,7 +130,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
             if failure():
                 raise SilError(failure())
             code = procs[PLANT].returncode
-            drain(None, collector, final_state_ns(p) if code == 0 else None, p.lockstep)
+            drain(None, collector, p, ran_to_end=code == 0)
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
             outcome = Outcome.read(outcome_file)
             if outcome is None or outcome.exit_code != code:
