@@ -362,6 +362,16 @@ def load_file(path: str | Path) -> dict[str, Any]:
     return {k: v for values in load_sections(path).values() for k, v in values.items()}
 
 
+def value_text(value: Any) -> str:
+    """A parameter value as the text ROS reads back as that value (``-p name:=text``, a metadata record).
+
+    Floats keep every digit (``repr``), booleans are ``true``/``false``.
+    """
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return repr(value) if isinstance(value, float) else str(value)
+
+
 def ros_parameter_file(config: Config) -> dict[str, Any]:
     """A configuration laid out as a ROS 2 parameter file mapping."""
     out: dict[str, Any] = {}

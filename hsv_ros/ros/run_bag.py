@@ -20,7 +20,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
-from hsv_ros.parameters import NODES, SPEC_BY_NAME, Config, specs_for
+from hsv_ros.parameters import NODES, SPEC_BY_NAME, Config, specs_for, value_text
 from hsv_ros.ros.bag import HSV_ROS_VERSION, BagError, BagMessage, BagReader, BagWriter
 from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import clock, joint_state, seconds_to_ns, stamp_ns
@@ -132,12 +132,6 @@ def git_revision() -> str:
     return out[1]
 
 
-def _format(value: Any) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    return repr(value) if isinstance(value, float) else str(value)
-
-
 def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str) -> dict[str, dict[str, str]]:
     """The metadata records a run file carries: ``hsv_run`` (how) and ``hsv_parameters`` (with what).
 
@@ -154,7 +148,7 @@ def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str)
         'hsv_ros_version': HSV_ROS_VERSION,
         'git_revision': git_revision(),
     }
-    parameters = {f'{node}.{spec.name}': _format(getattr(config, spec.name)) for node in NODES
+    parameters = {f'{node}.{spec.name}': value_text(getattr(config, spec.name)) for node in NODES
                   for spec in specs_for(node)}
     return {RUN_RECORD: run, PARAMETERS_RECORD: parameters}
 

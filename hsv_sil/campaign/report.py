@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from hsv_ros.parameters import value_text
 from hsv_sil.campaign.spec import CampaignSpec, Run
 
 #: Metrics quoted as percentiles in report.md.
@@ -68,14 +69,8 @@ def reproduce_command(spec: CampaignSpec, run: Run, base: dict[str, Any]) -> str
         words += ['--params', spec.params]
     for name, value in {**spec.set, **run.varied}.items():
         if name != 'duration':
-            words += ['-p', f'{name}:={_text(value)}']
+            words += ['-p', f'{name}:={value_text(value)}']
     return shlex.join(words + ['--out', f'runs/campaign-run-{run.index}'])
-
-
-def _text(value: Any) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    return repr(value) if isinstance(value, float) else str(value)
 
 
 def write_json(path: Path, document: dict[str, Any]) -> None:
