@@ -89,15 +89,9 @@ class Harness:
 
     def send(self, topic: str, ns: int, names: Sequence[str], values: Sequence[float], qos: Any = None) -> None:
         """Publish a JointState (any names and values, even inconsistent ones) stamped ``ns``."""
-        from sensor_msgs.msg import JointState
+        from hsv_ros.ros.messages import joint_state
 
-        from hsv_ros.ros.messages import stamp
-
-        msg = JointState()
-        msg.header.stamp = stamp(ns)
-        msg.name = list(names)
-        msg.position = [float(v) for v in values]
-        self.publisher(topic, qos=qos).publish(msg)
+        self.publisher(topic, qos=qos).publish(joint_state(ns, names, values))
 
     def spin_until(self, condition: Callable[[], bool], timeout: float = 5.0) -> bool:
         """Spin until ``condition()`` or ``timeout`` s; return whether it came true."""
