@@ -56,7 +56,7 @@ def fig1(runs: dict[str, RunRecord], path: Path) -> Path:
         a.set_xlabel('t (s)')
     ax[0, 0].legend(fontsize=8)
     fig.suptitle('Fig. 1: response to the altitude and velocity command')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig2(runs: dict[str, RunRecord], path: Path) -> Path:
@@ -79,7 +79,7 @@ def fig2(runs: dict[str, RunRecord], path: Path) -> Path:
         ax[0, j].set_title(f'{chr(ord("a") + j)}) {case}')
         ax[-1, j].set_xlabel('t (s)')
     fig.suptitle('Fig. 2: tracking of FPA, pitch angle and pitch rate')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig3(runs: dict[str, RunRecord], path: Path) -> Path:
@@ -102,13 +102,14 @@ def fig3(runs: dict[str, RunRecord], path: Path) -> Path:
     ax[0].legend(fontsize=8)
     ax[0].set_title('limits dotted')
     fig.suptitle('Fig. 3: control inputs')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig: Any, path: Path) -> Path:
+def save_figure(fig: Any, path: Path, dpi: int = DPI) -> Path:
+    """Lay ``fig`` out, write it to ``path`` (its folder made) and close it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 

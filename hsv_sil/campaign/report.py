@@ -138,6 +138,8 @@ def figures(table: list[dict[str, Any]], varied: list[str], out: Path) -> list[P
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
+    from hsv_ros.plots import save_figure
     paths = []
     done = [r for r in table if r['outcome'] != 'diverged']
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -147,10 +149,7 @@ def figures(table: list[dict[str, Any]], varied: list[str], out: Path) -> list[P
         ax.set_xlabel(f'{name} ({unit})')
         ax.set_ylabel('runs')
     fig.suptitle(f'Peak tracking errors of the {len(done)} runs that completed ({len(table) - len(done)} diverged)')
-    fig.tight_layout()
-    paths.append(out / 'peak_errors.png')
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / 'peak_errors.png', dpi=110))
     if len(varied) >= 2:
         x_name, y_name = varied[:2]
         points: dict[tuple[float, float], list[dict[str, Any]]] = {}
@@ -169,8 +168,5 @@ def figures(table: list[dict[str, Any]], varied: list[str], out: Path) -> list[P
         ax.set_ylabel(y_name)
         per = len(table) // max(1, len(points))
         ax.set_title(f'Outcome over {x_name} and {y_name} ({per} run(s) a point)')
-        fig.tight_layout()
-        paths.append(out / 'map.png')
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(save_figure(fig, out / 'map.png', dpi=110))
     return paths
