@@ -226,7 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='hsv', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
 
-    sil = sub.add_parser('sil', help='fly a scenario (direct engine or the ROS 2 node suite) and report metrics')
+    sil = sub.add_parser('sil', help='fly a scenario (direct engine or the ROS 2 node suite) and report metrics',
+                         epilog='exit codes: 0 every case flown to the end, converged or not (the conv column '
+                                'and metrics.json say which converged); 1 a case that did not complete (diverged, '
+                                'aborted) or a run that failed; 2 bad input')
     sil.add_argument('--scenario', default='paper', choices=sorted(SCENARIOS), help='scenario (default: paper)')
     sil.add_argument('--engine', default='inproc', choices=ENGINES,
                      help='inproc: nodes in one process; processes: one process per node; direct: no ROS')
