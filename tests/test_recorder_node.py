@@ -52,10 +52,10 @@ def recorded_states(path: Path) -> list[tuple[int, list[float]]]:
     return out
 
 
-def recorder(context: Context, path: Path) -> RecorderNode:
+def recorder(context: Context, path: Path, *more: Parameter) -> RecorderNode:
     return RecorderNode(context=context, parameter_overrides=[
         Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK]),
-        Parameter('parameter_wait', value=0.0)])  # no suite here: record at once
+        Parameter('parameter_wait', value=0.0), *more])  # no suite here: record at once
 
 
 def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> None:
@@ -132,9 +132,7 @@ def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context:
     from hsv_ros.ros.messages import clock
 
     path = tmp_path / 'sim.mcap'
-    rec = RecorderNode(context=ros_context, parameter_overrides=[
-        Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_CLOCK]),
-        Parameter('use_sim_time', value=True), Parameter('parameter_wait', value=0.0)])
+    rec = recorder(ros_context, path, Parameter('use_sim_time', value=True))
     source = rclpy.create_node('clock_source', context=ros_context)
     executor = EventsExecutor(context=ros_context)
     try:
