@@ -6,6 +6,8 @@ wrong result with exit 0). Runs are short (0.5 s simulated, in process).
 """
 from __future__ import annotations
 
+from typing import Any, cast
+
 import pytest
 from intruder import NAME, Intruder, factory
 from test_sil_runs import assert_bitwise_equal
@@ -115,7 +117,11 @@ def test_rclpy_says_not_who_sent_a_message(ros_context) -> None:
 
     node = Node(NAME, context=ros_context)
     infos: list[dict] = []
-    node.create_subscription(JointState, signals.TOPIC_STATE, lambda _msg, info: infos.append(info), topics.RELIABLE)
+    def with_info(_msg: JointState, info: dict) -> None:
+        infos.append(info)
+
+    # rclpy's type hints know one-argument callbacks only
+    node.create_subscription(JointState, signals.TOPIC_STATE, cast(Any, with_info), topics.RELIABLE)
     pub = node.create_publisher(JointState, signals.TOPIC_STATE, topics.RELIABLE)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
