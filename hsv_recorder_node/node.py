@@ -84,7 +84,7 @@ from hsv_ros.stamp_set import StampSet
 NODE_NAME = 'hsv_recorder_node'
 PARAMETERS = ('output', 'topics', 'compression', 'metadata', 'parameter_wait')  #: what the recorder declares
 READ_PERIOD = 0.1  #: s (steady clock) between looks for the suite's parameter services
-MATCH_PERIOD = 0.01  #: s (steady clock) between looks at its matches until it has said it is ready
+MATCH_PERIOD = 0.02  #: s (steady clock) between looks at its matches until it has said it is ready
 ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
 
 
