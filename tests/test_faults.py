@@ -245,8 +245,9 @@ def test_a_recorder_that_starts_last_records_t0_of_every_topic(ros_domain_id: in
 
 
 def test_a_plant_whose_recorder_never_says_ready_stops_before_its_first_step(harness) -> None:
-    """A node named like the recorder subscribes to the state and has a READY publisher, but never says it
-    matched: after peer_wait_timeout the plant ends the run unstepped, exit 1, with the reason in one line."""
+    """A node named like the recorder subscribes to the state and publishes on READY, but never says it
+    matched (only garbage): after peer_wait_timeout the plant ends the run unstepped, exit 1, with the
+    reason in one line."""
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
@@ -263,9 +264,11 @@ def test_a_plant_whose_recorder_never_says_ready_stops_before_its_first_step(har
     harness.add(ControllerNode(context=context))
     silent = harness.add(Node(NODE_NAME, context=context))
     silent.create_subscription(JointState, signals.TOPIC_STATE, lambda _m: None, topics.RELIABLE)
-    silent.create_publisher(String, topics.READY.name, topics.READY.qos)
+    garbage = silent.create_publisher(String, topics.READY.name, topics.READY.qos)
     plant = harness.add(PlantNode(context=context, peers=(*PEERS, NODE_NAME), state_subscribers=3,
                                   parameter_overrides=[Parameter('peer_wait_timeout', value=1.0)]))
+    for text in ('ready', f'{signals.TOPIC_STATE}', f'/hsv/elsewhere {"ab" * 16}', f'{signals.TOPIC_STATE} zz'):
+        garbage.publish(String(data=text))  # not a word of the recorder's: each refused (warning), none taken
     assert harness.spin_until(plant.finished.done, 10.0)
     assert plant.k == 0 and plant.exit_code() == 1
     reason = plant.abort_reason

@@ -175,12 +175,17 @@ def announced(text: str) -> dict[str, set[str]]:
     matches = {}
     for line in text.splitlines():
         topic, *gids = line.split() or ['']
-        if topic not in EXPECTED_PUBLISHER or not gids:
-            raise ValueError(f'{line[:80]!r} is not "<suite topic> <gid> ..."')
-        for gid in gids:
-            bytes.fromhex(gid)
+        if topic not in EXPECTED_PUBLISHER or not gids or not all(_is_hex(gid) for gid in gids):
+            raise ValueError(f'{line[:80]!r} is not "<suite topic> <hex gid> ..."')
         matches[topic] = set(gids)
     return matches
+
+
+def _is_hex(text: str) -> bool:
+    try:
+        return bool(bytes.fromhex(text))
+    except ValueError:
+        return False
 
 
 __all__ = ['EXPECTED_PUBLISHER', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Publisher', 'announced', 'announcement',
