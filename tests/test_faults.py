@@ -197,50 +197,77 @@ def test_the_plant_waits_for_the_recorder_by_name_whatever_else_subscribes(harne
     assert stamps == [k * PERIOD for k in range(10)]
 
 
-def test_a_recorder_that_starts_last_records_t0_of_every_topic(ros_domain_id: int, tmp_path) -> None:
-    """As processes, the recorder started last (a newcomer is discovered in up to ~3 s, its matches come one
-    by one): the plant steps once the recorder said it matched every suite publisher, so the file holds
-    t = 0 of every topic and says 0 missing (counted from t = 0), read back by an independent reader."""
+def test_a_recorder_that_cannot_match_the_controller_yet_holds_the_run(ros_context, ros_domain_id: int,
+                                                                       tmp_path) -> None:
+    """As processes: reference, controller and the plant (waiting for the recorder) are up and matched;
+    the controller is frozen (SIGSTOP) and the recorder starts, so it cannot discover the controller's
+    publishers while the plant sees everything else matched, its own endpoints included. The plant must
+    not step (before: it did, and the file lacked the first commands); once the controller resumes and
+    the recorder says it matched, the run goes, and the file, read back by an independent reader, holds
+    t = 0 of every topic and says 0 missing (counted from t = 0)."""
     import signal
 
     import yaml
-    from ros_fixtures import start_node, stop, wait_for
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from ros_fixtures import START_DEADLINE, start_node, stop, wait_for
+    from sensor_msgs.msg import JointState
     from test_recording_complete import recorded_stamps
 
     from hsv_recorder_node.node import NODE_NAME
     from hsv_ros import parameters
+    from hsv_ros.ros import topics
     from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.run_bag import run_metadata
+    from hsv_ros.ros.spin import spin_until
 
     steps = 30
-    params = tmp_path / 'params.yaml'
-    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(
-        {'duration': steps / 100.0, 'peer_wait_timeout': 60.0}))))
+    values = {'duration': steps / 100.0, 'peer_wait_timeout': 60.0}
+    params, meta = tmp_path / 'params.yaml', tmp_path / 'metadata.yaml'
+    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(values))))
+    meta.write_text(yaml.safe_dump(run_metadata(values, 'nodes', 'test')))  # so that it records at once
     args = ('--ros-args', '--params-file', str(params))
     log = {name: tmp_path / f'{name}.log' for name in ('ref', 'ctrl', 'plant', 'rec')}
     procs = [start_node('hsv_reference_node.node', ros_domain_id, *args, log=log['ref']),
              start_node('hsv_controller_node.node', ros_domain_id, *args, log=log['ctrl']),
              start_node('hsv_plant_node.node', ros_domain_id, '--wait-for', NODE_NAME, *args, log=log['plant'])]
+    probe = Node('test_probe', context=ros_context)
+    states: list[JointState] = []
+    probe.create_subscription(JointState, signals.TOPIC_STATE, states.append, topics.RELIABLE)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(probe)
     output = tmp_path / 'late.mcap'
     try:
-        assert wait_for(lambda: 'flying' in log['plant'].read_text(), 60.0), log['plant'].read_text()
+        assert wait_for(lambda: 'flying' in log['plant'].read_text(), START_DEADLINE), log['plant'].read_text()
+        assert spin_until(executor, lambda: probe.count_subscribers(signals.TOPIC_STATE) >= 3
+                          and probe.count_publishers(signals.TOPIC_COMMAND) == 1, START_DEADLINE)
+        spin_until(executor, lambda: False, 1.0)  # the plant's graph is as full as the probe's
+        procs[1].send_signal(signal.SIGSTOP)
         procs.append(start_node('hsv_recorder_node.node', ros_domain_id, '--ros-args', '-p', f'output:={output}',
-                                '-p', 'use_sim_time:=true', log=log['rec']))
+                                '-p', f'metadata:={meta}', '-p', 'use_sim_time:=true', log=log['rec']))
+        assert spin_until(executor, lambda: NODE_NAME in probe.get_node_names(), START_DEADLINE)
+        spin_until(executor, lambda: False, 3.0)
+        assert not states, 'the plant stepped before the recorder matched the controller'
+        procs[1].send_signal(signal.SIGCONT)
         assert stop(procs[2], 90.0) == 0, log['plant'].read_text()
         procs[3].send_signal(signal.SIGINT)
         assert stop(procs[3]) == 0, log['rec'].read_text()
     finally:
+        executor.shutdown()
+        probe.destroy_node()
         for proc in procs:
             if proc.poll() is None:
+                proc.send_signal(signal.SIGCONT)
                 proc.kill()
                 proc.wait()
     every = {k * PERIOD for k in range(steps)}
     stamps = recorded_stamps(output)
-    topics = (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
-              signals.TOPIC_INTERNALS)
-    assert {t: stamps.get(t) == every for t in topics} == dict.fromkeys(topics, True), stamps
+    topics_ = (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+               signals.TOPIC_INTERNALS)
+    assert {t: stamps.get(t) == every for t in topics_} == dict.fromkeys(topics_, True), stamps
     with BagReader(output) as bag:
         stats = bag.metadata['hsv_recording']
-    assert all(stats[t].endswith(f' {steps} stamps, 0 missing') for t in topics), stats
+    assert all(stats[t].endswith(f' {steps} stamps, 0 missing') for t in topics_), stats
     assert stats['complete'] == 'true', stats
 
 
