@@ -72,25 +72,22 @@ def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_paramet
     from rclpy.parameter import Parameter
 
     from hsv_controller_node.node import ControllerNode
-    from hsv_plant_node.node import PlantNode
+    from hsv_plant_node.node import PEERS, PlantNode
     from hsv_reference_node.node import ReferenceNode
+    from hsv_ros.parameters import RECORDER
 
     output = tmp_path / 'run.mcap'
     recorder = start_node('hsv_recorder_node.node', ros_domain_id, '--ros-args', '-p', f'output:={output}',
                           '-p', 'use_sim_time:=true', log=tmp_path / 'recorder.log')
     try:
-        reference = harness.add(ReferenceNode(context=harness.context))
-        controller = harness.add(ControllerNode(context=harness.context))
-        # Four state subscribers: the run starts when the probe subscribes too, once every suite
-        # publisher has matched the recorder (that the plant waits for the recorder on every topic
-        # is the start-up matching of the reliability issue; a loaded machine matched some late).
-        plant = harness.add(PlantNode(context=harness.context, state_subscribers=4, parameter_overrides=[
-            Parameter('duration', value=STEPS / 100.0), Parameter('peer_wait_timeout', value=30.0),
-            Parameter('uncertainty_case', value='minus40')]))
-        readers = {plant._clock_pub: 1, plant._state_pub: 3, reference._pub: 2, controller._cmd_pub: 2,
-                   controller._int_pub: 1}  # the recorder's included
-        assert harness.spin_until(lambda: all(p.get_subscription_count() >= n for p, n in readers.items()), 30.0), \
-            'the recorder did not match every topic'
+        harness.add(ReferenceNode(context=harness.context))
+        harness.add(ControllerNode(context=harness.context))
+        # Four state subscribers: the run starts when the probe subscribes too, once the recorder has said
+        # it matched every suite publisher (its parameters read first).
+        plant = harness.add(PlantNode(context=harness.context, state_subscribers=4, peers=(*PEERS, RECORDER),
+                                      parameter_overrides=[Parameter('duration', value=STEPS / 100.0),
+                                                           Parameter('peer_wait_timeout', value=30.0),
+                                                           Parameter('uncertainty_case', value='minus40')]))
         harness.listen(signals.TOPIC_STATE)
         assert harness.spin_until(lambda: plant.k > 0 or plant.finished.done(), 30.0), 'the run did not start'
         recorder.send_signal(signal.SIGSTOP)
