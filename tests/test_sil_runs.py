@@ -151,11 +151,9 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
     graph: Graph = {}
 
     def recorder(context) -> RecorderNode:
-        # Subscribing at once: the probe's state subscription would let the plant start before a
-        # recorder that first reads the suite's parameters has subscribed.
+        # It reads the suite's parameters first; the plant waits for its word that it matched.
         return RecorderNode(context=context, parameter_overrides=[
-            Parameter('output', value=str(path)), Parameter('use_sim_time', value=True),
-            Parameter('parameter_wait', value=0.0)])
+            Parameter('output', value=str(path)), Parameter('use_sim_time', value=True)])
 
     values = {'duration': 1.0, 'uncertainty_case': 'minus40'}
     record = run_inproc(values, domain_id=ros_domain_id, recorder=recorder, extra_nodes=[graph_probe(graph)])
@@ -166,6 +164,7 @@ def test_inproc_recording_feeds_the_run_and_equals_the_direct_engine(ros_domain_
     assert_recording_equals(path, simulate(values))  # each stamp once (a state re-sent: twice, the same)
     with BagReader(path) as bag:
         states = list(bag.messages([signals.TOPIC_STATE]))
+        assert bag.metadata['hsv_recording']['complete'] == 'true', bag.metadata['hsv_recording']
         assert recorded_stamps(path)[signals.TOPIC_CLOCK] == {k * 10_000_000 for k in range(100)}
     # log time is the sim time of the last /clock: a state's own stamp (a re-sent state's too)
     assert all(m.log_time_ns == JointStateCodec().decode(m.data)[0] for m in states)
