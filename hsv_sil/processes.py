@@ -70,8 +70,9 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
     published before its subscribers matched: reference and controller (and the
     recorder) start first, the plant once the collector has matched their publishers,
     and the plant waits for every state subscriber (reference, controller, collector,
-    recorder) before its first step. When the plant process has exited and its samples
-    are in, the others get SIGINT.
+    recorder), and for the recorder's word that it matched every suite publisher, before
+    its first step. When the plant process has exited and its samples are in, the
+    others get SIGINT.
 
     :param values: parameter values over the defaults, or a configuration (see :mod:`hsv_ros.parameters`).
     :param domain_id: ROS domain of the run (leased: :func:`~hsv_ros.ros.domain.lease`); default:
