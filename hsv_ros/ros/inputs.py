@@ -14,7 +14,9 @@ A sample goes through, in this order (each step costs about a microsecond):
    else publishes on the topic, and the node cannot tell which sample is the plant's,
    controller's or reference's own (a message does not say who sent it,
    :mod:`hsv_ros.ros.graph`). The node stops with a reason that names the topic, the
-   stamp and the topic's publishers (exit code 1).
+   stamp and the topic's publishers (exit code 1). So does a forged sample of the
+   stamp the plant publishes next (+1 period) that a node took before the plant's
+   own came: a plausible stamp, and nothing says it is not the plant's.
 
 A refused sample never reaches the core; the node keeps going on its last good input
 and says so in a throttled warning.
