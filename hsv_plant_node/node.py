@@ -98,7 +98,8 @@ class PlantNode(InputChecks, Node):
                  outcome: str | None = None, **kwargs: Any) -> None:
         """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step.
         :param peers: nodes that must subscribe to ``/hsv/state`` (by name) before the first step;
-            with :data:`~hsv_ros.parameters.CONTROLLER` among them, the command publisher must be that node.
+            with :data:`~hsv_ros.parameters.CONTROLLER` among them, the command publisher must be that node;
+            with :data:`~hsv_ros.parameters.RECORDER`, it must have said it matched (:meth:`_recorder_unmatched`).
         :param outcome: a file to write the run's :class:`~hsv_ros.outcome.Outcome` to when it is over.
         :param kwargs: passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
         :raises ConfigError: a bad parameter value.
