@@ -508,7 +508,8 @@ def main(args: list[str] | None = None) -> int:
                              f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
     parser.add_argument('--wait-for', action='append', default=[], metavar='NODE',
                         help=f'also wait for node NODE (e.g. {RECORDER}) to subscribe to /hsv/state before the '
-                             f'first step (repeatable; {", ".join(PEERS)} always)')
+                             f'first step; {RECORDER} must also say it matched every suite publisher on '
+                             f'{topics.READY.name} (repeatable; {", ".join(PEERS)} always)')
     parser.add_argument('--outcome', metavar='FILE',
                         help='write how the run ended (exit code, abort reason, steps) to FILE as JSON')
     options = parser.parse_args(command_line.program_args(argv)[1:])
