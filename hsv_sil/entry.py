@@ -9,25 +9,37 @@ Ctrl-C once it runs: 0 for a serving node, 130 for the plant (its run did not en
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 
 
 def _start(module: str, interrupted: int, name: str = '') -> int:
     """``main()`` of ``module``, or ``interrupted`` if a Ctrl-C came before ``main`` handles it.
 
-    That is while importing (where rclpy's C-extension loader turns a KeyboardInterrupt
-    into an ImportError "initialization failed") or before ``main`` installs its handler.
+    While importing, a Ctrl-C is only noted: raised as a KeyboardInterrupt it could be
+    lost inside an import (the program then ran on, deaf to it: 1 start in about 60
+    with a Ctrl-C 0.3-0.4 s after it, measured), or become rclpy's C-extension
+    loader's ImportError "initialization failed". Then until ``main`` installs its own
+    handler a Ctrl-C is a KeyboardInterrupt as usual.
 
     :param name: the program's name, to say ``<name>: interrupted`` (nodes say nothing).
     """
+    caught: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, _frame: caught.append(signum))
     try:
-        return importlib.import_module(module).main()
+        program = importlib.import_module(module)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        if caught:
+            raise KeyboardInterrupt
+        return program.main()
     except (KeyboardInterrupt, ImportError) as exc:
         if not _interrupted(exc):
             raise
         if name:
             print(f'{name}: interrupted', file=sys.stderr)
         return interrupted
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _interrupted(exc: BaseException | None) -> bool:
