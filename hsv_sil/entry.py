@@ -17,7 +17,7 @@ def _start(module: str, interrupted: int, name: str = '') -> int:
     """``main()`` of ``module``, or ``interrupted`` if a Ctrl-C came before ``main`` handles it.
 
     While importing, a Ctrl-C is only noted: raised as a KeyboardInterrupt it could be
-    lost inside an import (the program then ran on, deaf to it: 1 start in about 60
+    lost inside an import (the program then ran on, deaf to it: 6 starts in 240
     with a Ctrl-C 0.3-0.4 s after it, measured), or become rclpy's C-extension
     loader's ImportError "initialization failed". Then until ``main`` installs its own
     handler a Ctrl-C is a KeyboardInterrupt as usual.
