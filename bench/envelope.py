@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from hsv_ros import components, metrics, parameters
+from hsv_ros.batch.engine import simulate_batch
 from hsv_ros.scenarios import PAPER_CASES
 from hsv_ros.simulation import simulate
 from hsv_ros.trim import trim
@@ -145,10 +146,9 @@ def feasibility(values: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def fly(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
+def _row(job: tuple[str, str, str, dict[str, Any]], m: dict[str, Any]) -> dict[str, Any]:
     grid, label, case, overrides = job
     values = {**BASE, **overrides, 'uncertainty_case': case}
-    m = metrics.compute(simulate(values), values)
     row = {'grid': grid, 'point': label, 'case': case, 'overrides': overrides, 'metrics': m,
            'violations': violations(grid, values, m)}
     if row['violations'] or saturated(m):
@@ -156,15 +156,30 @@ def fly(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
     return row
 
 
+def _values(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
+    return {**BASE, **job[3], 'uncertainty_case': job[2]}
+
+
+def fly(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
+    """One run with the direct engine."""
+    values = _values(job)
+    return _row(job, metrics.compute(simulate(values), values))
+
+
+def fly_batch(jobs: list[tuple[str, str, str, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Runs together with the batch engine (the same metrics as :func:`fly`, tests/test_batch*.py)."""
+    return [_row(job, run.metrics) for job, run in zip(jobs, simulate_batch([_values(j) for j in jobs]))]
+
+
 def _fmt(x: float, spec: str) -> str:
     return format(x, spec) if isinstance(x, (int, float)) and math.isfinite(x) else '-'
 
 
-def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float) -> str:
+def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float, engine: str) -> str:
     """The table of one grid: one line per run, the bounds it misses, and the feasibility numbers."""
     ok = sum(not r['violations'] for r in rows)
     lines = [f'# Grid {grid}: {ok} of {len(rows)} runs meet the bounds', '',
-             f'`{command}` ({wall:.0f} s wall time). Direct engine, shipped parameters '
+             f'`{command}` ({wall:.0f} s wall time). {engine.capitalize()} engine, shipped parameters '
              '(config/hsv_params.yaml, additions on). Errors against the references; `sat s` is the time '
              'beta / delta_e spent at a limit, `gov s` the time a governor was active. For a run with an '
              "actuator at a limit: `a max/min` is V' at full / minimum thrust at the start, target trim; "
@@ -218,6 +233,8 @@ def main() -> None:
     ap.add_argument('--case', action='append', choices=CASES, help='only these cases (default: all ten)')
     ap.add_argument('--only', help='only the points whose label contains this (then nothing is written)')
     ap.add_argument('--jobs', type=int, default=2)
+    ap.add_argument('--engine', choices=('batch', 'direct'), default='batch',
+                    help='batch: numpy arrays over runs, one batch per job (default); direct: one run at a time')
     ap.add_argument('--set', action='append', default=[], metavar='NAME:=VALUE',
                     help='override a parameter for every run (then nothing is written)')
     args = ap.parse_args()
@@ -233,7 +250,13 @@ def main() -> None:
         start = time.perf_counter()
         with get_context('fork').Pool(args.jobs) as pool:
             rows = []
-            for row in pool.imap(fly, jobs):
+            if args.engine == 'batch':  # one batch per job, rows back in grid order
+                parts = [jobs[i::args.jobs] for i in range(args.jobs)]
+                flown = pool.map(fly_batch, parts)
+                done = [flown[n % args.jobs][n // args.jobs] for n in range(len(jobs))]
+            else:
+                done = pool.imap(fly, jobs)
+            for row in done:
                 rows.append(row)
                 flag = 'ok ' if not row['violations'] else 'NO '
                 print(f'{grid} {flag} {row["point"]:44s} {row["case"]:22s} ' + '; '.join(row['violations']), flush=True)
@@ -244,8 +267,9 @@ def main() -> None:
             DOCS.mkdir(parents=True, exist_ok=True)
             (DOCS / f'{grid}.json').write_text(json.dumps(rows, indent=1, default=float) + '\n')
             command = ' '.join(['.venv/bin/python bench/envelope.py --grid', grid, '--jobs', str(args.jobs),
+                                *(['--engine', args.engine] if args.engine != 'batch' else []),
                                 *(f'--case {c}' for c in args.case or ())])
-            (DOCS / f'{grid}.md').write_text(markdown(grid, rows, command, wall))
+            (DOCS / f'{grid}.md').write_text(markdown(grid, rows, command, wall, args.engine))
             if grid in MAPS:
                 figure(grid, rows, DOCS.parent / 'figures' / f'envelope-{grid}.png')
 

@@ -48,6 +48,7 @@ hsv_reference_node:
     h_wn: 0.05                      # altitude prefilter, rad/s (0.1 made cases diverge)
     h_zeta: 0.9
     bumpless_start: true            # start from the vehicle's state (h_c' = V0 sin gamma0, gamma_c(0) = gamma0)
+    bumpless_wn: 0.07               # rad/s: the engagement transient that carries h_c'(0) away (critically damped)
     reference_governor: true        # prefilters wait for the vehicle while beta / delta_e sit at a limit
     governor_gain: 1.0              # 1/s, closed-loop reference model feedback while governed
     V_step: 100.0                   # m/s, relative to the initial velocity
@@ -67,4 +68,5 @@ hsv_controller_node:
     saturation_aware_adaptation: true  # no estimate pushes a saturated command further into its limit
     normalised_adaptation: true     # r_Q (q_ref / qbar)^2, r_gamma qbar / q_ref: the loops' time scales kept
     adaptation_q_ref: 132081.0      # Pa, the paper's initial condition (where r_Q and r_gamma were tuned)
+    adaptation_r_Q_factor: 2.0      # normalised_adaptation: r_Q x 2 at q_ref (off-trim starts; docs/envelope.md)
     command_filter_wn: 25.0         # theta_c command filter, rad/s

@@ -35,7 +35,8 @@ def reference_params(c: Config) -> ReferenceParams:
 def make_reference(c: Config, s0: PlantState | None = None) -> ReferenceGenerator:
     """Reference generator, started at the vehicle's first state ``s0`` when given (see :func:`start_reference`)."""
     options = ReferenceOptions(bumpless_start=c.addition('bumpless_start'), governor=c.addition('reference_governor'),
-                               governor_gain=c.governor_gain, limits=ActuatorLimits.from_config(c))
+                               governor_gain=c.governor_gain, bumpless_wn=c.bumpless_wn,
+                               limits=ActuatorLimits.from_config(c))
     gen = ReferenceGenerator(reference_params(c), c.control_period, options)
     if s0 is not None:
         start_reference(gen, c, s0)

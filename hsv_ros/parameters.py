@@ -177,6 +177,8 @@ class Config:
     h_zeta: float = _p(REFERENCE, 0.9, 'Altitude prefilter damping ratio.', positive=True)
     bumpless_start: bool = _p(REFERENCE, True,
         "Start the reference from the vehicle's state: h_c' = V0 sin(gamma0), gamma_c(0) = gamma0 (docs/design.md).")
+    bumpless_wn: float = _p(REFERENCE, 0.07, "Bumpless start: frequency of the engagement transient that carries "
+        "h_c'(0) = V0 sin(gamma0) away, critically damped (rad/s).", positive=True)
     reference_governor: bool = _p(REFERENCE, True,
         'While beta (delta_e) sits at a limit and the vehicle lags, the velocity (altitude) prefilter waits for it.')
     governor_gain: float = _p(REFERENCE, 1.0, 'Feedback of the governed (closed-loop) reference model (1/s).',
@@ -204,6 +206,8 @@ class Config:
         'r_gamma qbar / adaptation_q_ref (docs/design.md).')
     adaptation_q_ref: float = _p(CONTROLLER, 132081.0,
         "Dynamic pressure at which r_Q and r_gamma were tuned (Pa): the paper's initial condition.", positive=True)
+    adaptation_r_Q_factor: float = _p(CONTROLLER, 2.0, 'With normalised_adaptation: r_Q times this at '
+        'adaptation_q_ref, the pitch-rate adaptation the off-trim starts need (docs/envelope.md).', positive=True)
     command_filter_wn: float = _p(CONTROLLER, 25.0, 'Bandwidth of the third-order command filter on theta_c (rad/s).',
         positive=True)
 

@@ -19,7 +19,15 @@ Two additions to the paper, each off in :class:`ReferenceOptions` by default
   ``h_c(0) = h0``, ``h_c'(0) = V0 sin(gamma0)`` and ``I(0) = -tan(gamma0) / k_i``, so
   that (3) gives ``gamma_c(0) = gamma0`` and ``gamma_c'(0) = 0``: engaging in
   non-level flight is no step in ``gamma_c``. ``V_c(0) = V0``; ``V_c'(0) = 0``
-  because ``V'`` needs the (unknown) aerodynamics.
+  because ``V'`` needs the (unknown) aerodynamics. The initial climb rate is not
+  handed to the altitude prefilter (its slow mode, ``zeta wn = 0.045`` 1/s, would
+  still hold 0.24 m of a 46 m/s start at 200 s) but to an engagement transient of
+  its own, ``h_c = h_f + e`` with ``e'' = -2 w e' - w^2 e``, ``e(0) = 0``,
+  ``e'(0) = V0 sin(gamma0)`` (critically damped at ``w = bumpless_wn``): the
+  bumpless-transfer idea of a mismatch at engagement that decays on its own
+  time scale, not the command's (Graebe and Ahlen, "Dynamic transfer among
+  alternative controllers and its relation to antiwindup controller design",
+  IEEE TCST 4(1), 1996). The prefilter starts at rest at ``h0`` as in the paper.
 - reference governor (:mod:`hsv_ros.governor`): while the engine (elevator) sits
   at a limit and the vehicle lags the velocity (altitude) reference in the
   direction the limit forbids, that prefilter waits for the vehicle, and the
@@ -30,7 +38,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from hsv_ros.actuators import ActuatorLimits
+from hsv_ros.filters import second_order
 from hsv_ros.governor import GovernedPrefilter
 from hsv_ros.parameters import require_positive
 from hsv_ros.plant import PlantState
@@ -58,6 +69,7 @@ class ReferenceOptions:
     bumpless_start: bool = False
     governor: bool = False
     governor_gain: float = 1.0  #: CRM feedback l while governed, 1/s
+    bumpless_wn: float = 0.07  #: engagement transient's frequency (critically damped), rad/s
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
 
 
@@ -85,6 +97,7 @@ class ReferenceGenerator:
         self.dt = dt
         self.V_filter = GovernedPrefilter(params.V_wn, params.V_zeta, options.governor_gain, dt)
         self.h_filter = GovernedPrefilter(params.h_wn, params.h_zeta, options.governor_gain, dt)
+        self.engagement = second_order(options.bumpless_wn, 1.0, dt)  #: ``[e, e']``, zero-input
         self.V_cmd = 0.0
         self.h_cmd = 0.0
         self.integral = 0.0
@@ -93,11 +106,13 @@ class ReferenceGenerator:
         """Start at the vehicle's state ``s0``; targets equal to its ``V``, ``h``.
 
         The paper's start: prefilters at rest at ``V0``, ``h0`` and ``I = 0``. With
-        ``bumpless_start``: ``h_c' = V0 sin(gamma0)`` and ``I = -tan(gamma0) / k_i``.
+        ``bumpless_start``: the engagement transient at ``[0, V0 sin(gamma0)]`` (so
+        ``h_c' = V0 sin(gamma0)``) and ``I = -tan(gamma0) / k_i``.
         """
         bumpless = self.options.bumpless_start
         self.V_filter.reset(s0.V)
-        self.h_filter.reset(s0.h, s0.V * math.sin(s0.gamma) if bumpless else 0.0)
+        self.h_filter.reset(s0.h)
+        self.engagement.x = np.array([0.0, s0.V * math.sin(s0.gamma) if bumpless else 0.0])
         self.V_cmd, self.h_cmd = s0.V, s0.h
         self.integral = -math.tan(s0.gamma) / self.params.k_i if bumpless else 0.0
 
@@ -111,7 +126,7 @@ class ReferenceGenerator:
             return False, False
         engine, elevator = self.options.limits.saturation(state.delta_e, state.beta)
         V_lag = self.V_filter.filter.x[0] - state.V
-        h_lag = self.h_filter.filter.x[0] - state.h
+        h_lag = self.h_filter.filter.x[0] + self.engagement.x[0] - state.h
         return engine * V_lag > 0.0, elevator * h_lag > 0.0
 
     def step(self, state: PlantState) -> Reference:
@@ -119,7 +134,9 @@ class ReferenceGenerator:
         p = self.params
         V_gov, h_gov = self._governed(state)
         V_c, V_c_dot = self.V_filter.output(state.V, V_gov)
-        h_c, h_c_dot = self.h_filter.output(state.h, h_gov)
+        e, e_dot = (float(v) for v in self.engagement.x)
+        h_f, h_f_dot = self.h_filter.output(state.h - e, h_gov)  # the prefilter waits for h less e
+        h_c, h_c_dot = h_f + e, h_f_dot + e_dot
         e_h = state.h - h_c
         e_h_dot = state.V * math.sin(state.gamma) - h_c_dot
         s = p.k_h * e_h + p.k_i * self.integral
@@ -129,5 +146,6 @@ class ReferenceGenerator:
         if not h_gov:
             self.integral += self.dt * e_h
         self.V_filter.advance(self.V_cmd, state.V, V_gov)
-        self.h_filter.advance(self.h_cmd, state.h, h_gov)
+        self.h_filter.advance(self.h_cmd, state.h - e, h_gov)
+        self.engagement.advance(0.0)
         return ref

@@ -147,8 +147,9 @@ def test_runs_the_paper_law_loses_now_converge(values: dict) -> None:
 
 
 def test_normalised_adaptation_schedules_r_on_the_dynamic_pressure() -> None:
-    """r_Q (q_ref / qbar)^2 and r_gamma qbar / q_ref: at the paper's start the tuned values, at h0 = 36 km
-    (qbar 0.71 of it) r_Q about twice and r_gamma 0.71 times."""
+    """r_Q f (q_ref / qbar)^2, r_gamma qbar / q_ref and k_gamma qbar / q_ref: at the paper's start r_Q f
+    (f = adaptation_r_Q_factor) and the tuned r_gamma, k_gamma; at h0 = 36 km (qbar 0.71 of it) r_Q f about
+    twice, r_gamma and k_gamma 0.71 times."""
     for h0 in (33528.0, 36000.0):
         ratio = math.exp(-(h0 - 33528.0) / 7315.2)  # qbar / q_ref at the same speed
         values = {'h0': h0}
@@ -156,8 +157,10 @@ def test_normalised_adaptation_schedules_r_on_the_dynamic_pressure() -> None:
         assert isinstance(controller, IIController)
         s0 = components.make_plant(Config.of(values)).output()
         controller.step(s0, components.make_reference(Config.of(values), s0).step(s0))
-        assert controller.pitch_rate.r == pytest.approx(Config().r_Q / ratio**2, rel=1e-4)
-        assert controller.fpa.r == pytest.approx(Config().r_gamma * ratio, rel=1e-4)
+        c = Config()
+        assert controller.pitch_rate.r == pytest.approx(c.r_Q * c.adaptation_r_Q_factor / ratio**2, rel=1e-4)
+        assert controller.fpa.r == pytest.approx(c.r_gamma * ratio, rel=1e-4)
+        assert controller.fpa.k == pytest.approx(c.k_gamma * ratio, rel=1e-4)
     literal = components.make_controller(Config(h0=36000.0, paper_literal=True))
     assert isinstance(literal, IIController) and literal.options.q_ref == 0.0
 

@@ -41,7 +41,7 @@ RUNS: list[dict[str, Any]] = [
     {'uncertainty_case': 'nominal', 'plant_substeps': 3, 'k_Q': 4.0, 'r_V': 1.0, 'lam': 25.0, 'h_wn': 0.08},
     {'uncertainty_case': 'random11', 'beta_max': 1.0, 'elevator_limit_deg': 15.0, 'V_wn': 0.2},
     {'uncertainty_case': 'nominal', 'beta_max': 0.3},  # beta at its limit: governor, saturation-aware adaptation
-    {'uncertainty_case': 'nominal', 'elevator_limit_deg': 2.0},  # delta_e at its limit
+    {'uncertainty_case': 'nominal', 'elevator_limit_deg': 0.5},  # delta_e at its limit
     {'uncertainty_case': 'nominal', 'envelope_alpha_deg': 1.0},  # leaves the envelope at 0.7 s
     {'uncertainty_case': 'minus40', 'envelope_h_max': 33000.0},  # outside from the start: no sample
 ]

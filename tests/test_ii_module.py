@@ -16,7 +16,9 @@ PAIRS = (('u_V', 'u_Vf'), ('u_gamma', 'u_gamma_f'), ('u_Q', 'u_Qf'))
 
 def _identity_errors(case='minus40'):
     """max |u - (u_f' + lambda u_f)| / max |u| per module along a 1 kHz closed-loop run."""
-    rec = simulate({'duration': 10.0, 'control_rate_hz': 1000.0, 'plant_substeps': 1, 'uncertainty_case': case})
+    # constant gains: with normalised_adaptation r and k vary with qbar, and (19), (34), (55) gain terms in r', k'
+    rec = simulate({'duration': 10.0, 'control_rate_hz': 1000.0, 'plant_substeps': 1, 'uncertainty_case': case,
+                    'normalised_adaptation': False})
     internals, dt = rec[signals.TOPIC_INTERNALS], 1e-3
     out = {}
     for u_name, uf_name in PAIRS:

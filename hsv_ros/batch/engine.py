@@ -37,9 +37,9 @@ IMPLEMENTED = frozenset({'controller', 'paper_literal',
     'beta_min', 'beta_max', 'envelope_alpha_deg', 'envelope_Q_deg_s', 'envelope_V_min', 'envelope_V_max',
     'envelope_h_min', 'envelope_h_max',
     'k_h', 'k_i', 'V_wn', 'V_zeta', 'h_wn', 'h_zeta', 'V_step', 'h_step',
-    'bumpless_start', 'reference_governor', 'governor_gain',
+    'bumpless_start', 'bumpless_wn', 'reference_governor', 'governor_gain',
     'lam', 'k_V', 'r_V', 'k_gamma', 'r_gamma', 'k_theta', 'k_Q', 'r_Q', 'command_filter_wn',
-    'saturation_aware_adaptation', 'normalised_adaptation', 'adaptation_q_ref'})
+    'saturation_aware_adaptation', 'normalised_adaptation', 'adaptation_q_ref', 'adaptation_r_Q_factor'})
 #: Parameters of the ROS nodes' stepping only: they do not change what a run computes.
 NOT_APPLICABLE = frozenset({'lockstep', 'real_time_factor', 'command_timeout', 'timeout_policy',
                             'max_held_commands', 'peer_change_policy', 'peer_wait_timeout'})

@@ -123,6 +123,7 @@ class BatchReference:
         self.any_governor = bool(self.governor.any())
         self.V_filter = BatchPrefilter([g.V_filter for g in generators])
         self.h_filter = BatchPrefilter([g.h_filter for g in generators])
+        self.engagement = BatchFilter([g.engagement for g in generators])
         self.V_cmd = _column(g.V_cmd for g in generators)
         self.h_cmd = _column(g.h_cmd for g in generators)
         self.integral = _column(g.integral for g in generators)
@@ -133,6 +134,7 @@ class BatchReference:
         self.any_governor = bool(self.governor.any())
         self.V_filter.take(keep)
         self.h_filter.take(keep)
+        self.engagement.take(keep)
 
     def _governed(self, s: np.ndarray, sides: Sides | None) -> tuple[np.ndarray | None, np.ndarray | None]:
         """``ReferenceGenerator._governed`` per run; ``None`` for a prefilter no run governs now."""
@@ -140,7 +142,7 @@ class BatchReference:
             return None, None
         engine, elevator = sides
         V_lag = self.V_filter.filter.x[0] - s[0]
-        h_lag = self.h_filter.filter.x[0] - s[1]
+        h_lag = self.h_filter.filter.x[0] + self.engagement.x[0] - s[1]
         V_gov = self.governor & (engine * V_lag > 0.0)
         h_gov = self.governor & (elevator * h_lag > 0.0)
         return (V_gov if V_gov.any() else None), (h_gov if h_gov.any() else None)
@@ -153,7 +155,9 @@ class BatchReference:
         V, h = s[0], s[1]
         V_gov, h_gov = self._governed(s, sides)
         V_c, V_c_dot = self.V_filter.output(V, V_gov)
-        h_c, h_c_dot = self.h_filter.output(h, h_gov)
+        e, e_dot = self.engagement.x
+        h_f, h_f_dot = self.h_filter.output(h - e, h_gov)
+        h_c, h_c_dot = h_f + e, h_f_dot + e_dot
         e_h = h - h_c
         e_h_dot = V * a.sin_g - h_c_dot
         sigma = self.k_h * e_h + self.k_i * self.integral
@@ -167,7 +171,8 @@ class BatchReference:
         advanced = self.integral + self.dt * e_h
         self.integral = advanced if h_gov is None else np.where(h_gov, self.integral, advanced)
         self.V_filter.advance(self.V_cmd, V, V_gov)
-        self.h_filter.advance(self.h_cmd, h, h_gov)
+        self.h_filter.advance(self.h_cmd, h - e, h_gov)
+        self.engagement.advance(np.zeros_like(V))
         return ref
 
 
@@ -232,6 +237,7 @@ class BatchController:
         self.q_ref = _column(c.options.q_ref for c in controllers)
         self.r_gamma = _column(c.params.r_gamma for c in controllers)
         self.r_Q = _column(c.params.r_Q for c in controllers)
+        self.r_Q_factor = _column(c.options.r_Q_factor for c in controllers)
         self.velocity = BatchModule([c.velocity for c in controllers])
         self.fpa = BatchModule([c.fpa for c in controllers])
         self.pitch_rate = BatchModule([c.pitch_rate for c in controllers])
@@ -243,7 +249,7 @@ class BatchController:
         self._flags()
 
     _PER_RUN = ('k_V', 'k_gamma', 'k_theta', 'k_Q', 'saturation_aware', 'normalised', 'q_ref', 'r_gamma', 'r_Q',
-                'lag_a', 'lag_b', 'theta_err_f')
+                'r_Q_factor', 'lag_a', 'lag_b', 'theta_err_f')
 
     def take(self, keep: np.ndarray) -> None:
         for name in self._PER_RUN:
@@ -288,11 +294,13 @@ class BatchController:
         u_V, u_Vf, V_err_f, P_V = self.velocity.step(V_err, phi_V, saturation=engine_side)
         beta_cmd = u_V / (qs_m * cos_a)
 
+        k_gamma = self.k_gamma
         if self.any_normalised:
             self.fpa.r = self._scheduled(self.r_gamma * qbar_s / (self.q_ref * c.S), self.r_gamma)
+            k_gamma = self.fpa.k = self._scheduled(self.k_gamma * qbar_s / (self.q_ref * c.S), self.k_gamma)
         gamma_err = gamma - gamma_c
         phi_gamma = (-(c.mu - V * V * r) * a.cos_g / (V * r * r) - gamma_c_dot
-                     + self.k_gamma * (gamma - gamma_c))[None]
+                     + k_gamma * (gamma - gamma_c))[None]
         u_g, u_gf, gamma_err_f, P_gamma = self.fpa.step(gamma_err, phi_gamma, saturation=elevator_side)
         theta_c = gamma + u_g * V / qs_m
 
@@ -313,7 +321,8 @@ class BatchController:
         phi_Q = np.array([m_a * alpha * alpha, m_a * alpha, m_a, m_q * alpha * alpha, m_q * alpha, m_q,
                           self.k_Q * Q_err - Q_c_dot + theta_err])
         if self.any_normalised:
-            self.pitch_rate.r = self._scheduled(self.r_Q * (self.q_ref * c.S / qbar_s) ** 2, self.r_Q)
+            self.pitch_rate.r = self._scheduled(self.r_Q * self.r_Q_factor * (self.q_ref * c.S / qbar_s) ** 2,
+                                                self.r_Q)
         u_Q, u_Qf, Q_err_f, P_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f, saturation=elevator_side)
         delta_e_cmd = u_Q * c.Iyy / (qbar_s * c.cbar)
 

@@ -103,12 +103,14 @@ class ControllerOptions:
     #: dynamic pressure (Pa) at which ``r_Q`` and ``r_gamma`` hold; ``r_Q (q_ref / qbar)^2`` and
     #: ``r_gamma qbar / q_ref`` elsewhere. 0: the paper (constant gains)
     q_ref: float = 0.0
+    r_Q_factor: float = 1.0  #: with ``q_ref``: ``r_Q`` times this at ``q_ref`` (the additions' tuning)
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
 
     @classmethod
     def from_config(cls, c: Config) -> ControllerOptions:
         return cls(saturation_aware=c.addition('saturation_aware_adaptation'),
                    q_ref=c.adaptation_q_ref if c.addition('normalised_adaptation') else 0.0,
+                   r_Q_factor=c.adaptation_r_Q_factor if c.addition('normalised_adaptation') else 1.0,
                    limits=ActuatorLimits.from_config(c))
 
 
@@ -208,10 +210,12 @@ class IIController:
         out_V = self.velocity.step(V_err, velocity_regressor(s, ref, p.k_V, c), saturation=engine)
         beta_cmd = out_V.u / (qs_m * cos_a)
 
+        k_gamma = p.k_gamma
         if self.options.q_ref:
             self.fpa.r = p.r_gamma * qbar_s / (self.options.q_ref * c.S)
+            k_gamma = self.fpa.k = p.k_gamma * qbar_s / (self.options.q_ref * c.S)
         gamma_err = s.gamma - ref.gamma_c
-        out_gamma = self.fpa.step(gamma_err, fpa_regressor(s, ref, p.k_gamma, c), saturation=elevator)
+        out_gamma = self.fpa.step(gamma_err, fpa_regressor(s, ref, k_gamma, c), saturation=elevator)
         theta_c = s.gamma + out_gamma.u * s.V / qs_m
 
         if not self.started:
@@ -228,7 +232,7 @@ class IIController:
         Q_err = s.Q - Q_c
         phi_Q = pitch_rate_regressor(s, Q_err, Q_c_dot, theta_err, p.k_Q, c)
         if self.options.q_ref:
-            self.pitch_rate.r = p.r_Q * (self.options.q_ref * c.S / qbar_s) ** 2
+            self.pitch_rate.r = p.r_Q * self.options.r_Q_factor * (self.options.q_ref * c.S / qbar_s) ** 2
         out_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f, saturation=elevator)
         delta_e_cmd = out_Q.u * c.Iyy / (qbar_s * c.cbar)
 
