@@ -36,10 +36,12 @@ from hsv_ros.trim import trim
 CASES = (*PAPER_CASES, *(f'random{i}' for i in range(5)))
 DOCS = Path(__file__).resolve().parents[1] / 'docs' / 'grids'
 BASE = parameters.load_file(parameters.default_params_file())
-MAP_GAMMA0 = (-0.03, -0.02, -0.01, 0.0, 0.01, 0.02, 0.03)
-MAP_V0 = (3500.0, 4000.0, 4500.0, 5000.0, 5500.0)
-MAP_V_STEP = (-400.0, -200.0, 0.0, 200.0, 400.0)
-MAP_H_STEP = (-4000.0, -2000.0, 0.0, 2000.0, 4000.0)
+MAP_GAMMA0 = tuple(round(-0.03 + 0.005 * i, 3) for i in range(13))
+MAP_V0 = tuple(3500.0 + 250.0 * i for i in range(9))
+MAP_V_STEP = tuple(-400.0 + 100.0 * i for i in range(9))
+MAP_H_STEP = tuple(-4000.0 + 1000.0 * i for i in range(9))
+#: The maps fly these cases unless --case says otherwise: the paper's, and its two hardest for the start.
+MAP_CASES = ('nominal', 'minus40', 'moment_low_lift_high')
 MAPS = {'map-start': ('gamma0', 'V0', 'gamma0 (rad), theta0 = gamma0', 'V0 (m/s)'),
         'map-steps': ('V_step', 'h_step', 'V_step (m/s)', 'h_step (m)')}
 G0 = 9.80665  #: m/s^2, only to express a climb as the acceleration it costs
@@ -245,7 +247,8 @@ def main() -> None:
     parameters.validate(overrides, '--set')
     write = not overrides and not args.only
     for grid in args.grid:
-        jobs = [(grid, label, case, {**ov, **overrides}) for label, ov in points(grid) for case in args.case or CASES
+        cases = args.case or (MAP_CASES if grid in MAPS else CASES)
+        jobs = [(grid, label, case, {**ov, **overrides}) for label, ov in points(grid) for case in cases
                 if not args.only or args.only in label]
         start = time.perf_counter()
         with get_context('fork').Pool(args.jobs) as pool:
@@ -255,7 +258,7 @@ def main() -> None:
                 flown = pool.map(fly_batch, parts)
                 done = [flown[n % args.jobs][n // args.jobs] for n in range(len(jobs))]
             else:
-                done = pool.imap(fly, jobs)
+                done = list(pool.imap(fly, jobs))
             for row in done:
                 rows.append(row)
                 flag = 'ok ' if not row['violations'] else 'NO '
