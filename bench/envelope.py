@@ -85,6 +85,9 @@ def violations(grid: str, values: dict[str, Any], m: dict[str, Any]) -> list[str
         bad.append(f'max |alpha| {m["max_abs_alpha_deg"]:.1f} deg > 10')
     if m['max_abs_Q_deg_s'] > 10.0:
         bad.append(f'max |Q| {m["max_abs_Q_deg_s"]:.1f} deg/s > 10')
+    for name in ('V', 'h'):  # issue 10, item 2: no overshoot beyond 5 % of the step, saturated or not
+        if not m[f'{name}_overshoot_pct'] <= 5.0:
+            bad.append(f'{name} overshoot {m[f"{name}_overshoot_pct"]:.1f} % > 5')
     if grid in MAPS:
         pass
     elif grid == 'G1':
@@ -187,8 +190,9 @@ def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float, e
              "actuator at a limit: `a max/min` is V' at full / minimum thrust at the start, target trim; "
              "`asked` the range of V_c' + g h_c'/V_c the paper's prefilter asks.", '',
              '| point | case | ok | peak dV | peak dh | max alpha | max Q | beta sat s | de sat s | gov s | '
-             'V 98 % s | h 98 % s | a max (start, target) | a min (start, target) | asked | misses |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+             'V 98 % s | h 98 % s | V over % | h over % | a max (start, target) | a min (start, target) | asked | '
+             'misses |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         m, f = r['metrics'], r.get('feasibility', {})
         a_max = f'{_fmt(f.get("accel_max_start"), ".2f")}, {_fmt(f.get("accel_max_target"), ".2f")}' if f else ''
@@ -199,7 +203,8 @@ def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float, e
             f'{_fmt(m["peak_abs_V_error"], ".2f")} | {_fmt(m["peak_abs_h_error"], ".1f")} | '
             f'{_fmt(m["max_abs_alpha_deg"], ".2f")} | {_fmt(m["max_abs_Q_deg_s"], ".2f")} | '
             f'{m["beta_saturated_s"]:.1f} | {m["delta_e_saturated_s"]:.1f} | {m["governor_active_s"]:.1f} | '
-            f'{_fmt(m["V_98pct_s"], ".0f")} | {_fmt(m["h_98pct_s"], ".0f")} | {a_max} | {a_min} | {asked} | '
+            f'{_fmt(m["V_98pct_s"], ".0f")} | {_fmt(m["h_98pct_s"], ".0f")} | '
+            f'{_fmt(m["V_overshoot_pct"], ".2f")} | {_fmt(m["h_overshoot_pct"], ".2f")} | {a_max} | {a_min} | {asked} | '
             f'{"; ".join(r["violations"])} |')
     return '\n'.join(lines) + '\n'
 

@@ -5,7 +5,9 @@ stamps. ``final_*`` is the maximum over the last ``final_window`` seconds.
 ``final_abs_*_cmd_error`` is against the raw targets ``V0 + V_step``, ``h0 + h_step``
 at the last sample: a reference that waited (a governor) cannot hide a vehicle
 that never arrived. ``V_98pct_s``/``h_98pct_s`` are the vehicle's times to 98 % of
-the step, ``V_c_98pct_s``/``h_c_98pct_s`` the reference's.
+the step, ``V_c_98pct_s``/``h_c_98pct_s`` the reference's. ``V_overshoot_pct``/``h_overshoot_pct``
+is how far the vehicle went beyond its target, in per cent of the step (0 for a zero step or
+none): the bound of issue 10 is 5 %.
 """
 from __future__ import annotations
 
@@ -93,18 +95,38 @@ def compute(record: RunRecord, values: Mapping[str, Any] | Config | None = None)
         'h_c_98pct_s': _settle_time(t, r['h_c'], p.h_step),
         'V_98pct_s': _settle_time(t, s['V'], p.V_step),
         'h_98pct_s': _settle_time(t, s['h'], p.h_step),
+        'V_overshoot_pct': overshoot_pct(float(np.max(s['V'] - V_cmd)) if len(t) else math.nan,
+                                         float(np.min(s['V'] - V_cmd)) if len(t) else math.nan, p.V_step),
+        'h_overshoot_pct': overshoot_pct(float(np.max(s['h'] - h_cmd)) if len(t) else math.nan,
+                                         float(np.min(s['h'] - h_cmd)) if len(t) else math.nan, p.h_step),
     }
     out['reason'] = record.meta.get('reason') or record.meta.get('aborted')
-    out['completed'] = bool(finite and len(t) >= expected and not record.meta.get('diverged')
-                            and not record.meta.get('aborted'))
-    out['tracking_converged'] = bool(  # against the references only: what the plant node can judge
-        out['completed'] and out['final_abs_V_error'] <= CONVERGED_V_ERROR
-        and out['final_abs_h_error'] <= CONVERGED_H_ERROR
-        and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG)
-    out['converged'] = bool(
-        out['tracking_converged'] and out['final_abs_V_cmd_error'] <= CONVERGED_V_CMD_ERROR
-        and out['final_abs_h_cmd_error'] <= CONVERGED_H_CMD_ERROR)
+    completed = bool(finite and len(t) >= expected and not record.meta.get('diverged')
+                     and not record.meta.get('aborted'))
+    out.update(verdict(out, completed))
     return out
+
+
+def overshoot_pct(above: float, below: float, step: float) -> float:
+    """How far beyond its target ``x_cmd`` the vehicle went, in per cent of ``step``.
+
+    :param above: ``max(x - x_cmd)`` over the run; ``below``: ``min(x - x_cmd)``.
+    """
+    if step == 0 or math.isnan(above):
+        return 0.0 if step == 0 else math.nan
+    beyond = above if step > 0 else -below
+    return max(0.0, beyond) / abs(step) * 100.0
+
+
+def verdict(m: Mapping[str, Any], completed: bool) -> dict[str, bool]:
+    """``completed``, ``tracking_converged`` (against the references only: what the plant node can
+    judge) and ``converged`` (also within ``CONVERGED_*_CMD_ERROR`` of the targets) of metrics ``m``."""
+    tracking = bool(completed and m['final_abs_V_error'] <= CONVERGED_V_ERROR
+                    and m['final_abs_h_error'] <= CONVERGED_H_ERROR
+                    and m['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG)
+    return {'completed': completed, 'tracking_converged': tracking,
+            'converged': bool(tracking and m['final_abs_V_cmd_error'] <= CONVERGED_V_CMD_ERROR
+                              and m['final_abs_h_cmd_error'] <= CONVERGED_H_CMD_ERROR)}
 
 
 def _settle_time(t: np.ndarray, ref: np.ndarray, step: float) -> float:

@@ -12,14 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from hsv_ros.metrics import (
-    CONVERGED_ALPHA_DEG,
-    CONVERGED_H_CMD_ERROR,
-    CONVERGED_H_ERROR,
-    CONVERGED_V_CMD_ERROR,
-    CONVERGED_V_ERROR,
-    FINAL_WINDOW,
-)
+from hsv_ros.metrics import FINAL_WINDOW, overshoot_pct, verdict
 from hsv_ros.parameters import Config
 
 #: Rows of the state and reference arrays the metrics read.
@@ -68,6 +61,8 @@ class OnlineMetrics:
         self.n_upper = np.zeros(n, dtype=np.int64)
         self.n_de_sat = np.zeros(n, dtype=np.int64)
         self.n_governed = np.zeros(n, dtype=np.int64)
+        self.above = np.full((2, n), -np.inf)  #: max of V - V_cmd, h - h_cmd
+        self.below_cmd = np.full((2, n), np.inf)  #: min of V - V_cmd, h - h_cmd
         self.last_V = np.full(n, np.nan)
         self.last_h = np.full(n, np.nan)
         self.first = np.zeros((4, n))  #: the settling signals at sample 0
@@ -82,6 +77,7 @@ class OnlineMetrics:
             setattr(self, name, getattr(self, name)[keep])
         self.ring = self.ring[..., keep]
         self.steps, self.first, self.below = self.steps[:, keep], self.first[:, keep], self.below[:, keep]
+        self.above, self.below_cmd = self.above[:, keep], self.below_cmd[:, keep]
 
     def add(self, k: int, s: np.ndarray, ref: np.ndarray) -> None:
         """Sample ``k`` of every run still flying: state rows ``s``, reference rows ``ref``."""
@@ -111,6 +107,9 @@ class OnlineMetrics:
         self.n_de_sat += np.abs(de) >= self.de_limit
         self.n_governed += ref[_V_GOVERNED:_H_GOVERNED + 1].any(axis=0)
         self.last_V, self.last_h = s[_V], s[_H]
+        beyond = np.array([s[_V] - self.V_cmd, s[_H] - self.h_cmd])
+        self.above = np.maximum(self.above, beyond)
+        self.below_cmd = np.minimum(self.below_cmd, beyond)
         with np.errstate(divide='ignore', invalid='ignore'):
             self.below = np.where((settling - self.first) / self.steps < 0.98, k, self.below)
 
@@ -171,13 +170,8 @@ class OnlineMetrics:
         }
         for row, name in enumerate(_SETTLING):
             out[name] = self._settle(int(self.below[row, i]), float(self.steps[row, i]), samples)
+        for k, name in enumerate(('V_overshoot_pct', 'h_overshoot_pct')):
+            out[name] = overshoot_pct(of(self.above[k, i]), of(self.below_cmd[k, i]), float(self.steps[k, i]))
         out['reason'] = reason
-        out['completed'] = bool(flown and samples >= self.expected and not diverged)
-        out['tracking_converged'] = bool(
-            out['completed'] and out['final_abs_V_error'] <= CONVERGED_V_ERROR
-            and out['final_abs_h_error'] <= CONVERGED_H_ERROR
-            and out['max_abs_alpha_deg'] <= CONVERGED_ALPHA_DEG)
-        out['converged'] = bool(
-            out['tracking_converged'] and out['final_abs_V_cmd_error'] <= CONVERGED_V_CMD_ERROR
-            and out['final_abs_h_cmd_error'] <= CONVERGED_H_CMD_ERROR)
+        out.update(verdict(out, bool(flown and samples >= self.expected and not diverged)))
         return out
