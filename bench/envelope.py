@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from hsv_ros import components, metrics, parameters
+from hsv_ros.batch.engine import simulate_batch
 from hsv_ros.scenarios import PAPER_CASES
 from hsv_ros.simulation import simulate
 from hsv_ros.trim import trim
@@ -35,10 +36,12 @@ from hsv_ros.trim import trim
 CASES = (*PAPER_CASES, *(f'random{i}' for i in range(5)))
 DOCS = Path(__file__).resolve().parents[1] / 'docs' / 'grids'
 BASE = parameters.load_file(parameters.default_params_file())
-MAP_GAMMA0 = (-0.03, -0.02, -0.01, 0.0, 0.01, 0.02, 0.03)
-MAP_V0 = (3500.0, 4000.0, 4500.0, 5000.0, 5500.0)
-MAP_V_STEP = (-400.0, -200.0, 0.0, 200.0, 400.0)
-MAP_H_STEP = (-4000.0, -2000.0, 0.0, 2000.0, 4000.0)
+MAP_GAMMA0 = tuple(round(-0.03 + 0.005 * i, 3) for i in range(13))
+MAP_V0 = tuple(3500.0 + 250.0 * i for i in range(9))
+MAP_V_STEP = tuple(-400.0 + 100.0 * i for i in range(9))
+MAP_H_STEP = tuple(-4000.0 + 1000.0 * i for i in range(9))
+#: The maps fly these cases unless --case says otherwise: the paper's, and its two hardest for the start.
+MAP_CASES = ('nominal', 'minus40', 'moment_low_lift_high')
 MAPS = {'map-start': ('gamma0', 'V0', 'gamma0 (rad), theta0 = gamma0', 'V0 (m/s)'),
         'map-steps': ('V_step', 'h_step', 'V_step (m/s)', 'h_step (m)')}
 G0 = 9.80665  #: m/s^2, only to express a climb as the acceleration it costs
@@ -82,6 +85,9 @@ def violations(grid: str, values: dict[str, Any], m: dict[str, Any]) -> list[str
         bad.append(f'max |alpha| {m["max_abs_alpha_deg"]:.1f} deg > 10')
     if m['max_abs_Q_deg_s'] > 10.0:
         bad.append(f'max |Q| {m["max_abs_Q_deg_s"]:.1f} deg/s > 10')
+    for name in ('V', 'h'):  # issue 10, item 2: no overshoot beyond 5 % of the step, saturated or not
+        if not m[f'{name}_overshoot_pct'] <= 5.0:
+            bad.append(f'{name} overshoot {m[f"{name}_overshoot_pct"]:.1f} % > 5')
     if grid in MAPS:
         pass
     elif grid == 'G1':
@@ -145,10 +151,9 @@ def feasibility(values: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def fly(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
+def _row(job: tuple[str, str, str, dict[str, Any]], m: dict[str, Any]) -> dict[str, Any]:
     grid, label, case, overrides = job
     values = {**BASE, **overrides, 'uncertainty_case': case}
-    m = metrics.compute(simulate(values), values)
     row = {'grid': grid, 'point': label, 'case': case, 'overrides': overrides, 'metrics': m,
            'violations': violations(grid, values, m)}
     if row['violations'] or saturated(m):
@@ -156,22 +161,38 @@ def fly(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
     return row
 
 
+def _values(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
+    return {**BASE, **job[3], 'uncertainty_case': job[2]}
+
+
+def fly(job: tuple[str, str, str, dict[str, Any]]) -> dict[str, Any]:
+    """One run with the direct engine."""
+    values = _values(job)
+    return _row(job, metrics.compute(simulate(values), values))
+
+
+def fly_batch(jobs: list[tuple[str, str, str, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Runs together with the batch engine (the same metrics as :func:`fly`, tests/test_batch*.py)."""
+    return [_row(job, run.metrics) for job, run in zip(jobs, simulate_batch([_values(j) for j in jobs]))]
+
+
 def _fmt(x: float, spec: str) -> str:
     return format(x, spec) if isinstance(x, (int, float)) and math.isfinite(x) else '-'
 
 
-def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float) -> str:
+def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float, engine: str) -> str:
     """The table of one grid: one line per run, the bounds it misses, and the feasibility numbers."""
     ok = sum(not r['violations'] for r in rows)
     lines = [f'# Grid {grid}: {ok} of {len(rows)} runs meet the bounds', '',
-             f'`{command}` ({wall:.0f} s wall time). Direct engine, shipped parameters '
+             f'`{command}` ({wall:.0f} s wall time). {engine.capitalize()} engine, shipped parameters '
              '(config/hsv_params.yaml, additions on). Errors against the references; `sat s` is the time '
              'beta / delta_e spent at a limit, `gov s` the time a governor was active. For a run with an '
              "actuator at a limit: `a max/min` is V' at full / minimum thrust at the start, target trim; "
              "`asked` the range of V_c' + g h_c'/V_c the paper's prefilter asks.", '',
              '| point | case | ok | peak dV | peak dh | max alpha | max Q | beta sat s | de sat s | gov s | '
-             'V 98 % s | h 98 % s | a max (start, target) | a min (start, target) | asked | misses |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+             'V 98 % s | h 98 % s | V over % | h over % | a max (start, target) | a min (start, target) | asked | '
+             'misses |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         m, f = r['metrics'], r.get('feasibility', {})
         a_max = f'{_fmt(f.get("accel_max_start"), ".2f")}, {_fmt(f.get("accel_max_target"), ".2f")}' if f else ''
@@ -182,7 +203,8 @@ def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float) -
             f'{_fmt(m["peak_abs_V_error"], ".2f")} | {_fmt(m["peak_abs_h_error"], ".1f")} | '
             f'{_fmt(m["max_abs_alpha_deg"], ".2f")} | {_fmt(m["max_abs_Q_deg_s"], ".2f")} | '
             f'{m["beta_saturated_s"]:.1f} | {m["delta_e_saturated_s"]:.1f} | {m["governor_active_s"]:.1f} | '
-            f'{_fmt(m["V_98pct_s"], ".0f")} | {_fmt(m["h_98pct_s"], ".0f")} | {a_max} | {a_min} | {asked} | '
+            f'{_fmt(m["V_98pct_s"], ".0f")} | {_fmt(m["h_98pct_s"], ".0f")} | '
+            f'{_fmt(m["V_overshoot_pct"], ".2f")} | {_fmt(m["h_overshoot_pct"], ".2f")} | {a_max} | {a_min} | {asked} | '
             f'{"; ".join(r["violations"])} |')
     return '\n'.join(lines) + '\n'
 
@@ -218,6 +240,8 @@ def main() -> None:
     ap.add_argument('--case', action='append', choices=CASES, help='only these cases (default: all ten)')
     ap.add_argument('--only', help='only the points whose label contains this (then nothing is written)')
     ap.add_argument('--jobs', type=int, default=2)
+    ap.add_argument('--engine', choices=('batch', 'direct'), default='batch',
+                    help='batch: numpy arrays over runs, one batch per job (default); direct: one run at a time')
     ap.add_argument('--set', action='append', default=[], metavar='NAME:=VALUE',
                     help='override a parameter for every run (then nothing is written)')
     args = ap.parse_args()
@@ -228,12 +252,19 @@ def main() -> None:
     parameters.validate(overrides, '--set')
     write = not overrides and not args.only
     for grid in args.grid:
-        jobs = [(grid, label, case, {**ov, **overrides}) for label, ov in points(grid) for case in args.case or CASES
+        cases = args.case or (MAP_CASES if grid in MAPS else CASES)
+        jobs = [(grid, label, case, {**ov, **overrides}) for label, ov in points(grid) for case in cases
                 if not args.only or args.only in label]
         start = time.perf_counter()
         with get_context('fork').Pool(args.jobs) as pool:
             rows = []
-            for row in pool.imap(fly, jobs):
+            if args.engine == 'batch':  # one batch per job, rows back in grid order
+                parts = [jobs[i::args.jobs] for i in range(args.jobs)]
+                flown = pool.map(fly_batch, parts)
+                done = [flown[n % args.jobs][n // args.jobs] for n in range(len(jobs))]
+            else:
+                done = list(pool.imap(fly, jobs))
+            for row in done:
                 rows.append(row)
                 flag = 'ok ' if not row['violations'] else 'NO '
                 print(f'{grid} {flag} {row["point"]:44s} {row["case"]:22s} ' + '; '.join(row['violations']), flush=True)
@@ -244,8 +275,9 @@ def main() -> None:
             DOCS.mkdir(parents=True, exist_ok=True)
             (DOCS / f'{grid}.json').write_text(json.dumps(rows, indent=1, default=float) + '\n')
             command = ' '.join(['.venv/bin/python bench/envelope.py --grid', grid, '--jobs', str(args.jobs),
+                                *(['--engine', args.engine] if args.engine != 'batch' else []),
                                 *(f'--case {c}' for c in args.case or ())])
-            (DOCS / f'{grid}.md').write_text(markdown(grid, rows, command, wall))
+            (DOCS / f'{grid}.md').write_text(markdown(grid, rows, command, wall, args.engine))
             if grid in MAPS:
                 figure(grid, rows, DOCS.parent / 'figures' / f'envelope-{grid}.png')
 
