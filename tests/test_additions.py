@@ -100,6 +100,24 @@ def test_bumpless_start_begins_at_the_vehicles_flight_path(gamma0: float) -> Non
     assert paper.gamma_c == 0.0 and paper.h_c_dot == 0.0  # the paper's start: a step of -gamma0 in gamma_c
 
 
+def test_the_engagement_transient_is_critically_damped_and_gone_by_200_s() -> None:
+    """h_c = h_f + e: the prefilter at rest at h0 (the paper's) and the initial climb rate in
+    e = v0 t exp(-w t), w = bumpless_wn; so h_c(t) - h_c(paper) is exactly e(t), and 46 m/s is gone
+    (< 1 cm) at 200 s, where the prefilter's own slow mode would still hold 0.24 m of it."""
+    gamma0, c = -0.01, Config(control_rate_hz=10.0)  # exact discretisation: any rate gives e(t)
+    s0, level = state(gamma=gamma0), state(gamma=0.0)
+    bumpless = components.make_reference(c, s0)
+    paper = components.make_reference(c, level)  # the same prefilter, no initial rate
+    v0, w = s0.V * math.sin(gamma0), c.bumpless_wn
+    for k in range(2001):
+        t = k * c.control_period
+        moved = state(t=t, gamma=0.0)  # any state: ungoverned (beta 0.2), so h_c is open loop
+        e = bumpless.step(moved).h_c - paper.step(moved).h_c
+        if k % 100 == 0:
+            assert e == pytest.approx(v0 * t * math.exp(-w * t), abs=1e-6), t
+    assert abs(e) < 0.01
+
+
 def test_saturated_update_does_not_push_the_command_further() -> None:
     """At the upper limit, the part of P_hat' that raises u is removed (the rest stays), and u is
     recovered with the update applied."""
@@ -130,7 +148,10 @@ def overshoot(record, step: float, name: str) -> float:
 
 @pytest.mark.parametrize('values', [
     pytest.param({'V_step': -100.0, 'h_step': -1000.0, 'uncertainty_case': 'minus40'}, id='reversed-steps'),
-    pytest.param({'gamma0': 0.01, 'theta0': 0.01 + 0.0312, 'Q0': 0.01}, id='off-trim-start'),
+    # G2's hardest point: descending at alpha 0; before the engagement transient and the doubled r_Q it
+    # tumbled (Q = 30 deg/s at 4.8 s) and ended 0.52 m short of h_cmd in the other cases
+    pytest.param({'gamma0': -0.01, 'theta0': -0.01, 'uncertainty_case': 'moment_low_lift_high'},
+                 id='descending-alpha-0-moment-low'),
 ])
 def test_runs_the_paper_law_loses_now_converge(values: dict) -> None:
     """A reversed step (beta at its lower limit for ~100 s) and an off-trim start: both lost by the
@@ -141,7 +162,8 @@ def test_runs_the_paper_law_loses_now_converge(values: dict) -> None:
     assert m['converged'] and m['max_abs_alpha_deg'] < 10.0 and m['max_abs_Q_deg_s'] < 10.0
     assert overshoot(record, values.get('V_step', 100.0), 'V') < 0.05
     assert overshoot(record, values.get('h_step', 1000.0), 'h') < 0.05
-    assert m['peak_abs_V_error'] < 2.0 and m['peak_abs_h_error'] < 30.0
+    assert m['V_overshoot_pct'] < 5.0 and m['h_overshoot_pct'] < 5.0
+    assert m['peak_abs_V_error'] < 2.0 and m['peak_abs_h_error'] < (50.0 if 'gamma0' in values else 30.0)  # G2, G1
     paper = {**values, 'paper_literal': True}
     assert not metrics.compute(simulate(paper), paper)['converged']
 
