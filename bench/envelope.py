@@ -204,7 +204,8 @@ def markdown(grid: str, rows: list[dict[str, Any]], command: str, wall: float, e
             f'{_fmt(m["max_abs_alpha_deg"], ".2f")} | {_fmt(m["max_abs_Q_deg_s"], ".2f")} | '
             f'{m["beta_saturated_s"]:.1f} | {m["delta_e_saturated_s"]:.1f} | {m["governor_active_s"]:.1f} | '
             f'{_fmt(m["V_98pct_s"], ".0f")} | {_fmt(m["h_98pct_s"], ".0f")} | '
-            f'{_fmt(m["V_overshoot_pct"], ".2f")} | {_fmt(m["h_overshoot_pct"], ".2f")} | {a_max} | {a_min} | {asked} | '
+            f'{_fmt(m["V_overshoot_pct"], ".2f")} | {_fmt(m["h_overshoot_pct"], ".2f")} | '
+            f'{a_max} | {a_min} | {asked} | '
             f'{"; ".join(r["violations"])} |')
     return '\n'.join(lines) + '\n'
 
@@ -228,7 +229,7 @@ def figure(grid: str, rows: list[dict[str, Any]], path: Path) -> None:
                    c='r', s=120, label='not converged')
         fig.colorbar(sc, ax=ax, label='peak |h - h_c| (m), converged runs')
         ax.set(title=case, xlabel=xlabel, ylabel=ylabel)
-        ax.legend(loc='lower right', fontsize=8)
+        ax.legend(loc='upper left', bbox_to_anchor=(0.0, -0.13), fontsize=8, frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

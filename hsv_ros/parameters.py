@@ -202,8 +202,8 @@ class Config:
     saturation_aware_adaptation: bool = _p(CONTROLLER, True,
         'While an actuator sits at a limit, no estimate moves the command further into it (docs/design.md).')
     normalised_adaptation: bool = _p(CONTROLLER, True,
-        'Adaptation gains scheduled on the dynamic pressure: r_Q (adaptation_q_ref / qbar)^2, '
-        'r_gamma qbar / adaptation_q_ref (docs/design.md).')
+        'Gains scheduled on the dynamic pressure qbar: r_Q f (q_ref / qbar)^2, r_gamma and k_gamma qbar / q_ref, '
+        'r_V min(1, (q_ref / qbar)^2); q_ref = adaptation_q_ref, f = adaptation_r_Q_factor (docs/design.md).')
     adaptation_q_ref: float = _p(CONTROLLER, 132081.0,
         "Dynamic pressure at which r_Q and r_gamma were tuned (Pa): the paper's initial condition.", positive=True)
     adaptation_r_Q_factor: float = _p(CONTROLLER, 2.0, 'With normalised_adaptation: r_Q times this at '

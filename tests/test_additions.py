@@ -171,8 +171,8 @@ def test_runs_the_paper_law_loses_now_converge(values: dict) -> None:
 def test_normalised_adaptation_schedules_r_on_the_dynamic_pressure() -> None:
     """r_Q f (q_ref / qbar)^2, r_gamma qbar / q_ref and k_gamma qbar / q_ref: at the paper's start r_Q f
     (f = adaptation_r_Q_factor) and the tuned r_gamma, k_gamma; at h0 = 36 km (qbar 0.71 of it) r_Q f about
-    twice, r_gamma and k_gamma 0.71 times."""
-    for h0 in (33528.0, 36000.0):
+    twice, r_gamma and k_gamma 0.71 times; r_V only ever lower (h0 = 31 km: qbar 1.41 times)."""
+    for h0 in (31000.0, 33528.0, 36000.0):
         ratio = math.exp(-(h0 - 33528.0) / 7315.2)  # qbar / q_ref at the same speed
         values = {'h0': h0}
         controller = components.make_controller(Config.of(values))
@@ -183,6 +183,7 @@ def test_normalised_adaptation_schedules_r_on_the_dynamic_pressure() -> None:
         assert controller.pitch_rate.r == pytest.approx(c.r_Q * c.adaptation_r_Q_factor / ratio**2, rel=1e-4)
         assert controller.fpa.r == pytest.approx(c.r_gamma * ratio, rel=1e-4)
         assert controller.fpa.k == pytest.approx(c.k_gamma * ratio, rel=1e-4)
+        assert controller.velocity.r == pytest.approx(c.r_V * min(1.0, 1.0 / ratio**2), rel=1e-4)  # capped
     literal = components.make_controller(Config(h0=36000.0, paper_literal=True))
     assert isinstance(literal, IIController) and literal.options.q_ref == 0.0
 

@@ -72,9 +72,10 @@ def test_lockstep_processes_stop_the_same_way(ros_domain_id: int, tmp_path) -> N
     assert record.meta['exit_codes']['hsv_plant_node'] == 1
     assert record.meta['diverged'] and record.meta['aborted'] is None and record.meta['reason'] == TIGHT_REASON
     assert_bitwise_equal(record, simulate(TIGHT))
-    with BagReader(path) as bag:
-        assert bag.topics[signals.TOPIC_STATE].count == 42
-        assert all(bag.topics[t].count == 42 for t in (signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND))
+    with BagReader(path):  # opens: closed and valid
+        pass
+    from test_recording_complete import assert_recording_equals
+    assert_recording_equals(path, simulate(TIGHT))  # 42 samples per topic, once per stamp, bit for bit
 
 
 @pytest.mark.ros

@@ -232,11 +232,12 @@ class BatchController:
         self.k_theta = _column(c.params.k_theta for c in controllers)
         self.k_Q = _column(c.params.k_Q for c in controllers)
         self.saturation_aware = np.array([c.options.saturation_aware for c in controllers])
-        # Normalised adaptation (q_ref > 0): r_gamma qbar / q_ref and r_Q (q_ref / qbar)^2, as there.
+        # Normalised adaptation (q_ref > 0): r_V, r_gamma, k_gamma and r_Q scheduled on qbar, as there.
         self.normalised = np.array([c.options.q_ref != 0.0 for c in controllers])
         self.q_ref = _column(c.options.q_ref for c in controllers)
         self.r_gamma = _column(c.params.r_gamma for c in controllers)
         self.r_Q = _column(c.params.r_Q for c in controllers)
+        self.r_V = _column(c.params.r_V for c in controllers)
         self.r_Q_factor = _column(c.options.r_Q_factor for c in controllers)
         self.velocity = BatchModule([c.velocity for c in controllers])
         self.fpa = BatchModule([c.fpa for c in controllers])
@@ -249,7 +250,7 @@ class BatchController:
         self._flags()
 
     _PER_RUN = ('k_V', 'k_gamma', 'k_theta', 'k_Q', 'saturation_aware', 'normalised', 'q_ref', 'r_gamma', 'r_Q',
-                'r_Q_factor', 'lag_a', 'lag_b', 'theta_err_f')
+                'r_V', 'r_Q_factor', 'lag_a', 'lag_b', 'theta_err_f')
 
     def take(self, keep: np.ndarray) -> None:
         for name in self._PER_RUN:
@@ -289,6 +290,8 @@ class BatchController:
             engine_side, elevator_side = self._gated(sides[0]), self._gated(sides[1])
 
         V_err = V - V_c
+        if self.any_normalised:
+            self.velocity.r = self._scheduled(self.r_V * np.minimum(1.0, (self.q_ref * c.S / qbar_s) ** 2), self.r_V)
         phi_V = np.array([qs_m * cos_a, -qs_m * alpha * alpha, -qs_m * alpha, -qs_m,
                           -(c.mu * a.sin_g / (r * r) + V_c_dot - self.k_V * (V - V_c))])
         u_V, u_Vf, V_err_f, P_V = self.velocity.step(V_err, phi_V, saturation=engine_side)

@@ -100,8 +100,9 @@ class ControllerOptions:
     """The additions to the paper's law; the defaults are the paper's (off)."""
 
     saturation_aware: bool = False  #: see :mod:`hsv_ros.control.ii_module`
-    #: dynamic pressure (Pa) at which ``r_Q`` and ``r_gamma`` hold; ``r_Q (q_ref / qbar)^2`` and
-    #: ``r_gamma qbar / q_ref`` elsewhere. 0: the paper (constant gains)
+    #: dynamic pressure (Pa) at which the gains hold; elsewhere ``r_Q f (q_ref / qbar)^2``,
+    #: ``r_gamma qbar / q_ref``, ``k_gamma qbar / q_ref`` and ``r_V min(1, (q_ref / qbar)^2)``
+    #: (docs/design.md, "Normalised adaptation"). 0: the paper (constant gains)
     q_ref: float = 0.0
     r_Q_factor: float = 1.0  #: with ``q_ref``: ``r_Q`` times this at ``q_ref`` (the additions' tuning)
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
@@ -207,6 +208,8 @@ class IIController:
         engine, elevator = (self.options.limits.saturation(s.delta_e, s.beta) if self.options.saturation_aware
                             else (0, 0))
         V_err = s.V - ref.V_c
+        if self.options.q_ref:
+            self.velocity.r = p.r_V * min(1.0, (self.options.q_ref * c.S / qbar_s) ** 2)
         out_V = self.velocity.step(V_err, velocity_regressor(s, ref, p.k_V, c), saturation=engine)
         beta_cmd = out_V.u / (qs_m * cos_a)
 
