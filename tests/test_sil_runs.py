@@ -25,11 +25,14 @@ def assert_bitwise_equal(sil, direct) -> None:
         assert a.values.tobytes() == b.values.tobytes(), topic
 
 
-@pytest.mark.parametrize('case', ['minus40', 'plus40'])
-def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str) -> None:
+@pytest.mark.parametrize(('case', 'start'), [
+    ('minus40', {}),
+    ('plus40', {'gamma0': 0.01, 'theta0': 0.04, 'Q0': 0.005}),  # off trim: the reference node's bumpless start
+])
+def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str, start: dict) -> None:
     from hsv_sil.inproc import run_inproc
 
-    values = {'duration': 3.0, 'uncertainty_case': case}
+    values = {'duration': 3.0, 'uncertainty_case': case, **start}
     seen: list[float] = []
     record = run_inproc(values, domain_id=ros_domain_id, progress=seen.append)
     assert_bitwise_equal(record, simulate(values))
@@ -42,7 +45,7 @@ def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str)
 def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int) -> None:
     from hsv_sil.processes import run_processes
 
-    values = {'duration': 1.0, 'uncertainty_case': 'minus40'}
+    values = {'duration': 1.0, 'uncertainty_case': 'minus40', 'gamma0': -0.01, 'theta0': -0.01}  # bumpless start
     record = run_processes(values, domain_id=ros_domain_id)
     assert_bitwise_equal(record, simulate(values))
     assert record.meta['engine'] == 'processes'
