@@ -1,7 +1,8 @@
 """Acceptance grids of issue 10: steps (G1), off-trim starts (G2), flight conditions (G3), the paper.
 
-Flies every grid point in the paper set plus random0..random4 with the direct
-engine on a process pool, checks each run against the bounds of its grid, and
+Flies every grid point in the paper set plus random0..random4 with the batch
+engine (one batch per job of a process pool; ``--engine direct``: one run at a
+time), checks each run against the bounds of its grid, and
 writes ``docs/grids/<grid>.json`` (every metric) and ``docs/grids/<grid>.md``
 (the table). A point whose actuator sat at a limit is reported with what the
 vehicle can do there: its acceleration at full and at minimum thrust against

@@ -66,7 +66,7 @@ hsv_controller_node:
     k_Q: 3.0
     r_Q: 10.62
     saturation_aware_adaptation: true  # no estimate pushes a saturated command further into its limit
-    normalised_adaptation: true     # r_Q f (q_ref/qbar)^2, r_gamma and k_gamma qbar/q_ref, r_V capped: time scales kept
+    normalised_adaptation: true     # r_Q f (q_ref/qbar)^2, r_gamma and k_gamma qbar/q_ref, r_V capped (docs/design.md)
     adaptation_q_ref: 132081.0      # Pa, the paper's initial condition (where r_Q and r_gamma were tuned)
     adaptation_r_Q_factor: 2.0      # normalised_adaptation: r_Q x 2 at q_ref (off-trim starts; docs/envelope.md)
     command_filter_wn: 25.0         # theta_c command filter, rad/s

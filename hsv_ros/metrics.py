@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from hsv_ros.actuators import AT_LIMIT
 from hsv_ros.parameters import Config
 from hsv_ros.run_record import RunRecord
 from hsv_ros.signals import TOPIC_REFERENCE, TOPIC_STATE
@@ -60,7 +61,7 @@ def compute(record: RunRecord, values: Mapping[str, Any] | Config | None = None)
     final = t >= (t[-1] - FINAL_WINDOW) if len(t) else t.astype(bool)
     finite = bool(len(t)) and all(np.all(np.isfinite(v)) for v in s.values())
     beta = s['beta']
-    tol = 1e-9
+    tol = AT_LIMIT  # the governor's and the projection's "at a limit"
     at_upper = beta >= p.beta_max - tol
     at_lower = beta <= p.beta_min + tol
     at_elevator_limit = np.abs(s['delta_e']) >= math.radians(p.elevator_limit_deg) - tol

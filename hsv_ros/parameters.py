@@ -205,7 +205,8 @@ class Config:
         'Gains scheduled on the dynamic pressure qbar: r_Q f (q_ref / qbar)^2, r_gamma and k_gamma qbar / q_ref, '
         'r_V min(1, (q_ref / qbar)^2); q_ref = adaptation_q_ref, f = adaptation_r_Q_factor (docs/design.md).')
     adaptation_q_ref: float = _p(CONTROLLER, 132081.0,
-        "Dynamic pressure at which r_Q and r_gamma were tuned (Pa): the paper's initial condition.", positive=True)
+        "Dynamic pressure at which the scheduled gains (r_Q, r_gamma, k_gamma, r_V) hold their values (Pa): "
+        "the paper's initial condition.", positive=True)
     adaptation_r_Q_factor: float = _p(CONTROLLER, 2.0, 'With normalised_adaptation: r_Q times this at '
         'adaptation_q_ref, the pitch-rate adaptation the off-trim starts need (docs/envelope.md).', positive=True)
     command_filter_wn: float = _p(CONTROLLER, 25.0, 'Bandwidth of the third-order command filter on theta_c (rad/s).',

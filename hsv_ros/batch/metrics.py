@@ -12,13 +12,14 @@ from typing import Any
 
 import numpy as np
 
+from hsv_ros.actuators import AT_LIMIT
 from hsv_ros.metrics import FINAL_WINDOW, overshoot_pct, verdict
 from hsv_ros.parameters import Config
 
 #: Rows of the state and reference arrays the metrics read.
 _V, _H, _Q, _ALPHA, _DELTA_E, _BETA = 0, 1, 4, 5, 6, 7
 _V_C, _H_C, _V_GOVERNED, _H_GOVERNED = 0, 2, 6, 7
-SATURATION_TOL = 1e-9  #: as in :func:`hsv_ros.metrics.compute`
+SATURATION_TOL = AT_LIMIT  #: as in :func:`hsv_ros.metrics.compute`
 #: The signals whose time to 98 % of their step is kept: ``V_c``, ``h_c``, ``V``, ``h``.
 _SETTLING = ('V_c_98pct_s', 'h_c_98pct_s', 'V_98pct_s', 'h_98pct_s')
 
