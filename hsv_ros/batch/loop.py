@@ -267,6 +267,14 @@ class BatchController:
         """A normalised run's gain ``scheduled``, the others' ``constant``."""
         return scheduled if self.all_normalised else np.where(self.normalised, scheduled, constant)
 
+    def _schedule(self, ratio: np.ndarray) -> np.ndarray:
+        """``IIController._schedule`` per normalised run (``qbar = ratio q_ref``); returns ``k_gamma``."""
+        self.velocity.r = self._scheduled(self.r_V * np.minimum(1.0, 1.0 / ratio**2), self.r_V)
+        self.fpa.r = self._scheduled(self.r_gamma * ratio, self.r_gamma)
+        self.fpa.k = self._scheduled(self.k_gamma * ratio, self.k_gamma)
+        self.pitch_rate.r = self._scheduled(self.r_Q * self.r_Q_factor / ratio**2, self.r_Q)
+        return self.fpa.k
+
     def _gated(self, side: np.ndarray) -> np.ndarray | None:
         """A saturation-aware run's ``side``, 0 for the others; ``None`` when no such run is at a limit."""
         gated = side if self.all_aware else np.where(self.saturation_aware, side, 0.0)
@@ -289,18 +297,13 @@ class BatchController:
         if sides is not None and self.any_aware:
             engine_side, elevator_side = self._gated(sides[0]), self._gated(sides[1])
 
+        k_gamma = self._schedule(qbar_s / (self.q_ref * c.S)) if self.any_normalised else self.k_gamma
         V_err = V - V_c
-        if self.any_normalised:
-            self.velocity.r = self._scheduled(self.r_V * np.minimum(1.0, (self.q_ref * c.S / qbar_s) ** 2), self.r_V)
         phi_V = np.array([qs_m * cos_a, -qs_m * alpha * alpha, -qs_m * alpha, -qs_m,
                           -(c.mu * a.sin_g / (r * r) + V_c_dot - self.k_V * (V - V_c))])
         u_V, u_Vf, V_err_f, P_V = self.velocity.step(V_err, phi_V, saturation=engine_side)
         beta_cmd = u_V / (qs_m * cos_a)
 
-        k_gamma = self.k_gamma
-        if self.any_normalised:
-            self.fpa.r = self._scheduled(self.r_gamma * qbar_s / (self.q_ref * c.S), self.r_gamma)
-            k_gamma = self.fpa.k = self._scheduled(self.k_gamma * qbar_s / (self.q_ref * c.S), self.k_gamma)
         gamma_err = gamma - gamma_c
         phi_gamma = (-(c.mu - V * V * r) * a.cos_g / (V * r * r) - gamma_c_dot
                      + k_gamma * (gamma - gamma_c))[None]
@@ -323,9 +326,6 @@ class BatchController:
         m_q = qbar_s * Q * c.cbar * c.cbar / (2.0 * V * c.Iyy)
         phi_Q = np.array([m_a * alpha * alpha, m_a * alpha, m_a, m_q * alpha * alpha, m_q * alpha, m_q,
                           self.k_Q * Q_err - Q_c_dot + theta_err])
-        if self.any_normalised:
-            self.pitch_rate.r = self._scheduled(self.r_Q * self.r_Q_factor * (self.q_ref * c.S / qbar_s) ** 2,
-                                                self.r_Q)
         u_Q, u_Qf, Q_err_f, P_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f, saturation=elevator_side)
         delta_e_cmd = u_Q * c.Iyy / (qbar_s * c.cbar)
 

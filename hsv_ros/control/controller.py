@@ -198,6 +198,15 @@ class IIController:
                              (self.pitch_rate, p.k_Q, p.r_Q)):
             module.k, module.r = k, r
 
+    def _schedule(self, ratio: float) -> float:
+        """Normalised adaptation at ``qbar = ratio q_ref``: set the scheduled gains, return ``k_gamma``."""
+        p = self.params
+        self.velocity.r = p.r_V * min(1.0, 1.0 / ratio**2)
+        self.fpa.r = p.r_gamma * ratio
+        self.fpa.k = p.k_gamma * ratio
+        self.pitch_rate.r = p.r_Q * self.options.r_Q_factor / ratio**2
+        return self.fpa.k
+
     def step(self, s: PlantState, ref: Reference) -> ControllerOutput:
         """Commands at ``t_k`` from the state and reference at ``t_k``; then advance."""
         c, p = self.constants, self.params
@@ -207,16 +216,11 @@ class IIController:
 
         engine, elevator = (self.options.limits.saturation(s.delta_e, s.beta) if self.options.saturation_aware
                             else (0, 0))
+        k_gamma = self._schedule(qbar_s / (self.options.q_ref * c.S)) if self.options.q_ref else p.k_gamma
         V_err = s.V - ref.V_c
-        if self.options.q_ref:
-            self.velocity.r = p.r_V * min(1.0, (self.options.q_ref * c.S / qbar_s) ** 2)
         out_V = self.velocity.step(V_err, velocity_regressor(s, ref, p.k_V, c), saturation=engine)
         beta_cmd = out_V.u / (qs_m * cos_a)
 
-        k_gamma = p.k_gamma
-        if self.options.q_ref:
-            self.fpa.r = p.r_gamma * qbar_s / (self.options.q_ref * c.S)
-            k_gamma = self.fpa.k = p.k_gamma * qbar_s / (self.options.q_ref * c.S)
         gamma_err = s.gamma - ref.gamma_c
         out_gamma = self.fpa.step(gamma_err, fpa_regressor(s, ref, k_gamma, c), saturation=elevator)
         theta_c = s.gamma + out_gamma.u * s.V / qs_m
@@ -234,8 +238,6 @@ class IIController:
 
         Q_err = s.Q - Q_c
         phi_Q = pitch_rate_regressor(s, Q_err, Q_c_dot, theta_err, p.k_Q, c)
-        if self.options.q_ref:
-            self.pitch_rate.r = p.r_Q * self.options.r_Q_factor * (self.options.q_ref * c.S / qbar_s) ** 2
         out_Q = self.pitch_rate.step(Q_err, phi_Q, theta_err_f, saturation=elevator)
         delta_e_cmd = out_Q.u * c.Iyy / (qbar_s * c.cbar)
 
