@@ -291,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, parameters.ConfigError) as exc:
         print(f'hsv {args.command}: {exc}', file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise  # the reader closed stdout (`hsv ... | head`): hsv_sil.entry.hsv ends quietly
     except Exception as exc:
         if args.command in ('info', 'replay', 'plot') and isinstance(exc, _bag_errors()):
             print(f'hsv {args.command}: {exc}', file=sys.stderr)

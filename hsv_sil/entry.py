@@ -9,8 +9,13 @@ Ctrl-C once it runs: 0 for a serving node, 130 for the plant (its run did not en
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
+
+#: Exit code of a program whose reader closed the pipe (``hsv info | head``), as a shell
+#: reports one ended by SIGPIPE: 128 + 13.
+BROKEN_PIPE = 141
 
 
 def _start(module: str, interrupted: int, name: str = '') -> int:
@@ -53,7 +58,15 @@ def _interrupted(exc: BaseException | None) -> bool:
 
 
 def hsv() -> int:
-    return _start('hsv_sil.cli', 130, 'hsv')
+    """``hsv``; a reader that closes the pipe early (``hsv info FILE | head``) ends it quietly."""
+    try:
+        code = _start('hsv_sil.cli', 130, 'hsv')
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        # Python's recipe (docs "Note on SIGPIPE"): point stdout at devnull so the flush at exit cannot fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return BROKEN_PIPE
 
 
 def plant_node() -> int:

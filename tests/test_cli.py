@@ -116,3 +116,18 @@ def test_bad_files_for_info_and_replay(tmp_path: Path, content: bytes) -> None:
         assert result.returncode == 2 and 'Traceback' not in result.stderr, result.stderr
         line = result.stderr.strip()
         assert '\n' not in line and str(bad) in line
+
+
+def test_a_reader_that_closes_the_pipe_ends_hsv_quietly(tmp_path: Path) -> None:
+    """``hsv ... | head``: the reader gone before hsv writes is exit 141 (as SIGPIPE), no traceback."""
+    import os
+
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before hsv writes anything
+    try:
+        done = subprocess.run([sys.executable, '-c', 'import sys; from hsv_sil.entry import hsv; sys.exit(hsv())',
+                               'sil', '--engine', 'direct', '--duration', '0.5', '--no-record', '--quiet',
+                               '--out', str(tmp_path)], stdout=write, stderr=subprocess.PIPE, text=True, timeout=60)
+    finally:
+        os.close(write)
+    assert done.returncode == 141 and done.stderr == '', done.stderr
