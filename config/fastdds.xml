@@ -6,7 +6,7 @@
   started after its peers is often found only at a peer's next announcement, so a
   multi-process run waited up to 3 s per start. With announcements every 0.25 s
   (and ten initial ones 50 ms apart) `hsv sil --engine processes` of a 10 s
-  scenario takes 2.6-3.2 s instead of 5.6-8.5 s (README, "Benchmarks").
+  scenario takes 2.6-3.2 s instead of 5.6-8.5 s (docs/benchmarks.md).
   hsv_ros.ros points FASTRTPS_DEFAULT_PROFILES_FILE here unless it is already set.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

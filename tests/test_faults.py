@@ -1,6 +1,6 @@
 """The fault matrix: a real rclpy intruder against the real nodes, and what must come of it.
 
-Each test is one row of the README's "What the suite survives". A fault either leaves
+Each test is one row of the table of docs/faults.md ("Faults the suite survives"). A fault either leaves
 the run bit-for-bit equal to the direct engine or stops it with a reason (never a
 wrong result with exit 0). Runs are short (0.5 s simulated, in process).
 """

@@ -1,7 +1,7 @@
 """``ros2 launch hsv_ros sil.launch.py``'s arguments: a launch argument wins only when it is given.
 
 :func:`hsv_sil.launch_plan.plan` is what the launch file runs (launch has no wheels, so the
-launch file itself is checked by hand, README "Running nodes alone"); the nodes are then
+launch file itself is checked by hand, docs/ros-tools.md "Checked by hand"); the nodes are then
 built on real contexts from the plan's command lines, as launch_ros starts them.
 """
 from __future__ import annotations

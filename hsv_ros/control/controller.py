@@ -365,7 +365,7 @@ def parameters(params: ControllerParams, dt: float, constants: VehicleConstants,
 class IIController(CompiledController):
     """The three adaptive modules and the backstepping step (:func:`step`), registered as ``ii``."""
 
-    #: Names of ``/hsv/controller/internals`` in publication order (documented in the README).
+    #: Names of ``/hsv/controller/internals`` in publication order (documented in docs/architecture.md).
     INTERNALS: ClassVar[tuple[str, ...]] = (
         'u_V', 'u_Vf', 'V_err_f',
         'u_gamma', 'u_gamma_f', 'gamma_err_f',

@@ -22,7 +22,7 @@ once, from the stamp of the state it is on. A change the node accepted but that 
 acted (the run ended first) is logged, not published.
 
 rclpy does not say who asked for a change, and anybody on the domain can publish on the
-topic: a forged record is as credible as a real one (README "What the suite survives").
+topic: a forged record is as credible as a real one (docs/faults.md).
 """
 from __future__ import annotations
 
