@@ -7,6 +7,8 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 # This machine's pip configuration names index folders that may not exist; drop that noise.
 pip_install = $(PY) -m pip install --quiet $(1) 2>&1 | { grep -v "^WARNING: Location 'file:" || true; }
+# pytest-xdist workers of make test (the suite waits on processes and DDS as much as it computes).
+TEST_WORKERS ?= 2
 RUN_DIR ?= runs/$(shell date +%Y%m%d-%H%M%S)
 
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
@@ -31,7 +33,7 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports --no-cache
 	$(VENV)/bin/mypy
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist worksteal
 
 bench: $(STAMP)
 	$(PY) bench/run.py

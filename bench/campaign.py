@@ -77,6 +77,8 @@ def main() -> None:
     ap.add_argument('--scalar-runs', type=int, default=20)
     ap.add_argument('--duration', type=float, default=200.0)
     ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1, help='Dask worker processes (0: in process)')
+    ap.add_argument('--memory-runs', type=int, default=100_000,
+                    help='runs of the spec whose memory in the command is measured (default 100000)')
     ap.add_argument('--out', type=Path, help='result file (default: bench/results/campaign-<date>-<host>.json)')
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -110,7 +112,8 @@ def main() -> None:
         'max_rel_metric_difference_batch_vs_direct': worst_rel, 'worst_metric': worst_metric,
         'rel_metric_differences_batch_vs_direct': differences,
         'batch_bytes_per_run_in_flight': chunk_memory_per_run(args.duration),
-        'result_row_json_bytes': row_bytes, 'client_bytes_100k_runs': client_memory(100_000, one),
+        'result_row_json_bytes': row_bytes, 'client_runs': args.memory_runs,
+        'client_bytes': client_memory(args.memory_runs, one),
         'targets': TARGETS,
     }
     rows = [
@@ -124,7 +127,8 @@ def main() -> None:
         ('batch vs direct: largest metric difference', f'{worst_rel:.1e} of max |{worst_metric}|', ''),
         ('memory of a run in flight (its traces)', f'{result["batch_bytes_per_run_in_flight"] / 2**20:.1f} MiB', ''),
         ('result per run (JSON)', f'{row_bytes} B', ''),
-        ('command memory for 100 000 runs (spec + results)', f'{result["client_bytes_100k_runs"] / 2**20:.0f} MiB',
+        (f'command memory for {args.memory_runs:,} runs (spec + results)'.replace(',', ' '),
+         f'{result["client_bytes"] / 2**20:.0f} MiB',
          'a few hundred MiB'),
         ('load average at the end', ' '.join(f'{x:.1f}' for x in os.getloadavg()), ''),
     ]

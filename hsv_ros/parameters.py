@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from hsv_ros.uncertainty import get_case
+from hsv_ros.uncertainty import check_case_name
 
 COMMON = '/**'
 PLANT = 'hsv_plant_node'
@@ -132,7 +132,7 @@ class Config:
     # Plant: vehicle, actuators, uncertainty, initial state, stepping.
     uncertainty_case: str = _p(PLANT, 'nominal',
         'Aerodynamic uncertainty case: nominal, plus40, minus40, thrust_low_drag_high, '
-        'moment_low_lift_high, thrust_low, lift_low_drag_high or random<seed>.', check=get_case)
+        'moment_low_lift_high, thrust_low, lift_low_drag_high or random<seed>.', check=check_case_name)
     plant_substeps: int = _p(PLANT, 2, 'RK4 steps per control period.', low=1, high=1000)
     duration: float = _p(PLANT, 200.0, 'Simulated run length (s).', positive=True)
     V0: float = _p(PLANT, 4590.3, 'Initial velocity (m/s).', positive=True)
@@ -320,7 +320,7 @@ class Config:
         "for comparisons, not an addition (paper_literal leaves it alone).", positive=True)
     oracle_case: str = _p(CONTROLLER, '', "Controller oracle: the uncertainty case whose true parameters it flies "
         "with; '' = the run's uncertainty_case (the runners hand the controller node the plant's). Only the oracle "
-        "reads it.", check=lambda name: name == '' or get_case(name))
+        "reads it.", check=lambda name: name == '' or check_case_name(name))
 
     def __post_init__(self) -> None:
         for spec in SPECS:

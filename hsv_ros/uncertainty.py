@@ -81,14 +81,21 @@ def case_names() -> list[str]:
     return [*NAMED_CASES, 'random<seed>']
 
 
+def check_case_name(name: str) -> str:
+    """``name`` if :func:`get_case` knows it (without drawing a random case's deviations).
+
+    :raises ValueError: for an unknown name.
+    """
+    if name in NAMED_CASES or _RANDOM.match(name):
+        return name
+    raise ValueError(f'unknown uncertainty case {name!r}; known: {", ".join(case_names())}')
+
+
 def get_case(name: str) -> UncertaintyCase:
     """Look up a named case, or ``random<seed>`` for a seeded random one.
 
     :raises ValueError: for an unknown name.
     """
-    if name in NAMED_CASES:
+    if check_case_name(name) in NAMED_CASES:
         return UncertaintyCase(name, dict(NAMED_CASES[name]))
-    m = _RANDOM.match(name)
-    if m:
-        return random_case(int(m.group(1)))
-    raise ValueError(f'unknown uncertainty case {name!r}; known: {", ".join(case_names())}')
+    return random_case(int(name[len('random'):]))

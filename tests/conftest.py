@@ -23,9 +23,14 @@ _domains = itertools.count()
 
 @pytest.fixture
 def ros_domain_id() -> int:
-    """A domain id no other test of this session uses (until 131 tests wrap), offset by the process id."""
-    span = LAST_TEST_DOMAIN - FIRST_TEST_DOMAIN + 1
-    return FIRST_TEST_DOMAIN + (os.getpid() % 100 + next(_domains)) % span
+    """A domain id no other test of this session uses (until its slice's tests wrap), offset by the process id.
+
+    Under pytest-xdist (``make test`` runs ``-n 2``) each worker has a slice of the test domains of its own,
+    so two tests that run at the same time never share one."""
+    workers = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+    worker = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:])
+    span = (LAST_TEST_DOMAIN - FIRST_TEST_DOMAIN + 1) // workers
+    return FIRST_TEST_DOMAIN + worker * span + (os.getpid() % 100 + next(_domains)) % span
 
 
 @pytest.fixture

@@ -38,10 +38,12 @@ def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path) -> None
     out = tmp_path / 'compare.json'
     tmp = (tmp_path / 'tmp').resolve()  # its own temporary worktree: other checkouts may compare meanwhile
     tmp.mkdir()
+    # Both trees interpreted (HSV_ROS_JIT=0): this checks the harness (the worktree, the interleaved runs,
+    # the table, the clean-up), not the speeds, and a fresh worktree's core would be compiled first (20-40 s).
     result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'compare.py'), 'HEAD', '--duration', '0.2',
                              '--reps', '1', '--engines', 'inproc', '--out', str(out)],
                             capture_output=True, text=True, timeout=300, cwd=ROOT,
-                            env={**os.environ, 'TMPDIR': str(tmp)})
+                            env={**os.environ, 'TMPDIR': str(tmp), 'HSV_ROS_JIT': '0'})
     assert result.returncode == 0, result.stderr[-3000:]
     data = json.loads(out.read_text())
     assert set(data['speedup']) == {'direct', 'inproc'} and all(v > 0 for v in data['speedup'].values())
@@ -55,11 +57,12 @@ def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path) -> None
 def test_campaign_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
     out = tmp_path / 'campaign.json'
     result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'campaign.py'), '--runs', '3', '--scalar-runs', '2',
-                             '--duration', '0.5', '--jobs', '0', '--out', str(out)],
+                             '--duration', '0.5', '--jobs', '0', '--memory-runs', '1000', '--out', str(out)],
                             capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
     data = json.loads(out.read_text())
-    assert (data['runs'], data['sim_seconds']) == (3, 0.5)
+    assert (data['runs'], data['sim_seconds'], data['client_runs']) == (3, 0.5, 1000)
+    assert data['client_bytes'] > 1000 * data['result_row_json_bytes'] / 10  # the rows are held
     assert all(data[k] > 0 for k in ('wall_s', 'runs_per_s', 'scalar_runs_per_s', 'speedup_vs_scalar'))
     assert data['max_rel_metric_difference_batch_vs_direct'] < 1e-9
     assert '| speed-up' in result.stdout
