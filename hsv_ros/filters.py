@@ -17,9 +17,11 @@ import functools
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
-from hsv_ros.jit import jit
+from hsv_ros.jit import jit, local_array
+
+#: The highest filter order :func:`advance` keeps its scratch vector on the stack for (the command filter's 3).
+MAX_ORDER = 4
 
 
 def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -38,6 +40,7 @@ def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
 @functools.lru_cache(maxsize=4096)
 def _zoh(a_bytes: bytes, a_shape: tuple[int, ...], b_bytes: bytes, b_shape: tuple[int, ...],
          dt: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.linalg import expm  # here: scipy.linalg costs a quarter of a second to import
     a = np.frombuffer(a_bytes).reshape(a_shape)
     b = np.frombuffer(b_bytes).reshape(b_shape)
     n = a.shape[0]
@@ -84,7 +87,7 @@ def binomial_third_order(wn: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
 def advance(x: np.ndarray, ad: np.ndarray, bd: np.ndarray, u: float) -> None:
     """``x <- Ad x + Bd u`` in place (``x`` of ``n`` states, ``ad`` the ``n x n`` matrix row-major)."""
     n = x.shape[0]
-    new = np.empty(n)
+    new = local_array(MAX_ORDER)[:n] if n <= MAX_ORDER else np.empty(n)
     for i in range(n):
         acc = ad[i * n] * x[0]
         for j in range(1, n):

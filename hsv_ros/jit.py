@@ -90,6 +90,37 @@ else:
     CONTROL_STEP = None
 
 
+if COMPILED:
+    from numba.core import cgutils as _cgutils
+    from numba.core.errors import TypingError as _TypingError
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def _stack_float64(typingctx: Any, size: Any) -> Any:
+        """``size`` float64 on the calling function's stack (``size`` a compile-time constant)."""
+        if not isinstance(size, _types.IntegerLiteral):
+            raise _TypingError(f'local_array: the size must be a constant, got {size}')
+        count = size.literal_value
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return _cgutils.alloca_once(builder, context.get_value_type(_types.float64),
+                                        size=context.get_constant(_types.intp, count))
+
+        return _types.CPointer(_types.float64)(size), codegen
+
+    @numba.njit(inline='always', cache=True)
+    def local_array(size: int) -> Any:
+        """A scratch vector of ``size`` float64 (a constant) on the stack of the compiled function that
+        calls it: no allocation, valid until that function returns (never return or keep it).
+        Interpreted: ``np.empty(size)``. Inlined where it is called, so the memory is the caller's."""
+        return numba.carray(_stack_float64(size), (size,))
+else:
+    def local_array(size: int) -> Any:
+        """``np.empty(size)`` (the core runs interpreted; compiled: a vector on the caller's stack)."""
+        import numpy as np
+        return np.empty(size)
+
+
 def _signature(text: str, names: dict[str, Any]) -> Any:
     """A numba signature from its text (``f8``, ``i8``, ``b1`` and numba's type names)."""
     return eval(text, {}, {**vars(_types), 'f8': _types.float64, 'i8': _types.int64,

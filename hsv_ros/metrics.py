@@ -191,9 +191,15 @@ def estimate_errors(record: RunRecord, p: Config, n: int) -> dict[str, float]:
         return {}
     truth = true_parameters(get_case(p.uncertainty_case).apply())
     out: dict[str, float] = {}
+    index = {name: i for i, name in enumerate(internals.names)}
     for vector, columns in names.items():
-        estimate = np.column_stack([internals[c][:n] for c in columns])
-        error = np.linalg.norm(estimate - truth[vector], axis=1) / np.linalg.norm(truth[vector])
+        at = [index[c] for c in columns]
+        first = at[0]
+        # A view when the components sit side by side (as the controllers publish them), else a copy.
+        estimate = (internals.values[:n, first:first + len(at)] if at == list(range(first, first + len(at)))
+                    else internals.values[:n, at])
+        d = estimate - truth[vector]
+        error = np.sqrt(np.einsum('ij,ij->i', d, d)) / np.linalg.norm(truth[vector])
         for at in ESTIMATE_TIMES:
             k = round(at / p.control_period)
             out[f'{vector}_error_{at:g}s'] = float(error[k]) if k < n else math.nan

@@ -27,7 +27,7 @@ from hsv_ros.environment import (
     F_THRUST_ONSET,
     N_SCHEDULE,
 )
-from hsv_ros.jit import jit, ready
+from hsv_ros.jit import jit, local_array, ready
 from hsv_ros.vehicle import Vehicle
 
 STATE_NAMES = ('V', 'gamma', 'h', 'theta', 'Q', 'delta_e', 'beta', 'beta_dot')
@@ -129,7 +129,8 @@ def step(x: np.ndarray, p: np.ndarray, delta_e_cmd: float, beta_cmd: float) -> N
     b_cmd = clip(beta_cmd, p[BETA_MIN], p[BETA_MAX])
     n = int(p[SUBSTEPS])
     h = p[DT] / n
-    k1, k2, k3, k4, xs = np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE)
+    k1, k2, k3, k4, xs = (local_array(N_STATE), local_array(N_STATE), local_array(N_STATE), local_array(N_STATE),
+                          local_array(N_STATE))
     for _ in range(n):
         rates(x, p, de_cmd, b_cmd, k1)
         for i in range(N_STATE):

@@ -50,3 +50,38 @@ def test_the_cache_is_keyed_by_every_compiled_source(tmp_path: Path) -> None:
     (package / 'vehicle.py').write_text((package / 'vehicle.py').read_text() + '\n# a change\n')
     assert jit.fingerprint(package) != before
     assert jit.cache_dir().name == f'numba-{jit.fingerprint()}'
+
+
+NRT = '''
+import json
+from numba.core.runtime import rtsys
+from hsv_ros.simulation import simulate
+simulate({"duration": 0.1})  # the runtime (and its counters) starts with the first compiled call
+runs = {"ii": {}, "ce": {"controller": "ce"}, "oracle": {"controller": "oracle"},
+        "robust": {"dead_zone_gamma": 1e-5, "estimate_projection": True, "sigma_modification": 1.0,
+                   "alpha_c_filter_wn": 2.0, "sensor_profile": "ins_grade", "fault_elevator_effectiveness": 0.5,
+                   "fault_elevator_effectiveness_onset": 0.5},
+        "paper_literal": {"paper_literal": True}}
+out = {}
+for name, values in runs.items():
+    counts = []
+    for duration in (1.0, 3.0):
+        before = rtsys.get_allocation_stats().alloc
+        simulate({**values, "duration": duration, "uncertainty_case": "minus40"})
+        counts.append(rtsys.get_allocation_stats().alloc - before)
+    out[name] = counts
+print(json.dumps(out))
+'''
+
+
+def test_a_control_period_allocates_nothing() -> None:
+    """The compiled loop's scratch vectors live on the stack (:func:`hsv_ros.jit.local_array`): a run's
+    allocations do not grow with its length, for every built-in controller and the robust paths (numba's
+    allocation counters, ``NUMBA_NRT_STATS``; a heap vector per period took ~45 % of the loop's time)."""
+    env = {**os.environ, 'NUMBA_NRT_STATS': '1', 'PYTHONPATH': str(REPO)}
+    out = subprocess.run([sys.executable, '-c', NRT], env=env, capture_output=True, text=True, timeout=300,
+                         check=True)
+    counts = json.loads(out.stdout)
+    assert set(counts) == {'ii', 'ce', 'oracle', 'robust', 'paper_literal'}
+    for name, (short, longer) in counts.items():
+        assert short == longer, (name, short, longer)

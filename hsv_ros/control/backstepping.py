@@ -100,7 +100,7 @@ from hsv_ros.control.ii_module import dot
 from hsv_ros.control.projection import project_step
 from hsv_ros.control.truth import SIZES, parameter_box, true_parameters
 from hsv_ros.filters import advance
-from hsv_ros.jit import jit
+from hsv_ros.jit import jit, local_array
 from hsv_ros.parameters import Config
 from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 from hsv_ros.reference import R_GAMMA_C, R_V_C
@@ -168,13 +168,13 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     qs_m = qbar_s / c[MASS]
     Gamma_V, Gamma_gamma, k_gamma, Gamma_Q = scheduled_gains(p, qbar_s)
 
-    phi_V = np.empty(5)
+    phi_V = local_array(5)
     velocity_regressor(y, ref, k_V, c, phi_V)
     V_err = y[Y_V] - ref[R_V_C]
     u_V = -dot(phi_V, P_V)
     beta_cmd = u_V / (qs_m * cos_a)
 
-    phi_gamma = np.empty(1)
+    phi_gamma = local_array(1)
     fpa_regressor(y, ref, k_gamma, c, phi_gamma)
     u_gamma = -phi_gamma[0] * P_gamma[0]
     theta_c = y[Y_GAMMA] + u_gamma * y[Y_V] / qs_m
@@ -191,7 +191,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     Q_c_dot = theta_c_ddot - k_theta * (y[Y_Q] - theta_c_dot)
 
     Q_err = y[Y_Q] - Q_c
-    phi_Q = np.empty(7)
+    phi_Q = local_array(7)
     pitch_rate_regressor(y, Q_err, Q_c_dot, theta_err, k_Q, c, phi_Q)
     u_Q = -dot(phi_Q, P_Q)
     delta_e_cmd = u_Q * c[IYY] / (qbar_s * c[CBAR])
@@ -208,7 +208,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
         engine, elevator = 0, 0
         if p[ii.P_SATURATION_AWARE] != 0.0:
             engine, elevator = saturation_engine(y[Y_BETA], limits), saturation_elevator(y[Y_DELTA_E], limits)
-        tau = np.empty(N_ESTIMATES)
+        tau = local_array(N_ESTIMATES)
         w = p[P_WEIGHT:P_TRUTH]
         gradient(tau[E_P_V:E_P_GAMMA], Gamma_V, w[E_P_V:E_P_GAMMA], phi_V, V_err)
         gradient(tau[E_P_GAMMA:E_P_Q], Gamma_gamma, w[E_P_GAMMA:E_P_Q], phi_gamma, gamma_err_bar)

@@ -54,7 +54,7 @@ from hsv_ros.control.ii_module import module_size, module_step
 from hsv_ros.control.robust import robust_module_step
 from hsv_ros.control.truth import SIZES, parameter_box
 from hsv_ros.filters import advance, binomial_third_order, first_order_lag
-from hsv_ros.jit import jit
+from hsv_ros.jit import jit, local_array
 from hsv_ros.parameters import Config, require_positive
 from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_V_C, R_V_C_DOT
@@ -185,7 +185,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
         engine, elevator = saturation_engine(y[Y_BETA], limits), saturation_elevator(y[Y_DELTA_E], limits)
     r_V, r_gamma, k_gamma, r_Q = scheduled_gains(p, qbar_s)
 
-    phi_V = np.empty(5)
+    phi_V = local_array(5)
     velocity_regressor(y, ref, k_V, c, phi_V)
     robust = p[P_ROBUST] != 0.0
     if robust:
@@ -210,7 +210,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
             gamma = y[Y_GAMMA]
         meas[1] = p[P_REF_A] * meas[1] + p[P_REF_B] * ref[R_GAMMA_C]
         meas[2] = p[P_REF_A] * meas[2] + p[P_REF_B] * ref[R_GAMMA_C_DOT]
-    phi_gamma = np.empty(1)
+    phi_gamma = local_array(1)
     fpa_regressor_of(y[Y_V], y[Y_H], gamma, gamma_c, gamma_c_dot, k_gamma, c, phi_gamma)
     if robust:
         u_gamma, u_gamma_f, gamma_err_f = robust_step(x, p, X_FPA, 1, LOOP_GAMMA, BOX_GAMMA, k_gamma, r_gamma,
@@ -239,7 +239,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     x[X_THETA_ERR_F] = a * theta_err_f + b * theta_err
 
     Q_err = y[Y_Q] - Q_c
-    phi_Q = np.empty(7)
+    phi_Q = local_array(7)
     pitch_rate_regressor(y, Q_err, Q_c_dot, theta_err, k_Q, c, phi_Q)
     if robust:
         u_Q, u_Qf, Q_err_f = robust_step(x, p, X_PITCH_RATE, 7, LOOP_Q, BOX_Q, k_Q, r_Q, Q_err, phi_Q, theta_err_f,
