@@ -103,17 +103,18 @@ if COMPILED:
         count = size.literal_value
 
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            return _cgutils.alloca_once(builder, context.get_value_type(_types.float64),
-                                        size=context.get_constant(_types.intp, count))
+            scalar = context.get_value_type(_types.float64)
+            length = context.get_constant(_types.intp, count)
+            return _cgutils.alloca_once(builder, scalar, size=length)  # type: ignore[no-untyped-call]
 
         return _types.CPointer(_types.float64)(size), codegen
 
-    @numba.njit(inline='always', cache=True)
+    @numba.njit(inline='always', cache=True)  # type: ignore[untyped-decorator]
     def local_array(size: int) -> Any:
         """A scratch vector of ``size`` float64 (a constant) on the stack of the compiled function that
         calls it: no allocation, valid until that function returns (never return or keep it).
         Interpreted: ``np.empty(size)``. Inlined where it is called, so the memory is the caller's."""
-        return numba.carray(_stack_float64(size), (size,))
+        return numba.carray(_stack_float64(size), (size,))  # type: ignore[call-arg]
 else:
     def local_array(size: int) -> Any:
         """``np.empty(size)`` (the core runs interpreted; compiled: a vector on the caller's stack)."""

@@ -193,11 +193,11 @@ def estimate_errors(record: RunRecord, p: Config, n: int) -> dict[str, float]:
     out: dict[str, float] = {}
     index = {name: i for i, name in enumerate(internals.names)}
     for vector, columns in names.items():
-        at = [index[c] for c in columns]
-        first = at[0]
+        where = [index[c] for c in columns]
+        first = where[0]
         # A view when the components sit side by side (as the controllers publish them), else a copy.
-        estimate = (internals.values[:n, first:first + len(at)] if at == list(range(first, first + len(at)))
-                    else internals.values[:n, at])
+        estimate = (internals.values[:n, first:first + len(where)]
+                    if where == list(range(first, first + len(where))) else internals.values[:n, where])
         d = estimate - truth[vector]
         error = np.sqrt(np.einsum('ij,ij->i', d, d)) / np.linalg.norm(truth[vector])
         for at in ESTIMATE_TIMES:
