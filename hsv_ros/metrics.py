@@ -40,7 +40,7 @@ import numpy as np
 from hsv_ros.actuators import AT_LIMIT
 from hsv_ros.control.truth import SIZES, true_parameters
 from hsv_ros.parameters import Config
-from hsv_ros.run_record import RunRecord
+from hsv_ros.run_record import RunRecord, TopicTrace
 from hsv_ros.signals import TOPIC_COMMAND, TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE, TOPIC_STATE_TRUE
 from hsv_ros.uncertainty import get_case
 
@@ -66,9 +66,15 @@ def _aligned(record: RunRecord) -> tuple[np.ndarray, dict[str, np.ndarray], dict
     n = min(len(state), len(ref))
     if n and not np.array_equal(state.t[:n], ref.t[:n]):
         raise ValueError('state and reference stamps differ: not a lock-step record')
-    s = {name: state[name][:n] for name in state.names}
-    r = {name: ref[name][:n] for name in ref.names}
-    return state.t[:n], s, r
+    return state.t[:n], _columns(state, n), _columns(ref, n)
+
+
+def _columns(trace: TopicTrace, n: int) -> dict[str, np.ndarray]:
+    """The first ``n`` samples of every signal, each a contiguous vector: the metrics make some fifty
+    passes over them, and a column of the row-major trace is strided (every pass would read the whole
+    trace)."""
+    columns = np.ascontiguousarray(trace.values[:n].T)
+    return dict(zip(trace.names, columns))
 
 
 def _time_where(mask: np.ndarray, dt: float) -> float:

@@ -143,11 +143,17 @@ def cluster():
 
 def test_same_runs_bit_for_bit_in_process_one_worker_and_two(tmp_path, cluster):
     address, _ = cluster
-    here, _ = _campaign(tmp_path, 'here', '--jobs', '0')
+    default, _ = _campaign(tmp_path, 'default')
+    here, _ = _campaign(tmp_path, 'here', '--jobs', '0', '--chunk-size', '5')
     one, _ = _campaign(tmp_path, 'one', '--jobs', '1', '--chunk-size', '3')
     two, _ = _campaign(tmp_path, 'two', '--scheduler', address, '--chunk-size', '1')
-    assert (one['workers'], two['workers']) == (1, 2)
-    assert json.dumps(here['runs']) == json.dumps(one['runs']) == json.dumps(two['runs'])
+    # Without --jobs a campaign of compiled controllers flies here, one thread per core: no cluster to start.
+    threads = len(os.sched_getaffinity(0))
+    assert default['scheduler'] == f'in process ({threads} thread{"s" if threads > 1 else ""})'
+    assert default['chunk_size'] == 8 and here['chunk_size'] == 5
+    assert (one['workers'], two['workers']) == (1, 2) and one['scheduler'] == 'LocalCluster (1 process)'
+    assert json.dumps(default['runs']) == json.dumps(here['runs']) == json.dumps(one['runs']) \
+        == json.dumps(two['runs'])
 
 
 def test_a_worker_killed_mid_campaign_loses_no_run(cluster):

@@ -45,12 +45,14 @@ def add_parser(sub: Any) -> None:
     p.add_argument('--engine', choices=execute.ENGINES, default='batch',
                    help='batch: the runs of a task on threads, one per core of its worker (default); '
                         'direct: one run at a time. Both fly the same compiled loop: the same bits')
-    p.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
-                   help='worker processes of the embedded Dask LocalCluster (default: one per core); '
-                        '0: fly in this process, without Dask')
+    p.add_argument('--jobs', type=int, default=None,
+                   help='worker processes of an embedded Dask LocalCluster; 0: fly in this process, without '
+                        'Dask. Default: in this process, one thread per core (the compiled loop releases the '
+                        'GIL; a cluster would only add its start), or one worker per core when a controller '
+                        'flies interpreted')
     p.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='fly on this running Dask cluster instead')
-    p.add_argument('--chunk-size', type=int, metavar='N', help='runs per task (default: about four tasks '
-                   f'a worker, at most {execute.DEFAULT_CHUNK} runs each)')
+    p.add_argument('--chunk-size', type=int, metavar='N', help='runs per task (default: on Dask about four tasks '
+                   f'a worker, at most {execute.DEFAULT_CHUNK} runs each; in process one)')
     p.add_argument('--out', help='output folder (default: runs/campaign-<timestamp>)')
     p.add_argument('--mcap-worst', type=int, default=0, metavar='K',
                    help='re-fly the K worst runs with the direct engine and record them to MCAP')
@@ -121,17 +123,25 @@ class _Bar:
 def _fly(args: argparse.Namespace, base: dict[str, Any], runs: list[Run],
          oracle: bool) -> tuple[list[dict[str, Any]], dict]:
     overrides = [r.overrides() for r in runs]
+    jobs = args.jobs
+    if jobs is None:
+        jobs = (os.cpu_count() or 1) if interpreted_controllers(base, runs) else 0
     bar = _Bar(len(runs), args.quiet)
     try:
-        if args.jobs == 0 and args.scheduler is None:
-            size = args.chunk_size or execute.default_chunk_size(len(runs), 1, args.engine)
+        if jobs == 0 and args.scheduler is None:
+            from hsv_ros.batch import default_threads
+            # One chunk: the threads take the runs one by one to the end (chunks would wait for their last).
+            size = args.chunk_size or max(1, len(runs))
+            threads = 1 if args.engine == 'direct' else default_threads()
             return execute.fly(base, overrides, args.engine, size, None, bar, oracle), {
-                'scheduler': 'in process', 'workers': 1, 'chunk_size': size}
-        with execute.dask_client(args.scheduler, args.jobs) as client:
+                'scheduler': f'in process ({threads} thread{"s" if threads > 1 else ""})', 'workers': 1,
+                'chunk_size': size}
+        with execute.dask_client(args.scheduler, jobs) as client:
             workers = execute.check_workers(client)
             size = args.chunk_size or execute.default_chunk_size(len(runs), workers, args.engine)
             return execute.fly(base, overrides, args.engine, size, client, bar, oracle), {
-                'scheduler': args.scheduler or f'LocalCluster ({args.jobs} processes)', 'workers': workers,
+                'scheduler': args.scheduler or f'LocalCluster ({jobs} process{"es" if jobs != 1 else ""})',
+                'workers': workers,
                 'chunk_size': size}
     finally:
         bar.close()
@@ -172,7 +182,7 @@ def interpreted_controllers(base: dict[str, Any], runs: list[Run]) -> list[str]:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    if args.jobs < 0:
+    if args.jobs is not None and args.jobs < 0:
         raise ConfigError(f'--jobs must be >= 0, got {args.jobs}')
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ConfigError(f'--chunk-size must be >= 1, got {args.chunk_size}')
