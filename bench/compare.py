@@ -7,6 +7,8 @@ tree (each run in a fresh interpreter with that tree on ``PYTHONPATH``), so both
 see the same machine. It prints a markdown table of real-time factors (whole run,
 start-up included) and the median of the per-repetition speed-ups.
 
+``direct`` times a fresh process's first run (the compiled core's load from the disk cache
+included); ``direct_stepping`` the run after a first 1 s one (the stepping alone).
 The campaign engines time ``hsv campaign --cases random0-99`` (``campaign100``) and
 ``random0-999`` (``campaign1000``) of ``--duration`` s runs, the whole command
 (Dask cluster start, report, no plots); their "x real time" is simulated seconds
@@ -28,7 +30,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ENGINES = ('direct', 'inproc', 'inproc_recorded', 'processes', 'campaign100', 'campaign1000')
+ENGINES = ('direct', 'direct_stepping', 'inproc', 'inproc_recorded', 'processes', 'campaign100', 'campaign1000')
 #: Runs of each campaign engine.
 CAMPAIGN_RUNS = {'campaign100': 100, 'campaign1000': 1000}
 
@@ -39,8 +41,10 @@ from pathlib import Path
 from hsv_ros import parameters
 engine, duration = sys.argv[1], float(sys.argv[2])
 values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration}
-if engine == 'direct':
+if engine in ('direct', 'direct_stepping'):
     from hsv_ros.simulation import simulate
+    if engine == 'direct_stepping':  # a first short run: imports, caches (the compiled core's load) out of the time
+        simulate({**values, 'duration': 1.0})
     t0 = time.perf_counter(); simulate(values); print(time.perf_counter() - t0)
 elif engine.startswith('campaign'):
     from hsv_sil import cli
