@@ -41,6 +41,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     'alpha_c_2': {'alpha_c_filter_wn': 2.0},
     'alpha_c_2_dead_zone': {'alpha_c_filter_wn': 2.0, 'dead_zone_gamma': 1e-5},
     'alpha_c_5_reference_2': {'alpha_c_filter_wn': 5.0, 'fpa_reference_filter_wn': 2.0},
+    'alpha_c_2_compensated': {'alpha_c_filter_wn': 2.0, 'alpha_c_compensation': True},
+    'alpha_c_7_second_order': {'alpha_c_filter_wn': 7.0, 'alpha_c_filter_zeta': 0.7},
+    'alpha_c_2_scheduled': {'alpha_c_filter_wn': 2.0, 'alpha_c_filter_wn_max': 25.0},
+    'command_filter_6': {'command_filter_wn': 6.0},
+    'observer_1_lift_1': {'gamma_observer_wn': 1.0, 'gamma_observer_lift': 1.0, 'h_observer_gain': 0.5},
+    'observer_0.5_lift_0.8': {'gamma_observer_wn': 0.5, 'gamma_observer_lift': 0.8, 'h_observer_gain': 1.0},
+    'observer_0.7_lift_0.8': {'gamma_observer_wn': 0.7, 'gamma_observer_lift': 0.8, 'h_observer_gain': 1.0},
 }
 SEEDS = (0, 1, 2)
 EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
@@ -56,13 +63,16 @@ NOISY_FINAL_V, NOISY_FINAL_H = 0.3, 3.0
 MISSED: dict[str, int] = {}
 
 
-def judge(m: dict[str, Any], diverged: bool, noisy: bool) -> bool:
-    """Whether run ``m`` meets the paper grid's bounds of issue 10 (``bench/envelope.py``) on the truth, the
-    final ones noise-sized for a noisy run; counts what it misses in :data:`MISSED`."""
+def judge(m: dict[str, Any], diverged: bool, noisy: bool, grid: str = 'paper',
+          values: dict[str, Any] | None = None) -> bool:
+    """Whether run ``m`` meets the bounds of issue 10 of ``grid`` (``bench/envelope.py``; the paper grid's for
+    the paper set and the random cases) on the truth, the final ones noise-sized for a noisy run; counts what it
+    misses in :data:`MISSED`."""
+    bounds = violations(grid, values or {}, m)
     if not noisy:
-        bad = violations('paper', {}, m)
+        bad = bounds
     else:
-        bad = [b for b in violations('paper', {}, m) if not b.startswith(('final |', 'not converged ('))]
+        bad = [b for b in bounds if not b.startswith(('final |', 'not converged ('))]
         if diverged or not m['completed']:
             bad.append('not completed')
         for key, bound in (('final_abs_V_error', NOISY_FINAL_V), ('final_abs_V_cmd_error', NOISY_FINAL_V),
@@ -76,12 +86,12 @@ def judge(m: dict[str, Any], diverged: bool, noisy: bool) -> bool:
     return not bad
 
 
-def fly(runs: list[dict[str, Any]]) -> list[tuple[bool, bool, dict[str, Any]]]:
-    """``(meets the bounds, left the envelope, metrics)`` of each run."""
+def fly(runs: list[dict[str, Any]], grid: str = 'paper') -> list[tuple[bool, bool, dict[str, Any]]]:
+    """``(meets the bounds of grid, left the envelope, metrics)`` of each run."""
     out = []
     for v, r in zip(runs, simulate_batch([{**BASE, **v} for v in runs])):
         noisy = v.get('sensor_profile', 'ideal') != 'ideal'
-        out.append((judge(r.metrics, r.diverged, noisy), r.diverged, r.metrics))
+        out.append((judge(r.metrics, r.diverged, noisy, grid, v), r.diverged, r.metrics))
     return out
 
 
@@ -94,7 +104,7 @@ def count(results: list[tuple[bool, bool, dict[str, Any]]]) -> str:
 def grids(name: str, which: list[str], random_cases: int) -> None:
     """Variant ``name`` over issue 10's grids (``bench/envelope.py``'s points and cases) and ``random_cases``
     seeded random +-40 % cases of the paper scenario, all under ins_grade (sensor seed 0), judged by
-    :func:`judge`; prints one line per grid."""
+    :func:`judge` with each grid's own bounds (the paper grid's for the random cases); prints one line per grid."""
     from envelope import CASES, points
     v = VARIANTS[name]
     for grid in which:
@@ -103,7 +113,8 @@ def grids(name: str, which: list[str], random_cases: int) -> None:
         else:
             runs = [{**v, **ov, 'uncertainty_case': c} for _, ov in points(grid) for c in CASES]
         start = time.perf_counter()
-        res = fly([{**r, 'sensor_profile': 'ins_grade', 'sensor_seed': 0} for r in runs])
+        res = fly([{**r, 'sensor_profile': 'ins_grade', 'sensor_seed': 0} for r in runs],
+                  'paper' if grid == 'random' else grid)
         worst = {k: max(m[k] for _, d, m in res if not d) if any(not d for _, d, _ in res) else float('nan')
                  for k in ('max_abs_alpha_deg', 'max_abs_Q_deg_s', 'peak_abs_h_error', 'final_abs_h_error',
                            'final_abs_V_error')}

@@ -129,7 +129,7 @@ def test_box_layout_matches_the_parameter_vector():
     low = np.concatenate([box[n][0] - margin * np.max(box[n][1] - box[n][0]) for n in SIZES])
     high = np.concatenate([box[n][1] + margin * np.max(box[n][1] - box[n][0]) for n in SIZES])
     np.testing.assert_array_equal(p[controller.P_BOX_LOW:controller.P_BOX_HIGH], low)
-    np.testing.assert_array_equal(p[controller.P_BOX_HIGH:controller.N_PARAMS], high)
+    np.testing.assert_array_equal(p[controller.P_BOX_HIGH:controller.P_BOX_HIGH + len(high)], high)
     offsets = (controller.BOX_V, controller.BOX_GAMMA, controller.BOX_Q)
     assert offsets == (0, SIZES['P_V'], SIZES['P_V'] + SIZES['P_gamma'])
 
