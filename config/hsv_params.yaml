@@ -128,15 +128,9 @@ hsv_controller_node:
     fpa_reference_filter_wn: 0.0    # rad/s, filter on the gamma_c, gamma_c' the FPA loop tracks; 0: none
     gamma_filter_wn: 0.0            # rad/s, filter on the measured gamma of the FPA loop; 0: none
     alpha_c_filter_wn: 0.0          # rad/s, filter on the angle of attack asked (theta_c - gamma); 0: none
-    alpha_c_filter_zeta: 0.0        # > 0: that filter second order with this damping; 0: first order
-    alpha_c_compensation: false     # the alpha_c filter's lag compensated in the FPA error (Farrell et al.)
-    gamma_observer_wn: 0.0          # rad/s, FPA observer on the lift model; the FPA loop uses its gamma; 0: none
-    gamma_observer_lift: 0.0        # its model's C_La over the nominal; 0: 1 / P_gamma of the FPA estimator
-    h_observer_gain: 0.0            # 1/s, altitude observer; gamma_c, gamma_c' at its h and gamma_hat; 0: none
-    gamma_observer_lift_gain: 0.0   # > 0: that slope adapts on the observer's error (kappa)
-    alpha_c_filter_wn_max: 0.0      # rad/s, > 0: the first-order alpha_c filter opens to this with |alpha|
-    alpha_c_schedule_deg: 6.0       # deg, |alpha| where it starts to open
-    alpha_c_schedule_width_deg: 3.0 # deg, ... and the range over which it reaches alpha_c_filter_wn_max
+    gamma_observer_wn: 0.0          # rad/s, FPA observer on the lift model (0.5 flies ins_grade); 0: none
+    gamma_observer_lift: 0.8        # its model's C_La over the nominal (0.6-1.4, the +-40 % box)
+    h_observer_gain: 1.0            # 1/s, with it: altitude observer; gamma_c, gamma_c' at its h, gamma_hat
     # controller ce (the CE baseline, docs/tuning.md): P_hat' = Proj(Gamma D Phi e), D = box widths squared
     Gamma_V: 0.0003
     Gamma_gamma: 10000.0

@@ -303,30 +303,15 @@ class Config:
         'measured gamma the FPA loop uses (rad/s; needs fpa_reference_filter_wn); 0: none.', low=0.0)
     alpha_c_filter_wn: float = _p(CONTROLLER, 0.0, 'Robust adaptation: first-order filter (unit gain) on the '
         'angle of attack the FPA loop asks, theta_c - gamma (rad/s); 0: none.', low=0.0)
-    alpha_c_filter_zeta: float = _p(CONTROLLER, 0.0, 'Robust adaptation: > 0 makes the alpha_c filter second '
-        'order, wn^2 / (s^2 + 2 zeta wn s + wn^2) with wn = alpha_c_filter_wn; 0: first order.', low=0.0, high=2.0)
-    alpha_c_filter_wn_max: float = _p(CONTROLLER, 0.0, 'Robust adaptation: > 0 opens the first-order alpha_c '
-        'filter with |alpha|, linearly from alpha_c_filter_wn at alpha_c_schedule_deg to this (rad/s) at '
-        'alpha_c_schedule_deg + alpha_c_schedule_width_deg; 0: constant.', low=0.0)
-    alpha_c_compensation: bool = _p(CONTROLLER, False, 'Robust adaptation: with the first-order alpha_c filter, '
-        "compensate its lag in the FPA error (gamma~ - xi, xi' = -k_gamma xi + qS/(mV) C_La_hat (alpha_c^f - "
-        'alpha_c); Farrell et al. 2009).')
-    gamma_observer_wn: float = _p(CONTROLLER, 0.0, 'Robust adaptation: bandwidth (rad/s) of the FPA observer '
+    gamma_observer_wn: float = _p(CONTROLLER, 0.0, 'Robust adaptation: bandwidth w (rad/s) of the FPA observer '
         "gamma_hat' = qS/(mV) C_La_hat (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + 2 w e, "
-        "b' = w^2 e, e = gamma - gamma_hat, whose gamma_hat the FPA loop uses; 0: none.", low=0.0)
-    gamma_observer_lift: float = _p(CONTROLLER, 0.0, "Robust adaptation: the FPA observer's lift slope C_La_hat "
-        "as a fraction of the nominal C_La; 0: the FPA estimator's 1 / P_gamma, clipped to the +-40 % box.",
-        low=0.0, high=2.0)
-    h_observer_gain: float = _p(CONTROLLER, 0.0, "Robust adaptation: with the FPA observer, gain l (1/s) of the "
+        "b' = w^2 e, e = gamma - gamma_hat, whose gamma_hat and alpha = theta - gamma_hat the controller uses "
+        '(docs/design.md section 5); 0: none.', low=0.0)
+    gamma_observer_lift: float = _p(CONTROLLER, 0.8, "Robust adaptation: the FPA observer's lift slope C_La_hat "
+        'as a fraction of the nominal C_La (within the +-40 % box: 0.6-1.4).', low=0.6, high=1.4)
+    h_observer_gain: float = _p(CONTROLLER, 1.0, "Robust adaptation: with the FPA observer, gain l (1/s) of the "
         "altitude observer h_hat' = V sin(gamma_hat) + l (h - h_hat); gamma_c and gamma_c' of (3) are then taken at "
         'h_hat and V sin(gamma_hat); 0: none.', low=0.0)
-    gamma_observer_lift_gain: float = _p(CONTROLLER, 0.0, "Robust adaptation: > 0 adapts the FPA observer's lift "
-        "slope from gamma_observer_lift, C_La_hat' = kappa qS/(mV) alpha e, held in the +-40 % interval; 0: fixed.",
-        low=0.0)
-    alpha_c_schedule_deg: float = _p(CONTROLLER, 6.0, 'Robust adaptation: |alpha| (deg) where the scheduled '
-        'alpha_c filter starts to open.', low=0.0)
-    alpha_c_schedule_width_deg: float = _p(CONTROLLER, 3.0, 'Robust adaptation: the |alpha| range (deg) over '
-        'which the scheduled alpha_c filter opens to alpha_c_filter_wn_max.', positive=True)
     # Controller: the CE baseline's adaptation gains (docs/tuning.md), the sweep knob, the oracle's case.
     Gamma_V: float = _p(CONTROLLER, 3e-4,
         "CE baseline: velocity adaptation gain, P_V' = Proj(Gamma_V D Phi_V V~) (D: the box widths squared).",

@@ -161,3 +161,69 @@ def test_reference_filter_is_one_linear_filter_on_gamma_c_and_its_derivative():
         f_dot[k] = a * f_dot[k - 1] + (1 - a) * g_c_dot[k - 1]
     deriv = (f[2:] - f[:-2]) / (2 * dt)
     assert np.max(np.abs(deriv - f_dot[1:-1])) < 1e-3 * np.max(np.abs(f_dot)) + 1e-9
+
+
+#: The FPA observer's setting of docs/design.md section 5 (``gamma_observer_lift`` 0.8, ``h_observer_gain`` 1: the
+#: defaults).
+OBSERVER = {'gamma_observer_wn': 0.5}
+
+
+def test_paper_literal_and_robust_adaptation_off_turn_the_fpa_observer_off():
+    on = controller.ControllerOptions.from_config(Config.of(OBSERVER))
+    assert on.robust and on.gamma_observer_wn == 0.5 and on.h_observer_gain == 1.0
+    for off_switch in ({'paper_literal': True}, {'robust_adaptation': False}):
+        off = controller.ControllerOptions.from_config(Config.of({**OBSERVER, **off_switch}))
+        assert not off.robust and off.gamma_observer_wn == 0.0 and off.h_observer_gain == 0.0
+        p = controller.IIController.from_config(Config.of({**OBSERVER, **off_switch})).p
+        assert p[controller.P_ROBUST] == 0.0 and p[controller.P_GAMMA_OBSERVER] == 0.0
+        assert p[controller.P_H_OBSERVER] == 0.0
+
+
+def test_fpa_observer_is_the_closed_form_of_its_error_dynamics():
+    """Frozen flight (V, h, theta and the measured gamma held): with a = qS C_La_hat / (mV), G(gamma) =
+    (mu - V^2 r) cos(gamma) / (V r^2) and b* = G(gamma) - a (theta - gamma) (the bias that holds gamma_hat on
+    gamma), z = gamma_hat - gamma and beta = b - b* obey z' = -(a + l1) z + beta, beta' = -l2 z (l1 = 2 w,
+    l2 = w^2; G's slope ~1e-6 1/s left out) from z = 0, beta = -b*: exp(A t) against the compiled step at 1 kHz."""
+    from scipy.linalg import expm
+
+    from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_GAMMA, Y_H, Y_THETA, Y_V
+    from hsv_ros.reference import R_GAMMA_C, R_H_C, R_V_C
+    from hsv_ros.vehicle import MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
+    w, lift, dt = 0.5, 0.8, 1e-3
+    ctl = controller.IIController.from_config(Config.of({**OBSERVER, 'control_rate_hz': 1.0 / dt,
+                                                         'gamma_observer_lift': lift}))
+    V, h, gamma, theta = 4590.3, 33528.0, 2e-3, 0.05
+    y = np.zeros(9)
+    y[Y_V], y[Y_H], y[Y_GAMMA], y[Y_THETA], y[Y_ALPHA], y[Y_BETA] = V, h, gamma, theta, theta - gamma, 0.2
+    ref = np.zeros(8)
+    ref[R_V_C], ref[R_H_C], ref[R_GAMMA_C] = V, h, gamma
+    c = VehicleConstants().array()
+    a = dynamic_pressure(V, h, c) * c[S] / (c[MASS] * V) * lift * NOMINAL.C_La
+    r = c[R_E] + h
+    b_star = (c[MU] - V * V * r) * np.cos(gamma) / (V * r * r) - a * (theta - gamma)
+    A = np.array([[-(a + 2 * w), 1.0], [-w * w, 0.0]])
+    cmd, internals = np.zeros(2), np.zeros(len(controller.IIController.INTERNALS))
+    z, exact = [], []
+    transition, state = expm(A * dt), np.array([0.0, -b_star])
+    for _ in range(20000):  # 20 s: ten time constants of the double pole at -w
+        controller.step(ctl.x, ctl.p, y, ref, cmd, internals)
+        state = transition @ state
+        z.append(ctl.x[controller.X_GAMMA_HAT] - gamma)
+        exact.append(state[0])
+    z, exact = np.array(z), np.array(exact)
+    assert np.max(np.abs(exact)) > 1e-5  # the transient is there to compare
+    assert np.max(np.abs(z - exact)) < 2e-3 * np.max(np.abs(exact))  # explicit Euler at 1 kHz: O(w dt)
+    assert abs(z[-1]) < 0.1 * np.max(np.abs(exact))  # and it settles: no steady error for a constant model error
+
+
+def test_fpa_observer_flies_ins_grade_noise_where_the_shipped_law_leaves_the_envelope():
+    """The shipped controller under ins_grade leaves the envelope within ~2 s (Q = 30 deg/s); with the observer the
+    first 8 s fly inside the acceptance bounds on the truth (|alpha|, |Q| <= 10 deg, deg/s)."""
+    base = {'duration': 8.0, 'sensor_profile': 'ins_grade', 'uncertainty_case': 'nominal'}
+    assert simulate(base).meta['diverged']
+    rec = simulate({**base, **OBSERVER})
+    assert not rec.meta['diverged']
+    truth = rec.topics['/hsv/state_true']
+    names = list(truth.names)
+    assert np.degrees(np.max(np.abs(truth.values[:, names.index('alpha')]))) < 10.0
+    assert np.degrees(np.max(np.abs(truth.values[:, names.index('Q')]))) < 10.0

@@ -53,12 +53,11 @@ from hsv_ros.control.base import CompiledController
 from hsv_ros.control.ii_module import module_size, module_step
 from hsv_ros.control.robust import robust_module_step
 from hsv_ros.control.truth import SIZES, parameter_box
-from hsv_ros.filters import advance, binomial_third_order, first_order_lag, second_order
+from hsv_ros.filters import advance, binomial_third_order, first_order_lag
 from hsv_ros.jit import jit
 from hsv_ros.parameters import Config, require_positive
 from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_H_GOVERNED, R_V_C, R_V_C_DOT
-from hsv_ros.uncertainty import MAX_DEVIATION
 from hsv_ros.vehicle import CBAR, IYY, MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
 
 #: State vector: the velocity (5 parameters), FPA (1) and pitch-rate (7) modules, the filtered
@@ -72,15 +71,10 @@ X_STARTED = X_COMMAND_FILTER + 3
 #: The FPA loop's input filter (robust adaptation): filtered ``gamma``, ``gamma_c``, ``gamma_c'``.
 X_FPA_INPUT_F = X_STARTED + 1
 X_ALPHA_C_F = X_FPA_INPUT_F + 3  #: the low-passed angle of attack asked (robust adaptation)
-#: its derivative, when that filter is of second order (``alpha_c_filter_zeta > 0``)
-X_ALPHA_C_F_DOT = X_ALPHA_C_F + 1
-#: the compensation signal xi of the alpha_c filter's lag in the FPA error (robust adaptation, docs/design.md)
-X_XI = X_ALPHA_C_F_DOT + 1
-#: The FPA observer (robust adaptation, docs/design.md): its estimate of gamma and of the model's bias.
-X_GAMMA_HAT = X_XI + 1
-X_H_HAT = X_GAMMA_HAT + 2  #: the altitude observer's h_hat (with the FPA observer)
-X_C_LA_HAT = X_H_HAT + 1  #: the FPA observer's lift slope (adaptive: gamma_observer_lift_gain > 0)
-N_STATE = X_C_LA_HAT + 1
+#: The FPA observer (robust adaptation, docs/design.md): ``gamma_hat`` and the bias ``b`` of its model.
+X_GAMMA_HAT = X_ALPHA_C_F + 1
+X_H_HAT = X_GAMMA_HAT + 2  #: the altitude observer's ``h_hat`` (with the FPA observer)
+N_STATE = X_H_HAT + 1
 #: Parameter vector: gains, the regressor filter ``(a, b)``, the additions, the period, then the
 #: actuator limits, the vehicle constants and the command filter's ``Ad`` (row-major) and ``Bd``.
 (P_LAM, P_K_V, P_R_V, P_K_GAMMA, P_R_GAMMA, P_K_THETA, P_K_Q, P_R_Q, P_LAG_A, P_LAG_B, P_SATURATION_AWARE,
@@ -103,21 +97,12 @@ P_ALPHA_C_A = P_REF_B + 1
 P_ALPHA_C_B = P_ALPHA_C_A + 1
 P_BOX_LOW = P_ALPHA_C_B + 1
 P_BOX_HIGH = P_BOX_LOW + 13
-#: The second-order filter on the angle of attack asked: on/off, then its ``Ad`` (2 x 2, row-major) and ``Bd``.
-P_ALPHA_C2 = P_BOX_HIGH + 13
-#: The first-order filter's bandwidth scheduled on |alpha|: on/off, wn, wn_max, |alpha| (rad) where it starts
-#: to open and where it reaches wn_max.
-P_ALPHA_C_SCHEDULE = P_ALPHA_C2 + 7
-#: The compensation of the alpha_c filter's lag (Farrell et al. 2009): on/off, then the interval of
-#: ``P_gamma = 1 / C_La`` over the ±40 % cases that clips the estimate whose inverse is its gain.
-P_XI = P_ALPHA_C_SCHEDULE + 5
-#: The FPA observer: its gains ``l_1 = 2 w``, ``l_2 = w^2`` (``l_1 = 0``: off).
-P_GAMMA_OBSERVER = P_XI + 3
-#: The altitude observer: its gain (0: off) and the reference's k_h, which corrects gamma_c and gamma_c'.
+#: The FPA observer (docs/design.md): its gains ``l_1 = 2 w`` (0: off), ``l_2 = w^2`` and its model's lift slope.
+P_GAMMA_OBSERVER = P_BOX_HIGH + 13
+#: The altitude observer: its gain ``l_h`` (0: off) and the reference's ``k_h``, ``k_i`` of (3), with which
+#: ``gamma_c`` and ``gamma_c'`` are taken at ``h_hat`` and ``V sin(gamma_hat)``.
 P_H_OBSERVER = P_GAMMA_OBSERVER + 3
-#: The FPA observer's lift-slope adaptation: gain (0: the fixed or estimator's slope) and its interval.
-P_LIFT_ADAPT = P_H_OBSERVER + 3
-N_PARAMS = P_LIFT_ADAPT + 3
+N_PARAMS = P_H_OBSERVER + 3
 #: Offsets of the internals (:attr:`IIController.INTERNALS` order).
 I_P_V, I_P_GAMMA, I_P_Q = 15, 20, 21
 
@@ -205,7 +190,6 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     if observer:  # the controller's gamma and alpha are the FPA observer's (docs/design.md)
         if x[X_STARTED] == 0.0:
             x[X_GAMMA_HAT], x[X_GAMMA_HAT + 1], x[X_H_HAT] = y[Y_GAMMA], 0.0, y[Y_H]
-            x[X_C_LA_HAT] = p[P_GAMMA_OBSERVER + 2]
         y = y.copy()
         y[Y_GAMMA] = x[X_GAMMA_HAT]
         y[Y_ALPHA] = y[Y_THETA] - x[X_GAMMA_HAT]
@@ -246,14 +230,11 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
         cos2 = math.cos(gamma_c) ** 2
         k_h = p[P_H_OBSERVER + 1]
         gamma_c = gamma_c - k_h * (x[X_H_HAT] - y[Y_H]) * cos2
-        gamma_c_dot = gamma_c_dot - (k_h * y[Y_V] * (math.sin(gamma) - math.sin(y_m[Y_GAMMA]))
+        gamma_c_dot = gamma_c_dot - (k_h * y[Y_V] * (math.sin(y[Y_GAMMA]) - math.sin(y_m[Y_GAMMA]))
                                      + (0.0 if ref[R_H_GOVERNED] != 0.0 else p[P_H_OBSERVER + 2])
                                      * (x[X_H_HAT] - y[Y_H])) * cos2
-        x[X_H_HAT] += dt * (y[Y_V] * math.sin(gamma) + p[P_H_OBSERVER] * (y[Y_H] - x[X_H_HAT]))
+        x[X_H_HAT] += dt * (y[Y_V] * math.sin(y[Y_GAMMA]) + p[P_H_OBSERVER] * (y[Y_H] - x[X_H_HAT]))
     phi_gamma = np.empty(1)
-    compensated = p[P_XI] != 0.0
-    if compensated:  # the FPA loop's error is the compensated gamma~ - xi (docs/design.md)
-        gamma_c = gamma_c + x[X_XI]
     fpa_regressor_of(y[Y_V], y[Y_H], gamma, gamma_c, gamma_c_dot, k_gamma, c, phi_gamma)
     if robust:
         u_gamma, u_gamma_f, gamma_err_f = robust_step(x, p, X_FPA, 1, LOOP_GAMMA, BOX_GAMMA, k_gamma, r_gamma,
@@ -263,40 +244,18 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
         u_gamma, u_gamma_f, gamma_err_f = module_step(x, X_FPA, 1, k_gamma, r_gamma, lam, a, b, dt, gamma - gamma_c,
                                                       phi_gamma, 0.0, elevator, internals[I_P_GAMMA:I_P_Q])
     alpha_c = u_gamma * y[Y_V] / qs_m
-    if observer:  # gamma_hat' = qS/(mV) C_La_hat (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat) / (V r^2) + b + l1 e
-        C_La_hat = x[X_C_LA_HAT] if p[P_LIFT_ADAPT] > 0.0 else p[P_GAMMA_OBSERVER + 2]
-        if C_La_hat == 0.0:
-            C_La_hat = 1.0 / min(p[P_XI + 2], max(p[P_XI + 1], internals[I_P_GAMMA]))
-        r_ = c[R_E] + y[Y_H]
-        innovation = y_m[Y_GAMMA] - gamma
-        model = (qs_m / y[Y_V] * C_La_hat * (y[Y_THETA] - gamma)
-                 - (c[MU] - y[Y_V] * y[Y_V] * r_) * math.cos(gamma) / (y[Y_V] * r_ * r_))
-        x[X_GAMMA_HAT] = gamma + dt * (model + x[X_GAMMA_HAT + 1] + p[P_GAMMA_OBSERVER] * innovation)
+    if observer:  # one explicit-Euler step of the FPA observer (docs/design.md), e = gamma - gamma_hat:
+        # gamma_hat' = qS/(mV) C_La_hat (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + l1 e, b' = l2 e
+        r_o, gamma_hat = c[R_E] + y[Y_H], x[X_GAMMA_HAT]
+        innovation = y_m[Y_GAMMA] - gamma_hat
+        model = (qs_m / y[Y_V] * p[P_GAMMA_OBSERVER + 2] * (y[Y_THETA] - gamma_hat)
+                 - (c[MU] - y[Y_V] * y[Y_V] * r_o) * math.cos(gamma_hat) / (y[Y_V] * r_o * r_o))
+        x[X_GAMMA_HAT] = gamma_hat + dt * (model + x[X_GAMMA_HAT + 1] + p[P_GAMMA_OBSERVER] * innovation)
         x[X_GAMMA_HAT + 1] += dt * p[P_GAMMA_OBSERVER + 1] * innovation
-        if p[P_LIFT_ADAPT] > 0.0:  # C_La_hat' = kappa qS/(mV) alpha_hat e, held in the box
-            x[X_C_LA_HAT] = min(p[P_LIFT_ADAPT + 2], max(p[P_LIFT_ADAPT + 1], x[X_C_LA_HAT] + dt * p[P_LIFT_ADAPT]
-                                                          * qs_m / y[Y_V] * (y[Y_THETA] - gamma) * innovation))
-    if p[P_ALPHA_C2] != 0.0:  # robust adaptation: the same, through a second-order filter (docs/design.md)
-        alpha_c_filter = x[X_ALPHA_C_F:X_ALPHA_C_F_DOT + 1]
-        if x[X_STARTED] == 0.0:
-            alpha_c_filter[0], alpha_c_filter[1] = alpha_c, 0.0
-        alpha_c_in, alpha_c = alpha_c, alpha_c_filter[0]
-        advance(alpha_c_filter, p[P_ALPHA_C2 + 1:P_ALPHA_C2 + 5], p[P_ALPHA_C2 + 5:P_ALPHA_C2 + 7], alpha_c_in)
-    elif p[P_ALPHA_C_A] > 0.0:  # robust adaptation: the angle of attack asked, low-passed (docs/design.md)
+    if p[P_ALPHA_C_A] > 0.0:  # robust adaptation: the angle of attack asked, low-passed (docs/design.md)
         if x[X_STARTED] == 0.0:
             x[X_ALPHA_C_F] = alpha_c
-        a_f, b_f = p[P_ALPHA_C_A], p[P_ALPHA_C_B]
-        sched = p[P_ALPHA_C_SCHEDULE:P_ALPHA_C_SCHEDULE + 5]
-        if sched[0] != 0.0:  # the bandwidth opens with |alpha| toward the envelope (docs/design.md)
-            s = min(1.0, max(0.0, (abs(y[Y_ALPHA]) - sched[3]) / (sched[4] - sched[3])))
-            a_f = math.exp(-(sched[1] + s * (sched[2] - sched[1])) * dt)
-            b_f = 1.0 - a_f
-        alpha_c_in = alpha_c
-        alpha_c, x[X_ALPHA_C_F] = x[X_ALPHA_C_F], a_f * x[X_ALPHA_C_F] + b_f * alpha_c
-        if compensated:  # xi' = -k_gamma xi + (qbar S / (m V)) C_La_hat (alpha_c^f - alpha_c), held over T
-            C_La_hat = 1.0 / min(p[P_XI + 2], max(p[P_XI + 1], internals[I_P_GAMMA]))
-            decay = math.exp(-k_gamma * dt)
-            x[X_XI] = decay * x[X_XI] + (1.0 - decay) / k_gamma * (qs_m / y[Y_V]) * C_La_hat * (alpha_c - alpha_c_in)
+        alpha_c, x[X_ALPHA_C_F] = x[X_ALPHA_C_F], p[P_ALPHA_C_A] * x[X_ALPHA_C_F] + p[P_ALPHA_C_B] * alpha_c
     theta_c = gamma + alpha_c
 
     command_filter = x[X_COMMAND_FILTER:X_STARTED]
@@ -369,29 +328,25 @@ class ControllerOptions:
     gamma_filter_wn: float = 0.0
     reference_filter_wn: float = 0.0
     alpha_c_filter_wn: float = 0.0
-    #: with ``alpha_c_filter_wn``: > 0, the filter is ``wn^2 / (s^2 + 2 zeta wn s + wn^2)``; 0: first order
-    alpha_c_filter_zeta: float = 0.0
-    #: with a first-order ``alpha_c_filter_wn``: > 0, its bandwidth rises linearly to this (rad/s) while
-    #: ``|alpha|`` goes from ``alpha_c_schedule[0]`` to ``alpha_c_schedule[1]`` (rad); 0: constant
-    alpha_c_filter_wn_max: float = 0.0
-    alpha_c_schedule: tuple[float, float] = (0.0, 0.0)
-    #: with a first-order ``alpha_c_filter_wn``: the filter's lag compensated in the FPA error (Farrell et al.)
-    alpha_c_compensation: bool = False
-    #: FPA observer bandwidth (rad/s): the FPA loop uses its gamma_hat instead of the measured gamma; 0: none
+    #: FPA observer on the lift model (docs/design.md): its bandwidth ``w`` (rad/s; 0: none), whose ``gamma_hat``
+    #: and ``alpha = theta - gamma_hat`` the controller uses; its model's lift slope over the nominal ``C_La``
     gamma_observer_wn: float = 0.0
-    #: the lift slope of its model as a fraction of the nominal C_La; 0: the FPA estimate's 1 / P_gamma
-    gamma_observer_lift: float = 0.0
-    #: with the FPA observer: gain (1/s) of the altitude observer h_hat' = V sin(gamma_hat) + l (h - h_hat), whose
-    #: h_hat and gamma_hat correct the reference's gamma_c and gamma_c' (the reference's k_h); 0: none
+    gamma_observer_lift: float = 0.8
+    #: with it: gain (1/s) of the altitude observer ``h_hat' = V sin(gamma_hat) + l (h - h_hat)``; ``gamma_c``,
+    #: ``gamma_c'`` of (3) are then taken at ``h_hat`` and ``V sin(gamma_hat)`` (the reference's ``k_h``,
+    #: ``k_i``); 0: none
     h_observer_gain: float = 0.0
-    #: > 0: the observer's lift slope adapts, C_La_hat' = kappa qS/(mV) alpha e, from gamma_observer_lift
-    gamma_observer_lift_gain: float = 0.0
     k_h: float = 0.0
     k_i: float = 0.0
 
     def __post_init__(self) -> None:
         if self.gamma_filter_wn > 0.0 and self.reference_filter_wn == 0.0:
             raise ValueError('the measured-gamma filter needs the reference filter (reference_filter_wn > 0)')
+        if self.gamma_observer_wn > 0.0 and not self.gamma_observer_lift > 0.0:
+            raise ValueError('the FPA observer needs a lift slope (gamma_observer_lift > 0)')
+        if self.gamma_observer_wn > 0.0 and (self.gamma_filter_wn > 0.0 or self.reference_filter_wn > 0.0):
+            raise ValueError('the FPA observer replaces the FPA input filters (gamma_filter_wn, '
+                             'fpa_reference_filter_wn must be 0 with gamma_observer_wn > 0)')
 
     @property
     def robust(self) -> bool:
@@ -412,15 +367,9 @@ class ControllerOptions:
                    gamma_filter_wn=c.gamma_filter_wn if on else 0.0,
                    reference_filter_wn=c.fpa_reference_filter_wn if on else 0.0,
                    alpha_c_filter_wn=c.alpha_c_filter_wn if on else 0.0,
-                   alpha_c_filter_zeta=c.alpha_c_filter_zeta if on else 0.0,
-                   alpha_c_filter_wn_max=c.alpha_c_filter_wn_max if on else 0.0,
-                   alpha_c_schedule=(math.radians(c.alpha_c_schedule_deg), math.radians(c.alpha_c_schedule_deg
-                                                                                      + c.alpha_c_schedule_width_deg)),
-                   alpha_c_compensation=on and c.alpha_c_compensation,
-                   gamma_observer_wn=c.gamma_observer_wn if on else 0.0,
-                   gamma_observer_lift=c.gamma_observer_lift,
-                   h_observer_gain=c.h_observer_gain if on else 0.0, k_h=c.k_h, k_i=c.k_i,
-                   gamma_observer_lift_gain=c.gamma_observer_lift_gain)
+                   gamma_observer_wn=c.gamma_observer_wn if on else 0.0, gamma_observer_lift=c.gamma_observer_lift,
+                   h_observer_gain=c.h_observer_gain if on and c.gamma_observer_wn > 0.0 else 0.0,
+                   k_h=c.k_h, k_i=c.k_i)
 
 
 def projection_box(margin: float) -> tuple[np.ndarray, np.ndarray]:
@@ -458,24 +407,13 @@ def parameters(params: ControllerParams, dt: float, constants: VehicleConstants,
     robust = [1.0 if options.robust else 0.0, *options.dead_zone, 1.0 if options.projection else 0.0,
               options.sigma, *unit_lag(options.gamma_filter_wn, dt), *unit_lag(options.reference_filter_wn, dt),
               *unit_lag(options.alpha_c_filter_wn, dt)]
-    second = options.alpha_c_filter_wn > 0.0 and options.alpha_c_filter_zeta > 0.0
-    ad2, bd2 = second_order(options.alpha_c_filter_wn, options.alpha_c_filter_zeta, dt) if second else \
-        (np.zeros((2, 2)), np.zeros(2))
-    sched = options.alpha_c_filter_wn > 0.0 and not second and options.alpha_c_filter_wn_max > 0.0
-    schedule = [1.0 if sched else 0.0, options.alpha_c_filter_wn, options.alpha_c_filter_wn_max,
-                *options.alpha_c_schedule]
-    comp = options.alpha_c_filter_wn > 0.0 and not second and options.alpha_c_compensation
-    C_La = NOMINAL.C_La
     w = options.gamma_observer_wn
-    xi = [1.0 if comp else 0.0, 1.0 / ((1.0 + MAX_DEVIATION) * C_La), 1.0 / ((1.0 - MAX_DEVIATION) * C_La)]
+    observer = [2.0 * w, w * w, options.gamma_observer_lift * NOMINAL.C_La] if w > 0.0 else [0.0, 0.0, 0.0]
+    altitude = [options.h_observer_gain if w > 0.0 else 0.0, options.k_h, options.k_i]
     return np.concatenate([[p.lam, p.k_V, p.r_V, p.k_gamma, p.r_gamma, p.k_theta, p.k_Q, p.r_Q, lag_a, lag_b,
                             float(options.saturation_aware), options.q_ref, options.r_Q_factor, dt],
-                           options.limits.array(), constants.array(), ad.ravel(), bd, robust, low, high,
-                           [1.0 if second else 0.0], ad2.ravel(), bd2, schedule, xi,
-                           [2.0 * w, w * w, options.gamma_observer_lift * C_La],
-                           [options.h_observer_gain if w > 0.0 else 0.0, options.k_h, options.k_i],
-                           [options.gamma_observer_lift_gain if w > 0.0 and options.gamma_observer_lift > 0.0 else 0.0,
-                            (1.0 - MAX_DEVIATION) * C_La, (1.0 + MAX_DEVIATION) * C_La]])
+                           options.limits.array(), constants.array(), ad.ravel(), bd, robust, low, high, observer,
+                           altitude])
 
 
 class IIController(CompiledController):
