@@ -58,6 +58,7 @@ EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
 #: replaced by these for noisy runs; every other bound of issue 10 is unchanged.
 NOISY_FINAL_V, NOISY_FINAL_H = 0.3, 3.0
 MISSED: dict[str, int] = {}
+THREADS: int | None = None  #: the batch engine's threads (``--threads``; None: one per core)
 
 
 def judge(m: dict[str, Any], diverged: bool, noisy: bool, grid: str = 'paper',
@@ -86,7 +87,7 @@ def judge(m: dict[str, Any], diverged: bool, noisy: bool, grid: str = 'paper',
 def fly(runs: list[dict[str, Any]], grid: str = 'paper') -> list[tuple[bool, bool, dict[str, Any]]]:
     """``(meets the bounds of grid, left the envelope, metrics)`` of each run."""
     out = []
-    for v, r in zip(runs, simulate_batch([{**BASE, **v} for v in runs])):
+    for v, r in zip(runs, simulate_batch([{**BASE, **v} for v in runs], threads=THREADS)):
         noisy = v.get('sensor_profile', 'ideal') != 'ideal'
         out.append((judge(r.metrics, r.diverged, noisy, grid, v), r.diverged, r.metrics))
     return out
@@ -129,7 +130,10 @@ def main() -> None:
     ap.add_argument('--grid', action='append', choices=('G1', 'G2', 'G3', 'random'),
                     help='fly the variant(s) over these grids under ins_grade instead (random: --random cases)')
     ap.add_argument('--random', type=int, default=200)
+    ap.add_argument('--threads', type=int, help='batch threads (default: one per core)')
     args = ap.parse_args()
+    global THREADS
+    THREADS = args.threads
     if args.grid:
         print('| variant | grid | meet the bounds | worst (runs that flew) | wall | missed |')
         print('|---|---|---|---|---|---|')
