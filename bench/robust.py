@@ -44,6 +44,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     'command_filter_6': {'command_filter_wn': 6.0},
     'observer_1_lift_1': {'gamma_observer_wn': 1.0, 'gamma_observer_lift': 1.0, 'h_observer_gain': 0.5},
     'observer_0.5_lift_0.8': {'gamma_observer_wn': 0.5, 'gamma_observer_lift': 0.8, 'h_observer_gain': 1.0},
+    'observer_0.4_lift_0.7': {'gamma_observer_wn': 0.4, 'gamma_observer_lift': 0.7, 'h_observer_gain': 1.0},
     'observer_0.7_lift_0.8': {'gamma_observer_wn': 0.7, 'gamma_observer_lift': 0.8, 'h_observer_gain': 1.0},
 }
 SEEDS = (0, 1, 2)

@@ -128,8 +128,8 @@ hsv_controller_node:
     fpa_reference_filter_wn: 0.0    # rad/s, filter on the gamma_c, gamma_c' the FPA loop tracks; 0: none
     gamma_filter_wn: 0.0            # rad/s, filter on the measured gamma of the FPA loop; 0: none
     alpha_c_filter_wn: 0.0          # rad/s, filter on the angle of attack asked (theta_c - gamma); 0: none
-    gamma_observer_wn: 0.0          # rad/s, FPA observer on the lift model (0.5 flies ins_grade); 0: none
-    gamma_observer_lift: 0.8        # its model's C_La over the nominal (0.6-1.4, the +-40 % box)
+    gamma_observer_wn: 0.0          # rad/s, FPA observer on the lift model (0.4 flies ins_grade); 0: none
+    gamma_observer_lift: 0.7        # its model's C_La over the nominal (0.6-1.4, the +-40 % box)
     h_observer_gain: 1.0            # 1/s, with it: altitude observer; gamma_c, gamma_c' at its h, gamma_hat
     # controller ce (the CE baseline, docs/tuning.md): P_hat' = Proj(Gamma D Phi e), D = box widths squared
     Gamma_V: 0.0003

@@ -307,7 +307,7 @@ class Config:
         "gamma_hat' = qS/(mV) C_La_hat (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + 2 w e, "
         "b' = w^2 e, e = gamma - gamma_hat, whose gamma_hat and alpha = theta - gamma_hat the controller uses "
         '(docs/design.md section 5); 0: none.', low=0.0)
-    gamma_observer_lift: float = _p(CONTROLLER, 0.8, "Robust adaptation: the FPA observer's lift slope C_La_hat "
+    gamma_observer_lift: float = _p(CONTROLLER, 0.7, "Robust adaptation: the FPA observer's lift slope C_La_hat "
         'as a fraction of the nominal C_La (within the +-40 % box: 0.6-1.4).', low=0.6, high=1.4)
     h_observer_gain: float = _p(CONTROLLER, 1.0, "Robust adaptation: with the FPA observer, gain l (1/s) of the "
         "altitude observer h_hat' = V sin(gamma_hat) + l (h - h_hat); gamma_c and gamma_c' of (3) are then taken at "

@@ -163,14 +163,14 @@ def test_reference_filter_is_one_linear_filter_on_gamma_c_and_its_derivative():
     assert np.max(np.abs(deriv - f_dot[1:-1])) < 1e-3 * np.max(np.abs(f_dot)) + 1e-9
 
 
-#: The FPA observer's setting of docs/design.md section 5 (``gamma_observer_lift`` 0.8, ``h_observer_gain`` 1: the
+#: The FPA observer's setting of docs/design.md section 5 (``gamma_observer_lift`` 0.7, ``h_observer_gain`` 1: the
 #: defaults).
-OBSERVER = {'gamma_observer_wn': 0.5}
+OBSERVER = {'gamma_observer_wn': 0.4}
 
 
 def test_paper_literal_and_robust_adaptation_off_turn_the_fpa_observer_off():
     on = controller.ControllerOptions.from_config(Config.of(OBSERVER))
-    assert on.robust and on.gamma_observer_wn == 0.5 and on.h_observer_gain == 1.0
+    assert on.robust and on.gamma_observer_wn == 0.4 and on.h_observer_gain == 1.0
     for off_switch in ({'paper_literal': True}, {'robust_adaptation': False}):
         off = controller.ControllerOptions.from_config(Config.of({**OBSERVER, **off_switch}))
         assert not off.robust and off.gamma_observer_wn == 0.0 and off.h_observer_gain == 0.0
@@ -189,7 +189,7 @@ def test_fpa_observer_is_the_closed_form_of_its_error_dynamics():
     from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_GAMMA, Y_H, Y_THETA, Y_V
     from hsv_ros.reference import R_GAMMA_C, R_H_C, R_V_C
     from hsv_ros.vehicle import MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
-    w, lift, dt = 0.5, 0.8, 1e-3
+    w, lift, dt = OBSERVER['gamma_observer_wn'], 0.8, 1e-3
     ctl = controller.IIController.from_config(Config.of({**OBSERVER, 'control_rate_hz': 1.0 / dt,
                                                          'gamma_observer_lift': lift}))
     V, h, gamma, theta = 4590.3, 33528.0, 2e-3, 0.05

@@ -331,7 +331,7 @@ class ControllerOptions:
     #: FPA observer on the lift model (docs/design.md): its bandwidth ``w`` (rad/s; 0: none), whose ``gamma_hat``
     #: and ``alpha = theta - gamma_hat`` the controller uses; its model's lift slope over the nominal ``C_La``
     gamma_observer_wn: float = 0.0
-    gamma_observer_lift: float = 0.8
+    gamma_observer_lift: float = 0.7
     #: with it: gain (1/s) of the altitude observer ``h_hat' = V sin(gamma_hat) + l (h - h_hat)``; ``gamma_c``,
     #: ``gamma_c'`` of (3) are then taken at ``h_hat`` and ``V sin(gamma_hat)`` (the reference's ``k_h``,
     #: ``k_i``); 0: none
