@@ -61,6 +61,7 @@ runs = {"ii": {}, "ce": {"controller": "ce"}, "oracle": {"controller": "oracle"}
         "robust": {"dead_zone_gamma": 1e-5, "estimate_projection": True, "sigma_modification": 1.0,
                    "alpha_c_filter_wn": 2.0, "sensor_profile": "ins_grade", "fault_elevator_effectiveness": 0.5,
                    "fault_elevator_effectiveness_onset": 0.5},
+        "observer": {"gamma_observer_wn": 0.4, "sensor_profile": "ins_grade"},
         "paper_literal": {"paper_literal": True}}
 out = {}
 for name, values in runs.items():
@@ -82,6 +83,6 @@ def test_a_control_period_allocates_nothing() -> None:
     out = subprocess.run([sys.executable, '-c', NRT], env=env, capture_output=True, text=True, timeout=300,
                          check=True)
     counts = json.loads(out.stdout)
-    assert set(counts) == {'ii', 'ce', 'oracle', 'robust', 'paper_literal'}
+    assert set(counts) == {'ii', 'ce', 'oracle', 'robust', 'observer', 'paper_literal'}
     for name, (short, longer) in counts.items():
         assert short == longer, (name, short, longer)

@@ -57,8 +57,8 @@ from hsv_ros.filters import advance, binomial_third_order, first_order_lag
 from hsv_ros.jit import jit, local_array
 from hsv_ros.parameters import Config, require_positive
 from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
-from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_V_C, R_V_C_DOT
-from hsv_ros.vehicle import CBAR, IYY, MASS, MU, R_E, S, VehicleConstants, dynamic_pressure
+from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_H_GOVERNED, R_V_C, R_V_C_DOT
+from hsv_ros.vehicle import CBAR, IYY, MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
 
 #: State vector: the velocity (5 parameters), FPA (1) and pitch-rate (7) modules, the filtered
 #: pitch error, the command filter ``[theta_c^f, theta_c^f', theta_c^f'']`` and the started flag.
@@ -71,7 +71,10 @@ X_STARTED = X_COMMAND_FILTER + 3
 #: The FPA loop's input filter (robust adaptation): filtered ``gamma``, ``gamma_c``, ``gamma_c'``.
 X_FPA_INPUT_F = X_STARTED + 1
 X_ALPHA_C_F = X_FPA_INPUT_F + 3  #: the low-passed angle of attack asked (robust adaptation)
-N_STATE = X_ALPHA_C_F + 1
+#: The FPA observer (robust adaptation, docs/design.md): ``gamma_hat`` and the bias ``b`` of its model.
+X_GAMMA_HAT = X_ALPHA_C_F + 1
+X_H_HAT = X_GAMMA_HAT + 2  #: the altitude observer's ``h_hat`` (with the FPA observer)
+N_STATE = X_H_HAT + 1
 #: Parameter vector: gains, the regressor filter ``(a, b)``, the additions, the period, then the
 #: actuator limits, the vehicle constants and the command filter's ``Ad`` (row-major) and ``Bd``.
 (P_LAM, P_K_V, P_R_V, P_K_GAMMA, P_R_GAMMA, P_K_THETA, P_K_Q, P_R_Q, P_LAG_A, P_LAG_B, P_SATURATION_AWARE,
@@ -94,7 +97,12 @@ P_ALPHA_C_A = P_REF_B + 1
 P_ALPHA_C_B = P_ALPHA_C_A + 1
 P_BOX_LOW = P_ALPHA_C_B + 1
 P_BOX_HIGH = P_BOX_LOW + 13
-N_PARAMS = P_BOX_HIGH + 13
+#: The FPA observer (docs/design.md): its gains ``l_1 = 2 w`` (0: off), ``l_2 = w^2`` and its model's lift slope.
+P_GAMMA_OBSERVER = P_BOX_HIGH + 13
+#: The altitude observer: its gain ``l_h`` (0: off) and the reference's ``k_h``, ``k_i`` of (3), with which
+#: ``gamma_c`` and ``gamma_c'`` are taken at ``h_hat`` and ``V sin(gamma_hat)``.
+P_H_OBSERVER = P_GAMMA_OBSERVER + 3
+N_PARAMS = P_H_OBSERVER + 3
 #: Offsets of the internals (:attr:`IIController.INTERNALS` order).
 I_P_V, I_P_GAMMA, I_P_Q = 15, 20, 21
 
@@ -177,6 +185,14 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     c, limits = p[P_CONSTANTS:P_COMMAND_FILTER], p[P_LIMITS:P_CONSTANTS]
     lam, a, b, dt = p[P_LAM], p[P_LAG_A], p[P_LAG_B], p[P_DT]
     k_V, k_theta, k_Q = p[P_K_V], p[P_K_THETA], p[P_K_Q]
+    observer = p[P_GAMMA_OBSERVER] > 0.0
+    y_m = y  # as measured
+    if observer:  # the controller's gamma and alpha are the FPA observer's (docs/design.md)
+        if x[X_STARTED] == 0.0:
+            x[X_GAMMA_HAT], x[X_GAMMA_HAT + 1], x[X_H_HAT] = y[Y_GAMMA], 0.0, y[Y_H]
+        y = y.copy()
+        y[Y_GAMMA] = x[X_GAMMA_HAT]
+        y[Y_ALPHA] = y[Y_THETA] - x[X_GAMMA_HAT]
     cos_a = math.cos(y[Y_ALPHA])
     qbar_s = dynamic_pressure(y[Y_V], y[Y_H], c) * c[S]
     qs_m = qbar_s / c[MASS]
@@ -210,6 +226,14 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
             gamma = y[Y_GAMMA]
         meas[1] = p[P_REF_A] * meas[1] + p[P_REF_B] * ref[R_GAMMA_C]
         meas[2] = p[P_REF_A] * meas[2] + p[P_REF_B] * ref[R_GAMMA_C_DOT]
+    if observer and p[P_H_OBSERVER] > 0.0:  # gamma_c, gamma_c' of (3) at h_hat and V sin(gamma_hat) (docs/design.md)
+        cos2 = math.cos(gamma_c) ** 2
+        k_h = p[P_H_OBSERVER + 1]
+        gamma_c = gamma_c - k_h * (x[X_H_HAT] - y[Y_H]) * cos2
+        gamma_c_dot = gamma_c_dot - (k_h * y[Y_V] * (math.sin(y[Y_GAMMA]) - math.sin(y_m[Y_GAMMA]))
+                                     + (0.0 if ref[R_H_GOVERNED] != 0.0 else p[P_H_OBSERVER + 2])
+                                     * (x[X_H_HAT] - y[Y_H])) * cos2
+        x[X_H_HAT] += dt * (y[Y_V] * math.sin(y[Y_GAMMA]) + p[P_H_OBSERVER] * (y[Y_H] - x[X_H_HAT]))
     phi_gamma = local_array(1)
     fpa_regressor_of(y[Y_V], y[Y_H], gamma, gamma_c, gamma_c_dot, k_gamma, c, phi_gamma)
     if robust:
@@ -220,6 +244,14 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
         u_gamma, u_gamma_f, gamma_err_f = module_step(x, X_FPA, 1, k_gamma, r_gamma, lam, a, b, dt, gamma - gamma_c,
                                                       phi_gamma, 0.0, elevator, internals[I_P_GAMMA:I_P_Q])
     alpha_c = u_gamma * y[Y_V] / qs_m
+    if observer:  # one explicit-Euler step of the FPA observer (docs/design.md), e = gamma - gamma_hat:
+        # gamma_hat' = qS/(mV) C_La_hat (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + l1 e, b' = l2 e
+        r_o, gamma_hat = c[R_E] + y[Y_H], x[X_GAMMA_HAT]
+        innovation = y_m[Y_GAMMA] - gamma_hat
+        model = (qs_m / y[Y_V] * p[P_GAMMA_OBSERVER + 2] * (y[Y_THETA] - gamma_hat)
+                 - (c[MU] - y[Y_V] * y[Y_V] * r_o) * math.cos(gamma_hat) / (y[Y_V] * r_o * r_o))
+        x[X_GAMMA_HAT] = gamma_hat + dt * (model + x[X_GAMMA_HAT + 1] + p[P_GAMMA_OBSERVER] * innovation)
+        x[X_GAMMA_HAT + 1] += dt * p[P_GAMMA_OBSERVER + 1] * innovation
     if p[P_ALPHA_C_A] > 0.0:  # robust adaptation: the angle of attack asked, low-passed (docs/design.md)
         if x[X_STARTED] == 0.0:
             x[X_ALPHA_C_F] = alpha_c
@@ -296,16 +328,31 @@ class ControllerOptions:
     gamma_filter_wn: float = 0.0
     reference_filter_wn: float = 0.0
     alpha_c_filter_wn: float = 0.0
+    #: FPA observer on the lift model (docs/design.md): its bandwidth ``w`` (rad/s; 0: none), whose ``gamma_hat``
+    #: and ``alpha = theta - gamma_hat`` the controller uses; its model's lift slope over the nominal ``C_La``
+    gamma_observer_wn: float = 0.0
+    gamma_observer_lift: float = 0.7
+    #: with it: gain (1/s) of the altitude observer ``h_hat' = V sin(gamma_hat) + l (h - h_hat)``; ``gamma_c``,
+    #: ``gamma_c'`` of (3) are then taken at ``h_hat`` and ``V sin(gamma_hat)`` (the reference's ``k_h``,
+    #: ``k_i``); 0: none
+    h_observer_gain: float = 0.0
+    k_h: float = 0.0
+    k_i: float = 0.0
 
     def __post_init__(self) -> None:
         if self.gamma_filter_wn > 0.0 and self.reference_filter_wn == 0.0:
             raise ValueError('the measured-gamma filter needs the reference filter (reference_filter_wn > 0)')
+        if self.gamma_observer_wn > 0.0 and not self.gamma_observer_lift > 0.0:
+            raise ValueError('the FPA observer needs a lift slope (gamma_observer_lift > 0)')
+        if self.gamma_observer_wn > 0.0 and (self.gamma_filter_wn > 0.0 or self.reference_filter_wn > 0.0):
+            raise ValueError('the FPA observer replaces the FPA input filters (gamma_filter_wn, '
+                             'fpa_reference_filter_wn must be 0 with gamma_observer_wn > 0)')
 
     @property
     def robust(self) -> bool:
         """Whether any robust modification is on (else the paper's estimator, bit for bit)."""
         return (any(w > 0.0 for w in self.dead_zone) or self.projection or self.sigma > 0.0
-                or self.reference_filter_wn > 0.0 or self.alpha_c_filter_wn > 0.0)
+                or self.reference_filter_wn > 0.0 or self.alpha_c_filter_wn > 0.0 or self.gamma_observer_wn > 0.0)
 
     @classmethod
     def from_config(cls, c: Config) -> ControllerOptions:
@@ -319,7 +366,10 @@ class ControllerOptions:
                    sigma=c.sigma_modification if on else 0.0,
                    gamma_filter_wn=c.gamma_filter_wn if on else 0.0,
                    reference_filter_wn=c.fpa_reference_filter_wn if on else 0.0,
-                   alpha_c_filter_wn=c.alpha_c_filter_wn if on else 0.0)
+                   alpha_c_filter_wn=c.alpha_c_filter_wn if on else 0.0,
+                   gamma_observer_wn=c.gamma_observer_wn if on else 0.0, gamma_observer_lift=c.gamma_observer_lift,
+                   h_observer_gain=c.h_observer_gain if on and c.gamma_observer_wn > 0.0 else 0.0,
+                   k_h=c.k_h, k_i=c.k_i)
 
 
 def projection_box(margin: float) -> tuple[np.ndarray, np.ndarray]:
@@ -357,9 +407,13 @@ def parameters(params: ControllerParams, dt: float, constants: VehicleConstants,
     robust = [1.0 if options.robust else 0.0, *options.dead_zone, 1.0 if options.projection else 0.0,
               options.sigma, *unit_lag(options.gamma_filter_wn, dt), *unit_lag(options.reference_filter_wn, dt),
               *unit_lag(options.alpha_c_filter_wn, dt)]
+    w = options.gamma_observer_wn
+    observer = [2.0 * w, w * w, options.gamma_observer_lift * NOMINAL.C_La] if w > 0.0 else [0.0, 0.0, 0.0]
+    altitude = [options.h_observer_gain if w > 0.0 else 0.0, options.k_h, options.k_i]
     return np.concatenate([[p.lam, p.k_V, p.r_V, p.k_gamma, p.r_gamma, p.k_theta, p.k_Q, p.r_Q, lag_a, lag_b,
                             float(options.saturation_aware), options.q_ref, options.r_Q_factor, dt],
-                           options.limits.array(), constants.array(), ad.ravel(), bd, robust, low, high])
+                           options.limits.array(), constants.array(), ad.ravel(), bd, robust, low, high, observer,
+                           altitude])
 
 
 class IIController(CompiledController):
