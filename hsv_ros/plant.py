@@ -46,6 +46,7 @@ N_PARAMS = 36
 HEALTHY = (1.0, 0.0, 0.0, 1.0, 0.0)
 #: Index of each signal in the published output ``y`` (the order of :data:`hsv_ros.signals.STATE`).
 Y_V, Y_H, Y_GAMMA, Y_THETA, Y_Q, Y_ALPHA, Y_DELTA_E, Y_BETA, Y_BETA_DOT = range(9)
+N_OUTPUT = 9  #: entries of the published state ``y``
 
 
 @dataclass(frozen=True)
@@ -175,7 +176,7 @@ class Plant:
     wind: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: vertical wind per period, m/s
 
     def __post_init__(self) -> None:
-        self._y = np.empty(9)
+        self._y = np.empty(N_OUTPUT)
         self._configure()
         ready(step), ready(output)  # compiled (or loaded) now, not at the first period of a node
 

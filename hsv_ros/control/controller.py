@@ -56,7 +56,7 @@ from hsv_ros.control.truth import SIZES, parameter_box
 from hsv_ros.filters import advance, binomial_third_order, first_order_lag
 from hsv_ros.jit import jit, local_array
 from hsv_ros.parameters import Config, require_positive
-from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
+from hsv_ros.plant import N_OUTPUT, Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_H_GOVERNED, R_V_C, R_V_C_DOT
 from hsv_ros.vehicle import CBAR, IYY, MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
 
@@ -190,7 +190,9 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     if observer:  # the controller's gamma and alpha are the FPA observer's (docs/design.md)
         if x[X_STARTED] == 0.0:
             x[X_GAMMA_HAT], x[X_GAMMA_HAT + 1], x[X_H_HAT] = y[Y_GAMMA], 0.0, y[Y_H]
-        y = y.copy()
+        y = local_array(N_OUTPUT)
+        for i in range(N_OUTPUT):
+            y[i] = y_m[i]
         y[Y_GAMMA] = x[X_GAMMA_HAT]
         y[Y_ALPHA] = y[Y_THETA] - x[X_GAMMA_HAT]
     cos_a = math.cos(y[Y_ALPHA])
