@@ -40,16 +40,3 @@ def ros_context(ros_domain_id: int) -> Iterator[Context]:
 
     with private_context(ros_domain_id) as context:
         yield context
-
-
-#: Modules whose tests take longest (tens of seconds: parallel process runs, colcon builds, recorder
-#: recovery, the benchmarks' smoke tests, the demo pipeline); run first, so that under pytest-xdist the
-#: last minute is short tests both workers share instead of one long test and an idle worker.
-LONGEST_FIRST = ('test_domain.py', 'test_colcon.py', 'test_bag.py', 'test_bench.py', 'test_cli.py',
-                 'test_faults.py', 'test_envelope.py', 'test_sil_runs.py')
-
-
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Order only (every worker sorts the same way): the modules of :data:`LONGEST_FIRST` first."""
-    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
