@@ -19,8 +19,9 @@ file, not at the files of the functions it calls. ``python -m hsv_ros.jit``
 compiles everything and says how long it took (``make venv`` runs it).
 
 Compilation is lazy: a function is compiled (or loaded from the cache) when it
-is first called, so a process that never steps the loop (``hsv info``, a bad
-command line) pays nothing for it. Entry points (functions called from Python
+is first called, and numba itself is imported then (:func:`activate`: about 0.5 s
+here), so a process that never steps the loop (``hsv info``, the recorder node, a
+bad command line) pays nothing for it. Entry points (functions called from Python
 or passed as a controller step) declare their signature; :func:`ready` compiles
 one for it before it is passed as a first-class function, and
 :func:`compile_all` compiles every entry point (``python -m hsv_ros.jit``).
@@ -28,7 +29,9 @@ Helpers called only from compiled code are typed from their callers.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib.util
 import os
 import sys
 import threading
@@ -45,23 +48,17 @@ _READY = threading.Lock()
 #: Every entry point: the function and its signature (text, extra type names), for :func:`compile_all`.
 ENTRY_POINTS: list[tuple[Any, str, dict[str, Any]]] = []
 
-numba: Any
-_types: Any
-try:
-    if os.environ.get('HSV_ROS_JIT', '1').strip().lower() in _OFF:
-        raise ImportError('HSV_ROS_JIT=0')
-    import numba
-    from numba import types as _types
-except ImportError as _why:
-    numba = _types = None
-    COMPILED = False
-    WHY_INTERPRETED = 'HSV_ROS_JIT=0' if str(_why) == 'HSV_ROS_JIT=0' else 'numba is not installed'
+numba: Any = None
+_types: Any = None
+if os.environ.get('HSV_ROS_JIT', '1').strip().lower() in _OFF:
+    COMPILED, WHY_INTERPRETED = False, 'HSV_ROS_JIT=0'
+elif importlib.util.find_spec('numba') is None:
+    COMPILED, WHY_INTERPRETED = False, 'numba is not installed'
+else:
+    COMPILED, WHY_INTERPRETED = True, ''
+if not COMPILED:
     print(f'hsv_ros: the core runs interpreted ({WHY_INTERPRETED}): the same equations, '
           'about 100x slower, not bit-equal to compiled runs', file=sys.stderr)
-else:
-    COMPILED = True
-    WHY_INTERPRETED = ''
-
 
 def fingerprint(package: Path = _PACKAGE) -> str:
     """A hash of every source file of ``package`` that holds compiled functions (and this one)."""
@@ -80,50 +77,121 @@ def cache_dir() -> Path:
     return Path(base) / f'numba-{fingerprint()}'
 
 
-if COMPILED:
-    numba.config.CACHE_DIR = str(cache_dir())
-    #: Signature type of a controller's compiled step (:mod:`hsv_ros.control.base`):
-    #: ``step(x, p, y, ref, cmd, internals)``, all contiguous float64 vectors.
-    _VEC = _types.float64[::1]
-    CONTROL_STEP: Any = _types.FunctionType(_types.void(_VEC, _VEC, _VEC, _VEC, _VEC, _VEC))
-else:
-    CONTROL_STEP = None
+#: Signature type of a controller's compiled step (:mod:`hsv_ros.control.base`):
+#: ``step(x, p, y, ref, cmd, internals)``, all contiguous float64 vectors. Until numba is imported
+#: (:func:`activate`) the name of that type, which signatures may use in their ``types``.
+CONTROL_STEP: Any = 'CONTROL_STEP'
+_ACTIVATION = threading.RLock()
+_ACTIVE = False
 
 
-if COMPILED:
-    from numba.core import cgutils as _cgutils
-    from numba.core.errors import TypingError as _TypingError
-    from numba.extending import intrinsic as _intrinsic
+class _Lazy:
+    """A core function before numba is imported (a process that never steps never imports it: 0.5 s).
 
-    @_intrinsic
+    Calling it, or asking for what only its dispatcher has, imports numba and makes the dispatchers of
+    every function decorated so far (:func:`activate`); the modules' globals then hold the dispatchers.
+    """
+
+    def __init__(self, fn: Callable[..., Any], make: Callable[[], Any], signature: str | None,
+                 types: dict[str, Any]) -> None:
+        functools.update_wrapper(self, fn)
+        self.py_func = fn
+        self._make = make
+        self._dispatcher: Any = None
+        if signature is not None:
+            self.hsv_signature = (signature, types)
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return dispatcher(self)(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith('__') or name in ('_make', '_dispatcher', 'py_func', 'hsv_signature'):
+            raise AttributeError(name)
+        return getattr(dispatcher(self), name)
+
+
+_LAZY: list[_Lazy] = []
+
+
+def dispatcher(fn: Any) -> Any:
+    """The numba dispatcher of a core function (``fn`` itself once numba is imported or when interpreted)."""
+    if isinstance(fn, _Lazy):
+        activate()
+        return fn._dispatcher
+    return fn
+
+
+def activate() -> None:
+    """Import numba and make the dispatcher of every core function decorated so far (once a process);
+    every module that defines some gets its globals pointed at them (their compiled callers are typed
+    from those globals)."""
+    global numba, _types, CONTROL_STEP, _ACTIVE
+    if _ACTIVE or not COMPILED:
+        return
+    with _ACTIVATION:
+        if _ACTIVE:
+            return
+        import numba as _numba
+        from numba import types as _numba_types
+        numba, _types = _numba, _numba_types
+        numba.config.CACHE_DIR = str(cache_dir())
+        vec = _types.float64[::1]
+        CONTROL_STEP = _types.FunctionType(_types.void(vec, vec, vec, vec, vec, vec))
+        for lazy in _LAZY:
+            lazy._dispatcher = lazy._make()
+        modules = {sys.modules[__name__]} | {sys.modules[lazy.py_func.__module__] for lazy in _LAZY
+                                              if lazy.py_func.__module__ in sys.modules}
+        for module in modules:
+            for name, value in list(vars(module).items()):
+                if isinstance(value, _Lazy):
+                    setattr(module, name, value._dispatcher)
+        _ACTIVE = True
+
+
+def _stack_vector() -> Any:
+    """``local_array`` compiled: a numba intrinsic putting ``size`` float64 on the caller's stack."""
+    from numba.core import cgutils
+    from numba.core.errors import TypingError
+    from numba.extending import intrinsic
+
+    @intrinsic
     def _stack_float64(typingctx: Any, size: Any) -> Any:
         """``size`` float64 on the calling function's stack (``size`` a compile-time constant)."""
         if not isinstance(size, _types.IntegerLiteral):
-            raise _TypingError(f'local_array: the size must be a constant, got {size}')
+            raise TypingError(f'local_array: the size must be a constant, got {size}')
         count = size.literal_value
 
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
             scalar = context.get_value_type(_types.float64)
             length = context.get_constant(_types.intp, count)
-            return _cgutils.alloca_once(builder, scalar, size=length)  # type: ignore[no-untyped-call]
+            return cgutils.alloca_once(builder, scalar, size=length)  # type: ignore[no-untyped-call]
 
         return _types.CPointer(_types.float64)(size), codegen
 
-    @numba.njit(inline='always', cache=True)  # type: ignore[untyped-decorator]
     def local_array(size: int) -> Any:
-        """A scratch vector of ``size`` float64 (a constant) on the stack of the compiled function that
-        calls it: no allocation, valid until that function returns (never return or keep it).
-        Interpreted: ``np.empty(size)``. Inlined where it is called, so the memory is the caller's."""
         return numba.carray(_stack_float64(size), (size,))  # type: ignore[call-arg]
-else:
-    def local_array(size: int) -> Any:
-        """``np.empty(size)`` (the core runs interpreted; compiled: a vector on the caller's stack)."""
-        import numpy as np
-        return np.empty(size)
+
+    return numba.njit(inline='always', cache=True)(local_array)
+
+
+def _interpreted_local_array(size: int) -> Any:
+    """A scratch vector of ``size`` float64 (a constant) on the stack of the compiled function that
+    calls it: no allocation, valid until that function returns (never return or keep it).
+    Interpreted: ``np.empty(size)``. Inlined where it is called, so the memory is the caller's."""
+    import numpy as np
+    return np.empty(size)
+
+
+local_array: Any = _interpreted_local_array
+if COMPILED:
+    local_array = _Lazy(_interpreted_local_array, _stack_vector, None, {})
+    _LAZY.append(local_array)
 
 
 def _signature(text: str, names: dict[str, Any]) -> Any:
-    """A numba signature from its text (``f8``, ``i8``, ``b1`` and numba's type names)."""
+    """A numba signature from its text (``f8``, ``i8``, ``b1`` and numba's type names); a name given as
+    the string ``'CONTROL_STEP'`` is that type."""
+    names = {k: (CONTROL_STEP if v == 'CONTROL_STEP' else v) for k, v in names.items()}
     return eval(text, {}, {**vars(_types), 'f8': _types.float64, 'i8': _types.int64,
                            'b1': _types.boolean, **names})
 
@@ -139,11 +207,21 @@ def jit(signature: str | None = None, *, types: dict[str, Any] | None = None) ->
     def decorate(fn: F) -> F:
         if not COMPILED:
             return fn
-        dispatcher = numba.njit(cache=True, nogil=True, fastmath=False, error_model='numpy')(fn)
+
+        def make() -> Any:
+            d = numba.njit(cache=True, nogil=True, fastmath=False, error_model='numpy')(fn)
+            if signature is not None:
+                d.hsv_signature = (signature, types or {})
+            return d
+
+        if _ACTIVE:
+            made = make()
+        else:
+            made = _Lazy(fn, make, signature, types or {})
+            _LAZY.append(made)
         if signature is not None:
-            dispatcher.hsv_signature = (signature, types or {})
-            ENTRY_POINTS.append((dispatcher, signature, types or {}))
-        return dispatcher  # type: ignore[no-any-return]
+            ENTRY_POINTS.append((made, signature, types or {}))
+        return made  # type: ignore[no-any-return]
 
     return decorate
 
@@ -160,11 +238,12 @@ def ready(fn: F) -> F:
     declared = getattr(fn, 'hsv_signature', None)
     if declared is None:
         return fn
+    d = dispatcher(fn)
     with _READY:  # the batch engine's threads build their runs at once
-        if getattr(fn, '_can_compile', False):
-            fn.compile(_signature(*declared))  # type: ignore[attr-defined]
-            fn.disable_compile()  # type: ignore[attr-defined]
-    return fn
+        if getattr(d, '_can_compile', False):
+            d.compile(_signature(*declared))
+            d.disable_compile()
+    return d  # type: ignore[no-any-return]
 
 
 def compile_all() -> float:
@@ -195,6 +274,7 @@ def variant(fn: F, signature: str | None = None, **replace: Any) -> F:
     """
     import types
 
+    activate()  # the globals copied below must be the dispatchers
     py = interpreted(fn)
     h = hashlib.sha256()
     for name, f in sorted(replace.items()):

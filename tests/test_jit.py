@@ -86,3 +86,18 @@ def test_a_control_period_allocates_nothing() -> None:
     assert set(counts) == {'ii', 'ce', 'oracle', 'robust', 'observer', 'paper_literal'}
     for name, (short, longer) in counts.items():
         assert short == longer, (name, short, longer)
+
+
+def test_a_process_that_never_steps_never_imports_numba() -> None:
+    """The recorder node and the command line import the core without numba; the first call of a compiled
+    function imports it (:func:`hsv_ros.jit.activate`) and flies the same bits as a process that compiled
+    first."""
+    code = ('import sys, json; import hsv_recorder_node.node, hsv_sil.cli; before = "numba" in sys.modules; '
+            'from hsv_ros import signals; from hsv_ros.simulation import simulate; r = simulate({"duration": 0.2}); '
+            'print(json.dumps([before, "numba" in sys.modules, r[signals.TOPIC_COMMAND].values.tolist()]))')
+    env = {**os.environ, 'PYTHONPATH': str(REPO)}
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True, timeout=300,
+                         check=True)
+    before, after, commands = json.loads(out.stdout)
+    assert (before, after) == (False, True)
+    assert commands == simulate({'duration': 0.2})[signals.TOPIC_COMMAND].values.tolist()

@@ -149,9 +149,10 @@ def interface_problem(cls: Any) -> str:
 
 
 def _compiled_as_control_step(step: Any) -> bool:
-    from hsv_ros.jit import CONTROL_STEP, ready
+    from hsv_ros import jit
 
     if hasattr(step, 'hsv_signature'):
-        ready(step)  # compiled for its declared signature (or loaded from the cache), as the engines need it
-    want = tuple(CONTROL_STEP.signature.args) if hasattr(CONTROL_STEP, 'signature') else None
+        step = jit.ready(step)  # compiled for its declared signature (or loaded from the cache), as the engines need it
+    jit.activate()
+    want = tuple(jit.CONTROL_STEP.signature.args) if hasattr(jit.CONTROL_STEP, 'signature') else None
     return any(tuple(sig.args) == want for sig in getattr(step, 'nopython_signatures', ()))
