@@ -48,8 +48,11 @@ def test_decode_reads_any_joint_state_rclpy_writes() -> None:
         assert codec.decode(data) == want  # the cached layout gives the same
 
 
+# Named ids: rclpy leaves CDR padding uninitialised, so the truncated message's bytes (and an id made of
+# them) may differ between processes, which pytest-xdist's workers must not see.
 @pytest.mark.parametrize('data', [b'', b'\x00\x01\x00\x00', b'\x00\x01\x00\x00' + b'\xff' * 24, b'\x07' * 40,
-                                  bytes(serialize_message(joint_state(5, signals.STATE, [1.0] * 9)))[:100]])
+                                  bytes(serialize_message(joint_state(5, signals.STATE, [1.0] * 9)))[:100]],
+                         ids=['empty', 'header only', 'header and junk', 'not cdr', 'truncated state'])
 def test_decode_refuses_what_is_not_a_joint_state(data: bytes) -> None:
     with pytest.raises(ValueError, match='not a serialized JointState'):
         JointStateCodec().decode(data)
