@@ -116,3 +116,25 @@ def test_printed_eq34_loses_control_and_the_corrected_form_does_not():
     alpha = lambda rec: np.degrees(np.max(np.abs(rec[signals.TOPIC_STATE]['alpha'])))  # noqa: E731
     assert alpha(corrected) < 5.0 and not corrected.meta['diverged']
     assert printed.meta['diverged'] and printed.meta['reason'].startswith('left the envelope: alpha = ')
+
+
+def test_a_module_larger_than_the_stack_scratch_gives_the_interpreted_numbers() -> None:
+    """A user's module of more than ``MAX_PARAMETERS`` parameters gets heap scratch vectors, not a stack
+    overrun: the compiled step equals the interpreted one."""
+    import numpy as np
+
+    from hsv_ros.control import ii_module
+    from hsv_ros.jit import interpreted
+
+    n = ii_module.MAX_PARAMETERS + 3
+    rng = np.random.default_rng(3)
+    x0 = rng.uniform(-1, 1, ii_module.module_size(n))
+    phi = rng.uniform(-1, 1, n)
+    out = []
+    for step in (ii_module.module_step, interpreted(ii_module.module_step)):
+        x, estimate = x0.copy(), np.zeros(n)
+        u = step(x, 0, n, 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 0, estimate)
+        out.append((u, x, estimate))
+    np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-12)
+    np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-12)
+    np.testing.assert_allclose(out[0][2], out[1][2], rtol=1e-12)

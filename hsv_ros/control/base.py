@@ -121,7 +121,7 @@ class CompiledController:
         self.x = np.zeros(self.N_STATE)
         self._cmd = np.zeros(2)
         self._internals = np.zeros(len(self.INTERNALS))
-        ready(type(self).STEP)  # compiled (or loaded) now, not at the first period of a node
+        self._step = ready(type(self).STEP)  # compiled (or loaded) now, not at the first period of a node
 
     @classmethod
     def from_config(cls, config: Config) -> Any:
@@ -150,5 +150,5 @@ class CompiledController:
 
     def step(self, s: PlantState, ref: Reference) -> StepOutput:
         """The command at ``t_k`` from the state and reference at ``t_k`` (:attr:`STEP`); then advance."""
-        type(self).STEP(self.x, self.p, s.array(), ref.array(), self._cmd, self._internals)
+        self._step(self.x, self.p, s.array(), ref.array(), self._cmd, self._internals)
         return StepOutput(ActuatorCommand(s.t, float(self._cmd[0]), float(self._cmd[1])), self._internals.copy())

@@ -61,7 +61,8 @@ import numpy as np
 
 from hsv_ros.jit import jit, local_array
 
-#: The most parameters a module has (the pitch-rate loop's seven): the size of its scratch vectors.
+#: Parameters a module keeps its scratch vectors on the stack for (the pitch-rate loop has seven; a
+#: larger module, a user's, gets heap vectors).
 MAX_PARAMETERS = 8
 
 
@@ -101,7 +102,7 @@ def module_step(x: np.ndarray, o: int, n: int, k: float, r: float, lam: float, a
     e_f_dot = -lam * e_f + e
     u = -dot(phi, estimate) - r * dot(phi_f, phi_f) * (k * e_f + c + e_f_dot)
     u_f = -dot(phi_f, estimate)
-    P_hat_dot = local_array(MAX_PARAMETERS)[:n]
+    P_hat_dot = local_array(MAX_PARAMETERS)[:n] if n <= MAX_PARAMETERS else np.empty(n)
     for i in range(n):
         P_hat_dot[i] = r * ((k * e_f + c + lam * e_f) * phi_f[i] - e_f * phi[i])
     if saturation != 0:

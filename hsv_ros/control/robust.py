@@ -79,8 +79,8 @@ def robust_module_step(x: np.ndarray, o: int, n: int, k: float, r: float, lam: f
     for i in range(n):
         estimate[i] = P_hat[i] + r * d * phi_f[i]
     e_f_dot = -lam * e_f + e
-    P_hat_dot = local_array(MAX_PARAMETERS)[:n]
-    delta_dot = local_array(MAX_PARAMETERS)[:n]
+    P_hat_dot = local_array(MAX_PARAMETERS)[:n] if n <= MAX_PARAMETERS else np.empty(n)
+    delta_dot = local_array(MAX_PARAMETERS)[:n] if n <= MAX_PARAMETERS else np.empty(n)
     for i in range(n):
         P_hat_dot[i] = r * ((gate * (k * e_f + c) + lam * d) * phi_f[i] - d * phi[i])
         delta_dot[i] = r * (d * (phi[i] - lam * phi_f[i]) + gate * e_f_dot * phi_f[i])

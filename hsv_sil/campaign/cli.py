@@ -120,12 +120,12 @@ class _Bar:
         self.bar.close()
 
 
-def _fly(args: argparse.Namespace, base: dict[str, Any], runs: list[Run],
-         oracle: bool) -> tuple[list[dict[str, Any]], dict]:
+def _fly(args: argparse.Namespace, base: dict[str, Any], runs: list[Run], oracle: bool,
+         interpreted: list[str]) -> tuple[list[dict[str, Any]], dict]:
     overrides = [r.overrides() for r in runs]
     jobs = args.jobs
     if jobs is None:
-        jobs = (os.cpu_count() or 1) if interpreted_controllers(base, runs) else 0
+        jobs = (os.cpu_count() or 1) if interpreted else 0
     bar = _Bar(len(runs), args.quiet)
     try:
         if jobs == 0 and args.scheduler is None:
@@ -193,11 +193,12 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     base = spec.base_values()
     out = Path(args.out or f'runs/campaign-{time.strftime("%Y%m%d-%H%M%S")}')
     out.mkdir(parents=True, exist_ok=True)
-    for name in interpreted_controllers(base, runs):
+    interpreted = interpreted_controllers(base, runs)
+    for name in interpreted:
         print(f'hsv campaign: controller {name!r} has no compiled step: its runs fly interpreted with the direct '
               f'engine\'s loop, one at a time on each worker ({args.engine} engine)', file=sys.stderr)
     start = time.perf_counter()
-    results, where = _fly(args, base, runs, spec.oracle_distance)
+    results, where = _fly(args, base, runs, spec.oracle_distance, interpreted)
     wall = time.perf_counter() - start
     table = report.rows(runs, results, base)
     document = {'spec': spec.to_dict(), 'engine': args.engine, **where, 'machine': _machine(), **_provenance(),
@@ -207,7 +208,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     figures = [] if args.no_plot else [str(p) for p in report.figures(table, spec.varied_names(), out)]
     (out / 'report.md').write_text(report.report_markdown(document, table, runs, spec, figures))
     c = report.counts(table)
-    print(f'{len(table)} runs, engine {args.engine}, {where["workers"]} worker(s): {wall:.1f} s wall '
+    print(f'{len(table)} runs, engine {args.engine}, {where["workers"]} worker(s) ({where["scheduler"]}): '
+          f'{wall:.1f} s wall '
           f'({len(table) / wall:.1f} runs/s); converged {c["converged"]}, not converged {c["not converged"]}, '
           f'diverged {c["diverged"]}')
     print(report.percentile_table(table))
