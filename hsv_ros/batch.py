@@ -42,9 +42,10 @@ class BatchRun:
 
 def fly_one(values: Mapping[str, Any] | Config, record: bool = False, oracle: RunRecord | None = None) -> BatchRun:
     """One run of a batch: the direct engine's record, its metrics (with the distance to ``oracle``, the
-    oracle's run of the same flight, if given), the record kept if asked."""
+    oracle's run of the same flight, if given), the record kept if asked (else the run writes this thread's
+    scratch traces: :func:`hsv_ros.simulation.simulate`)."""
     config = Config.of(values)
-    rec = oracle if oracle is not None and config == twin(config) else simulate(config)
+    rec = oracle if oracle is not None and config == twin(config) else simulate(config, scratch=not record)
     m = metrics.compute(rec, config, oracle)
     if record:
         rec.meta['engine'] = 'batch'

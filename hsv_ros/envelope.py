@@ -16,7 +16,7 @@ be finite; the other checks are ``|alpha| <= alpha_max``, ``|Q| <= Q_max``,
 from __future__ import annotations
 
 import math
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -78,6 +78,7 @@ class Envelope:
     V_max: float = 8000.0
     h_min: float = 10000.0
     h_max: float = 60000.0
+    _limits: np.ndarray = field(init=False, repr=False, compare=False)  #: :meth:`array`, made once
 
     @classmethod
     def from_config(cls, c: Config) -> Envelope:
@@ -87,15 +88,17 @@ class Envelope:
 
     def __post_init__(self) -> None:
         ready(departure)  # compiled (or loaded) now, not at the first period of a node
+        limits = [self.alpha_max_deg, self.Q_max_deg_s, self.V_min, self.V_max, self.h_min, self.h_max]
+        object.__setattr__(self, '_limits', np.array(limits, dtype=float))  # a node checks every state
 
     def array(self) -> np.ndarray:
         """The limits vector of :func:`departure`."""
-        return np.array(astuple(self), dtype=float)
+        return self._limits.copy()
 
     def departure(self, s: PlantState) -> str | None:
         """Why ``s`` is outside the envelope, or ``None`` when it is inside."""
         y = s.array()
-        return reason(int(departure(y, self.array())), y, s.t)
+        return reason(int(departure(y, self._limits)), y, s.t)
 
 
 def _reason(name: str, value: str, unit: str, t: float) -> str:

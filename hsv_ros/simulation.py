@@ -15,6 +15,7 @@ with only a Python ``step``) flies the same loop interpreted
 from __future__ import annotations
 
 import sys
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -94,7 +95,25 @@ def note_not_compiled(name: str, *, said: bool = False) -> None:
                   '(one Python call a period)', file=sys.stderr)
 
 
-def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], None] | None = None) -> RunRecord:
+class _Scratch(threading.local):
+    """One thread's reusable trace arrays (:func:`simulate`'s ``scratch``), grown as runs need."""
+
+    def __init__(self) -> None:
+        self.arrays: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, rows: int, width: int) -> np.ndarray:
+        """A C-contiguous ``(rows, width)`` view of this thread's array ``name``."""
+        a = self.arrays.get(name)
+        if a is None or len(a) < rows or a.shape[1] != width:
+            a = self.arrays[name] = np.empty((max(rows, len(a) if a is not None else 0), width))
+        return a[:rows]
+
+
+_SCRATCH = _Scratch()
+
+
+def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], None] | None = None,
+             scratch: bool = False) -> RunRecord:
     """Fly one run with the given parameter values (over defaults) or configuration.
 
     A run of ``N`` steps holds ``N`` samples of every topic: state, reference, command
@@ -108,6 +127,10 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
 
     :param values: parameter values or a configuration (see :mod:`hsv_ros.parameters`).
     :param progress: called now and then with the simulated time.
+    :param scratch: write the traces into arrays this thread keeps for the next scratch run, instead of
+        new ones: the record is valid only until this thread's next scratch run (the batch engine's
+        metrics-only runs: a 200 s run's 9 MB of new traces cost ~2200 page faults, ~6 us each on the
+        development VM, a third of the run; docs/benchmarks.md).
     :raises ConfigError: a bad parameter value.
     """
     config = Config.of(values)
@@ -117,11 +140,14 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
     controller = components.make_controller(config)
     n = config.step_count
     period_ns = config.control_period_ns
-    truths = np.empty((n + 1, len(signals.STATE)))
-    states = np.empty((n + 1, len(signals.STATE)))
-    refs = np.empty((n, len(signals.REFERENCE)))
-    cmds = np.empty((n, len(signals.COMMAND)))
-    internals = np.empty((n, len(controller.INTERNALS)))
+    def traces(name: str, rows: int, width: int) -> np.ndarray:
+        return _SCRATCH.get(name, rows, width) if scratch else np.empty((rows, width))
+
+    truths = traces('truths', n + 1, len(signals.STATE))
+    states = traces('states', n + 1, len(signals.STATE))
+    refs = traces('refs', n, len(signals.REFERENCE))
+    cmds = traces('cmds', n, len(signals.COMMAND))
+    internals = traces('internals', n, len(controller.INTERNALS))
     if isinstance(controller, CompiledController):
         loop, step, ctrl_x, ctrl_p = ready(fly), ready(type(controller).STEP), controller.x, controller.p
     else:

@@ -136,3 +136,20 @@ def test_the_oracle_distance_is_that_of_the_direct_engines_twin():
         assert set(b.metrics) == set(expected)
         assert all(_same(b.metrics[k], expected[k]) for k in expected), values
         assert (b.metrics['oracle_L2_V'] == 0.0) == (values['controller'] == 'oracle')
+
+
+def test_metrics_only_runs_reuse_a_threads_traces_without_reading_a_previous_run():
+    """Without ``record`` the runs of a thread write the same scratch traces (no new 9 MB a run):
+    a short run after a long one, a diverged one, one with a sensor model (truth and measurement
+    differ), controllers with fewer and more internals and another control rate, on one thread,
+    each give the metrics of its own direct record."""
+    runs = [RUNS[RUNS.index({**SHORT, **DIVERGING})], *RUNS]
+    runs.insert(1, {**SHORT, 'uncertainty_case': 'nominal', 'duration': 5.0})
+    runs.insert(3, {**SHORT, 'uncertainty_case': 'minus40', 'sensor_profile': 'ins_grade'})  # truth != state
+    flown = batch.simulate_batch(runs, threads=1)
+    for values, b in zip(runs, flown):
+        assert b.record is None
+        expected = metrics.compute(simulate(values), values)
+        assert {k: v for k, v in b.metrics.items() if not _same(v, expected[k])} == {}, values
+    again = batch.simulate_batch(runs[:1], threads=1)[0]
+    assert again.metrics == flown[0].metrics

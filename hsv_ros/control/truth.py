@@ -17,6 +17,7 @@ of the groups' hypercube bound it exactly.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 
 import numpy as np
@@ -35,15 +36,24 @@ def true_parameters(k: Coefficients) -> dict[str, np.ndarray]:
             'P_Q': np.array([k.C_Ma2, k.C_Ma - k.c_e, k.C_M0, k.C_MQa2, k.C_MQa, k.C_MQ0, 1.0]) / k.c_e}
 
 
+@functools.lru_cache(maxsize=8)
+def _corners(deviation: float, nominal: Coefficients) -> dict[str, np.ndarray]:
+    """Every vector at the 2^6 corners of the groups' hypercube (a row a corner), read-only: each
+    controller's projection box is made from it (64 cases: 6 ms a run uncached)."""
+    corners = [true_parameters(UncertaintyCase('corner', dict(zip(GROUPS, signs))).apply(nominal))
+               for signs in itertools.product((-deviation, deviation), repeat=len(GROUPS))]
+    out = {name: np.array([c[name] for c in corners]) for name in SIZES}
+    for values in out.values():
+        values.flags.writeable = False
+    return out
+
+
 def parameter_box(deviation: float = MAX_DEVIATION, margin: float = 0.0,
                   nominal: Coefficients = NOMINAL) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """``{name: (low, high)}``: the interval of every component over the cases within ``deviation``,
     holding zero, each side moved out by ``margin`` times the interval's width."""
-    corners = [true_parameters(UncertaintyCase('corner', dict(zip(GROUPS, signs))).apply(nominal))
-               for signs in itertools.product((-deviation, deviation), repeat=len(GROUPS))]
     out = {}
-    for name in SIZES:
-        values = np.array([c[name] for c in corners])
+    for name, values in _corners(deviation, nominal).items():
         low, high = np.minimum(values.min(axis=0), 0.0), np.maximum(values.max(axis=0), 0.0)
         width = high - low
         out[name] = (low - margin * width, high + margin * width)
