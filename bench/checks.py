@@ -16,7 +16,9 @@ With ``--runs N`` it also flies N interleaved pairs of lock-step runs, unauthent
 authenticated, in process, in process with the recorder, and as processes, and prints each
 engine's stepping rate (steps per second of wall time from the first state to the last) and
 the median of the per-pair ratios authenticated / unauthenticated (these VMs change speed 2x
-within minutes: compare within a pair only).
+within minutes: compare within a pair only); and each run's CPU seconds (this process and the
+node processes, start-up included), whose ratio unauthenticated / authenticated is the cost in
+rate on a machine with nothing else to do, and moves far less with other jobs than wall time.
 
     .venv/bin/python bench/checks.py [--samples 2000] [--runs 5 --duration 20]
 """
@@ -24,11 +26,14 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
+from typing import Any
 
 from hsv_reference_node.node import ReferenceNode
 from hsv_ros import signals
@@ -113,31 +118,86 @@ def hot_path(count: int) -> dict[str, float]:
     return results
 
 
-def stepping_rates(runs: int, duration: float) -> dict[str, dict[str, list[float]]]:
-    """Steps per second of stepping, per engine and mode, ``runs`` interleaved pairs."""
+def cpu_seconds() -> float:
+    """CPU time (user + system) of this process and of its children that ended: a run's node processes."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+class AuthClock:
+    """Time spent in the run's HMAC work (:meth:`Signer.code`, :meth:`Signer.check`), per call, while a run
+    flies in this process: patched in for one run (:meth:`share`), so the share of stepping it takes is
+    measured in the same run, at the same speed of the machine, as the stepping it is compared with."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[float, float]] = []  # (start, seconds)
+
+    @contextmanager
+    def timing(self) -> Iterator[None]:
+        original = {name: getattr(auth.Signer, name) for name in ('code', 'check')}
+        calls = self.calls
+
+        def timed(fn: Callable[..., Any]) -> Callable[..., Any]:
+            def wrapper(*args: Any) -> Any:
+                start = time.monotonic()
+                out = fn(*args)
+                calls.append((start, time.monotonic() - start))
+                return out
+            return wrapper
+        for name, fn in original.items():
+            setattr(auth.Signer, name, timed(fn))
+        try:
+            yield
+        finally:
+            for name, fn in original.items():
+                setattr(auth.Signer, name, fn)
+
+    def share(self, first: float, last: float) -> float:
+        """Fraction of ``[first, last]`` (monotonic s: a run's stepping) spent in the timed calls (the
+        end-of-run check of the collector, after the last state, is not counted)."""
+        return sum(dt for start, dt in self.calls if first <= start <= last) / (last - first)
+
+
+def stepping_rates(runs: int, duration: float) -> tuple[dict[str, dict[str, list[float]]],
+                                                        dict[str, dict[str, list[float]]], dict[str, list[float]]]:
+    """Steps per second of stepping and CPU seconds per run (every thread of every process of the run,
+    start-up and shut-down included), per engine and mode, ``runs`` interleaved pairs; and, per
+    authenticated run in this process, the share of its stepping spent making and checking codes
+    (:class:`AuthClock`)."""
     from hsv_sil import suite
 
     values = {'duration': duration, 'uncertainty_case': 'nominal', 'peer_wait_timeout': 120.0}  # a busy machine
     steps = Config.of(values).step_count
     rates: dict[str, dict[str, list[float]]] = {e: {'plain': [], 'authenticated': []} for e in ENGINES}
+    cpu: dict[str, dict[str, list[float]]] = {e: {'plain': [], 'authenticated': []} for e in ENGINES}
+    shares: dict[str, list[float]] = {e: [] for e in ENGINES}
     with tempfile.TemporaryDirectory() as tmp:
         for rep in range(runs):
             for engine in ENGINES:
                 # alternate which goes first, so that neither always meets the machine's same phase
                 for authenticate in ((False, True) if rep % 2 == 0 else (True, False)):
                     path = Path(tmp) / f'{engine}-{rep}-{authenticate}.mcap' if engine == 'inproc_recorded' else None
-                    record = suite.run('processes' if engine == 'processes' else 'inproc', values, record_path=path,
-                                       scenario='bench', authenticate=authenticate)
+                    before = cpu_seconds()
+                    clock = AuthClock()
+                    with clock.timing() if authenticate and engine != 'processes' else nullcontext():
+                        record = suite.run('processes' if engine == 'processes' else 'inproc', values,
+                                           record_path=path, scenario='bench', authenticate=authenticate)
+                    used = cpu_seconds() - before
+                    if clock.calls:
+                        first = record.meta['stepping_start']
+                        shares[engine].append(clock.share(first, first + record.meta['stepping_time']))
                     assert record.meta['aborted'] is None and len(record[signals.TOPIC_COMMAND]) == steps
                     mode = 'authenticated' if authenticate else 'plain'
                     rates[engine][mode].append((steps - 1) / record.meta['stepping_time'])
+                    cpu[engine][mode].append(used)
                     if path is not None:
                         path.unlink()
                 pair = rates[engine]
                 print(f'pair {rep + 1} {engine}: {pair["plain"][-1]:.0f} / {pair["authenticated"][-1]:.0f} steps/s, '
-                      f'ratio {pair["authenticated"][-1] / pair["plain"][-1]:.3f} (load {os.getloadavg()[0]:.1f})',
-                      flush=True)
-    return rates
+                      f'ratio {pair["authenticated"][-1] / pair["plain"][-1]:.3f}; '
+                      f'CPU {cpu[engine]["plain"][-1]:.2f} / {cpu[engine]["authenticated"][-1]:.2f} s '
+                      f'(load {os.getloadavg()[0]:.1f})', flush=True)
+    return rates, cpu, shares
 
 
 def main() -> int:
@@ -158,18 +218,34 @@ def main() -> int:
     extra = results['take, authenticated'] - results['take']
     print(f'| code on the hot path (take, authenticated - take) | {extra:.2f} |')
     if args.runs:
-        rates = stepping_rates(args.runs, args.duration)
+        rates, cpu, shares = stepping_rates(args.runs, args.duration)
+
+        def span(xs: list[float], fmt: str = '.0f') -> str:
+            return f'{statistics.median(xs):{fmt}} ({min(xs):{fmt}}-{max(xs):{fmt}})'
         print(f'\n{args.runs} interleaved pairs of {args.duration:g} s lock-step runs (nominal):\n')
         print('| engine | unauthenticated: steps/s, median (min-max) | authenticated | '
               'ratio authenticated / unauthenticated, median of pairs (min-max) |')
         print('|---|---|---|---|')
         for engine, by_mode in rates.items():
             ratios = [a / p for p, a in zip(by_mode['plain'], by_mode['authenticated'])]
-
-            def span(xs: list[float], fmt: str = '.0f') -> str:
-                return f'{statistics.median(xs):{fmt}} ({min(xs):{fmt}}-{max(xs):{fmt}})'
             print(f'| {engine} | {span(by_mode["plain"])} | {span(by_mode["authenticated"])} | '
                   f'{span(ratios, ".3f")} |')
+        print('\nCPU seconds a run (every thread of every process of the run, start-up and shut-down included; '
+              'unlike wall time, hardly moved by other jobs on the machine):\n')
+        print('| engine | unauthenticated: CPU s, median (min-max) | authenticated | '
+              'ratio unauthenticated / authenticated, median of pairs (min-max) |')
+        print('|---|---|---|---|')
+        for engine, by_mode in cpu.items():
+            ratios = [p / a for p, a in zip(by_mode['plain'], by_mode['authenticated'])]
+            print(f'| {engine} | {span(by_mode["plain"], ".2f")} | {span(by_mode["authenticated"], ".2f")} | '
+                  f'{span(ratios, ".3f")} |')
+        print('\nShare of an authenticated run\'s stepping spent in HMAC work (Signer.code and Signer.check timed '
+              'in the run itself; in process only):\n')
+        print('| engine | share, median (min-max) |')
+        print('|---|---|')
+        for engine, values in shares.items():
+            if values:
+                print(f'| {engine} | {span([100 * v for v in values], ".2f")} % |')
     return 0
 
 

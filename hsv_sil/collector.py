@@ -261,5 +261,6 @@ def finish_record(collector: Collector, engine: str, p: Config, domain_id: int, 
                    'diverged': departed or (aborted is None and (last is None or last < final_ns)),
                    'complete': last is not None and collector.complete(last),
                    'domain_id': domain_id, 'wall_time': time.monotonic() - started,
-                   'stepping_time': (collector.last_state_at or 0.0) - (collector.first_state_at or 0.0), **extra}
+                   'stepping_time': (collector.last_state_at or 0.0) - (collector.first_state_at or 0.0),
+                   'stepping_start': collector.first_state_at, **extra}
     return record

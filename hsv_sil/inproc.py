@@ -66,7 +66,8 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
         signs what it publishes and drops what lacks the run's code (:mod:`hsv_ros.ros.auth`).
     :return: the recorded traces; ``meta`` has engine, steps, aborted (reason or ``None``),
         diverged, parameters, domain_id, wall_time (s, start-up included), stepping_time
-        (s of wall time from the first state to the last), peer_changes (the plant's lines on peers
+        (s of wall time from the first state to the last), stepping_start (``time.monotonic()`` of the
+        first state), peer_changes (the plant's lines on peers
         that went or restarted), parameter_changes (what the plant heard of the nodes' run-time parameter
         changes, ``''``: none), authenticated, refused (per node, samples refused by reason:
         :attr:`~hsv_ros.ros.inputs.InputChecks.refused`) and, for a free run, free_run_stats.
