@@ -161,9 +161,20 @@ class RecorderNode(Node):
             self._bag = BagWriter(output, compression=compression)
         except BagError as exc:
             raise ConfigError(f'{NODE_NAME}: output: {exc}') from None
+        self._closed = False
+        try:
+            self._build(topics, records)
+        except Exception:
+            # A signal shuts the context down under a constructor (rclpy's handler): the node is stopping,
+            # and run() exits 0 for it, so the file must be finished as on any stop, with what the
+            # subscriptions made so far already hold (tests/test_recorder_node.py).
+            self._finish_unbuilt()
+            raise
+
+    def _build(self, topics: list[str], records: dict[str, dict[str, str]]) -> None:
+        """The rest of the constructor, once the file is open."""
         self._topics = topics
         self._recording: dict[str, Subscription] = {}
-        self._closed = False
         self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
         self._peer_values: dict[str, dict[str, Any]] = {}
         self._queries: dict[str, tuple[Future, float]] = {}  # the request in flight per node, and when it was sent
@@ -205,6 +216,14 @@ class RecorderNode(Node):
             else:
                 self._subscribe()
 
+    def _finish_unbuilt(self) -> None:
+        """Finish the file of a node whose construction failed after the file was opened."""
+        if hasattr(self, '_diagnostics'):  # every part close() undoes exists
+            self.close()
+        elif not self._closed:
+            self._closed = True
+            self._bag.close()
+
     def _subscribe(self) -> None:
         """Start recording (once)."""
         if self._recording or self._closed:
@@ -212,10 +231,9 @@ class RecorderNode(Node):
         rate = Config.of({'control_rate_hz': self._run_values['control_rate_hz']} if self._run_values
                          and 'control_rate_hz' in self._run_values else {})
         self._stamps = {topic: StampSet(rate.control_period_ns) for topic in self._topics}  # on the run's period
-        self._recording = {
-            topic: self.create_subscription(message_class(TOPICS[topic].type_name), topic,
-                                            partial(self._receive, topic), RECORDING, raw=True)
-            for topic in self._topics}
+        for topic in self._topics:  # one by one: those made before a failure are closed by close()
+            self._recording[topic] = self.create_subscription(message_class(TOPICS[topic].type_name), topic,
+                                                              partial(self._receive, topic), RECORDING, raw=True)
         self.get_logger().info(f'recording {len(self._topics)} topics to {self._bag.path}')
 
     def _declare(self, name: str, default: Any, description: str) -> Any:

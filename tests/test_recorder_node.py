@@ -12,6 +12,7 @@ from typing import cast
 import numpy as np
 import pytest
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
@@ -203,6 +204,49 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
         meta = bag.bag_metadata
         assert meta is not None
         assert meta['topics_with_message_count'][0]['message_count'] == count
+
+
+def test_a_stop_while_the_recorder_subscribes_still_finishes_the_file(ros_context: Context, ros_domain_id: int,
+                                                                     tmp_path: Path) -> None:
+    """SIGINT/SIGTERM shut the context down at once, also while the recorder is still being built: the
+    process then exits 0 as on any stop (hsv_ros.ros.node_params.run), so the file must be finished, with
+    what its first subscriptions already hold (seen under load: a SIGTERM between the first
+    subscription and the next left a file without its end magic). The shutdown is made to land there:
+    the recorder's own context is shut down once its first subscription has the samples."""
+    path, count = tmp_path / 'interrupted.mcap', 20
+    source = rclpy.create_node('state_source', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    executor.add_node(source)
+    publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
+    own = Context()
+    rclpy.init(context=own, domain_id=ros_domain_id)
+
+    class StoppedWhileSubscribing(RecorderNode):
+        def create_subscription(self, *args, **kwargs):
+            subscription = super().create_subscription(*args, **kwargs)
+            if args[1] == TOPIC_STATE:
+                assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, timeout=20)
+                for k, row in enumerate(state_rows(count)):
+                    publisher.publish(joint_state(k * 10_000_000, STATE, row))
+                assert publisher.wait_for_all_acked(Duration(seconds=5))
+                own.shutdown()  # what rclpy's signal handler does
+            return subscription
+
+    try:
+        with pytest.raises(RCLError):  # as under run(), which takes it for the stop it is
+            StoppedWhileSubscribing(context=own, parameter_overrides=[
+                Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_REFERENCE]),
+                Parameter('parameter_wait', value=0.0)])
+    finally:
+        rclpy.try_shutdown(context=own)
+        executor.shutdown()
+        source.destroy_node()
+    states = recorded_states(path)
+    assert [s for s, _ in states] == [k * 10_000_000 for k in range(count)]
+    with BagReader(path) as bag:
+        recording = bag.metadata['hsv_recording']
+    assert recording['complete'] == 'false'  # and it says what it lacks: the topic it never subscribed to
+    assert recording[TOPIC_REFERENCE] == f'0 messages, 0 stamps, {count} missing', recording
 
 
 def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -> None:
