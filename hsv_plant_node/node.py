@@ -250,8 +250,12 @@ class PlantNode(InputChecks, Node):
         said = self._recorder_matches
         if said is None:
             return [f'{RECORDER} saying on {topics.READY.name} that it matched the suite publishers']
-        return [f'{RECORDER} matched to {graph.EXPECTED_PUBLISHER[topic]} on {topic}' for topic, gids in said.items()
-                if not {p.gid for p in graph.publishers(self, topic) if graph.is_expected(topic, p)} <= gids]
+        unmatched = [f'{RECORDER} matched to {graph.EXPECTED_PUBLISHER[topic]} on {topic}'
+                     for topic, gids in said.items()
+                     if not {p.gid for p in graph.publishers(self, topic) if graph.is_expected(topic, p)} <= gids]
+        if self._truth_pub is not None and topics.STATE_TRUE.name not in said:  # the truth the run is judged on
+            unmatched.append(f'{RECORDER} matched to {PLANT} on {topics.STATE_TRUE.name}')
+        return unmatched
 
     def _wait_for_peers(self) -> None:
         waited = time.monotonic() - self._start_wait

@@ -343,6 +343,8 @@ class RecorderNode(Node):
             if topic in graph.EXPECTED_PUBLISHER:
                 gids = graph.suite_matches(self, subscription)
                 if gids is None:
+                    if topic in OPTIONAL and not graph.has_expected(self, topic):
+                        continue  # the truth without a sensor model: nobody publishes it (a plant that does asks)
                     return
                 matches[topic] = gids
         if not self._recording or (matches == self._announced and self.auth is None):
@@ -457,7 +459,8 @@ class RecorderNode(Node):
         may also be a command the controller did not send in time. ``/hsv/setpoint`` is
         not periodic: never missing.
         """
-        periodic = {t: s for t, s in self._stamps.items() if t in graph.EXPECTED_PUBLISHER}
+        periodic = {t: s for t, s in self._stamps.items()
+                    if t in graph.EXPECTED_PUBLISHER and not (t in OPTIONAL and not s.distinct)}
         last = max((s.last for s in periodic.values()), default=-1)
         return {topic: stamps.missing(last) if topic in periodic else 0 for topic, stamps in self._stamps.items()}
 

@@ -147,8 +147,9 @@ def _sil(args: argparse.Namespace) -> int:
     if not args.no_record and not args.no_plot:
         figures = _figures([out / f'{c}.mcap' for c in cases], out)
     total = sum(timings.values())
-    print(f'\n{len(cases)} case(s), {duration:.0f} s each, engine {args.engine}: '
-          f'{total:.1f} s of compute ({len(cases) * duration / total:.0f}x real time)')
+    speed = len(cases) * duration / total
+    print(f'\n{len(cases)} case(s), {duration:g} s each, engine {args.engine}: '
+          f'{total:.1f} s of compute ({speed:.{0 if speed >= 10 else 2}f}x real time)')
     print(f'results: {out}/metrics.json' + ('' if args.no_record else f'; recordings: {out}/<case>.mcap'))
     if figures:
         print('figures (from the recordings): ' + ', '.join(str(f) for f in figures))

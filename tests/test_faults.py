@@ -253,6 +253,40 @@ def test_in_an_authenticated_run_a_forged_ready_word_is_dropped(ros_domain_id: i
     assert all(stats[t].endswith(' 50 stamps, 0 missing') for t in (signals.TOPIC_STATE, signals.TOPIC_COMMAND)), stats
 
 
+def test_in_an_authenticated_run_a_forged_truth_is_dropped_by_the_recorder(ros_domain_id: int, tmp_path) -> None:
+    """With a sensor model the plant also publishes the truth (/hsv/state_true), on which the run is judged; a
+    forged truth of the next stamp is dropped by the recorder, whose samples the run takes: no conflict, the
+    truth and every other signal equal the direct engine's, and the recording holds every stamp of it."""
+    from rclpy.parameter import Parameter
+
+    from hsv_recorder_node.node import RecorderNode
+    from hsv_ros.ros.bag import BagReader
+    from hsv_sil.inproc import run_inproc
+
+    values = {**VALUES, 'sensor_profile': 'ins_grade'}
+    direct = simulate(values)
+    path = tmp_path / 'run.mcap'
+
+    def recorder(context, keyed):
+        return RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(path)), Parameter('parameter_wait', value=0.0), *keyed])
+
+    made: list[Intruder] = []
+    truth = list(direct[signals.TOPIC_STATE_TRUE].values[K + 1])
+    record = run_inproc(values, domain_id=ros_domain_id, recorder=recorder, authenticate=True, extra_nodes=[
+        factory(made, topic=signals.TOPIC_STATE_TRUE, names=signals.STATE, values=[truth[0] + 50.0, *truth[1:]],
+                stamp_ns=AT + PERIOD, trigger=signals.TOPIC_STATE, at_ns=AT)])
+    assert made[0].sent == 1, 'the intruder never struck'
+    assert record.meta['aborted'] is None, record.meta['aborted']
+    assert_bitwise_equal(record, direct)
+    assert record[signals.TOPIC_STATE_TRUE].values.tobytes() == direct[signals.TOPIC_STATE_TRUE].values.tobytes()
+    assert record.meta['refused']['hsv_recorder_node'] == {f'{signals.TOPIC_STATE_TRUE} unauthenticated': 1}, \
+        record.meta['refused']
+    with BagReader(path) as bag:
+        stats = bag.metadata['hsv_recording']
+    assert stats[signals.TOPIC_STATE_TRUE] == '50 messages, 50 stamps, 0 missing, 1 unauthenticated (not recorded)'
+
+
 # -- 5. start-up ----------------------------------------------------------------------------
 
 

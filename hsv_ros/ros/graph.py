@@ -42,6 +42,7 @@ from hsv_ros.ros.topics import PARAMETER_CHANGES, TOPICS
 EXPECTED_PUBLISHER = {
     signals.TOPIC_CLOCK: PLANT,
     signals.TOPIC_STATE: PLANT,
+    signals.TOPIC_STATE_TRUE: PLANT,  # only with a sensor model on (topics.OPTIONAL)
     signals.TOPIC_REFERENCE: REFERENCE,
     signals.TOPIC_COMMAND: CONTROLLER,
     signals.TOPIC_INTERNALS: CONTROLLER,
@@ -88,6 +89,11 @@ def is_expected(topic: str, pub: Publisher) -> bool:
     if topic in SUITE_PUBLISHERS:
         return right_type and name in SUITE_PUBLISHERS[topic]
     return right_type and (want is None or name == want)
+
+
+def has_expected(node: Node, topic: str) -> bool:
+    """The graph shows the suite's own publisher of ``topic``."""
+    return any(is_expected(topic, p) for p in publishers(node, topic))
 
 
 def describe(node: Node, topic: str) -> str:
@@ -196,5 +202,4 @@ def _is_hex(text: str) -> bool:
 
 
 __all__ = ['EXPECTED_PUBLISHER', 'SUITE_PUBLISHERS', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Publisher', 'announced',
-           'announcement',
-           'describe', 'is_expected', 'publishers', 'suite_matches', 'unresolved']
+           'announcement', 'describe', 'has_expected', 'is_expected', 'publishers', 'suite_matches', 'unresolved']
