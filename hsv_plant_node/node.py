@@ -416,7 +416,13 @@ class PlantNode(InputChecks, Node):
         self.finished.set_result(abort_reason is None)
 
     def _heard_change(self, msg: ParameterEvent) -> None:
-        """A suite node's parameter change (:mod:`hsv_ros.ros.parameter_changes`): say it in the outcome."""
+        """A suite node's parameter change (:mod:`hsv_ros.ros.parameter_changes`): say it in the outcome (in an
+        authenticated run only one with the run's code)."""
+        if self.auth is not None:
+            reason = parameter_changes.check(msg, self.auth.signer(topics.PARAMETER_CHANGES.name))
+            if reason is not None:
+                self._drop(topics.PARAMETER_CHANGES.name, 'parameter change', reason)
+                return
         self.parameter_change_count += 1
         if len(self.parameter_changes) < CHANGES_KEPT:
             self.parameter_changes.append(parameter_changes.from_message(msg))

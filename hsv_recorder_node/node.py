@@ -441,9 +441,17 @@ class RecorderNode(Node):
                 self._tick(stamp_ns)
         if topic == PARAMETER_CHANGES.name:
             try:
-                self._changes.append(str(parameter_changes.decode(data)))
+                event = parameter_changes.event(data)
             except ValueError as exc:
                 self._changes.append(f'undecodable: {exc}')
+            else:
+                reason = None if self.auth is None else parameter_changes.check(event, self.auth.signer(topic))
+                if reason is not None:
+                    self.dropped[topic][reason] += 1
+                    self.get_logger().warning(f'{topic}: a change {reason} (not from a node of this run); not '
+                                              'recorded', throttle_duration_sec=LOG_THROTTLE)
+                    return
+                self._changes.append(str(parameter_changes.from_message(event)))
         if self._counts[topic] == 0:
             self._add_topic(topic)
         self._bag.write(topic, data, self._now())

@@ -267,3 +267,64 @@ def test_a_node_that_never_answers_is_named_and_verification_says_so(harness: Ha
     err = capsys.readouterr().err
     assert err == (f'hsv replay: {path}: run parameters unknown, cannot verify the controller: the recorder had '
                    f'{why}\n'), err
+
+
+def test_a_change_carries_its_code_and_any_edit_fails_it() -> None:
+    """In an authenticated run the event's node field is ``<name> hmac:<hex>`` over the event without it."""
+    from builtin_interfaces.msg import Time
+    from rcl_interfaces.msg import ParameterEvent
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+
+    from hsv_ros.ros import auth, parameter_changes
+
+    signer = auth.Signer(b'k' * 32, '/hsv/parameter_changes')
+    event = parameter_changes.sign(ParameterEvent(stamp=Time(sec=0, nanosec=200_000_000), node='/hsv_controller_node',
+                                                  changed_parameters=[Parameter('k_V', value=0.5).to_parameter_msg()]),
+                                   signer)
+    assert event.node.startswith('/hsv_controller_node hmac:') and len(event.node.split(' ')[1]) == auth.FRAME_ID_LENGTH
+    assert parameter_changes.check(event, signer) is None
+    assert str(parameter_changes.from_message(event)) == 'hsv_controller_node k_V=0.5 from t=0.200 s'
+    assert parameter_changes.check(event, auth.Signer(b'o' * 32, '/hsv/parameter_changes')) == auth.BAD_CODE
+    edited = parameter_changes.event(serialize_message(event))
+    edited.changed_parameters = [Parameter('k_V', value=0.6).to_parameter_msg()]
+    assert parameter_changes.check(edited, signer) == auth.BAD_CODE
+    edited.changed_parameters, edited.stamp = event.changed_parameters, Time(sec=0, nanosec=300_000_000)
+    assert parameter_changes.check(edited, signer) == auth.BAD_CODE
+    edited.stamp, edited.node = event.stamp, '/hsv_controller_node'
+    assert parameter_changes.check(edited, signer) == auth.UNAUTHENTICATED
+
+
+def test_in_an_authenticated_run_a_forged_change_is_neither_reported_nor_recorded(ros_domain_id: int,
+                                                                                  tmp_path: Path) -> None:
+    """A change announced in the controller's name by a process without the run's key (it would make the
+    record say that the run flew another gain, and a verification re-fly it): the plant does not report it,
+    the recorder does not record it (both count it), and the run is the direct engine's."""
+    from builtin_interfaces.msg import Time
+    from intruder import Intruder, factory
+    from rcl_interfaces.msg import ParameterEvent
+    from rclpy.parameter import Parameter
+
+    from hsv_recorder_node.node import RecorderNode
+    from hsv_ros.ros.bag import BagReader
+    from hsv_sil.inproc import run_inproc
+
+    path = tmp_path / 'run.mcap'
+
+    def recorder(context: Any, keyed: list[Any]) -> RecorderNode:
+        return RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(path)), Parameter('parameter_wait', value=0.0), *keyed])
+
+    forged = ParameterEvent(stamp=Time(sec=0, nanosec=CHANGE_AT * PERIOD_NS), node='/hsv_controller_node',
+                            changed_parameters=[Parameter('k_V', value=0.5).to_parameter_msg()])
+    made: list[Intruder] = []
+    record = run_inproc(VALUES, domain_id=ros_domain_id, recorder=recorder, authenticate=True,
+                        extra_nodes=[factory(made, topic='/hsv/parameter_changes', msg=forged,
+                                             at_ns=(CHANGE_AT - 5) * PERIOD_NS)])
+    assert made[0].sent == 1, 'the intruder never struck'
+    assert record.meta['aborted'] is None and record.meta['parameter_changes'] == '', record.meta
+    assert record.meta['refused'][PLANT] == {'unauthenticated': 1}, record.meta['refused']
+    assert record.meta['refused']['hsv_recorder_node'] == {'/hsv/parameter_changes unauthenticated': 1}
+    assert record[signals.TOPIC_COMMAND].values.tobytes() == simulate(VALUES)[signals.TOPIC_COMMAND].values.tobytes()
+    with BagReader(path) as bag:
+        assert not [m for m in bag.messages() if m.topic == '/hsv/parameter_changes']

@@ -22,10 +22,16 @@ once, from the stamp of the state it is on. A change the node accepted but that 
 acted (the run ended first) is logged, not published.
 
 rclpy does not say who asked for a change, and anybody on the domain can publish on the
-topic: a forged record is as credible as a real one (docs/faults.md).
+topic. In an authenticated run (:mod:`hsv_ros.ros.auth`) every change carries its code: the
+event's ``node`` is ``<node's name> hmac:<hex>``, the code over the topic and the event's stamp,
+node name and parameters (:func:`sign`); the plant and the recorder drop a change without
+the run's code (:func:`check`), so only the run's own changes are reported and recorded.
+Unauthenticated, a forged record is as credible as a real one (docs/faults.md).
 """
 from __future__ import annotations
 
+import hmac
+import json
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -36,6 +42,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.serialization import deserialize_message
 
+from hsv_ros.ros.auth import BAD_CODE, PREFIX, UNAUTHENTICATED, Signer
 from hsv_ros.ros.topics import PARAMETER_CHANGES
 
 SHOWN = 5  #: changes an outcome line spells out; the others are counted
@@ -55,9 +62,43 @@ class Change:
 
 
 def from_message(msg: ParameterEvent) -> Change:
-    """The change a ``ParameterEvent`` of the topic says (the node's name without its namespace)."""
-    return Change(msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec, msg.node.rsplit('/', 1)[-1],
+    """The change a ``ParameterEvent`` of the topic says (the node's name without its namespace or code)."""
+    return Change(msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec, msg.node.split(' ', 1)[0].rsplit('/', 1)[-1],
                   {p.name: parameter_value_to_python(p.value) for p in msg.changed_parameters})
+
+
+def _signed_text(event: ParameterEvent, node: str) -> bytes:
+    """What the code of ``event`` covers: stamp, node and every parameter's name, type and value, as text (the
+    CDR bytes of a message rclpy serializes hold uninitialised padding: not the same twice)."""
+    def parameters(msgs: Iterable[Any]) -> list[list[Any]]:
+        return [[p.name, p.value.type, repr(parameter_value_to_python(p.value))] for p in msgs]
+    return json.dumps([event.stamp.sec, event.stamp.nanosec, node, parameters(event.new_parameters),
+                       parameters(event.changed_parameters), parameters(event.deleted_parameters)]).encode()
+
+
+def sign(event: ParameterEvent, signer: Signer) -> ParameterEvent:
+    """``event`` with its code after the node's name: ``<name> hmac:<hex>`` (node names have no spaces)."""
+    event.node = f'{event.node} {signer.code(_signed_text(event, event.node)).decode()}'
+    return event
+
+
+def check(event: ParameterEvent, signer: Signer) -> str | None:
+    """``None`` if ``event`` carries the right code (:func:`sign`), else why not (``auth``'s reasons)."""
+    name, _, code = event.node.partition(' ')
+    if not code.startswith(PREFIX.decode()):
+        return UNAUTHENTICATED
+    return None if hmac.compare_digest(signer.code(_signed_text(event, name)), code.encode()) else BAD_CODE
+
+
+def event(data: bytes) -> ParameterEvent:
+    """The serialized ``ParameterEvent`` ``data``.
+
+    :raises ValueError: bytes that are not one.
+    """
+    try:
+        return deserialize_message(data, ParameterEvent)
+    except Exception as exc:  # Fast CDR's exceptions reach Python as several types
+        raise ValueError(f'not a ParameterEvent ({type(exc).__name__}: {exc})'.splitlines()[0]) from None
 
 
 def decode(data: bytes) -> Change:
@@ -65,10 +106,7 @@ def decode(data: bytes) -> Change:
 
     :raises ValueError: bytes that are not one.
     """
-    try:
-        return from_message(deserialize_message(data, ParameterEvent))
-    except Exception as exc:  # Fast CDR's exceptions reach Python as several types
-        raise ValueError(f'not a ParameterEvent ({type(exc).__name__}: {exc})'.splitlines()[0]) from None
+    return from_message(event(data))
 
 
 def summary(changes: Iterable[Change], count: int) -> str:
@@ -124,9 +162,10 @@ class ParameterChanges:
 
     def _publish(self, stamp_ns: int, text: str) -> None:
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-        self._pub.publish(ParameterEvent(stamp=Time(sec=sec, nanosec=nanosec),
-                                         node=self._node.get_fully_qualified_name(),
-                                         changed_parameters=[p.to_parameter_msg() for p in self._pending.values()]))
+        event = ParameterEvent(stamp=Time(sec=sec, nanosec=nanosec), node=self._node.get_fully_qualified_name(),
+                               changed_parameters=[p.to_parameter_msg() for p in self._pending.values()])
+        run_key = getattr(self._node, 'auth', None)  # the node's (hsv_ros.ros.inputs.InputChecks), if keyed
+        self._pub.publish(event if run_key is None else sign(event, run_key.signer(PARAMETER_CHANGES.name)))
         self.published += 1
         self._node.get_logger().info(f'{text} from t={stamp_ns * 1e-9:.3f} s (stamp {stamp_ns} ns)')
         self._pending = {}
