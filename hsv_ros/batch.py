@@ -9,12 +9,16 @@ and a campaign spreads batches over Dask workers (:mod:`hsv_sil.campaign`).
 A run that leaves its envelope stops with the direct engine's reason without
 disturbing the others. A batch with a controller that has no compiled step (it flies
 interpreted, holding the GIL) flies one run at a time: threads would only take turns.
-Only the metrics are kept unless ``record`` asks for the traces. With ``oracle`` each
-run's metrics also measure its distance to the oracle controller's flight of the same
-configuration (:func:`hsv_ros.control.oracle.twin`).
+Only the metrics are kept unless ``record`` asks for the traces; a thread's runs then write the same
+trace arrays, and glibc is asked to keep freed memory (:func:`keep_freed_memory`): no page faults a
+run. With ``oracle`` each run's metrics also measure its distance to the oracle controller's flight
+of the same configuration (:func:`hsv_ros.control.oracle.twin`).
 """
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import functools
 import os
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -52,6 +56,34 @@ def fly_one(values: Mapping[str, Any] | Config, record: bool = False, oracle: Ru
     return BatchRun(m, bool(rec.meta['diverged']), rec if record else None)
 
 
+#: glibc's ``mallopt`` parameters (malloc.h) and the values the batch engine sets.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_TRIM_BYTES, _MMAP_BYTES = 256 << 20, 64 << 20
+
+
+@functools.cache
+def keep_freed_memory() -> bool:
+    """Ask glibc to keep freed memory for the next run instead of giving it back to the system (once per process).
+
+    A run's metrics make some 6 MB of temporaries (20 000-sample columns); by default glibc returns
+    them to the kernel as they are freed (they are larger than its mmap threshold, or trimmed off the
+    heap's top) and every next run faults each page in again: ~1400 page faults a 200 s run, ~6 us each
+    on the development VM, half of the metrics' time (bench/campaign.py; docs/benchmarks.md). With a
+    64 MB mmap threshold and a 256 MB trim threshold the pages stay mapped (the process keeps at most
+    its peak). Not glibc (another libc, another system): nothing is changed.
+
+    :return: whether the thresholds were set.
+    """
+    name = ctypes.util.find_library('c')
+    try:
+        mallopt = ctypes.CDLL(name).mallopt if name else None
+    except (OSError, AttributeError):
+        mallopt = None
+    if mallopt is None:
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_BYTES)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_BYTES))
+
+
 def default_threads() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else (os.cpu_count() or 1)
 
@@ -69,6 +101,7 @@ def simulate_batch(runs: Sequence[Mapping[str, Any] | Config], record: bool = Fa
         group of runs that share it, in the group's task) and add the ``oracle_L2_*`` metrics.
     :raises ConfigError: a bad parameter value (checked for every run before any flies).
     """
+    keep_freed_memory()
     configs = [Config.of(v) for v in runs]
     groups: dict[Config | int, list[int]] = {}
     for i, c in enumerate(configs):

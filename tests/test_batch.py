@@ -153,3 +153,28 @@ def test_metrics_only_runs_reuse_a_threads_traces_without_reading_a_previous_run
         assert {k: v for k, v in b.metrics.items() if not _same(v, expected[k])} == {}, values
     again = batch.simulate_batch(runs[:1], threads=1)[0]
     assert again.metrics == flown[0].metrics
+
+
+FAULTS_A_RUN = """
+import resource
+from hsv_ros import batch
+runs = [{'duration': 200.0, 'uncertainty_case': f'random{i}'} for i in range(6)]
+batch.simulate_batch(runs[:2], threads=1)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+batch.simulate_batch(runs, threads=1)
+print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / len(runs), batch.keep_freed_memory())
+"""
+
+
+def test_metrics_only_runs_fault_in_no_new_memory() -> None:
+    """After a first run, a thread's metrics-only runs reuse its traces and glibc keeps what their metrics
+    free: next to no page faults a run (a 200 s run faulted 1400-2800 pages before, ~6 us each here). In a
+    fresh interpreter, where nothing else set glibc's thresholds."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-c', FAULTS_A_RUN], capture_output=True, text=True, check=True).stdout
+    faults, kept = out.split()
+    if kept != 'True':
+        pytest.skip('not glibc: the thresholds are left alone')
+    assert float(faults) < 30, f'{float(faults):.0f} page faults a run'
