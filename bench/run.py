@@ -269,7 +269,8 @@ def table(r: dict[str, Any]) -> str:
     for key, label in (('inproc_vs_direct', 'in-process / direct'),
                        ('inproc_recorded_vs_direct', 'in-process with recorder / direct'),
                        ('processes_vs_direct', 'processes / direct')):
-        text = f'{r["ratios"][key]:.2f} (stepping alone {r["stepping_ratios"][key]:.2f}); bound {b[key]:.2f}'
+        text = (f'{r["ratios"][key]:.2f} (stepping alone {r["stepping_ratios"][key]:.2f}); bound {b[key]:.2f}; '
+                f'stepping alone at {r["stepping_ratios"][key] / b[key]:.2f} of the bound')
         if key in TARGETS:
             text += f'; {_met(r["ratios"][key], TARGETS[key])}'
         rows.append((f'ratio: {label}', text))
