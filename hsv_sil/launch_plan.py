@@ -155,6 +155,9 @@ def plan(given: Mapping[str, str]) -> LaunchPlan:
         rules[CONTROLLER] += ['-p', f'{CONTROLLER}:oracle_case:={_value("uncertainty_case", args["uncertainty_case"])}']
     record = _switch('record', args['record'])
     live = _switch('live', args['live'])
+    port = str(args['live_port'])
+    if not (port.isdigit() and int(port) <= 65535):
+        raise ConfigError(f'launch argument live_port:={port}: must be a TCP port from 0 to 65535 (0: any free one)')
     if not args['output']:
         raise ConfigError('launch argument output:= must name a file')
     env = _domain(args['domain_id'])

@@ -111,6 +111,8 @@ def test_live_starts_the_foxglove_bridge_on_its_port() -> None:
     ({'record': 'yes'}, 'launch argument record:=yes: must be true or false'),
     ({'domain_id': '300'}, 'launch argument domain_id:=300: must be an integer from 0 to 232'),
     ({'durration': '5'}, "unknown launch argument 'durration'"),
+    ({'live': 'true', 'live_port': '87650000'}, 'launch argument live_port:=87650000: must be a TCP port from 0'),
+    ({'live_port': 'http'}, 'launch argument live_port:=http: must be a TCP port'),
 ])
 def test_a_bad_argument_is_one_line_naming_it(given: dict[str, str], message: str) -> None:
     with pytest.raises(ConfigError) as info:
