@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import subprocess
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -24,8 +24,9 @@ from hsv_ros import environment, signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME, Config, specs_for, value_text
 from hsv_ros.ros import auth
 from hsv_ros.ros.bag import HSV_ROS_VERSION, BagError, BagMessage, BagReader, BagWriter
+from hsv_ros.ros.bag.reader import in_log_time_order
 from hsv_ros.ros.cdr import serialize
-from hsv_ros.ros.messages import clock, joint_state, seconds_to_ns, stamp_ns
+from hsv_ros.ros.messages import JointStateCodec, clock, joint_state, seconds_to_ns
 from hsv_ros.ros.topics import FAULTS, JOINT_STATE, RELIABLE, STRING_TYPE, TOPICS
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
@@ -101,22 +102,27 @@ def read_run(path: str | os.PathLike[str]) -> RunRecord:
     :raises BagError: unreadable file, a message that cannot be decoded or lacks a signal.
     """
     builders: dict[str, TraceBuilder] = {}
+    codecs: dict[str, JointStateCodec] = {}  # one a topic: each keeps its topic's layout (the fast path)
     with BagReader(path) as bag:
         topics = [t.topic for t in bag.topics.values() if t.type_name == JOINT_STATE]
-        for message in bag.messages(topics):
-            msg = decode_joint_state(bag.path, message)
-            names = tuple(msg.name)
+        for message in in_log_time_order(list(bag.messages(topics, log_time_order=False))):
+            codec = codecs.get(message.topic) or codecs.setdefault(message.topic, JointStateCodec())
+            try:
+                ns, names, values = codec.decode(message.data)
+            except ValueError as exc:
+                raise BagError(f'{bag.path}: {message.topic} message at log time {message.log_time_ns} ns is '
+                               f'not a JointState ({exc})') from None
             builder = builders.get(message.topic)
             if builder is None:
                 builder = builders[message.topic] = TraceBuilder(names)
-            row = list(msg.position)
+            row: Sequence[float] = values
             if names != builder.names:
                 try:
-                    row = signals.lookup(names, row, builder.names)
+                    row = signals.lookup(names, values, builder.names)
                 except signals.SignalError as exc:
                     raise BagError(f'{bag.path}: {message.topic} message at log time {message.log_time_ns} ns: '
                                    f'{exc}') from None
-            builder.append(stamp_ns(msg.header.stamp) * 1e-9, row)
+            builder.append(ns * 1e-9, row)
         faults = [t.topic for t in bag.topics.values() if t.topic == FAULTS.name and t.type_name == STRING_TYPE]
         events = ([auth.strip_code(deserialize_message(m.data, String).data) for m in bag.messages(faults)]
                   if faults else [])

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import io
+import itertools
 import os
 import struct
 from collections.abc import Iterable, Iterator
@@ -136,15 +137,25 @@ class BagReader:
         text = self.metadata.get('rosbag2', {}).get('serialized_metadata')
         return yaml.safe_load(text) if text else None
 
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+    def messages(self, topics: Iterable[str] | None = None, log_time_order: bool = True) -> Iterator[BagMessage]:
         """Messages in log-time order (file order among equal times), optionally of some topics only.
 
+        :param log_time_order: ``False``: in file order (the ``mcap`` reader then takes half the time
+            a message; :func:`in_log_time_order` sorts such a list the same way).
         :raises BagError: a chunk that cannot be read.
         """
         try:
             for schema, channel, message in self._reader.iter_messages(
-                    topics=None if topics is None else list(topics), log_time_order=True):
+                    topics=None if topics is None else list(topics), log_time_order=log_time_order):
                 yield BagMessage(channel.topic, schema.name if schema else '', message.log_time,
                                  message.publish_time, message.data)
         except _READ_ERRORS as exc:
             raise BagError(f'{self.path}: corrupt MCAP file ({exc})') from None
+
+
+def in_log_time_order(messages: list[BagMessage]) -> list[BagMessage]:
+    """``messages`` read in file order, in log-time order, file order among equal times (a stable sort;
+    none when the file is in order already, as a recorder writes it)."""
+    if all(a.log_time_ns <= b.log_time_ns for a, b in itertools.pairwise(messages)):
+        return messages
+    return sorted(messages, key=lambda m: m.log_time_ns)
