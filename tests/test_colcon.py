@@ -44,6 +44,12 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
                              '--build-base', str(base / 'build'), '--install-base', str(base / 'install')],
                             cwd=base, env=env, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
+    # The installed copy's compiled core is compiled once here (numba caches by source path), not by each
+    # node process at once under peer_wait_timeout (three parallel compiles on a busy machine exceeded it).
+    compile_installed = 'import hsv_ros, hsv_ros.jit as jit; jit.compile_all(); print(hsv_ros.__file__)'
+    jit = subprocess.run([sys.executable, '-c', compile_installed], env=installed_env(base / 'install', 0), cwd=base,
+                         capture_output=True, text=True, timeout=600)
+    assert jit.returncode == 0 and jit.stdout.startswith(str(base / 'install')), jit.stdout + jit.stderr
     return base / 'install'
 
 
