@@ -78,6 +78,7 @@ from rclpy.clock import Clock, ClockType, ROSClock
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
+from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from rclpy.task import Future
 from rclpy.time import Time
@@ -439,6 +440,13 @@ class RecorderNode(Node):
             self._stamps[topic].add(stamp_ns)
             if topic == CLOCK.name:
                 self._tick(stamp_ns)
+        if topic == FAULTS.name and self.auth is not None:  # the plant's word on a fault it injected: signed
+            reason = self._fault_word_refused(data)
+            if reason is not None:
+                self.dropped[topic][reason] += 1
+                self.get_logger().warning(f'{topic}: a fault word {reason} (not from a node of this run); not '
+                                          'recorded', throttle_duration_sec=LOG_THROTTLE)
+                return
         if topic == PARAMETER_CHANGES.name:
             try:
                 event = parameter_changes.event(data)
@@ -458,6 +466,15 @@ class RecorderNode(Node):
         self._counts[topic] += 1
         for sink in self._taps[topic]:
             sink(data)
+
+    def _fault_word_refused(self, data: bytes) -> str | None:
+        """Why a serialized ``/hsv/faults`` word lacks the run's code (:meth:`Authenticator.sign_text`), else None."""
+        assert self.auth is not None
+        try:
+            text = deserialize_message(data, String).data
+        except Exception:  # Fast CDR's exceptions reach Python as several types
+            return auth.UNAUTHENTICATED
+        return self.auth.open_text(FAULTS.name, text)[1]
 
     def gaps(self) -> dict[str, int]:
         """Stamps missing per periodic topic, from t = 0 to the last stamp of any of them.

@@ -69,3 +69,32 @@ def test_a_fault_set_at_run_time_is_recorded_and_reflown_bit_for_bit(ros_domain_
     truth = record[signals.TOPIC_STATE_TRUE].values
     assert np.array_equal(truth[:k + 1], healthy[signals.TOPIC_STATE_TRUE].values[:k + 1])  # acts from period k
     assert not np.array_equal(truth[k + 1], healthy[signals.TOPIC_STATE_TRUE].values[k + 1])
+
+
+def test_in_an_authenticated_run_a_forged_fault_word_is_not_recorded(ros_domain_id: int, tmp_path) -> None:
+    """A word on /hsv/faults in the plant's format from a process without the run's key: re-flown, it would
+    put a fault into the run that never acted. The recorder drops it (counted); the recording holds none."""
+    from intruder import Intruder, factory
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+
+    from hsv_recorder_node.node import RecorderNode
+    from hsv_ros.ros.run_bag import read_run
+    from hsv_sil.inproc import run_inproc
+
+    path = tmp_path / 'run.mcap'
+
+    def recorder(context, keyed) -> RecorderNode:
+        return RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(path)), Parameter('parameter_wait', value=0.0), *keyed])
+
+    values = {'duration': 0.5}
+    made: list[Intruder] = []
+    forged = String(data='fault_elevator_effectiveness:=0.1 from t=0.300 s (stamp 300000000 ns)\nhmac:' + '0' * 32)
+    record = run_inproc(values, domain_id=ros_domain_id, recorder=recorder, authenticate=True,
+                        extra_nodes=[factory(made, topic='/hsv/faults', msg=forged, at_ns=200_000_000)])
+    assert made[0].sent == 1, 'the intruder never struck'
+    assert record.meta['aborted'] is None, record.meta['aborted']
+    assert record.meta['refused']['hsv_recorder_node'] == {'/hsv/faults bad code': 1}, record.meta['refused']
+    assert read_run(path).meta['fault_events'] == []
+    assert record[signals.TOPIC_STATE].values.tobytes() == simulate(values)[signals.TOPIC_STATE].values.tobytes()
