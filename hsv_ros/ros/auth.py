@@ -49,7 +49,8 @@ PARAMETER = 'auth_key_file'  #: the node parameter naming the key file
 ENV = 'HSV_AUTH_KEY_FILE'  #: the environment variable naming it when the parameter is empty
 MAC_BYTES = 16  #: HMAC-SHA256 truncated to 128 bits
 PREFIX = b'hmac:'
-FRAME_ID_LENGTH = len(PREFIX) + 2 * MAC_BYTES  #: characters of an authenticated ``header.frame_id``
+HEX_DIGITS = 2 * MAC_BYTES
+FRAME_ID_LENGTH = len(PREFIX) + HEX_DIGITS  #: characters of an authenticated ``header.frame_id``
 MIN_KEY_BYTES = 16
 _BLOCK = 64  #: SHA-256's block size
 
@@ -58,6 +59,7 @@ UNAUTHENTICATED, BAD_CODE = 'unauthenticated', 'bad code'
 
 _U32_LE, _U32_BE = struct.Struct('<I'), struct.Struct('>I')
 _FRAME_AT = 16  #: first character of frame_id: after the CDR header (4), the stamp (8) and its length (4)
+CODE_AT, CODE_END = _FRAME_AT + len(PREFIX), _FRAME_AT + FRAME_ID_LENGTH  #: the hex digits in a JointState
 #: First payload byte of an authenticated JointState: frame_id and its NUL, aligned to 4 (from the header's end).
 PAYLOAD_AT = 4 + (_FRAME_AT + FRAME_ID_LENGTH + 1 - 4 + 3) // 4 * 4
 
@@ -149,7 +151,18 @@ class Signer:
             inner.update(part)
         outer = self._outer.copy()
         outer.update(inner.digest())
-        return PREFIX + outer.digest()[:MAC_BYTES].hex().encode()
+        return PREFIX + outer.hexdigest()[:HEX_DIGITS].encode()
+
+    def hex_code(self, stamp: memoryview, payload: memoryview) -> bytes:
+        """The hex digits of :meth:`code` over a JointState's stamp and payload, with as few steps as there
+        can be: a message's code runs with the caches cold (7-8 us in the running suite against 2.3 us in a
+        loop, ``bench/checks.py``), where every Python step counts."""
+        inner = self._inner.copy()
+        inner.update(stamp)
+        inner.update(payload)
+        outer = self._outer.copy()
+        outer.update(inner.digest())
+        return outer.hexdigest()[:HEX_DIGITS].encode()
 
     def check(self, data: bytes) -> str | None:
         """``None`` if serialized JointState ``data`` carries this topic's right code, else why not.
@@ -167,8 +180,7 @@ class Signer:
         if length != FRAME_ID_LENGTH + 1 or not data.startswith(PREFIX, _FRAME_AT):
             return UNAUTHENTICATED
         view = memoryview(data)
-        want = self.code(view[4:12], view[PAYLOAD_AT:])
-        if not hmac.compare_digest(want, view[_FRAME_AT:_FRAME_AT + FRAME_ID_LENGTH]):
+        if not hmac.compare_digest(self.hex_code(view[4:12], view[PAYLOAD_AT:]), view[CODE_AT:CODE_END]):
             return BAD_CODE
         self._known = data
         return None

@@ -9,7 +9,7 @@ from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from hsv_ros.ros.auth import FRAME_ID_LENGTH, PAYLOAD_AT, Signer
+from hsv_ros.ros.auth import CODE_AT, CODE_END, FRAME_ID_LENGTH, PAYLOAD_AT, PREFIX, Signer
 
 
 def message_class(type_name: str) -> type:
@@ -80,8 +80,8 @@ class JointStateCodec:
         self.names = tuple(names)
         self.signer = signer
         template = joint_state(0, self.names, [0.0] * len(self.names))
-        if signer is not None:
-            template.header.frame_id = '0' * FRAME_ID_LENGTH
+        if signer is not None:  # the code's prefix once; encode writes its digits
+            template.header.frame_id = (PREFIX + b'0' * (FRAME_ID_LENGTH - len(PREFIX))).decode()
         self._template = bytearray(serialize(template))
         self._view = memoryview(self._template)
         self._key = b''  # name bytes of the last decoded layout
@@ -104,7 +104,7 @@ class JointStateCodec:
         self._values.pack_into(buf, self._offset, *values)
         if self.signer is not None:
             view = self._view
-            buf[_FRAME_AT:_FRAME_AT + FRAME_ID_LENGTH] = self.signer.code(view[4:12], view[PAYLOAD_AT:])
+            buf[CODE_AT:CODE_END] = self.signer.hex_code(view[4:12], view[PAYLOAD_AT:])
             return self.signer.signed(bytes(buf))
         return bytes(buf)
 
