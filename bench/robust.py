@@ -10,6 +10,7 @@ issue 10 on the truth (``bench/envelope.py``'s ``violations``). Prints one markd
     .venv/bin/python bench/robust.py                         # every variant
     .venv/bin/python bench/robust.py --variant paper_law --variant alpha_c_2
     .venv/bin/python bench/robust.py --variant alpha_c_2 --grid G3 --grid G2 --grid G1 --grid random
+    .venv/bin/python bench/robust.py --threads 1 --variant observer_0.4_innovation_3_rate_aware --grid G2 --sensor-seed 1
 """
 from __future__ import annotations
 
@@ -46,6 +47,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     'observer_0.5_lift_0.8': {'gamma_observer_wn': 0.5, 'gamma_observer_lift': 0.8, 'h_observer_gain': 1.0},
     'observer_0.4_lift_0.7': {'gamma_observer_wn': 0.4, 'gamma_observer_lift': 0.7, 'h_observer_gain': 1.0},
     'observer_0.7_lift_0.8': {'gamma_observer_wn': 0.7, 'gamma_observer_lift': 0.8, 'h_observer_gain': 1.0},
+    'observer_0.4_innovation_3': {'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0},
+    'observer_0.4_rate_aware': {'gamma_observer_wn': 0.4, 'rate_aware_adaptation': True},
+    'observer_0.4_innovation_3_rate_aware': {'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0,
+                                             'rate_aware_adaptation': True},
 }
 SEEDS = (0, 1, 2)
 EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
@@ -60,6 +65,7 @@ EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
 NOISY_FINAL_V, NOISY_FINAL_H = 0.3, 3.0
 MISSED: dict[str, int] = {}
 THREADS: int | None = None  #: the batch engine's threads (``--threads``; None: one per core)
+SENSOR_SEED = 0  #: the grids' sensor seed (``--sensor-seed``)
 
 
 def judge(m: dict[str, Any], diverged: bool, noisy: bool, grid: str = 'paper',
@@ -102,7 +108,7 @@ def count(results: list[tuple[bool, bool, dict[str, Any]]]) -> str:
 
 def grids(name: str, which: list[str], random_cases: int) -> None:
     """Variant ``name`` over issue 10's grids (``bench/envelope.py``'s points and cases) and ``random_cases``
-    seeded random +-40 % cases of the paper scenario, all under ins_grade (sensor seed 0), judged by
+    seeded random +-40 % cases of the paper scenario, all under ins_grade (sensor seed ``--sensor-seed``), judged by
     :func:`judge` with each grid's own bounds (the paper grid's for the random cases); prints one line per grid."""
     from envelope import CASES, points
     v = VARIANTS[name]
@@ -112,12 +118,12 @@ def grids(name: str, which: list[str], random_cases: int) -> None:
         else:
             runs = [{**v, **ov, 'uncertainty_case': c} for _, ov in points(grid) for c in CASES]
         start = time.perf_counter()
-        res = fly([{**r, 'sensor_profile': 'ins_grade', 'sensor_seed': 0} for r in runs],
+        res = fly([{**r, 'sensor_profile': 'ins_grade', 'sensor_seed': SENSOR_SEED} for r in runs],
                   'paper' if grid == 'random' else grid)
         worst = {k: max(m[k] for _, d, m in res if not d) if any(not d for _, d, _ in res) else float('nan')
                  for k in ('max_abs_alpha_deg', 'max_abs_Q_deg_s', 'peak_abs_h_error', 'final_abs_h_error',
                            'final_abs_V_error')}
-        print(f'| {name} | {grid} (ins_grade) | {count(res)} | alpha {worst["max_abs_alpha_deg"]:.2f} deg, '
+        print(f'| {name} | {grid} (ins_grade, seed {SENSOR_SEED}) | {count(res)} | alpha {worst["max_abs_alpha_deg"]:.2f} deg, '
               f'Q {worst["max_abs_Q_deg_s"]:.2f} deg/s, peak dh {worst["peak_abs_h_error"]:.1f} m, final dh '
               f'{worst["final_abs_h_error"]:.2f} m, final dV {worst["final_abs_V_error"]:.3f} m/s | '
               f'{time.perf_counter() - start:.0f} s | {dict(sorted(MISSED.items()))} |', flush=True)
@@ -132,9 +138,10 @@ def main() -> None:
                     help='fly the variant(s) over these grids under ins_grade instead (random: --random cases)')
     ap.add_argument('--random', type=int, default=200)
     ap.add_argument('--threads', type=int, help='batch threads (default: one per core)')
+    ap.add_argument('--sensor-seed', type=int, default=0, help="the grids' sensor seed (default 0)")
     args = ap.parse_args()
-    global THREADS
-    THREADS = args.threads
+    global THREADS, SENSOR_SEED
+    THREADS, SENSOR_SEED = args.threads, args.sensor_seed
     if args.grid:
         print('| variant | grid | meet the bounds | worst (runs that flew) | wall | missed |')
         print('|---|---|---|---|---|---|')

@@ -131,6 +131,8 @@ hsv_controller_node:
     gamma_observer_wn: 0.0          # rad/s, FPA observer on the lift model (0.4 flies ins_grade); 0: none
     gamma_observer_lift: 0.7        # its model's C_La over the nominal (0.6-1.4, the +-40 % box)
     h_observer_gain: 1.0            # 1/s, with it: altitude observer; gamma_c, gamma_c' at its h, gamma_hat
+    gamma_observer_innovation_wn: 0.0  # rad/s, with it: filter on its innovation (3 flies ins_grade); 0: none
+    rate_aware_adaptation: false    # saturation-aware adaptation also at the elevator's rate limit
     # controller ce (the CE baseline, docs/tuning.md): P_hat' = Proj(Gamma D Phi e), D = box widths squared
     Gamma_V: 0.0003
     Gamma_gamma: 10000.0

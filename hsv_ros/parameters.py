@@ -312,6 +312,12 @@ class Config:
     h_observer_gain: float = _p(CONTROLLER, 1.0, "Robust adaptation: with the FPA observer, gain l (1/s) of the "
         "altitude observer h_hat' = V sin(gamma_hat) + l (h - h_hat); gamma_c and gamma_c' of (3) are then taken at "
         'h_hat and V sin(gamma_hat); 0: none.', low=0.0)
+    gamma_observer_innovation_wn: float = _p(CONTROLLER, 0.0, 'Robust adaptation: with the FPA observer, bandwidth '
+        "w_f (rad/s) of a first-order filter on its innovation: e_f' = w_f (gamma - gamma_hat - e_f) takes the place "
+        'of e in its correction (docs/design.md section 5); 0: none (e itself).', low=0.0)
+    rate_aware_adaptation: bool = _p(CONTROLLER, False, 'Robust adaptation: saturation-aware adaptation also while '
+        'the elevator moves at its rate limit, |clip(delta_e_cmd) - delta_e| > elevator_rate_limit x '
+        'elevator_time_constant at the last command (needs saturation_aware_adaptation; docs/design.md section 5).')
     # Controller: the CE baseline's adaptation gains (docs/tuning.md), the sweep knob, the oracle's case.
     Gamma_V: float = _p(CONTROLLER, 3e-4,
         "CE baseline: velocity adaptation gain, P_V' = Proj(Gamma_V D Phi_V V~) (D: the box widths squared).",

@@ -48,7 +48,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from hsv_ros.actuators import ActuatorLimits, saturation_elevator, saturation_engine
+from hsv_ros.actuators import ELEVATOR_LIMIT, ActuatorLimits, clip, saturation_elevator, saturation_engine
 from hsv_ros.control.base import CompiledController
 from hsv_ros.control.ii_module import module_size, module_step
 from hsv_ros.control.robust import robust_module_step
@@ -74,7 +74,9 @@ X_ALPHA_C_F = X_FPA_INPUT_F + 3  #: the low-passed angle of attack asked (robust
 #: The FPA observer (robust adaptation, docs/design.md): ``gamma_hat`` and the bias ``b`` of its model.
 X_GAMMA_HAT = X_ALPHA_C_F + 1
 X_H_HAT = X_GAMMA_HAT + 2  #: the altitude observer's ``h_hat`` (with the FPA observer)
-N_STATE = X_H_HAT + 1
+X_INNOVATION_F = X_H_HAT + 1  #: the FPA observer's filtered innovation ``e_f`` (with its innovation filter)
+X_LAST_COMMAND = X_INNOVATION_F + 1  #: the last elevator command (rate-aware adaptation)
+N_STATE = X_LAST_COMMAND + 1
 #: Parameter vector: gains, the regressor filter ``(a, b)``, the additions, the period, then the
 #: actuator limits, the vehicle constants and the command filter's ``Ad`` (row-major) and ``Bd``.
 (P_LAM, P_K_V, P_R_V, P_K_GAMMA, P_R_GAMMA, P_K_THETA, P_K_Q, P_R_Q, P_LAG_A, P_LAG_B, P_SATURATION_AWARE,
@@ -102,7 +104,11 @@ P_GAMMA_OBSERVER = P_BOX_HIGH + 13
 #: The altitude observer: its gain ``l_h`` (0: off) and the reference's ``k_h``, ``k_i`` of (3), with which
 #: ``gamma_c`` and ``gamma_c'`` are taken at ``h_hat`` and ``V sin(gamma_hat)``.
 P_H_OBSERVER = P_GAMMA_OBSERVER + 3
-N_PARAMS = P_H_OBSERVER + 3
+#: The FPA observer's innovation filter ``(a, b)`` (``a = -1``: none), then rate-aware adaptation's threshold
+#: ``rate limit x time constant`` of the elevator (rad; 0: off).
+P_INNOVATION_FILTER = P_H_OBSERVER + 3
+P_RATE_AWARE = P_INNOVATION_FILTER + 2
+N_PARAMS = P_RATE_AWARE + 1
 #: Offsets of the internals (:attr:`IIController.INTERNALS` order).
 I_P_V, I_P_GAMMA, I_P_Q = 15, 20, 21
 
@@ -167,6 +173,15 @@ BOX_V, BOX_GAMMA, BOX_Q = 0, 5, 6
 LOOP_V, LOOP_GAMMA, LOOP_Q = 0, 1, 2
 
 
+@jit('i8(f8, f8, f8[::1], f8)')
+def rate_side(delta_e: float, last_command: float, limits: np.ndarray, threshold: float) -> int:
+    """Rate-aware adaptation (docs/design.md section 5): ``+1``/``-1`` while the elevator, a first-order lag
+    ``delta_e' = clip((clip(delta_e_cmd) - delta_e) / tau, -R, R)``, moves up/down at its rate limit ``R`` under the
+    last command, i.e. ``|clip(delta_e_cmd) - delta_e| > threshold = R tau``; else ``0``."""
+    lag = clip(last_command, -limits[ELEVATOR_LIMIT], limits[ELEVATOR_LIMIT]) - delta_e
+    return 1 if lag > threshold else -1 if lag < -threshold else 0
+
+
 @jit()
 def robust_step(x: np.ndarray, p: np.ndarray, o: int, n: int, loop: int, box: int, k: float, r: float, e: float,
                 phi: np.ndarray, c: float, saturation: int, estimate: np.ndarray) -> tuple[float, float, float]:
@@ -201,6 +216,8 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     engine, elevator = 0, 0
     if p[P_SATURATION_AWARE] != 0.0:
         engine, elevator = saturation_engine(y[Y_BETA], limits), saturation_elevator(y[Y_DELTA_E], limits)
+        if elevator == 0 and p[P_RATE_AWARE] > 0.0 and x[X_STARTED] != 0.0:
+            elevator = rate_side(y[Y_DELTA_E], x[X_LAST_COMMAND], limits, p[P_RATE_AWARE])
     r_V, r_gamma, k_gamma, r_Q = scheduled_gains(p, qbar_s)
 
     phi_V = local_array(5)
@@ -250,6 +267,11 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
         # gamma_hat' = qS/(mV) C_La_hat (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + l1 e, b' = l2 e
         r_o, gamma_hat = c[R_E] + y[Y_H], x[X_GAMMA_HAT]
         innovation = y_m[Y_GAMMA] - gamma_hat
+        if p[P_INNOVATION_FILTER] > 0.0:  # e_f' = w_f (e - e_f) corrects instead of e (docs/design.md)
+            if x[X_STARTED] == 0.0:
+                x[X_INNOVATION_F] = 0.0
+            x[X_INNOVATION_F] = p[P_INNOVATION_FILTER] * x[X_INNOVATION_F] + p[P_INNOVATION_FILTER + 1] * innovation
+            innovation = x[X_INNOVATION_F]
         model = (qs_m / y[Y_V] * p[P_GAMMA_OBSERVER + 2] * (y[Y_THETA] - gamma_hat)
                  - (c[MU] - y[Y_V] * y[Y_V] * r_o) * math.cos(gamma_hat) / (y[Y_V] * r_o * r_o))
         x[X_GAMMA_HAT] = gamma_hat + dt * (model + x[X_GAMMA_HAT + 1] + p[P_GAMMA_OBSERVER] * innovation)
@@ -282,6 +304,8 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
         u_Q, u_Qf, Q_err_f = module_step(x, X_PITCH_RATE, 7, k_Q, r_Q, lam, a, b, dt, Q_err, phi_Q, theta_err_f,
                                          elevator, internals[I_P_Q:])
     cmd[0] = u_Q * c[IYY] / (qbar_s * c[CBAR])
+    if p[P_RATE_AWARE] > 0.0:
+        x[X_LAST_COMMAND] = cmd[0]
     cmd[1] = beta_cmd
     internals[0], internals[1], internals[2] = u_V, u_Vf, V_err_f
     internals[3], internals[4], internals[5] = u_gamma, u_gamma_f, gamma_err_f
@@ -338,6 +362,11 @@ class ControllerOptions:
     #: ``gamma_c'`` of (3) are then taken at ``h_hat`` and ``V sin(gamma_hat)`` (the reference's ``k_h``,
     #: ``k_i``); 0: none
     h_observer_gain: float = 0.0
+    #: with it: bandwidth (rad/s) of the filter on its innovation, ``e_f' = w_f (gamma - gamma_hat - e_f)``; 0: none
+    gamma_observer_innovation_wn: float = 0.0
+    #: rate-aware adaptation: ``rate limit x time constant`` of the elevator (rad) above which the elevator counts
+    #: as moving at its rate limit (with ``saturation_aware``); 0: off
+    rate_threshold: float = 0.0
     k_h: float = 0.0
     k_i: float = 0.0
 
@@ -354,7 +383,8 @@ class ControllerOptions:
     def robust(self) -> bool:
         """Whether any robust modification is on (else the paper's estimator, bit for bit)."""
         return (any(w > 0.0 for w in self.dead_zone) or self.projection or self.sigma > 0.0
-                or self.reference_filter_wn > 0.0 or self.alpha_c_filter_wn > 0.0 or self.gamma_observer_wn > 0.0)
+                or self.reference_filter_wn > 0.0 or self.alpha_c_filter_wn > 0.0 or self.gamma_observer_wn > 0.0
+                or self.rate_threshold > 0.0)
 
     @classmethod
     def from_config(cls, c: Config) -> ControllerOptions:
@@ -371,6 +401,11 @@ class ControllerOptions:
                    alpha_c_filter_wn=c.alpha_c_filter_wn if on else 0.0,
                    gamma_observer_wn=c.gamma_observer_wn if on else 0.0, gamma_observer_lift=c.gamma_observer_lift,
                    h_observer_gain=c.h_observer_gain if on and c.gamma_observer_wn > 0.0 else 0.0,
+                   gamma_observer_innovation_wn=(c.gamma_observer_innovation_wn if on and c.gamma_observer_wn > 0.0
+                                                 else 0.0),
+                   rate_threshold=(math.radians(c.elevator_rate_limit_deg_s) * c.elevator_time_constant
+                                   if on and c.rate_aware_adaptation and c.addition('saturation_aware_adaptation')
+                                   else 0.0),
                    k_h=c.k_h, k_i=c.k_i)
 
 
@@ -412,10 +447,12 @@ def parameters(params: ControllerParams, dt: float, constants: VehicleConstants,
     w = options.gamma_observer_wn
     observer = [2.0 * w, w * w, options.gamma_observer_lift * NOMINAL.C_La] if w > 0.0 else [0.0, 0.0, 0.0]
     altitude = [options.h_observer_gain if w > 0.0 else 0.0, options.k_h, options.k_i]
+    innovation = unit_lag(options.gamma_observer_innovation_wn if w > 0.0 else 0.0, dt)
+    rate = options.rate_threshold if options.saturation_aware else 0.0
     return np.concatenate([[p.lam, p.k_V, p.r_V, p.k_gamma, p.r_gamma, p.k_theta, p.k_Q, p.r_Q, lag_a, lag_b,
                             float(options.saturation_aware), options.q_ref, options.r_Q_factor, dt],
                            options.limits.array(), constants.array(), ad.ravel(), bd, robust, low, high, observer,
-                           altitude])
+                           altitude, innovation, [rate]])
 
 
 class IIController(CompiledController):
