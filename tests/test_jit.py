@@ -62,6 +62,8 @@ runs = {"ii": {}, "ce": {"controller": "ce"}, "oracle": {"controller": "oracle"}
                    "alpha_c_filter_wn": 2.0, "sensor_profile": "ins_grade", "fault_elevator_effectiveness": 0.5,
                    "fault_elevator_effectiveness_onset": 0.5},
         "observer": {"gamma_observer_wn": 0.4, "sensor_profile": "ins_grade"},
+        "item6": {"gamma_observer_wn": 0.4, "gamma_observer_innovation_wn": 3.0, "rate_aware_adaptation": True,
+                  "sensor_profile": "ins_grade"},
         "paper_literal": {"paper_literal": True}}
 out = {}
 for name, values in runs.items():
@@ -83,7 +85,7 @@ def test_a_control_period_allocates_nothing() -> None:
     out = subprocess.run([sys.executable, '-c', NRT], env=env, capture_output=True, text=True, timeout=300,
                          check=True)
     counts = json.loads(out.stdout)
-    assert set(counts) == {'ii', 'ce', 'oracle', 'robust', 'observer', 'paper_literal'}
+    assert set(counts) == {'ii', 'ce', 'oracle', 'robust', 'observer', 'item6', 'paper_literal'}
     for name, (short, longer) in counts.items():
         assert short == longer, (name, short, longer)
 

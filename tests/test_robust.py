@@ -227,3 +227,158 @@ def test_fpa_observer_flies_ins_grade_noise_where_the_shipped_law_leaves_the_env
     names = list(truth.names)
     assert np.degrees(np.max(np.abs(truth.values[:, names.index('alpha')]))) < 10.0
     assert np.degrees(np.max(np.abs(truth.values[:, names.index('Q')]))) < 10.0
+
+
+def test_gamma_c_at_h_hat_is_eq3_at_the_observers_to_first_order():
+    """The correction of docs/design.md section 5 against (3) itself: the reference node's gamma_c, gamma_c' from the
+    measured h and V sin(gamma) (``reference.step``), moved by :func:`~hsv_ros.control.controller.reference_at_observers`
+    to h_hat = h + dh and V sin(gamma_hat), equal (3) evaluated directly at h_hat and V sin(gamma_hat) with the
+    reference's own h_c, h_c' and integral, to first order: the error falls as dh^2 (second order in k_h dh)."""
+    from hsv_ros import components, reference
+    from hsv_ros.plant import PlantState, Y_GAMMA, Y_H, Y_V
+    config = Config.of({'gamma0': 0.004, 'theta0': 0.034, 'h_step': 1000.0})
+    V, gamma, gamma_hat = 4590.3, 0.004, 0.0043
+    k_h, k_i = config.k_h, config.k_i
+
+    def measured_and_eq3(dh: float) -> tuple[np.ndarray, np.ndarray]:
+        gen = components.make_reference(config, PlantState(0.0, V, 33528.0, gamma, gamma + 0.03, 0.0, 0.03, 0.0,
+                                                           0.2, 0.0))
+        y = np.zeros(9)
+        y[Y_V], y[Y_H], y[Y_GAMMA] = V, 33528.0 + 120.0, gamma  # 120 m off h_c: (3) is away from its linear part
+        integral = gen.x[reference.X_INTEGRAL]
+        out = np.zeros(8)
+        reference.step(gen.x, gen.p, y, out)
+        h_c, h_c_dot = out[reference.R_H_C], out[reference.R_H_C_DOT]
+        moved = controller.reference_at_observers(out[reference.R_GAMMA_C], out[reference.R_GAMMA_C_DOT], dh, V,
+                                                  np.sin(gamma_hat), np.sin(gamma), k_h, k_i)
+        s = k_h * (y[Y_H] + dh - h_c) + k_i * integral  # (3) at h_hat = h + dh and V sin(gamma_hat)
+        exact = (-np.arctan(s), -(k_h * (V * np.sin(gamma_hat) - h_c_dot) + k_i * (y[Y_H] + dh - h_c)) / (1 + s * s))
+        return np.array(moved), np.array(exact)
+
+    errors = []
+    for dh in (4.0, 2.0, 1.0):
+        moved, exact = measured_and_eq3(dh)
+        errors.append(np.abs(moved - exact))
+        assert np.all(np.abs(moved - exact) <= [2 * (k_h * dh) ** 2, 2 * k_h * (k_h * dh) * 50.0])
+    assert errors[0][0] > 0.0 and 3.5 < errors[0][0] / errors[1][0] < 4.5  # second order in dh
+    assert 3.5 < errors[1][0] / errors[2][0] < 4.5
+    zero, exact0 = measured_and_eq3(0.0)  # no observer error: the reference's own values, and (3)'s
+    assert np.allclose(zero, exact0, rtol=0.0, atol=1e-6 * k_h * V * abs(gamma_hat - gamma) + 1e-15)
+
+
+#: The setting of docs/design.md section 5 for item 6: the observer, its innovation filter and rate-aware adaptation.
+ITEM6 = {**OBSERVER, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True}
+
+
+def test_paper_literal_and_robust_adaptation_off_turn_the_innovation_filter_and_rate_awareness_off():
+    on = controller.ControllerOptions.from_config(Config.of(ITEM6))
+    assert on.gamma_observer_innovation_wn == 3.0
+    assert on.rate_threshold == pytest.approx(np.radians(50.0) * 0.05)  # rate limit x time constant
+    p = controller.IIController.from_config(Config.of(ITEM6)).p
+    assert p[controller.P_INNOVATION_FILTER] > 0.0 and p[controller.P_RATE_AWARE] == on.rate_threshold
+    for off_switch in ({'paper_literal': True}, {'robust_adaptation': False}, {'saturation_aware_adaptation': False}):
+        off = controller.ControllerOptions.from_config(Config.of({**ITEM6, **off_switch}))
+        assert off.rate_threshold == 0.0
+        p = controller.IIController.from_config(Config.of({**ITEM6, **off_switch})).p
+        assert p[controller.P_RATE_AWARE] == 0.0
+        if 'saturation_aware_adaptation' not in off_switch:
+            assert off.gamma_observer_innovation_wn == 0.0 and p[controller.P_INNOVATION_FILTER] == -1.0
+    without_observer = controller.ControllerOptions.from_config(
+        Config.of({'gamma_observer_innovation_wn': 3.0}))
+    assert without_observer.gamma_observer_innovation_wn == 0.0  # only with the observer
+
+
+def test_new_parameters_at_zero_are_the_observer_and_the_shipped_law_bit_for_bit():
+    """gamma_observer_innovation_wn 0 and rate_aware_adaptation false fly every bit as before they existed: the
+    digests (``tests/test_additions.py``'s ``digest``) of the shipped defaults and of the FPA observer under ins_grade,
+    both taken at a54d41a (main before them)."""
+    from test_additions import digest
+    base = {'duration': 20.0, 'uncertainty_case': 'minus40', 'gamma0': -0.01, 'theta0': -0.01}
+    assert digest(simulate(base)) == '479d570cd01a8aa3258cfc002a79674d8737f6b3a169d69c124ff122bfeeb665'
+    assert digest(simulate({**base, **OBSERVER, 'sensor_profile': 'ins_grade'})) == (
+        '25de1c63210e644c73af92fb2aa8d75ffcac29aa0d787955c5073095ee64a6d7')
+
+
+def test_fpa_observer_with_innovation_filter_is_the_closed_form_of_its_error_dynamics():
+    """As the observer's test, with the filtered innovation e_f' = w_f (-z - e_f) (z = gamma_hat - gamma) correcting:
+    z' = -a z + beta + l1 e_f, beta' = l2 e_f (characteristic polynomial s^3 + (a + w_f) s^2 + w_f (a + l1) s + w_f l2,
+    docs/design.md), from z = 0, beta = -b*, e_f = 0: exp(A t) against the compiled step at 1 kHz."""
+    from scipy.linalg import expm
+
+    from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_GAMMA, Y_H, Y_THETA, Y_V
+    from hsv_ros.reference import R_GAMMA_C, R_H_C, R_V_C
+    from hsv_ros.vehicle import MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
+    w, w_f, lift, dt = OBSERVER['gamma_observer_wn'], 3.0, 0.8, 1e-3
+    ctl = controller.IIController.from_config(Config.of({**OBSERVER, 'control_rate_hz': 1.0 / dt,
+                                                         'gamma_observer_lift': lift,
+                                                         'gamma_observer_innovation_wn': w_f}))
+    V, h, gamma, theta = 4590.3, 33528.0, 2e-3, 0.05
+    y = np.zeros(9)
+    y[Y_V], y[Y_H], y[Y_GAMMA], y[Y_THETA], y[Y_ALPHA], y[Y_BETA] = V, h, gamma, theta, theta - gamma, 0.2
+    ref = np.zeros(8)
+    ref[R_V_C], ref[R_H_C], ref[R_GAMMA_C] = V, h, gamma
+    c = VehicleConstants().array()
+    a = dynamic_pressure(V, h, c) * c[S] / (c[MASS] * V) * lift * NOMINAL.C_La
+    r = c[R_E] + h
+    b_star = (c[MU] - V * V * r) * np.cos(gamma) / (V * r * r) - a * (theta - gamma)
+    A = np.array([[-a, 1.0, 2 * w], [0.0, 0.0, w * w], [-w_f, 0.0, -w_f]])
+    assert np.allclose(np.poly(A), [1.0, a + w_f, w_f * (a + 2 * w), w_f * w * w])
+    assert np.all(np.linalg.eigvals(A).real < 0.0)
+    cmd, internals = np.zeros(2), np.zeros(len(controller.IIController.INTERNALS))
+    z, exact = [], []
+    transition, state = expm(A * dt), np.array([0.0, -b_star, 0.0])
+    for _ in range(30000):  # 30 s
+        controller.step(ctl.x, ctl.p, y, ref, cmd, internals)
+        state = transition @ state
+        z.append(ctl.x[controller.X_GAMMA_HAT] - gamma)
+        exact.append(state[0])
+    z, exact = np.array(z), np.array(exact)
+    assert np.max(np.abs(exact)) > 1e-5
+    assert np.max(np.abs(z - exact)) < 5e-3 * np.max(np.abs(exact))  # explicit Euler at 1 kHz: O(w_f dt)
+    assert abs(z[-1]) < 0.1 * np.max(np.abs(exact))  # no steady error for a constant model error
+
+
+def test_rate_side_is_the_elevators_rate_limit_under_the_last_command():
+    limits = np.array([np.radians(20.0), 0.05, 1.5])
+    threshold = np.radians(50.0) * 0.05  # |delta_e'| = |clip(cmd) - delta_e| / tau reaches 50 deg/s here
+    d = np.radians
+    assert controller.rate_side(d(1.0), d(1.0) + 1.01 * threshold, limits, threshold) == 1
+    assert controller.rate_side(d(1.0), d(1.0) + 0.99 * threshold, limits, threshold) == 0
+    assert controller.rate_side(d(1.0), d(1.0) - 1.01 * threshold, limits, threshold) == -1
+    assert controller.rate_side(d(18.0), d(60.0), limits, threshold) == 0  # the command is clipped to 20 deg first
+    assert controller.rate_side(d(17.0), d(60.0), limits, threshold) == 1
+    assert controller.rate_side(d(-17.0), d(-60.0), limits, threshold) == -1
+
+
+def test_rate_aware_adaptation_is_the_saturation_aware_rule_at_the_rate_limit():
+    """One step with the elevator moving up at its rate limit under the last command (rate-aware adaptation on) updates
+    every module as one step with the elevator sitting at its upper limit (the saturation-aware rule of addition 3):
+    delta_e enters the controller only through the saturation side; and the step keeps its command."""
+    from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
+    from hsv_ros.reference import R_GAMMA_C, R_H_C, R_V_C
+    y = np.zeros(9)
+    y[Y_V], y[Y_H], y[Y_GAMMA], y[Y_THETA], y[Y_ALPHA], y[Y_Q], y[Y_BETA] = 4590.3, 33528.0, 1e-3, 0.03, 0.029, 0.02, 0.2
+    ref = np.zeros(8)
+    ref[R_V_C], ref[R_H_C], ref[R_GAMMA_C] = 4590.0, 33530.0, 0.0
+    limit = np.radians(20.0)
+    cmd, internals = np.zeros(2), np.zeros(len(controller.IIController.INTERNALS))
+
+    def last_step(values: dict, last_command: float, delta_e: float) -> tuple[np.ndarray, np.ndarray, float]:
+        ctl = controller.IIController.from_config(Config.of(values))
+        for _ in range(50):  # the estimates move away from zero first, the elevator following its commands
+            y[Y_DELTA_E] = ctl.x[controller.X_LAST_COMMAND] = 0.0
+            controller.step(ctl.x, ctl.p, y, ref, cmd, internals)
+        ctl.x[controller.X_LAST_COMMAND], y[Y_DELTA_E] = last_command, delta_e
+        controller.step(ctl.x, ctl.p, y, ref, cmd, internals)
+        return ctl.x[:controller.X_THETA_ERR_F].copy(), cmd.copy(), ctl.x[controller.X_LAST_COMMAND]
+
+    rate_aware, robust_step_only = {'rate_aware_adaptation': True}, {'dead_zone_Q': 1e-300}  # both the robust step
+    free = last_step(rate_aware, 0.0, 0.0)  # the elevator where it was asked to be: the plain update
+    acted = 0
+    for side in (1.0, -1.0):
+        at_rate = last_step(rate_aware, side * limit, side * (limit - 0.1))  # moving at 50 deg/s toward the limit
+        at_limit = last_step(robust_step_only, side * limit, side * limit)  # sitting at it
+        assert np.array_equal(at_rate[0], at_limit[0]) and np.array_equal(at_rate[1], at_limit[1])
+        assert at_rate[2] == at_rate[1][0]  # the step keeps its command for the next one
+        acted += not np.array_equal(at_rate[0], free[0])
+    assert acted >= 1  # on the side an update pushes toward

@@ -173,6 +173,22 @@ BOX_V, BOX_GAMMA, BOX_Q = 0, 5, 6
 LOOP_V, LOOP_GAMMA, LOOP_Q = 0, 1, 2
 
 
+@jit('UniTuple(f8, 2)(f8, f8, f8, f8, f8, f8, f8, f8)')
+def reference_at_observers(gamma_c: float, gamma_c_dot: float, dh: float, V: float, sin_gamma_hat: float,
+                           sin_gamma: float, k_h: float, k_i: float) -> tuple[float, float]:
+    """``(gamma_c, gamma_c')`` of (3) moved from the measured ``h``, ``V sin(gamma)`` (the reference's) to the
+    altitude observer's ``h_hat = h + dh`` and ``V sin(gamma_hat)``, to first order in ``k_h dh``
+    (docs/design.md section 5; ``d(-arctan s)/ds = -cos^2(gamma_c)``; ``k_i = 0`` while the altitude prefilter
+    is governed, as the reference drops that term):
+
+        gamma_c  - k_h cos^2(gamma_c) dh,
+        gamma_c' - cos^2(gamma_c) [k_h V (sin gamma_hat - sin gamma) + k_i dh].
+    """
+    cos2 = math.cos(gamma_c) ** 2
+    return (gamma_c - k_h * dh * cos2,
+            gamma_c_dot - (k_h * V * (sin_gamma_hat - sin_gamma) + k_i * dh) * cos2)
+
+
 @jit('i8(f8, f8, f8[::1], f8)')
 def rate_side(delta_e: float, last_command: float, limits: np.ndarray, threshold: float) -> int:
     """Rate-aware adaptation (docs/design.md section 5): ``+1``/``-1`` while the elevator, a first-order lag
@@ -246,12 +262,9 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
         meas[1] = p[P_REF_A] * meas[1] + p[P_REF_B] * ref[R_GAMMA_C]
         meas[2] = p[P_REF_A] * meas[2] + p[P_REF_B] * ref[R_GAMMA_C_DOT]
     if observer and p[P_H_OBSERVER] > 0.0:  # gamma_c, gamma_c' of (3) at h_hat and V sin(gamma_hat) (docs/design.md)
-        cos2 = math.cos(gamma_c) ** 2
-        k_h = p[P_H_OBSERVER + 1]
-        gamma_c = gamma_c - k_h * (x[X_H_HAT] - y[Y_H]) * cos2
-        gamma_c_dot = gamma_c_dot - (k_h * y[Y_V] * (math.sin(y[Y_GAMMA]) - math.sin(y_m[Y_GAMMA]))
-                                     + (0.0 if ref[R_H_GOVERNED] != 0.0 else p[P_H_OBSERVER + 2])
-                                     * (x[X_H_HAT] - y[Y_H])) * cos2
+        gamma_c, gamma_c_dot = reference_at_observers(
+            gamma_c, gamma_c_dot, x[X_H_HAT] - y[Y_H], y[Y_V], math.sin(y[Y_GAMMA]), math.sin(y_m[Y_GAMMA]),
+            p[P_H_OBSERVER + 1], 0.0 if ref[R_H_GOVERNED] != 0.0 else p[P_H_OBSERVER + 2])
         x[X_H_HAT] += dt * (y[Y_V] * math.sin(y[Y_GAMMA]) + p[P_H_OBSERVER] * (y[Y_H] - x[X_H_HAT]))
     phi_gamma = local_array(1)
     fpa_regressor_of(y[Y_V], y[Y_H], gamma, gamma_c, gamma_c_dot, k_gamma, c, phi_gamma)
