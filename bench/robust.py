@@ -10,7 +10,8 @@ issue 10 on the truth (``bench/envelope.py``'s ``violations``). Prints one markd
     .venv/bin/python bench/robust.py                         # every variant
     .venv/bin/python bench/robust.py --variant paper_law --variant alpha_c_2
     .venv/bin/python bench/robust.py --variant alpha_c_2 --grid G3 --grid G2 --grid G1 --grid random
-    .venv/bin/python bench/robust.py --threads 1 --variant observer_0.4_innovation_3_rate_aware --grid G2 --sensor-seed 1
+    .venv/bin/python bench/robust.py --threads 1 --variant observer_0.4_innovation_3_rate_aware --grid G2 \
+        --sensor-seed 1
 """
 from __future__ import annotations
 
@@ -123,7 +124,8 @@ def grids(name: str, which: list[str], random_cases: int) -> None:
         worst = {k: max(m[k] for _, d, m in res if not d) if any(not d for _, d, _ in res) else float('nan')
                  for k in ('max_abs_alpha_deg', 'max_abs_Q_deg_s', 'peak_abs_h_error', 'final_abs_h_error',
                            'final_abs_V_error')}
-        print(f'| {name} | {grid} (ins_grade, seed {SENSOR_SEED}) | {count(res)} | alpha {worst["max_abs_alpha_deg"]:.2f} deg, '
+        print(f'| {name} | {grid} (ins_grade, seed {SENSOR_SEED}) | {count(res)} | '
+              f'alpha {worst["max_abs_alpha_deg"]:.2f} deg, '
               f'Q {worst["max_abs_Q_deg_s"]:.2f} deg/s, peak dh {worst["peak_abs_h_error"]:.1f} m, final dh '
               f'{worst["final_abs_h_error"]:.2f} m, final dV {worst["final_abs_V_error"]:.3f} m/s | '
               f'{time.perf_counter() - start:.0f} s | {dict(sorted(MISSED.items()))} |', flush=True)

@@ -231,11 +231,12 @@ def test_fpa_observer_flies_ins_grade_noise_where_the_shipped_law_leaves_the_env
 
 def test_gamma_c_at_h_hat_is_eq3_at_the_observers_to_first_order():
     """The correction of docs/design.md section 5 against (3) itself: the reference node's gamma_c, gamma_c' from the
-    measured h and V sin(gamma) (``reference.step``), moved by :func:`~hsv_ros.control.controller.reference_at_observers`
-    to h_hat = h + dh and V sin(gamma_hat), equal (3) evaluated directly at h_hat and V sin(gamma_hat) with the
-    reference's own h_c, h_c' and integral, to first order: the error falls as dh^2 (second order in k_h dh)."""
+    measured h and V sin(gamma) (``reference.step``), moved by
+    :func:`~hsv_ros.control.controller.reference_at_observers` to h_hat = h + dh and V sin(gamma_hat), equal (3)
+    evaluated directly at h_hat and V sin(gamma_hat) with the reference's own h_c, h_c' and integral, to first order:
+    the error falls as dh^2 (second order in k_h dh)."""
     from hsv_ros import components, reference
-    from hsv_ros.plant import PlantState, Y_GAMMA, Y_H, Y_V
+    from hsv_ros.plant import Y_GAMMA, Y_H, Y_V, PlantState
     config = Config.of({'gamma0': 0.004, 'theta0': 0.034, 'h_step': 1000.0})
     V, gamma, gamma_hat = 4590.3, 0.004, 0.0043
     k_h, k_i = config.k_h, config.k_i
@@ -357,7 +358,8 @@ def test_rate_aware_adaptation_is_the_saturation_aware_rule_at_the_rate_limit():
     from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
     from hsv_ros.reference import R_GAMMA_C, R_H_C, R_V_C
     y = np.zeros(9)
-    y[Y_V], y[Y_H], y[Y_GAMMA], y[Y_THETA], y[Y_ALPHA], y[Y_Q], y[Y_BETA] = 4590.3, 33528.0, 1e-3, 0.03, 0.029, 0.02, 0.2
+    y[Y_V], y[Y_H], y[Y_GAMMA], y[Y_THETA], y[Y_ALPHA] = 4590.3, 33528.0, 1e-3, 0.03, 0.029
+    y[Y_Q], y[Y_BETA] = 0.02, 0.2
     ref = np.zeros(8)
     ref[R_V_C], ref[R_H_C], ref[R_GAMMA_C] = 4590.0, 33530.0, 0.0
     limit = np.radians(20.0)
