@@ -10,6 +10,8 @@
     elevator_limit_deg: 20.0        # actuator limits: the plant applies them, reference and controller
     beta_min: 0.05                  # see when an output sits at one
     beta_max: 1.5
+    elevator_time_constant: 0.05    # s (the paper gives none; 0.05 s is common); with the rate limit, the
+    elevator_rate_limit_deg_s: 50.0 # controller's rate-aware adaptation knows when the elevator runs at it
     allow_runtime_changes: true     # accept ros2 param set & co. while running (logged and recorded with their
                                     # stamp); hsv sil sets it false unless --allow-runtime-changes
 
@@ -23,8 +25,6 @@ hsv_plant_node:
     gamma0: 0.0
     theta0: 0.0
     Q0: 0.0
-    elevator_time_constant: 0.05    # s (the paper gives none; 0.05 s is common)
-    elevator_rate_limit_deg_s: 50.0
     engine_wn: 20.0
     engine_zeta: 0.7
     envelope_alpha_deg: 20.0        # the run stops (diverged, exit 1) when the state leaves these limits

@@ -140,8 +140,8 @@ class Config:
     gamma0: float = _p(PLANT, 0.0, 'Initial flight-path angle (rad).', low=-0.5, high=0.5)
     theta0: float = _p(PLANT, 0.0, 'Initial pitch angle (rad).', low=-0.5, high=0.5)
     Q0: float = _p(PLANT, 0.0, 'Initial pitch rate (rad/s).', low=-0.5, high=0.5)
-    elevator_time_constant: float = _p(PLANT, 0.05, 'Elevator first-order lag time constant (s).', positive=True)
-    elevator_rate_limit_deg_s: float = _p(PLANT, 50.0, 'Elevator rate limit (deg/s).', positive=True)
+    elevator_time_constant: float = _p(COMMON, 0.05, 'Elevator first-order lag time constant (s).', positive=True)
+    elevator_rate_limit_deg_s: float = _p(COMMON, 50.0, 'Elevator rate limit (deg/s).', positive=True)
     engine_wn: float = _p(PLANT, 20.0, 'Engine natural frequency (rad/s).', positive=True)
     engine_zeta: float = _p(PLANT, 0.7, 'Engine damping ratio.', positive=True)
     envelope_alpha_deg: float = _p(PLANT, 20.0, 'Envelope: the run stops when |alpha| exceeds this (deg).',

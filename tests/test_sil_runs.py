@@ -42,13 +42,17 @@ def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str,
 
 def test_inproc_lockstep_with_sensors_faults_and_turbulence_equals_the_direct_engine(ros_domain_id: int) -> None:
     """INS-grade noise with a delay and dropouts, a thrust loss and an elevator bias from 1 s, a gust and
-    turbulence: the same bits in every engine, the truth on /hsv/state_true, the metrics of the truth."""
+    turbulence, the robust controller of issue 22: the same bits in every engine, the truth on /hsv/state_true."""
     from hsv_sil.inproc import run_inproc
 
     values = {'duration': 2.0, 'sensor_profile': 'ins_grade', 'sensor_delay_periods': 2, 'sensor_dropout': 0.05,
               'sensor_seed': 3, 'fault_thrust_effectiveness': 0.7, 'fault_thrust_onset': 1.0,
               'fault_elevator_bias_deg': 0.2, 'fault_elevator_bias_onset': 1.0, 'gust_amplitude': 5.0,
-              'gust_onset': 0.5, 'turbulence_sigma_w': 1.0, 'turbulence_seed': 4}
+              'gust_onset': 0.5, 'turbulence_sigma_w': 1.0, 'turbulence_seed': 4,
+              # the robust setting of issue 22 item 6, its rate-aware adaptation on another elevator than the
+              # default: the controller node must know the plant's (common parameters)
+              'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
+              'elevator_rate_limit_deg_s': 5.0, 'elevator_time_constant': 0.08}
     record = run_inproc(values, domain_id=ros_domain_id)
     direct = simulate(values)
     assert_bitwise_equal(record, direct)
