@@ -125,7 +125,7 @@ def cpu_seconds() -> float:
 
 
 class AuthClock:
-    """Time spent in the run's HMAC work (:meth:`Signer.code`, :meth:`Signer.check`), per call, while a run
+    """Time spent in the run's HMAC work (:meth:`Signer.code`, ``hex_code``, ``check``), per call, while a run
     flies in this process: patched in for one run (:meth:`share`), so the share of stepping it takes is
     measured in the same run, at the same speed of the machine, as the stepping it is compared with."""
 
@@ -134,7 +134,7 @@ class AuthClock:
 
     @contextmanager
     def timing(self) -> Iterator[None]:
-        original = {name: getattr(auth.Signer, name) for name in ('code', 'check')}
+        original = {name: getattr(auth.Signer, name) for name in ('code', 'hex_code', 'check')}
         calls = self.calls
 
         def timed(fn: Callable[..., Any]) -> Callable[..., Any]:
