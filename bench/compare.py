@@ -84,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--reps', type=int, default=3, help='repetitions (default 3)')
     ap.add_argument('--engines', nargs='+', choices=ENGINES, default=list(ENGINES), metavar='ENGINE',
                     help=f'engines to run (default all: {", ".join(ENGINES)}); direct is always run')
-    ap.add_argument('--out', help='also write the results as JSON here (bench/results/compare-<revision>-<date>-<host>.json by convention)')
+    ap.add_argument('--out', help='also write the results as JSON here '
+                    '(bench/results/compare-<revision>-<date>-<host>.json by convention)')
     args = ap.parse_args(argv)
     engines = ['direct', *(e for e in ENGINES[1:] if e in args.engines)]
     with tempfile.TemporaryDirectory(prefix='hsv-compare-') as tmp:
