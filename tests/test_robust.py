@@ -1,4 +1,6 @@
 """Robust I&I adaptation (issue 22): dead zone, projection, sigma-modification, against closed forms."""
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
@@ -179,38 +181,53 @@ def test_paper_literal_and_robust_adaptation_off_turn_the_fpa_observer_off():
         assert p[controller.P_H_OBSERVER] == 0.0
 
 
-def test_fpa_observer_is_the_closed_form_of_its_error_dynamics():
-    """Frozen flight (V, h, theta and the measured gamma held): with a = qS C_La_hat / (mV), G(gamma) =
-    (mu - V^2 r) cos(gamma) / (V r^2) and b* = G(gamma) - a (theta - gamma) (the bias that holds gamma_hat on
-    gamma), z = gamma_hat - gamma and beta = b - b* obey z' = -(a + l1) z + beta, beta' = -l2 z (l1 = 2 w,
-    l2 = w^2; G's slope ~1e-6 1/s left out) from z = 0, beta = -b*: exp(A t) against the compiled step at 1 kHz."""
+FROZEN_DT, FROZEN_LIFT, FROZEN_GAMMA = 1e-3, 0.8, 2e-3
+
+
+def frozen_flight_error(options: dict, A_of: Callable[[float], np.ndarray],
+                        seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    """The FPA observer in frozen flight (V, h, theta and the measured gamma held; the observer's tests below):
+    ``z = gamma_hat - gamma`` of the compiled step at 1 kHz and its closed form ``exp(A t)`` from ``z = 0``,
+    ``beta = -b*`` (the other states 0), with ``A = A_of(a)``, ``a = qS C_La_hat / (mV)``, and
+    ``b* = G(gamma) - a (theta - gamma)``, ``G(gamma) = (mu - V^2 r) cos(gamma) / (V r^2)``: the bias that holds
+    gamma_hat on gamma."""
     from scipy.linalg import expm
 
     from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_GAMMA, Y_H, Y_THETA, Y_V
     from hsv_ros.reference import R_GAMMA_C, R_H_C, R_V_C
     from hsv_ros.vehicle import MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
-    w, lift, dt = OBSERVER['gamma_observer_wn'], 0.8, 1e-3
-    ctl = controller.IIController.from_config(Config.of({**OBSERVER, 'control_rate_hz': 1.0 / dt,
-                                                         'gamma_observer_lift': lift}))
-    V, h, gamma, theta = 4590.3, 33528.0, 2e-3, 0.05
+    ctl = controller.IIController.from_config(Config.of({**OBSERVER, 'control_rate_hz': 1.0 / FROZEN_DT,
+                                                         'gamma_observer_lift': FROZEN_LIFT, **options}))
+    V, h, gamma, theta = 4590.3, 33528.0, FROZEN_GAMMA, 0.05
     y = np.zeros(9)
     y[Y_V], y[Y_H], y[Y_GAMMA], y[Y_THETA], y[Y_ALPHA], y[Y_BETA] = V, h, gamma, theta, theta - gamma, 0.2
     ref = np.zeros(8)
     ref[R_V_C], ref[R_H_C], ref[R_GAMMA_C] = V, h, gamma
     c = VehicleConstants().array()
-    a = dynamic_pressure(V, h, c) * c[S] / (c[MASS] * V) * lift * NOMINAL.C_La
+    a = dynamic_pressure(V, h, c) * c[S] / (c[MASS] * V) * FROZEN_LIFT * NOMINAL.C_La
     r = c[R_E] + h
     b_star = (c[MU] - V * V * r) * np.cos(gamma) / (V * r * r) - a * (theta - gamma)
-    A = np.array([[-(a + 2 * w), 1.0], [-w * w, 0.0]])
+    A = A_of(a)
     cmd, internals = np.zeros(2), np.zeros(len(controller.IIController.INTERNALS))
     z, exact = [], []
-    transition, state = expm(A * dt), np.array([0.0, -b_star])
-    for _ in range(20000):  # 20 s: ten time constants of the double pole at -w
+    state = np.zeros(len(A))
+    state[1] = -b_star
+    transition = expm(A * FROZEN_DT)
+    for _ in range(round(seconds / FROZEN_DT)):
         controller.step(ctl.x, ctl.p, y, ref, cmd, internals)
         state = transition @ state
         z.append(ctl.x[controller.X_GAMMA_HAT] - gamma)
         exact.append(state[0])
-    z, exact = np.array(z), np.array(exact)
+    return np.array(z), np.array(exact)
+
+
+def test_fpa_observer_is_the_closed_form_of_its_error_dynamics():
+    """Frozen flight (:func:`frozen_flight_error`): z = gamma_hat - gamma and beta = b - b* obey
+    z' = -(a + l1) z + beta, beta' = -l2 z (l1 = 2 w, l2 = w^2; G's slope ~1e-6 1/s left out) from z = 0,
+    beta = -b*: exp(A t) against the compiled step at 1 kHz."""
+    w = OBSERVER['gamma_observer_wn']
+    # 20 s: ten time constants of the double pole at -w
+    z, exact = frozen_flight_error({}, lambda a: np.array([[-(a + 2 * w), 1.0], [-w * w, 0.0]]), 20.0)
     assert np.max(np.abs(exact)) > 1e-5  # the transient is there to compare
     assert np.max(np.abs(z - exact)) < 2e-3 * np.max(np.abs(exact))  # explicit Euler at 1 kHz: O(w dt)
     assert abs(z[-1]) < 0.1 * np.max(np.abs(exact))  # and it settles: no steady error for a constant model error
@@ -304,36 +321,14 @@ def test_fpa_observer_with_innovation_filter_is_the_closed_form_of_its_error_dyn
     """As the observer's test, with the filtered innovation e_f' = w_f (-z - e_f) (z = gamma_hat - gamma) correcting:
     z' = -a z + beta + l1 e_f, beta' = l2 e_f (characteristic polynomial s^3 + (a + w_f) s^2 + w_f (a + l1) s + w_f l2,
     docs/design.md), from z = 0, beta = -b*, e_f = 0: exp(A t) against the compiled step at 1 kHz."""
-    from scipy.linalg import expm
+    w, w_f = OBSERVER['gamma_observer_wn'], 3.0
 
-    from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_GAMMA, Y_H, Y_THETA, Y_V
-    from hsv_ros.reference import R_GAMMA_C, R_H_C, R_V_C
-    from hsv_ros.vehicle import MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
-    w, w_f, lift, dt = OBSERVER['gamma_observer_wn'], 3.0, 0.8, 1e-3
-    ctl = controller.IIController.from_config(Config.of({**OBSERVER, 'control_rate_hz': 1.0 / dt,
-                                                         'gamma_observer_lift': lift,
-                                                         'gamma_observer_innovation_wn': w_f}))
-    V, h, gamma, theta = 4590.3, 33528.0, 2e-3, 0.05
-    y = np.zeros(9)
-    y[Y_V], y[Y_H], y[Y_GAMMA], y[Y_THETA], y[Y_ALPHA], y[Y_BETA] = V, h, gamma, theta, theta - gamma, 0.2
-    ref = np.zeros(8)
-    ref[R_V_C], ref[R_H_C], ref[R_GAMMA_C] = V, h, gamma
-    c = VehicleConstants().array()
-    a = dynamic_pressure(V, h, c) * c[S] / (c[MASS] * V) * lift * NOMINAL.C_La
-    r = c[R_E] + h
-    b_star = (c[MU] - V * V * r) * np.cos(gamma) / (V * r * r) - a * (theta - gamma)
-    A = np.array([[-a, 1.0, 2 * w], [0.0, 0.0, w * w], [-w_f, 0.0, -w_f]])
-    assert np.allclose(np.poly(A), [1.0, a + w_f, w_f * (a + 2 * w), w_f * w * w])
-    assert np.all(np.linalg.eigvals(A).real < 0.0)
-    cmd, internals = np.zeros(2), np.zeros(len(controller.IIController.INTERNALS))
-    z, exact = [], []
-    transition, state = expm(A * dt), np.array([0.0, -b_star, 0.0])
-    for _ in range(30000):  # 30 s
-        controller.step(ctl.x, ctl.p, y, ref, cmd, internals)
-        state = transition @ state
-        z.append(ctl.x[controller.X_GAMMA_HAT] - gamma)
-        exact.append(state[0])
-    z, exact = np.array(z), np.array(exact)
+    def A_of(a: float) -> np.ndarray:
+        A = np.array([[-a, 1.0, 2 * w], [0.0, 0.0, w * w], [-w_f, 0.0, -w_f]])
+        assert np.allclose(np.poly(A), [1.0, a + w_f, w_f * (a + 2 * w), w_f * w * w])
+        assert np.all(np.linalg.eigvals(A).real < 0.0)
+        return A
+    z, exact = frozen_flight_error({'gamma_observer_innovation_wn': w_f}, A_of, 30.0)
     assert np.max(np.abs(exact)) > 1e-5
     assert np.max(np.abs(z - exact)) < 5e-3 * np.max(np.abs(exact))  # explicit Euler at 1 kHz: O(w_f dt)
     assert abs(z[-1]) < 0.1 * np.max(np.abs(exact))  # no steady error for a constant model error
