@@ -200,6 +200,23 @@ def stepping_rates(runs: int, duration: float) -> tuple[dict[str, dict[str, list
     return rates, cpu, shares
 
 
+def span(xs: list[float], fmt: str = '.0f') -> str:
+    """``median (min-max)``."""
+    return f'{statistics.median(xs):{fmt}} ({min(xs):{fmt}}-{max(xs):{fmt}})'
+
+
+def pair_table(values: dict[str, dict[str, list[float]]], unit: str, ratio_name: str,
+               ratio: Callable[[float, float], float], fmt: str) -> None:
+    """One markdown row per engine: both modes' ``values`` (``unit``) and the median of the pairs' ``ratio``."""
+    print(f'| engine | unauthenticated: {unit}, median (min-max) | authenticated | '
+          f'ratio {ratio_name}, median of pairs (min-max) |')
+    print('|---|---|---|---|')
+    for engine, by_mode in values.items():
+        ratios = [ratio(p, a) for p, a in zip(by_mode['plain'], by_mode['authenticated'])]
+        print(f'| {engine} | {span(by_mode["plain"], fmt)} | {span(by_mode["authenticated"], fmt)} | '
+              f'{span(ratios, ".3f")} |')
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--samples', type=int, default=2000, help='samples per timed pass (default 2000)')
@@ -219,27 +236,12 @@ def main() -> int:
     print(f'| code on the hot path (take, authenticated - take) | {extra:.2f} |')
     if args.runs:
         rates, cpu, shares = stepping_rates(args.runs, args.duration)
-
-        def span(xs: list[float], fmt: str = '.0f') -> str:
-            return f'{statistics.median(xs):{fmt}} ({min(xs):{fmt}}-{max(xs):{fmt}})'
         print(f'\n{args.runs} interleaved pairs of {args.duration:g} s lock-step runs (nominal):\n')
-        print('| engine | unauthenticated: steps/s, median (min-max) | authenticated | '
-              'ratio authenticated / unauthenticated, median of pairs (min-max) |')
-        print('|---|---|---|---|')
-        for engine, by_mode in rates.items():
-            ratios = [a / p for p, a in zip(by_mode['plain'], by_mode['authenticated'])]
-            print(f'| {engine} | {span(by_mode["plain"])} | {span(by_mode["authenticated"])} | '
-                  f'{span(ratios, ".3f")} |')
+        pair_table(rates, 'steps/s', 'authenticated / unauthenticated', lambda plain, signed: signed / plain, '.0f')
         print('\nCPU seconds a run (every thread of every process of the run, start-up and shut-down included; '
               'unlike wall time, hardly moved by other jobs on the machine):\n')
-        print('| engine | unauthenticated: CPU s, median (min-max) | authenticated | '
-              'ratio unauthenticated / authenticated, median of pairs (min-max) |')
-        print('|---|---|---|---|')
-        for engine, by_mode in cpu.items():
-            ratios = [p / a for p, a in zip(by_mode['plain'], by_mode['authenticated'])]
-            print(f'| {engine} | {span(by_mode["plain"], ".2f")} | {span(by_mode["authenticated"], ".2f")} | '
-                  f'{span(ratios, ".3f")} |')
-        print('\nShare of an authenticated run\'s stepping spent in HMAC work (Signer.code and Signer.check timed '
+        pair_table(cpu, 'CPU s', 'unauthenticated / authenticated', lambda plain, signed: plain / signed, '.2f')
+        print('\nShare of an authenticated run\'s stepping spent in HMAC work (the Signer\'s codes and checks timed '
               'in the run itself; in process only):\n')
         print('| engine | share, median (min-max) |')
         print('|---|---|')

@@ -133,6 +133,10 @@ def _metadata_records(path: str) -> dict[str, dict[str, str]]:
     return {str(name): {str(k): str(v) for k, v in record.items()} for name, record in data.items()}
 
 
+#: Event topics whose messages carry the run's code in an authenticated run (the JointStates aside).
+SIGNED_EVENTS = (FAULTS.name, PARAMETER_CHANGES.name)
+
+
 class RecorderNode(Node):
     """Subscribe to the configured topics and write every message to one MCAP file.
 
@@ -440,26 +444,18 @@ class RecorderNode(Node):
             self._stamps[topic].add(stamp_ns)
             if topic == CLOCK.name:
                 self._tick(stamp_ns)
-        if topic == FAULTS.name and self.auth is not None:  # the plant's word on a fault it injected: signed
-            reason = self._fault_word_refused(data)
+        if self.auth is not None and topic in SIGNED_EVENTS:
+            reason = self._unsigned_event(topic, data)
             if reason is not None:
                 self.dropped[topic][reason] += 1
-                self.get_logger().warning(f'{topic}: a fault word {reason} (not from a node of this run); not '
-                                          'recorded', throttle_duration_sec=LOG_THROTTLE)
+                self.get_logger().warning(f'{topic}: a message {reason} (not from a node of this run); not recorded',
+                                          throttle_duration_sec=LOG_THROTTLE)
                 return
         if topic == PARAMETER_CHANGES.name:
             try:
-                event = parameter_changes.event(data)
+                self._changes.append(str(parameter_changes.decode(data)))
             except ValueError as exc:
                 self._changes.append(f'undecodable: {exc}')
-            else:
-                reason = None if self.auth is None else parameter_changes.check(event, self.auth.signer(topic))
-                if reason is not None:
-                    self.dropped[topic][reason] += 1
-                    self.get_logger().warning(f'{topic}: a change {reason} (not from a node of this run); not '
-                                              'recorded', throttle_duration_sec=LOG_THROTTLE)
-                    return
-                self._changes.append(str(parameter_changes.from_message(event)))
         if self._counts[topic] == 0:
             self._add_topic(topic)
         self._bag.write(topic, data, self._now())
@@ -467,14 +463,17 @@ class RecorderNode(Node):
         for sink in self._taps[topic]:
             sink(data)
 
-    def _fault_word_refused(self, data: bytes) -> str | None:
-        """Why a serialized ``/hsv/faults`` word lacks the run's code (:meth:`Authenticator.sign_text`), else None."""
+    def _unsigned_event(self, topic: str, data: bytes) -> str | None:
+        """Why a serialized event of :data:`SIGNED_EVENTS` lacks the run's code, else ``None``: the plant's
+        word on a fault it injected (:meth:`Authenticator.sign_text`), a node's parameter change
+        (:func:`hsv_ros.ros.parameter_changes.sign`); one that cannot be read has none."""
         assert self.auth is not None
         try:
-            text = deserialize_message(data, String).data
+            if topic == FAULTS.name:
+                return self.auth.open_text(topic, deserialize_message(data, String).data)[1]
+            return parameter_changes.check(parameter_changes.event(data), self.auth.signer(topic))
         except Exception:  # Fast CDR's exceptions reach Python as several types
             return auth.UNAUTHENTICATED
-        return self.auth.open_text(FAULTS.name, text)[1]
 
     def gaps(self) -> dict[str, int]:
         """Stamps missing per periodic topic, from t = 0 to the last stamp of any of them.

@@ -146,20 +146,15 @@ class Signer:
 
     def code(self, *parts: bytes | bytearray | memoryview) -> bytes:
         """``PREFIX`` and the hex of the truncated HMAC over the topic name and ``parts``."""
+        return PREFIX + self.hex_code(*parts)
+
+    def hex_code(self, *parts: bytes | bytearray | memoryview) -> bytes:
+        """The hex digits of :meth:`code` (a JointState's codec writes them after the prefix its template holds:
+        in the running suite a code costs 7-8 us with the caches cold, against 2.4 us in a loop, and every
+        Python step counts, ``bench/checks.py``)."""
         inner = self._inner.copy()
         for part in parts:
             inner.update(part)
-        outer = self._outer.copy()
-        outer.update(inner.digest())
-        return PREFIX + outer.hexdigest()[:HEX_DIGITS].encode()
-
-    def hex_code(self, stamp: memoryview, payload: memoryview) -> bytes:
-        """The hex digits of :meth:`code` over a JointState's stamp and payload, with as few steps as there
-        can be: a message's code runs with the caches cold (7-8 us in the running suite against 2.3 us in a
-        loop, ``bench/checks.py``), where every Python step counts."""
-        inner = self._inner.copy()
-        inner.update(stamp)
-        inner.update(payload)
         outer = self._outer.copy()
         outer.update(inner.digest())
         return outer.hexdigest()[:HEX_DIGITS].encode()
