@@ -68,7 +68,7 @@ def keep_freed_memory() -> bool:
     A run's metrics make some 6 MB of temporaries (20 000-sample columns); by default glibc returns
     them to the kernel as they are freed (they are larger than its mmap threshold, or trimmed off the
     heap's top) and every next run faults each page in again: ~1400 page faults a 200 s run, ~6 us each
-    on the development VM, half of the metrics' time (bench/campaign.py; docs/benchmarks.md). With a
+    on the development VM, half of the metrics' time (docs/campaigns.md, "How fast"). With a
     64 MB mmap threshold and a 256 MB trim threshold the pages stay mapped (the process keeps at most
     its peak). Not glibc (another libc, another system): nothing is changed.
 

@@ -130,7 +130,7 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
     :param scratch: write the traces into arrays this thread keeps for the next scratch run, instead of
         new ones: the record is valid only until this thread's next scratch run (the batch engine's
         metrics-only runs: a 200 s run's 9 MB of new traces cost ~2200 page faults, ~6 us each on the
-        development VM, a third of the run; docs/benchmarks.md).
+        development VM, a third of the run; docs/campaigns.md, "How fast").
     :raises ConfigError: a bad parameter value.
     """
     config = Config.of(values)
