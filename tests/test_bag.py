@@ -299,6 +299,24 @@ def write_numbered(path: Path, count: int, compression: str, chunk_size: int) ->
             bag.write(signals.TOPIC_STATE, state_message(i), i * 10_000_000)
 
 
+def test_read_run_takes_a_file_written_out_of_log_time_order_in_log_time_order(tmp_path: Path) -> None:
+    """read_run reads in file order and sorts only a file that is not in log-time order (a recorder writes in
+    order; another writer need not): the messages come back as the log-time-ordered reader gives them, equal
+    log times in file order, in small chunks so that the order crosses chunks."""
+    path = tmp_path / 'shuffled.mcap'
+    order = [5, 1, 1, 4, 0, 9, 2, 2, 8, 3, 7, 6]  # log times (x 10 ms); the stamps say which message it was
+    with BagWriter(path, compression='none', chunk_size=256) as bag:
+        bag.add_topic(signals.TOPIC_STATE, JOINT_STATE, topics.RELIABLE)
+        for j, k in enumerate(order):
+            bag.write(signals.TOPIC_STATE, serialize(joint_state(j * 10_000_000, ('k',), [float(j)])), k * 10_000_000)
+    with BagReader(path) as bag:
+        expected = [m.data for m in bag.messages()]  # the mcap reader's own log-time order
+    trace = read_run(path)[signals.TOPIC_STATE]
+    assert [serialize(joint_state(round(t * 1e9), ('k',), [v])) for t, v in zip(trace.t, trace.values[:, 0])] == \
+        expected
+    assert list(trace.values[:, 0]) == [4.0, 1.0, 2.0, 6.0, 7.0, 9.0, 3.0, 0.0, 11.0, 10.0, 8.0, 5.0]
+
+
 def assert_numbered_prefix(path: Path, count: int) -> None:
     with BagReader(path) as bag:
         got = [(m.log_time_ns, m.data) for m in bag.messages()]
