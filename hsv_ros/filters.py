@@ -93,4 +93,5 @@ def advance(x: np.ndarray, ad: np.ndarray, bd: np.ndarray, u: float) -> None:
         for j in range(1, n):
             acc += ad[i * n + j] * x[j]
         new[i] = acc + bd[i] * u
-    x[:] = new
+    for i in range(n):  # an element loop: a slice assignment compiles numba's shape-mismatch message (~2 s)
+        x[i] = new[i]

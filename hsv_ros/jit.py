@@ -246,13 +246,56 @@ def ready(fn: F) -> F:
     return d  # type: ignore[no-any-return]
 
 
-def compile_all() -> float:
-    """Compile (or load) every entry point of the core; the seconds it took."""
+def _import_core() -> None:
+    """Import every module that defines entry points."""
     import importlib
 
-    start = time.perf_counter()
     for name in ('hsv_ros.simulation', 'hsv_ros.batch'):
         importlib.import_module(name)
+
+
+def _entry_name(fn: Any) -> str:
+    py = interpreted(fn)
+    return f'{py.__module__}:{py.__qualname__}'
+
+
+def _named(name: str) -> Any:
+    """The entry point ``module:qualname``."""
+    import importlib
+
+    module, _, qualname = name.partition(':')
+    return getattr(importlib.import_module(module), qualname)
+
+
+def _compile_named(name: str) -> None:
+    """Compile entry point ``module:qualname`` into the disk cache (a worker of :func:`compile_all`)."""
+    ready(_named(name))
+
+
+def first_compile() -> bool:
+    """Whether the disk cache holds nothing for these sources yet (and the core is compiled)."""
+    return COMPILED and not any(cache_dir().rglob('*.nbi'))
+
+
+def compile_all(jobs: int = 1) -> float:
+    """Compile (or load) every entry point of the core; the seconds it took.
+
+    With ``jobs > 1`` and nothing in the disk cache yet (:func:`first_compile`) the entry points are
+    compiled into it first by that many worker processes, the longest sources first, and then loaded
+    here (the I&I controller's step is about half of a first compile, so two processes save a fifth of it:
+    docs/design.md, "Why numba").
+    """
+    start = time.perf_counter()
+    _import_core()
+    if jobs > 1 and first_compile():
+        import inspect
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        names = sorted({_entry_name(fn) for fn, _, _ in ENTRY_POINTS},
+                       key=lambda n: -len(inspect.getsource(interpreted(_named(n)))))
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('spawn')) as pool:
+            list(pool.map(_compile_named, names))
     for fn, _, _ in list(ENTRY_POINTS):
         ready(fn)
     return time.perf_counter() - start
@@ -288,12 +331,21 @@ def variant(fn: F, signature: str | None = None, **replace: Any) -> F:
 
 
 def main() -> None:
-    """``python -m hsv_ros.jit``: compile every entry point and say how long it took."""
+    """``python -m hsv_ros.jit [--jobs N]``: compile every entry point (N processes: default one per core, at
+    most 4) and say how long it took."""
+    import argparse
+
     from hsv_ros import jit  # the registry of the imported module, not of this __main__
 
-    seconds = jit.compile_all()
+    parser = argparse.ArgumentParser(prog='python -m hsv_ros.jit', description='compile the core into its cache')
+    parser.add_argument('--jobs', type=int, default=min(4, os.cpu_count() or 1),
+                        help='worker processes for a first compile (default: one per core, at most 4)')
+    jobs = max(1, parser.parse_args().jobs)
+    parallel = jobs > 1 and jit.first_compile()
+    seconds = jit.compile_all(jobs)
     what = f'compiled (cache {jit.cache_dir()})' if jit.COMPILED else f'interpreted ({jit.WHY_INTERPRETED})'
-    print(f'hsv_ros core {what}: {len(jit.ENTRY_POINTS)} entry points ready in {seconds:.1f} s')
+    print(f'hsv_ros core {what}: {len(jit.ENTRY_POINTS)} entry points ready in {seconds:.1f} s'
+          + (f' (a first compile, {jobs} processes)' if parallel else ''))
 
 
 if __name__ == '__main__':

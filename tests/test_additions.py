@@ -133,7 +133,7 @@ def test_saturated_update_does_not_push_the_command_further() -> None:
         """One step from e_f = 0.3 (the error that makes the free update raise u): ``u`` and ``P_hat``."""
         x = np.zeros(module_size(3))
         x[0], x[1:4] = 0.3, phi_f
-        u, _, _ = module_step(x, 0, 3, 0.5, 2.0, 20.0, a, b, DT, -0.5, phi, 0.0, saturation, np.empty(3))
+        u, _, _ = module_step(x, 0.5, 2.0, 20.0, a, b, DT, -0.5, phi, 0.0, saturation, np.empty(3))
         return u, x[4:]
 
     (u_free, step_free), (u_held, step_held) = module(0), module(1)

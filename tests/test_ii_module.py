@@ -17,21 +17,21 @@ STEP_SIGNATURE = 'void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])'
 
 
 @jit()
-def printed_55(x, o, n, k, r, lam, a, b, dt, e, phi, c, saturation, estimate):
+def printed_55(m, k, r, lam, a, b, dt, e, phi, c, saturation, estimate):
     """The module step with (55) as printed: the coupling term ``theta~_f`` dropped from ``u``."""
-    phi_f = x[o + 1:o + 1 + n]
+    phi_f = m[1:1 + phi.shape[0]]
     phi_f_sq = dot(phi_f, phi_f)
-    u, u_f, e_f = module_step(x, o, n, k, r, lam, a, b, dt, e, phi, c, saturation, estimate)
+    u, u_f, e_f = module_step(m, k, r, lam, a, b, dt, e, phi, c, saturation, estimate)
     return u + r * phi_f_sq * c, u_f, e_f
 
 
 @jit()
-def printed_34(x, o, n, k, r, lam, a, b, dt, e, phi, c, saturation, estimate):
+def printed_34(m, k, r, lam, a, b, dt, e, phi, c, saturation, estimate):
     """The FPA module (``n = 1``) with (34) as printed: ``Phi_gamma`` where the derivation gives ``Phi_gamma_f``."""
-    phi_f = x[o + 1:o + 1 + n]
+    phi_f = m[1:1 + phi.shape[0]]
     phi_f_sq = dot(phi_f, phi_f)
-    u, u_f, e_f = module_step(x, o, n, k, r, lam, a, b, dt, e, phi, c, saturation, estimate)
-    if n != 1:
+    u, u_f, e_f = module_step(m, k, r, lam, a, b, dt, e, phi, c, saturation, estimate)
+    if phi.shape[0] != 1:
         return u, u_f, e_f
     return u + r * (phi_f_sq - dot(phi, phi)) * (k * e_f - lam * e_f + e), u_f, e_f
 
@@ -90,7 +90,7 @@ def test_estimation_error_follows_eq18_with_frozen_regressor():
     estimate = np.empty(n)
     t_end = 2.0
     for _ in range(round(t_end / dt)):
-        u, _, _ = module_step(x, 0, n, k, r, LAM, lag_a, lag_b, dt, e, phi, 0.0, 0, estimate)
+        u, _, _ = module_step(x, k, r, LAM, lag_a, lag_b, dt, e, phi, 0.0, 0, estimate)
         # Plant (4) integrated exactly over one period with u held.
         e_inf = b * (u + float(phi @ P)) / k
         e = e_inf + (e - e_inf) * np.exp(-k * dt)
@@ -133,7 +133,7 @@ def test_a_module_larger_than_the_stack_scratch_gives_the_interpreted_numbers() 
     out = []
     for step in (ii_module.module_step, interpreted(ii_module.module_step)):
         x, estimate = x0.copy(), np.zeros(n)
-        u = step(x, 0, n, 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 0, estimate)
+        u = step(x, 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 0, estimate)
         out.append((u, x, estimate))
     np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-12)
     np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-12)

@@ -26,7 +26,7 @@ def module(e_f: float, phi_f: np.ndarray, P_hat: np.ndarray) -> np.ndarray:
 
 def robust(x, e, width=0.0, box=WIDE, project=False, sigma=0.0, c=C):
     est = np.empty(2)
-    u, u_f, _ = robust_module_step(x, 0, 2, K, R, LAM, A, B, DT, e, PHI, c, 0, est, width, box[0], box[1],
+    u, u_f, _ = robust_module_step(x, K, R, LAM, A, B, DT, e, PHI, c, 0, est, width, box[0], box[1],
                                      project, sigma)
     return u, u_f, est
 
@@ -40,7 +40,7 @@ def test_without_modifications_it_is_the_papers_module_step():
     phi_f, P_hat = np.array([0.03, -0.05]), np.array([0.4, 0.9])
     x0, x1 = module(0.02, phi_f, P_hat), module(0.02, phi_f, P_hat)
     est0 = np.empty(2)
-    u0, uf0, _ = module_step(x0, 0, 2, K, R, LAM, A, B, DT, 0.3, PHI, C, 0, est0)
+    u0, uf0, _ = module_step(x0, K, R, LAM, A, B, DT, 0.3, PHI, C, 0, est0)
     u1, uf1, est1 = robust(x1, 0.3)
     assert u1 == pytest.approx(u0, rel=1e-13) and uf1 == pytest.approx(uf0, rel=1e-13)
     np.testing.assert_allclose(x1, x0, rtol=1e-13)

@@ -169,7 +169,7 @@ def scheduled_gains(p: np.ndarray, qbar_s: float) -> tuple[float, float, float, 
 
 
 #: Offsets of each module's parameters in the box vectors (P_V, P_gamma, P_Q) and of its dead zone.
-BOX_V, BOX_GAMMA, BOX_Q = 0, 5, 6
+BOX_V, BOX_GAMMA, BOX_Q, BOX_SIZE = 0, 5, 6, 13
 LOOP_V, LOOP_GAMMA, LOOP_Q = 0, 1, 2
 
 
@@ -199,13 +199,14 @@ def rate_side(delta_e: float, last_command: float, limits: np.ndarray, threshold
 
 
 @jit()
-def robust_step(x: np.ndarray, p: np.ndarray, o: int, n: int, loop: int, box: int, k: float, r: float, e: float,
-                phi: np.ndarray, c: float, saturation: int, estimate: np.ndarray) -> tuple[float, float, float]:
+def robust_step(m: np.ndarray, p: np.ndarray, width: float, low: np.ndarray, high: np.ndarray, k: float, r: float,
+                e: float, phi: np.ndarray, c: float, saturation: int,
+                estimate: np.ndarray) -> tuple[float, float, float]:
     """One module's step with robust adaptation (:func:`~hsv_ros.control.robust.robust_module_step`) with this
-    loop's dead zone and box; :func:`step` calls it instead of :func:`module_step` when ``p[P_ROBUST]`` is set."""
-    return robust_module_step(x, o, n, k, r, p[P_LAM], p[P_LAG_A], p[P_LAG_B], p[P_DT], e, phi, c, saturation,
-                              estimate, p[P_DEAD_ZONE + loop], p[P_BOX_LOW + box:P_BOX_LOW + box + n],
-                              p[P_BOX_HIGH + box:P_BOX_HIGH + box + n], p[P_PROJECTION] != 0.0, p[P_SIGMA])
+    loop's dead zone ``width`` and box ``[low, high]``; :func:`step` calls it instead of :func:`module_step` when
+    ``p[P_ROBUST]`` is set."""
+    return robust_module_step(m, k, r, p[P_LAM], p[P_LAG_A], p[P_LAG_B], p[P_DT], e, phi, c, saturation, estimate,
+                              width, low, high, p[P_PROJECTION] != 0.0, p[P_SIGMA])
 
 
 @jit('void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])')
@@ -239,11 +240,13 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     phi_V = local_array(5)
     velocity_regressor(y, ref, k_V, c, phi_V)
     robust = p[P_ROBUST] != 0.0
+    low, high = p[P_BOX_LOW:P_BOX_HIGH], p[P_BOX_HIGH:P_BOX_HIGH + BOX_SIZE]  # the robust modules' boxes
     if robust:
-        u_V, u_Vf, V_err_f = robust_step(x, p, X_VELOCITY, 5, LOOP_V, BOX_V, k_V, r_V, y[Y_V] - ref[R_V_C], phi_V,
-                                         0.0, engine, internals[I_P_V:I_P_GAMMA])
+        u_V, u_Vf, V_err_f = robust_step(x[X_VELOCITY:X_FPA], p, p[P_DEAD_ZONE + LOOP_V], low[BOX_V:BOX_GAMMA],
+                                         high[BOX_V:BOX_GAMMA], k_V, r_V, y[Y_V] - ref[R_V_C], phi_V, 0.0, engine,
+                                         internals[I_P_V:I_P_GAMMA])
     else:
-        u_V, u_Vf, V_err_f = module_step(x, X_VELOCITY, 5, k_V, r_V, lam, a, b, dt, y[Y_V] - ref[R_V_C], phi_V, 0.0,
+        u_V, u_Vf, V_err_f = module_step(x[X_VELOCITY:X_FPA], k_V, r_V, lam, a, b, dt, y[Y_V] - ref[R_V_C], phi_V, 0.0,
                                          engine, internals[I_P_V:I_P_GAMMA])
     beta_cmd = u_V / (qs_m * cos_a)
 
@@ -269,12 +272,14 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     phi_gamma = local_array(1)
     fpa_regressor_of(y[Y_V], y[Y_H], gamma, gamma_c, gamma_c_dot, k_gamma, c, phi_gamma)
     if robust:
-        u_gamma, u_gamma_f, gamma_err_f = robust_step(x, p, X_FPA, 1, LOOP_GAMMA, BOX_GAMMA, k_gamma, r_gamma,
+        u_gamma, u_gamma_f, gamma_err_f = robust_step(x[X_FPA:X_PITCH_RATE], p, p[P_DEAD_ZONE + LOOP_GAMMA],
+                                                      low[BOX_GAMMA:BOX_Q], high[BOX_GAMMA:BOX_Q], k_gamma, r_gamma,
                                                       gamma - gamma_c, phi_gamma, 0.0, elevator,
                                                       internals[I_P_GAMMA:I_P_Q])
     else:
-        u_gamma, u_gamma_f, gamma_err_f = module_step(x, X_FPA, 1, k_gamma, r_gamma, lam, a, b, dt, gamma - gamma_c,
-                                                      phi_gamma, 0.0, elevator, internals[I_P_GAMMA:I_P_Q])
+        u_gamma, u_gamma_f, gamma_err_f = module_step(x[X_FPA:X_PITCH_RATE], k_gamma, r_gamma, lam, a, b, dt,
+                                                      gamma - gamma_c, phi_gamma, 0.0, elevator,
+                                                      internals[I_P_GAMMA:I_P_Q])
     alpha_c = u_gamma * y[Y_V] / qs_m
     if observer:  # one explicit-Euler step of the FPA observer (docs/design.md), e = gamma - gamma_hat:
         # gamma_hat' = qS/(mV) C_La_hat (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + l1 e, b' = l2 e
@@ -311,11 +316,12 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     phi_Q = local_array(7)
     pitch_rate_regressor(y, Q_err, Q_c_dot, theta_err, k_Q, c, phi_Q)
     if robust:
-        u_Q, u_Qf, Q_err_f = robust_step(x, p, X_PITCH_RATE, 7, LOOP_Q, BOX_Q, k_Q, r_Q, Q_err, phi_Q, theta_err_f,
-                                         elevator, internals[I_P_Q:])
+        u_Q, u_Qf, Q_err_f = robust_step(x[X_PITCH_RATE:X_THETA_ERR_F], p, p[P_DEAD_ZONE + LOOP_Q], low[BOX_Q:],
+                                         high[BOX_Q:], k_Q, r_Q, Q_err, phi_Q, theta_err_f, elevator,
+                                         internals[I_P_Q:])
     else:
-        u_Q, u_Qf, Q_err_f = module_step(x, X_PITCH_RATE, 7, k_Q, r_Q, lam, a, b, dt, Q_err, phi_Q, theta_err_f,
-                                         elevator, internals[I_P_Q:])
+        u_Q, u_Qf, Q_err_f = module_step(x[X_PITCH_RATE:X_THETA_ERR_F], k_Q, r_Q, lam, a, b, dt, Q_err, phi_Q,
+                                         theta_err_f, elevator, internals[I_P_Q:])
     cmd[0] = u_Q * c[IYY] / (qbar_s * c[CBAR])
     if p[P_RATE_AWARE] > 0.0:
         x[X_LAST_COMMAND] = cmd[0]

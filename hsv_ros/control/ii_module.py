@@ -52,8 +52,10 @@ states at ``t_k``; then the filters advance exactly under the hold
 explicit-Euler step of the update law.
 
 A module of ``n`` parameters keeps ``1 + 2 n`` numbers in its controller's state
-vector from an offset ``o``: ``e_f``, then ``Phi_f`` (``n``), then ``P_hat`` (``n``)
-(:func:`module_state`); :func:`module_step` is compiled (:mod:`hsv_ros.jit`).
+vector: ``e_f``, then ``Phi_f`` (``n``), then ``P_hat`` (``n``) (:func:`module_size`);
+:func:`module_step` takes that slice and is compiled (:mod:`hsv_ros.jit`). No size or offset is passed
+as a number: numba compiles a function anew for each constant integer argument its callers pass (three
+loops, three copies of the step, ~3 s of a first compile).
 """
 from __future__ import annotations
 
@@ -81,12 +83,13 @@ def dot(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @jit()
-def module_step(x: np.ndarray, o: int, n: int, k: float, r: float, lam: float, a: float, b: float, dt: float,
+def module_step(m: np.ndarray, k: float, r: float, lam: float, a: float, b: float, dt: float,
                 e: float, phi: np.ndarray, c: float, saturation: int,
                 estimate: np.ndarray) -> tuple[float, float, float]:
     """Control at ``t_k`` from error ``e``, regressor ``phi`` and coupling ``c``; then advance.
 
-    :param x: the controller's state vector; the module's ``[e_f, Phi_f, P_hat]`` start at ``o``.
+    :param m: the module's ``[e_f, Phi_f, P_hat]`` (its slice of the controller's state vector); ``n``, the
+        number of parameters, is the length of ``phi``.
     :param k: error-dynamics gain ``k > 0``; ``r``: adaptation gain ``r > 0``; ``lam``: regressor-filter
         pole; ``a``, ``b``: that filter discretised; ``dt``: control period.
     :param saturation: ``+1``/``-1`` while the loop's actuator sits at its upper/lower
@@ -94,9 +97,10 @@ def module_step(x: np.ndarray, o: int, n: int, k: float, r: float, lam: float, a
     :param estimate: receives ``P_hat + delta`` at ``t_k``.
     :return: ``(u, u_f, e_f)``: the recovered and the filtered stabilising signal, the filtered error at ``t_k``.
     """
-    e_f = x[o]
-    phi_f = x[o + 1:o + 1 + n]
-    P_hat = x[o + 1 + n:o + 1 + 2 * n]
+    n = phi.shape[0]
+    e_f = m[0]
+    phi_f = m[1:1 + n]
+    P_hat = m[1 + n:1 + 2 * n]
     for i in range(n):
         estimate[i] = P_hat[i] + r * e_f * phi_f[i]
     e_f_dot = -lam * e_f + e
@@ -115,5 +119,5 @@ def module_step(x: np.ndarray, o: int, n: int, k: float, r: float, lam: float, a
     for i in range(n):
         P_hat[i] = P_hat[i] + dt * P_hat_dot[i]
         phi_f[i] = a * phi_f[i] + b * phi[i]
-    x[o] = a * e_f + b * e
+    m[0] = a * e_f + b * e
     return u, u_f, e_f

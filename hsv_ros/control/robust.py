@@ -62,18 +62,18 @@ def dead_zone(e: float, w: float) -> float:
 
 
 @jit()
-def robust_module_step(x: np.ndarray, o: int, n: int, k: float, r: float, lam: float, a: float, b: float, dt: float,
-                       e: float, phi: np.ndarray, c: float, saturation: int, estimate: np.ndarray,
-                       width: float, low: np.ndarray, high: np.ndarray, project: bool,
-                       sigma: float) -> tuple[float, float, float]:
+def robust_module_step(m: np.ndarray, k: float, r: float, lam: float, a: float, b: float, dt: float, e: float,
+                       phi: np.ndarray, c: float, saturation: int, estimate: np.ndarray, width: float,
+                       low: np.ndarray, high: np.ndarray, project: bool, sigma: float) -> tuple[float, float, float]:
     """:func:`~hsv_ros.control.ii_module.module_step` with the dead zone ``width``, the projection of the
     estimate on ``[low, high]`` (``project``) and the sigma-modification ``sigma`` (module docstring).
 
     :return: ``(u, u_f, e_f)`` as :func:`~hsv_ros.control.ii_module.module_step`.
     """
-    e_f = x[o]
-    phi_f = x[o + 1:o + 1 + n]
-    P_hat = x[o + 1 + n:o + 1 + 2 * n]
+    n = phi.shape[0]
+    e_f = m[0]
+    phi_f = m[1:1 + n]
+    P_hat = m[1 + n:1 + 2 * n]
     d = dead_zone(e_f, width)
     gate = 1.0 if (width == 0.0 or abs(e_f) > width) else 0.0
     for i in range(n):
@@ -107,5 +107,5 @@ def robust_module_step(x: np.ndarray, o: int, n: int, k: float, r: float, lam: f
     for i in range(n):
         P_hat[i] = P_hat[i] + dt * P_hat_dot[i]
         phi_f[i] = a * phi_f[i] + b * phi[i]
-    x[o] = a * e_f + b * e
+    m[0] = a * e_f + b * e
     return u, u_f, e_f
