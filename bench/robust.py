@@ -12,10 +12,13 @@ issue 10 on the truth (``bench/envelope.py``'s ``violations``). Prints one markd
     .venv/bin/python bench/robust.py --variant alpha_c_2 --grid G3 --grid G2 --grid G1 --grid random
     .venv/bin/python bench/robust.py --threads 1 --variant observer_0.4_innovation_3_rate_aware --grid G2 \
         --sensor-seed 1
+    .venv/bin/python bench/robust.py --variant observer_0.4_innovation_3_rate_aware --grid G2 --sensor-seed 0-9 \
+        --set r_Q=30 --misses   # ten noise draws, a parameter changed on top of the variant, every miss listed
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -66,7 +69,9 @@ EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
 NOISY_FINAL_V, NOISY_FINAL_H = 0.3, 3.0
 MISSED: dict[str, int] = {}
 THREADS: int | None = None  #: the batch engine's threads (``--threads``; None: one per core)
-SENSOR_SEED = 0  #: the grids' sensor seed (``--sensor-seed``)
+SENSOR_SEEDS: tuple[int, ...] = (0,)  #: the grids' sensor seeds (``--sensor-seed``)
+OVERRIDES: dict[str, Any] = {}  #: parameters set on top of every variant (``--set``)
+LIST_MISSES = False  #: list every run that misses a bound (``--misses``)
 
 
 def judge(m: dict[str, Any], diverged: bool, noisy: bool, grid: str = 'paper',
@@ -112,24 +117,37 @@ def grids(name: str, which: list[str], random_cases: int) -> None:
     seeded random +-40 % cases of the paper scenario, all under ins_grade (sensor seed ``--sensor-seed``), judged by
     :func:`judge` with each grid's own bounds (the paper grid's for the random cases); prints one line per grid."""
     from envelope import CASES, points
-    v = VARIANTS[name]
+    v = {**VARIANTS[name], **OVERRIDES}
     for grid in which:
         if grid == 'random':
-            runs = [{**v, 'uncertainty_case': f'random{i}', 'duration': 200.0} for i in range(random_cases)]
+            runs = [({**v, 'uncertainty_case': f'random{i}', 'duration': 200.0}, f'random{i}')
+                    for i in range(random_cases)]
         else:
-            runs = [{**v, **ov, 'uncertainty_case': c} for _, ov in points(grid) for c in CASES]
+            runs = [({**v, **ov, 'uncertainty_case': c}, f'{label}, {c}') for label, ov in points(grid) for c in CASES]
+        runs = [({**r, 'sensor_profile': 'ins_grade', 'sensor_seed': seed}, f'seed {seed}: {label}')
+                for seed in SENSOR_SEEDS for r, label in runs]
         start = time.perf_counter()
-        res = fly([{**r, 'sensor_profile': 'ins_grade', 'sensor_seed': SENSOR_SEED} for r in runs],
-                  'paper' if grid == 'random' else grid)
+        res = fly([r for r, _ in runs], 'paper' if grid == 'random' else grid)
         worst = {k: max(m[k] for _, d, m in res if not d) if any(not d for _, d, _ in res) else float('nan')
                  for k in ('max_abs_alpha_deg', 'max_abs_Q_deg_s', 'peak_abs_h_error', 'final_abs_h_error',
                            'final_abs_V_error')}
-        print(f'| {name} | {grid} (ins_grade, seed {SENSOR_SEED}) | {count(res)} | '
+        seeds = (f'seed {SENSOR_SEEDS[0]}' if len(SENSOR_SEEDS) == 1
+                 else f'seeds {SENSOR_SEEDS[0]}-{SENSOR_SEEDS[-1]}')
+        print(f'| {name}{"".join(f", {k}={val}" for k, val in OVERRIDES.items())} | {grid} (ins_grade, {seeds}) | '
+              f'{count(res)} | '
               f'alpha {worst["max_abs_alpha_deg"]:.2f} deg, '
               f'Q {worst["max_abs_Q_deg_s"]:.2f} deg/s, peak dh {worst["peak_abs_h_error"]:.1f} m, final dh '
               f'{worst["final_abs_h_error"]:.2f} m, final dV {worst["final_abs_V_error"]:.3f} m/s | '
               f'{time.perf_counter() - start:.0f} s | {dict(sorted(MISSED.items()))} |', flush=True)
         MISSED.clear()
+        if LIST_MISSES:
+            for (ok, diverged, m), (r, label) in zip(res, runs):
+                if not ok:
+                    judge(m, diverged, True, 'paper' if grid == 'random' else grid, r)
+                    print(f'<!-- miss: {label}{" (left the envelope)" if diverged else ""}: '
+                          f'{", ".join(sorted(MISSED))}; max |Q| {m["max_abs_Q_deg_s"]:.2f} deg/s, '
+                          f'peak dh {m["peak_abs_h_error"]:.1f} m -->')
+                    MISSED.clear()
 
 
 def main() -> None:
@@ -140,10 +158,35 @@ def main() -> None:
                     help='fly the variant(s) over these grids under ins_grade instead (random: --random cases)')
     ap.add_argument('--random', type=int, default=200)
     ap.add_argument('--threads', type=int, help='batch threads (default: one per core)')
-    ap.add_argument('--sensor-seed', type=int, default=0, help="the grids' sensor seed (default 0)")
+    ap.add_argument('--sensor-seed', default='0', metavar='N[-M]',
+                    help="the grids' sensor seed, or a range of them (default 0)")
+    ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                    help='a parameter on top of every variant (VALUE as JSON, else text: 30, true, ideal; repeatable)')
+    ap.add_argument('--misses', action='store_true', help='with --grid: list every run that misses a bound')
     args = ap.parse_args()
-    global THREADS, SENSOR_SEED
-    THREADS, SENSOR_SEED = args.threads, args.sensor_seed
+    global THREADS, SENSOR_SEEDS, LIST_MISSES
+    THREADS, LIST_MISSES = args.threads, args.misses
+    try:
+        first, _, last = args.sensor_seed.partition('-')
+        if not (first.isdigit() and (last.isdigit() or not last)):
+            raise ValueError(f'--sensor-seed {args.sensor_seed}: expected N or N-M')
+        SENSOR_SEEDS = tuple(range(int(first), int(last or first) + 1))
+        for item in args.set:
+            key, sep, text = item.partition('=')
+            if not sep:
+                raise ValueError(f'--set {item}: expected NAME=VALUE')
+            try:
+                OVERRIDES[key] = json.loads(text)
+            except ValueError:
+                OVERRIDES[key] = text  # a name: ideal, ins_grade
+    except ValueError as exc:
+        ap.error(str(exc))
+    if not SENSOR_SEEDS:
+        ap.error(f'--sensor-seed {args.sensor_seed}: an empty range')
+    try:
+        parameters.Config.of({**BASE, **OVERRIDES})
+    except parameters.ConfigError as exc:
+        ap.error(f'--set: {exc}')
     if args.grid:
         print('| variant | grid | meet the bounds | worst (runs that flew) | wall | missed |')
         print('|---|---|---|---|---|---|')
