@@ -272,9 +272,19 @@ def _compile_named(name: str) -> None:
     ready(_named(name))
 
 
+def cache_subpath(py_file: Path) -> str:
+    """The folder of :func:`cache_dir` where numba keeps the functions of ``py_file``: its folder's name and the
+    SHA-1 of that folder's absolute path (numba's ``_CacheLocator.get_suitable_cache_subpath``, which
+    ``tests/test_jit.py`` checks this against): one checkout's cache is not another's."""
+    folder = os.path.dirname(os.path.abspath(py_file))
+    return f'{os.path.basename(folder)}_{hashlib.sha1(folder.encode()).hexdigest()}'
+
+
 def first_compile() -> bool:
-    """Whether the disk cache holds nothing for these sources yet (and the core is compiled)."""
-    return COMPILED and not any(cache_dir().rglob('*.nbi'))
+    """Whether this checkout's closed loop (:func:`hsv_ros.simulation.fly`) is not in the disk cache yet (and the
+    core is compiled): the same sources at another path share :func:`cache_dir` but not its entries."""
+    folder = cache_dir() / cache_subpath(_PACKAGE / 'simulation.py')
+    return COMPILED and not any(folder.glob('simulation.fly-*.nbi'))
 
 
 def compile_all(jobs: int = 1) -> float:

@@ -103,3 +103,23 @@ def test_a_process_that_never_steps_never_imports_numba() -> None:
     before, after, commands = json.loads(out.stdout)
     assert (before, after) == (False, True)
     assert commands == simulate({'duration': 0.2})[signals.TOPIC_COMMAND].values.tolist()
+
+
+def test_first_compile_looks_for_this_checkouts_own_cache_entries(tmp_path, monkeypatch) -> None:
+    """``python -m hsv_ros.jit`` compiles in worker processes only on a first compile: this checkout's loop not in
+    the cache (numba keys its entries by the source folder's path, so another clone's entries do not count)."""
+    import numba.core.caching
+
+    from hsv_ros import jit
+    from hsv_ros.simulation import simulate
+
+    source = jit._PACKAGE / 'simulation.py'
+    assert jit.cache_subpath(source) == numba.core.caching._CacheLocator.get_suitable_cache_subpath(str(source))
+    simulate({'duration': 0.1})  # the loop compiled or loaded: in this process's cache
+    assert not jit.first_compile()
+    monkeypatch.setenv('NUMBA_CACHE_DIR', str(tmp_path))  # an empty cache
+    assert jit.first_compile()
+    (tmp_path / jit.cache_dir().name / jit.cache_subpath(source)).mkdir(parents=True)  # another checkout's entries
+    (tmp_path / jit.cache_dir().name / 'hsv_ros_0000').mkdir()
+    (tmp_path / jit.cache_dir().name / 'hsv_ros_0000' / 'simulation.fly-37.py311.nbi').touch()
+    assert jit.first_compile()
