@@ -255,6 +255,7 @@ def _import_core() -> None:
 
 
 def _entry_name(fn: Any) -> str:
+    """``module:qualname`` of an entry point (what a worker process of :func:`compile_all` is sent)."""
     py = interpreted(fn)
     return f'{py.__module__}:{py.__qualname__}'
 
@@ -290,10 +291,10 @@ def first_compile() -> bool:
 def compile_all(jobs: int = 1) -> float:
     """Compile (or load) every entry point of the core; the seconds it took.
 
-    With ``jobs > 1`` and nothing in the disk cache yet (:func:`first_compile`) the entry points are
-    compiled into it first by that many worker processes, the longest sources first, and then loaded
-    here (the I&I controller's step is about half of a first compile, so two processes save a fifth of it:
-    docs/design.md, "Why numba").
+    With ``jobs > 1`` on a first compile (:func:`first_compile`: this checkout's loop not in the disk cache)
+    the entry points are compiled into the cache first by that many worker processes, the longest sources
+    first, and then loaded here (the I&I controller's step is about half of a first compile, so two
+    processes save a fifth of it: docs/design.md, "Why numba").
     """
     start = time.perf_counter()
     _import_core()
