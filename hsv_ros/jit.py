@@ -305,7 +305,8 @@ def compile_all(jobs: int = 1) -> float:
 
         names = sorted({_entry_name(fn) for fn, _, _ in ENTRY_POINTS},
                        key=lambda n: -len(inspect.getsource(interpreted(_named(n)))))
-        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('spawn')) as pool:
+        workers = min(jobs, len(names), os.cpu_count() or 1)  # more than the cores only costs memory
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('spawn')) as pool:
             list(pool.map(_compile_named, names))
     for fn, _, _ in list(ENTRY_POINTS):
         ready(fn)
@@ -350,8 +351,10 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(prog='python -m hsv_ros.jit', description='compile the core into its cache')
     parser.add_argument('--jobs', type=int, default=min(4, os.cpu_count() or 1),
-                        help='worker processes for a first compile (default: one per core, at most 4)')
+                        help='worker processes for a first compile (default: one per core, at most 4; '
+                             'never more than the cores)')
     jobs = max(1, parser.parse_args().jobs)
+    jobs = min(jobs, os.cpu_count() or 1)
     parallel = jobs > 1 and jit.first_compile()
     seconds = jit.compile_all(jobs)
     what = f'compiled (cache {jit.cache_dir()})' if jit.COMPILED else f'interpreted ({jit.WHY_INTERPRETED})'

@@ -97,10 +97,12 @@ P_REF_A = P_MEAS_B + 1
 P_REF_B = P_REF_A + 1
 P_ALPHA_C_A = P_REF_B + 1
 P_ALPHA_C_B = P_ALPHA_C_A + 1
+#: Offsets of each module's parameters in the box vectors (P_V, P_gamma, P_Q), and their length.
+BOX_V, BOX_GAMMA, BOX_Q, BOX_SIZE = 0, 5, 6, 13
 P_BOX_LOW = P_ALPHA_C_B + 1
-P_BOX_HIGH = P_BOX_LOW + 13
+P_BOX_HIGH = P_BOX_LOW + BOX_SIZE
 #: The FPA observer (docs/design.md): its gains ``l_1 = 2 w`` (0: off), ``l_2 = w^2`` and its model's lift slope.
-P_GAMMA_OBSERVER = P_BOX_HIGH + 13
+P_GAMMA_OBSERVER = P_BOX_HIGH + BOX_SIZE
 #: The altitude observer: its gain ``l_h`` (0: off) and the reference's ``k_h``, ``k_i`` of (3), with which
 #: ``gamma_c`` and ``gamma_c'`` are taken at ``h_hat`` and ``V sin(gamma_hat)``.
 P_H_OBSERVER = P_GAMMA_OBSERVER + 3
@@ -168,8 +170,7 @@ def scheduled_gains(p: np.ndarray, qbar_s: float) -> tuple[float, float, float, 
     return r_V, r_gamma, k_gamma, r_Q
 
 
-#: Offsets of each module's parameters in the box vectors (P_V, P_gamma, P_Q) and of its dead zone.
-BOX_V, BOX_GAMMA, BOX_Q, BOX_SIZE = 0, 5, 6, 13
+#: Offsets of each module's dead zone.
 LOOP_V, LOOP_GAMMA, LOOP_Q = 0, 1, 2
 
 
