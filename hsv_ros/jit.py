@@ -234,6 +234,9 @@ def ready(fn: F) -> F:
     into :func:`hsv_ros.simulation.fly` as a function pointer: while a dispatcher may still compile,
     numba specialises the caller on the dispatcher itself instead, a compile in every process that
     pollutes the disk cache with entries it cannot load again.
+
+    An unreadable cache entry (a truncated or overwritten index: numba's loader raises on it, in every
+    later process) is dropped and the function compiled again, with one line on stderr.
     """
     declared = getattr(fn, 'hsv_signature', None)
     if declared is None:
@@ -241,7 +244,18 @@ def ready(fn: F) -> F:
     d = dispatcher(fn)
     with _READY:  # the batch engine's threads build their runs at once
         if getattr(d, '_can_compile', False):
-            d.compile(_signature(*declared))
+            signature = _signature(*declared)
+            try:
+                d.compile(signature)
+            except Exception as exc:
+                import traceback
+
+                if not any('numba/core/caching' in f.filename for f in traceback.extract_tb(exc.__traceback__)):
+                    raise
+                d._cache.flush()
+                print(f'hsv_ros: the compiled-core cache entry of {interpreted(fn).__qualname__} could not be read '
+                      f'({type(exc).__name__}: {exc}); compiling it again', file=sys.stderr)
+                d.compile(signature)
             d.disable_compile()
     return d  # type: ignore[no-any-return]
 

@@ -123,3 +123,34 @@ def test_first_compile_looks_for_this_checkouts_own_cache_entries(tmp_path, monk
     (tmp_path / jit.cache_dir().name / 'hsv_ros_0000').mkdir()
     (tmp_path / jit.cache_dir().name / 'hsv_ros_0000' / 'simulation.fly-37.py311.nbi').touch()
     assert jit.first_compile()
+
+
+def test_an_unreadable_cache_entry_is_compiled_again_with_one_line(tmp_path) -> None:
+    """A cache index that cannot be read (numba's loader raises on it, in every later process) costs a compile
+    and one line on stderr, not every later run: an entry point of a module of its own, compiled, its index
+    overwritten, then readied in a new process."""
+    import subprocess
+    import sys
+
+    import pytest
+
+    from hsv_ros import jit
+    if not jit.COMPILED:
+        pytest.skip('the core runs interpreted: no cache')
+    module = tmp_path / 'twice_module.py'
+    module.write_text('from hsv_ros.jit import jit, ready\n\n\n@jit("f8(f8)")\ndef twice(x):\n    return 2.0 * x\n\n\n'
+                      'print(ready(twice)(1.5))\n')
+    env = {**__import__('os').environ, 'NUMBA_CACHE_DIR': str(tmp_path / 'cache')}
+
+    def run() -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, str(module)], env=env, capture_output=True, text=True, timeout=120)
+
+    first = run()
+    assert first.returncode == 0 and first.stdout.strip() == '3.0', first.stderr
+    (index,) = (tmp_path / 'cache').rglob('*twice*.nbi')
+    index.write_text('garbage\n')
+    again = run()
+    assert again.returncode == 0 and again.stdout.strip() == '3.0', again.stderr
+    lines = [line for line in again.stderr.splitlines() if line.startswith('hsv_ros:')]
+    assert len(lines) == 1 and 'twice' in lines[0] and 'compiling it again' in lines[0], again.stderr
+    assert run().stderr.count('hsv_ros: the compiled-core cache') == 0  # the entry is whole again
