@@ -3,7 +3,8 @@
 For each variant (a set of the robust-adaptation parameters of docs/design.md, "Robust adaptation")
 flies, on the batch engine, 200 s each: the paper set under ``sensor_profile: ins_grade`` with
 three sensor seeds; the three realistic events of item 6 under ins_grade (1-cos gust of 10 m/s,
-50 % elevator effectiveness loss, 30 % thrust loss, each at t = 50 s) in nominal and minus40;
+50 % elevator effectiveness loss, 30 % thrust loss, each at t = 50 s) in nominal and minus40 (sensor seed 0;
+``--sensor-seed N-M``: these seeds for the paper set and the events alike);
 and the noise-free paper set, for the cost. A run counts when it meets the paper grid's bounds of
 issue 10 on the truth (``bench/envelope.py``'s ``violations``). Prints one markdown table.
 
@@ -14,6 +15,7 @@ issue 10 on the truth (``bench/envelope.py``'s ``violations``). Prints one markd
         --sensor-seed 1
     .venv/bin/python bench/robust.py --variant observer_0.4_innovation_3_rate_aware --grid G2 --sensor-seed 0-9 \
         --set r_Q=30 --misses   # ten noise draws, a parameter changed on top of the variant, every miss listed
+    .venv/bin/python bench/robust.py --variant observer_0.4_innovation_3_rate_aware_engagement_3 --sensor-seed 0-9
 """
 from __future__ import annotations
 
@@ -55,6 +57,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     'observer_0.4_rate_aware': {'gamma_observer_wn': 0.4, 'rate_aware_adaptation': True},
     'observer_0.4_innovation_3_rate_aware': {'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0,
                                              'rate_aware_adaptation': True},
+    'observer_0.4_innovation_3_rate_aware_engagement_3': {
+        'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
+        'bumpless_order': 3, 'bumpless_wn': 0.08},
 }
 SEEDS = (0, 1, 2)
 EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
@@ -69,7 +74,7 @@ EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
 NOISY_FINAL_V, NOISY_FINAL_H = 0.3, 3.0
 MISSED: dict[str, int] = {}
 THREADS: int | None = None  #: the batch engine's threads (``--threads``; None: one per core)
-SENSOR_SEEDS: tuple[int, ...] = (0,)  #: the grids' sensor seeds (``--sensor-seed``)
+SENSOR_SEEDS: tuple[int, ...] = (0,)  #: the sensor seeds of the grids and the events (``--sensor-seed``)
 OVERRIDES: dict[str, Any] = {}  #: parameters set on top of every variant (``--set``)
 LIST_MISSES = False  #: list every run that misses a bound (``--misses``)
 
@@ -158,8 +163,9 @@ def main() -> None:
                     help='fly the variant(s) over these grids under ins_grade instead (random: --random cases)')
     ap.add_argument('--random', type=int, default=200)
     ap.add_argument('--threads', type=int, help='batch threads (default: one per core)')
-    ap.add_argument('--sensor-seed', default='0', metavar='N[-M]',
-                    help="the grids' sensor seed, or a range of them (default 0)")
+    ap.add_argument('--sensor-seed', metavar='N[-M]',
+                    help="the sensor seed, or a range of them, of every noisy run (default: 0 for the grids and the "
+                         "events, 0-2 for the paper set)")
     ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                     help='a parameter on top of every variant (VALUE as JSON, else text: 30, true, ideal; repeatable)')
     ap.add_argument('--misses', action='store_true', help='with --grid: list every run that misses a bound')
@@ -167,7 +173,7 @@ def main() -> None:
     global THREADS, SENSOR_SEEDS, LIST_MISSES
     THREADS, LIST_MISSES = args.threads, args.misses
     try:
-        first, _, last = args.sensor_seed.partition('-')
+        first, _, last = (args.sensor_seed or '0').partition('-')
         if not (first.isdigit() and (last.isdigit() or not last)):
             raise ValueError(f'--sensor-seed {args.sensor_seed}: expected N or N-M')
         SENSOR_SEEDS = tuple(range(int(first), int(last or first) + 1))
@@ -183,6 +189,7 @@ def main() -> None:
         ap.error(str(exc))
     if not SENSOR_SEEDS:
         ap.error(f'--sensor-seed {args.sensor_seed}: an empty range')
+    paper_seeds = SENSOR_SEEDS if args.sensor_seed else SEEDS
     try:
         parameters.Config.of({**BASE, **OVERRIDES})
     except parameters.ConfigError as exc:
@@ -193,20 +200,21 @@ def main() -> None:
         for name in args.variant or VARIANTS:
             grids(name, args.grid, args.random)
         return
-    print('| variant | ins_grade, paper set x 3 seeds | gust | elevator -50 % | thrust -30 % | '
+    print(f'| variant | ins_grade, paper set x {len(paper_seeds)} seeds | gust | elevator -50 % | thrust -30 % | '
           'noise-free paper set | noise-free worst: peak dV, peak dh, alpha, Q |')
     print('|---|---|---|---|---|---|---|')
     for name in args.variant or VARIANTS:
-        v = {**VARIANTS[name], 'duration': args.duration}
+        v = {**VARIANTS[name], **OVERRIDES, 'duration': args.duration}
         start = time.perf_counter()
         noisy = fly([{**v, 'uncertainty_case': c, 'sensor_profile': 'ins_grade', 'sensor_seed': s}
-                     for c in PAPER_CASES for s in SEEDS])
-        events = {e: fly([{**v, **ev, 'uncertainty_case': c, 'sensor_profile': 'ins_grade', 'sensor_seed': 0}
-                          for c in ('nominal', 'minus40')]) for e, ev in EVENTS.items()}
+                     for c in PAPER_CASES for s in paper_seeds])
+        events = {e: fly([{**v, **ev, 'uncertainty_case': c, 'sensor_profile': 'ins_grade', 'sensor_seed': s}
+                          for c in ('nominal', 'minus40') for s in SENSOR_SEEDS]) for e, ev in EVENTS.items()}
         clean = fly([{**v, 'uncertainty_case': c} for c in PAPER_CASES])
         worst = [max(m[k] for _, _, m in clean) for k in
                  ('peak_abs_V_error', 'peak_abs_h_error', 'max_abs_alpha_deg', 'max_abs_Q_deg_s')]
-        print(f'| {name} | {count(noisy)} | {count(events["gust"])} | {count(events["elevator_50"])} | '
+        label = name + ''.join(f', {k}={val}' for k, val in OVERRIDES.items())
+        print(f'| {label} | {count(noisy)} | {count(events["gust"])} | {count(events["elevator_50"])} | '
               f'{count(events["thrust_70"])} | {count(clean)} | {worst[0]:.2f} m/s, {worst[1]:.1f} m, '
               f'{worst[2]:.2f} deg, {worst[3]:.2f} deg/s |', flush=True)
         print(f'<!-- {name}: {time.perf_counter() - start:.0f} s; missed: {dict(sorted(MISSED.items()))} -->',

@@ -97,6 +97,7 @@ hsv_reference_node:
     h_zeta: 0.9
     bumpless_start: true            # start from the vehicle's state (h_c' = V0 sin gamma0, gamma_c(0) = gamma0)
     bumpless_wn: 0.07               # rad/s: the engagement transient that carries h_c'(0) away (critically damped)
+    bumpless_order: 2               # 2, or 3: the engagement transient (s + w)^3, which asks no pull-up at engagement
     reference_governor: true        # prefilters wait for the vehicle while beta / delta_e sit at a limit
     governor_gain: 1.0              # 1/s, closed-loop reference model feedback while governed
     V_step: 100.0                   # m/s, relative to the initial velocity

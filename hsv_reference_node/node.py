@@ -97,12 +97,9 @@ class ReferenceNode(InputChecks, Node):
             return
         state = self._state.value
         if not self.started:
-            components.start_reference(self.generator, self.config, state)
+            components.start_reference(self.generator, self.config, state, self.targets)
             self.started = True
-            if self.targets is None:
-                self.targets = (self.generator.V_cmd, self.generator.h_cmd)
-            else:
-                self.generator.set_targets(*self.targets)
+            self.targets = (self.generator.V_cmd, self.generator.h_cmd)
         self.changes.acts_from(self._state.ns)
         ref = self.generator.step(state)
         self._reference_bytes = self._reference_codec.encode(self._state.ns, signals.reference_values(ref))

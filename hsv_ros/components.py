@@ -39,17 +39,18 @@ def make_reference(c: Config, s0: PlantState | None = None) -> ReferenceGenerato
     """Reference generator, started at the vehicle's first state ``s0`` when given (see :func:`start_reference`)."""
     options = ReferenceOptions(bumpless_start=c.addition('bumpless_start'), governor=c.addition('reference_governor'),
                                governor_gain=c.governor_gain, bumpless_wn=c.bumpless_wn,
-                               limits=ActuatorLimits.from_config(c))
+                               bumpless_order=c.bumpless_order, limits=ActuatorLimits.from_config(c))
     gen = ReferenceGenerator(reference_params(c), c.control_period, options)
     if s0 is not None:
         start_reference(gen, c, s0)
     return gen
 
 
-def start_reference(gen: ReferenceGenerator, c: Config, s0: PlantState) -> None:
-    """Start ``gen`` from the vehicle's first state ``s0`` with the configured step targets."""
-    gen.reset(s0)
-    gen.set_targets(s0.V + c.V_step, s0.h + c.h_step)
+def start_reference(gen: ReferenceGenerator, c: Config, s0: PlantState,
+                    targets: tuple[float, float] | None = None) -> None:
+    """Start ``gen`` from the vehicle's first state ``s0`` with ``targets`` ``(V_cmd, h_cmd)``, by default the
+    configured steps from ``s0``."""
+    gen.reset(s0, targets if targets is not None else (s0.V + c.V_step, s0.h + c.h_step))
 
 
 def make_controller(c: Config) -> Controller:

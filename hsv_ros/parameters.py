@@ -248,6 +248,9 @@ class Config:
         "Start the reference from the vehicle's state: h_c' = V0 sin(gamma0), gamma_c(0) = gamma0 (docs/design.md).")
     bumpless_wn: float = _p(REFERENCE, 0.07, "Bumpless start: frequency of the engagement transient that carries "
         "h_c'(0) = V0 sin(gamma0) away, critically damped (rad/s).", positive=True)
+    bumpless_order: int = _p(REFERENCE, 2, "Bumpless start: order of the engagement transient, 2 "
+        "(e'' = -2 w e' - w^2 e) or 3 ((s + w)^3, e''(0) = 0: no pull-up asked at engagement) (docs/design.md).",
+        low=2, high=3)
     reference_governor: bool = _p(REFERENCE, True,
         'While beta (delta_e) sits at a limit and the vehicle lags, the velocity (altitude) prefilter waits for it.')
     governor_gain: float = _p(REFERENCE, 1.0, 'Feedback of the governed (closed-loop) reference model (1/s).',

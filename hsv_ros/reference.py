@@ -48,23 +48,26 @@ import numpy as np
 
 from hsv_ros import governor
 from hsv_ros.actuators import ActuatorLimits, saturation_elevator, saturation_engine
-from hsv_ros.filters import advance, second_order
+from hsv_ros.filters import advance, binomial_third_order, second_order
 from hsv_ros.jit import jit, ready
 from hsv_ros.parameters import require_positive
 from hsv_ros.plant import Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_V, PlantState
 
 #: State vector: the velocity and altitude prefilters ``[y_c, x_2]``, the engagement transient
-#: ``[e, e']``, the raw targets and the integral of (3).
-X_V_FILTER, X_H_FILTER, X_ENGAGEMENT, X_V_CMD, X_H_CMD, X_INTEGRAL = 0, 2, 4, 6, 7, 8
-N_STATE = 9
+#: ``[e, e', e'']`` (``e''`` a state of the third-order transient only), the raw targets and the integral of (3).
+X_V_FILTER, X_H_FILTER, X_ENGAGEMENT, X_V_CMD, X_H_CMD, X_INTEGRAL = 0, 2, 4, 7, 8, 9
+N_STATE = 10
 #: Parameter vector: gains of (3), the governor switch and gain, the period, the actuator limits
 #: (:meth:`~hsv_ros.actuators.ActuatorLimits.array`), the two prefilters
-#: (:func:`~hsv_ros.governor.prefilter_parameters`) and the engagement transient's ``Ad``, ``Bd``.
+#: (:func:`~hsv_ros.governor.prefilter_parameters`), the engagement transient's order ``n`` and its
+#: ``Ad`` (``n x n``, row-major), ``Bd`` (``n``) in room for the third order.
 P_K_H, P_K_I, P_GOVERNOR, P_GOVERNOR_GAIN, P_DT, P_LIMITS = 0, 1, 2, 3, 4, 5
 P_V_FILTER = 8
 P_H_FILTER = P_V_FILTER + governor.N_PARAMS
-P_ENGAGEMENT = P_H_FILTER + governor.N_PARAMS
-N_PARAMS = P_ENGAGEMENT + 6
+P_ENGAGEMENT_ORDER = P_H_FILTER + governor.N_PARAMS
+P_H_WN2 = P_ENGAGEMENT_ORDER + 1  #: the altitude prefilter's ``wn^2``: its acceleration at rest is ``wn^2 (h_cmd - h)``
+P_ENGAGEMENT = P_H_WN2 + 1
+N_PARAMS = P_ENGAGEMENT + 12
 #: Index of each signal in the published reference (the order of :data:`hsv_ros.signals.REFERENCE`).
 R_V_C, R_V_C_DOT, R_H_C, R_H_C_DOT, R_GAMMA_C, R_GAMMA_C_DOT, R_V_GOVERNED, R_H_GOVERNED = range(8)
 N_REFERENCE = 8
@@ -93,6 +96,7 @@ class ReferenceOptions:
     governor: bool = False
     governor_gain: float = 1.0  #: CRM feedback l while governed, 1/s
     bumpless_wn: float = 0.07  #: engagement transient's frequency (critically damped), rad/s
+    bumpless_order: int = 2  #: engagement transient's order: 2, or 3 (no pull-up asked at engagement)
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
 
 
@@ -120,9 +124,14 @@ def parameters(params: ReferenceParams, dt: float, options: ReferenceOptions) ->
     """The parameter vector of :func:`step`."""
     filters = [governor.prefilter_parameters(wn, zeta, options.governor_gain, dt)
                for wn, zeta in ((params.V_wn, params.V_zeta), (params.h_wn, params.h_zeta))]
-    engagement_ad, engagement_bd = second_order(options.bumpless_wn, 1.0, dt)
+    n = options.bumpless_order
+    if n not in (2, 3):
+        raise ValueError(f'bumpless_order must be 2 or 3 (got {n})')
+    engagement = np.zeros(12)
+    ad, bd = (second_order(options.bumpless_wn, 1.0, dt) if n == 2 else binomial_third_order(options.bumpless_wn, dt))
+    engagement[:n * n], engagement[n * n:n * n + n] = ad.ravel(), bd
     return np.concatenate([[params.k_h, params.k_i, float(options.governor), options.governor_gain, dt],
-                           options.limits.array(), *filters, engagement_ad.ravel(), engagement_bd])
+                           options.limits.array(), *filters, [float(n), params.h_wn ** 2], engagement])
 
 
 @jit()
@@ -159,7 +168,9 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
         x[X_INTEGRAL] += p[P_DT] * e_h
     governor.prefilter_advance(V_filter, p[P_V_FILTER:P_H_FILTER], x[X_V_CMD], V, V_gov)
     governor.prefilter_advance(h_filter, p[P_H_FILTER:P_ENGAGEMENT], x[X_H_CMD], h - e, h_gov)
-    advance(x[X_ENGAGEMENT:X_V_CMD], p[P_ENGAGEMENT:P_ENGAGEMENT + 4], p[P_ENGAGEMENT + 4:N_PARAMS], 0.0)
+    n = int(p[P_ENGAGEMENT_ORDER])
+    advance(x[X_ENGAGEMENT:X_ENGAGEMENT + n], p[P_ENGAGEMENT:P_ENGAGEMENT + n * n],
+            p[P_ENGAGEMENT + n * n:P_ENGAGEMENT + n * n + n], 0.0)
 
 
 def start(x: np.ndarray, p: np.ndarray, y: np.ndarray, bumpless: bool, V_cmd: float, h_cmd: float) -> None:
@@ -173,6 +184,8 @@ def start(x: np.ndarray, p: np.ndarray, y: np.ndarray, bumpless: bool, V_cmd: fl
     x[:] = 0.0
     x[X_V_FILTER], x[X_H_FILTER] = V0, h0
     x[X_ENGAGEMENT + 1] = V0 * math.sin(gamma0) if bumpless else 0.0
+    if bumpless and p[P_ENGAGEMENT_ORDER] == 3.0:
+        x[X_ENGAGEMENT + 2] = -p[P_H_WN2] * (h_cmd - h0)  # h_c''(0) = h_f''(0) + e''(0) = 0
     x[X_V_CMD], x[X_H_CMD] = V_cmd, h_cmd
     x[X_INTEGRAL] = -math.tan(gamma0) / p[P_K_I] if bumpless else 0.0
 
@@ -197,9 +210,11 @@ class ReferenceGenerator:
     def h_cmd(self) -> float:
         return float(self.x[X_H_CMD])
 
-    def reset(self, s0: PlantState) -> None:
-        """Start at the vehicle's state ``s0``; targets equal to its ``V``, ``h`` (:func:`start`)."""
-        start(self.x, self.p, s0.array(), self.options.bumpless_start, s0.V, s0.h)
+    def reset(self, s0: PlantState, targets: tuple[float, float] | None = None) -> None:
+        """Start at the vehicle's state ``s0`` with the raw targets ``(V_cmd, h_cmd)``, by default its
+        ``V``, ``h`` (:func:`start`)."""
+        V_cmd, h_cmd = targets if targets is not None else (s0.V, s0.h)
+        start(self.x, self.p, s0.array(), self.options.bumpless_start, V_cmd, h_cmd)
 
     def set_targets(self, V_cmd: float, h_cmd: float) -> None:
         """New raw step targets (before the prefilter)."""

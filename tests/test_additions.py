@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hsv_ros import components, governor, metrics, signals
+from hsv_ros import components, governor, metrics, reference, signals
 from hsv_ros.control import IIController
 from hsv_ros.control.controller import scheduled_gains
 from hsv_ros.control.ii_module import module_size, module_step
@@ -121,6 +121,44 @@ def test_the_engagement_transient_is_critically_damped_and_gone_by_200_s() -> No
         if k % 100 == 0:
             assert e == pytest.approx(v0 * t * math.exp(-w * t), abs=1e-6), t
     assert abs(e) < 0.01
+
+
+def test_the_third_order_engagement_asks_no_pull_up_and_is_its_closed_form() -> None:
+    """bumpless_order 3: (s + w)^3 e = 0 from [e, e', e''] = [0, v0, -h_f''(0)], so h_c = h_f + e starts with the
+    vehicle's h, h' and no acceleration (the second order asks 2 w |v0| + h_wn^2 h_step = 8.9 m/s^2 of pull-up
+    here), and e = (v0 t + (a0 / 2 + w v0) t^2) exp(-w t), a0 = -h_wn^2 h_step: 2.3 cm at 200 s (w 0.08)."""
+    gamma0, c = -0.01, Config(control_rate_hz=10.0, bumpless_order=3, bumpless_wn=0.08)
+    s0 = state(gamma=gamma0)
+    third = components.make_reference(c, s0)
+    second = components.make_reference(c.replace(bumpless_order=2), s0)
+    paper = components.make_reference(c.replace(bumpless_start=False), s0)  # h_c = h_f: no engagement transient
+    v0, w, a0 = s0.V * math.sin(gamma0), c.bumpless_wn, -c.h_wn ** 2 * c.h_step
+    h_c: dict[str, list[float]] = {'third': [], 'second': []}
+    for k in range(2001):
+        t = k * c.control_period
+        moved = state(t=t, gamma=0.0)  # ungoverned (beta 0.2): h_c is open loop
+        ref, ref_2 = third.step(moved), second.step(moved)
+        h_c['third'].append(ref.h_c)
+        h_c['second'].append(ref_2.h_c)
+        e = ref.h_c - paper.step(moved).h_c
+        if k == 0:
+            assert ref.h_c == s0.h and ref.h_c_dot == v0
+        if k % 100 == 0:
+            assert e == pytest.approx((v0 * t + (a0 / 2 + w * v0) * t * t) * math.exp(-w * t), abs=1e-6), t
+    assert abs(e) < 0.025
+    accel = {n: (h[2] - 2 * h[1] + h[0]) / c.control_period ** 2 for n, h in h_c.items()}  # over the first 0.2 s
+    assert abs(accel['third']) < 0.2 and accel['second'] > 8.0, accel
+
+
+def test_a_setpoint_before_the_first_state_is_the_engagements_target() -> None:
+    """The third-order engagement cancels the prefilter's first acceleration toward the target the run starts
+    with: a setpoint that arrived before the first state (the reference node), not the configured step."""
+    c, s0 = Config(bumpless_order=3), state()
+    targets = (s0.V + 50.0, s0.h - 500.0)
+    gen = components.make_reference(c)
+    components.start_reference(gen, c, s0, targets)
+    assert (gen.V_cmd, gen.h_cmd) == targets
+    assert gen.x[reference.X_ENGAGEMENT + 2] == -c.h_wn ** 2 * (targets[1] - s0.h)
 
 
 def test_saturated_update_does_not_push_the_command_further() -> None:

@@ -284,7 +284,7 @@ def test_gamma_c_at_h_hat_is_eq3_at_the_observers_to_first_order():
     assert np.allclose(zero, exact0, rtol=0.0, atol=1e-6 * k_h * V * abs(gamma_hat - gamma) + 1e-15)
 
 
-#: The setting of docs/design.md section 5 for item 6: the observer, its innovation filter and rate-aware adaptation.
+#: The observer, its innovation filter and rate-aware adaptation: the setting for item 6 but the reference's engagement.
 ITEM6 = {**OBSERVER, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True}
 
 
@@ -379,3 +379,24 @@ def test_rate_aware_adaptation_is_the_saturation_aware_rule_at_the_rate_limit():
         assert at_rate[2] == at_rate[1][0]  # the step keeps its command for the next one
         acted += not np.array_equal(at_rate[0], free[0])
     assert acted >= 1  # on the side an update pushes toward
+
+
+#: The setting for item 6: ITEM6 and the reference's third-order engagement (docs/design.md section 5, "An
+#: engagement that asks no pull-up").
+ITEM6_ENGAGED = {**ITEM6, 'bumpless_order': 3, 'bumpless_wn': 0.08}
+
+
+@pytest.mark.parametrize('case', ['minus40', 'moment_low_lift_high'])
+def test_the_third_order_engagement_flies_the_descending_start_that_ins_grade_noise_tumbled(case: str) -> None:
+    """G2's descending alpha-0 start (gamma0 = theta0 = -0.01) under ins_grade, sensor seed 4: with the second-order
+    engagement the pull-up asked at t = 0 (8.9 m/s^2) tumbles it (|Q| 25.6-29.7 deg/s within seconds); asking none,
+    it flies inside the acceptance bounds on the truth."""
+    run = {'duration': 15.0, 'sensor_profile': 'ins_grade', 'sensor_seed': 4, 'uncertainty_case': case,
+           'gamma0': -0.01, 'theta0': -0.01, 'Q0': 0.0}
+    assert simulate({**run, **ITEM6}).meta['diverged']
+    rec = simulate({**run, **ITEM6_ENGAGED})
+    assert not rec.meta['diverged']
+    truth = rec.topics['/hsv/state_true']
+    names = list(truth.names)
+    assert np.degrees(np.max(np.abs(truth.values[:, names.index('alpha')]))) < 10.0
+    assert np.degrees(np.max(np.abs(truth.values[:, names.index('Q')]))) < 10.0

@@ -26,7 +26,8 @@ def assert_bitwise_equal(sil, direct) -> None:
     ('plus40', {'gamma0': 0.01, 'theta0': 0.04, 'Q0': 0.005}),  # off trim: the reference node's bumpless start
     ('minus40', {'controller': 'ce'}),
     ('random3', {'controller': 'oracle'}),  # the node is handed the plant's case (oracle_case)
-], ids=['ii', 'ii-off-trim', 'ce', 'oracle'])
+    ('moment_low_lift_high', {'gamma0': -0.01, 'theta0': -0.01, 'bumpless_order': 3, 'bumpless_wn': 0.08}),
+], ids=['ii', 'ii-off-trim', 'ce', 'oracle', 'ii-engagement-3'])
 def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str, start: dict) -> None:
     from hsv_sil.inproc import run_inproc
 
