@@ -225,7 +225,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     from hsv_ros.ros.bag import BagReader
     with BagReader(args.file) as reader:
-        rclpy.init()
+        rclpy.init(args=[])  # not sys.argv: rcl would read hsv's own arguments
         node = Node('hsv_replay')
         try:
             player = replay.Player(node, reader, options, warn=lambda m: print(f'hsv replay: warning: {m}',

@@ -132,3 +132,12 @@ def test_a_reader_that_closes_the_pipe_ends_hsv_quietly(tmp_path: Path) -> None:
     finally:
         os.close(write)
     assert done.returncode == 141 and done.stderr == '', done.stderr
+
+
+def test_hsv_parameters_are_not_taken_for_ros_remap_rules() -> None:
+    """rclpy reads sys.argv unless told otherwise: `-p sensor_profile:=ins_grade` looked like a remap rule to rcl,
+    which warned that the syntax is deprecated, once per such argument, on every hsv sil run."""
+    done = _hsv('sil', '--engine', 'inproc', '--case', 'nominal', '--duration', '0.2', '--no-record', '--quiet',
+                '-p', 'sensor_profile:=ins_grade', '-p', 'rate_aware_adaptation:=true')
+    assert done.returncode == 0, done.stderr
+    assert 'remap' not in done.stderr and 'deprecated' not in done.stderr, done.stderr

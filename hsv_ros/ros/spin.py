@@ -68,7 +68,7 @@ def private_context(domain_id: int | None = None) -> Iterator[Context]:
     """
     with lease(domain_id) as held:
         context = Context()
-        rclpy.init(context=context, domain_id=held.domain_id)
+        rclpy.init(args=[], context=context, domain_id=held.domain_id)  # not sys.argv: hsv -p x:=y is no remap
         try:
             yield context
         finally:
