@@ -26,7 +26,6 @@ from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg
 
 from hsv_ros.vehicle import VehicleConstants
 
@@ -75,6 +74,7 @@ def dryden(sigma: float, length: float, speed: float, dt: float, n: int, seed: i
     """
     if sigma == 0.0 or n == 0:
         return np.zeros(n)
+    import scipy.linalg  # here: a quarter of a second to import, for runs with turbulence only
     A, B, C = dryden_filter(sigma, length, speed)
     P1 = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
     q = sigma**2 / float((C @ P1 @ C.T)[0, 0])

@@ -10,10 +10,8 @@ care which engine produced a run. Metadata records say how a run was made
 from __future__ import annotations
 
 import os
-import subprocess
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
-from pathlib import Path
 from typing import Any
 
 from rclpy.serialization import deserialize_message
@@ -22,8 +20,9 @@ from std_msgs.msg import String
 
 from hsv_ros import environment, signals
 from hsv_ros.parameters import NODES, SPEC_BY_NAME, Config, specs_for, value_text
+from hsv_ros.provenance import HSV_ROS_VERSION, git_revision
 from hsv_ros.ros import auth
-from hsv_ros.ros.bag import HSV_ROS_VERSION, BagError, BagMessage, BagReader, BagWriter
+from hsv_ros.ros.bag import BagError, BagMessage, BagReader, BagWriter
 from hsv_ros.ros.bag.reader import in_log_time_order
 from hsv_ros.ros.cdr import serialize
 from hsv_ros.ros.messages import JointStateCodec, clock, joint_state, seconds_to_ns
@@ -146,20 +145,6 @@ def decode_joint_state(path: str | os.PathLike[str], message: BagMessage) -> Joi
     except Exception as exc:  # Fast CDR's exceptions reach Python as several types
         raise BagError(f'{path}: {message.topic} message at log time {message.log_time_ns} ns is not a '
                        f'JointState ({type(exc).__name__}: {exc})'.splitlines()[0]) from None
-
-
-def git_revision() -> str:
-    """``git rev-parse HEAD`` of the checkout hsv_ros runs from, or ``unknown`` (installed, no git)."""
-    checkout = Path(__file__).resolve().parents[2]
-    try:
-        out = subprocess.run(['git', '-C', str(checkout), 'rev-parse', '--show-toplevel', 'HEAD'],
-                             capture_output=True, text=True, timeout=5, check=True).stdout.split()
-    except (OSError, subprocess.SubprocessError):
-        return 'unknown'
-    # An install tree inside some other repository must not report that repository's revision.
-    if len(out) != 2 or Path(out[0]).resolve() != checkout:
-        return 'unknown'
-    return out[1]
 
 
 def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str) -> dict[str, dict[str, str]]:

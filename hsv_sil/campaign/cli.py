@@ -11,6 +11,7 @@ import platform
 import socket
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -98,8 +99,7 @@ def _machine() -> dict[str, Any]:
 
 
 def _provenance() -> dict[str, str]:
-    from hsv_ros.ros.bag import HSV_ROS_VERSION
-    from hsv_ros.ros.run_bag import git_revision
+    from hsv_ros.provenance import HSV_ROS_VERSION, git_revision
     return {'hsv_ros_version': HSV_ROS_VERSION, 'git_revision': git_revision(),
             'code_fingerprint': execute.code_fingerprint()}
 
@@ -198,11 +198,14 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         print(f'hsv campaign: controller {name!r} has no compiled step: its runs fly interpreted with the direct '
               f'engine\'s loop, one at a time on each worker ({args.engine} engine)', file=sys.stderr)
     start = time.perf_counter()
-    results, where = _fly(args, base, runs, spec.oracle_distance, interpreted)
-    wall = time.perf_counter() - start
-    table = report.rows(runs, results, base)
-    document = {'spec': spec.to_dict(), 'engine': args.engine, **where, 'machine': _machine(), **_provenance(),
-                'wall_time_s': wall, 'duration_s': base['duration'], 'parameters': base, 'runs': table}
+    with ThreadPoolExecutor(1) as pool:  # git and the source hash wait while the runs fly (0.2-0.3 s)
+        provenance = pool.submit(_provenance)
+        results, where = _fly(args, base, runs, spec.oracle_distance, interpreted)
+        wall = time.perf_counter() - start
+        table = report.rows(runs, results, base)
+        document = {'spec': spec.to_dict(), 'engine': args.engine, **where, 'machine': _machine(),
+                    **provenance.result(), 'wall_time_s': wall, 'duration_s': base['duration'], 'parameters': base,
+                    'runs': table}
     report.write_json(out / 'campaign.json', document)
     report.write_csv(out / 'runs.csv', table)
     figures = [] if args.no_plot else [str(p) for p in report.figures(table, spec.varied_names(), out)]
