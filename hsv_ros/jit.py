@@ -196,12 +196,18 @@ def _signature(text: str, names: dict[str, Any]) -> Any:
                            'b1': _types.boolean, **names})
 
 
-def jit(signature: str | None = None, *, types: dict[str, Any] | None = None) -> Callable[[F], F]:
+def jit(signature: str | None = None, *, types: dict[str, Any] | None = None,
+        inline: bool = False) -> Callable[[F], F]:
     """Compile a core function with numba (or leave it a plain function, see the module docstring).
 
     :param signature: numba signature text (``'f8(f8, f8[::1])'``) of an entry point (a function
         called from Python); ``None`` for a helper typed from its compiled callers.
     :param types: names the signature text uses beyond numba's own (``{'step_t': CONTROL_STEP}``).
+    :param inline: numba inlines it into its compiled callers (``inline='always'``, in numba's own IR,
+        before LLVM). For a helper called every RK4 stage or period with array slices: a call numba
+        compiles separately takes each array as seven arguments and counts a reference to it on entry and
+        exit (an atomic add each, kept because of the error path), which LLVM's inliner does not remove.
+        The same operations in the same order: the same bits. Called from Python, it is compiled as any.
     """
 
     def decorate(fn: F) -> F:
@@ -209,7 +215,8 @@ def jit(signature: str | None = None, *, types: dict[str, Any] | None = None) ->
             return fn
 
         def make() -> Any:
-            d = numba.njit(cache=True, nogil=True, fastmath=False, error_model='numpy')(fn)
+            d = numba.njit(cache=True, nogil=True, fastmath=False, error_model='numpy',
+                           inline='always' if inline else 'never')(fn)
             if signature is not None:
                 d.hsv_signature = (signature, types or {})
             return d

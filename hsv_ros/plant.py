@@ -80,7 +80,7 @@ def parameters(v: Vehicle, elevator: Elevator, engine: Engine, dt: float, subste
         engine.beta_min, engine.beta_max, dt, float(substeps), *HEALTHY]])
 
 
-@jit()
+@jit(inline=True)
 def rates(x: np.ndarray, p: np.ndarray, delta_e_cmd: float, beta_cmd: float, out: np.ndarray) -> None:
     """``x'`` of the whole plant into ``out``: (1) with the actuators' outputs, then the actuators.
 

@@ -135,7 +135,7 @@ def moment_coefficient(k: np.ndarray, alpha: float, Q: float, V: float, delta_e:
     return cm_alpha + cm_q + k[c_e] * (delta_e - alpha)  # type: ignore[no-any-return]
 
 
-@jit('void(f8[::1], f8[::1], f8[::1], f8, f8, f8, f8, f8[::1])')
+@jit('void(f8[::1], f8[::1], f8[::1], f8, f8, f8, f8, f8[::1])', inline=True)
 def derivatives(x: np.ndarray, c: np.ndarray, k: np.ndarray, delta_e: float, beta: float, wind_w: float,
                 thrust_factor: float, out: np.ndarray) -> None:
     """Right-hand side of (1) into ``out[:5]``: ``[V', gamma', h', theta', Q']``.
