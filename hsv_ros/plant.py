@@ -47,6 +47,9 @@ HEALTHY = (1.0, 0.0, 0.0, 1.0, 0.0)
 #: Index of each signal in the published output ``y`` (the order of :data:`hsv_ros.signals.STATE`).
 Y_V, Y_H, Y_GAMMA, Y_THETA, Y_Q, Y_ALPHA, Y_DELTA_E, Y_BETA, Y_BETA_DOT = range(9)
 N_OUTPUT = 9  #: entries of the published state ``y``
+#: The classical RK4's nodes ``c_1 ... c_4``: stage ``s`` is taken at ``x + c_s h k_(s-1)`` (``1.0 h`` is ``h``).
+RK4_NODES = (0.0, 0.5, 0.5, 1.0)
+N_RATES = len(RK4_NODES) * N_STATE  #: the four stages' rates ``k_1 ... k_4``, one after the other
 
 
 @dataclass(frozen=True)
@@ -130,21 +133,18 @@ def step(x: np.ndarray, p: np.ndarray, delta_e_cmd: float, beta_cmd: float) -> N
     b_cmd = clip(beta_cmd, p[BETA_MIN], p[BETA_MAX])
     n = int(p[SUBSTEPS])
     h = p[DT] / n
-    k1, k2, k3, k4, xs = (local_array(N_STATE), local_array(N_STATE), local_array(N_STATE), local_array(N_STATE),
-                          local_array(N_STATE))
+    k, xs = local_array(N_RATES), local_array(N_STATE)  # k_1 ... k_4; the state a stage is taken at
     for _ in range(n):
-        rates(x, p, de_cmd, b_cmd, k1)
         for i in range(N_STATE):
-            xs[i] = x[i] + 0.5 * h * k1[i]
-        rates(xs, p, de_cmd, b_cmd, k2)
+            xs[i] = x[i]
+        for s in range(4):  # k_s at x + c_s h k_(s-1): one call of rates, inlined once
+            k_s = k[s * N_STATE:(s + 1) * N_STATE]
+            rates(xs, p, de_cmd, b_cmd, k_s)
+            if s < 3:
+                for i in range(N_STATE):
+                    xs[i] = x[i] + RK4_NODES[s + 1] * h * k_s[i]
         for i in range(N_STATE):
-            xs[i] = x[i] + 0.5 * h * k2[i]
-        rates(xs, p, de_cmd, b_cmd, k3)
-        for i in range(N_STATE):
-            xs[i] = x[i] + h * k3[i]
-        rates(xs, p, de_cmd, b_cmd, k4)
-        for i in range(N_STATE):
-            x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            x[i] = x[i] + h / 6.0 * (k[i] + 2.0 * k[N_STATE + i] + 2.0 * k[2 * N_STATE + i] + k[3 * N_STATE + i])
 
 
 @jit('void(f8[::1], f8[::1], f8[::1])')
