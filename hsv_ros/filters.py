@@ -83,7 +83,7 @@ def binomial_third_order(wn: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return zoh(a, np.array([0.0, 0.0, wn**3]), dt)
 
 
-@jit()
+@jit(inline=True)
 def advance(x: np.ndarray, ad: np.ndarray, bd: np.ndarray, u: float) -> None:
     """``x <- Ad x + Bd u`` in place (``x`` of ``n`` states, ``ad`` the ``n x n`` matrix row-major)."""
     n = x.shape[0]

@@ -65,7 +65,7 @@ def prefilter_output(x: np.ndarray, gain: float, y: float, governed: bool) -> tu
     return y_c, x_2 + gain * (y - y_c) if governed else x_2
 
 
-@jit()
+@jit(inline=True)
 def prefilter_advance(x: np.ndarray, p: np.ndarray, u: float, y: float, governed: bool) -> None:
     """Move ``x`` to the next sample with the target ``u`` and the vehicle's ``y`` held."""
     if governed:

@@ -199,7 +199,7 @@ def rate_side(delta_e: float, last_command: float, limits: np.ndarray, threshold
     return 1 if lag > threshold else -1 if lag < -threshold else 0
 
 
-@jit()
+@jit(inline=True)
 def robust_step(m: np.ndarray, p: np.ndarray, width: float, low: np.ndarray, high: np.ndarray, k: float, r: float,
                 e: float, phi: np.ndarray, c: float, saturation: int,
                 estimate: np.ndarray) -> tuple[float, float, float]:
