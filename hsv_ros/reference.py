@@ -28,6 +28,9 @@ Two additions to the paper, each off in :class:`ReferenceOptions` by default
   time scale, not the command's (Graebe and Ahlen, "Dynamic transfer among
   alternative controllers and its relation to antiwindup controller design",
   IEEE TCST 4(1), 1996). The prefilter starts at rest at ``h0`` as in the paper.
+  With ``bumpless_order`` 3 the transient is ``(d/dt + w)^3 e = 0`` from
+  ``[0, V0 sin(gamma0), -h_f''(0)]``, ``h_f''(0) = h_wn^2 (h_cmd - h0)``: the reference
+  then also starts with no acceleration (docs/design.md section 5).
 - reference governor (:mod:`hsv_ros.governor`): while the engine (elevator) sits
   at a limit and the vehicle lags the velocity (altitude) reference in the
   direction the limit forbids, that prefilter waits for the vehicle, and the
@@ -167,7 +170,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
     if not h_gov:
         x[X_INTEGRAL] += p[P_DT] * e_h
     governor.prefilter_advance(V_filter, p[P_V_FILTER:P_H_FILTER], x[X_V_CMD], V, V_gov)
-    governor.prefilter_advance(h_filter, p[P_H_FILTER:P_ENGAGEMENT], x[X_H_CMD], h - e, h_gov)
+    governor.prefilter_advance(h_filter, p[P_H_FILTER:P_ENGAGEMENT_ORDER], x[X_H_CMD], h - e, h_gov)
     n = int(p[P_ENGAGEMENT_ORDER])
     advance(x[X_ENGAGEMENT:X_ENGAGEMENT + n], p[P_ENGAGEMENT:P_ENGAGEMENT + n * n],
             p[P_ENGAGEMENT + n * n:P_ENGAGEMENT + n * n + n], 0.0)

@@ -233,17 +233,22 @@ def test_fpa_observer_is_the_closed_form_of_its_error_dynamics():
     assert abs(z[-1]) < 0.1 * np.max(np.abs(exact))  # and it settles: no steady error for a constant model error
 
 
+def assert_inside_the_acceptance_bounds(rec) -> None:
+    """Flew to the end, and |alpha| and |Q| on the truth stayed within issue 10's 10 deg and 10 deg/s."""
+    assert not rec.meta['diverged']
+    truth = rec.topics['/hsv/state_true']
+    names = list(truth.names)
+    assert np.degrees(np.max(np.abs(truth.values[:, names.index('alpha')]))) < 10.0
+    assert np.degrees(np.max(np.abs(truth.values[:, names.index('Q')]))) < 10.0
+
+
 def test_fpa_observer_flies_ins_grade_noise_where_the_shipped_law_leaves_the_envelope():
     """The shipped controller under ins_grade leaves the envelope within ~2 s (Q = 30 deg/s); with the observer the
     first 8 s fly inside the acceptance bounds on the truth (|alpha|, |Q| <= 10 deg, deg/s)."""
     base = {'duration': 8.0, 'sensor_profile': 'ins_grade', 'uncertainty_case': 'nominal'}
     assert simulate(base).meta['diverged']
     rec = simulate({**base, **OBSERVER})
-    assert not rec.meta['diverged']
-    truth = rec.topics['/hsv/state_true']
-    names = list(truth.names)
-    assert np.degrees(np.max(np.abs(truth.values[:, names.index('alpha')]))) < 10.0
-    assert np.degrees(np.max(np.abs(truth.values[:, names.index('Q')]))) < 10.0
+    assert_inside_the_acceptance_bounds(rec)
 
 
 def test_gamma_c_at_h_hat_is_eq3_at_the_observers_to_first_order():
@@ -395,8 +400,4 @@ def test_the_third_order_engagement_flies_the_descending_start_that_ins_grade_no
            'gamma0': -0.01, 'theta0': -0.01, 'Q0': 0.0}
     assert simulate({**run, **ITEM6}).meta['diverged']
     rec = simulate({**run, **ITEM6_ENGAGED})
-    assert not rec.meta['diverged']
-    truth = rec.topics['/hsv/state_true']
-    names = list(truth.names)
-    assert np.degrees(np.max(np.abs(truth.values[:, names.index('alpha')]))) < 10.0
-    assert np.degrees(np.max(np.abs(truth.values[:, names.index('Q')]))) < 10.0
+    assert_inside_the_acceptance_bounds(rec)
