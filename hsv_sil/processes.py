@@ -63,6 +63,12 @@ def node_env(domain_id: int, key_file: str | Path | None = None) -> dict[str, st
     return env if key_file is None else {**env, auth.ENV: str(key_file)}
 
 
+#: A node process's fault handler (Python's ``faulthandler``): on SIGABRT it writes every thread's stack to its log,
+#: which says where a node that would not stop was.
+FAULT_HANDLER = {'PYTHONFAULTHANDLER': '1'}
+ABORT_TIMEOUT = 5.0  #: s a node has to write its stacks after SIGABRT before it is killed
+
+
 def _tail(path: Path, lines: int = 5) -> str:
     text = path.read_text(errors='replace').strip().splitlines() if path.exists() else []
     return ' | '.join(text[-lines:])
@@ -113,8 +119,8 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
         def start(node: str, command: list[str]) -> None:
             logs[node] = Path(tmp) / f'{node}.log'
             with open(logs[node], 'wb') as log:
-                procs[node] = subprocess.Popen(command, env=node_env(domain_id, key_file), stdout=log,
-                                               stderr=subprocess.STDOUT)
+                procs[node] = subprocess.Popen(command, env={**node_env(domain_id, key_file), **FAULT_HANDLER},
+                                               stdout=log, stderr=subprocess.STDOUT)
 
         def failure() -> str | None:
             for node, proc in procs.items():
@@ -174,9 +180,14 @@ def _stop(procs: dict[str, subprocess.Popen[bytes]], logs: dict[str, Path]) -> d
         try:
             codes[node] = proc.wait(timeout=STOP_TIMEOUT)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            raise SilError(f'{node} did not exit within {STOP_TIMEOUT} s of SIGINT') from None
+            proc.send_signal(signal.SIGABRT)  # its fault handler writes every thread's stack into its log
+            try:
+                proc.wait(timeout=ABORT_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            raise SilError(f'{node} did not exit within {STOP_TIMEOUT} s of SIGINT; where it was: '
+                           f'{_tail(logs[node], 12)}') from None
         if codes[node] != 0:
             raise SilError(f'{node} exited with code {codes[node]}: {_tail(logs[node])}')
     return codes

@@ -1,6 +1,7 @@
 """The node executables as processes: bad start-up parameters, SIGINT and SIGTERM."""
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 from pathlib import Path
@@ -124,6 +125,15 @@ OURS = ('hsv_sil/entry.py', *(f'/{p}/' for p in ('hsv_ros', 'hsv_sil', 'hsv_plan
                                                  'hsv_controller_node', 'hsv_recorder_node', 'rclpy')))
 
 
+def _reached_us(out: str) -> bool:
+    """Whether a frame of ours is in ``out``: a line of the entry module's own imports at module level (``import
+    signal``, its first line) is not one, since nothing of ours can act before them (Python's start-up, too)."""
+    return any(o in line for line in out.splitlines() if not ENTRY_IMPORT.search(line) for o in OURS)
+
+
+ENTRY_IMPORT = re.compile(r'hsv_sil/entry\.py", line \d+, in <module>')
+
+
 @pytest.mark.parametrize(('program', 'args', 'code'), [
     ('hsv_plant_node', ['--ros-args', '-p', 'duration:=0.5'], 130),
     ('hsv_reference_node', [], 0),
@@ -158,12 +168,12 @@ def test_ctrl_c_while_starting_exits_quietly(ros_domain_id: int, tmp_path: Path,
         if not exited:
             proc.send_signal(signal.SIGINT)  # a signal Python's start-up swallowed: ask again
             out, exited = _communicate(proc, 10)  # (all the output: communicate loses none)
-            if not exited or any(o in out for o in OURS) or 'Traceback' not in out:  # the program lost it
+            if not exited or _reached_us(out) or 'Traceback' not in out:  # the program lost it
                 proc.send_signal(signal.SIGABRT)  # faulthandler prints every thread's stack
                 pytest.fail(f'{program} ignored SIGINT at {delay + 0.15 * attempt:.2f} s:\n'
                             f'{(out + _communicate(proc, 20)[0])[-6000:]}')
             continue
-        if any(o in out for o in OURS) or not ('Traceback' in out or proc.returncode == -signal.SIGINT):
+        if _reached_us(out) or not ('Traceback' in out or proc.returncode == -signal.SIGINT):
             break  # the signal reached the program
     else:
         pytest.skip("every signal met Python's own start-up")
@@ -194,3 +204,27 @@ def test_entry_point_takes_an_interrupted_import_for_a_ctrl_c(tmp_path: Path, mo
     assert _start('hsv_test_fine', 130) == 7
     with pytest.raises(ImportError, match='really missing'):
         _start('hsv_test_broken', 0)
+
+
+def test_a_node_that_will_not_stop_is_named_with_where_it_was(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`hsv sil --engine processes` stops its nodes with SIGINT; one that does not exit in time gets SIGABRT, its
+    fault handler writes every thread's stack into its log, and the one-line error says where it was."""
+    import os
+    import time
+
+    from hsv_sil import processes
+    from hsv_sil.collector import SilError
+
+    log = tmp_path / 'stuck.log'
+    code = ('import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\nprint("ready", flush=True)\n'
+            'def stuck():\n    time.sleep(60)\nstuck()\n')
+    with open(log, 'wb') as out:
+        proc = subprocess.Popen([PYTHON, '-c', code], env={**os.environ, **processes.FAULT_HANDLER}, stdout=out,
+                                stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + START_DEADLINE
+    while 'ready' not in log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    monkeypatch.setattr(processes, 'STOP_TIMEOUT', 0.5)
+    with pytest.raises(SilError, match=r'^stuck did not exit within 0.5 s of SIGINT; where it was: .*line 5 in stuck'):
+        processes._stop({'stuck': proc}, {'stuck': log})
+    assert proc.poll() is not None
