@@ -118,3 +118,29 @@ def test_metrics_and_envelope_use_the_truth() -> None:
     from hsv_ros import metrics
     assert metrics.compute(rec)['max_abs_Q_deg_s'] == pytest.approx(math.degrees(np.max(np.abs(truth))))
     assert rec.meta['steps'] >= 1
+
+
+def test_with_a_sensor_model_the_figures_draw_the_truth_and_what_was_measured(monkeypatch: pytest.MonkeyPatch,
+                                                                              tmp_path) -> None:
+    """Issue 22, item 2: Figs. 1 and 2 draw the truth, and under it what the controller saw, labelled measured;
+    without a sensor model, no measured line."""
+    import matplotlib.pyplot as plt
+
+    from hsv_ros import plots
+
+    drawn: list = []
+    monkeypatch.setattr(plots, 'save_figure', lambda fig, path, dpi=plots.DPI: drawn.append(fig) or path)
+    noisy, clean = simulate({'duration': 1.0, 'sensor_profile': 'ins_grade'}), simulate({'duration': 1.0})
+    lines = {}
+    for name, rec in (('noisy', noisy), ('clean', clean)):
+        drawn.clear()
+        plots.fig1({'nominal': rec}, tmp_path / 'fig1.png')
+        plots.fig2({'nominal': rec}, tmp_path / 'fig2.png')
+        lines[name] = {ln.get_label(): ln.get_ydata() for fig in drawn for a in fig.axes for ln in a.get_lines()}
+        for fig in drawn:
+            plt.close(fig)
+    assert not any('measured' in label for label in lines['clean'])
+    np.testing.assert_array_equal(lines['noisy']['V measured (nominal)'], noisy[signals.TOPIC_STATE]['V'])
+    np.testing.assert_array_equal(lines['noisy']['Q measured'], np.degrees(noisy[signals.TOPIC_STATE]['Q']))
+    np.testing.assert_array_equal(lines['noisy']['Q'], np.degrees(noisy[signals.TOPIC_STATE_TRUE]['Q']))
+    assert not np.array_equal(lines['noisy']['Q'], lines['noisy']['Q measured'])

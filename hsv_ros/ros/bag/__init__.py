@@ -37,7 +37,7 @@ cut off or corrupt, and rewrites what it read into a complete file::
 The result holds every message of every completed chunk and every metadata
 record, with a fresh summary and ``rosbag2`` record.
 """
-from hsv_ros.ros.bag.errors import HSV_ROS_VERSION, BagError
+from hsv_ros.ros.bag.errors import BagError
 from hsv_ros.ros.bag.info import info_text
 from hsv_ros.ros.bag.metadata import dump_yaml, qos_dict, qos_yaml
 from hsv_ros.ros.bag.reader import BagMessage, BagReader, TopicInfo
@@ -45,5 +45,5 @@ from hsv_ros.ros.bag.recovery import recover
 from hsv_ros.ros.bag.schema import schema_text, type_hash
 from hsv_ros.ros.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 
-__all__ = ['DEFAULT_CHUNK_SIZE', 'HSV_ROS_VERSION', 'BagError', 'BagMessage', 'BagReader', 'BagWriter', 'TopicInfo',
+__all__ = ['DEFAULT_CHUNK_SIZE', 'BagError', 'BagMessage', 'BagReader', 'BagWriter', 'TopicInfo',
            'dump_yaml', 'info_text', 'qos_dict', 'qos_yaml', 'recover', 'schema_text', 'type_hash']

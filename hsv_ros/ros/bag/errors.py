@@ -1,13 +1,9 @@
 """What every part of the bag package shares: the error, the file magic and rosbag2's constants."""
 from __future__ import annotations
 
-from hsv_ros.provenance import HSV_ROS_VERSION
-
 MAGIC = b'\x89MCAP0\r\n'
 ROS_DISTRO = 'jazzy'
 METADATA_VERSION = 9
-
-__all__ = ['HSV_ROS_VERSION', 'MAGIC', 'METADATA_VERSION', 'ROS_DISTRO', 'BagError']
 
 
 class BagError(Exception):

@@ -11,7 +11,8 @@ from typing import Any
 
 from mcap.writer import CompressionType, Writer
 
-from hsv_ros.ros.bag.errors import HSV_ROS_VERSION, BagError
+from hsv_ros.provenance import HSV_ROS_VERSION
+from hsv_ros.ros.bag.errors import BagError
 from hsv_ros.ros.bag.metadata import QosSpec, bag_metadata, dump_yaml, qos_dicts
 from hsv_ros.ros.bag.schema import DELIMITER, schema_text, type_hash
 
