@@ -129,7 +129,12 @@ def test_with_a_sensor_model_the_figures_draw_the_truth_and_what_was_measured(mo
     from hsv_ros import plots
 
     drawn: list = []
-    monkeypatch.setattr(plots, 'save_figure', lambda fig, path, dpi=plots.DPI: drawn.append(fig) or path)
+
+    def keep(fig, path, dpi=plots.DPI):  # instead of writing the figure: keep it to read its lines
+        drawn.append(fig)
+        return path
+
+    monkeypatch.setattr(plots, 'save_figure', keep)
     noisy, clean = simulate({'duration': 1.0, 'sensor_profile': 'ins_grade'}), simulate({'duration': 1.0})
     lines = {}
     for name, rec in (('noisy', noisy), ('clean', clean)):
