@@ -192,20 +192,32 @@ def estimate_errors(record: RunRecord, p: Config, n: int) -> dict[str, float]:
     """``{P_V,P_gamma,P_Q}_error_{1s,10s,100s,final,mean}``: ``|P_hat - P| / |P|`` from the internals
     (nothing when the controller does not publish ``P_V_0..4``, ``P_gamma_0``, ``P_Q_0..6``)."""
     internals = record.topics.get(TOPIC_INTERNALS)
-    names = {vector: [f'{vector}_{i}' for i in range(size)] for vector, size in SIZES.items()}
-    if internals is None or n == 0 or any(x not in internals.names for xs in names.values() for x in xs):
+    names = [f'{vector}_{i}' for vector, size in SIZES.items() for i in range(size)]
+    if internals is None or n == 0 or any(x not in internals.names for x in names):
         return {}
     truth = true_parameters(get_case(p.uncertainty_case).apply())
-    out: dict[str, float] = {}
     index = {name: i for i, name in enumerate(internals.names)}
-    for vector, columns in names.items():
-        where = [index[c] for c in columns]
-        first = where[0]
-        # A view when the components sit side by side (as the controllers publish them), else a copy.
-        estimate = (internals.values[:n, first:first + len(where)]
-                    if where == list(range(first, first + len(where))) else internals.values[:n, where])
-        d = estimate - truth[vector]
-        error = np.sqrt(np.einsum('ij,ij->i', d, d)) / np.linalg.norm(truth[vector])
+    where = [index[c] for c in names]
+    first = where[0]
+    # The estimates as contiguous columns, one copy of the (row-major) trace's block: a view of a
+    # component's column is strided, and every pass over it would read the whole rows.
+    block = internals.values[:n, first:first + len(where)] if where == list(range(first, first + len(where))) \
+        else internals.values[:n, where]
+    columns = np.ascontiguousarray(block.T)
+    out: dict[str, float] = {}
+    square, term = np.empty(n), np.empty(n)
+    row = 0
+    for vector, size in SIZES.items():
+        P = truth[vector]
+        np.subtract(columns[row], P[0], out=square)
+        np.multiply(square, square, out=square)
+        for i in range(1, size):  # |P_hat - P|^2, summed in component order
+            np.subtract(columns[row + i], P[i], out=term)
+            np.multiply(term, term, out=term)
+            np.add(square, term, out=square)
+        row += size
+        error = np.sqrt(square, out=square)
+        error /= np.linalg.norm(P)
         for at in ESTIMATE_TIMES:
             k = round(at / p.control_period)
             out[f'{vector}_error_{at:g}s'] = float(error[k]) if k < n else math.nan

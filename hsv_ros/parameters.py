@@ -361,7 +361,14 @@ class Config:
         """
         if isinstance(values, Config):
             return values
-        return cls(**validate(values or {}, where))
+        values = values or {}
+        for name in values:
+            if name not in SPEC_BY_NAME:
+                raise ConfigError(f'{where}: unknown parameter {name!r}')
+        try:  # every value is checked once, by __post_init__
+            return cls(**values)
+        except ConfigError as exc:
+            raise ConfigError(f'{where}: {exc}') from None
 
     def replace(self, **changes: Any) -> Config:
         """This configuration with ``changes``.

@@ -21,6 +21,7 @@ from hsv_ros.parameters import CONTROLLER, Config, ConfigError
 from hsv_ros.scenarios import PAPER_CASES
 from hsv_ros.simulation import simulate
 from hsv_ros.uncertainty import get_case
+from hsv_ros.vehicle import S, dynamic_pressure
 
 ESTIMATES = tuple(CEController.INTERNALS[backstepping.I_ESTIMATES:]) + ('C_La_hat',)
 
@@ -120,8 +121,8 @@ def test_the_ce_update_is_the_gradient_law_step_by_step():
     CEController.STEP(ctrl.x, ctrl.p, y, ref, cmd, internals)
     w = (estimate_box(ActuatorLimits())[1] - estimate_box(ActuatorLimits())[0])**2
     phi_V = np.empty(5)
-    backstepping.velocity_regressor(y, ref, config.k_V, ctrl.p[backstepping.P_CONSTANTS:backstepping.P_COMMAND_FILTER],
-                                    phi_V)
+    c = ctrl.p[backstepping.P_CONSTANTS:backstepping.P_COMMAND_FILTER]
+    backstepping.velocity_regressor(y, ref, config.k_V, dynamic_pressure(y[0], y[1], c) * c[S], c, phi_V)
     expected = config.control_period * config.Gamma_V * w[:5] * phi_V * (y[0] - ref[0])
     assert np.allclose(ctrl.x[:5], expected, rtol=1e-12, atol=0)
     assert internals[CEController.INTERNALS.index('gamma_err_bar')] == y[2] - ref[4]  # xi = 0 at t_0

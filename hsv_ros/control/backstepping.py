@@ -169,7 +169,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     Gamma_V, Gamma_gamma, k_gamma, Gamma_Q = scheduled_gains(p, qbar_s)
 
     phi_V = local_array(5)
-    velocity_regressor(y, ref, k_V, c, phi_V)
+    velocity_regressor(y, ref, k_V, qbar_s, c, phi_V)
     V_err = y[Y_V] - ref[R_V_C]
     u_V = -dot(phi_V, P_V)
     beta_cmd = u_V / (qs_m * cos_a)
@@ -192,7 +192,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
 
     Q_err = y[Y_Q] - Q_c
     phi_Q = local_array(7)
-    pitch_rate_regressor(y, Q_err, Q_c_dot, theta_err, k_Q, c, phi_Q)
+    pitch_rate_regressor(y, Q_err, Q_c_dot, theta_err, k_Q, qbar_s, c, phi_Q)
     u_Q = -dot(phi_Q, P_Q)
     delta_e_cmd = u_Q * c[IYY] / (qbar_s * c[CBAR])
 

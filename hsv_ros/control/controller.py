@@ -116,9 +116,10 @@ I_P_V, I_P_GAMMA, I_P_Q = 15, 20, 21
 
 
 @jit()
-def velocity_regressor(y: np.ndarray, ref: np.ndarray, k_V: float, c: np.ndarray, out: np.ndarray) -> None:
-    """``Phi_V`` of (4)."""
-    qs_m = dynamic_pressure(y[Y_V], y[Y_H], c) * c[S] / c[MASS]
+def velocity_regressor(y: np.ndarray, ref: np.ndarray, k_V: float, qbar_s: float, c: np.ndarray,
+                       out: np.ndarray) -> None:
+    """``Phi_V`` of (4); ``qbar_s`` is ``qbar S`` at ``y`` (the step has it already: one exp a period, not three)."""
+    qs_m = qbar_s / c[MASS]
     r = c[R_E] + y[Y_H]
     a = y[Y_ALPHA]
     out[0] = qs_m * math.cos(a)
@@ -144,9 +145,8 @@ def fpa_regressor_of(V: float, h: float, gamma: float, gamma_c: float, gamma_c_d
 
 @jit()
 def pitch_rate_regressor(y: np.ndarray, Q_err: float, Q_c_dot: float, theta_err: float, k_Q: float,
-                         c: np.ndarray, out: np.ndarray) -> None:
-    """``Phi_Q`` of (43)."""
-    qbar_s = dynamic_pressure(y[Y_V], y[Y_H], c) * c[S]
+                         qbar_s: float, c: np.ndarray, out: np.ndarray) -> None:
+    """``Phi_Q`` of (43); ``qbar_s`` is ``qbar S`` at ``y``."""
     m_a = qbar_s * c[CBAR] / c[IYY]
     m_q = qbar_s * y[Y_Q] * c[CBAR] * c[CBAR] / (2.0 * y[Y_V] * c[IYY])
     a = y[Y_ALPHA]
@@ -239,7 +239,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     r_V, r_gamma, k_gamma, r_Q = scheduled_gains(p, qbar_s)
 
     phi_V = local_array(5)
-    velocity_regressor(y, ref, k_V, c, phi_V)
+    velocity_regressor(y, ref, k_V, qbar_s, c, phi_V)
     robust = p[P_ROBUST] != 0.0
     low, high = p[P_BOX_LOW:P_BOX_HIGH], p[P_BOX_HIGH:P_BOX_HIGH + BOX_SIZE]  # the robust modules' boxes
     if robust:
@@ -315,7 +315,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
 
     Q_err = y[Y_Q] - Q_c
     phi_Q = local_array(7)
-    pitch_rate_regressor(y, Q_err, Q_c_dot, theta_err, k_Q, c, phi_Q)
+    pitch_rate_regressor(y, Q_err, Q_c_dot, theta_err, k_Q, qbar_s, c, phi_Q)
     if robust:
         u_Q, u_Qf, Q_err_f = robust_step(x[X_PITCH_RATE:X_THETA_ERR_F], p, p[P_DEAD_ZONE + LOOP_Q], low[BOX_Q:],
                                          high[BOX_Q:], k_Q, r_Q, Q_err, phi_Q, theta_err_f, elevator,

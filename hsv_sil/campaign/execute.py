@@ -41,7 +41,8 @@ def fly_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine:
     from hsv_ros.control.registry import is_compiled
     from hsv_ros.parameters import Config
     from hsv_ros.simulation import note_not_compiled
-    for name in {r.get('controller', Config().controller) for r in runs}:
+    default = Config().controller
+    for name in {r.get('controller', default) for r in runs}:
         if not is_compiled(name):
             note_not_compiled(name, said=True)  # the client said it once for the campaign (cli.py)
     return [r.metrics for r in simulate_batch(runs, progress=progress, threads=1 if engine == 'direct' else threads,

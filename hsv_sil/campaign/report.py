@@ -131,7 +131,18 @@ def reproduce_command(spec: CampaignSpec, run: Run, base: dict[str, Any]) -> str
 
 
 def write_json(path: Path, document: dict[str, Any]) -> None:
-    path.write_text(json.dumps(document, indent=1) + '\n')
+    """``document`` as JSON, its objects indented and every list an item a line (a run of ``runs`` a line):
+    each item through json's C encoder (``indent=`` takes its Python one: 0.3 s for a thousand runs)."""
+    def text(value: Any, pad: str) -> str:
+        inner = pad + ' '
+        if isinstance(value, dict) and value:
+            return '{\n' + ',\n'.join(f'{inner}{json.dumps(str(k))}: {text(v, inner)}' for k, v in value.items()) \
+                + f'\n{pad}}}'
+        if isinstance(value, list) and value:
+            return '[\n' + ',\n'.join(inner + json.dumps(v) for v in value) + f'\n{pad}]'
+        return json.dumps(value)
+
+    path.write_text(text(document, '') + '\n')
 
 
 def write_csv(path: Path, table: list[dict[str, Any]]) -> None:
