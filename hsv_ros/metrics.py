@@ -71,10 +71,15 @@ def _aligned(record: RunRecord) -> tuple[np.ndarray, dict[str, np.ndarray], dict
 
 def _columns(trace: TopicTrace, n: int) -> dict[str, np.ndarray]:
     """The first ``n`` samples of every signal, each a contiguous vector: the metrics make some fifty
-    passes over them, and a column of the row-major trace is strided (every pass would read the whole
-    trace)."""
-    columns = np.ascontiguousarray(trace.values[:n].T)
-    return dict(zip(trace.names, columns))
+    passes over them, and a column of a row-major trace is strided (every pass would read the whole
+    trace). The direct engine's traces are column-major already (:func:`hsv_ros.simulation.fly`): views."""
+    return dict(zip(trace.names, _contiguous_columns(trace.values[:n])))
+
+
+def _contiguous_columns(values: np.ndarray) -> np.ndarray:
+    """``values.T`` (a row per signal), copied only when a signal's samples are not side by side."""
+    columns = values.T
+    return columns if columns.strides[-1] == columns.itemsize else np.ascontiguousarray(columns)
 
 
 def _time_where(mask: np.ndarray, dt: float) -> float:
@@ -199,11 +204,9 @@ def estimate_errors(record: RunRecord, p: Config, n: int) -> dict[str, float]:
     index = {name: i for i, name in enumerate(internals.names)}
     where = [index[c] for c in names]
     first = where[0]
-    # The estimates as contiguous columns, one copy of the (row-major) trace's block: a view of a
-    # component's column is strided, and every pass over it would read the whole rows.
     block = internals.values[:n, first:first + len(where)] if where == list(range(first, first + len(where))) \
         else internals.values[:n, where]
-    columns = np.ascontiguousarray(block.T)
+    columns = _contiguous_columns(block)
     out: dict[str, float] = {}
     square, term = np.empty(n), np.empty(n)
     row = 0

@@ -26,8 +26,8 @@ from hsv_ros import components, envelope, plant, reference, sensors, signals
 from hsv_ros.control.base import CompiledController, Controller
 from hsv_ros.jit import CONTROL_STEP, interpreted, jit, ready
 from hsv_ros.parameters import Config
-from hsv_ros.plant import PlantState
-from hsv_ros.reference import Reference
+from hsv_ros.plant import N_OUTPUT, PlantState
+from hsv_ros.reference import N_REFERENCE, Reference
 from hsv_ros.run_record import RunRecord, TopicTrace
 
 #: Segments a run is flown in when its progress is reported.
@@ -41,25 +41,37 @@ def fly(plant_x: np.ndarray, plant_p: np.ndarray, faults: np.ndarray, wind: np.n
         ref_p: np.ndarray, control: Callable[..., None], ctrl_x: np.ndarray, ctrl_p: np.ndarray, limits: np.ndarray,
         sensor_p: np.ndarray, sensor_x: np.ndarray, sensor_rnd: np.ndarray, k0: int, k1: int, truths: np.ndarray,
         states: np.ndarray, refs: np.ndarray, cmds: np.ndarray, internals: np.ndarray) -> int:
-    """Fly control periods ``k0 .. k1 - 1``, writing row ``k`` of each trace; every state advances in place.
+    """Fly control periods ``k0 .. k1 - 1``, writing sample ``k`` of each trace; every state advances in place.
 
-    The envelope watches the truth (``truths[k]``, :func:`hsv_ros.plant.output`); reference and controller
-    see the measurement (``states[k]``, :func:`hsv_ros.sensors.measure`); the period is flown with its
-    faults and wind (:func:`hsv_ros.plant.environment`).
+    The envelope watches the truth (:func:`hsv_ros.plant.output`); reference and controller see the
+    measurement (:func:`hsv_ros.sensors.measure`); the period is flown with its faults and wind
+    (:func:`hsv_ros.plant.environment`). The traces are a row per signal (``truths[:, k]`` is the truth at
+    ``t_k``): a signal's samples lie side by side, as the metrics read them (a record's ``values`` are
+    their transposes, no copy); the steps write into vectors of their own.
 
     :return: the first ``k`` whose true state left the envelope, else ``k1``.
     """
+    # (Heap vectors, once a call: the loop also runs interpreted, for a controller with a Python step.)
+    truth, y, ref, cmd = np.empty(N_OUTPUT), np.empty(N_OUTPUT), np.empty(N_REFERENCE), np.empty(2)
+    internal = np.empty(internals.shape[0])
     for k in range(k0, k1):
-        truth = truths[k]
         plant.output(plant_x, plant_p, truth)
+        for i in range(N_OUTPUT):
+            truths[i, k] = truth[i]
         if envelope.departure(truth, limits) != envelope.INSIDE:
             return k
-        y = states[k]
         sensors.measure(sensor_p, sensor_x, k, truth, sensor_rnd, y)
-        reference.step(ref_x, ref_p, y, refs[k])
-        control(ctrl_x, ctrl_p, y, refs[k], cmds[k], internals[k])
+        reference.step(ref_x, ref_p, y, ref)
+        control(ctrl_x, ctrl_p, y, ref, cmd, internal)
+        for i in range(N_OUTPUT):
+            states[i, k] = y[i]
+        for i in range(N_REFERENCE):
+            refs[i, k] = ref[i]
+        cmds[0, k], cmds[1, k] = cmd[0], cmd[1]
+        for i in range(internal.shape[0]):
+            internals[i, k] = internal[i]
         plant.environment(plant_p, faults, wind, k)
-        plant.step(plant_x, plant_p, cmds[k, 0], cmds[k, 1])
+        plant.step(plant_x, plant_p, cmd[0], cmd[1])
     return k1
 
 
@@ -101,12 +113,12 @@ class _Scratch(threading.local):
     def __init__(self) -> None:
         self.arrays: dict[str, np.ndarray] = {}
 
-    def get(self, name: str, rows: int, width: int) -> np.ndarray:
-        """A C-contiguous ``(rows, width)`` view of this thread's array ``name``."""
+    def get(self, name: str, width: int, samples: int) -> np.ndarray:
+        """This thread's C-contiguous array ``name`` of ``width`` rows and at least ``samples`` columns."""
         a = self.arrays.get(name)
-        if a is None or len(a) < rows or a.shape[1] != width:
-            a = self.arrays[name] = np.empty((max(rows, len(a) if a is not None else 0), width))
-        return a[:rows]
+        if a is None or a.shape[1] < samples or len(a) != width:
+            a = self.arrays[name] = np.empty((width, max(samples, a.shape[1] if a is not None else 0)))
+        return a
 
 
 _SCRATCH = _Scratch()
@@ -140,14 +152,15 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
     controller = components.make_controller(config)
     n = config.step_count
     period_ns = config.control_period_ns
-    def traces(name: str, rows: int, width: int) -> np.ndarray:
-        return _SCRATCH.get(name, rows, width) if scratch else np.empty((rows, width))
+    def traces(name: str, width: int, samples: int) -> np.ndarray:
+        """A row per signal, a column per sample (:func:`fly`)."""
+        return _SCRATCH.get(name, width, samples) if scratch else np.empty((width, samples))
 
-    truths = traces('truths', n + 1, len(signals.STATE))
-    states = traces('states', n + 1, len(signals.STATE))
-    refs = traces('refs', n, len(signals.REFERENCE))
-    cmds = traces('cmds', n, len(signals.COMMAND))
-    internals = traces('internals', n, len(controller.INTERNALS))
+    truths = traces('truths', len(signals.STATE), n + 1)
+    states = traces('states', len(signals.STATE), n)
+    refs = traces('refs', len(signals.REFERENCE), n)
+    cmds = traces('cmds', len(signals.COMMAND), n)
+    internals = traces('internals', len(controller.INTERNALS), n)
     if isinstance(controller, CompiledController):
         loop, step, ctrl_x, ctrl_p = ready(fly), ready(type(controller).STEP), controller.x, controller.p
     else:
@@ -164,18 +177,21 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
             break
         if progress is not None:
             progress(end * period_ns * 1e-9)
-    if k == n:  # the state integrated to t_N is checked too
-        plant.output(p.x, p.p, truths[n])
+    last = np.empty(len(signals.STATE))  # the truth at t_k: the first outside, or the state integrated to t_N
+    if k == n:
+        plant.output(p.x, p.p, last)
+    else:
+        last[:] = truths[:, k]
     samples = k
-    code = int(envelope.departure(truths[k], limits))
-    why = envelope.reason(code, truths[k], k * period_ns * 1e-9)
+    code = int(envelope.departure(last, limits))
+    why = envelope.reason(code, last, k * period_ns * 1e-9)
     t = np.arange(samples) * period_ns * 1e-9
-    topics = {signals.TOPIC_STATE: TopicTrace(signals.STATE, t, states[:samples]),
-              signals.TOPIC_REFERENCE: TopicTrace(signals.REFERENCE, t, refs[:samples]),
-              signals.TOPIC_COMMAND: TopicTrace(signals.COMMAND, t, cmds[:samples]),
-              signals.TOPIC_INTERNALS: TopicTrace(tuple(controller.INTERNALS), t, internals[:samples])}
+    topics = {signals.TOPIC_STATE: TopicTrace(signals.STATE, t, states[:, :samples].T),
+              signals.TOPIC_REFERENCE: TopicTrace(signals.REFERENCE, t, refs[:, :samples].T),
+              signals.TOPIC_COMMAND: TopicTrace(signals.COMMAND, t, cmds[:, :samples].T),
+              signals.TOPIC_INTERNALS: TopicTrace(tuple(controller.INTERNALS), t, internals[:, :samples].T)}
     if sensor.on:
-        topics[signals.TOPIC_STATE_TRUE] = TopicTrace(signals.STATE, t, truths[:samples])
+        topics[signals.TOPIC_STATE_TRUE] = TopicTrace(signals.STATE, t, truths[:, :samples].T)
     meta = {'engine': 'direct', 'parameters': config.values(), 'steps': samples, 'diverged': why is not None,
             'reason': why}
     return RunRecord(topics, meta)
