@@ -85,9 +85,11 @@ def binomial_third_order(wn: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 @jit(inline=True)
 def advance(x: np.ndarray, ad: np.ndarray, bd: np.ndarray, u: float) -> None:
-    """``x <- Ad x + Bd u`` in place (``x`` of ``n`` states, ``ad`` the ``n x n`` matrix row-major)."""
+    """``x <- Ad x + Bd u`` in place (``x`` of ``n <= MAX_ORDER`` states, ``ad`` the ``n x n`` matrix row-major)."""
     n = x.shape[0]
-    new = local_array(MAX_ORDER)[:n] if n <= MAX_ORDER else np.empty(n)
+    if n > MAX_ORDER:
+        raise ValueError('filters.advance: more states than MAX_ORDER')
+    new = local_array(MAX_ORDER)[:n]
     for i in range(n):
         acc = ad[i * n] * x[0]
         for j in range(1, n):

@@ -149,35 +149,49 @@ def activate() -> None:
 
 
 def _stack_vector() -> Any:
-    """``local_array`` compiled: a numba intrinsic putting ``size`` float64 on the caller's stack."""
+    """:func:`local_array` of compiled code: a numba intrinsic putting ``size`` float64 on the caller's stack
+    and making an array of them that owns no memory (no meminfo: nothing to count references of); called
+    from Python (an interpreted core function while the core is compiled) it is ``np.empty(size)``."""
+    import numpy as np
     from numba.core import cgutils
     from numba.core.errors import TypingError
-    from numba.extending import intrinsic
+    from numba.core.extending import _Intrinsic
+    from numba.np.arrayobj import populate_array
 
-    @intrinsic
-    def _stack_float64(typingctx: Any, size: Any) -> Any:
-        """``size`` float64 on the calling function's stack (``size`` a compile-time constant)."""
+    vector = _types.float64[::1]
+
+    def definition(typingctx: Any, size: Any) -> Any:
         if not isinstance(size, _types.IntegerLiteral):
             raise TypingError(f'local_array: the size must be a constant, got {size}')
         count = size.literal_value
 
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            scalar = context.get_value_type(_types.float64)
             length = context.get_constant(_types.intp, count)
-            return cgutils.alloca_once(builder, scalar, size=length)  # type: ignore[no-untyped-call]
+            scalar = context.get_value_type(_types.float64)
+            data = cgutils.alloca_once(builder, scalar, size=length)  # type: ignore[no-untyped-call]
+            itemsize = context.get_constant(_types.intp, 8)
+            shape = cgutils.pack_array(builder, [length])  # type: ignore[no-untyped-call]
+            strides = cgutils.pack_array(builder, [itemsize])  # type: ignore[no-untyped-call]
+            array = context.make_array(vector)(context, builder)
+            populate_array(array, data=data, shape=shape, strides=strides, itemsize=itemsize,  # type: ignore[no-untyped-call]
+                           meminfo=None)
+            return array._getvalue()
 
-        return _types.CPointer(_types.float64)(size), codegen
+        return vector(size), codegen
 
-    def local_array(size: int) -> Any:
-        return numba.carray(_stack_float64(size), (size,))  # type: ignore[call-arg]
+    class StackVector(_Intrinsic):  # type: ignore[misc]
+        def __call__(self, size: int) -> Any:
+            return np.empty(size)
 
-    return numba.njit(inline='always', cache=True)(local_array)
+    made = StackVector('local_array', definition)
+    made._register()
+    return made
 
 
 def _interpreted_local_array(size: int) -> Any:
     """A scratch vector of ``size`` float64 (a constant) on the stack of the compiled function that
     calls it: no allocation, valid until that function returns (never return or keep it).
-    Interpreted: ``np.empty(size)``. Inlined where it is called, so the memory is the caller's."""
+    Interpreted: ``np.empty(size)``."""
     import numpy as np
     return np.empty(size)
 
@@ -197,7 +211,7 @@ def _signature(text: str, names: dict[str, Any]) -> Any:
 
 
 def jit(signature: str | None = None, *, types: dict[str, Any] | None = None,
-        inline: bool = False) -> Callable[[F], F]:
+        inline: bool = False, heap: bool = False) -> Callable[[F], F]:
     """Compile a core function with numba (or leave it a plain function, see the module docstring).
 
     :param signature: numba signature text (``'f8(f8, f8[::1])'``) of an entry point (a function
@@ -208,6 +222,11 @@ def jit(signature: str | None = None, *, types: dict[str, Any] | None = None,
         compiles separately takes each array as seven arguments and counts a reference to it on entry and
         exit (an atomic add each, kept because of the error path), which LLVM's inliner does not remove.
         The same operations in the same order: the same bits. Called from Python, it is compiled as any.
+    :param heap: let the function make arrays on the heap (``np.empty``, array expressions, a returned
+        array). Off, it is compiled without numba's runtime (``_nrt=False``): no array counts references
+        to its memory, so no view, slice or call pays an atomic add and its release (a fifth of the
+        closed loop's time; docs/design.md, "Why numba"); scratch vectors come from :func:`local_array`.
+        A function that allocates without it does not compile (:func:`ready` says so in one line).
     """
 
     def decorate(fn: F) -> F:
@@ -215,7 +234,7 @@ def jit(signature: str | None = None, *, types: dict[str, Any] | None = None,
             return fn
 
         def make() -> Any:
-            d = numba.njit(cache=True, nogil=True, fastmath=False, error_model='numpy',
+            d = numba.njit(cache=True, nogil=True, fastmath=False, error_model='numpy', _nrt=heap,
                            inline='always' if inline else 'never')(fn)
             if signature is not None:
                 d.hsv_signature = (signature, types or {})
@@ -233,6 +252,11 @@ def jit(signature: str | None = None, *, types: dict[str, Any] | None = None,
     return decorate
 
 
+#: What numba says of an array made in a function compiled without its runtime (``heap=False``): by
+#: ``np.empty``/``np.array`` and by an array expression.
+_HEAP_MESSAGES = ('Only accept returning of array passed into the function as argument', '_ol_array_allocate')
+
+
 def ready(fn: F) -> F:
     """``fn`` compiled for its declared signature (from the cache when it is there), and for that one
     only: what a function needs before it is handed to compiled code as a first-class function.
@@ -242,6 +266,7 @@ def ready(fn: F) -> F:
     numba specialises the caller on the dispatcher itself instead, a compile in every process that
     pollutes the disk cache with entries it cannot load again.
 
+    A function that makes heap arrays without ``jit(heap=True)`` raises ``TypeError`` saying so.
     An unreadable cache entry (a truncated or overwritten index: numba's loader raises on it, in every
     later process) is dropped and the function compiled again, with one line on stderr.
     """
@@ -257,6 +282,11 @@ def ready(fn: F) -> F:
             except Exception as exc:
                 import traceback
 
+                if any(m in str(exc) for m in _HEAP_MESSAGES):
+                    raise TypeError(f'{interpreted(fn).__qualname__} makes an array on the heap (np.empty, np.array, '
+                                    'an array expression): hsv_ros.jit.jit compiles without numba\'s runtime; take '
+                                    'scratch vectors from hsv_ros.jit.local_array(n), or decorate it with '
+                                    'jit(..., heap=True)') from exc
                 if not any('numba/core/caching' in f.filename for f in traceback.extract_tb(exc.__traceback__)):
                     raise
                 d._cache.flush()

@@ -35,25 +35,26 @@ PROGRESS_SEGMENTS = 100
 
 
 @jit('i8(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], control_t, f8[::1], f8[::1], f8[::1], '
-     'f8[::1], f8[::1], f8[:, ::1], i8, i8, f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1])',
+     'f8[::1], f8[::1], f8[:, ::1], i8, i8, f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1])',
      types={'control_t': CONTROL_STEP})
 def fly(plant_x: np.ndarray, plant_p: np.ndarray, faults: np.ndarray, wind: np.ndarray, ref_x: np.ndarray,
         ref_p: np.ndarray, control: Callable[..., None], ctrl_x: np.ndarray, ctrl_p: np.ndarray, limits: np.ndarray,
         sensor_p: np.ndarray, sensor_x: np.ndarray, sensor_rnd: np.ndarray, k0: int, k1: int, truths: np.ndarray,
-        states: np.ndarray, refs: np.ndarray, cmds: np.ndarray, internals: np.ndarray) -> int:
+        states: np.ndarray, refs: np.ndarray, cmds: np.ndarray, internals: np.ndarray, work: np.ndarray) -> int:
     """Fly control periods ``k0 .. k1 - 1``, writing sample ``k`` of each trace; every state advances in place.
 
     The envelope watches the truth (:func:`hsv_ros.plant.output`); reference and controller see the
     measurement (:func:`hsv_ros.sensors.measure`); the period is flown with its faults and wind
     (:func:`hsv_ros.plant.environment`). The traces are a row per signal (``truths[:, k]`` is the truth at
     ``t_k``): a signal's samples lie side by side, as the metrics read them (a record's ``values`` are
-    their transposes, no copy); the steps write into vectors of their own.
+    their transposes, no copy); the steps write into vectors of ``work`` (:func:`work_size` entries).
 
     :return: the first ``k`` whose true state left the envelope, else ``k1``.
     """
-    # (Heap vectors, once a call: the loop also runs interpreted, for a controller with a Python step.)
-    truth, y, ref, cmd = np.empty(N_OUTPUT), np.empty(N_OUTPUT), np.empty(N_REFERENCE), np.empty(2)
-    internal = np.empty(internals.shape[0])
+    truth, y = work[:N_OUTPUT], work[N_OUTPUT:2 * N_OUTPUT]
+    ref = work[2 * N_OUTPUT:2 * N_OUTPUT + N_REFERENCE]
+    cmd = work[2 * N_OUTPUT + N_REFERENCE:2 * N_OUTPUT + N_REFERENCE + 2]
+    internal = work[2 * N_OUTPUT + N_REFERENCE + 2:]
     for k in range(k0, k1):
         plant.output(plant_x, plant_p, truth)
         for i in range(N_OUTPUT):
@@ -73,6 +74,11 @@ def fly(plant_x: np.ndarray, plant_p: np.ndarray, faults: np.ndarray, wind: np.n
         plant.environment(plant_p, faults, wind, k)
         plant.step(plant_x, plant_p, cmd[0], cmd[1])
     return k1
+
+
+def work_size(internals: int) -> int:
+    """Entries of :func:`fly`'s ``work``: true and measured output, reference, command and ``internals``."""
+    return 2 * N_OUTPUT + N_REFERENCE + 2 + internals
 
 
 @dataclass
@@ -167,12 +173,13 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
         note_not_compiled(config.controller)
         loop, step, ctrl_x, ctrl_p = interpreted(fly), PythonStep(controller, period_ns), np.zeros(0), np.zeros(0)
     limits = envelope.Envelope.from_config(config).array()
+    work = np.empty(work_size(len(controller.INTERNALS)))
     segments = PROGRESS_SEGMENTS if progress is not None else 1
     k = 0
     for i in range(1, segments + 1):
         end = n * i // segments
         k = loop(p.x, p.p, p.faults, p.wind, ref.x, ref.p, step, ctrl_x, ctrl_p, limits, sensor.p, sensor.x,
-                 sensor.rnd, k, end, truths, states, refs, cmds, internals)
+                 sensor.rnd, k, end, truths, states, refs, cmds, internals, work)
         if k < end:
             break
         if progress is not None:

@@ -118,23 +118,38 @@ def test_printed_eq34_loses_control_and_the_corrected_form_does_not():
     assert printed.meta['diverged'] and printed.meta['reason'].startswith('left the envelope: alpha = ')
 
 
-def test_a_module_larger_than_the_stack_scratch_gives_the_interpreted_numbers() -> None:
-    """A user's module of more than ``MAX_PARAMETERS`` parameters gets heap scratch vectors, not a stack
-    overrun: the compiled step equals the interpreted one."""
+def test_a_module_of_the_most_parameters_gives_the_interpreted_numbers_and_a_larger_one_is_refused() -> None:
+    """A user's module of ``MAX_PARAMETERS`` parameters fills its stack scratch vectors exactly (the compiled
+    step equals the interpreted one); one more is refused, compiled and interpreted, not a stack overrun."""
     import numpy as np
 
     from hsv_ros.control import ii_module
+    from hsv_ros.control.robust import robust_module_step
     from hsv_ros.jit import interpreted
 
-    n = ii_module.MAX_PARAMETERS + 3
     rng = np.random.default_rng(3)
-    x0 = rng.uniform(-1, 1, ii_module.module_size(n))
-    phi = rng.uniform(-1, 1, n)
-    out = []
-    for step in (ii_module.module_step, interpreted(ii_module.module_step)):
-        x, estimate = x0.copy(), np.zeros(n)
-        u = step(x, 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 0, estimate)
-        out.append((u, x, estimate))
-    np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-12)
-    np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-12)
-    np.testing.assert_allclose(out[0][2], out[1][2], rtol=1e-12)
+    for n, fits in ((ii_module.MAX_PARAMETERS, True), (ii_module.MAX_PARAMETERS + 1, False)):
+        x0 = rng.uniform(-1, 1, ii_module.module_size(n))
+        phi = rng.uniform(-1, 1, n)
+        out = []
+        for step in (ii_module.module_step, interpreted(ii_module.module_step)):
+            x, estimate = x0.copy(), np.zeros(n)
+            if not fits:
+                with pytest.raises(ValueError, match='more parameters than MAX_PARAMETERS'):
+                    step(x, 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 0, estimate)
+                continue
+            u = step(x, 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 1, estimate)
+            out.append((u, x, estimate))
+        if fits:
+            np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-12)
+            np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-12)
+            np.testing.assert_allclose(out[0][2], out[1][2], rtol=1e-12)
+        box = np.full(n, 10.0)
+        for robust in (robust_module_step, interpreted(robust_module_step)):
+            x, estimate = x0.copy(), np.zeros(n)
+            args = (x, 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 1, estimate, 0.01, -box, box, True, 0.1)
+            if fits:
+                robust(*args)
+            else:
+                with pytest.raises(ValueError, match='more parameters than MAX_PARAMETERS'):
+                    robust(*args)

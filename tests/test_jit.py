@@ -154,3 +154,29 @@ def test_an_unreadable_cache_entry_is_compiled_again_with_one_line(tmp_path) -> 
     lines = [line for line in again.stderr.splitlines() if line.startswith('hsv_ros:')]
     assert len(lines) == 1 and 'twice' in lines[0] and 'compiling it again' in lines[0], again.stderr
     assert run().stderr.count('hsv_ros: the compiled-core cache') == 0  # the entry is whole again
+
+
+def test_the_core_counts_no_references_and_a_heap_array_needs_heap_true() -> None:
+    """The core is compiled without numba's runtime (no reference counts: a fifth of the loop's time); a
+    function that makes a heap array is refused in one line naming ``heap=True``, and compiles with it;
+    ``local_array`` called from Python is a plain vector."""
+    import pytest
+
+    from hsv_ros import plant
+    from hsv_ros.control import controller
+
+    if not jit.COMPILED:
+        pytest.skip('the core runs interpreted')
+    for fn in (plant.step, controller.step):
+        assert jit.dispatcher(jit.ready(fn)).targetoptions['_nrt'] is False
+
+    def doubled(x: np.ndarray, out: np.ndarray) -> None:
+        out[:] = x * 2.0  # an array expression: a temporary on the heap
+
+    signature = 'void(f8[::1], f8[::1])'
+    with pytest.raises(TypeError, match=r'doubled makes an array on the heap .* jit\(\.\.\., heap=True\)'):
+        jit.ready(jit.jit(signature)(doubled))
+    out = np.zeros(3)
+    jit.ready(jit.jit(signature, heap=True)(doubled))(np.arange(3.0), out)
+    assert list(out) == [0.0, 2.0, 4.0]
+    assert jit.local_array(4).shape == (4,)

@@ -63,9 +63,9 @@ import numpy as np
 
 from hsv_ros.jit import jit, local_array
 
-#: Parameters a module keeps its scratch vectors on the stack for (the pitch-rate loop has seven; a
-#: larger module, a user's, gets heap vectors).
-MAX_PARAMETERS = 8
+#: The most parameters a module may have: its scratch vectors are on the stack (the compiled core makes
+#: no heap arrays, :func:`hsv_ros.jit.jit`); the pitch-rate loop has seven.
+MAX_PARAMETERS = 32
 
 
 def module_size(n: int) -> int:
@@ -106,14 +106,18 @@ def module_step(m: np.ndarray, k: float, r: float, lam: float, a: float, b: floa
     e_f_dot = -lam * e_f + e
     u = -dot(phi, estimate) - r * dot(phi_f, phi_f) * (k * e_f + c + e_f_dot)
     u_f = -dot(phi_f, estimate)
-    P_hat_dot = local_array(MAX_PARAMETERS)[:n] if n <= MAX_PARAMETERS else np.empty(n)
+    if n > MAX_PARAMETERS:
+        raise ValueError('module_step: more parameters than MAX_PARAMETERS')
+    P_hat_dot = local_array(MAX_PARAMETERS)[:n]
     for i in range(n):
         P_hat_dot[i] = r * ((k * e_f + c + lam * e_f) * phi_f[i] - e_f * phi[i])
     if saturation != 0:
         toward = -dot(phi, P_hat_dot)
         if saturation * toward > 0.0:
-            removed = (toward / dot(phi, phi)) * phi
+            scale = toward / dot(phi, phi)
+            removed = local_array(MAX_PARAMETERS)[:n]
             for i in range(n):
+                removed[i] = scale * phi[i]
                 P_hat_dot[i] = P_hat_dot[i] + removed[i]
             u -= dot(phi_f, removed)  # keeps u = u_f' + lambda u_f with the update applied
     for i in range(n):

@@ -79,8 +79,9 @@ def robust_module_step(m: np.ndarray, k: float, r: float, lam: float, a: float, 
     for i in range(n):
         estimate[i] = P_hat[i] + r * d * phi_f[i]
     e_f_dot = -lam * e_f + e
-    P_hat_dot = local_array(MAX_PARAMETERS)[:n] if n <= MAX_PARAMETERS else np.empty(n)
-    delta_dot = local_array(MAX_PARAMETERS)[:n] if n <= MAX_PARAMETERS else np.empty(n)
+    if n > MAX_PARAMETERS:
+        raise ValueError('robust_module_step: more parameters than MAX_PARAMETERS')
+    P_hat_dot, delta_dot = local_array(MAX_PARAMETERS)[:n], local_array(MAX_PARAMETERS)[:n]
     for i in range(n):
         P_hat_dot[i] = r * ((gate * (k * e_f + c) + lam * d) * phi_f[i] - d * phi[i])
         delta_dot[i] = r * (d * (phi[i] - lam * phi_f[i]) + gate * e_f_dot * phi_f[i])
