@@ -1,5 +1,8 @@
 """Tracking metrics of a run, the numbers reports, tests and benchmarks quote.
 
+One compiled pass over a run's samples (:func:`series`) takes every extreme, sum, count and last event the
+metrics need (the batch engine's threads compute them without the GIL); :func:`compute` names them.
+
 Errors are against the prefiltered references ``V_c`` and ``h_c`` at the same
 stamps. ``final_*`` is the maximum over the last ``final_window`` seconds.
 ``final_abs_*_cmd_error`` is against the raw targets ``V0 + V_step``, ``h0 + h_step``
@@ -10,7 +13,7 @@ is how far the vehicle went beyond its target, in per cent of the step (0 for a 
 none): the bound of issue 10 is 5 %.
 
 The comparison of controllers (docs/comparison.md) adds, from the same record
-(integrals by the rectangle rule over the control period ``T``):
+(integrals by the rectangle rule over the control period ``T``, added in sample order):
 
 - ``ise_*_error`` / ``iae_*_error``: ``sum e^2 T`` and ``sum |e| T`` of the V, gamma and h
   errors (m^2/s^2 s, rad^2 s, m^2 s; m/s s, rad s, m s); ``peak_abs_gamma_error_deg``;
@@ -39,6 +42,7 @@ import numpy as np
 
 from hsv_ros.actuators import AT_LIMIT
 from hsv_ros.control.truth import SIZES, true_parameters
+from hsv_ros.jit import jit
 from hsv_ros.parameters import Config
 from hsv_ros.run_record import RunRecord, TopicTrace
 from hsv_ros.signals import TOPIC_COMMAND, TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE, TOPIC_STATE_TRUE
@@ -82,8 +86,143 @@ def _contiguous_columns(values: np.ndarray) -> np.ndarray:
     return columns if columns.strides[-1] == columns.itemsize else np.ascontiguousarray(columns)
 
 
-def _time_where(mask: np.ndarray, dt: float) -> float:
-    return float(np.count_nonzero(mask)) * dt
+#: The inputs of :func:`series` beside the columns: ``Q_*``.
+(Q_DT, Q_T_FINAL, Q_BETA_UPPER, Q_BETA_LOWER, Q_ELEVATOR_AT, Q_ELEVATOR_LIMIT, Q_BETA_MIN, Q_BETA_MAX, Q_V_CMD,
+ Q_H_CMD, Q_V_STEP, Q_H_STEP, Q_BAND_V, Q_BAND_GAMMA, Q_BAND_H) = range(15)
+N_Q = 15
+#: What :func:`series` returns: ``S_*``. Extremes and sums of the errors ``e_V = V - V_c``, ``e_gamma``, ``e_h``
+#: (``FINAL``: over the final window) and of the signals, counts of samples, the last index of each event
+#: (-1: none).
+(S_PEAK_V, S_FINAL_V, S_SQ_V, S_ABS_V, S_PEAK_H, S_FINAL_H, S_SQ_H, S_ABS_H, S_PEAK_GAMMA, S_SQ_GAMMA,
+ S_ABS_GAMMA, S_PEAK_ALPHA, S_PEAK_Q, S_DELTA_E_MIN, S_DELTA_E_MAX, S_BETA_MIN, S_BETA_MAX, S_N_BETA_AT,
+ S_N_BETA_UPPER, S_N_ELEVATOR_AT, S_N_GOVERNED, S_V_ABOVE, S_V_BELOW, S_H_ABOVE, S_H_BELOW, S_EFFORT_DELTA_E,
+ S_EFFORT_BETA, S_TV_DELTA_E, S_TV_BETA, S_FINITE, S_LAST_V_C_SHORT, S_LAST_H_C_SHORT, S_LAST_V_SHORT,
+ S_LAST_H_SHORT, S_LAST_V_OUT, S_LAST_GAMMA_OUT, S_LAST_H_OUT) = range(37)
+N_S = 37
+
+
+@jit(inline=True)
+def _peak(m: float, x: float) -> float:
+    """``max(m, x)`` that keeps a nan (as numpy's ``max``)."""
+    return x if (x > m or x != x) else m
+
+
+@jit(inline=True)
+def _trough(m: float, x: float) -> float:
+    """``min(m, x)`` that keeps a nan (as numpy's ``min``)."""
+    return x if (x < m or x != x) else m
+
+
+@jit(inline=True)
+def _clip(x: float, low: float, high: float) -> float:
+    """``x`` clipped to ``[low, high]``, a nan kept (as ``np.clip``)."""
+    return low if x < low else high if x > high else x
+
+
+@jit('void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], '
+     'f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])')
+def series(t: np.ndarray, V: np.ndarray, h: np.ndarray, gamma: np.ndarray, theta: np.ndarray, Q: np.ndarray,
+           alpha: np.ndarray, delta_e: np.ndarray, beta: np.ndarray, beta_dot: np.ndarray, V_c: np.ndarray,
+           h_c: np.ndarray, gamma_c: np.ndarray, V_governed: np.ndarray, h_governed: np.ndarray,
+           delta_e_cmd: np.ndarray, beta_cmd: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
+    """Every extreme, sum, count and last event the metrics need of a run's ``n = len(t) > 0`` samples, in one
+    pass (``out[S_*]``; ``q[Q_*]``: the period, the final window's start, the limits, the targets, the steps
+    and the settling bands). Sums are added in sample order; an extreme keeps a nan; ``delta_e_cmd`` and
+    ``beta_cmd`` are empty when the record has no commands (their total variations are then nan)."""
+    n = t.shape[0]
+    for i in range(N_S):
+        out[i] = 0.0
+    out[S_PEAK_V] = out[S_FINAL_V] = out[S_PEAK_H] = out[S_FINAL_H] = out[S_PEAK_GAMMA] = -math.inf
+    out[S_PEAK_ALPHA] = out[S_PEAK_Q] = out[S_DELTA_E_MAX] = out[S_BETA_MAX] = -math.inf
+    out[S_V_ABOVE] = out[S_H_ABOVE] = -math.inf
+    out[S_DELTA_E_MIN] = out[S_BETA_MIN] = out[S_V_BELOW] = out[S_H_BELOW] = math.inf
+    for i in range(S_LAST_V_C_SHORT, N_S):  # the last events
+        out[i] = -1.0
+    finite = True
+    commands = delta_e_cmd.shape[0] >= n and beta_cmd.shape[0] >= n
+    limit, beta_min, beta_max = q[Q_ELEVATOR_LIMIT], q[Q_BETA_MIN], q[Q_BETA_MAX]
+    for k in range(n):
+        e_V, e_h, e_gamma = V[k] - V_c[k], h[k] - h_c[k], gamma[k] - gamma_c[k]
+        out[S_PEAK_V] = _peak(out[S_PEAK_V], abs(e_V))
+        out[S_PEAK_H] = _peak(out[S_PEAK_H], abs(e_h))
+        out[S_PEAK_GAMMA] = _peak(out[S_PEAK_GAMMA], abs(e_gamma))
+        if t[k] >= q[Q_T_FINAL]:
+            out[S_FINAL_V] = _peak(out[S_FINAL_V], abs(e_V))
+            out[S_FINAL_H] = _peak(out[S_FINAL_H], abs(e_h))
+        out[S_SQ_V] += e_V * e_V
+        out[S_ABS_V] += abs(e_V)
+        out[S_SQ_H] += e_h * e_h
+        out[S_ABS_H] += abs(e_h)
+        out[S_SQ_GAMMA] += e_gamma * e_gamma
+        out[S_ABS_GAMMA] += abs(e_gamma)
+        out[S_PEAK_ALPHA] = _peak(out[S_PEAK_ALPHA], abs(alpha[k]))
+        out[S_PEAK_Q] = _peak(out[S_PEAK_Q], abs(Q[k]))
+        out[S_DELTA_E_MIN] = _trough(out[S_DELTA_E_MIN], delta_e[k])
+        out[S_DELTA_E_MAX] = _peak(out[S_DELTA_E_MAX], delta_e[k])
+        out[S_BETA_MIN] = _trough(out[S_BETA_MIN], beta[k])
+        out[S_BETA_MAX] = _peak(out[S_BETA_MAX], beta[k])
+        upper, lower = beta[k] >= q[Q_BETA_UPPER], beta[k] <= q[Q_BETA_LOWER]
+        if upper or lower:
+            out[S_N_BETA_AT] += 1.0
+        if upper:
+            out[S_N_BETA_UPPER] += 1.0
+        if abs(delta_e[k]) >= q[Q_ELEVATOR_AT]:
+            out[S_N_ELEVATOR_AT] += 1.0
+        if V_governed[k] != 0.0 or h_governed[k] != 0.0:
+            out[S_N_GOVERNED] += 1.0
+        out[S_V_ABOVE] = _peak(out[S_V_ABOVE], V[k] - q[Q_V_CMD])
+        out[S_V_BELOW] = _trough(out[S_V_BELOW], V[k] - q[Q_V_CMD])
+        out[S_H_ABOVE] = _peak(out[S_H_ABOVE], h[k] - q[Q_H_CMD])
+        out[S_H_BELOW] = _trough(out[S_H_BELOW], h[k] - q[Q_H_CMD])
+        out[S_EFFORT_DELTA_E] += delta_e[k] * delta_e[k]
+        out[S_EFFORT_BETA] += beta[k] * beta[k]
+        if commands and k > 0:  # the commands as the actuators take them
+            out[S_TV_DELTA_E] += abs(_clip(delta_e_cmd[k], -limit, limit) - _clip(delta_e_cmd[k - 1], -limit, limit))
+            out[S_TV_BETA] += abs(_clip(beta_cmd[k], beta_min, beta_max) - _clip(beta_cmd[k - 1], beta_min, beta_max))
+        if finite and not (math.isfinite(V[k]) and math.isfinite(h[k]) and math.isfinite(gamma[k])
+                           and math.isfinite(theta[k]) and math.isfinite(Q[k]) and math.isfinite(alpha[k])
+                           and math.isfinite(delta_e[k]) and math.isfinite(beta[k]) and math.isfinite(beta_dot[k])):
+            finite = False
+        if q[Q_V_STEP] != 0.0:  # the 98 % times: the last sample short of 98 % of the step
+            if (V_c[k] - V_c[0]) / q[Q_V_STEP] < 0.98:
+                out[S_LAST_V_C_SHORT] = k
+            if (V[k] - V[0]) / q[Q_V_STEP] < 0.98:
+                out[S_LAST_V_SHORT] = k
+        if q[Q_H_STEP] != 0.0:
+            if (h_c[k] - h_c[0]) / q[Q_H_STEP] < 0.98:
+                out[S_LAST_H_C_SHORT] = k
+            if (h[k] - h[0]) / q[Q_H_STEP] < 0.98:
+                out[S_LAST_H_SHORT] = k
+        if abs(e_V) > q[Q_BAND_V]:
+            out[S_LAST_V_OUT] = k
+        if abs(e_gamma) > q[Q_BAND_GAMMA]:
+            out[S_LAST_GAMMA_OUT] = k
+        if abs(e_h) > q[Q_BAND_H]:
+            out[S_LAST_H_OUT] = k
+    out[S_FINITE] = 1.0 if finite else 0.0
+    if not commands:
+        out[S_TV_DELTA_E] = math.nan
+        out[S_TV_BETA] = math.nan
+
+
+def _settled(t: np.ndarray, last_outside: float, dt: float) -> float:
+    """The time from which ``|e| <= band`` to the end, from the last sample outside the band: 0 if none, nan if
+    it is the last sample."""
+    if last_outside < 0:
+        return 0.0
+    last = int(last_outside)
+    return math.nan if last == len(t) - 1 else float(t[last]) + dt
+
+
+def _settle_time(t: np.ndarray, last_short: float, step: float) -> float:
+    """First time a signal (a reference or the vehicle's own) has covered 98 % of the step and stays beyond
+    (nan if never), from the last sample short of it; 0 for no step."""
+    if step == 0:
+        return 0.0
+    if last_short < 0:
+        return float(t[0])
+    last = int(last_short) + 1
+    return float(t[last]) if last < len(t) else math.nan
 
 
 def compute(record: RunRecord, values: Mapping[str, Any] | Config | None = None,
@@ -98,99 +237,84 @@ def compute(record: RunRecord, values: Mapping[str, Any] | Config | None = None,
     p = Config.of(values if values is not None else record.meta.get('parameters', {}))
     t, s, r = _aligned(record)
     dt = p.control_period
-    expected = p.step_count
-    e_V = s['V'] - r['V_c']
-    e_h = s['h'] - r['h_c']
-    final = t >= (t[-1] - FINAL_WINDOW) if len(t) else t.astype(bool)
-    finite = bool(len(t)) and all(np.all(np.isfinite(v)) for v in s.values())
-    beta = s['beta']
-    tol = AT_LIMIT  # the governor's and the projection's "at a limit"
-    at_upper = beta >= p.beta_max - tol
-    at_lower = beta <= p.beta_min + tol
-    at_elevator_limit = np.abs(s['delta_e']) >= math.radians(p.elevator_limit_deg) - tol
-    governed = (r['V_governed'] != 0.0) | (r['h_governed'] != 0.0)
+    n = len(t)
+    out: dict[str, Any] = {'samples': n, 'duration_s': round(n * dt, 9)}
     V_cmd, h_cmd = p.V0 + p.V_step, p.h0 + p.h_step
-
-    def peak(x: np.ndarray) -> float:
-        return float(np.max(np.abs(x))) if len(x) else math.nan
-
-    out: dict[str, Any] = {
-        'samples': len(t),
-        'duration_s': round(len(t) * dt, 9),
-        'peak_abs_V_error': peak(e_V),
-        'final_abs_V_error': peak(e_V[final]),
-        'rms_V_error': float(np.sqrt(np.mean(e_V**2))) if len(t) else math.nan,
-        'peak_abs_h_error': peak(e_h),
-        'final_abs_h_error': peak(e_h[final]),
-        'rms_h_error': float(np.sqrt(np.mean(e_h**2))) if len(t) else math.nan,
-        'max_abs_alpha_deg': math.degrees(peak(s['alpha'])),
-        'max_abs_Q_deg_s': math.degrees(peak(s['Q'])),
-        'delta_e_min_deg': math.degrees(float(np.min(s['delta_e']))) if len(t) else math.nan,
-        'delta_e_max_deg': math.degrees(float(np.max(s['delta_e']))) if len(t) else math.nan,
-        'beta_min': float(np.min(beta)) if len(t) else math.nan,
-        'beta_max': float(np.max(beta)) if len(t) else math.nan,
-        'beta_saturated_s': _time_where(at_upper | at_lower, dt),
-        'beta_upper_saturated_s': _time_where(at_upper, dt),
-        'delta_e_saturated_s': _time_where(at_elevator_limit, dt),
-        'governor_active_s': _time_where(governed, dt),
-        'final_abs_V_cmd_error': abs(float(s['V'][-1]) - V_cmd) if len(t) else math.nan,
-        'final_abs_h_cmd_error': abs(float(s['h'][-1]) - h_cmd) if len(t) else math.nan,
-        'V_c_98pct_s': _settle_time(t, r['V_c'], p.V_step),
-        'h_c_98pct_s': _settle_time(t, r['h_c'], p.h_step),
-        'V_98pct_s': _settle_time(t, s['V'], p.V_step),
-        'h_98pct_s': _settle_time(t, s['h'], p.h_step),
-        'V_overshoot_pct': overshoot_pct(float(np.max(s['V'] - V_cmd)) if len(t) else math.nan,
-                                         float(np.min(s['V'] - V_cmd)) if len(t) else math.nan, p.V_step),
-        'h_overshoot_pct': overshoot_pct(float(np.max(s['h'] - h_cmd)) if len(t) else math.nan,
-                                         float(np.min(s['h'] - h_cmd)) if len(t) else math.nan, p.h_step),
-    }
-    out.update(comparison(record, p, t, s, r))
+    finite = False
+    if n:
+        limit = math.radians(p.elevator_limit_deg)
+        tol = AT_LIMIT  # the governor's and the projection's "at a limit"
+        q = np.array([dt, t[-1] - FINAL_WINDOW, p.beta_max - tol, p.beta_min + tol, limit - tol, limit, p.beta_min,
+                      p.beta_max, V_cmd, h_cmd, p.V_step, p.h_step, SETTLE_BANDS['V'], SETTLE_BANDS['gamma'],
+                      SETTLE_BANDS['h']], dtype=float)
+        command = record.topics.get(TOPIC_COMMAND)
+        commands = _columns(command, n) if command is not None and len(command) >= n else {}
+        none = np.empty(0)
+        m = np.empty(N_S)
+        series(t, s['V'], s['h'], s['gamma'], s['theta'], s['Q'], s['alpha'], s['delta_e'], s['beta'], s['beta_dot'],
+               r['V_c'], r['h_c'], r['gamma_c'], r['V_governed'], r['h_governed'], commands.get('delta_e_cmd', none),
+               commands.get('beta_cmd', none), q, m)
+        finite = bool(m[S_FINITE])
+        out.update({
+            'peak_abs_V_error': float(m[S_PEAK_V]),
+            'final_abs_V_error': float(m[S_FINAL_V]),
+            'rms_V_error': math.sqrt(m[S_SQ_V] / n),
+            'peak_abs_h_error': float(m[S_PEAK_H]),
+            'final_abs_h_error': float(m[S_FINAL_H]),
+            'rms_h_error': math.sqrt(m[S_SQ_H] / n),
+            'max_abs_alpha_deg': math.degrees(m[S_PEAK_ALPHA]),
+            'max_abs_Q_deg_s': math.degrees(m[S_PEAK_Q]),
+            'delta_e_min_deg': math.degrees(m[S_DELTA_E_MIN]),
+            'delta_e_max_deg': math.degrees(m[S_DELTA_E_MAX]),
+            'beta_min': float(m[S_BETA_MIN]),
+            'beta_max': float(m[S_BETA_MAX]),
+            'beta_saturated_s': float(m[S_N_BETA_AT]) * dt,
+            'beta_upper_saturated_s': float(m[S_N_BETA_UPPER]) * dt,
+            'delta_e_saturated_s': float(m[S_N_ELEVATOR_AT]) * dt,
+            'governor_active_s': float(m[S_N_GOVERNED]) * dt,
+            'final_abs_V_cmd_error': abs(float(s['V'][-1]) - V_cmd),
+            'final_abs_h_cmd_error': abs(float(s['h'][-1]) - h_cmd),
+            'V_c_98pct_s': _settle_time(t, m[S_LAST_V_C_SHORT], p.V_step),
+            'h_c_98pct_s': _settle_time(t, m[S_LAST_H_C_SHORT], p.h_step),
+            'V_98pct_s': _settle_time(t, m[S_LAST_V_SHORT], p.V_step),
+            'h_98pct_s': _settle_time(t, m[S_LAST_H_SHORT], p.h_step),
+            'V_overshoot_pct': overshoot_pct(float(m[S_V_ABOVE]), float(m[S_V_BELOW]), p.V_step),
+            'h_overshoot_pct': overshoot_pct(float(m[S_H_ABOVE]), float(m[S_H_BELOW]), p.h_step),
+        })
+        for name, square, absolute in (('V', S_SQ_V, S_ABS_V), ('gamma', S_SQ_GAMMA, S_ABS_GAMMA),
+                                       ('h', S_SQ_H, S_ABS_H)):
+            out[f'ise_{name}_error'] = float(m[square]) * dt
+            out[f'iae_{name}_error'] = float(m[absolute]) * dt
+        out['peak_abs_gamma_error_deg'] = math.degrees(m[S_PEAK_GAMMA])
+        for name, last in (('V', S_LAST_V_OUT), ('gamma', S_LAST_GAMMA_OUT), ('h', S_LAST_H_OUT)):
+            out[f'{name}_error_settled_s'] = _settled(t, m[last], dt)
+        out.update({'effort_delta_e': float(m[S_EFFORT_DELTA_E]) * dt, 'effort_beta': float(m[S_EFFORT_BETA]) * dt,
+                    'tv_delta_e_cmd': float(m[S_TV_DELTA_E]), 'tv_beta_cmd': float(m[S_TV_BETA])})
+    else:
+        out.update(dict.fromkeys(_NAN_WITHOUT_SAMPLES, math.nan))
+        out.update(dict.fromkeys(_ZERO_WITHOUT_SAMPLES, 0.0))
+        out['V_overshoot_pct'] = overshoot_pct(math.nan, math.nan, p.V_step)
+        out['h_overshoot_pct'] = overshoot_pct(math.nan, math.nan, p.h_step)
+    out.update(estimate_errors(record, p, n))
     if oracle is not None:
         out.update(oracle_distance(s, oracle, dt))
     out['reason'] = record.meta.get('reason') or record.meta.get('aborted')
-    completed = bool(finite and len(t) >= expected and not record.meta.get('diverged')
+    completed = bool(finite and n >= p.step_count and not record.meta.get('diverged')
                      and not record.meta.get('aborted'))
     out.update(verdict(out, completed))
     return out
 
 
-def comparison(record: RunRecord, p: Config, t: np.ndarray, s: dict[str, np.ndarray],
-               r: dict[str, np.ndarray]) -> dict[str, float]:
-    """The comparison's metrics of a run (see the module docstring), but the oracle distance."""
-    dt = p.control_period
-    errors = {'V': s['V'] - r['V_c'], 'gamma': s['gamma'] - r['gamma_c'], 'h': s['h'] - r['h_c']}
-    out: dict[str, float] = {}
-    for name, e in errors.items():
-        out[f'ise_{name}_error'] = float(np.sum(e * e)) * dt
-        out[f'iae_{name}_error'] = float(np.sum(np.abs(e))) * dt
-    out['peak_abs_gamma_error_deg'] = math.degrees(float(np.max(np.abs(errors['gamma'])))) if len(t) else math.nan
-    for name, e in errors.items():
-        out[f'{name}_error_settled_s'] = _settled(t, e, SETTLE_BANDS[name], dt)
-    out['effort_delta_e'] = float(np.sum(s['delta_e'] ** 2)) * dt
-    out['effort_beta'] = float(np.sum(s['beta'] ** 2)) * dt
-    n = len(t)
-    if TOPIC_COMMAND in record.topics and len(record[TOPIC_COMMAND]) >= n:
-        cmd = record[TOPIC_COMMAND]
-        limit = math.radians(p.elevator_limit_deg)
-        delta_e = np.clip(cmd['delta_e_cmd'][:n], -limit, limit)
-        beta = np.clip(cmd['beta_cmd'][:n], p.beta_min, p.beta_max)
-        out['tv_delta_e_cmd'] = float(np.sum(np.abs(np.diff(delta_e))))
-        out['tv_beta_cmd'] = float(np.sum(np.abs(np.diff(beta))))
-    else:
-        out['tv_delta_e_cmd'] = out['tv_beta_cmd'] = math.nan
-    out.update(estimate_errors(record, p, n))
-    return out
-
-
-def _settled(t: np.ndarray, e: np.ndarray, band: float, dt: float) -> float:
-    """The time from which ``|e| <= band`` to the end: 0 if always, nan if not at the end."""
-    if not len(t):
-        return math.nan
-    outside = np.nonzero(np.abs(e) > band)[0]
-    if not len(outside):
-        return 0.0
-    last = outside[-1]
-    return math.nan if last == len(t) - 1 else float(t[last]) + dt
+#: The metrics of a record without samples: nan, or 0 (a time at a limit, an integral).
+_NAN_WITHOUT_SAMPLES = (
+    'peak_abs_V_error', 'final_abs_V_error', 'rms_V_error', 'peak_abs_h_error', 'final_abs_h_error', 'rms_h_error',
+    'max_abs_alpha_deg', 'max_abs_Q_deg_s', 'delta_e_min_deg', 'delta_e_max_deg', 'beta_min', 'beta_max',
+    'final_abs_V_cmd_error', 'final_abs_h_cmd_error', 'V_c_98pct_s', 'h_c_98pct_s', 'V_98pct_s', 'h_98pct_s',
+    'peak_abs_gamma_error_deg', 'V_error_settled_s', 'gamma_error_settled_s', 'h_error_settled_s',
+    'tv_delta_e_cmd', 'tv_beta_cmd')
+_ZERO_WITHOUT_SAMPLES = (
+    'beta_saturated_s', 'beta_upper_saturated_s', 'delta_e_saturated_s', 'governor_active_s', 'ise_V_error',
+    'iae_V_error', 'ise_gamma_error', 'iae_gamma_error', 'ise_h_error', 'iae_h_error', 'effort_delta_e', 'effort_beta')
 
 
 def estimate_errors(record: RunRecord, p: Config, n: int) -> dict[str, float]:
@@ -257,19 +381,6 @@ def verdict(m: Mapping[str, Any], completed: bool) -> dict[str, bool]:
     return {'completed': completed, 'tracking_converged': tracking,
             'converged': bool(tracking and m['final_abs_V_cmd_error'] <= CONVERGED_V_CMD_ERROR
                               and m['final_abs_h_cmd_error'] <= CONVERGED_H_CMD_ERROR)}
-
-
-def _settle_time(t: np.ndarray, ref: np.ndarray, step: float) -> float:
-    """First time ``ref`` (a reference or the vehicle's own signal) has covered 98 % of the step
-    and stays beyond (nan if never)."""
-    if not len(t) or step == 0:
-        return 0.0 if len(t) else math.nan
-    progress = (ref - ref[0]) / step
-    below = np.nonzero(progress < 0.98)[0]
-    if not len(below):
-        return float(t[0])
-    last = below[-1]
-    return float(t[last + 1]) if last + 1 < len(t) else math.nan
 
 
 _COLUMNS = (

@@ -75,7 +75,22 @@ def test_the_comparison_metrics_of_a_run() -> None:
 
 
 def test_settled_is_when_the_error_enters_its_band_for_good() -> None:
-    t = np.arange(6) * 0.5
-    assert metrics._settled(t, np.array([1.0, 1.0, 0.0, 1.0, 0.0, 0.0]), 0.5, 0.5) == 2.0
-    assert metrics._settled(t, np.zeros(6), 0.5, 0.5) == 0.0
-    assert math.isnan(metrics._settled(t, np.ones(6), 0.5, 0.5))
+    """``gamma_error_settled_s``: the sample after the last outside ``SETTLE_BANDS['gamma']``, 0 if never
+    outside, nan if outside at the end."""
+    band = metrics.SETTLE_BANDS['gamma']
+    V = np.full(6, 4590.3)
+    for pattern, expected in (([2, 2, 0, 2, 0, 0], 0.04), ([0] * 6, 0.0), ([2] * 6, math.nan)):
+        rec, values = record(V, V)
+        rec[signals.TOPIC_STATE].values[:, signals.STATE.index('gamma')] = np.array(pattern) * band
+        got = metrics.compute(rec, values)['gamma_error_settled_s']
+        assert got == pytest.approx(expected, abs=1e-12) if not math.isnan(expected) else math.isnan(got), pattern
+
+
+def test_a_record_without_samples_has_nan_extremes_and_zero_integrals() -> None:
+    one, values = record(np.full(1, 4590.3), np.full(1, 4590.3))
+    rec = RunRecord({topic: TopicTrace(trace.names, trace.t[:0], trace.values[:0])
+                     for topic, trace in one.topics.items()}, one.meta)
+    m = metrics.compute(rec, values)
+    assert m['samples'] == 0 and not m['completed'] and not m['converged']
+    assert math.isnan(m['peak_abs_V_error']) and math.isnan(m['V_98pct_s']) and math.isnan(m['tv_beta_cmd'])
+    assert m['ise_V_error'] == 0.0 == m['beta_saturated_s'] == m['effort_beta']
