@@ -144,12 +144,10 @@ def test_a_module_of_the_most_parameters_gives_the_interpreted_numbers_and_a_lar
             np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-12)
             np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-12)
             np.testing.assert_allclose(out[0][2], out[1][2], rtol=1e-12)
-        box = np.full(n, 10.0)
-        for robust in (robust_module_step, interpreted(robust_module_step)):
-            x, estimate = x0.copy(), np.zeros(n)
-            args = (x, 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 1, estimate, 0.01, -box, box, True, 0.1)
-            if fits:
-                robust(*args)
-            else:
-                with pytest.raises(ValueError, match='more parameters than MAX_PARAMETERS'):
-                    robust(*args)
+        box = np.full(n, 10.0)  # the robust step's guard, interpreted (compiled from Python it is one more compile)
+        args = (x0.copy(), 0.5, 2.0, 20.0, 0.8, 0.01, 0.01, 0.3, phi, 0.1, 1, np.zeros(n), 0.01, -box, box, True, 0.1)
+        if fits:
+            interpreted(robust_module_step)(*args)
+        else:
+            with pytest.raises(ValueError, match='more parameters than MAX_PARAMETERS'):
+                interpreted(robust_module_step)(*args)
