@@ -173,10 +173,13 @@ def test_the_core_counts_no_references_and_a_heap_array_needs_heap_true() -> Non
     def doubled(x: np.ndarray, out: np.ndarray) -> None:
         out[:] = x * 2.0  # an array expression: a temporary on the heap
 
+    def doubled_on_the_heap(x: np.ndarray, out: np.ndarray) -> None:  # its own name: its own cache entry
+        out[:] = x * 2.0
+
     signature = 'void(f8[::1], f8[::1])'
     with pytest.raises(TypeError, match=r'doubled makes an array on the heap .* jit\(\.\.\., heap=True\)'):
         jit.ready(jit.jit(signature)(doubled))
     out = np.zeros(3)
-    jit.ready(jit.jit(signature, heap=True)(doubled))(np.arange(3.0), out)
+    jit.ready(jit.jit(signature, heap=True)(doubled_on_the_heap))(np.arange(3.0), out)
     assert list(out) == [0.0, 2.0, 4.0]
     assert jit.local_array(4).shape == (4,)
