@@ -292,6 +292,21 @@ class FinishingNode(Protocol):
         """The run was stopped by ``signum`` before its end: say so."""
 
 
+def _never_destroyed(executor: object) -> None:
+    """Keep a shut-down ``executor`` to the end of the process (one more reference, never given back).
+
+    rclpy 7.1's EventsExecutor aborts the process in its destructor ("Destroying callback manager with
+    callbacks remaining", SIGABRT) when a callback stayed registered, which a SIGTERM or SIGINT during its
+    first entity update leaves behind: a plant stopped 3 ms after its start line exited -6 instead of 143 in
+    9 of 160 tries here (2026-12-21), also when the executor was kept until the interpreter's finalization.
+    ``shutdown`` has already stopped it and unregistered what it tracks; the process is about to exit, so
+    the destructor is not run at all (0 aborts in 180 tries; tests/test_nodes_process.py).
+    """
+    import ctypes
+
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(executor))
+
+
 def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_run: bool = False) -> int:
     """Body of every node's ``main``: check the command line, init, build, spin on an EventsExecutor, shut down.
 
@@ -369,6 +384,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
     finally:
         if executor is not None:
             executor.shutdown()
+            _never_destroyed(executor)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
