@@ -152,7 +152,6 @@ def _stack_vector() -> Any:
     """:func:`local_array` of compiled code: a numba intrinsic putting ``size`` float64 on the caller's stack
     and making an array of them that owns no memory (no meminfo: nothing to count references of); called
     from Python (an interpreted core function while the core is compiled) it is ``np.empty(size)``."""
-    import numpy as np
     from numba.core import cgutils
     from numba.core.errors import TypingError
     from numba.core.extending import _Intrinsic
@@ -181,7 +180,7 @@ def _stack_vector() -> Any:
 
     class StackVector(_Intrinsic):  # type: ignore[misc]
         def __call__(self, size: int) -> Any:
-            return np.empty(size)
+            return _interpreted_local_array(size)
 
     made = StackVector('local_array', definition)
     made._register()
@@ -219,13 +218,12 @@ def jit(signature: str | None = None, *, types: dict[str, Any] | None = None,
     :param types: names the signature text uses beyond numba's own (``{'step_t': CONTROL_STEP}``).
     :param inline: numba inlines it into its compiled callers (``inline='always'``, in numba's own IR,
         before LLVM). For a helper called every RK4 stage or period with array slices: a call numba
-        compiles separately takes each array as seven arguments and counts a reference to it on entry and
-        exit (an atomic add each, kept because of the error path), which LLVM's inliner does not remove.
+        compiles separately takes each array as seven arguments, which LLVM's inliner does not remove.
         The same operations in the same order: the same bits. Called from Python, it is compiled as any.
     :param heap: let the function make arrays on the heap (``np.empty``, array expressions, a returned
         array). Off, it is compiled without numba's runtime (``_nrt=False``): no array counts references
         to its memory, so no view, slice or call pays an atomic add and its release (a fifth of the
-        closed loop's time; docs/design.md, "Why numba"); scratch vectors come from :func:`local_array`.
+        closed loop's time; docs/design.md, "The compiled core"); scratch vectors come from :func:`local_array`.
         A function that allocates without it does not compile (:func:`ready` says so in one line).
     """
 

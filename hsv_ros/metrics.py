@@ -81,9 +81,12 @@ def _columns(trace: TopicTrace, n: int) -> dict[str, np.ndarray]:
 
 
 def _contiguous_columns(values: np.ndarray) -> np.ndarray:
-    """``values.T`` (a row per signal), copied only when a signal's samples are not side by side."""
+    """``values.T`` (a row per signal) as float64, copied only when a signal's samples are not side by side
+    float64s (a hand-made or foreign record)."""
     columns = values.T
-    return columns if columns.strides[-1] == columns.itemsize else np.ascontiguousarray(columns)
+    if columns.dtype == np.float64 and columns.strides[-1] == columns.itemsize:
+        return columns
+    return np.ascontiguousarray(columns, dtype=np.float64)
 
 
 #: The inputs of :func:`series` beside the columns: ``Q_*``.

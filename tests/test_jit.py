@@ -80,7 +80,8 @@ print(json.dumps(out))
 def test_a_control_period_allocates_nothing() -> None:
     """The compiled loop's scratch vectors live on the stack (:func:`hsv_ros.jit.local_array`): a run's
     allocations do not grow with its length, for every built-in controller and the robust paths (numba's
-    allocation counters, ``NUMBA_NRT_STATS``; a heap vector per period took ~45 % of the loop's time)."""
+    allocation counters, ``NUMBA_NRT_STATS``; a heap vector per period took ~45 % of the loop's time). The core
+    is compiled without numba's runtime and cannot allocate; this catches a ``jit(heap=True)`` function in the loop."""
     env = {**os.environ, 'NUMBA_NRT_STATS': '1', 'PYTHONPATH': str(REPO)}
     out = subprocess.run([sys.executable, '-c', NRT], env=env, capture_output=True, text=True, timeout=300,
                          check=True)
@@ -182,4 +183,18 @@ def test_the_core_counts_no_references_and_a_heap_array_needs_heap_true() -> Non
     out = np.zeros(3)
     jit.ready(jit.jit(signature, heap=True)(doubled_on_the_heap))(np.arange(3.0), out)
     assert list(out) == [0.0, 2.0, 4.0]
+
+    from hsv_ros.control import IIController
+    from hsv_ros.control.registry import PluginError, register
+
+    def allocating_step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.ndarray,
+                        internals: np.ndarray) -> None:
+        cmd[:] = np.zeros(2)  # a heap array every period
+
+    class Allocating(IIController):
+        STEP = jit.jit('void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])')(allocating_step)
+
+    with pytest.raises(PluginError, match=r"'allocating' \(.*Allocating\): STEP: .*allocating_step makes an array "
+                                          r'on the heap .* heap=True'):
+        register('allocating', Allocating)
     assert jit.local_array(4).shape == (4,)

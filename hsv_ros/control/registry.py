@@ -142,7 +142,11 @@ def interface_problem(cls: Any) -> str:
         step = getattr(cls, 'STEP', None)
         if step is None:
             return 'a CompiledController without STEP'
-        if jit.COMPILED and not _compiled_as_control_step(step):
+        try:
+            compiled = not jit.COMPILED or _compiled_as_control_step(step)
+        except TypeError as exc:  # a step that makes heap arrays without jit(heap=True) (hsv_ros.jit.ready)
+            return f'STEP: {exc}'
+        if not compiled:
             return ('STEP is not compiled with the signature of hsv_ros.jit.CONTROL_STEP: decorate it with '
                     "@jit('void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])') of hsv_ros.jit")
     return ''

@@ -298,9 +298,9 @@ def _never_destroyed(executor: object) -> None:
     rclpy 7.1's EventsExecutor aborts the process in its destructor ("Destroying callback manager with
     callbacks remaining", SIGABRT) when a callback stayed registered, which a SIGTERM or SIGINT during its
     first entity update leaves behind: a plant stopped 3 ms after its start line exited -6 instead of 143 in
-    9 of 160 tries here (2026-12-21), also when the executor was kept until the interpreter's finalization.
-    ``shutdown`` has already stopped it and unregistered what it tracks; the process is about to exit, so
-    the destructor is not run at all (0 aborts in 180 tries; tests/test_nodes_process.py).
+    4 of 80 tries here (2026-12-21), and in 5 of 80 with the executor kept until the interpreter's
+    finalization. ``shutdown`` has already stopped it and unregistered what it tracks; the process is about
+    to exit, so the destructor is not run at all (0 aborts in 240 tries; tests/test_nodes_process.py).
     """
     import ctypes
 

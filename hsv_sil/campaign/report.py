@@ -132,11 +132,12 @@ def reproduce_command(spec: CampaignSpec, run: Run, base: dict[str, Any]) -> str
 
 def write_json(path: Path, document: dict[str, Any]) -> None:
     """``document`` as JSON, its objects indented and every list an item a line (a run of ``runs`` a line):
-    each item through json's C encoder (``indent=`` takes its Python one: 0.3 s for a thousand runs)."""
+    each item through json's C encoder (``indent=`` takes its Python one: 0.21 against 0.11 s for a thousand
+    runs). An object with keys that are not strings is written as json writes it, on one line."""
     def text(value: Any, pad: str) -> str:
         inner = pad + ' '
-        if isinstance(value, dict) and value:
-            return '{\n' + ',\n'.join(f'{inner}{json.dumps(str(k))}: {text(v, inner)}' for k, v in value.items()) \
+        if isinstance(value, dict) and value and all(isinstance(k, str) for k in value):
+            return '{\n' + ',\n'.join(f'{inner}{json.dumps(k)}: {text(v, inner)}' for k, v in value.items()) \
                 + f'\n{pad}}}'
         if isinstance(value, list) and value:
             return '[\n' + ',\n'.join(inner + json.dumps(v) for v in value) + f'\n{pad}]'
