@@ -37,7 +37,7 @@ from typing import Any
 
 from hsv_reference_node.node import ReferenceNode
 from hsv_ros import signals
-from hsv_ros.parameters import Config
+from hsv_ros.configuration import Config
 from hsv_ros.ros import auth
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.spin import private_context

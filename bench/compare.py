@@ -38,9 +38,9 @@ CAMPAIGN_RUNS = {'campaign100': 100, 'campaign1000': 1000}
 RUN_ONE = '''
 import sys, tempfile, time
 from pathlib import Path
-from hsv_ros import parameters
+from hsv_ros import configuration, parameters
 engine, duration = sys.argv[1], float(sys.argv[2])
-values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration}
+values = {**configuration.load_file(configuration.default_params_file()), 'duration': duration}
 if engine in ('direct', 'direct_stepping'):
     from hsv_ros.simulation import simulate
     if engine == 'direct_stepping':  # a first short run: imports, caches (the compiled core's load) out of the time

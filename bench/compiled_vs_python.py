@@ -37,7 +37,7 @@ OLD = r'''
 import json, sys
 import numpy as np
 from hsv_ros import components, signals
-from hsv_ros.parameters import Config
+from hsv_ros.configuration import Config
 values = json.loads(sys.argv[1])
 c = Config.of(values)
 plant = components.make_plant(c)
@@ -76,8 +76,8 @@ def _relative(a: np.ndarray, b: np.ndarray, scale: np.ndarray) -> float:
 
 def compare(old_dir: Path, values: dict[str, object]) -> tuple[float, float, str]:
     from hsv_ros import components, plant, reference, signals
+    from hsv_ros.configuration import Config
     from hsv_ros.control.base import CompiledController
-    from hsv_ros.parameters import Config
     from hsv_ros.simulation import simulate
 
     with tempfile.TemporaryDirectory() as tmp:

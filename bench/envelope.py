@@ -29,7 +29,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from hsv_ros import components, metrics, parameters
+from hsv_ros import components, configuration, metrics
 from hsv_ros.batch import simulate_batch
 from hsv_ros.scenarios import PAPER_CASES
 from hsv_ros.simulation import simulate
@@ -37,7 +37,7 @@ from hsv_ros.trim import trim
 
 CASES = (*PAPER_CASES, *(f'random{i}' for i in range(5)))
 DOCS = Path(__file__).resolve().parents[1] / 'docs' / 'grids'
-BASE = parameters.load_file(parameters.default_params_file())
+BASE = configuration.load_file(configuration.default_params_file())
 MAP_GAMMA0 = tuple(round(-0.03 + 0.005 * i, 3) for i in range(13))
 MAP_V0 = tuple(3500.0 + 250.0 * i for i in range(9))
 MAP_V_STEP = tuple(-400.0 + 100.0 * i for i in range(9))
@@ -131,7 +131,7 @@ def feasibility(values: dict[str, Any]) -> dict[str, float]:
     start and at the target; ``asked_max``/``asked_min``: the extremes of ``V_c' + g h_c' / V_c`` of the
     ungoverned reference (a climb costs ``g h' / V`` of acceleration at constant thrust).
     """
-    p = parameters.Config.of(values)
+    p = configuration.Config.of(values)
     vehicle = components.make_plant(p).vehicle
     out: dict[str, float] = {}
     for where, V, h in (('start', p.V0, p.h0), ('target', p.V0 + p.V_step, p.h0 + p.h_step)):
@@ -254,7 +254,7 @@ def main() -> None:
     for item in args.set:
         name, _, text = item.partition(':=')
         overrides[name] = json.loads(text) if text not in ('true', 'false') else text == 'true'
-    parameters.validate({**overrides, 'controller': args.controller}, '--set')
+    configuration.validate({**overrides, 'controller': args.controller}, '--set')
     write = not overrides and not args.only
     prefix = '' if args.controller == 'ii' else f'{args.controller}-'
     if args.controller != 'ii':

@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from envelope import violations
 
-from hsv_ros import parameters
+from hsv_ros import configuration
 from hsv_ros.batch import simulate_batch
 from hsv_ros.parameters import ConfigError
 
@@ -175,10 +175,10 @@ def main(argv: list[str] | None = None) -> int:
             if not sep:
                 raise ConfigError(f'-p {item!r}: expected NAME:=VALUE')
             base[name] = yaml.safe_load(text)
-        base = parameters.validate(base, 'bench/realism.py')
+        base = configuration.validate(base, 'bench/realism.py')
         cases = tuple(args.case or CASES)
         for case in cases:
-            parameters.validate({'uncertainty_case': case}, '--case')
+            configuration.validate({'uncertainty_case': case}, '--case')
     except ConfigError as exc:
         print(f'bench/realism.py: {exc}', file=sys.stderr)
         return 2

@@ -30,11 +30,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from envelope import violations
 
-from hsv_ros import parameters
+from hsv_ros import configuration, parameters
 from hsv_ros.batch import simulate_batch
 from hsv_ros.scenarios import PAPER_CASES
 
-BASE = parameters.load_file(parameters.default_params_file())
+BASE = configuration.load_file(configuration.default_params_file())
 VARIANTS: dict[str, dict[str, Any]] = {
     'paper_law': {'paper_literal': True},
     'shipped': {},
@@ -191,7 +191,7 @@ def main() -> None:
         ap.error(f'--sensor-seed {args.sensor_seed}: an empty range')
     paper_seeds = SENSOR_SEEDS if args.sensor_seed else SEEDS
     try:
-        parameters.Config.of({**BASE, **OVERRIDES})
+        configuration.Config.of({**BASE, **OVERRIDES})
     except parameters.ConfigError as exc:
         ap.error(f'--set: {exc}')
     if args.grid:

@@ -48,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import floor
 import transport
 
-from hsv_ros import components, parameters, signals
+from hsv_ros import components, configuration, signals
 from hsv_ros.simulation import simulate
 
 #: What the issue asks of the ratios (``ratios`` keys) and of the direct engine.
@@ -67,7 +67,7 @@ def _summary(samples: list[float]) -> dict[str, float]:
 
 def compute_costs(steps: int) -> dict[str, Any]:
     """Microseconds per control step of the plant and of the controller (nominal scenario)."""
-    config = parameters.Config.of(parameters.load_file(parameters.default_params_file()))
+    config = configuration.Config.of(configuration.load_file(configuration.default_params_file()))
     plant = components.make_plant(config)
     s = plant.output()
     ref_gen = components.make_reference(config, s)
@@ -128,8 +128,8 @@ def throughput(duration: float, reps: int, warmup: int, periods: int) -> dict[st
     from hsv_sil import suite
 
     jit.compile_all()  # compiled (or loaded from the cache) once, before anything is timed: not a run's cost
-    values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration}
-    steps = parameters.Config.of(values).step_count
+    values = {**configuration.load_file(configuration.default_params_file()), 'duration': duration}
+    steps = configuration.Config.of(values).step_count
     tmp = Path(tempfile.mkdtemp(prefix='hsv-bench-'))
 
     def direct() -> tuple[float, float]:
@@ -197,7 +197,7 @@ def bounds(direct_us: float, floor_us: dict[str, float], mcap_us: float) -> dict
 def free_run(duration: float, busy: int = 0) -> dict[str, Any]:
     """Free-run at 1x real time with ``busy`` processes spinning beside it: the plant's latency statistics."""
     from hsv_sil.inproc import run_inproc
-    values = {**parameters.load_file(parameters.default_params_file()), 'duration': duration,
+    values = {**configuration.load_file(configuration.default_params_file()), 'duration': duration,
               'lockstep': False, 'real_time_factor': 1.0}
     load = os.getloadavg()[0]
     spinners = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(busy)]

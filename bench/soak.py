@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from hsv_ros import parameters
+from hsv_ros import configuration
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros.domain import lease
 from hsv_sil.processes import node_command, node_env
@@ -55,7 +55,7 @@ def main() -> int:
     samples: dict[str, list[tuple[float, int]]] = {}
     with lease() as held, tempfile.TemporaryDirectory(prefix='hsv_soak_') as tmp:
         params = Path(tmp) / 'params.yaml'
-        params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(values), told=True)))
+        params.write_text(yaml.safe_dump(configuration.ros_parameter_file(configuration.Config.of(values), told=True)))
         commands = {
             REFERENCE: node_command(REFERENCE, params),
             CONTROLLER: node_command(CONTROLLER, params),

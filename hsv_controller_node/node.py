@@ -23,8 +23,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
+from hsv_ros.configuration import Config, specs_for
 from hsv_ros.control.registry import controller_class
-from hsv_ros.parameters import CONTROLLER, Config, ConfigError, specs_for
+from hsv_ros.parameters import CONTROLLER, ConfigError
 from hsv_ros.ros import topics
 from hsv_ros.ros.diagnostics import Diagnostics, Health
 from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks

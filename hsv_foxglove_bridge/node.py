@@ -34,6 +34,7 @@ drops (WARN for a drop in the period), the suite's publishers present, foreign p
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import struct
 import sys
@@ -53,7 +54,9 @@ from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.subscription import Subscription
 
-from hsv_ros.parameters import NODES, ConfigError, specs_for
+from hsv_ros.configuration import specs_for
+from hsv_ros.control import registry
+from hsv_ros.parameters import CONTROLLER, NODES, ConfigError
 from hsv_ros.ros import graph
 from hsv_ros.ros.bag import schema_text
 from hsv_ros.ros.diagnostics import Diagnostics, Health
@@ -228,17 +231,25 @@ class BridgeNode(Node):
             if node in self._queried or not client.service_is_ready():
                 continue
             self._queried.add(node)
-            names = [spec.name for spec in specs_for(node)]
-            future = client.call_async(GetParameters.Request(names=names))
-            future.add_done_callback(lambda f, node=node, names=names: self._got_parameters(node, names, f))
+            self._ask(node, client, registry.DEFAULT)
 
-    def _got_parameters(self, node: str, names: list[str], future: Any) -> None:
+    def _ask(self, node: str, client: Any, flown: str) -> None:
+        names = [spec.name for spec in specs_for(node, flown)]
+        future = client.call_async(GetParameters.Request(names=names))
+        future.add_done_callback(lambda f: self._got_parameters(node, client, flown, names, f))
+
+    def _got_parameters(self, node: str, client: Any, flown: str, names: list[str], future: Any) -> None:
         if future.exception() is not None:  # the node went away meanwhile: ask the next one that comes
             self._queried.discard(node)
             return
-        values = {f'/{node}.{name}': _native(parameter_value_to_python(v))
-                  for name, v in zip(names, future.result().values)}
-        self._update(values)
+        told = {name: parameter_value_to_python(v) for name, v in zip(names, future.result().values)}
+        controller = told.get('controller')
+        if node == CONTROLLER and isinstance(controller, str) and controller != flown:
+            with contextlib.suppress(ValueError):  # a controller this process cannot load: its parameters as asked
+                specs_for(node, controller)
+                self._ask(node, client, controller)  # another controller flies: ask for its own parameters
+                return
+        self._update({f'/{node}.{name}': _native(value) for name, value in told.items()})
 
     def _parameter_event(self, event: ParameterEvent) -> None:
         node = event.node.rsplit('/', 1)[-1]

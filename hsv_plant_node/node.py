@@ -57,11 +57,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from hsv_ros import components, environment, metrics, sensors, signals
+from hsv_ros.configuration import Config, specs_for
 from hsv_ros.control import ActuatorCommand
 from hsv_ros.envelope import Envelope
 from hsv_ros.histogram import LogHistogram
 from hsv_ros.outcome import Outcome
-from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config, ConfigError, specs_for
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, ConfigError
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import auth, command_line, graph, parameter_changes, topics
 from hsv_ros.ros.diagnostics import ERROR_MISSED, WARN_RATE, Diagnostics, Health

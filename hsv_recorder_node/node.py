@@ -85,7 +85,9 @@ from rclpy.time import Time
 from rclpy.timer import Timer
 from std_msgs.msg import String
 
-from hsv_ros.parameters import NODES, Config, ConfigError, read_yaml, specs_for
+from hsv_ros.configuration import Config, specs_for
+from hsv_ros.control import registry
+from hsv_ros.parameters import CONTROLLER, NODES, ConfigError, read_yaml
 from hsv_ros.ros import auth, graph, parameter_changes
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.diagnostics import Diagnostics, Health
@@ -182,6 +184,7 @@ class RecorderNode(Node):
         self._recording: dict[str, Subscription] = {}
         self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
         self._peer_values: dict[str, dict[str, Any]] = {}
+        self._flown = registry.DEFAULT  # the controller whose parameters are asked of the controller node
         self._queries: dict[str, tuple[Future, float]] = {}  # the request in flight per node, and when it was sent
         self._asked = dict.fromkeys(NODES, 0)
         self._unknown_why = ''  # who never answered, once the file must say so
@@ -311,18 +314,28 @@ class RecorderNode(Node):
                 continue
             if query is not None:
                 client.remove_pending_request(query[0])  # its answer is lost: ask again
-            request = GetParameters.Request(names=[spec.name for spec in specs_for(node)])
-            future = client.call_async(request)
+            names = [spec.name for spec in specs_for(node, self._flown)]
+            future = client.call_async(GetParameters.Request(names=names))
             self._queries[node] = (future, now)
             self._asked[node] += 1
-            future.add_done_callback(partial(self._got_parameters, node))
+            future.add_done_callback(partial(self._got_parameters, node, names))
 
-    def _got_parameters(self, node: str, future: Future) -> None:
+    def _got_parameters(self, node: str, names: list[str], future: Future) -> None:
         if node not in self._queries or node in self._peer_values or future.cancelled():
             return  # reading was stopped meanwhile, or an earlier request was answered after all
-        names = [spec.name for spec in specs_for(node)]
-        self._peer_values[node] = {name: parameter_value_to_python(value)
-                                   for name, value in zip(names, future.result().values)}
+        told = {name: parameter_value_to_python(value) for name, value in zip(names, future.result().values)}
+        flown = told.get('controller')
+        if node == CONTROLLER and isinstance(flown, str) and flown != self._flown:
+            try:  # another controller than the default flies: ask again for its own parameters
+                specs_for(node, flown)
+            except ValueError as exc:
+                self.get_logger().warning(f'controller {flown!r} of {node}: {exc}; recording its parameters '
+                                          f'as those of {self._flown}')
+            else:
+                self._flown = flown
+                del self._queries[node]
+                return
+        self._peer_values[node] = told
         if len(self._peer_values) < len(NODES):
             return
         values = {k: v for node in NODES for k, v in self._peer_values[node].items()}

@@ -30,7 +30,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import REFERENCE, specs_for
+from hsv_ros.configuration import specs_for
+from hsv_ros.parameters import REFERENCE
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import auth, topics
 from hsv_ros.ros.diagnostics import Diagnostics, Health

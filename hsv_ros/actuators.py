@@ -21,9 +21,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hsv_ros.jit import jit
+from hsv_ros.parameters import COMMON, PLANT, ParamSpec, table
 
 if TYPE_CHECKING:
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
 
 #: How close to a limit an actuator output counts as sitting at it (beta, rad).
 AT_LIMIT = 1e-6
@@ -117,3 +118,31 @@ def saturation_engine(beta: float, limits: np.ndarray) -> int:
 def saturation_elevator(delta_e: float, limits: np.ndarray) -> int:
     """As :func:`saturation_engine` for the elevator (a lag: it too only approaches its limit)."""
     return side(delta_e, -limits[ELEVATOR_LIMIT], limits[ELEVATOR_LIMIT])
+
+
+#: The parameters of the actuators: the elevator's lag and limits, the engine's second-order dynamics.
+PARAMETERS = table('actuators', (
+    ParamSpec(name='elevator_limit_deg', default=20.0, section=COMMON,
+              description='Elevator deflection limit (deg).',
+              high=90.0, positive=True),
+    ParamSpec(name='beta_min', default=0.05, section=COMMON,
+              description='Lower limit of the fuel equivalence ratio.',
+              low=0.0),
+    ParamSpec(name='beta_max', default=1.5, section=COMMON,
+              description='Upper limit of the fuel equivalence ratio.',
+              positive=True),
+    ParamSpec(name='elevator_time_constant', default=0.05, section=COMMON,
+              description='Elevator first-order lag time constant (s).',
+              positive=True),
+    ParamSpec(name='elevator_rate_limit_deg_s', default=50.0, section=COMMON,
+              description='Elevator rate limit (deg/s).',
+              positive=True),
+    ParamSpec(name='engine_wn', default=20.0, section=PLANT,
+              description='Engine natural frequency (rad/s).',
+              positive=True),
+    ParamSpec(name='engine_zeta', default=0.7, section=PLANT,
+              description='Engine damping ratio.',
+              positive=True),
+))
+#: Pairs of these parameters whose first must be below the second.
+ORDERED = (('beta_min', 'beta_max'),)

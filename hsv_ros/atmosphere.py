@@ -27,10 +27,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hsv_ros.parameters import PLANT, ParamSpec, table
 from hsv_ros.vehicle import VehicleConstants
 
 if TYPE_CHECKING:
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
 
 
 def constants(c: Config) -> VehicleConstants:
@@ -120,3 +121,31 @@ def vertical_wind(c: Config, steps: int | None = None) -> np.ndarray:
     w = one_minus_cosine(t, c.gust_amplitude, c.gust_onset, c.gust_length, c.V0)
     turbulence = dryden(c.turbulence_sigma_w, c.turbulence_length, c.V0, c.control_period, n, c.turbulence_seed)
     return np.asarray(w + turbulence, dtype=float)
+
+
+#: The parameters of the atmosphere: density dispersion, the 1-cosine gust, Dryden turbulence.
+PARAMETERS = table('atmosphere', (
+    ParamSpec(name='density_factor', default=1.0, section=PLANT,
+              description="Atmosphere: the plant's sea-level density rho0 times this.",
+              positive=True),
+    ParamSpec(name='scale_height_factor', default=1.0, section=PLANT,
+              description="Atmosphere: the plant's density scale height times this.",
+              positive=True),
+    ParamSpec(name='gust_amplitude', default=0.0, section=PLANT,
+              description='Atmosphere: peak vertical wind of a 1-cosine gust (m/s, up > 0).'),
+    ParamSpec(name='gust_onset', default=0.0, section=PLANT,
+              description='Atmosphere: when the 1-cosine gust begins (s).',
+              low=0.0),
+    ParamSpec(name='gust_length', default=4590.3, section=PLANT,
+              description='Atmosphere: length of the 1-cosine gust (m), flown at V0.',
+              positive=True),
+    ParamSpec(name='turbulence_sigma_w', default=0.0, section=PLANT,
+              description='Atmosphere: Dryden vertical turbulence intensity sigma_w (m/s).',
+              low=0.0),
+    ParamSpec(name='turbulence_length', default=533.4, section=PLANT,
+              description='Atmosphere: Dryden vertical scale length L_w (m; MIL-F-8785C above 2000 ft: 1750 ft).',
+              positive=True),
+    ParamSpec(name='turbulence_seed', default=0, section=PLANT,
+              description="Atmosphere: seed of the turbulence's white noise.",
+              low=0, high=9223372036854775807),
+))

@@ -27,9 +27,9 @@ from threading import Lock
 from typing import Any
 
 from hsv_ros import metrics
+from hsv_ros.configuration import Config
 from hsv_ros.control.oracle import twin
 from hsv_ros.control.registry import is_compiled
-from hsv_ros.parameters import Config
 from hsv_ros.run_record import RunRecord
 from hsv_ros.simulation import simulate
 

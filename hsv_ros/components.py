@@ -9,9 +9,9 @@ import math
 
 from hsv_ros import atmosphere, environment
 from hsv_ros.actuators import ActuatorLimits, Elevator, Engine
+from hsv_ros.configuration import Config
 from hsv_ros.control.base import Controller
 from hsv_ros.control.registry import controller_class
-from hsv_ros.parameters import Config
 from hsv_ros.plant import Plant, PlantState
 from hsv_ros.reference import ReferenceGenerator, ReferenceOptions, ReferenceParams
 from hsv_ros.uncertainty import get_case

@@ -22,10 +22,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hsv_ros.jit import jit, ready
+from hsv_ros.parameters import PLANT, ParamSpec, table
 from hsv_ros.plant import Y_ALPHA, Y_H, Y_Q, Y_V, PlantState
 
 if TYPE_CHECKING:
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
 
 #: Every departure reason starts with this.
 PREFIX = 'left the envelope'
@@ -108,3 +109,28 @@ def _reason(name: str, value: str, unit: str, t: float) -> str:
 def is_departure(reason: str | None) -> bool:
     """``reason`` says the run left the envelope (as opposed to an abort)."""
     return reason is not None and reason.startswith(PREFIX)
+
+
+#: The parameters of the envelope: the limits beyond which a run stops.
+PARAMETERS = table('envelope', (
+    ParamSpec(name='envelope_alpha_deg', default=20.0, section=PLANT,
+              description='Envelope: the run stops when |alpha| exceeds this (deg).',
+              positive=True),
+    ParamSpec(name='envelope_Q_deg_s', default=30.0, section=PLANT,
+              description='Envelope: the run stops when |Q| exceeds this (deg/s).',
+              positive=True),
+    ParamSpec(name='envelope_V_min', default=1000.0, section=PLANT,
+              description='Envelope: the run stops when V falls below this (m/s).',
+              low=0.0),
+    ParamSpec(name='envelope_V_max', default=8000.0, section=PLANT,
+              description='Envelope: the run stops when V exceeds this (m/s).',
+              positive=True),
+    ParamSpec(name='envelope_h_min', default=10000.0, section=PLANT,
+              description='Envelope: the run stops when h falls below this (m).',
+              low=0.0),
+    ParamSpec(name='envelope_h_max', default=60000.0, section=PLANT,
+              description='Envelope: the run stops when h exceeds this (m).',
+              positive=True),
+))
+#: Pairs of these parameters whose first must be below the second.
+ORDERED = (('envelope_V_min', 'envelope_V_max'), ('envelope_h_min', 'envelope_h_max'))

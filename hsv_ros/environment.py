@@ -22,8 +22,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hsv_ros.parameters import PLANT, ParamSpec, table
+
 if TYPE_CHECKING:
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
 
 #: Layout of a fault schedule: (size, onset period) of each fault.
 F_ELEVATOR_EFFECTIVENESS, F_ELEVATOR_EFFECTIVENESS_ONSET, F_ELEVATOR_STUCK, F_ELEVATOR_STUCK_ONSET, \
@@ -80,3 +82,33 @@ def from_events(lines: list[str]) -> dict[str, object]:
                 raise ValueError(f'not a fault event: {line!r}')
             out[name] = text == 'true' if name == 'fault_elevator_stuck' else float(text)
     return out
+
+
+#: The parameters of the faults: the actuator faults and their onsets.
+PARAMETERS = table('faults', (
+    ParamSpec(name='fault_elevator_effectiveness', default=1.0, section=PLANT,
+              description='Fault: the elevator deflection the vehicle feels is this times the actuator output (1: '
+                          'healthy).',
+              low=0.0, high=2.0, read_only=False),
+    ParamSpec(name='fault_elevator_effectiveness_onset', default=0.0, section=PLANT,
+              description='Fault: when the elevator effectiveness applies (s).',
+              low=0.0, read_only=False),
+    ParamSpec(name='fault_elevator_stuck', default=False, section=PLANT,
+              description='Fault: the elevator stays at its deflection of the onset.',
+              read_only=False),
+    ParamSpec(name='fault_elevator_stuck_onset', default=0.0, section=PLANT,
+              description='Fault: when the elevator sticks (s).',
+              low=0.0, read_only=False),
+    ParamSpec(name='fault_elevator_bias_deg', default=0.0, section=PLANT,
+              description='Fault: a deflection added to the elevator output (deg).',
+              low=-20.0, high=20.0, read_only=False),
+    ParamSpec(name='fault_elevator_bias_onset', default=0.0, section=PLANT,
+              description='Fault: when the elevator bias applies (s).',
+              low=0.0, read_only=False),
+    ParamSpec(name='fault_thrust_effectiveness', default=1.0, section=PLANT,
+              description='Fault: the thrust coefficient C_T times this (1: healthy).',
+              low=0.0, high=2.0, read_only=False),
+    ParamSpec(name='fault_thrust_onset', default=0.0, section=PLANT,
+              description='Fault: when the thrust effectiveness applies (s).',
+              low=0.0, read_only=False),
+))

@@ -41,6 +41,7 @@ import numpy as np
 
 from hsv_ros.filters import advance, second_order_model, zoh
 from hsv_ros.jit import jit
+from hsv_ros.parameters import REFERENCE, ParamSpec, table
 
 #: Offsets inside a prefilter's parameters.
 AD, BD, GOVERNED_AD, GOVERNED_BD = 0, 4, 6, 10
@@ -75,3 +76,14 @@ def prefilter_advance(x: np.ndarray, p: np.ndarray, u: float, y: float, governed
         x[1] = (g[2] * x0 + g[3] * x1) + (b[2] * u + b[3] * y)
     else:
         advance(x, p[AD:BD], p[BD:GOVERNED_AD], u)
+
+
+#: The parameters of the governor: the reference governor.
+PARAMETERS = table('governor', (
+    ParamSpec(name='reference_governor', default=True, section=REFERENCE,
+              description='While beta (delta_e) sits at a limit and the vehicle lags, the velocity (altitude) '
+                          'prefilter waits for it.'),
+    ParamSpec(name='governor_gain', default=1.0, section=REFERENCE,
+              description='Feedback of the governed (closed-loop) reference model (1/s).',
+              positive=True),
+))

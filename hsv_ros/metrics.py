@@ -41,9 +41,9 @@ from typing import Any
 import numpy as np
 
 from hsv_ros.actuators import AT_LIMIT
+from hsv_ros.configuration import Config
 from hsv_ros.control.truth import SIZES, true_parameters
 from hsv_ros.jit import jit
-from hsv_ros.parameters import Config
 from hsv_ros.run_record import RunRecord, TopicTrace
 from hsv_ros.signals import TOPIC_COMMAND, TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE, TOPIC_STATE_TRUE
 from hsv_ros.uncertainty import get_case

@@ -28,6 +28,7 @@ from hsv_ros.environment import (
     N_SCHEDULE,
 )
 from hsv_ros.jit import jit, local_array, ready
+from hsv_ros.parameters import PLANT, ParamSpec, table
 from hsv_ros.vehicle import Vehicle
 
 STATE_NAMES = ('V', 'gamma', 'h', 'theta', 'Q', 'delta_e', 'beta', 'beta_dot')
@@ -215,3 +216,26 @@ class Plant:
         """The published state at the current time (:func:`output`)."""
         output(self.x, self.p, self._y)
         return PlantState(self.t, *(float(v) for v in self._y))
+
+
+#: The parameters of the plant: the plant's integration and its initial state.
+PARAMETERS = table('plant', (
+    ParamSpec(name='plant_substeps', default=2, section=PLANT,
+              description='RK4 steps per control period.',
+              low=1, high=1000),
+    ParamSpec(name='V0', default=4590.3, section=PLANT,
+              description='Initial velocity (m/s).',
+              positive=True),
+    ParamSpec(name='h0', default=33528.0, section=PLANT,
+              description='Initial altitude (m).',
+              low=0.0),
+    ParamSpec(name='gamma0', default=0.0, section=PLANT,
+              description='Initial flight-path angle (rad).',
+              low=-0.5, high=0.5),
+    ParamSpec(name='theta0', default=0.0, section=PLANT,
+              description='Initial pitch angle (rad).',
+              low=-0.5, high=0.5),
+    ParamSpec(name='Q0', default=0.0, section=PLANT,
+              description='Initial pitch rate (rad/s).',
+              low=-0.5, high=0.5),
+))

@@ -26,7 +26,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hsv_ros.parameters import Config
+from hsv_ros.configuration import Config
 from hsv_ros.run_record import RunRecord, TopicTrace
 from hsv_ros.signals import STATE, TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE, TOPIC_STATE_TRUE
 

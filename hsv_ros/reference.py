@@ -53,7 +53,7 @@ from hsv_ros import governor
 from hsv_ros.actuators import ActuatorLimits, saturation_elevator, saturation_engine
 from hsv_ros.filters import advance, binomial_third_order, second_order
 from hsv_ros.jit import jit, ready
-from hsv_ros.parameters import require_positive
+from hsv_ros.parameters import REFERENCE, ParamSpec, require_positive, table
 from hsv_ros.plant import Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_V, PlantState
 
 #: State vector: the velocity and altitude prefilters ``[y_c, x_2]``, the engagement transient
@@ -227,3 +227,43 @@ class ReferenceGenerator:
         """Reference at ``state.t``, then advance the prefilters and the integral."""
         step(self.x, self.p, state.array(), self._out)
         return Reference(state.t, *(float(v) for v in self._out))
+
+
+#: The parameters of the reference: the prefilter, (3) and the bumpless start.
+PARAMETERS = table('reference', (
+    ParamSpec(name='k_h', default=0.00011437, section=REFERENCE,
+              description='Altitude gain k_h of (3) (1/m).',
+              positive=True),
+    ParamSpec(name='k_i', default=2.6687e-05, section=REFERENCE,
+              description='Integral gain k_i of (3) (1/(m s)).',
+              positive=True),
+    ParamSpec(name='V_wn', default=0.1, section=REFERENCE,
+              description='Velocity prefilter natural frequency (rad/s).',
+              positive=True),
+    ParamSpec(name='V_zeta', default=0.9, section=REFERENCE,
+              description='Velocity prefilter damping ratio.',
+              positive=True),
+    ParamSpec(name='h_wn', default=0.05, section=REFERENCE,
+              description='Altitude prefilter natural frequency (rad/s).',
+              positive=True),
+    ParamSpec(name='h_zeta', default=0.9, section=REFERENCE,
+              description='Altitude prefilter damping ratio.',
+              positive=True),
+    ParamSpec(name='bumpless_start', default=True, section=REFERENCE,
+              description="Start the reference from the vehicle's state: h_c' = V0 sin(gamma0), gamma_c(0) = gamma0"
+                          ' (docs/design.md).'),
+    ParamSpec(name='bumpless_wn', default=0.07, section=REFERENCE,
+              description="Bumpless start: frequency of the engagement transient that carries h_c'(0) = V0 "
+                          'sin(gamma0) away, critically damped (rad/s).',
+              positive=True),
+    ParamSpec(name='bumpless_order', default=2, section=REFERENCE,
+              description="Bumpless start: order of the engagement transient, 2 (e'' = -2 w e' - w^2 e) or 3 ((s + "
+                          "w)^3, e''(0) = 0: no pull-up asked at engagement) (docs/design.md).",
+              low=2, high=3),
+    ParamSpec(name='V_step', default=100.0, section=REFERENCE,
+              description='Velocity step command relative to the initial velocity (m/s).',
+              low=-1000.0, high=1000.0),
+    ParamSpec(name='h_step', default=1000.0, section=REFERENCE,
+              description='Altitude step command relative to the initial altitude (m).',
+              low=-10000.0, high=10000.0),
+))

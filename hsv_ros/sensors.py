@@ -38,10 +38,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hsv_ros.jit import jit
+from hsv_ros.parameters import PLANT, ParamSpec, table
 from hsv_ros.plant import Y_ALPHA, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 
 if TYPE_CHECKING:
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
 
 #: The measured signals (their names in /hsv/state) and their index in ``y``.
 MEASURED = ('V', 'h', 'gamma', 'theta', 'Q')
@@ -218,3 +219,95 @@ class Sensor:
             return y.copy()
         measure(self.p, self.x.copy(), 0, y, self.rnd, self._y)
         return self._y.copy()
+
+
+#: The parameters of the sensors: what the nodes see of the truth.
+PARAMETERS = table('sensors', (
+    ParamSpec(name='sensor_profile', default='ideal', section=PLANT,
+              description='Sensor profile: ideal (the truth), ins_grade or air_data_poor (magnitudes in '
+                          'docs/realism.md); a non-zero sensor_* parameter replaces its entry.',
+              choices=('ideal', 'ins_grade', 'air_data_poor')),
+    ParamSpec(name='sensor_noise_scale', default=1.0, section=PLANT,
+              description='Sensor: every white-noise and drift sigma times this.',
+              low=0.0),
+    ParamSpec(name='sensor_delay_periods', default=0, section=PLANT,
+              description='Sensor: the state delivered at t_k is that of t_(k-D) (whole control periods; 0: the '
+                          "profile's).",
+              low=0, high=1000000),
+    ParamSpec(name='sensor_dropout', default=0.0, section=PLANT,
+              description='Sensor: probability that a sample is lost (the previous one is delivered again).',
+              low=0.0, high=1.0),
+    ParamSpec(name='sensor_seed', default=0, section=PLANT,
+              description='Sensor: seed of the noise, drift and dropout draws.',
+              low=0, high=9223372036854775807),
+    ParamSpec(name='sensor_noise_V', default=0.0, section=PLANT,
+              description="Sensor: white-noise sigma of V (m/s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_noise_h', default=0.0, section=PLANT,
+              description="Sensor: white-noise sigma of h (m); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_noise_gamma', default=0.0, section=PLANT,
+              description="Sensor: white-noise sigma of gamma (rad); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_noise_theta', default=0.0, section=PLANT,
+              description="Sensor: white-noise sigma of theta (rad); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_noise_Q', default=0.0, section=PLANT,
+              description="Sensor: white-noise sigma of Q (rad/s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_bias_V', default=0.0, section=PLANT,
+              description="Sensor: constant bias of V (m/s); 0: the profile's."),
+    ParamSpec(name='sensor_bias_h', default=0.0, section=PLANT,
+              description="Sensor: constant bias of h (m); 0: the profile's."),
+    ParamSpec(name='sensor_bias_gamma', default=0.0, section=PLANT,
+              description="Sensor: constant bias of gamma (rad); 0: the profile's."),
+    ParamSpec(name='sensor_bias_theta', default=0.0, section=PLANT,
+              description="Sensor: constant bias of theta (rad); 0: the profile's."),
+    ParamSpec(name='sensor_bias_Q', default=0.0, section=PLANT,
+              description="Sensor: constant bias of Q (rad/s); 0: the profile's."),
+    ParamSpec(name='sensor_drift_V', default=0.0, section=PLANT,
+              description="Sensor: Gauss-Markov sigma of V (m/s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_h', default=0.0, section=PLANT,
+              description="Sensor: Gauss-Markov sigma of h (m); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_gamma', default=0.0, section=PLANT,
+              description="Sensor: Gauss-Markov sigma of gamma (rad); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_theta', default=0.0, section=PLANT,
+              description="Sensor: Gauss-Markov sigma of theta (rad); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_Q', default=0.0, section=PLANT,
+              description="Sensor: Gauss-Markov sigma of Q (rad/s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_tau_V', default=0.0, section=PLANT,
+              description="Sensor: drift correlation time of V (s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_tau_h', default=0.0, section=PLANT,
+              description="Sensor: drift correlation time of h (s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_tau_gamma', default=0.0, section=PLANT,
+              description="Sensor: drift correlation time of gamma (s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_tau_theta', default=0.0, section=PLANT,
+              description="Sensor: drift correlation time of theta (s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_drift_tau_Q', default=0.0, section=PLANT,
+              description="Sensor: drift correlation time of Q (s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_quant_V', default=0.0, section=PLANT,
+              description="Sensor: quantisation step of V (m/s); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_quant_h', default=0.0, section=PLANT,
+              description="Sensor: quantisation step of h (m); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_quant_gamma', default=0.0, section=PLANT,
+              description="Sensor: quantisation step of gamma (rad); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_quant_theta', default=0.0, section=PLANT,
+              description="Sensor: quantisation step of theta (rad); 0: the profile's.",
+              low=0.0),
+    ParamSpec(name='sensor_quant_Q', default=0.0, section=PLANT,
+              description="Sensor: quantisation step of Q (rad/s); 0: the profile's.",
+              low=0.0),
+))

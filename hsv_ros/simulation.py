@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 
 from hsv_ros import components, envelope, plant, reference, sensors, signals
+from hsv_ros.configuration import Config
 from hsv_ros.control.base import CompiledController, Controller
 from hsv_ros.jit import CONTROL_STEP, interpreted, jit, ready
-from hsv_ros.parameters import Config
 from hsv_ros.plant import N_OUTPUT, PlantState
 from hsv_ros.reference import N_REFERENCE, Reference
 from hsv_ros.run_record import RunRecord, TopicTrace

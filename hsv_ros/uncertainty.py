@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hsv_ros.parameters import PLANT, ParamSpec, table
 from hsv_ros.vehicle import NOMINAL, Coefficients
 
 GROUPS: dict[str, tuple[str, ...]] = {
@@ -99,3 +100,12 @@ def get_case(name: str) -> UncertaintyCase:
     if check_case_name(name) in NAMED_CASES:
         return UncertaintyCase(name, dict(NAMED_CASES[name]))
     return random_case(int(name[len('random'):]))
+
+
+#: The parameters of the uncertainty: the aerodynamic uncertainty case the plant flies.
+PARAMETERS = table('uncertainty', (
+    ParamSpec(name='uncertainty_case', default='nominal', section=PLANT,
+              description='Aerodynamic uncertainty case: nominal, plus40, minus40, thrust_low_drag_high, '
+                          'moment_low_lift_high, thrust_low, lift_low_drag_high or random<seed>.',
+              check=check_case_name),
+))

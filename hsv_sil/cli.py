@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from hsv_ros import metrics, parameters
+from hsv_ros import configuration, metrics, parameters
 from hsv_ros.progress import Progress
 from hsv_ros.scenarios import SCENARIOS, get_scenario
 from hsv_ros.signals import TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE
@@ -40,15 +40,15 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
 def run_values(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
     """Parameter values shared by every case, and the cases to fly."""
     scenario = get_scenario(args.scenario)
-    values = parameters.load_file(args.params) if args.params else parameters.load_file(
-        parameters.default_params_file())
+    values = configuration.load_file(args.params) if args.params else configuration.load_file(
+        configuration.default_params_file())
     values.update(scenario.overrides)
-    values.update(parameters.validate(_parse_set(args.set), 'command line'))
+    values.update(configuration.validate(_parse_set(args.set), 'command line'))
     if args.duration is not None:
-        values.update(parameters.validate({'duration': args.duration}, '--duration'))
+        values.update(configuration.validate({'duration': args.duration}, '--duration'))
     cases = args.case or list(scenario.cases)
     for case in cases:
-        parameters.validate({'uncertainty_case': case}, '--case')
+        configuration.validate({'uncertainty_case': case}, '--case')
     return values, cases
 
 
@@ -63,7 +63,7 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
         return record
     from hsv_sil import suite
     from hsv_sil.live import bridge_seen
-    extra = [bridge_seen(parameters.Config.of(values).peer_wait_timeout)] if live else []
+    extra = [bridge_seen(configuration.Config.of(values).peer_wait_timeout)] if live else []
     record = suite.run(engine, values, record_path=record_path, progress=progress, scenario=scenario,
                        domain_id=domain_id, allow_runtime_changes=allow_runtime_changes, extra_nodes=extra)
     if record.meta.get('aborted'):
@@ -117,7 +117,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
 
 def _sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
-    duration = parameters.Config.of(values).duration  # a --params file need not set it
+    duration = configuration.Config.of(values).duration  # a --params file need not set it
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.engine, args.scenario, {**values, 'uncertainty_case': case},

@@ -17,9 +17,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import signals
+from hsv_ros.configuration import Config
 from hsv_ros.control.registry import controller_class
 from hsv_ros.envelope import is_departure
-from hsv_ros.parameters import Config
 from hsv_ros.ros import topics
 from hsv_ros.ros.auth import Authenticator
 from hsv_ros.ros.inputs import NEW, SAME, Input

@@ -16,7 +16,8 @@ from hsv_controller_node.node import ControllerNode
 from hsv_plant_node.node import PEERS, PlantNode
 from hsv_recorder_node.node import RecorderNode
 from hsv_reference_node.node import ReferenceNode
-from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, PLANT, RECORDER, REFERENCE, Config
+from hsv_ros.configuration import Config
+from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import auth
 from hsv_ros.ros.parameter_changes import summary
 from hsv_ros.ros.spin import private_context, spin_until

@@ -30,8 +30,9 @@ from dataclasses import dataclass
 
 import yaml
 
-from hsv_ros import parameters
-from hsv_ros.parameters import CONTROLLER, NODES, PLANT, RECORDER, REFERENCE, SPEC_BY_NAME, ConfigError
+from hsv_ros import configuration, parameters
+from hsv_ros.configuration import known_specs
+from hsv_ros.parameters import CONTROLLER, NODES, PLANT, RECORDER, REFERENCE, ConfigError
 
 NOT_GIVEN = ''  #: the declared default of every argument that may be left out
 #: Parameters of the table a launch argument may set (only when given).
@@ -55,7 +56,7 @@ class Argument:
 
 
 def _parameter_argument(name: str) -> Argument:
-    spec = SPEC_BY_NAME[name]
+    spec = known_specs()[name]
     return Argument(name, f'{spec.description} Default: the parameter file\'s value '
                     f'(else {parameters.value_text(spec.default)}).')
 
@@ -113,7 +114,7 @@ def _value(name: str, text: str) -> str:
     except yaml.YAMLError:
         value = text
     try:
-        return parameters.value_text(SPEC_BY_NAME[name].validate(value))
+        return parameters.value_text(known_specs()[name].validate(value))
     except ValueError as exc:
         raise ConfigError(f'launch argument {name}:={text}: {exc}') from None
 
@@ -144,11 +145,11 @@ def plan(given: Mapping[str, str]) -> LaunchPlan:
     for name, argument in ARGUMENTS.items():
         if args[name] == NOT_GIVEN:
             args[name] = argument.default
-    params_file = args['params_file'] or str(parameters.default_params_file())
+    params_file = args['params_file'] or str(configuration.default_params_file())
     rules: dict[str, list[str]] = {node: [] for node in (*NODES, RECORDER)}
     for name in PARAMETERS:
         if args[name] != NOT_GIVEN:
-            section = SPEC_BY_NAME[name].section
+            section = known_specs()[name].section
             for node in NODES if section == parameters.COMMON else (section,):
                 rules[node] += ['-p', f'{node}:{name}:={_value(name, args[name])}']
     if args['uncertainty_case'] != NOT_GIVEN:  # the run's case, which only controller oracle reads (oracle_case)

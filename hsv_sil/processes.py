@@ -21,9 +21,10 @@ import yaml
 from rclpy.node import Node
 
 import hsv_ros
-from hsv_ros import parameters
+from hsv_ros import configuration, parameters
+from hsv_ros.configuration import Config
 from hsv_ros.outcome import Outcome
-from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config
+from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import auth
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.ros.spin import private_context, spin_until
@@ -111,7 +112,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
         domain_id = context.get_domain_id()
         key_file = stack.enter_context(auth.run_key(domain_id)) if authenticate else None
         params_file = Path(tmp) / 'params.yaml'
-        params = parameters.ros_parameter_file(p, told=True)
+        params = configuration.ros_parameter_file(p, told=True)
         params[parameters.COMMON]['ros__parameters'][parameters.ALLOW_RUNTIME_CHANGES.name] = allow_runtime_changes
         params_file.write_text(yaml.safe_dump(params, sort_keys=False))
         logs: dict[str, Path] = {}

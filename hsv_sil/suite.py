@@ -21,7 +21,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hsv_recorder_node.node import NODE_NAME, RecorderNode
-from hsv_ros.parameters import NODES, Config
+from hsv_ros.configuration import Config
+from hsv_ros.parameters import NODES
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import Progress

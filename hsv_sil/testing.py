@@ -34,7 +34,7 @@ import pytest
 if TYPE_CHECKING:
     from rclpy.node import Node
 
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
     from hsv_ros.run_record import RunRecord
 
 #: What a node factory gets: ``factory(context=ctx)`` (a Node subclass whose ``__init__`` takes
@@ -96,7 +96,7 @@ def fly_suite(values: Mapping[str, Any] | None = None, *, nodes: Iterable[NodeFa
     :raises ConfigError: a bad parameter value.
     """
     from hsv_ros import metrics
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
     from hsv_sil.inproc import run_inproc
 
     config = Config.of(_controller_values(values or {}, controller, duration))
@@ -116,7 +116,7 @@ def fly_direct(values: Mapping[str, Any] | Config | None = None, *, controller: 
                duration: float | None = None) -> SilResult:
     """The same run through the direct engine (:func:`hsv_ros.simulation.simulate`, no ROS)."""
     from hsv_ros import metrics
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
     from hsv_ros.simulation import simulate
 
     given = values.values() if isinstance(values, Config) else (values or {})

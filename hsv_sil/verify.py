@@ -31,7 +31,9 @@ from sensor_msgs.msg import JointState
 
 from hsv_controller_node.node import ControllerNode
 from hsv_ros import signals
-from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, PLANT, REFERENCE, specs_for, validate
+from hsv_ros.configuration import specs_for, validate
+from hsv_ros.control import registry
+from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, PLANT, REFERENCE
 from hsv_ros.ros import auth, parameter_changes, topics
 from hsv_ros.ros.bag import BagReader
 from hsv_ros.ros.messages import JointStateCodec, clock, stamp_ns
@@ -138,10 +140,11 @@ def verify_controller(path: str | Path, overrides: dict[str, Any] | None = None,
                     raise ReplayError(f'{reader.path}: {msg.topic} message at log time {msg.log_time_ns} ns: '
                                       f'{exc}') from None
             by_stamp[msg.topic].setdefault(stamp_ns(decoded.header.stamp), msg.data)
-    controller_values = {s.name: values[s.name] for s in specs_for(CONTROLLER) if s.name in values}
+    flown = values.get('controller', registry.DEFAULT)
+    controller_values = {s.name: values[s.name] for s in specs_for(CONTROLLER, flown) if s.name in values}
     if 'oracle_case' in controller_values and not controller_values['oracle_case']:
         controller_values['oracle_case'] = values.get('uncertainty_case', 'nominal')  # as the runner told the node
-    controller_values.update(validate(overrides or {}, 'verification overrides'))
+    controller_values.update(validate(overrides or {}, 'verification overrides', flown))
     states, refs, cmds = (by_stamp[t] for t in (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name))
     stamps = sorted(set(states) & set(refs) & set(cmds))
     changes.sort(key=lambda c: c.stamp_ns)  # stable: changes of one stamp keep their order

@@ -7,7 +7,7 @@ its upper limit for more than 1 s is thrust-limited: its peak V bound is 15 m/s.
 """
 import pytest
 
-from hsv_ros import metrics, parameters
+from hsv_ros import configuration, metrics
 from hsv_ros.batch import simulate_batch
 from hsv_ros.scenarios import SCENARIOS
 from hsv_ros.simulation import simulate
@@ -17,7 +17,7 @@ CASES = SCENARIOS['paper'].cases + SCENARIOS['random'].cases
 
 @pytest.fixture(scope='module')
 def results():
-    base = {**parameters.load_file(parameters.default_params_file()), 'duration': 200.0}
+    base = {**configuration.load_file(configuration.default_params_file()), 'duration': 200.0}
     runs = simulate_batch([{**base, 'uncertainty_case': case} for case in CASES])
     return {case: run.metrics for case, run in zip(CASES, runs)}
 

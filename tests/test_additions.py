@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from hsv_ros import components, governor, metrics, reference, signals
+from hsv_ros.configuration import Config
 from hsv_ros.control import IIController
 from hsv_ros.control.controller import scheduled_gains
 from hsv_ros.control.ii_module import module_size, module_step
 from hsv_ros.filters import advance, first_order_lag, second_order
-from hsv_ros.parameters import Config
 from hsv_ros.plant import PlantState
 from hsv_ros.simulation import simulate
 

@@ -9,7 +9,7 @@ import pytest
 import scipy.signal
 
 from hsv_ros import atmosphere, components, environment, plant, signals
-from hsv_ros.parameters import Config
+from hsv_ros.configuration import Config
 from hsv_ros.simulation import simulate
 from hsv_ros.vehicle import VehicleConstants
 

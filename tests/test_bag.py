@@ -25,7 +25,8 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.stores.ros2_jazzy import rosgraph_msgs__msg__Clock, sensor_msgs__msg__JointState
 
 from hsv_ros import signals
-from hsv_ros.parameters import NODES, SPEC_BY_NAME
+from hsv_ros.configuration import Config, known_specs
+from hsv_ros.parameters import NODES
 from hsv_ros.ros import topics
 from hsv_ros.ros.bag import (
     BagError,
@@ -115,7 +116,7 @@ def test_read_run_gives_back_what_was_written(run: RunRecord, run_file: Path) ->
         assert np.array_equal(back[topic].values, trace.values)
     assert back.meta['engine'] == 'direct'
     assert back.meta['hsv_run']['scenario'] == 'test'
-    assert back.meta['parameters'] == {k: v for k, v in run.meta['parameters'].items() if k in SPEC_BY_NAME}
+    assert back.meta['parameters'] == {k: v for k, v in run.meta['parameters'].items() if k in known_specs()}
 
 
 def test_messages_interleave_per_step(run_file: Path) -> None:
@@ -417,9 +418,9 @@ def test_run_metadata_round_trip() -> None:
     assert meta['hsv_parameters']['hsv_plant_node.lockstep'] == 'false'
     assert {key.split('.')[0] for key in meta['hsv_parameters']} == set(NODES)
     typed = parameters_from_metadata(meta)
-    assert set(typed) == set(SPEC_BY_NAME)
+    assert set(typed) == set(Config().values())
     assert {k: typed[k] for k in values} == values
-    assert all(type(typed[k]) is type(SPEC_BY_NAME[k].default) for k in typed)
+    assert all(type(typed[k]) is type(known_specs()[k].default) for k in typed)
 
 
 def test_recover_of_a_complete_file_keeps_its_metadata(run_file: Path, tmp_path: Path) -> None:

@@ -124,8 +124,8 @@ def test_a_run_gets_the_same_bits_wherever_it_sits_in_a_batch(threads):
 def test_the_oracle_distance_is_that_of_the_direct_engines_twin():
     """``oracle=True``: one twin per group of runs that share it, and the metrics of the direct engine's
     record measured against the direct engine's flight of the twin."""
+    from hsv_ros.configuration import Config
     from hsv_ros.control.oracle import twin
-    from hsv_ros.parameters import Config
 
     runs = [{**SHORT, 'uncertainty_case': c, 'controller': k}
             for c in ('nominal', 'minus40') for k in ('ii', 'ce', 'oracle')]

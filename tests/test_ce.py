@@ -10,6 +10,7 @@ from scipy.linalg import expm
 
 from hsv_ros import components, signals
 from hsv_ros.actuators import ActuatorLimits
+from hsv_ros.configuration import Config
 from hsv_ros.control import backstepping
 from hsv_ros.control.backstepping import N_ESTIMATES, SIGN_KNOWN, estimate_box, gradient, remove_windup, true_estimates
 from hsv_ros.control.ce import CEController
@@ -17,7 +18,7 @@ from hsv_ros.control.controller import IIController
 from hsv_ros.control.oracle import twin
 from hsv_ros.control.projection import project_step
 from hsv_ros.control.truth import true_parameters
-from hsv_ros.parameters import CONTROLLER, Config, ConfigError
+from hsv_ros.parameters import CONTROLLER, ConfigError
 from hsv_ros.scenarios import PAPER_CASES
 from hsv_ros.simulation import simulate
 from hsv_ros.uncertainty import get_case

@@ -14,9 +14,10 @@ from typing import ClassVar
 import pytest
 
 from hsv_ros import components, signals
+from hsv_ros.configuration import Config
 from hsv_ros.control import ActuatorCommand, IIController
 from hsv_ros.control.registry import register
-from hsv_ros.parameters import Config, ConfigError
+from hsv_ros.parameters import ConfigError, ParamSpec
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 from hsv_ros.simulation import simulate
@@ -38,7 +39,11 @@ class PitchHold:
     """Holds the pitch angle at zero with a PD elevator law and a fixed throttle; counts its steps."""
 
     INTERNALS: ClassVar[tuple[str, ...]] = ('theta_err', 'steps')
-    RUNTIME_GAINS: ClassVar[tuple[str, ...]] = ('k_theta',)
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = (
+        ParamSpec(name='toy_k_theta', default=0.25, description='Toy pitch hold: elevator rad per rad of pitch.',
+                  positive=True, read_only=False),
+    )
+    RUNTIME_GAINS: ClassVar[tuple[str, ...]] = ('toy_k_theta',)
     BETA = 0.2
 
     def __init__(self, k_theta: float) -> None:
@@ -47,7 +52,7 @@ class PitchHold:
 
     @classmethod
     def from_config(cls, config: Config) -> PitchHold:
-        return cls(config.k_theta)
+        return cls(config.toy_k_theta)
 
     def step(self, s: PlantState, ref: Reference) -> HoldOutput:
         self.steps += 1
@@ -57,7 +62,7 @@ class PitchHold:
     def set_gains(self, **gains: float) -> None:
         if set(gains) - set(self.RUNTIME_GAINS):
             raise ValueError(f'not a runtime gain: {sorted(gains)}')
-        self.k_theta = gains.get('k_theta', self.k_theta)
+        self.k_theta = gains.get('toy_k_theta', self.k_theta)
 
     def reset(self) -> None:
         self.steps = 0
@@ -84,10 +89,9 @@ def test_the_direct_engine_flies_it_with_its_own_internals() -> None:
 
 
 def test_reset_brings_a_controller_back_to_its_start() -> None:
-    config = Config()
     s = PlantState(0.0, 4590.3, 33528.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0.2, 0.0)
     r = Reference(0.0, 4600.0, 0.5, 33600.0, 1.0, 1e-4, 0.0)
-    for cls in (IIController, PitchHold):
+    for cls, config in ((IIController, Config()), (PitchHold, Config.of(VALUES))):
         fresh, used = cls.from_config(config), cls.from_config(config)
         for _ in range(5):
             used.step(s, r)
@@ -124,4 +128,4 @@ def test_replay_verifies_it_against_its_recording(tmp_path: Path) -> None:
     write_run(simulate(VALUES), path, run_metadata(VALUES, 'direct', 'test'))
     result = verify_controller(path)
     assert result.ok and result.steps == 200
-    assert not verify_controller(path, {'k_theta': 0.3}).ok
+    assert not verify_controller(path, {'toy_k_theta': 0.3}).ok

@@ -7,7 +7,7 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import signals
-from hsv_ros.parameters import Config
+from hsv_ros.configuration import Config
 
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
 

@@ -38,6 +38,8 @@ from typing import Any
 import pytest
 import yaml
 
+from hsv_ros import configuration
+
 REPO = Path(__file__).resolve().parents[1]
 PAGES = (REPO / 'README.md', *sorted((REPO / 'docs').glob('*.md')))
 
@@ -280,10 +282,10 @@ def _script(path: Path) -> Any:
 
 def _declared(node: str) -> set[str]:
     """The parameters a node declares."""
-    from hsv_ros import parameters
+    from hsv_ros import configuration, parameters
     extra = {'use_sim_time', 'auth_key_file', parameters.ALLOW_RUNTIME_CHANGES.name}
     if node in (parameters.PLANT, parameters.REFERENCE, parameters.CONTROLLER):
-        return {s.name for s in parameters.specs_for(node)} | extra
+        return {s.name for s in configuration.specs_for(node)} | extra
     package = 'hsv_recorder_node' if node == parameters.RECORDER else 'hsv_foxglove_bridge'
     source = (REPO / package / 'node.py').read_text()
     found = re.search(r'^PARAMETERS = (\(.*?\))', source, re.M)
@@ -292,9 +294,8 @@ def _declared(node: str) -> set[str]:
 
 
 def _check_value(name: str, value: Any, where: str) -> None:
-    from hsv_ros import parameters
-    if name in parameters.SPEC_BY_NAME:
-        parameters.validate({name: value}, where)
+    if configuration.spec_named(name) is not None:
+        configuration.validate({name: value}, where)
 
 
 def check_hsv(words: list[str], resolve: bool, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -330,7 +331,7 @@ def check_node(node: str, words: list[str], monkeypatch: pytest.MonkeyPatch) -> 
     declared = _declared(node)
     for file in ros.params_files:
         assert (REPO / file).is_file(), f'{node}: no parameter file {file}'
-        parameters.load_file(REPO / file)
+        configuration.load_file(REPO / file)
     for rule in ros.rules:
         assert rule.node in ('', node), f'{node}: -p {rule.node}:{rule.name} names another node'
         assert rule.name in declared, f'{node} declares no parameter {rule.name}'
@@ -338,7 +339,7 @@ def check_node(node: str, words: list[str], monkeypatch: pytest.MonkeyPatch) -> 
 
 
 def check_ros2(words: list[str], monkeypatch: pytest.MonkeyPatch) -> None:
-    from hsv_ros import parameters, signals
+    from hsv_ros import signals
     verb = words[0]
     if verb == 'run':
         assert words[1] == 'hsv_ros', words
@@ -357,7 +358,7 @@ def check_ros2(words: list[str], monkeypatch: pytest.MonkeyPatch) -> None:
         node, name = words[2].lstrip('/'), words[3]
         assert name in _declared(node), f'{node} declares no parameter {name}'
         if words[1] == 'set':
-            spec = parameters.SPEC_BY_NAME[name]
+            spec = configuration.known_specs()[name]
             assert not spec.read_only, f'{name} cannot change while {node} runs'
             spec.validate(yaml.safe_load(words[4]))
     elif verb == 'topic':

@@ -12,7 +12,7 @@ import pytest
 from intruder import NAME, Intruder, factory
 from test_sil_runs import assert_bitwise_equal
 
-from hsv_ros import signals
+from hsv_ros import configuration, signals
 from hsv_ros.simulation import simulate
 
 pytestmark = pytest.mark.ros  # every fault drives real nodes (or rclpy to read a file)
@@ -342,7 +342,7 @@ def test_a_recorder_that_cannot_match_the_controller_yet_holds_the_run(ros_conte
     from test_recording_complete import recorded_stamps
 
     from hsv_recorder_node.node import NODE_NAME
-    from hsv_ros import parameters
+    from hsv_ros import configuration
     from hsv_ros.ros import topics
     from hsv_ros.ros.bag import BagReader
     from hsv_ros.ros.run_bag import run_metadata
@@ -351,7 +351,7 @@ def test_a_recorder_that_cannot_match_the_controller_yet_holds_the_run(ros_conte
     steps = 30
     values = {'duration': steps / 100.0, 'peer_wait_timeout': 60.0}
     params, meta = tmp_path / 'params.yaml', tmp_path / 'metadata.yaml'
-    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(values))))
+    params.write_text(yaml.safe_dump(configuration.ros_parameter_file(configuration.Config.of(values))))
     meta.write_text(yaml.safe_dump(run_metadata(values, 'nodes', 'test')))  # so that it records at once
     args = ('--ros-args', '--params-file', str(params))
     log = {name: tmp_path / f'{name}.log' for name in ('ref', 'ctrl', 'plant', 'rec')}
@@ -532,12 +532,11 @@ def test_a_killed_and_restarted_controller_ends_the_run(ros_context, ros_domain_
     from ros_fixtures import start_node, stop
     from sensor_msgs.msg import JointState
 
-    from hsv_ros import parameters
     from hsv_ros.ros import topics
     from hsv_ros.ros.messages import stamp_ns
 
     params = tmp_path / 'params.yaml'
-    params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(
+    params.write_text(yaml.safe_dump(configuration.ros_parameter_file(configuration.Config.of(
         {'duration': 60.0, 'timeout_policy': 'hold', 'command_timeout': 0.2, 'max_held_commands': 1000}))))
     args = ('--ros-args', '--params-file', str(params))
     log = {name: tmp_path / f'{name}.log' for name in ('ref', 'ctrl', 'ctrl2', 'plant')}

@@ -210,8 +210,8 @@ def test_every_layout_path_names_the_signal_of_its_label() -> None:
     """Plot paths address JointState entries by index: each index must be the signal its label names
     (topics.py's and the controller's orders); the script's names and limits are the suite's."""
     from hsv_ros import signals
+    from hsv_ros.configuration import Config
     from hsv_ros.control.registry import controller_class
-    from hsv_ros.parameters import Config
     from hsv_ros.ros.topics import TOPICS
 
     generator = _generator()

@@ -12,7 +12,8 @@ from typing import Any
 
 import pytest
 
-from hsv_ros.parameters import CONTROLLER, NODES, PLANT, RECORDER, REFERENCE, SPEC_BY_NAME, Config, ConfigError
+from hsv_ros.configuration import Config, known_specs
+from hsv_ros.parameters import CONTROLLER, NODES, PLANT, RECORDER, REFERENCE, ConfigError
 from hsv_sil.launch_plan import ARGUMENTS, PARAMETERS, plan
 
 #: A parameter file whose value of every launch-argument parameter differs from its default.
@@ -46,7 +47,7 @@ def free_file(tmp_path: Path) -> str:
 
 def test_the_file_differs_from_every_default() -> None:
     assert set(FREE_VALUES) == set(PARAMETERS)
-    assert all(SPEC_BY_NAME[name].default != value for name, value in FREE_VALUES.items())
+    assert all(known_specs()[name].default != value for name, value in FREE_VALUES.items())
 
 
 def rules(launch: Any) -> list[str]:

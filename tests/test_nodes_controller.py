@@ -7,8 +7,9 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
+from hsv_ros.configuration import Config
 from hsv_ros.control import IIController
-from hsv_ros.parameters import CONTROLLER, Config
+from hsv_ros.parameters import CONTROLLER
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 

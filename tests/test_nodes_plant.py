@@ -8,7 +8,8 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import PLANT, Config, ConfigError
+from hsv_ros.configuration import Config
+from hsv_ros.parameters import PLANT, ConfigError
 
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
 

@@ -7,7 +7,7 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import components, signals
-from hsv_ros.parameters import Config
+from hsv_ros.configuration import Config
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import topics
 

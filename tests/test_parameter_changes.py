@@ -11,7 +11,8 @@ import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import signals
-from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE, Config
+from hsv_ros.configuration import Config
+from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
 from hsv_ros.simulation import simulate
 
 pytestmark = pytest.mark.ros  # needs rclpy and DDS

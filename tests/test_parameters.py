@@ -5,22 +5,79 @@ import sys
 
 import pytest
 
-from hsv_ros import components, parameters
+from hsv_ros import components, configuration, parameters
 from hsv_ros.control import ControllerParams, IIController
 from hsv_ros.reference import ReferenceParams
 
 
-def test_shipped_file_loads_and_matches_the_table():
-    values = parameters.load_file(parameters.default_params_file())
-    assert set(values) == {s.name for s in parameters.SPECS}
-    assert values == {**parameters.Config().values(), **values}
-    assert values == parameters.Config().values(), 'config/hsv_params.yaml and hsv_ros/parameters.py disagree'
+def test_shipped_file_loads_and_matches_the_tables():
+    """config/hsv_params.yaml holds every component's and every built-in controller's parameter at its default."""
+    values = configuration.load_file(configuration.default_params_file())
+    assert values == {s.name: s.default for s in configuration.shipped_specs()}, \
+        'config/hsv_params.yaml and the components\' tables disagree'
+    assert configuration.Config.of(values) == configuration.Config()
+    assert list(configuration.Config().values()) == [s.name for s in configuration.controller_table('ii')]
+
+
+def test_each_component_declares_its_own_parameters():
+    """One owner per parameter, declared in the module of its equations; the section file layout follows."""
+    from hsv_ros import sensors
+    from hsv_ros.control import registry
+
+    owners = {s.name: s.owner for s in configuration.shipped_specs()}
+    assert owners['sensor_profile'] == 'sensors' and sensors.PARAMETERS[0].name == 'sensor_profile'
+    assert owners['k_V'] == 'backstepping gains' and owners['r_V'] == 'controller ii'
+    assert owners['Gamma_V'] == 'controller ce' and owners['oracle_case'] == 'controller oracle'
+    assert owners['controller'] == 'controller choice' and owners['uncertainty_case'] == 'uncertainty'
+    for name, cls in registry.BUILT_IN.items():
+        table = configuration.controller_table(name)
+        assert all(s.section == parameters.CONTROLLER for s in registry.parameters_of(cls)), name
+        assert len({s.name for s in table}) == len(table), name
+    assert all(spec.owner for spec in configuration.shipped_specs())
+
+
+def test_no_import_cycle_among_the_core_modules():
+    """The core's modules import one way (issue 34: the one parameter table tied 11 modules into a cycle).
+
+    Imports for type annotations only (``if TYPE_CHECKING:``) do not run and are left out; so are the
+    packages' ``__init__`` modules, which gather their submodules' names.
+    """
+    import grimp
+
+    graph = grimp.build_graph('hsv_ros', exclude_type_checking_imports=True)
+    core = {m for m in graph.modules if not m.startswith('hsv_ros.ros') and m not in ('hsv_ros', 'hsv_ros.control')}
+    edges = {m: graph.find_modules_directly_imported_by(m) & core - {m} for m in core}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles = []
+
+    def visit(m: str) -> None:  # Tarjan's strongly connected components
+        index[m] = low[m] = len(index)
+        stack.append(m)
+        for n in sorted(edges[m]):
+            if n not in index:
+                visit(n)
+                low[m] = min(low[m], low[n])
+            elif n in stack:
+                low[m] = min(low[m], index[n])
+        if low[m] == index[m]:
+            component = [stack.pop()]
+            while component[-1] != m:
+                component.append(stack.pop())
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for m in sorted(core):
+        if m not in index:
+            visit(m)
+    assert not cycles, f'import cycles among the core modules: {cycles}'
 
 
 def test_dataclass_defaults_equal_the_table():
-    d = parameters.Config().values()
-    assert IIController.from_config(parameters.Config()).params == ControllerParams()
-    assert components.reference_params(parameters.Config()) == ReferenceParams()
+    d = configuration.Config().values()
+    assert IIController.from_config(configuration.Config()).params == ControllerParams()
+    assert components.reference_params(configuration.Config()) == ReferenceParams()
     for f in dataclasses.fields(ControllerParams):
         assert getattr(ControllerParams(), f.name) == d[f.name]
 
@@ -42,32 +99,32 @@ def test_broken_files_are_refused_with_file_and_key(tmp_path, text, message):
     f = tmp_path / 'bad.yaml'
     f.write_text(text)
     with pytest.raises(parameters.ConfigError, match=message.replace('(', r'\(').replace(')', r'\)')) as exc:
-        parameters.load_file(f)
+        configuration.load_file(f)
     assert str(f) in str(exc.value)
 
 
 def test_missing_file(tmp_path):
     with pytest.raises(parameters.ConfigError, match='cannot read'):
-        parameters.load_file(tmp_path / 'nope.yaml')
+        configuration.load_file(tmp_path / 'nope.yaml')
 
 
 def test_yaml_exponent_without_sign_reads_as_a_number(tmp_path):
     f = tmp_path / 'p.yaml'
     f.write_text('hsv_controller_node:\n  ros__parameters:\n    r_gamma: 1.5e8\n')
-    assert parameters.load_file(f) == {'r_gamma': 1.5e8}
+    assert configuration.load_file(f) == {'r_gamma': 1.5e8}
 
 
 def test_other_nodes_sections_are_ignored(tmp_path):
     f = tmp_path / 'p.yaml'
     f.write_text('some_other_node:\n  ros__parameters:\n    anything: 1\n')
-    assert parameters.load_file(f) == {}
+    assert configuration.load_file(f) == {}
 
 
 def test_ros_parameter_file_round_trips(tmp_path):
     import yaml
     f = tmp_path / 'p.yaml'
-    f.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of({'k_V': 0.1}))))
-    assert parameters.load_file(f) == parameters.Config.of({'k_V': 0.1}).values()
+    f.write_text(yaml.safe_dump(configuration.ros_parameter_file(configuration.Config.of({'k_V': 0.1}))))
+    assert configuration.load_file(f) == configuration.Config.of({'k_V': 0.1}).values()
 
 
 def test_core_never_imports_rclpy():

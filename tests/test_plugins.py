@@ -16,8 +16,9 @@ import pytest
 from ros_fixtures import node_env
 
 from hsv_ros import jit
+from hsv_ros.configuration import Config
 from hsv_ros.control import registry
-from hsv_ros.parameters import Config, ConfigError
+from hsv_ros.parameters import ConfigError
 from hsv_ros.simulation import simulate
 
 MODULE = '''
@@ -58,6 +59,48 @@ class ForeignGain(Hold):
     RUNTIME_GAINS = ('not_a_parameter',)
 
 
+from hsv_ros.parameters import ParamSpec
+
+
+class OwnGain(Hold):
+    """A controller with a gain of its own: ``delta_e = -my_gain Q``."""
+    PARAMETERS = (ParamSpec(name='my_gain', default=0.5, description='Pitch-rate gain (s).', low=0.0, high=10.0,
+                            read_only=False),
+                  ParamSpec(name='my_mode', default='soft', description='A mode.', choices=('soft', 'hard')))
+    RUNTIME_GAINS = ('my_gain',)
+
+    def __init__(self, gain=0.5):
+        self.gain = gain
+
+    @classmethod
+    def from_config(cls, config):
+        return cls(config.my_gain)
+
+    def step(self, s, ref):
+        return Out(ActuatorCommand(s.t, -self.gain * s.Q, 0.2))
+
+
+class SameGainOtherwise(Hold):
+    PARAMETERS = (ParamSpec(name='my_gain', default=2.0, description='Another gain of the same name.'),)
+
+
+class TakesDuration(Hold):
+    PARAMETERS = (ParamSpec(name='duration', default=2.0, description='My own duration.'),)
+
+
+class RedeclaresKV(Hold):
+    PARAMETERS = (ParamSpec(name='k_V', default=1.0, description='My own k_V.'),)
+
+
+class ReadOnlyRuntimeGain(Hold):
+    PARAMETERS = (ParamSpec(name='fixed_gain', default=1.0, description='Read-only.'),)
+    RUNTIME_GAINS = ('fixed_gain',)
+
+
+class NotASpec(Hold):
+    PARAMETERS = ({'name': 'my_gain', 'default': 0.5},)
+
+
 def plain_step(x, p, y, ref, cmd, internals):
     cmd[0] = cmd[1] = 0.0
 
@@ -81,6 +124,12 @@ ENTRY_POINTS = {
     'fake_foreign_gain': 'hsv_fake_plugin:ForeignGain',
     'fake_uncompiled': 'hsv_fake_plugin:UncompiledStep',
     'fake_not_a_class': 'hsv_fake_plugin:MODULE_CONSTANT',
+    'fake_own_gain': 'hsv_fake_plugin:OwnGain',
+    'fake_same_gain_otherwise': 'hsv_fake_plugin:SameGainOtherwise',
+    'fake_takes_duration': 'hsv_fake_plugin:TakesDuration',
+    'fake_redeclares_k_V': 'hsv_fake_plugin:RedeclaresKV',
+    'fake_read_only_gain': 'hsv_fake_plugin:ReadOnlyRuntimeGain',
+    'fake_not_a_spec': 'hsv_fake_plugin:NotASpec',
 }
 
 
@@ -118,7 +167,11 @@ BROKEN = [
     ('fake_missing', "cannot be loaded: ModuleNotFoundError: No module named 'no_such_module_xyz'"),
     ('fake_raises', 'cannot be loaded: RuntimeError: the plugin broke'),
     ('fake_no_step', 'lacks step (the Controller interface'),
-    ('fake_foreign_gain', "RUNTIME_GAINS ['not_a_parameter'] are not parameters of hsv_controller_node"),
+    ('fake_foreign_gain', "RUNTIME_GAINS ['not_a_parameter'] are not among its PARAMETERS"),
+    ('fake_takes_duration', "parameter duration is already the run's (hsv_plant_node): choose another name"),
+    ('fake_redeclares_k_V', 'parameter k_V is declared otherwise by controller ii'),
+    ('fake_read_only_gain', "RUNTIME_GAINS ['fixed_gain'] are declared read_only in its PARAMETERS"),
+    ('fake_not_a_spec', "PARAMETERS: {'name': 'my_gain', 'default': 0.5} is not a hsv_ros.parameters.ParamSpec"),
     ('fake_not_a_class', 'is not a class but int'),
 ]
 if jit.COMPILED:
@@ -159,3 +212,58 @@ def test_the_largest_internals_a_controller_may_have_fit_a_suite_message() -> No
     names = tuple(f'{i:0{registry.MAX_NAME_LENGTH}d}' for i in range(registry.MAX_INTERNALS))
     assert registry.MAX_INTERNALS <= MAX_NAMES
     assert len(JointStateCodec(names).encode(10**18, [1.0] * len(names))) <= MAX_MESSAGE_BYTES
+
+
+def test_a_plugin_declares_gains_of_its_own(plugins: Path) -> None:
+    config = Config.of({'controller': 'fake_own_gain', 'my_gain': 2.0, 'duration': 0.5})
+    assert config.my_gain == 2.0 and config.my_mode == 'soft'
+    spec = next(s for s in config.specs if s.name == 'my_gain')
+    assert spec.section == 'hsv_controller_node' and not spec.read_only
+    record = simulate(config)
+    assert record.meta['parameters']['my_gain'] == 2.0
+    states, commands = record['/hsv/state'], record['/hsv/controller/internals']
+    assert list(commands['delta_e_hold']) == [-2.0 * q for q in states['Q']]
+    assert 'my_gain' not in Config().values()
+
+
+@pytest.mark.parametrize(('values', 'line'), [
+    ({'controller': 'fake_own_gain', 'my_gain': 11.0}, 'parameters: my_gain must be <= 10.0, got 11.0'),
+    ({'controller': 'fake_own_gain', 'my_mode': 'loud'}, "parameters: my_mode must be one of soft, hard, got 'loud'"),
+    ({'controller': 'fake_own_gain', 'k_V': 0.2},
+     'parameters: k_V belongs to controllers ii, ce, oracle; this run flies fake_own_gain'),
+    ({'my_gain': 2.0}, 'parameters: my_gain belongs to controller fake_own_gain; this run flies ii'),
+    ({'controller': 'ce', 'r_V': 1.0}, 'parameters: r_V belongs to controller ii; this run flies ce'),
+])
+def test_a_value_a_run_cannot_use_is_one_line(plugins: Path, values: dict, line: str) -> None:
+    with pytest.raises(ConfigError) as caught:
+        Config.of(values)
+    assert str(caught.value) == line
+
+
+def test_a_parameter_at_its_default_of_another_controller_passes(plugins: Path) -> None:
+    """The shipped file lists every built-in controller's parameters: a run of a plugin takes it as it is."""
+    from hsv_ros.configuration import default_params_file, load_file
+
+    values = {**load_file(default_params_file()), 'controller': 'fake_own_gain', 'my_gain': 1.5}
+    config = Config.of(values)
+    assert config.my_gain == 1.5 and 'r_V' not in config.values()
+
+
+def test_two_plugins_may_not_declare_one_name_two_ways(plugins: Path) -> None:
+    Config.of({'controller': 'fake_own_gain'})
+    with pytest.raises(ConfigError, match=r"^parameters: controller plugin 'fake_same_gain_otherwise' .*: parameter "
+                       r'my_gain is declared otherwise by controller fake_own_gain'):
+        Config.of({'controller': 'fake_same_gain_otherwise'})
+
+
+def test_a_plugins_gain_is_a_command_line_parameter(plugins: Path, tmp_path: Path) -> None:
+    exe = str(Path(sys.executable).with_name('hsv'))
+    env = {**node_env(0), 'PYTHONPATH': f'{plugins}:{node_env(0)["PYTHONPATH"]}'}
+    base = [exe, 'sil', '--engine', 'direct', '--duration', '0.5', '--no-plot', '-p', 'controller:=fake_own_gain']
+    done = subprocess.run([*base, '-p', 'my_gain:=3.0', '--out', str(tmp_path / 'run')], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    bad = subprocess.run([*base, '-p', 'my_gain:=30.0', '--no-record'], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
+        'hsv sil: command line: my_gain must be <= 10.0, got 30.0'], bad.stderr

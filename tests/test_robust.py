@@ -4,12 +4,12 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from hsv_ros.configuration import Config
 from hsv_ros.control import controller
 from hsv_ros.control.ii_module import module_size, module_step
 from hsv_ros.control.robust import dead_zone, robust_module_step
 from hsv_ros.control.truth import SIZES, parameter_box
 from hsv_ros.filters import first_order_lag
-from hsv_ros.parameters import Config
 from hsv_ros.simulation import simulate
 
 LAM, DT, K, R, C = 20.0, 0.01, 0.5, 3.0, 0.2

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from hsv_ros import sensors, signals
-from hsv_ros.parameters import Config, ConfigError
+from hsv_ros.configuration import Config
+from hsv_ros.parameters import ConfigError
 from hsv_ros.plant import Y_ALPHA, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 from hsv_ros.simulation import simulate
 

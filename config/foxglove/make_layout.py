@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from hsv_ros import signals
+from hsv_ros.configuration import Config
 from hsv_ros.control.registry import controller_class
-from hsv_ros.parameters import Config
 
 SCRIPT_OUTPUT = '/studio_script/hsv_errors'
 _C = Config()

@@ -70,7 +70,7 @@ The parameter vector begins with the I&I controller's layout
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -101,11 +101,13 @@ from hsv_ros.control.projection import project_step
 from hsv_ros.control.truth import SIZES, parameter_box, true_parameters
 from hsv_ros.filters import advance
 from hsv_ros.jit import jit, local_array
-from hsv_ros.parameters import Config
 from hsv_ros.plant import Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 from hsv_ros.reference import R_GAMMA_C, R_V_C
 from hsv_ros.uncertainty import MAX_DEVIATION
 from hsv_ros.vehicle import CBAR, IYY, MASS, NOMINAL, Coefficients, S, VehicleConstants, dynamic_pressure
+
+if TYPE_CHECKING:
+    from hsv_ros.configuration import Config
 
 #: The estimates in the state vector (and the truth in the oracle's parameters), in this order.
 E_P_V, E_P_GAMMA, E_P_Q, E_C_LA = 0, 5, 6, 13

@@ -43,7 +43,7 @@ from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 
 if TYPE_CHECKING:
-    from hsv_ros.parameters import Config
+    from hsv_ros.configuration import Config
 
 
 @dataclass(frozen=True)

@@ -8,14 +8,34 @@ gains are the I&I controller's ``k_V``, ``k_gamma``, ``k_theta``, ``k_Q`` and
 """
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
+from hsv_ros.control import gains
 from hsv_ros.control.backstepping import GAMMA_INDEX, BacksteppingController, parameters
-from hsv_ros.parameters import Config
+from hsv_ros.parameters import ParamSpec, table
+
+if TYPE_CHECKING:
+    from hsv_ros.configuration import Config
 
 
 class CEController(BacksteppingController):
     """CE adaptive backstepping from zero estimates (see the module docstring)."""
+    #: Its parameters: the shared backstepping gains and its four adaptation gains (docs/tuning.md).
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = gains.PARAMETERS + table('controller ce', (
+        ParamSpec(name='Gamma_V', default=0.0003,
+                  description="CE baseline: velocity adaptation gain, P_V' = Proj(Gamma_V D Phi_V V~) (D: the box "
+                              'widths squared).',
+                  positive=True, read_only=False),
+        ParamSpec(name='Gamma_gamma', default=10000.0,
+                  description="CE baseline: FPA adaptation gain, P_gamma' = Proj(Gamma_gamma D Phi_gamma gamma_bar).",
+                  positive=True, read_only=False),
+        ParamSpec(name='Gamma_Q', default=10.0,
+                  description="CE baseline: pitch-rate adaptation gain, P_Q' = Proj(Gamma_Q D Phi_Q Q~).",
+                  positive=True, read_only=False),
+        ParamSpec(name='Gamma_C_La', default=1000000.0,
+                  description="CE baseline: adaptation gain of the command-filter compensator's C_La estimate.",
+                  positive=True, read_only=False),
+    ))
 
     TITLE: ClassVar[str] = 'CE baseline controller'  #: what the controller node's start line calls it
     GAINS: ClassVar[dict[str, int]] = {**BacksteppingController.GAINS, **GAMMA_INDEX}

@@ -44,21 +44,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from hsv_ros.actuators import ELEVATOR_LIMIT, ActuatorLimits, clip, saturation_elevator, saturation_engine
+from hsv_ros.control import gains
 from hsv_ros.control.base import CompiledController
 from hsv_ros.control.ii_module import module_size, module_step
 from hsv_ros.control.robust import robust_module_step
 from hsv_ros.control.truth import SIZES, parameter_box
 from hsv_ros.filters import advance, binomial_third_order, first_order_lag
 from hsv_ros.jit import jit, local_array
-from hsv_ros.parameters import Config, require_positive
+from hsv_ros.parameters import ParamSpec, require_positive, table
 from hsv_ros.plant import N_OUTPUT, Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_H_GOVERNED, R_V_C, R_V_C_DOT
 from hsv_ros.vehicle import CBAR, IYY, MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
+
+if TYPE_CHECKING:
+    from hsv_ros.configuration import Config
 
 #: State vector: the velocity (5 parameters), FPA (1) and pitch-rate (7) modules, the filtered
 #: pitch error, the command filter ``[theta_c^f, theta_c^f', theta_c^f'']`` and the started flag.
@@ -477,6 +481,86 @@ def parameters(params: ControllerParams, dt: float, constants: VehicleConstants,
 
 class IIController(CompiledController):
     """The three adaptive modules and the backstepping step (:func:`step`), registered as ``ii``."""
+
+    #: Its parameters: the shared backstepping gains, the I&I adaptation gains and the additions' switches.
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = gains.PARAMETERS + table('controller ii', (
+        ParamSpec(name='r_V', default=0.5205,
+                  description='Velocity adaptation gain r_V of (17).',
+                  positive=True, read_only=False),
+        ParamSpec(name='r_gamma', default=153800000.0,
+                  description='FPA adaptation gain r_gamma of (32).',
+                  positive=True, read_only=False),
+        ParamSpec(name='r_Q', default=10.62,
+                  description='Pitch-rate adaptation gain r_Q of (53).',
+                  positive=True, read_only=False),
+        ParamSpec(name='adaptation_r_Q_factor', default=2.0,
+                  description='With normalised_adaptation: r_Q times this at adaptation_q_ref, the pitch-rate '
+                              'adaptation the off-trim starts need (docs/envelope.md).',
+                  positive=True),
+        ParamSpec(name='robust_adaptation', default=True,
+                  description='Robust I&I estimators under measurement noise: dead zones, projection of the estimates '
+                              'on the +-40 % box, sigma-modification, measured-gamma filter (the robust_* parameters '
+                              'below; docs/design.md).'),
+        ParamSpec(name='dead_zone_V', default=0.0,
+                  description='Robust adaptation: dead-zone width on the filtered velocity error V~_f of (5) (m s); 0: '
+                              'none.',
+                  low=0.0),
+        ParamSpec(name='dead_zone_gamma', default=0.0,
+                  description='Robust adaptation: dead-zone width on the filtered FPA error gamma~_f of (21) (rad s); '
+                              '0: none.',
+                  low=0.0),
+        ParamSpec(name='dead_zone_Q', default=0.0,
+                  description='Robust adaptation: dead-zone width on the filtered pitch-rate error Q~_f of (38) (rad); '
+                              '0: none.',
+                  low=0.0),
+        ParamSpec(name='estimate_projection', default=False,
+                  description='Robust adaptation: project the estimates P_hat + delta on the +-40 % box of P_V, '
+                              'P_gamma, P_Q (control/truth.py).'),
+        ParamSpec(name='estimate_box_margin', default=0.1,
+                  description='Robust adaptation: the projection box widened by this fraction of its width on each '
+                              'side.',
+                  low=0.0, high=10.0),
+        ParamSpec(name='sigma_modification', default=0.0,
+                  description='Robust adaptation: switching sigma-modification, leakage of an estimate outside the box '
+                              'back to it (1/s); 0: none.',
+                  low=0.0),
+        ParamSpec(name='fpa_reference_filter_wn', default=0.0,
+                  description="Robust adaptation: one first-order filter (unit gain) on the gamma_c and gamma_c' the "
+                              'FPA loop tracks (rad/s); 0: none.',
+                  low=0.0),
+        ParamSpec(name='gamma_filter_wn', default=0.0,
+                  description='Robust adaptation: first-order filter (unit gain) on the measured gamma the FPA loop '
+                              'uses (rad/s; needs fpa_reference_filter_wn); 0: none.',
+                  low=0.0),
+        ParamSpec(name='alpha_c_filter_wn', default=0.0,
+                  description='Robust adaptation: first-order filter (unit gain) on the angle of attack the FPA loop '
+                              'asks, theta_c - gamma (rad/s); 0: none.',
+                  low=0.0),
+        ParamSpec(name='gamma_observer_wn', default=0.0,
+                  description="Robust adaptation: bandwidth w (rad/s) of the FPA observer gamma_hat' = qS/(mV) C_La_hat"
+                              " (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + 2 w e, b' = w^2 e, e = "
+                              'gamma - gamma_hat, whose gamma_hat and alpha = theta - gamma_hat the controller uses '
+                              '(docs/design.md section 5); 0: none.',
+                  low=0.0),
+        ParamSpec(name='gamma_observer_lift', default=0.7,
+                  description="Robust adaptation: the FPA observer's lift slope C_La_hat as a fraction of the nominal "
+                              'C_La (within the +-40 % box: 0.6-1.4).',
+                  low=0.6, high=1.4),
+        ParamSpec(name='h_observer_gain', default=1.0,
+                  description="Robust adaptation: with the FPA observer, gain l (1/s) of the altitude observer h_hat' ="
+                              " V sin(gamma_hat) + l (h - h_hat); gamma_c and gamma_c' of (3) are then taken at h_hat "
+                              'and V sin(gamma_hat); 0: none.',
+                  low=0.0),
+        ParamSpec(name='gamma_observer_innovation_wn', default=0.0,
+                  description='Robust adaptation: with the FPA observer, bandwidth w_f (rad/s) of a first-order filter '
+                              "on its innovation: e_f' = w_f (gamma - gamma_hat - e_f) takes the place of e in its "
+                              'correction (docs/design.md section 5); 0: none (e itself).',
+                  low=0.0),
+        ParamSpec(name='rate_aware_adaptation', default=False,
+                  description='Robust adaptation: saturation-aware adaptation also while the elevator moves at its rate'
+                              ' limit, |clip(delta_e_cmd) - delta_e| > elevator_rate_limit x elevator_time_constant at '
+                              'the last command (needs saturation_aware_adaptation; docs/design.md section 5).'),
+    ))
 
     #: Names of ``/hsv/controller/internals`` in publication order (documented in docs/architecture.md).
     INTERNALS: ClassVar[tuple[str, ...]] = (

@@ -13,21 +13,39 @@ the plant's parameter, which no other node declares. ``oracle_case: ''`` (the
 default) means "the run's ``uncertainty_case``": where the whole configuration is
 known (the direct and batch engines, campaigns, replay verification) that is
 read from it, and the runners that start a controller node hand the node the
-plant's case (:meth:`hsv_ros.parameters.Config.section`). A controller node
+plant's case (:meth:`hsv_ros.configuration.Config.section`). A controller node
 left with ``''`` has no case to read and refuses to start
 (:attr:`OracleController.NEEDS_UNCERTAINTY_CASE`).
 """
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from hsv_ros.control.backstepping import BacksteppingController, parameters, true_estimates
-from hsv_ros.parameters import CONTROLLER, SPECS, Config
-from hsv_ros.uncertainty import get_case
+from hsv_ros.control.ce import CEController
+from hsv_ros.parameters import CONTROLLER, ParamSpec, table
+from hsv_ros.uncertainty import check_case_name, get_case
+
+if TYPE_CHECKING:
+    from hsv_ros.configuration import Config
+
+
+def _check_oracle_case(name: str) -> None:
+    """``''`` (the run's case) or a known uncertainty case; raises ValueError."""
+    if name:
+        check_case_name(name)
 
 
 class OracleController(BacksteppingController):
     """Backstepping with the true parameters of ``config.oracle_uncertainty_case`` (see the module docstring)."""
+    #: Its parameters: the CE baseline's (its backstepping; the adaptation gains unused) and ``oracle_case``.
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = CEController.PARAMETERS + table('controller oracle', (
+        ParamSpec(name='oracle_case', default='',
+                  description="Controller oracle: the uncertainty case whose true parameters it flies with; '' = the "
+                              "run's uncertainty_case (the runners hand the controller node the plant's). Only the "
+                              'oracle reads it.',
+                  check=_check_oracle_case),
+    ))
 
     TITLE: ClassVar[str] = 'oracle controller (true parameters)'  #: the controller node's start line
     #: The controller node refuses ``oracle_case: ''``: it cannot see the plant's case.
@@ -48,5 +66,6 @@ def twin(config: Config) -> Config:
     """The oracle's flight of the run ``config``: controller ``oracle`` with the truth of its case, every
     controller parameter the oracle does not read (:attr:`OracleController.READS`) at its default, so
     that runs differing only in those (the controller, its adaptation gains) share one twin."""
-    reset = {s.name: s.default for s in SPECS if s.section == CONTROLLER and s.name not in OracleController.READS}
+    reset = {s.name: s.default for s in config.specs
+             if s.section == CONTROLLER and s.name not in OracleController.READS}
     return config.replace(**{**reset, 'controller': 'oracle', 'oracle_case': config.oracle_uncertainty_case})

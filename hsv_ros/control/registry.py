@@ -17,6 +17,7 @@ always wins over a plugin of the same name.
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 from importlib import metadata
 from typing import Any
 
@@ -24,6 +25,7 @@ from hsv_ros.control.base import CompiledController, Controller
 from hsv_ros.control.ce import CEController
 from hsv_ros.control.controller import IIController
 from hsv_ros.control.oracle import OracleController
+from hsv_ros.parameters import CONTROLLER, ParamSpec, spec_problem, table
 
 #: The entry point group through which installed packages register controllers.
 GROUP = 'hsv_ros.controllers'
@@ -32,8 +34,14 @@ GROUP = 'hsv_ros.controllers'
 #: size any suite receiver takes (``hsv_ros.ros.inputs``: 64 names, 4096 bytes; tests/test_plugins.py).
 MAX_INTERNALS, MAX_NAME_LENGTH = 64, 32
 
-_CONTROLLERS: dict[str, type[Controller]] = {'ii': IIController, 'ce': CEController, 'oracle': OracleController}
+#: The built-in controllers; :data:`DEFAULT` is the one a run flies unless ``controller`` says otherwise.
+BUILT_IN: dict[str, type[Controller]] = {'ii': IIController, 'ce': CEController, 'oracle': OracleController}
+DEFAULT = 'ii'
+_CONTROLLERS: dict[str, type[Controller]] = dict(BUILT_IN)
 _plugins: dict[str, metadata.EntryPoint] | None = None
+#: Checks of a controller's parameters against the rest of the suite's, installed by :mod:`hsv_ros.configuration`
+#: (which knows every component's table): each returns '' or what is wrong.
+PARAMETER_CHECKS: list[Callable[[str, type[Controller]], str]] = []
 
 
 class PluginError(ValueError):
@@ -48,10 +56,30 @@ def register(name: str, cls: type[Controller]) -> None:
     """
     if _CONTROLLERS.get(name, cls) is not cls:
         raise ValueError(f'controller {name!r} is already registered ({_CONTROLLERS[name].__name__})')
-    problem = interface_problem(cls)
+    problem = interface_problem(cls) or _parameter_problem(name, cls)
     if problem:
         raise PluginError(f'controller {name!r} ({cls.__qualname__}): {problem}')
     _CONTROLLERS[name] = cls
+
+
+def _parameter_problem(name: str, cls: Any) -> str:
+    """What the suite's other tables hold against ``cls``'s parameters (:data:`PARAMETER_CHECKS`)."""
+    for check in PARAMETER_CHECKS:
+        problem = check(name, cls)
+        if problem:
+            return problem
+    return ''
+
+
+def parameters_of(cls: type[Controller]) -> tuple[ParamSpec, ...]:
+    """The parameters controller class ``cls`` declares (``PARAMETERS``; none if it declares none), each in
+    the controller node's section and owned by the class."""
+    return table(f'controller class {cls.__qualname__}', getattr(cls, 'PARAMETERS', ()), CONTROLLER)
+
+
+def loaded() -> dict[str, type[Controller]]:
+    """The controllers registered or loaded so far, by name (the built-in ones first)."""
+    return dict(_CONTROLLERS)
 
 
 def plugins() -> dict[str, metadata.EntryPoint]:
@@ -86,6 +114,9 @@ def controller_class(name: str) -> type[Controller]:
     if ep is None:
         raise ValueError(f'must be a registered controller ({", ".join(names())}), got {name!r}')
     cls = load(ep)
+    problem = _parameter_problem(name, cls)
+    if problem:
+        raise PluginError(f'plugin {ep.name!r} (entry point {GROUP}: {ep.name} = {ep.value}): {problem}')
     _CONTROLLERS[name] = cls
     return cls
 
@@ -113,7 +144,6 @@ def load(ep: metadata.EntryPoint) -> type[Controller]:
 def interface_problem(cls: Any) -> str:
     """What keeps ``cls`` from being a :class:`~hsv_ros.control.base.Controller` ('' if nothing)."""
     from hsv_ros import jit
-    from hsv_ros.parameters import CONTROLLER, SPEC_BY_NAME
 
     if not inspect.isclass(cls):
         return f'is not a class but {type(cls).__name__}'
@@ -128,9 +158,22 @@ def interface_problem(cls: Any) -> str:
     gains = getattr(cls, 'RUNTIME_GAINS', None)
     if not isinstance(gains, tuple) or not all(isinstance(n, str) for n in gains):
         return 'RUNTIME_GAINS must be a tuple of parameter names'
-    foreign = [g for g in gains if getattr(SPEC_BY_NAME.get(g), 'section', None) != CONTROLLER]
+    specs = getattr(cls, 'PARAMETERS', ())
+    if not isinstance(specs, tuple):
+        return 'PARAMETERS must be a tuple of hsv_ros.parameters.ParamSpec'
+    for spec in specs:
+        problem = spec_problem(spec)
+        if problem:
+            return f'PARAMETERS: {problem}'
+    if len({s.name for s in specs}) != len(specs):
+        return 'PARAMETERS declares a name twice'
+    own = {s.name: s for s in specs}
+    foreign = [g for g in gains if g not in own]
     if foreign:
-        return f'RUNTIME_GAINS {foreign} are not parameters of {CONTROLLER} (hsv_ros/parameters.py)'
+        return f'RUNTIME_GAINS {foreign} are not among its PARAMETERS'
+    fixed = [g for g in gains if own[g].read_only]
+    if fixed:
+        return f'RUNTIME_GAINS {fixed} are declared read_only in its PARAMETERS'
     missing = [m for m in ('from_config', 'step', 'set_gains', 'reset') if not callable(getattr(cls, m, None))]
     if missing:
         return f'lacks {", ".join(missing)} (the Controller interface, hsv_ros/control/base.py)'
@@ -160,3 +203,22 @@ def _compiled_as_control_step(step: Any) -> bool:
     jit.activate()
     want = tuple(jit.CONTROL_STEP.signature.args) if hasattr(jit.CONTROL_STEP, 'signature') else None
     return any(tuple(sig.args) == want for sig in getattr(step, 'nopython_signatures', ()))
+
+
+def _check_controller(name: str) -> None:
+    controller_class(name)
+
+
+#: The parameters of the choice of controller, whatever controller it picks.
+PARAMETERS = table('controller choice', (
+    ParamSpec(name='controller', default=DEFAULT, section=CONTROLLER,
+              description='Controller implementation: a name registered in hsv_ros.control.registry (ii: the I&I '
+                          'controller of Section 3; ce: the certainty-equivalence baseline; oracle: the same '
+                          'backstepping with the true parameters; a plugin\'s name: docs/controllers.md).',
+              check=_check_controller),
+    ParamSpec(name='adaptation_gain_factor', default=1.0, section=CONTROLLER,
+              description='Multiplies every adaptation gain of the controller (I&I: r_V, r_gamma, r_Q; CE: the '
+                          'Gamma; a plugin: its ADAPTATION_GAINS): a sweep knob for comparisons, not an addition '
+                          '(paper_literal leaves it alone).',
+              positive=True),
+))

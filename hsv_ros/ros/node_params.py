@@ -1,6 +1,6 @@
 """What every hsv node shares: parameters from the one table, checked twice, and ``main``.
 
-Parameters are declared from :func:`hsv_ros.parameters.specs_for` with a
+Parameters are declared from :func:`hsv_ros.configuration.specs_for` with a
 ``ParameterDescriptor`` (description, read-only, range), so ``ros2 param describe``
 shows what the table says. Values are checked with :meth:`ParamSpec.validate` at
 start-up (a bad value is a :class:`~hsv_ros.parameters.ConfigError` naming it) and
@@ -16,6 +16,7 @@ file's node section, and a whole number given for a double (``-p duration:=30``,
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
 import sys
@@ -34,8 +35,10 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rclpy.utilities import get_default_context
 
-from hsv_ros import parameters
-from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, COMMON, NODE_OPTIONS, SPEC_BY_NAME, Config, ConfigError, ParamSpec
+from hsv_ros import configuration, parameters
+from hsv_ros.configuration import Config, spec_named, specs_for
+from hsv_ros.control import registry
+from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, COMMON, NODE_OPTIONS, ConfigError, ParamSpec
 from hsv_ros.ros import auth, command_line
 from hsv_ros.ros.parameter_changes import ParameterChanges, refusal
 from hsv_ros.ros.spin import spin_until
@@ -83,7 +86,7 @@ def coerce(name: str, value: Any) -> Any:
     rcl reads ``-5`` as an INTEGER and rclpy then refuses it for a DOUBLE parameter for its
     type, not for its value; so is ``1.5e8`` in YAML 1.1 a string. Anything else is unchanged.
     """
-    spec = SPEC_BY_NAME.get(name)
+    spec = spec_named(name)
     if spec is None or type(spec.default) is not float or isinstance(value, bool):
         return value
     if isinstance(value, int):
@@ -115,6 +118,10 @@ def user_overrides(node: str, names: Iterable[str], kwargs: dict[str, Any]) -> d
         values.update(common)
         node_values.update(own)
     plain, qualified = arguments.for_node(node)
+    if node == parameters.CONTROLLER:  # the flown controller's own parameters too
+        flown = {**values, **node_values, **plain, **qualified}.get('controller', registry.DEFAULT)
+        with contextlib.suppress(ValueError):  # an unusable controller: its declaration says so in one line
+            names |= {s.name for s in specs_for(node, registry.PARAMETERS[0].validate(flown))}
     unknown = sorted(set(qualified) - names - {'use_sim_time', auth.PARAMETER})
     if unknown:
         raise ConfigError(f'{node}: unknown parameter {unknown[0]!r} (-p {node}:{unknown[0]}:=...)')
@@ -127,7 +134,7 @@ def check_command_line(args: list[str] | None) -> None:
     """Refuse what would make ``rclpy.init`` fail or a node ignore a value, with one line.
 
     Every parameter file must exist, be valid YAML and, in its hsv sections
-    (:func:`hsv_ros.parameters.load_sections`), hold only known parameters with good values.
+    (:func:`hsv_ros.configuration.load_sections`), hold only known parameters with good values.
 
     :raises ConfigError: naming the file and key, or the bad argument.
     """
@@ -136,7 +143,7 @@ def check_command_line(args: list[str] | None) -> None:
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     for path in arguments.params_files:
-        parameters.load_sections(path)
+        configuration.load_sections(path)
 
 
 def non_defaults(config: Config, section: str, exclude: Iterable[str] = ()) -> str:
@@ -144,7 +151,7 @@ def non_defaults(config: Config, section: str, exclude: Iterable[str] = ()) -> s
     skip = set(exclude)
     values = config.values()
     return ', '.join(f'{spec.name}={values[spec.name]!r} (default {spec.default!r})'
-                     for spec in parameters.specs_for(section)
+                     for spec in config.specs_for(section)
                      if spec.name not in skip and values[spec.name] != spec.default)
 
 
@@ -197,7 +204,8 @@ def declare_parameters(node: Node, section: str,
     """
     where = node.get_name()
     values: dict[str, Any] = {}
-    for spec in parameters.specs_for(section):
+
+    def declare(spec: ParamSpec) -> Any:
         try:
             value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
         except ParameterException as exc:
@@ -207,6 +215,15 @@ def declare_parameters(node: Node, section: str,
             values[spec.name] = spec.validate(value)
         except ValueError as exc:
             raise ConfigError(f'{where}: {spec.name} {exc}') from None
+        return values[spec.name]
+
+    flown = registry.DEFAULT
+    if section == parameters.CONTROLLER:  # which controller flies decides the rest of the table
+        flown = declare(registry.PARAMETERS[0])
+    table = {s.name: s for s in specs_for(section, flown)}
+    for spec in table.values():
+        if spec.name not in values:
+            declare(spec)
     current = [Config.of(values, where)]
     allowed = _declare(node, ALLOW_RUNTIME_CHANGES)
 
@@ -218,7 +235,7 @@ def declare_parameters(node: Node, section: str,
         if params and not allowed:
             return SetParametersResult(successful=False, reason=refusal(node))
         for p in params:
-            spec = SPEC_BY_NAME.get(p.name)
+            spec = table.get(p.name)
             if spec is None or p.name not in values:
                 continue
             try:
@@ -232,7 +249,7 @@ def declare_parameters(node: Node, section: str,
         if not params:
             return
         before = current[0].values()
-        ours = {p.name: SPEC_BY_NAME[p.name].validate(p.value) for p in params if p.name in values}
+        ours = {p.name: table[p.name].validate(p.value) for p in params if p.name in values}
         if ours:
             current[0] = current[0].replace(**ours)
         if changes is not None:

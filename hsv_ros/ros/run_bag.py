@@ -19,7 +19,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from hsv_ros import environment, signals
-from hsv_ros.parameters import NODES, SPEC_BY_NAME, Config, specs_for, value_text
+from hsv_ros.configuration import Config, known_specs, specs_for
+from hsv_ros.parameters import NODES, value_text
 from hsv_ros.provenance import HSV_ROS_VERSION, git_revision
 from hsv_ros.ros import auth
 from hsv_ros.ros.bag import BagError, BagMessage, BagReader, BagWriter
@@ -164,7 +165,7 @@ def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str)
         'git_revision': git_revision(),
     }
     parameters = {f'{node}.{spec.name}': value_text(getattr(config, spec.name)) for node in NODES
-                  for spec in specs_for(node)}
+                  for spec in config.specs_for(node)}
     return {RUN_RECORD: run, PARAMETERS_RECORD: parameters}
 
 
@@ -187,7 +188,7 @@ def changes_record(lines: list[str]) -> dict[str, str]:
 
 
 def _parse(name: str, text: str) -> Any:
-    kind = type(SPEC_BY_NAME[name].default)
+    kind = type(known_specs()[name].default)
     if kind is bool:
         if text.lower() not in ('true', 'false'):
             raise ValueError(f'parameter {name}: {text!r} is not a boolean')
@@ -203,7 +204,7 @@ def parameters_from_metadata(meta: Mapping[str, Mapping[str, str]]) -> dict[str,
     values: dict[str, Any] = {}
     for key, text in meta.get(PARAMETERS_RECORD, {}).items():
         name = key.rpartition('.')[2]
-        if name in SPEC_BY_NAME:
+        if name in known_specs():
             values[name] = _parse(name, text)
     return values
 

@@ -175,8 +175,8 @@ def record_worst(base: dict[str, Any], runs: list[Run], table: list[dict[str, An
 
 def interpreted_controllers(base: dict[str, Any], runs: list[Run]) -> list[str]:
     """The controllers of the campaign without a compiled step (flown interpreted, never refused)."""
+    from hsv_ros.configuration import Config
     from hsv_ros.control.registry import is_compiled
-    from hsv_ros.parameters import Config
     default = base.get('controller', Config().controller)
     return sorted(n for n in {r.overrides().get('controller', default) for r in runs} if not is_compiled(n))
 

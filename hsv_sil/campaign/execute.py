@@ -38,8 +38,8 @@ def fly_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine:
     """
     from hsv_ros.batch import simulate_batch
     runs = [{**base, **o} for o in overrides]
+    from hsv_ros.configuration import Config
     from hsv_ros.control.registry import is_compiled
-    from hsv_ros.parameters import Config
     from hsv_ros.simulation import note_not_compiled
     default = Config().controller
     for name in {r.get('controller', default) for r in runs}:

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hsv_ros import parameters
+from hsv_ros import configuration, parameters
 from hsv_ros.parameters import ConfigError, read_yaml
 
 SAMPLING = ('lhs', 'uniform')
@@ -64,12 +64,12 @@ def expand_cases(items: list[str], where: str = '--cases') -> list[str]:
             else:
                 out.append(name)
     for name in dict.fromkeys(out):
-        parameters.validate({'uncertainty_case': name}, where)
+        configuration.validate({'uncertainty_case': name}, where)
     return out
 
 
 def _spec_of(name: str, where: str) -> parameters.ParamSpec:
-    spec = parameters.SPEC_BY_NAME.get(name)
+    spec = configuration.spec_named(name)
     if spec is None:
         raise ConfigError(f'{where}: unknown parameter {name!r}')
     if name == 'uncertainty_case':
@@ -80,7 +80,7 @@ def _spec_of(name: str, where: str) -> parameters.ParamSpec:
 def _value(name: str, value: Any, where: str) -> Any:
     if isinstance(value, str):
         value = yaml.safe_load(value)
-    return parameters.validate({name: value}, where)[name]
+    return configuration.validate({name: value}, where)[name]
 
 
 @dataclass(frozen=True)
@@ -174,7 +174,7 @@ class CampaignSpec:
         for variant, body in self.variants.items():
             for name in body:
                 _spec_of(name, f'{where}: variant {variant!r}')
-            self.variants[variant] = parameters.validate(
+            self.variants[variant] = configuration.validate(
                 {n: _value(n, v, f'{where}: variant {variant!r}') for n, v in body.items()},
                 f'{where}: variant {variant!r}')
             clash = sorted(set(body) & (set(self.grid) | set(self.sample)))
@@ -207,13 +207,13 @@ class CampaignSpec:
             raise ConfigError(f'{where}: oracle_distance must be true or false, got {self.oracle_distance!r}')
         for name in self.set:
             _spec_of(name, f'{where}: set')
-        self.set = parameters.validate({n: _value(n, v, f'{where}: set') if isinstance(v, str) else v
+        self.set = configuration.validate({n: _value(n, v, f'{where}: set') if isinstance(v, str) else v
                                         for n, v in self.set.items()}, f'{where}: set')
 
     def base_values(self) -> dict[str, Any]:
         """Values every run shares: the parameter file, the overrides, the duration."""
-        values = {**parameters.Config().values(),
-                  **parameters.load_file(self.params or parameters.default_params_file())}
+        values = {**configuration.Config().values(),
+                  **configuration.load_file(self.params or configuration.default_params_file())}
         values.update(self.set)
         if self.duration is not None:
             values['duration'] = self.duration
@@ -243,7 +243,7 @@ class CampaignSpec:
         :raises ConfigError: a combination that is not admissible (e.g. ``beta_min >= beta_max``).
         """
         base = self.base_values()
-        parameters.validate({'beta_min': base['beta_min'], 'beta_max': base['beta_max']}, 'campaign')
+        configuration.validate({'beta_min': base['beta_min'], 'beta_max': base['beta_max']}, 'campaign')
         points = self.sample_points()
         out: list[Run] = []
         named: dict[str | None, dict[str, Any]] = dict(self.variants.items())
@@ -260,7 +260,7 @@ class CampaignSpec:
             if {'beta_min', 'beta_max'} & set(varied):
                 # Each value is checked already; what is left is the cross-check of the actuator interval.
                 values = run.values(base)
-                parameters.validate({'beta_min': values['beta_min'], 'beta_max': values['beta_max']},
+                configuration.validate({'beta_min': values['beta_min'], 'beta_max': values['beta_max']},
                                     f'run {run.index} ({case}, {_describe(varied)})')
             out.append(run)
         return out

@@ -1,12 +1,13 @@
 """``example_pd``: a compiled PD autopilot, the smallest useful :class:`~hsv_ros.control.base.CompiledController`.
 
-Velocity: PI on ``V_c - V`` around the trim throttle. Flight path: the pitch command
-``theta_c = alpha_trim + gamma_c + k_gamma (gamma_c - gamma)``, held by a PD elevator law
-around the trim elevator, ``delta_e = delta_e_trim - k_theta (theta - theta_c) - k_Q Q``.
-The trim comes from :func:`hsv_ros.trim.trim` at the run's start. Its gains reuse the
-parameter table's ``k_V``, ``k_gamma``, ``k_theta`` and ``k_Q`` (docs/controllers.md); the
-defaults of the table are the I&I controller's, so a run of this one sets its own
-(``-p k_theta:=...``); ``k_theta`` and ``k_Q`` may change mid-run (``ros2 param set``).
+Velocity: PI on ``V_c - V`` around the trim throttle,
+``beta = beta_trim + pd_k_V (V_c - V) + pd_k_I int (V_c - V) dt``. Flight path: the pitch command
+``theta_c = alpha_trim + gamma_c + pd_k_gamma (gamma_c - gamma)``, held by a PD elevator law
+around the trim elevator, ``delta_e = delta_e_trim - pd_k_theta (theta - theta_c) - pd_k_Q Q``.
+The trim comes from :func:`hsv_ros.trim.trim` at the run's start. Its gains are its own
+parameters (:attr:`PDController.PARAMETERS`, docs/controllers.md): ``-p pd_k_theta:=6.0``,
+the controller node's section of a parameter file, a campaign axis; ``pd_k_theta`` and
+``pd_k_Q`` may change mid-run (``ros2 param set /hsv_controller_node pd_k_Q 3.0``).
 """
 from __future__ import annotations
 
@@ -14,9 +15,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from hsv_ros.configuration import Config
+from hsv_ros.parameters import ParamSpec
 from hsv_ros.control.base import CompiledController
 from hsv_ros.jit import jit
-from hsv_ros.parameters import Config
 from hsv_ros.plant import Y_GAMMA, Y_Q, Y_THETA, Y_V
 from hsv_ros.reference import R_GAMMA_C, R_V_C
 from hsv_ros.trim import trim
@@ -46,7 +48,21 @@ class PDController(CompiledController):
     """The PD autopilot of this module, registered as ``example_pd``."""
 
     INTERNALS: ClassVar[tuple[str, ...]] = ('theta_c', 'theta_err', 'V_err', 'V_err_integral')
-    GAINS: ClassVar[dict[str, int]] = {'k_theta': P_K_THETA, 'k_Q': P_K_Q}
+    #: Its gains: declared here, set like any hsv_ros parameter (the controller node's section).
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = (
+        ParamSpec(name='pd_k_V', default=0.1, description='PD autopilot: beta per m/s of velocity error.',
+                  positive=True, high=10.0),
+        ParamSpec(name='pd_k_I', default=0.01, description='PD autopilot: beta per m of integrated velocity error.',
+                  low=0.0, high=10.0),
+        ParamSpec(name='pd_k_gamma', default=8.0,
+                  description='PD autopilot: pitch command (rad) per rad of flight-path error.', positive=True,
+                  high=100.0),
+        ParamSpec(name='pd_k_theta', default=8.0, description='PD autopilot: elevator rad per rad of pitch error.',
+                  positive=True, high=100.0, read_only=False),
+        ParamSpec(name='pd_k_Q', default=4.0, description='PD autopilot: elevator rad per rad/s of pitch rate.',
+                  positive=True, high=100.0, read_only=False),
+    )
+    GAINS: ClassVar[dict[str, int]] = {'pd_k_theta': P_K_THETA, 'pd_k_Q': P_K_Q}
     RUNTIME_GAINS: ClassVar[tuple[str, ...]] = tuple(GAINS)
     TITLE: ClassVar[str] = 'example PD autopilot'
     N_STATE: ClassVar[int] = 1
@@ -55,5 +71,5 @@ class PDController(CompiledController):
     @classmethod
     def from_config(cls, config: Config) -> PDController:
         point = trim(Vehicle(), config.V0, config.h0)
-        return cls(np.array([config.k_V, 0.1 * config.k_V, config.k_gamma, config.k_theta, config.k_Q,
+        return cls(np.array([config.pd_k_V, config.pd_k_I, config.pd_k_gamma, config.pd_k_theta, config.pd_k_Q,
                              config.control_period, point.alpha, point.delta_e, point.beta]))

@@ -8,8 +8,8 @@ import pytest
 
 from hsv_sil.testing import assert_equal_to_direct, assert_within
 
-#: Gains of the PD autopilot (it reuses the I&I controller's parameter names) and a short flight.
-PD = {'k_V': 0.1, 'k_gamma': 8.0, 'k_theta': 8.0, 'k_Q': 4.0, 'duration': 10.0}
+#: Gains of the PD autopilot (its own parameters, PDController.PARAMETERS) and a short flight.
+PD = {'pd_k_V': 0.1, 'pd_k_gamma': 8.0, 'pd_k_theta': 8.0, 'pd_k_Q': 4.0, 'duration': 10.0}
 
 
 def test_the_suite_flies_my_controller_as_the_direct_engine(hsv_sil):
@@ -30,6 +30,6 @@ def test_my_controller_against_the_baseline(hsv_direct, case):
 
 
 def test_a_python_only_controller_flies_interpreted(hsv_direct):
-    result = hsv_direct({'k_theta': 4.0, 'k_Q': 2.0, 'duration': 2.0}, controller='example_pitch_hold')
+    result = hsv_direct({'hold_k_theta': 4.0, 'hold_k_Q': 2.0, 'duration': 2.0}, controller='example_pitch_hold')
     assert result.verdict['completed']
     assert list(result.record['/hsv/controller/internals']['steps']) == [k + 1.0 for k in range(200)]
