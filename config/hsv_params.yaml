@@ -1,7 +1,7 @@
 # hsv_ros parameters: one file for the direct engine and every node
 # (`--ros-args --params-file config/hsv_params.yaml`). SI units unless the name
-# says otherwise. Why these values: docs/tuning.md. Defaults and ranges:
-# hsv_ros/parameters.py.
+# says otherwise. Why these values: docs/tuning.md. Defaults and ranges: each component's
+# PARAMETERS (hsv_ros/sensors.py, hsv_ros/control/controller.py, ...; docs/controllers.md).
 /**:
   ros__parameters:
     control_rate_hz: 100.0          # controller rate; plant and reference step with it

@@ -46,6 +46,7 @@ from hsv_ros.parameters import (
     ConfigError,
     ParamSpec,
     read_yaml,
+    value_text,
 )
 
 #: The components whose tables every run has, in the order of the shipped parameter file.
@@ -300,6 +301,28 @@ def shipped_specs() -> tuple[ParamSpec, ...]:
         for spec in registry.parameters_of(cls):
             out.setdefault(spec.name, spec)
     return tuple(out.values())
+
+
+def parameter_reference(controller: str | None = None) -> tuple[ParamSpec, ...]:
+    """The parameters to list: a run's of ``controller`` (:func:`controller_table`), else :func:`shipped_specs`.
+
+    :raises ValueError: an unknown or unusable controller.
+    """
+    return shipped_specs() if controller is None else controller_table(controller)
+
+
+def reference_markdown(specs: tuple[ParamSpec, ...]) -> str:
+    """``specs`` as a Markdown table a row each, grouped by owner in table order (docs/parameters.md)."""
+    rows = ['| parameter | default | node | values | at run time | meaning |', '|---|---|---|---|---|---|']
+    owner = None
+    for s in specs:
+        if s.owner != owner:
+            owner = s.owner
+            rows.append(f'| **{owner}** | | | | | |')
+        default = repr(s.default) if isinstance(s.default, str) else value_text(s.default)
+        rows.append(f'| `{s.name}` | `{default}` | {s.section} | {s.rule()} | {"yes" if not s.read_only else ""} | '
+                    f'{s.description.replace("|", "/")} |')
+    return '\n'.join(rows)
 
 
 def validate(values: Mapping[str, Any], where: str = 'parameters', controller: str | None = None) -> dict[str, Any]:

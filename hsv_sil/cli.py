@@ -1,4 +1,4 @@
-"""The ``hsv`` tool: ``hsv sil``, ``hsv info``, ``hsv replay``, ``hsv plot``, ``hsv campaign``.
+"""The ``hsv`` tool: ``hsv sil``, ``hsv info``, ``hsv replay``, ``hsv plot``, ``hsv params``, ``hsv campaign``.
 
 ROS-dependent subcommands import the ROS glue and the runners lazily, so ``hsv sil
 --engine direct`` and ``hsv --help`` work without touching rclpy.
@@ -43,7 +43,7 @@ def run_values(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
     values = configuration.load_file(args.params) if args.params else configuration.load_file(
         configuration.default_params_file())
     values.update(scenario.overrides)
-    values.update(configuration.validate(_parse_set(args.set), 'command line'))
+    values.update(configuration.validate(_parse_set(args.set), 'command line', values.get('controller')))
     if args.duration is not None:
         values.update(configuration.validate({'duration': args.duration}, '--duration'))
     cases = args.case or list(scenario.cases)
@@ -265,6 +265,17 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_params(args: argparse.Namespace) -> int:
+    try:
+        specs = configuration.parameter_reference(args.controller)
+    except ValueError as exc:
+        raise UsageError(f'--controller {exc}') from None
+    print(configuration.reference_markdown(specs) if args.format == 'markdown' else
+          '\n'.join(f'{s.name} = {parameters.value_text(s.default)}  [{s.section}, {s.owner}; {s.rule()}'
+                    f'{"; runtime" if not s.read_only else ""}]\n    {s.description}' for s in specs))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='hsv', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -326,6 +337,13 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument('files', nargs='+', metavar='FILE.mcap')
     plot.add_argument('--out', required=True, help='folder for fig1.png, fig2.png, fig3.png and internals.png')
     plot.set_defaults(func=cmd_plot)
+
+    prm = sub.add_parser('params', help='every parameter: its default, node section, owner, rule and meaning')
+    prm.add_argument('--controller', metavar='NAME',
+                     help="a controller (built in or a plugin): the components' parameters and its own "
+                          "(default: the shipped file's, with every built-in controller's)")
+    prm.add_argument('--format', choices=('text', 'markdown'), default='text')
+    prm.set_defaults(func=cmd_params)
 
     from hsv_sil.campaign.cli import add_parser as add_campaign
     add_campaign(sub)

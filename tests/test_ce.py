@@ -167,7 +167,8 @@ def test_the_controller_node_is_handed_the_plants_case():
 
 def test_the_oracle_twin_ignores_what_the_oracle_does_not_read():
     base = Config.of({'uncertainty_case': 'random3', 'V_step': -50.0})
-    runs = [base.replace(controller=c, adaptation_gain_factor=f, lam=30.0, Gamma_Q=1.0, r_V=2.0)
+    own = {'ii': {'r_V': 2.0}, 'ce': {'Gamma_Q': 1.0}, 'oracle': {'Gamma_Q': 1.0}}  # each controller's own gains
+    runs = [base.replace(controller=c, adaptation_gain_factor=f, lam=30.0, **own[c])
             for c in ('ii', 'ce', 'oracle') for f in (0.1, 10.0)]
     twins = {twin(r) for r in runs}
     assert len(twins) == 1

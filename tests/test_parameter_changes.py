@@ -7,12 +7,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from ros_fixtures import Harness
 
 from hsv_ros import signals
 from hsv_ros.configuration import Config
-from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
+from hsv_ros.control.base import ActuatorCommand, StepOutput
+from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE, ParamSpec
 from hsv_ros.simulation import simulate
 
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
@@ -329,3 +331,75 @@ def test_in_an_authenticated_run_a_forged_change_is_neither_reported_nor_recorde
     assert record[signals.TOPIC_COMMAND].values.tobytes() == simulate(VALUES)[signals.TOPIC_COMMAND].values.tobytes()
     with BagReader(path) as bag:
         assert not [m for m in bag.messages() if m.topic == '/hsv/parameter_changes']
+
+
+class RateDamper:
+    """A plugin-like controller with a runtime gain of its own: ``delta_e = -rate_damper_gain Q``."""
+
+    INTERNALS = ('delta_e_damper',)
+    PARAMETERS = (ParamSpec(name='rate_damper_gain', default=0.5, description='Elevator rad per rad/s of Q.',
+                            positive=True, high=10.0, read_only=False),)
+    RUNTIME_GAINS = ('rate_damper_gain',)
+
+    def __init__(self, gain: float) -> None:
+        self.gain = gain
+
+    @classmethod
+    def from_config(cls, config: Any) -> RateDamper:
+        return cls(config.rate_damper_gain)
+
+    def step(self, s: Any, ref: Any) -> Any:
+        command = ActuatorCommand(s.t, -self.gain * s.Q, 0.2)
+        return StepOutput(command, np.array([command.delta_e_cmd]))
+
+    def set_gains(self, **gains: float) -> None:
+        self.gain = gains.get('rate_damper_gain', self.gain)
+
+    def reset(self) -> None:
+        pass
+
+
+def test_a_plugins_own_gain_changes_mid_run_and_verification_honours_it(harness: Harness, tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 34: ``ros2 param set`` of a controller's own runtime gain is recorded with its stamp, and
+    ``--verify-controller`` restores the gain and replays the change (without it the commands would differ)."""
+    from rclpy.parameter import Parameter
+
+    from hsv_controller_node.node import ControllerNode
+    from hsv_recorder_node.node import RecorderNode
+    from hsv_ros.control import registry
+    from hsv_ros.ros import topics
+    from hsv_ros.ros.bag import info_text
+    from hsv_ros.ros.run_bag import run_metadata
+    from hsv_sil.verify import verify_controller
+
+    monkeypatch.setattr(registry, '_CONTROLLERS', dict(registry._CONTROLLERS))
+    registry.register('rate_damper', RateDamper)
+    values = {**VALUES, 'controller': 'rate_damper', 'rate_damper_gain': 0.7}
+    path = tmp_path / 'damper.mcap'
+    controller = harness.add(ControllerNode(context=harness.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in Config.of(values).section(CONTROLLER).items()]))
+    assert controller.get_parameter('rate_damper_gain').value == 0.7
+    recorder = harness.add(RecorderNode(context=harness.context, parameter_overrides=[
+        Parameter('output', value=str(path))]))
+    for name, data in run_metadata(values, 'test', 'test').items():
+        recorder.add_metadata(name, data)
+    harness.listen(signals.TOPIC_COMMAND)
+    for topic in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE):
+        harness.publisher(topic)
+    assert harness.spin_until(lambda: all(
+        harness.publishers[t].get_subscription_count() == 2 for t in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
+        and controller._cmd_pub.get_subscription_count() == 2 and controller.changes._pub.get_subscription_count() == 1
+        and harness.matched(), 10.0)
+    drive(harness, controller, {'rate_damper_gain': 2.5})
+    assert harness.spin_until(lambda: recorder.counts[signals.TOPIC_COMMAND] == len(harness.received[
+        signals.TOPIC_COMMAND]) and recorder.counts[topics.PARAMETER_CHANGES.name] == 1)
+    recorder.close()
+
+    text = info_text(path)
+    assert 'hsv_parameters: hsv_controller_node.rate_damper_gain=0.7' in text
+    assert 'hsv_parameter_changes: 1=hsv_controller_node rate_damper_gain=2.5 from t=0.200 s' in text
+    result = verify_controller(path)
+    assert result.ok, result
+    assert [(c.stamp_ns, c.values) for c in result.changes] == [(CHANGE_AT * PERIOD_NS, {'rate_damper_gain': 2.5})]
+    assert not verify_controller(path, {'rate_damper_gain': 0.8}).ok  # the restored gain is what flew

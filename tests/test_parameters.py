@@ -27,7 +27,7 @@ def test_each_component_declares_its_own_parameters():
     owners = {s.name: s.owner for s in configuration.shipped_specs()}
     assert owners['sensor_profile'] == 'sensors' and sensors.PARAMETERS[0].name == 'sensor_profile'
     assert owners['k_V'] == 'backstepping gains' and owners['r_V'] == 'controller ii'
-    assert owners['Gamma_V'] == 'controller ce' and owners['oracle_case'] == 'controller oracle'
+    assert owners['Gamma_V'] == 'controller ce' and owners['oracle_case'] == 'controller choice'
     assert owners['controller'] == 'controller choice' and owners['uncertainty_case'] == 'uncertainty'
     for name, cls in registry.BUILT_IN.items():
         table = configuration.controller_table(name)
@@ -137,3 +137,22 @@ def test_core_never_imports_rclpy():
             'walk(hsv_ros)\n'
             'assert "rclpy" not in sys.modules, sorted(k for k in sys.modules if "rcl" in k)\n')
     subprocess.run([sys.executable, '-c', code], check=True)
+
+
+def test_the_parameters_page_is_the_tables():
+    """docs/parameters.md ends with ``hsv params --format markdown``: the tables, not a copy kept by hand."""
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / 'docs' / 'parameters.md').read_text()
+    table = configuration.reference_markdown(configuration.shipped_specs())
+    assert page.rstrip('\n').endswith(table), 'docs/parameters.md is stale: rewrite its table with hsv params'
+    assert all(f'| `{s.name}` |' in page for s in configuration.shipped_specs())
+
+
+def test_hsv_params_lists_a_plugins_own_parameters_and_refuses_an_unknown_controller():
+    done = subprocess.run([sys.executable, '-m', 'hsv_sil.cli', 'params', '--controller', 'ce'],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and 'Gamma_V = 0.0003' in done.stdout and 'r_V =' not in done.stdout
+    bad = subprocess.run([sys.executable, '-m', 'hsv_sil.cli', 'params', '--controller', 'nope'],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.count('\n') == 1 and "got 'nope'" in bad.stderr, bad.stderr

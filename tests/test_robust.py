@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hsv_ros.configuration import Config
-from hsv_ros.control import controller
+from hsv_ros.control import controller, layout
 from hsv_ros.control.ii_module import module_size, module_step
 from hsv_ros.control.robust import dead_zone, robust_module_step
 from hsv_ros.control.truth import SIZES, parameter_box
@@ -130,9 +130,9 @@ def test_box_layout_matches_the_parameter_vector():
     box, margin = parameter_box(), Config().estimate_box_margin
     low = np.concatenate([box[n][0] - margin * np.max(box[n][1] - box[n][0]) for n in SIZES])
     high = np.concatenate([box[n][1] + margin * np.max(box[n][1] - box[n][0]) for n in SIZES])
-    np.testing.assert_array_equal(p[controller.P_BOX_LOW:controller.P_BOX_HIGH], low)
-    np.testing.assert_array_equal(p[controller.P_BOX_HIGH:controller.P_BOX_HIGH + len(high)], high)
-    offsets = (controller.BOX_V, controller.BOX_GAMMA, controller.BOX_Q)
+    np.testing.assert_array_equal(p[layout.P_BOX_LOW:layout.P_BOX_HIGH], low)
+    np.testing.assert_array_equal(p[layout.P_BOX_HIGH:layout.P_BOX_HIGH + len(high)], high)
+    offsets = (layout.BOX_V, layout.BOX_GAMMA, layout.BOX_Q)
     assert offsets == (0, SIZES['P_V'], SIZES['P_V'] + SIZES['P_gamma'])
 
 
@@ -142,7 +142,7 @@ def test_paper_literal_turns_robust_adaptation_off():
     off = controller.ControllerOptions.from_config(Config.of({**values, 'paper_literal': True}))
     assert on.robust and not off.robust
     p = controller.IIController.from_config(Config.of({**values, 'paper_literal': True})).p
-    assert p[controller.P_ROBUST] == 0.0
+    assert p[layout.P_ROBUST] == 0.0
 
 
 def test_reference_filter_is_one_linear_filter_on_gamma_c_and_its_derivative():
@@ -177,8 +177,8 @@ def test_paper_literal_and_robust_adaptation_off_turn_the_fpa_observer_off():
         off = controller.ControllerOptions.from_config(Config.of({**OBSERVER, **off_switch}))
         assert not off.robust and off.gamma_observer_wn == 0.0 and off.h_observer_gain == 0.0
         p = controller.IIController.from_config(Config.of({**OBSERVER, **off_switch})).p
-        assert p[controller.P_ROBUST] == 0.0 and p[controller.P_GAMMA_OBSERVER] == 0.0
-        assert p[controller.P_H_OBSERVER] == 0.0
+        assert p[layout.P_ROBUST] == 0.0 and p[layout.P_GAMMA_OBSERVER] == 0.0
+        assert p[layout.P_H_OBSERVER] == 0.0
 
 
 FROZEN_DT, FROZEN_LIFT, FROZEN_GAMMA = 1e-3, 0.8, 2e-3
@@ -298,14 +298,14 @@ def test_paper_literal_and_robust_adaptation_off_turn_the_innovation_filter_and_
     assert on.gamma_observer_innovation_wn == 3.0
     assert on.rate_threshold == pytest.approx(np.radians(50.0) * 0.05)  # rate limit x time constant
     p = controller.IIController.from_config(Config.of(ITEM6)).p
-    assert p[controller.P_INNOVATION_FILTER] > 0.0 and p[controller.P_RATE_AWARE] == on.rate_threshold
+    assert p[layout.P_INNOVATION_FILTER] > 0.0 and p[layout.P_RATE_AWARE] == on.rate_threshold
     for off_switch in ({'paper_literal': True}, {'robust_adaptation': False}, {'saturation_aware_adaptation': False}):
         off = controller.ControllerOptions.from_config(Config.of({**ITEM6, **off_switch}))
         assert off.rate_threshold == 0.0
         p = controller.IIController.from_config(Config.of({**ITEM6, **off_switch})).p
-        assert p[controller.P_RATE_AWARE] == 0.0
+        assert p[layout.P_RATE_AWARE] == 0.0
         if 'saturation_aware_adaptation' not in off_switch:
-            assert off.gamma_observer_innovation_wn == 0.0 and p[controller.P_INNOVATION_FILTER] == -1.0
+            assert off.gamma_observer_innovation_wn == 0.0 and p[layout.P_INNOVATION_FILTER] == -1.0
     without_observer = controller.ControllerOptions.from_config(
         Config.of({'gamma_observer_innovation_wn': 3.0}))
     assert without_observer.gamma_observer_innovation_wn == 0.0  # only with the observer

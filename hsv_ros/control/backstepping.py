@@ -78,6 +78,18 @@ from hsv_ros.actuators import ActuatorLimits, saturation_elevator, saturation_en
 from hsv_ros.control import controller as ii
 from hsv_ros.control.base import CompiledController
 from hsv_ros.control.controller import (
+    ControllerOptions,
+    ControllerParams,
+    fpa_regressor,
+    pitch_rate_regressor,
+    scheduled_gains,
+    velocity_regressor,
+)
+from hsv_ros.control.ii_module import dot
+from hsv_ros.control.layout import (
+    N_PARAMS as II_N_PARAMS,
+)
+from hsv_ros.control.layout import (
     P_COMMAND_FILTER,
     P_CONSTANTS,
     P_DT,
@@ -89,14 +101,8 @@ from hsv_ros.control.controller import (
     P_R_GAMMA,
     P_R_Q,
     P_R_V,
-    ControllerOptions,
-    ControllerParams,
-    fpa_regressor,
-    pitch_rate_regressor,
-    scheduled_gains,
-    velocity_regressor,
+    P_SATURATION_AWARE,
 )
-from hsv_ros.control.ii_module import dot
 from hsv_ros.control.projection import project_step
 from hsv_ros.control.truth import SIZES, parameter_box, true_parameters
 from hsv_ros.filters import advance
@@ -117,7 +123,7 @@ X_COMMAND_FILTER = X_XI + 1
 X_STARTED = X_COMMAND_FILTER + 3
 N_STATE = X_STARTED + 1
 #: After the I&I layout: adapt (1) or fly the truth (0), Gamma_C_La, the box's low and high faces, the truth.
-P_ADAPT = ii.N_PARAMS
+P_ADAPT = II_N_PARAMS
 P_GAMMA_C_LA = P_ADAPT + 1
 P_LOW = P_GAMMA_C_LA + 1
 P_HIGH = P_LOW + N_ESTIMATES
@@ -208,7 +214,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     x[X_XI] = xi + dt * (-k_gamma * xi + C_La_hat * g * filter_error)
     if adapt:
         engine, elevator = 0, 0
-        if p[ii.P_SATURATION_AWARE] != 0.0:
+        if p[P_SATURATION_AWARE] != 0.0:
             engine, elevator = saturation_engine(y[Y_BETA], limits), saturation_elevator(y[Y_DELTA_E], limits)
         tau = local_array(N_ESTIMATES)
         w = p[P_WEIGHT:P_TRUTH]

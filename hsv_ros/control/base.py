@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 import numpy as np
 
 from hsv_ros.jit import ready
+from hsv_ros.parameters import ParamSpec
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 
@@ -101,6 +102,12 @@ class StepOutput:
         return [float(v) for v in self.values]
 
 
+def _positive(value: float) -> float:
+    if not value > 0:
+        raise ValueError(f'must be > 0, got {value}')
+    return value
+
+
 class CompiledController:
     """A :class:`Controller` whose law is one compiled function (see the module docstring).
 
@@ -112,6 +119,8 @@ class CompiledController:
     #: Runtime gains by their index in ``p``.
     GAINS: ClassVar[dict[str, int]] = {}
     RUNTIME_GAINS: ClassVar[tuple[str, ...]] = ()
+    #: Its own parameters (:mod:`hsv_ros.parameters`): the runtime gains among them, each checked by its spec.
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = ()
     N_STATE: ClassVar[int]
     #: ``STEP(x, p, y, ref, cmd, internals)`` of the signature :data:`hsv_ros.jit.CONTROL_STEP`.
     STEP: ClassVar[Callable[..., None]]
@@ -134,15 +143,17 @@ class CompiledController:
     def set_gains(self, **gains: float) -> None:
         """Change gains of :attr:`RUNTIME_GAINS` mid-run; the state is kept.
 
-        :raises ValueError: for a name outside :attr:`RUNTIME_GAINS` or a non-positive value.
+        :raises ValueError: for a name outside :attr:`RUNTIME_GAINS` or a value its spec refuses.
         """
         bad = set(gains) - set(self.RUNTIME_GAINS)
         if bad:
             raise ValueError(f'not a runtime gain: {sorted(bad)}')
+        specs = {s.name: s for s in self.PARAMETERS}
         for name, value in gains.items():
-            if not value > 0:
-                raise ValueError(f'{name} must be > 0, got {value}')
-            self.p[self.GAINS[name]] = value
+            try:
+                self.p[self.GAINS[name]] = specs[name].validate(value) if name in specs else _positive(value)
+            except ValueError as exc:
+                raise ValueError(f'{name} {exc}') from None
 
     def gain(self, name: str) -> float:
         """The value of a runtime gain now."""

@@ -52,6 +52,45 @@ from hsv_ros.actuators import ELEVATOR_LIMIT, ActuatorLimits, clip, saturation_e
 from hsv_ros.control import gains
 from hsv_ros.control.base import CompiledController
 from hsv_ros.control.ii_module import module_size, module_step
+from hsv_ros.control.layout import (
+    BOX_GAMMA,
+    BOX_Q,
+    BOX_SIZE,
+    BOX_V,
+    P_ALPHA_C_A,
+    P_ALPHA_C_B,
+    P_BOX_HIGH,
+    P_BOX_LOW,
+    P_COMMAND_FILTER,
+    P_CONSTANTS,
+    P_DEAD_ZONE,
+    P_DT,
+    P_GAMMA_OBSERVER,
+    P_H_OBSERVER,
+    P_INNOVATION_FILTER,
+    P_K_GAMMA,
+    P_K_Q,
+    P_K_THETA,
+    P_K_V,
+    P_LAG_A,
+    P_LAG_B,
+    P_LAM,
+    P_LIMITS,
+    P_MEAS_A,
+    P_MEAS_B,
+    P_PROJECTION,
+    P_Q_REF,
+    P_R_GAMMA,
+    P_R_Q,
+    P_R_Q_FACTOR,
+    P_R_V,
+    P_RATE_AWARE,
+    P_REF_A,
+    P_REF_B,
+    P_ROBUST,
+    P_SATURATION_AWARE,
+    P_SIGMA,
+)
 from hsv_ros.control.robust import robust_module_step
 from hsv_ros.control.truth import SIZES, parameter_box
 from hsv_ros.filters import advance, binomial_third_order, first_order_lag
@@ -81,40 +120,6 @@ X_H_HAT = X_GAMMA_HAT + 2  #: the altitude observer's ``h_hat`` (with the FPA ob
 X_INNOVATION_F = X_H_HAT + 1  #: the FPA observer's filtered innovation ``e_f`` (with its innovation filter)
 X_LAST_COMMAND = X_INNOVATION_F + 1  #: the last elevator command (rate-aware adaptation)
 N_STATE = X_LAST_COMMAND + 1
-#: Parameter vector: gains, the regressor filter ``(a, b)``, the additions, the period, then the
-#: actuator limits, the vehicle constants and the command filter's ``Ad`` (row-major) and ``Bd``.
-(P_LAM, P_K_V, P_R_V, P_K_GAMMA, P_R_GAMMA, P_K_THETA, P_K_Q, P_R_Q, P_LAG_A, P_LAG_B, P_SATURATION_AWARE,
- P_Q_REF, P_R_Q_FACTOR, P_DT) = range(14)
-P_LIMITS = 14
-P_CONSTANTS = P_LIMITS + 3
-P_COMMAND_FILTER = P_CONSTANTS + 8
-#: Robust adaptation (:mod:`~hsv_ros.control.robust`, docs/design.md): on/off, the dead-zone widths of the
-#: velocity, FPA and pitch-rate modules, the projection switch, sigma, the measurement filter ``(a, b)``
-#: on gamma (``a = 0``: off), then the box ``low`` (13: P_V, P_gamma, P_Q) and ``high`` (13).
-P_ROBUST = P_COMMAND_FILTER + 12
-P_DEAD_ZONE = P_ROBUST + 1
-P_PROJECTION = P_DEAD_ZONE + 3
-P_SIGMA = P_PROJECTION + 1
-P_MEAS_A = P_SIGMA + 1
-P_MEAS_B = P_MEAS_A + 1
-P_REF_A = P_MEAS_B + 1
-P_REF_B = P_REF_A + 1
-P_ALPHA_C_A = P_REF_B + 1
-P_ALPHA_C_B = P_ALPHA_C_A + 1
-#: Offsets of each module's parameters in the box vectors (P_V, P_gamma, P_Q), and their length.
-BOX_V, BOX_GAMMA, BOX_Q, BOX_SIZE = 0, 5, 6, 13
-P_BOX_LOW = P_ALPHA_C_B + 1
-P_BOX_HIGH = P_BOX_LOW + BOX_SIZE
-#: The FPA observer (docs/design.md): its gains ``l_1 = 2 w`` (0: off), ``l_2 = w^2`` and its model's lift slope.
-P_GAMMA_OBSERVER = P_BOX_HIGH + BOX_SIZE
-#: The altitude observer: its gain ``l_h`` (0: off) and the reference's ``k_h``, ``k_i`` of (3), with which
-#: ``gamma_c`` and ``gamma_c'`` are taken at ``h_hat`` and ``V sin(gamma_hat)``.
-P_H_OBSERVER = P_GAMMA_OBSERVER + 3
-#: The FPA observer's innovation filter ``(a, b)`` (``a = -1``: none), then rate-aware adaptation's threshold
-#: ``rate limit x time constant`` of the elevator (rad; 0: off).
-P_INNOVATION_FILTER = P_H_OBSERVER + 3
-P_RATE_AWARE = P_INNOVATION_FILTER + 2
-N_PARAMS = P_RATE_AWARE + 1
 #: Offsets of the internals (:attr:`IIController.INTERNALS` order).
 I_P_V, I_P_GAMMA, I_P_Q = 15, 20, 21
 

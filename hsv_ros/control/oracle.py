@@ -23,29 +23,18 @@ from typing import TYPE_CHECKING, ClassVar
 
 from hsv_ros.control.backstepping import BacksteppingController, parameters, true_estimates
 from hsv_ros.control.ce import CEController
-from hsv_ros.parameters import CONTROLLER, ParamSpec, table
-from hsv_ros.uncertainty import check_case_name, get_case
+from hsv_ros.parameters import CONTROLLER, ParamSpec
+from hsv_ros.uncertainty import get_case
 
 if TYPE_CHECKING:
     from hsv_ros.configuration import Config
 
 
-def _check_oracle_case(name: str) -> None:
-    """``''`` (the run's case) or a known uncertainty case; raises ValueError."""
-    if name:
-        check_case_name(name)
-
-
 class OracleController(BacksteppingController):
     """Backstepping with the true parameters of ``config.oracle_uncertainty_case`` (see the module docstring)."""
-    #: Its parameters: the CE baseline's (its backstepping; the adaptation gains unused) and ``oracle_case``.
-    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = CEController.PARAMETERS + table('controller oracle', (
-        ParamSpec(name='oracle_case', default='',
-                  description="Controller oracle: the uncertainty case whose true parameters it flies with; '' = the "
-                              "run's uncertainty_case (the runners hand the controller node the plant's). Only the "
-                              'oracle reads it.',
-                  check=_check_oracle_case),
-    ))
+
+    #: Its parameters: the CE baseline's (its backstepping; the adaptation gains unused).
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = CEController.PARAMETERS
 
     TITLE: ClassVar[str] = 'oracle controller (true parameters)'  #: the controller node's start line
     #: The controller node refuses ``oracle_case: ''``: it cannot see the plant's case.

@@ -26,6 +26,7 @@ from hsv_ros.control.ce import CEController
 from hsv_ros.control.controller import IIController
 from hsv_ros.control.oracle import OracleController
 from hsv_ros.parameters import CONTROLLER, ParamSpec, spec_problem, table
+from hsv_ros.uncertainty import check_case_name
 
 #: The entry point group through which installed packages register controllers.
 GROUP = 'hsv_ros.controllers'
@@ -209,7 +210,14 @@ def _check_controller(name: str) -> None:
     controller_class(name)
 
 
-#: The parameters of the choice of controller, whatever controller it picks.
+def _check_oracle_case(name: str) -> None:
+    """``''`` (the run's case) or a known uncertainty case; raises ValueError."""
+    if name:
+        check_case_name(name)
+
+
+#: The parameters of the choice of controller, whatever controller it picks (and the run's case, which a
+#: controller node cannot see otherwise: only controller oracle reads it).
 PARAMETERS = table('controller choice', (
     ParamSpec(name='controller', default=DEFAULT, section=CONTROLLER,
               description='Controller implementation: a name registered in hsv_ros.control.registry (ii: the I&I '
@@ -221,4 +229,9 @@ PARAMETERS = table('controller choice', (
                           'Gamma; a plugin: its ADAPTATION_GAINS): a sweep knob for comparisons, not an addition '
                           '(paper_literal leaves it alone).',
               positive=True),
+    ParamSpec(name='oracle_case', default='', section=CONTROLLER,
+              description="Controller oracle: the uncertainty case whose true parameters it flies with; '' = the "
+                          "run's uncertainty_case (the runners hand the controller node the plant's). Only the "
+                          'oracle reads it.',
+              check=_check_oracle_case),
 ))

@@ -9,6 +9,7 @@ care which engine produced a run. Metadata records say how a run was made
 """
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
@@ -19,8 +20,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from hsv_ros import environment, signals
-from hsv_ros.configuration import Config, known_specs, specs_for
-from hsv_ros.parameters import NODES, value_text
+from hsv_ros.configuration import Config, controller_table, known_specs
+from hsv_ros.control import registry
+from hsv_ros.parameters import NODES, ParamSpec, value_text
 from hsv_ros.provenance import HSV_ROS_VERSION, git_revision
 from hsv_ros.ros import auth
 from hsv_ros.ros.bag import BagError, BagMessage, BagReader, BagWriter
@@ -187,26 +189,27 @@ def changes_record(lines: list[str]) -> dict[str, str]:
     return {'count': str(len(lines)), **{str(i): line for i, line in enumerate(lines, 1)}}
 
 
-def _parse(name: str, text: str) -> Any:
-    kind = type(known_specs()[name].default)
+def _parse(spec: ParamSpec, text: str) -> Any:
+    kind = type(spec.default)
     if kind is bool:
         if text.lower() not in ('true', 'false'):
-            raise ValueError(f'parameter {name}: {text!r} is not a boolean')
+            raise ValueError(f'parameter {spec.name}: {text!r} is not a boolean')
         return text.lower() == 'true'
     return kind(text)
 
 
 def parameters_from_metadata(meta: Mapping[str, Mapping[str, str]]) -> dict[str, Any]:
-    """Typed parameter values from a file's ``hsv_parameters`` record (names this version does not know are left out).
+    """Typed parameter values from a file's ``hsv_parameters`` record: the components' and those of the
+    controller it flew (a plugin's own, where the plugin is installed); names this version does not know are
+    left out.
 
     :raises ValueError: a value that does not parse as its parameter's type.
     """
-    values: dict[str, Any] = {}
-    for key, text in meta.get(PARAMETERS_RECORD, {}).items():
-        name = key.rpartition('.')[2]
-        if name in known_specs():
-            values[name] = _parse(name, text)
-    return values
+    record = {key.rpartition('.')[2]: text for key, text in meta.get(PARAMETERS_RECORD, {}).items()}
+    specs = known_specs()
+    with contextlib.suppress(ValueError):  # a controller not installed here: its own parameters are left out
+        specs.update({s.name: s for s in controller_table(record.get('controller', registry.DEFAULT))})
+    return {name: _parse(specs[name], text) for name, text in record.items() if name in specs}
 
 
 def refly_values(record: RunRecord) -> dict[str, Any]:

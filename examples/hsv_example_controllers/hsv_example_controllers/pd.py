@@ -16,9 +16,9 @@ from typing import ClassVar
 import numpy as np
 
 from hsv_ros.configuration import Config
-from hsv_ros.parameters import ParamSpec
 from hsv_ros.control.base import CompiledController
 from hsv_ros.jit import jit
+from hsv_ros.parameters import ParamSpec
 from hsv_ros.plant import Y_GAMMA, Y_Q, Y_THETA, Y_V
 from hsv_ros.reference import R_GAMMA_C, R_V_C
 from hsv_ros.trim import trim

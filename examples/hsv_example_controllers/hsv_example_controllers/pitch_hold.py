@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from hsv_ros.configuration import Config
-from hsv_ros.parameters import ParamSpec
 from hsv_ros.control.base import ActuatorCommand
+from hsv_ros.parameters import ParamSpec
 from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 from hsv_ros.trim import trim
