@@ -5,7 +5,7 @@ with the stamp from which they act, recorded, reported by the plant and ``hsv in
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -336,10 +336,10 @@ def test_in_an_authenticated_run_a_forged_change_is_neither_reported_nor_recorde
 class RateDamper:
     """A plugin-like controller with a runtime gain of its own: ``delta_e = -rate_damper_gain Q``."""
 
-    INTERNALS = ('delta_e_damper',)
-    PARAMETERS = (ParamSpec(name='rate_damper_gain', default=0.5, description='Elevator rad per rad/s of Q.',
+    INTERNALS: ClassVar[tuple[str, ...]] = ('delta_e_damper',)
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = (ParamSpec(name='rate_damper_gain', default=0.5, description='Elevator rad per rad/s of Q.',
                             positive=True, high=10.0, read_only=False),)
-    RUNTIME_GAINS = ('rate_damper_gain',)
+    RUNTIME_GAINS: ClassVar[tuple[str, ...]] = ('rate_damper_gain',)
 
     def __init__(self, gain: float) -> None:
         self.gain = gain

@@ -36,7 +36,7 @@ def test_each_component_declares_its_own_parameters():
     assert all(spec.owner for spec in configuration.shipped_specs())
 
 
-def test_no_import_cycle_among_the_core_modules():
+def test_no_import_cycle_among_the_core_modules() -> None:
     """The core's modules import one way (issue 34: the one parameter table tied 11 modules into a cycle).
 
     Imports for type annotations only (``if TYPE_CHECKING:``) do not run and are left out; so are the
