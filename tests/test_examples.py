@@ -83,8 +83,11 @@ def test_every_command_of_docs_controllers_md_flies_the_example(installed: Path,
     for name in ('fig1.png', 'fig2.png', 'fig3.png', 'internals.png'):
         assert (runs / 'pd-figures' / name).stat().st_size > 20_000
     campaign = json.loads((runs / 'pd-campaign' / 'campaign.json').read_text())
-    assert campaign['engine'] == 'batch' and len(campaign['runs']) == 3
+    assert campaign['engine'] == 'batch' and len(campaign['runs']) == 6
     assert all(r['completed'] for r in campaign['runs'])
+    by_gain = {g: [r for r in campaign['runs'] if r['pd_k_theta'] == g] for g in (6.0, 8.0)}  # the plugin's own axis
+    assert all(len(runs) == 3 for runs in by_gain.values())
+    assert by_gain[6.0][0]['max_abs_alpha_deg'] != by_gain[8.0][0]['max_abs_alpha_deg']
     hold = json.loads((runs / 'hold-campaign' / 'campaign.json').read_text())
     assert len(hold['runs']) == 2 and all(r['completed'] for r in hold['runs'])
 

@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from hsv_ros.ros import topics  # the suite's topic names, signal names and QoS
 from hsv_sil.testing import assert_within
 
-V0, H0 = 4590.3, 33528.0  # the default initial state (hsv_ros/parameters.py)
+V0, H0 = 4590.3, 33528.0  # the default initial state (hsv_ros/plant.py: PARAMETERS)
 
 
 class Guidance(Node):
