@@ -311,6 +311,11 @@ def parameter_reference(controller: str | None = None) -> tuple[ParamSpec, ...]:
     return shipped_specs() if controller is None else controller_table(controller)
 
 
+def kind(spec: ParamSpec) -> str:
+    """The parameter's type and rule in words: ``float, > 0, <= 90``."""
+    return ', '.join(p for p in (type(spec.default).__name__, spec.rule()) if p)
+
+
 def reference_markdown(specs: tuple[ParamSpec, ...]) -> str:
     """``specs`` as a Markdown table a row each, grouped by owner in table order (docs/parameters.md)."""
     rows = ['| parameter | default | node | values | at run time | meaning |', '|---|---|---|---|---|---|']
@@ -320,7 +325,7 @@ def reference_markdown(specs: tuple[ParamSpec, ...]) -> str:
             owner = s.owner
             rows.append(f'| **{owner}** | | | | | |')
         default = repr(s.default) if isinstance(s.default, str) else value_text(s.default)
-        rows.append(f'| `{s.name}` | `{default}` | {s.section} | {s.rule()} | {"yes" if not s.read_only else ""} | '
+        rows.append(f'| `{s.name}` | `{default}` | {s.section} | {kind(s)} | {"yes" if not s.read_only else ""} | '
                     f'{s.description.replace("|", "/")} |')
     return '\n'.join(rows)
 

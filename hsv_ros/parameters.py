@@ -94,8 +94,8 @@ class ParamSpec:
         return value
 
     def rule(self) -> str:
-        """The admissible values in words (``float, > 0, <= 90``), for error lines and descriptors."""
-        parts = [type(self.default).__name__]
+        """The admissible values in words (``> 0, <= 90``; '' for any value of its type): descriptors, docs."""
+        parts = []
         if self.positive:
             parts.append('> 0')
         if self.low is not None:

@@ -271,7 +271,7 @@ def cmd_params(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(f'--controller {exc}') from None
     print(configuration.reference_markdown(specs) if args.format == 'markdown' else
-          '\n'.join(f'{s.name} = {parameters.value_text(s.default)}  [{s.section}, {s.owner}; {s.rule()}'
+          '\n'.join(f'{s.name} = {parameters.value_text(s.default)}  [{s.section}, {s.owner}; {configuration.kind(s)}'
                     f'{"; runtime" if not s.read_only else ""}]\n    {s.description}' for s in specs))
     return 0
 

@@ -337,8 +337,9 @@ class RateDamper:
     """A plugin-like controller with a runtime gain of its own: ``delta_e = -rate_damper_gain Q``."""
 
     INTERNALS: ClassVar[tuple[str, ...]] = ('delta_e_damper',)
-    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = (ParamSpec(name='rate_damper_gain', default=0.5, description='Elevator rad per rad/s of Q.',
-                            positive=True, high=10.0, read_only=False),)
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = (
+        ParamSpec(name='rate_damper_gain', default=0.5, description='Elevator rad per rad/s of Q.', positive=True,
+                  high=10.0, read_only=False),)
     RUNTIME_GAINS: ClassVar[tuple[str, ...]] = ('rate_damper_gain',)
 
     def __init__(self, gain: float) -> None:

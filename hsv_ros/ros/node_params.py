@@ -155,23 +155,10 @@ def non_defaults(config: Config, section: str, exclude: Iterable[str] = ()) -> s
                      if spec.name not in skip and values[spec.name] != spec.default)
 
 
-def _constraints(spec: ParamSpec) -> str:
-    parts = []
-    if spec.positive:
-        parts.append('> 0')
-    if spec.low is not None:
-        parts.append(f'>= {spec.low}')
-    if spec.high is not None:
-        parts.append(f'<= {spec.high}')
-    if spec.choices:
-        parts.append('one of ' + ', '.join(spec.choices))
-    return ', '.join(parts)
-
-
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     """The ``ParameterDescriptor`` of one table entry (range only where the table has bounds)."""
     d = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
-                            additional_constraints=_constraints(spec))
+                            additional_constraints=spec.rule())
     if spec.low is not None or spec.high is not None:
         if type(spec.default) is int:
             first = -2**63 if spec.low is None else int(spec.low)
