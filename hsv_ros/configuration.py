@@ -18,7 +18,7 @@ every built-in controller's).
 """
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -57,6 +57,8 @@ BASE: tuple[ParamSpec, ...] = (*(s for m in COMPONENTS for s in m.PARAMETERS), *
 _BASE_BY_NAME = {s.name: s for s in BASE}
 #: Pairs of parameters whose first must be below the second.
 ORDERED = actuators.ORDERED + envelope.ORDERED
+#: The components' checks of a whole configuration (a value against others): each returns '' or the problem.
+CHECKS: tuple[Callable[[Config], str], ...] = tuple(c for m in COMPONENTS for c in getattr(m, 'CHECKS', ()))
 
 _tables: dict[type[Controller], tuple[ParamSpec, ...]] = {}
 
@@ -165,9 +167,10 @@ class Config:
         for low, high in ORDERED:
             if not out[low] < out[high]:
                 raise ConfigError(f'{low} ({out[low]}) must be < {high} ({out[high]})')
-        if out['sensor_delay_periods'] >= self.step_count:
-            raise ConfigError(f'sensor_delay_periods ({out["sensor_delay_periods"]}) must be < the run\'s '
-                              f'{self.step_count} control periods')
+        for check in CHECKS:
+            problem = check(self)
+            if problem:
+                raise ConfigError(problem)
 
     def __getattr__(self, name: str) -> Any:
         """Only reached for a name that is no parameter of this run."""

@@ -311,3 +311,15 @@ PARAMETERS = table('sensors', (
               description="Sensor: quantisation step of Q (rad/s); 0: the profile's.",
               low=0.0),
 ))
+
+
+def delay_within_the_run(config: Config) -> str:
+    """The delay must leave the run a sample: ``sensor_delay_periods`` below its control periods."""
+    if config.sensor_delay_periods >= config.step_count:
+        return (f'sensor_delay_periods ({config.sensor_delay_periods}) must be < the run\'s {config.step_count} '
+                'control periods')
+    return ''
+
+
+#: The checks of a whole configuration (:data:`hsv_ros.configuration.CHECKS`).
+CHECKS = (delay_within_the_run,)
