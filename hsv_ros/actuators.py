@@ -24,7 +24,7 @@ from hsv_ros.jit import jit
 from hsv_ros.parameters import COMMON, PLANT, ParamSpec, table
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 #: How close to a limit an actuator output counts as sitting at it (beta, rad).
 AT_LIMIT = 1e-6
@@ -94,7 +94,7 @@ class ActuatorLimits:
     beta_max: float = 1.5
 
     @classmethod
-    def from_config(cls, c: Config) -> ActuatorLimits:
+    def from_config(cls, c: Values) -> ActuatorLimits:
         return cls(math.radians(c.elevator_limit_deg), c.beta_min, c.beta_max)
 
     def array(self) -> np.ndarray:

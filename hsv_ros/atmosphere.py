@@ -31,10 +31,10 @@ from hsv_ros.parameters import PLANT, ParamSpec, table
 from hsv_ros.vehicle import VehicleConstants
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 
-def constants(c: Config) -> VehicleConstants:
+def constants(c: Values) -> VehicleConstants:
     """The plant's constants with the dispersed density."""
     nominal = VehicleConstants()
     if c.density_factor == 1.0 and c.scale_height_factor == 1.0:
@@ -112,7 +112,7 @@ def dryden_spectrum(omega: np.ndarray, sigma: float, length: float, speed: float
     return sigma**2 * (length / math.pi) * (1.0 + 3.0 * lo**2) / (1.0 + lo**2) ** 2 / speed
 
 
-def vertical_wind(c: Config, steps: int | None = None) -> np.ndarray:
+def vertical_wind(c: Values, steps: int | None = None) -> np.ndarray:
     """The vertical wind of every period of a run (gust plus turbulence), empty in still air."""
     n = c.step_count + 1 if steps is None else steps
     if c.gust_amplitude == 0.0 and c.turbulence_sigma_w == 0.0:

@@ -30,6 +30,7 @@ from hsv_ros import metrics
 from hsv_ros.configuration import Config
 from hsv_ros.control.oracle import twin
 from hsv_ros.control.registry import is_compiled
+from hsv_ros.parameters import Values
 from hsv_ros.run_record import RunRecord
 from hsv_ros.simulation import simulate
 
@@ -103,11 +104,11 @@ def simulate_batch(runs: Sequence[Mapping[str, Any] | Config], record: bool = Fa
     """
     keep_freed_memory()
     configs = [Config.of(v) for v in runs]
-    groups: dict[Config | int, list[int]] = {}
+    groups: dict[Values | int, list[int]] = {}
     for i, c in enumerate(configs):
         groups.setdefault(twin(c) if oracle else i, []).append(i)
     tasks = list(groups.items())
-    work = [sum(configs[i].step_count for i in members) + (key.step_count if isinstance(key, Config) else 0)
+    work = [sum(configs[i].step_count for i in members) + (key.step_count if not isinstance(key, int) else 0)
             for key, members in tasks]
     total = sum(work) or 1
     done = [0]

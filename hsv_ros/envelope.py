@@ -26,7 +26,7 @@ from hsv_ros.parameters import PLANT, ParamSpec, table
 from hsv_ros.plant import Y_ALPHA, Y_H, Y_Q, Y_V, PlantState
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 #: Every departure reason starts with this.
 PREFIX = 'left the envelope'
@@ -82,7 +82,7 @@ class Envelope:
     _limits: np.ndarray = field(init=False, repr=False, compare=False)  #: :meth:`array`, made once
 
     @classmethod
-    def from_config(cls, c: Config) -> Envelope:
+    def from_config(cls, c: Values) -> Envelope:
         """The envelope of the parameters ``envelope_*``."""
         return cls(c.envelope_alpha_deg, c.envelope_Q_deg_s, c.envelope_V_min, c.envelope_V_max,
                    c.envelope_h_min, c.envelope_h_max)

@@ -25,7 +25,7 @@ import numpy as np
 from hsv_ros.parameters import PLANT, ParamSpec, table
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 #: Layout of a fault schedule: (size, onset period) of each fault.
 F_ELEVATOR_EFFECTIVENESS, F_ELEVATOR_EFFECTIVENESS_ONSET, F_ELEVATOR_STUCK, F_ELEVATOR_STUCK_ONSET, \
@@ -45,7 +45,7 @@ def onset_period(onset_s: float, rate_hz: float) -> int:
     return round(onset_s * rate_hz)
 
 
-def schedule(c: Config) -> np.ndarray:
+def schedule(c: Values) -> np.ndarray:
     """The fault schedule of a configuration."""
     f = np.zeros(N_SCHEDULE)
     for size, onset, at in FAULTS:
@@ -55,7 +55,7 @@ def schedule(c: Config) -> np.ndarray:
     return f
 
 
-def active(c: Config) -> list[str]:
+def active(c: Values) -> list[str]:
     """``name=size from t s`` of each fault the configuration sets (empty: healthy)."""
     healthy = {'fault_elevator_effectiveness': 1.0, 'fault_elevator_stuck': False, 'fault_elevator_bias_deg': 0.0,
                'fault_thrust_effectiveness': 1.0}

@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import yaml
 
@@ -35,6 +35,28 @@ NODES = (PLANT, REFERENCE, CONTROLLER)
 
 class ConfigError(ValueError):
     """A parameter file or value that cannot be used; the message says what and where."""
+
+
+class Values(Protocol):
+    """A run's parameters at their values, as a component reads them (``values.k_V``): what its
+    ``from_config`` takes. :class:`hsv_ros.configuration.Config` is one; naming this protocol instead keeps
+    the components free of the module that composes their tables (no import cycle, even for the types)."""
+
+    def __getattr__(self, name: str) -> Any: ...
+
+    def addition(self, name: str) -> bool:
+        """Whether the addition ``name`` is on (off whenever ``paper_literal`` is)."""
+        ...
+
+    def replace(self, **changes: Any) -> Values:
+        """These values with ``changes``."""
+        ...
+
+    @property
+    def control_period(self) -> float: ...
+
+    @property
+    def step_count(self) -> int: ...
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -42,7 +42,7 @@ from hsv_ros.parameters import PLANT, ParamSpec, table
 from hsv_ros.plant import Y_ALPHA, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 #: The measured signals (their names in /hsv/state) and their index in ``y``.
 MEASURED = ('V', 'h', 'gamma', 'theta', 'Q')
@@ -141,7 +141,7 @@ PROFILES: dict[str, tuple[tuple[SignalErrors, ...], int]] = {
 }
 
 
-def errors(c: Config) -> tuple[tuple[SignalErrors, ...], int]:
+def errors(c: Values) -> tuple[tuple[SignalErrors, ...], int]:
     """The configured errors per signal and delay: the profile's, each replaced by a non-zero
     ``sensor_<kind>_<signal>`` parameter (``sensor_delay_periods`` likewise), the noise and drift
     sigmas multiplied by ``sensor_noise_scale``."""
@@ -157,7 +157,7 @@ def errors(c: Config) -> tuple[tuple[SignalErrors, ...], int]:
     return tuple(out), c.sensor_delay_periods or delay
 
 
-def parameters(c: Config) -> np.ndarray:
+def parameters(c: Values) -> np.ndarray:
     """The parameter vector of :func:`measure` (``S_ON`` is 0 when nothing would change ``y``: the truth
     passes bit for bit)."""
     per_signal, delay = errors(c)
@@ -181,7 +181,7 @@ def state(sp: np.ndarray) -> np.ndarray:
     return np.zeros(X_LINE + N_OUTPUT * (int(sp[S_DELAY]) + 1))
 
 
-def draws(c: Config, steps: int | None = None) -> np.ndarray:
+def draws(c: Values, steps: int | None = None) -> np.ndarray:
     """The run's random numbers (one row per period, columns ``W_*``), from ``default_rng(sensor_seed)``:
     standard normals for the white noise and the drifts, a uniform in [0, 1) for the dropout. Empty when the
     model is off."""
@@ -198,7 +198,7 @@ def draws(c: Config, steps: int | None = None) -> np.ndarray:
 class Sensor:
     """The sensor model of a configuration with its state and random numbers: :meth:`measure` once a period."""
 
-    def __init__(self, c: Config) -> None:
+    def __init__(self, c: Values) -> None:
         self.p = parameters(c)
         self.x = state(self.p)
         self.rnd = draws(c)
@@ -313,7 +313,7 @@ PARAMETERS = table('sensors', (
 ))
 
 
-def delay_within_the_run(config: Config) -> str:
+def delay_within_the_run(config: Values) -> str:
     """The delay must leave the run a sample: ``sensor_delay_periods`` below its control periods."""
     if config.sensor_delay_periods >= config.step_count:
         return (f'sensor_delay_periods ({config.sensor_delay_periods}) must be < the run\'s {config.step_count} '

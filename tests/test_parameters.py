@@ -37,14 +37,14 @@ def test_each_component_declares_its_own_parameters():
 
 
 def test_no_import_cycle_among_the_core_modules() -> None:
-    """The core's modules import one way (issue 34: the one parameter table tied 11 modules into a cycle).
-
-    Imports for type annotations only (``if TYPE_CHECKING:``) do not run and are left out; so are the
-    packages' ``__init__`` modules, which gather their submodules' names.
+    """The core's modules import one way (issue 34: the one parameter table tied 11 modules into a cycle),
+    imports for annotations only (``if TYPE_CHECKING:``) included: a component names
+    :class:`hsv_ros.parameters.Values`, not the module that composes its table. The packages' ``__init__``
+    modules, which gather their submodules' names, are left out.
     """
     import grimp
 
-    graph = grimp.build_graph('hsv_ros', exclude_type_checking_imports=True)
+    graph = grimp.build_graph('hsv_ros')
     core = {m for m in graph.modules if not m.startswith('hsv_ros.ros') and m not in ('hsv_ros', 'hsv_ros.control')}
     edges = {m: graph.find_modules_directly_imported_by(m) & core - {m} for m in core}
     index: dict[str, int] = {}

@@ -113,7 +113,7 @@ from hsv_ros.uncertainty import MAX_DEVIATION
 from hsv_ros.vehicle import CBAR, IYY, MASS, NOMINAL, Coefficients, S, VehicleConstants, dynamic_pressure
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 #: The estimates in the state vector (and the truth in the oracle's parameters), in this order.
 E_P_V, E_P_GAMMA, E_P_Q, E_C_LA = 0, 5, 6, 13
@@ -267,7 +267,7 @@ def estimate_box(limits: ActuatorLimits, deviation: float = MAX_DEVIATION,
     return low, high
 
 
-def parameters(config: Config, gammas: tuple[float, float, float, float], truth: np.ndarray | None) -> np.ndarray:
+def parameters(config: Values, gammas: tuple[float, float, float, float], truth: np.ndarray | None) -> np.ndarray:
     """The parameter vector of :func:`step`.
 
     :param gammas: ``(Gamma_V, Gamma_gamma, Gamma_Q, Gamma_C_La)`` (ignored by the oracle).

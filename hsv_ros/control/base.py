@@ -44,7 +44,7 @@ from hsv_ros.plant import PlantState
 from hsv_ros.reference import Reference
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ class Controller(Protocol):
     RUNTIME_GAINS: ClassVar[tuple[str, ...]]
 
     @classmethod
-    def from_config(cls, config: Config) -> Controller:
+    def from_config(cls, config: Any) -> Controller:  # Any: a plugin may name hsv_ros.configuration.Config
         """A controller with the configured gains, at the control period, every estimate at zero."""
         ...
 
@@ -133,7 +133,7 @@ class CompiledController:
         self._step = ready(type(self).STEP)  # compiled (or loaded) now, not at the first period of a node
 
     @classmethod
-    def from_config(cls, config: Config) -> Any:
+    def from_config(cls, config: Values) -> Any:
         raise NotImplementedError
 
     def reset(self) -> None:

@@ -15,7 +15,7 @@ from hsv_ros.control.backstepping import GAMMA_INDEX, BacksteppingController, pa
 from hsv_ros.parameters import ParamSpec, table
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 
 class CEController(BacksteppingController):
@@ -44,7 +44,7 @@ class CEController(BacksteppingController):
     ADAPTATION_GAINS: ClassVar[tuple[str, ...]] = tuple(GAMMA_INDEX)
 
     @classmethod
-    def from_config(cls, config: Config) -> CEController:
+    def from_config(cls, config: Values) -> CEController:
         """The controller with the configured gains, every estimate at zero."""
         gammas = (config.Gamma_V, config.Gamma_gamma, config.Gamma_Q, config.Gamma_C_La)
         return cls(parameters(config, gammas, None))

@@ -101,7 +101,7 @@ from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_H_GOVERNED, R_V_C, R_V
 from hsv_ros.vehicle import CBAR, IYY, MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 #: State vector: the velocity (5 parameters), FPA (1) and pitch-rate (7) modules, the filtered
 #: pitch error, the command filter ``[theta_c^f, theta_c^f', theta_c^f'']`` and the started flag.
@@ -416,7 +416,7 @@ class ControllerOptions:
                 or self.rate_threshold > 0.0)
 
     @classmethod
-    def from_config(cls, c: Config) -> ControllerOptions:
+    def from_config(cls, c: Values) -> ControllerOptions:
         on = c.addition('robust_adaptation')
         return cls(saturation_aware=c.addition('saturation_aware_adaptation'),
                    q_ref=c.adaptation_q_ref if c.addition('normalised_adaptation') else 0.0,
@@ -597,7 +597,7 @@ class IIController(CompiledController):
         self.params = replace(self.params, **gains)
 
     @classmethod
-    def from_config(cls, config: Config) -> IIController:
+    def from_config(cls, config: Values) -> IIController:
         """The controller with the configured gains, every estimate at zero."""
         params = ControllerParams(**{f.name: getattr(config, f.name) for f in fields(ControllerParams)})
         return cls(params, config.control_period, options=ControllerOptions.from_config(config))

@@ -27,7 +27,7 @@ from hsv_ros.parameters import CONTROLLER, ParamSpec
 from hsv_ros.uncertainty import get_case
 
 if TYPE_CHECKING:
-    from hsv_ros.configuration import Config
+    from hsv_ros.parameters import Values
 
 
 class OracleController(BacksteppingController):
@@ -44,14 +44,14 @@ class OracleController(BacksteppingController):
                                         'normalised_adaptation', 'adaptation_q_ref', 'oracle_case')
 
     @classmethod
-    def from_config(cls, config: Config) -> OracleController:
+    def from_config(cls, config: Values) -> OracleController:
         """The oracle of the configured case; its gains are the I&I controller's ``k`` and command filter."""
         truth = true_estimates(get_case(config.oracle_uncertainty_case).apply())
         return cls(parameters(config, (config.Gamma_V, config.Gamma_gamma, config.Gamma_Q, config.Gamma_C_La),
                               truth))
 
 
-def twin(config: Config) -> Config:
+def twin(config: Values) -> Values:
     """The oracle's flight of the run ``config``: controller ``oracle`` with the truth of its case, every
     controller parameter the oracle does not read (:attr:`OracleController.READS`) at its default, so
     that runs differing only in those (the controller, its adaptation gains) share one twin."""
