@@ -79,8 +79,8 @@ PEERS = (REFERENCE, CONTROLLER)
 #: any other peer (a run's collector) must subscribe to ``/hsv/state``.
 NEEDS = {
     REFERENCE: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'pub')),
-    CONTROLLER: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'sub'), (signals.TOPIC_COMMAND, 'pub'),
-                 (signals.TOPIC_INTERNALS, 'pub')),
+    # the internals are optional (topics.OPTIONAL): a controller of another make need not publish them
+    CONTROLLER: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'sub'), (signals.TOPIC_COMMAND, 'pub')),
     RECORDER: ((signals.TOPIC_STATE, 'sub'), (topics.READY.name, 'pub')),
 }
 STATE_SUBSCRIBERS = 2
@@ -255,6 +255,12 @@ class PlantNode(InputChecks, Node):
                      if not {p.gid for p in graph.publishers(self, topic) if graph.is_expected(topic, p)} <= gids]
         if self._truth_pub is not None and topics.STATE_TRUE.name not in said:  # the truth the run is judged on
             unmatched.append(f'{RECORDER} matched to {PLANT} on {topics.STATE_TRUE.name}')
+        # An optional topic (the controller's internals) that its peer publishes and the recorder records: the
+        # recorder leaves it out of its word until it has matched it, or until it sees it published at all.
+        unmatched += [f'{RECORDER} matched to {graph.EXPECTED_PUBLISHER[topic]} on {topic}'
+                      for topic in sorted(topics.OPTIONAL - {topics.STATE_TRUE.name} - set(said))
+                      if graph.has_expected(self, topic)
+                      and RECORDER in {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}]
         return unmatched
 
     def _wait_for_peers(self) -> None:

@@ -71,7 +71,7 @@ from functools import partial
 from typing import Any, cast
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rcl_interfaces.srv import GetParameters
 from rclpy.client import Client
 from rclpy.clock import Clock, ClockType, ROSClock
@@ -85,7 +85,7 @@ from rclpy.time import Time
 from rclpy.timer import Timer
 from std_msgs.msg import String
 
-from hsv_ros.parameters import NODES, Config, ConfigError, read_yaml, specs_for
+from hsv_ros.parameters import NODES, PLANT, Config, ConfigError, read_yaml, specs_for
 from hsv_ros.ros import auth, graph, parameter_changes
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.diagnostics import Diagnostics, Health
@@ -117,6 +117,9 @@ READ_PERIOD = 0.1  #: s (steady clock) between looks for the suite's parameter s
 READ_RETRY = 0.5
 MATCH_PERIOD = 0.02  #: s (steady clock) between looks at its matches until it has said it is ready
 ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
+#: What a node in a suite role that serves none of the role's parameters told (any rclpy or rclcpp node answers
+#: a request for parameters it has not declared, with no values).
+FOREIGN_TOLD_NONE = 'told no parameters'
 
 
 def _metadata_records(path: str) -> dict[str, dict[str, str]]:
@@ -181,7 +184,8 @@ class RecorderNode(Node):
         self._topics = topics
         self._recording: dict[str, Subscription] = {}
         self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
-        self._peer_values: dict[str, dict[str, Any]] = {}
+        self._peer_values: dict[str, dict[str, Any] | None] = {}  # None: told none of the suite's parameters
+        self._foreign: dict[str, str] = {}  # nodes of another make in a suite role, and what they told
         self._queries: dict[str, tuple[Future, float]] = {}  # the request in flight per node, and when it was sent
         self._asked = dict.fromkeys(NODES, 0)
         self._unknown_why = ''  # who never answered, once the file must say so
@@ -298,8 +302,21 @@ class RecorderNode(Node):
 
     def _read_parameters(self) -> None:
         """Ask every discovered suite node for its parameters, again every :data:`READ_RETRY` s until it
-        answers; write the records when all answered. Past ``parameter_wait`` it records anyway and keeps asking."""
+        answers; write the records when all answered. Past ``parameter_wait`` it records anyway and keeps asking.
+
+        Answers are taken here, from the futures, never in a future's done callback: rclpy 7.1's EventsExecutor
+        kills the process (SIGSEGV) when such a callback raises with one node on the executor (ros2/rclpy#1641,
+        which a foreign controller's answer once triggered here; tests/test_foreign_node.py).
+        """
         now = time.monotonic()
+        for node, (future, _sent) in list(self._queries.items()):
+            if future.done():
+                del self._queries[node]
+                self._got_parameters(node, future)
+        if self._run_values is None and len(self._peer_values) == len(NODES):
+            self._write_run_records()
+        if self._read_timer is None:
+            return  # the records are written
         if not self._recording and now > self._read_deadline:
             self.get_logger().warning(f'no parameters from {self._unanswered()} after {self._parameter_wait:g} s: '
                                       'recording without them for now, still asking')
@@ -312,28 +329,59 @@ class RecorderNode(Node):
             if query is not None:
                 client.remove_pending_request(query[0])  # its answer is lost: ask again
             request = GetParameters.Request(names=[spec.name for spec in specs_for(node)])
-            future = client.call_async(request)
-            self._queries[node] = (future, now)
+            self._queries[node] = (client.call_async(request), now)
             self._asked[node] += 1
-            future.add_done_callback(partial(self._got_parameters, node))
 
     def _got_parameters(self, node: str, future: Future) -> None:
-        if node not in self._queries or node in self._peer_values or future.cancelled():
-            return  # reading was stopped meanwhile, or an earlier request was answered after all
+        """Keep a node's answer: its values of the suite's parameters of its role, or ``None`` when it told
+        none of them (a node of another make under the role's name: its answer has no value, or one
+        not set, :data:`FOREIGN_TOLD_NONE`) or one that is not a value the suite takes (named)."""
+        if future.cancelled() or future.exception() is not None:
+            return  # the node went away meanwhile: ask again when it comes
         names = [spec.name for spec in specs_for(node)]
-        self._peer_values[node] = {name: parameter_value_to_python(value)
-                                   for name, value in zip(names, future.result().values)}
-        if len(self._peer_values) < len(NODES):
+        answer = list(future.result().values)
+        if len(answer) != len(names) or any(v.type == ParameterType.PARAMETER_NOT_SET for v in answer):
+            self._peer_values[node] = None
+            self._foreign[node] = FOREIGN_TOLD_NONE
             return
-        values = {k: v for node in NODES for k, v in self._peer_values[node].items()}
-        rates = {node: self._peer_values[node]['control_rate_hz'] for node in NODES}
+        values = {}
+        for spec, value in zip(specs_for(node), answer):
+            try:
+                values[spec.name] = spec.validate(parameter_value_to_python(value))
+            except ValueError as exc:
+                self._peer_values[node] = None
+                self._foreign[node] = f'told {spec.name} {exc}'[:200]
+                return
+        self._peer_values[node] = values
+
+    def _write_run_records(self) -> None:
+        """``hsv_run`` and ``hsv_parameters`` from what the nodes told (:func:`~hsv_ros.ros.run_bag.run_metadata`):
+        the parameters of the suite's nodes, and for a node of another make in a suite role what it is
+        (its publishers' GIDs and what it told). Without the plant's the run's length is unknown: none."""
+        told = {node: values for node, values in self._peer_values.items() if values is not None}
+        if PLANT not in told:  # a plant of another make: the recording cannot say what the run was
+            self._unknown_why = f'{PLANT} {self._foreign[PLANT]}'
+            self._stop_reading()
+            self.add_metadata(RUN_RECORD, unknown_parameters_record(ENGINE, self._unknown_why))
+            self._subscribe()
+            return
+        values = {k: v for node in NODES if node in told for k, v in told[node].items()}
+        rates = {node: told[node]['control_rate_hz'] for node in told}
         if len(set(rates.values())) > 1:
             self.get_logger().warning('the nodes run at different control rates: '
                                       + ', '.join(f'{n} {r:g} Hz' for n, r in rates.items()))
-        for name, data in run_metadata(values, ENGINE, '').items():
+        foreign = {node: self._foreign_line(node) for node in self._foreign}
+        for name, data in run_metadata(values, ENGINE, '', foreign=foreign).items():
             self.add_metadata(name, data)
-        self.get_logger().info(f'run parameters read from {", ".join(NODES)}: {values["uncertainty_case"]}, '
-                               f'{values["duration"]:g} s')
+        others = f'; foreign: {"; ".join(f"{n} {t}" for n, t in foreign.items())}' if foreign else ''
+        self.get_logger().info(f'run parameters read from {", ".join(told)}: {values["uncertainty_case"]}, '
+                               f'{values["duration"]:g} s{others}')
+
+    def _foreign_line(self, node: str) -> str:
+        """What the file says of a node of another make in a suite role: what it told, its publishers' GIDs."""
+        gids = [f'{topic} gid {pub.gid}' for topic, owner in graph.EXPECTED_PUBLISHER.items() if owner == node
+                for pub in graph.publishers(self, topic) if pub.node.rsplit('/', 1)[-1] == node]
+        return self._foreign[node] + (f'; publishes {", ".join(gids)}' if gids else '')
 
     @property
     def recording(self) -> bool:

@@ -39,6 +39,8 @@ CHANGES_RECORD = 'hsv_parameter_changes'
 #: Key of ``hsv_run`` saying why a recording has no ``hsv_parameters`` (which node never answered).
 PARAMETERS_UNKNOWN = 'parameters_unknown'
 RECORDING_RECORD = 'hsv_recording'
+#: Key prefix of ``hsv_run``: ``foreign.<node>``, a node of another make took that suite role (:func:`foreign_nodes`).
+FOREIGN = 'foreign'
 #: Key of ``hsv_recording``: ``true`` when the run's messages carried codes (:mod:`hsv_ros.ros.auth`).
 AUTHENTICATED = 'authenticated'
 
@@ -147,12 +149,17 @@ def decode_joint_state(path: str | os.PathLike[str], message: BagMessage) -> Joi
                        f'JointState ({type(exc).__name__}: {exc})'.splitlines()[0]) from None
 
 
-def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str) -> dict[str, dict[str, str]]:
+def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str,
+                 foreign: Mapping[str, str] | None = None) -> dict[str, dict[str, str]]:
     """The metadata records a run file carries: ``hsv_run`` (how) and ``hsv_parameters`` (with what).
 
     ``hsv_parameters`` lists every parameter (``values`` over the defaults) the way
     the nodes declare them, keyed ``<node>.<name>`` (the common ``control_rate_hz``
     under each node); floats keep every digit (``repr``), booleans are ``true``/``false``.
+
+    :param foreign: the suite roles a node of another make took (docs/interface.md), each with what is
+        known of it: ``hsv_run`` says it under ``foreign.<node>`` (:func:`foreign_nodes`) and
+        ``hsv_parameters`` has none of that role's parameters.
     """
     config = Config.of(values)
     run = {
@@ -163,9 +170,17 @@ def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str)
         'hsv_ros_version': HSV_ROS_VERSION,
         'git_revision': git_revision(),
     }
+    foreign = dict(foreign or {})
+    run.update({f'{FOREIGN}.{node}': text for node, text in foreign.items()})
     parameters = {f'{node}.{spec.name}': value_text(getattr(config, spec.name)) for node in NODES
-                  for spec in specs_for(node)}
+                  if node not in foreign for spec in specs_for(node)}
     return {RUN_RECORD: run, PARAMETERS_RECORD: parameters}
+
+
+def foreign_nodes(meta: Mapping[str, Mapping[str, str]]) -> dict[str, str]:
+    """The suite roles a node of another make took in a recorded run, and what is known of it (:func:`run_metadata`)."""
+    prefix = FOREIGN + '.'
+    return {key[len(prefix):]: text for key, text in meta.get(RUN_RECORD, {}).items() if key.startswith(prefix)}
 
 
 def unknown_parameters_record(engine: str, why: str) -> dict[str, str]:

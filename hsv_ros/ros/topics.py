@@ -110,8 +110,9 @@ TOPICS: dict[str, Topic] = {t.name: t for t in (CLOCK, STATE, STATE_TRUE, REFERE
 
 #: Topics that carry no sample per period (events; /hsv/faults messages have no stamp).
 EVENTS = frozenset({SETPOINT.name, FAULTS.name, PARAMETER_CHANGES.name, DIAGNOSTICS.name})
-#: Periodic topics a run may lack: the truth is published only when the plant's sensor model is on.
-OPTIONAL = frozenset({STATE_TRUE.name})
+#: Periodic topics a run may lack: the truth is published only when the plant's sensor model is on, and a
+#: controller's internals are its own business (one of another make need not publish any: docs/interface.md).
+OPTIONAL = frozenset({STATE_TRUE.name, INTERNALS.name})
 
 #: The recorder's word to the plant that it has matched the suite's publishers of every topic it
 #: records (:func:`hsv_ros.ros.graph.announcement`): not a sample stream, so neither recorded nor
