@@ -169,6 +169,7 @@ class BridgeNode(Node):
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters') for node in NODES}
         self._queried: set[str] = set()
+        self._answers: dict[str, Any] = {}  # the request in flight per node (its future)
         self.create_subscription(ParameterEvent, '/parameter_events', self._parameter_event, 100)
         self._read_timer = self.create_timer(READ_PERIOD, quiet_after_shutdown(self.context, self._read_parameters),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -224,20 +225,24 @@ class BridgeNode(Node):
     # -- parameters of the suite ----------------------------------------------
 
     def _read_parameters(self) -> None:
+        """Take the answers that came (here, not in a future's done callback: one that raised would kill the
+        process, ros2/rclpy#1641, see the recorder), then ask the nodes not asked yet."""
+        for node, future in list(self._answers.items()):
+            if future.done():
+                del self._answers[node]
+                self._got_parameters(node, future)
         for node, client in self._param_clients.items():
             if node in self._queried or not client.service_is_ready():
                 continue
             self._queried.add(node)
-            names = [spec.name for spec in specs_for(node)]
-            future = client.call_async(GetParameters.Request(names=names))
-            future.add_done_callback(lambda f, node=node, names=names: self._got_parameters(node, names, f))
+            self._answers[node] = client.call_async(GetParameters.Request(names=[s.name for s in specs_for(node)]))
 
-    def _got_parameters(self, node: str, names: list[str], future: Any) -> None:
-        if future.exception() is not None:  # the node went away meanwhile: ask the next one that comes
+    def _got_parameters(self, node: str, future: Any) -> None:
+        if future.cancelled() or future.exception() is not None:  # the node went away: ask the next one that comes
             self._queried.discard(node)
             return
-        values = {f'/{node}.{name}': _native(parameter_value_to_python(v))
-                  for name, v in zip(names, future.result().values)}
+        values = {f'/{node}.{spec.name}': _native(parameter_value_to_python(v))
+                  for spec, v in zip(specs_for(node), future.result().values)}  # none from a node of another make
         self._update(values)
 
     def _parameter_event(self, event: ParameterEvent) -> None:

@@ -79,8 +79,9 @@ PEERS = (REFERENCE, CONTROLLER)
 #: any other peer (a run's collector) must subscribe to ``/hsv/state``.
 NEEDS = {
     REFERENCE: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'pub')),
-    # the internals are optional (topics.OPTIONAL): a controller of another make need not publish them
-    CONTROLLER: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_REFERENCE, 'sub'), (signals.TOPIC_COMMAND, 'pub')),
+    # What any controller must have (docs/interface.md): a controller of another make need not use the reference
+    # nor publish internals (topics.OPTIONAL); the suite's makes all its endpoints at once.
+    CONTROLLER: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_COMMAND, 'pub')),
     RECORDER: ((signals.TOPIC_STATE, 'sub'), (topics.READY.name, 'pub')),
 }
 STATE_SUBSCRIBERS = 2

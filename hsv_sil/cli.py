@@ -180,9 +180,10 @@ def _bag_errors() -> tuple[type[Exception], ...]:
 
 def cmd_info(args: argparse.Namespace) -> int:
     from hsv_ros.ros.bag import info_text
-    from hsv_ros.ros.run_bag import authenticated
+    from hsv_ros.ros.run_bag import authenticated, controller_flown
     for i, path in enumerate(args.files):
-        print(('\n' if i else '') + info_text(path, lambda meta: [('Authenticated', authenticated(meta))]))
+        print(('\n' if i else '') + info_text(path, lambda meta: [('Authenticated', authenticated(meta)),
+                                                                  ('Controller', controller_flown(meta))]))
     return 0
 
 

@@ -36,7 +36,7 @@ from hsv_ros.ros import auth, parameter_changes, topics
 from hsv_ros.ros.bag import BagReader
 from hsv_ros.ros.messages import JointStateCodec, clock, stamp_ns
 from hsv_ros.ros.parameter_changes import Change
-from hsv_ros.ros.run_bag import decode_joint_state, parameters_from_metadata, parameters_unknown
+from hsv_ros.ros.run_bag import decode_joint_state, foreign_nodes, parameters_from_metadata, parameters_unknown
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_sil.replay import ReplayError
 
@@ -111,6 +111,10 @@ def verify_controller(path: str | Path, overrides: dict[str, Any] | None = None,
         if unknown is not None:
             raise ReplayError(f'{reader.path}: run parameters unknown, cannot verify the controller: '
                               f'the recorder had {unknown}')
+        foreign = foreign_nodes(reader.metadata).get(CONTROLLER)
+        if foreign is not None:
+            raise ReplayError(f'{reader.path}: the controller that flew is not one of the suite\'s ({CONTROLLER} '
+                              f'{foreign.split(";")[0]}): it cannot be re-flown')
         values = parameters_from_metadata(reader.metadata)
         if not values:
             raise ReplayError(f'{reader.path}: no hsv_parameters metadata record (not an hsv_ros run)')

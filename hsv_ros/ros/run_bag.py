@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from hsv_ros import environment, signals
-from hsv_ros.parameters import NODES, SPEC_BY_NAME, Config, specs_for, value_text
+from hsv_ros.parameters import CONTROLLER, NODES, SPEC_BY_NAME, Config, specs_for, value_text
 from hsv_ros.provenance import HSV_ROS_VERSION, git_revision
 from hsv_ros.ros import auth
 from hsv_ros.ros.bag import BagError, BagMessage, BagReader, BagWriter
@@ -53,6 +53,16 @@ def authenticated(meta: Mapping[str, Mapping[str, str]]) -> str:
     if said == 'false':
         return 'no'
     return 'no (not recorded by hsv_recorder_node: no messages were exchanged)'
+
+
+def controller_flown(meta: Mapping[str, Mapping[str, str]]) -> str:
+    """Which controller flew a recorded run, in words (``hsv info``): the suite's, by its parameter
+    ``controller``, or a node of another make, by name, what it told and its publishers' GIDs."""
+    foreign = foreign_nodes(meta).get(CONTROLLER)
+    if foreign is not None:
+        return f'not the suite\'s: a node of another make as {CONTROLLER}, {foreign}'
+    name = meta.get(PARAMETERS_RECORD, {}).get(f'{CONTROLLER}.controller')
+    return f'the suite\'s {name!r} ({CONTROLLER})' if name else 'unknown (no parameters recorded)'
 
 
 def write_run(record: RunRecord, path: str | os.PathLike[str],
