@@ -96,6 +96,7 @@ from hsv_ros.ros.run_bag import (
     AUTHENTICATED,
     CHANGES_RECORD,
     PARAMETERS_RECORD,
+    PUBLISHERS_RECORD,
     RUN_RECORD,
     changes_record,
     parameters_from_metadata,
@@ -576,7 +577,7 @@ class RecorderNode(Node):
             **{topic: self._statistics(topic, gaps[topic]) for topic in self._counts},
             'complete': 'true' if complete else 'false', 'completeness': why,
             AUTHENTICATED: 'true' if self.auth is not None else 'false'})
-        self._bag.add_metadata('hsv_publishers', self._publisher_lines())
+        self._bag.add_metadata(PUBLISHERS_RECORD, self._publisher_lines())
         if PARAMETER_CHANGES.name in self._counts:
             self._bag.add_metadata(CHANGES_RECORD, changes_record(self._changes))
         self._bag.close()

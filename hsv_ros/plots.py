@@ -139,14 +139,14 @@ def internals(runs: dict[str, RunRecord], path: Path, columns: int = 4) -> Path:
     """Every internal of each run's controller over time, one panel a name, runs overlaid."""
     names: list[str] = []
     for rec in runs.values():
-        names += [n for n in rec[TOPIC_INTERNALS].names if n not in names]
+        names += [n for n in rec[TOPIC_INTERNALS].names if n not in names] if TOPIC_INTERNALS in rec.topics else []
     rows = max(1, math.ceil(len(names) / columns))
     fig, ax = plt.subplots(rows, columns, figsize=(3.2 * columns, 1.9 * rows + 1.0), sharex=True, squeeze=False)
     for k, name in enumerate(names):
         a = ax.flat[k]
         for i, (case, rec) in enumerate(runs.items()):
-            trace = rec[TOPIC_INTERNALS]
-            if name in trace.names:
+            trace = rec.topics.get(TOPIC_INTERNALS)
+            if trace is not None and name in trace.names:
                 a.plot(trace.t, trace[name], **{**_style(case, i), 'lw': 1.0})
         a.set_title(name, fontsize=9)
         a.tick_params(labelsize=7)
@@ -194,12 +194,15 @@ def save_figure(fig: Any, path: Path, dpi: int = DPI) -> Path:
 
 
 def all_figures(runs: dict[str, RunRecord], out: Path) -> list[Path]:
-    """fig1.png, fig2.png, fig3.png and internals.png in ``out``; cases in the order given."""
+    """fig1.png, fig2.png, fig3.png and internals.png in ``out``; cases in the order given (internals.png only
+    when a run has internals: a controller of another make need not publish them)."""
     if not runs:
         raise ValueError('no runs to plot')
     for case, rec in runs.items():
         if not len(rec[TOPIC_STATE]) or not np.all(np.isfinite(rec[TOPIC_STATE].values)):
             raise ValueError(f'run {case!r} has no finite state samples to plot')
     out = Path(out)
-    return [fig1(runs, out / 'fig1.png'), fig2(runs, out / 'fig2.png'), fig3(runs, out / 'fig3.png'),
-            internals(runs, out / 'internals.png')]
+    figures = [fig1(runs, out / 'fig1.png'), fig2(runs, out / 'fig2.png'), fig3(runs, out / 'fig3.png')]
+    if any(TOPIC_INTERNALS in rec.topics for rec in runs.values()):
+        figures.append(internals(runs, out / 'internals.png'))
+    return figures

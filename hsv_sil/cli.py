@@ -18,7 +18,7 @@ import yaml
 from hsv_ros import metrics, parameters
 from hsv_ros.progress import Progress
 from hsv_ros.scenarios import SCENARIOS, get_scenario
-from hsv_ros.signals import TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE
+from hsv_ros.signals import TOPIC_REFERENCE, TOPIC_STATE
 
 ENGINES = ('inproc', 'processes', 'direct')
 
@@ -53,7 +53,8 @@ def run_values(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
 
 
 def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None, progress: Any,
-         domain_id: int | None = None, allow_runtime_changes: bool = False, live: bool = False) -> Any:
+         domain_id: int | None = None, allow_runtime_changes: bool = False, live: bool = False,
+         external: dict[str, str | None] | None = None, authenticate: bool = True) -> Any:
     if engine == 'direct':
         from hsv_ros.simulation import simulate
         record = simulate(values, progress=progress)
@@ -65,7 +66,9 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
     from hsv_sil.live import bridge_seen
     extra = [bridge_seen(parameters.Config.of(values).peer_wait_timeout)] if live else []
     record = suite.run(engine, values, record_path=record_path, progress=progress, scenario=scenario,
-                       domain_id=domain_id, allow_runtime_changes=allow_runtime_changes, extra_nodes=extra)
+                       domain_id=domain_id, allow_runtime_changes=allow_runtime_changes, extra_nodes=extra,
+                       external=external, authenticate=authenticate,
+                       log_dir=None if record_path is None else record_path.parent)
     if record.meta.get('aborted'):
         print(f'hsv sil: {values["uncertainty_case"]}: aborted: {record.meta["aborted"]}', file=sys.stderr)
     if record.meta.get('parameter_changes'):
@@ -74,10 +77,12 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
 
 
 def _fly_case(engine: str, scenario: str, values: dict[str, Any], record_path: Path | None,
-              progress: Any, domain_id: int | None = None,
-              allow_runtime_changes: bool = False, live: bool = False) -> tuple[dict[str, Any], float]:
+              progress: Any, domain_id: int | None = None, allow_runtime_changes: bool = False, live: bool = False,
+              external: dict[str, str | None] | None = None, authenticate: bool = True
+              ) -> tuple[dict[str, Any], float]:
     start = time.perf_counter()
-    record = _fly(engine, scenario, values, record_path, progress, domain_id, allow_runtime_changes, live)
+    record = _fly(engine, scenario, values, record_path, progress, domain_id, allow_runtime_changes, live,
+                  external, authenticate)
     result = metrics.compute(record, values)
     if record.meta.get('parameter_changes'):  # the run is not that of its parameters alone
         result['parameter_changes'] = record.meta['parameter_changes']
@@ -115,7 +120,22 @@ def cmd_sil(args: argparse.Namespace) -> int:
             stop_bridge(bridge)
 
 
+def _externals(args: argparse.Namespace) -> dict[str, str | None]:
+    """The suite roles ``--external`` gives to nodes of another make (:mod:`hsv_sil.external`)."""
+    from hsv_sil.external import ExternalError, parse
+    try:
+        external = parse(args.external)
+    except ExternalError as exc:
+        raise UsageError(str(exc)) from None
+    if external and args.engine == 'direct':
+        raise UsageError('--external needs the node suite (--engine inproc or processes)')
+    if args.unauthenticated and args.engine == 'direct':
+        raise UsageError('--unauthenticated applies to the node suite (--engine inproc or processes)')
+    return external
+
+
 def _sil(args: argparse.Namespace) -> int:
+    external = _externals(args)
     values, cases = run_values(args)
     duration = parameters.Config.of(values).duration  # a --params file need not set it
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
@@ -135,11 +155,14 @@ def _sil(args: argparse.Namespace) -> int:
             progress.start_case(i, case)
             # A SIL run is an experiment: its nodes refuse run-time parameter changes unless told otherwise.
             results[case], timings[case] = _fly_case(*job, progress.update, args.domain_id,
-                                                     args.allow_runtime_changes, args.live is not None)
+                                                     args.allow_runtime_changes, args.live is not None,
+                                                     external, not args.unauthenticated)
         progress.finish()
     (out / 'metrics.json').write_text(json.dumps(results, indent=2) + '\n')
     run_info = {'scenario': args.scenario, 'engine': args.engine, 'cases': cases,
                 'parameters': values, 'wall_time_s': timings,
+                'authenticated': args.engine != 'direct' and not args.unauthenticated,
+                'external': {node: command or 'started by the user' for node, command in external.items()},
                 'recordings': {} if args.no_record else {c: f'{c}.mcap' for c in cases}}
     (out / 'run.json').write_text(json.dumps(run_info, indent=2) + '\n')
     print(metrics.table(results))
@@ -249,7 +272,7 @@ def _figures(files: list[Path], out: Path) -> list[Path]:
     runs = {}
     for path in files:
         record = read_run(path)
-        missing = [t for t in (TOPIC_STATE, TOPIC_REFERENCE, TOPIC_INTERNALS) if t not in record.topics]
+        missing = [t for t in (TOPIC_STATE, TOPIC_REFERENCE) if t not in record.topics]  # internals are optional
         if missing:
             raise UsageError(f'{path}: no {", ".join(missing)} recorded: not an hsv_ros run')
         name = record.meta.get('hsv_run', {}).get('uncertainty_case') or Path(path).stem
@@ -293,6 +316,15 @@ def build_parser() -> argparse.ArgumentParser:
     sil.add_argument('--live', type=int, nargs='?', const=8765, metavar='PORT',
                      help='serve the run live to Foxglove on ws://127.0.0.1:PORT (default 8765; subprotocol '
                           'foxglove.sdk.v1) with hsv_foxglove_bridge')
+    sil.add_argument('--external', action='append', default=[], metavar='ROLE[=CMD]',
+                     help='a node of your own in the role (controller or reference; repeatable): the suite starts '
+                          'without its own node of that role, starts CMD (split as a shell would) with the run\'s '
+                          'ROS_DOMAIN_ID and HSV_AUTH_KEY_FILE in its environment and ends it after the run; without '
+                          '=CMD it waits (peer_wait_timeout) for a node you start. The node must take the role\'s '
+                          'name (--ros-args -r __node:=hsv_controller_node): docs/interface.md')
+    sil.add_argument('--unauthenticated', action='store_true',
+                     help='no run key: messages carry no authentication code and none is checked (for nodes that '
+                          'do not sign); said in run.json and by hsv info')
     sil.add_argument('--domain-id', type=int, metavar='N',
                      help='ROS domain of the run (default: ROS_DOMAIN_ID if exported, else a free one); '
                           'refused if another hsv run holds it')

@@ -61,7 +61,9 @@ class Collector:
     result cannot be trusted.
 
     :param period_ns: the control period.
-    :param internals: signal names of ``/hsv/controller/internals`` (the run's controller's ``INTERNALS``).
+    :param internals: signal names of ``/hsv/controller/internals`` (the run's controller's ``INTERNALS``);
+        ``None`` for a controller of another make: the names its first sample carries, and a state is answered
+        without internals (it need not publish any, docs/interface.md).
     :param progress: called with the simulated time every ``every`` states.
     :param auth: the run's key (:mod:`hsv_ros.ros.auth`): samples without its code are skipped
         (``None`` also when the samples come from a recorder, which checked them).
@@ -72,14 +74,16 @@ class Collector:
         ``last_state_at - first_state_at`` seconds of wall time (to a polling period).
     """
 
-    def __init__(self, period_ns: int, internals: tuple[str, ...], *, progress: Progress | None = None,
+    def __init__(self, period_ns: int, internals: tuple[str, ...] | None, *, progress: Progress | None = None,
                  every: int = 1, auth: Authenticator | None = None) -> None:
-        self.names = {**{topic: signals.SIGNALS[topic] for topic in RECORDED[:-1]}, topics.INTERNALS.name: internals}
+        self.names: dict[str, tuple[str, ...] | None] = {
+            **{topic: signals.SIGNALS[topic] for topic in RECORDED[:-1]}, topics.INTERNALS.name: internals}
+        #: what answers a state: a lock-step step is complete when all of them are in
+        self.answers = ANSWERS if internals is not None else tuple(t for t in ANSWERS if t != topics.INTERNALS.name)
         self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
         self._pending: dict[str, list[bytes]] = {topic: [] for topic in RECORDED}
         self._codecs = {topic: JointStateCodec() for topic in RECORDED}
-        self._inputs = {topic: Input(topic, topic, partial(_values, self.names[topic]), period_ns)
-                        for topic in RECORDED}
+        self._inputs = {topic: Input(topic, topic, partial(self._values, topic), period_ns) for topic in RECORDED}
         self.conflict: str | None = None
         self.refused = 0
         self.auth = auth
@@ -91,10 +95,22 @@ class Collector:
         self.last_state_at: float | None = None
 
     @classmethod
-    def for_run(cls, p: Config, progress: Progress | None = None, auth: Authenticator | None = None) -> Collector:
-        """The collector of a run of ``p``: its controller's internals, ``progress`` every 1 % of the steps."""
-        return cls(p.control_period_ns, controller_class(p.controller).INTERNALS, progress=progress,
-                   every=p.step_count // 100, auth=auth)
+    def for_run(cls, p: Config, progress: Progress | None = None, auth: Authenticator | None = None, *,
+                foreign_controller: bool = False) -> Collector:
+        """The collector of a run of ``p``: its controller's internals (those a controller of another make
+        publishes, if any), ``progress`` every 1 % of the steps."""
+        return cls(p.control_period_ns, None if foreign_controller else controller_class(p.controller).INTERNALS,
+                   progress=progress, every=p.step_count // 100, auth=auth)
+
+    def _values(self, topic: str, _ns: int, names: tuple[str, ...], values: tuple[float, ...]) -> tuple[float, ...]:
+        """The signals of ``topic`` from a sample, in their order (checked); the first sample names those of a
+        controller of another make's internals."""
+        wanted = self.names[topic]
+        if wanted is None:
+            wanted = self.names[topic] = names
+        if names == wanted and len(values) == len(wanted):
+            return values
+        return tuple(signals.lookup(names, values, wanted))
 
     def sinks(self) -> dict[str, Callable[[bytes], None]]:
         """One callable per recorded topic that takes a sample's bytes."""
@@ -181,25 +197,21 @@ class Collector:
         if last is None or (final_ns is not None and last != final_ns):
             return False
         states = self.samples[topics.STATE.name]
-        return all(sum(1 for ns in self.samples[t] if ns <= last) >= len(states) for t in ANSWERS)
+        return all(sum(1 for ns in self.samples[t] if ns <= last) >= len(states) for t in self.answers)
 
     def record(self, meta: dict[str, Any]) -> RunRecord:
         """The samples as traces."""
         traces = {}
         for topic in RECORDED:
-            if topic == topics.STATE_TRUE.name and not self.samples[topic]:
-                continue
-            builder = TraceBuilder(self.names[topic])
+            names = self.names[topic]
+            if names is None or (topic == topics.STATE_TRUE.name and not self.samples[topic]):
+                continue  # internals a controller of another make did not publish, the truth without a sensor model
+            builder = TraceBuilder(names)
             for ns in sorted(self.samples[topic]):
                 builder.append(ns * 1e-9, list(self.samples[topic][ns]))
             traces[topic] = builder.build()
         traces[topics.SETPOINT.name] = TraceBuilder(topics.SETPOINT.signals).build()
         return RunRecord(traces, meta)
-
-
-def _values(wanted: tuple[str, ...], _ns: int, names: tuple[str, ...], values: tuple[float, ...]) -> tuple[float, ...]:
-    """The signals ``wanted`` from a sample, in their order (checked)."""
-    return values if names == wanted and len(values) == len(wanted) else tuple(signals.lookup(names, values, wanted))
 
 
 def _unused(_data: bytes) -> None:

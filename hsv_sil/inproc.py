@@ -4,6 +4,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Mapping
 from contextlib import ExitStack
+from pathlib import Path
+from tempfile import TemporaryDirectory
 from typing import Any
 
 from rclpy.context import Context
@@ -22,7 +24,6 @@ from hsv_ros.ros.parameter_changes import summary
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import (
-    ANSWERS,
     COLLECTOR,
     POLL_PERIOD,
     RECORDED,
@@ -32,11 +33,17 @@ from hsv_sil.collector import (
     drain,
     finish_record,
 )
+from hsv_sil.external import Externals
 
 
 def _overrides(node: str, config: Config, allow_runtime_changes: bool) -> list[Parameter]:
     return [*(Parameter(name, value=value) for name, value in config.section(node).items()),
             Parameter(ALLOW_RUNTIME_CHANGES.name, value=allow_runtime_changes)]
+
+
+def _answering(external: Mapping[str, str | None]) -> str:
+    """Who answers the states, in words (the suite's nodes, or the roles' external nodes)."""
+    return ' and '.join(f'{"your " if node in external else ""}{node}' for node in (REFERENCE, CONTROLLER))
 
 
 def rec_auth(keyed: list[Parameter]) -> auth.Authenticator | None:
@@ -48,7 +55,8 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
                extra_nodes: Iterable[Callable[[Context], Node]] = (),
                recorder: Callable[[Context, list[Parameter]], RecorderNode] | None = None,
                progress: Progress | None = None, allow_runtime_changes: bool = True,
-               authenticate: bool = False) -> RunRecord:
+               authenticate: bool = False, external: Mapping[str, str | None] | None = None,
+               log_dir: str | Path | None = None) -> RunRecord:
     """One SIL run with all nodes in this process on one ``EventsExecutor`` in a private ``Context``.
 
     :param values: parameter values over the defaults, or a configuration (see :mod:`hsv_ros.parameters`).
@@ -64,6 +72,11 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
     :param allow_runtime_changes: the nodes take parameter changes while they fly (else they refuse them).
     :param authenticate: a fresh key for the run (:func:`hsv_ros.ros.auth.run_key`): every node
         signs what it publishes and drops what lacks the run's code (:mod:`hsv_ros.ros.auth`).
+    :param external: suite roles (``hsv_controller_node``, ``hsv_reference_node``) taken by a node of another
+        make: the command that starts it, or ``None`` for one the user starts (:mod:`hsv_sil.external`); the
+        suite's node of that role is not made. A controller given to ``extra_nodes`` under the role's name
+        (``hsv_controller_node``) takes it with ``None``.
+    :param log_dir: where the commands of ``external`` write their output (default: a temporary folder).
     :return: the recorded traces; ``meta`` has engine, steps, aborted (reason or ``None``),
         diverged, parameters, domain_id, wall_time (s, start-up included), stepping_time
         (s of wall time from the first state to the last), stepping_start (``time.monotonic()`` of the
@@ -77,17 +90,22 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
     """
     p = Config.of(values)
     started = time.monotonic()
+    external = dict(external or {})
     with private_context(domain_id) as context, ExitStack() as stack:
         nodes: list[Node] = []
         executor = None
         keyed = []
+        key_file = None
         if authenticate:
             key_file = str(stack.enter_context(auth.run_key(context.get_domain_id())))
             keyed = [Parameter(auth.PARAMETER, value=key_file)]
+        logs = Path(log_dir) if log_dir is not None else Path(stack.enter_context(TemporaryDirectory(prefix='hsv_')))
+        others = stack.enter_context(Externals(external, context.get_domain_id(), key_file, logs, p.uncertainty_case))
         try:
             rec = recorder(context, keyed) if recorder is not None else None
             tapped = rec is not None and all(rec.records(topic) for topic in RECORDED)
-            collector = Collector.for_run(p, progress, None if tapped or not keyed else rec_auth(keyed))
+            collector = Collector.for_run(p, progress, None if tapped or not keyed else rec_auth(keyed),
+                                          foreign_controller=CONTROLLER in external)
             if rec is not None:
                 nodes.append(rec)
             if rec is not None and tapped:
@@ -98,28 +116,41 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
                 collector.subscribe(nodes[-1])
             nodes.extend(factory(context) for factory in extra_nodes)
             allow = allow_runtime_changes
-            reference = ReferenceNode(context=context, parameter_overrides=_overrides(REFERENCE, p, allow) + keyed)
-            controller = ControllerNode(context=context, parameter_overrides=_overrides(CONTROLLER, p, allow) + keyed)
-            nodes += [reference, controller]
+            suite: list[ReferenceNode | ControllerNode | PlantNode] = []  # each stops the run on a fault it sees
+            if REFERENCE not in external:
+                suite.append(ReferenceNode(context=context,
+                                           parameter_overrides=_overrides(REFERENCE, p, allow) + keyed))
+            if CONTROLLER not in external:
+                suite.append(ControllerNode(context=context,
+                                            parameter_overrides=_overrides(CONTROLLER, p, allow) + keyed))
+            nodes += suite
             executor = EventsExecutor(context=context)
             for node in nodes:
                 executor.add_node(node)
+            others.start()
             # The answers' first samples must reach whoever keeps them: the plant starts once they matched
             # (a recorder says so itself, and the plant waits for it: PlantNode).
-            if not tapped and not spin_until(executor, lambda: collector.matched(ANSWERS), p.peer_wait_timeout):
-                raise SilError('the run\'s collector did not match reference and controller within peer_wait_timeout')
+            if not tapped and not spin_until(executor, lambda: collector.matched(collector.answers)
+                                             or others.failure() is not None, p.peer_wait_timeout):
+                raise SilError(f'the run\'s collector did not match {_answering(external)} within '
+                               f'peer_wait_timeout ({p.peer_wait_timeout:g} s)')
+            if others.failure():
+                raise SilError(others.failure())
             peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
             plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p, allow) + keyed,
                               state_subscribers=3, peers=peers)
-            # reference, controller, plant: each stops the run on a fault it sees
-            suite: list[ReferenceNode | ControllerNode | PlantNode] = [reference, controller, plant]
+            suite.append(plant)
             nodes.append(plant)
             executor.add_node(plant)
             stopped = Future()
             for node in suite:
                 node.finished.add_done_callback(lambda _f: stopped.done() or stopped.set_result(True))
-            spin_until(executor, until=stopped, slice_s=POLL_PERIOD)
+            spin_until(executor, lambda: stopped.done() or others.failure() is not None, until=stopped,
+                       slice_s=POLL_PERIOD)
+            if others.failure():
+                raise SilError(others.failure())
             drain(executor, collector, p, ran_to_end=plant.k >= plant.steps)
+            external_codes = others.stop()
             aborted = next((node.abort_reason for node in suite if node.abort_reason), None)
             refused = {node.get_name(): {k: n for k, n in node.refused.items() if n} for node in suite}
             if rec is not None:
@@ -128,7 +159,8 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             return finish_record(collector, 'inproc', p, context.get_domain_id(), started, aborted,
                                  free_run_stats=plant.free_run_stats, peer_changes=plant.peer_changes,
                                  parameter_changes=summary(plant.parameter_changes, plant.parameter_change_count),
-                                 authenticated=authenticate, refused=refused)
+                                 authenticated=authenticate, refused=refused, external=external,
+                                 external_exit_codes=external_codes)
         finally:
             if executor is not None:
                 executor.shutdown()

@@ -29,7 +29,6 @@ from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import (
-    ANSWERS,
     COLLECTOR,
     POLL_PERIOD,
     Collector,
@@ -38,6 +37,8 @@ from hsv_sil.collector import (
     drain,
     finish_record,
 )
+from hsv_sil.external import Externals, described
+from hsv_sil.inproc import _answering
 
 #: s a node process gets to exit after SIGINT before it is killed: a deadline for a hung node, not a speed
 #: (six parallel runs, 24 node processes on 2 loaded cores, took the reference node over 5 s)
@@ -76,7 +77,8 @@ def _tail(path: Path, lines: int = 5) -> str:
 
 def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None = None, progress: Progress | None = None,
                   record_path: str | Path | None = None, scenario: str = '',
-                  allow_runtime_changes: bool = True, authenticate: bool = False) -> RunRecord:
+                  allow_runtime_changes: bool = True, authenticate: bool = False,
+                  external: Mapping[str, str | None] | None = None, log_dir: str | Path | None = None) -> RunRecord:
     """One SIL run with each node its own OS process; the collector runs in this one.
 
     Discovery between a running process and a new one takes up to about 3 s (Fast DDS
@@ -96,6 +98,8 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
     :param allow_runtime_changes: the nodes take parameter changes while they fly (else they refuse them).
     :param authenticate: a fresh key for the run, given to every node process in ``HSV_AUTH_KEY_FILE``
         (:mod:`hsv_ros.ros.auth`); the collector checks the codes too.
+    :param external: suite roles taken by a node of another make (:func:`hsv_sil.inproc.run_inproc`).
+    :param log_dir: where the commands of ``external`` write their output (default: the run's temporary folder).
     :return: as :func:`~hsv_sil.inproc.run_inproc` (without free_run_stats), plus the exit codes
         in ``meta['exit_codes']``.
     :raises ConfigError: a bad parameter value.
@@ -104,12 +108,15 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
     """
     p = Config.of(values)
     started = time.monotonic()
+    external = dict(external or {})
     procs: dict[str, subprocess.Popen[bytes]] = {}
     collector_node = None
     with private_context(domain_id) as context, tempfile.TemporaryDirectory(prefix='hsv_sil_') as tmp, \
             ExitStack() as stack:
         domain_id = context.get_domain_id()
         key_file = stack.enter_context(auth.run_key(domain_id)) if authenticate else None
+        others = stack.enter_context(Externals(external, domain_id, key_file, Path(log_dir or tmp),
+                                               p.uncertainty_case))
         params_file = Path(tmp) / 'params.yaml'
         params = parameters.ros_parameter_file(p, told=True)
         params[parameters.COMMON]['ros__parameters'][parameters.ALLOW_RUNTIME_CHANGES.name] = allow_runtime_changes
@@ -126,22 +133,27 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
             for node, proc in procs.items():
                 if proc.poll() is not None and (node != PLANT or proc.returncode not in (0, 1)):
                     return f'{node} exited with code {proc.returncode}: {_tail(logs[node])}'
-            return None
+            return others.failure()
 
         try:
-            collector = Collector.for_run(p, progress, None if key_file is None else auth.authenticator(str(key_file)))
+            collector = Collector.for_run(p, progress, None if key_file is None else auth.authenticator(str(key_file)),
+                                          foreign_controller=CONTROLLER in external)
             collector_node = Node(COLLECTOR, context=context)  # polled, not spun: this process sleeps
             collector.subscribe(collector_node, polled=True)
-            start(REFERENCE, node_command(REFERENCE, params_file))
-            start(CONTROLLER, node_command(CONTROLLER, params_file))
+            for node in (REFERENCE, CONTROLLER):
+                if node not in external:
+                    start(node, node_command(node, params_file))
+            others.start()
             if record_path is not None:
                 meta_file = Path(tmp) / 'metadata.yaml'
-                meta_file.write_text(yaml.safe_dump(run_metadata(p, 'processes', scenario)))
+                records = run_metadata(p, 'processes', scenario, foreign=described(external))
+                meta_file.write_text(yaml.safe_dump(records))
                 start(RECORDER, [*node_command(RECORDER, None), '-p', f'output:={Path(record_path).resolve()}',
                                  '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true'])
-            if not spin_until(None, lambda: collector.matched(ANSWERS) or failure() is not None,
+            if not spin_until(None, lambda: collector.matched(collector.answers) or failure() is not None,
                               p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) or failure():
-                raise SilError(failure() or 'reference and controller did not appear within peer_wait_timeout')
+                raise SilError(failure() or f'{_answering(external)} did not appear within peer_wait_timeout '
+                               f'({p.peer_wait_timeout:g} s)')
             subscribers = 3 + (record_path is not None)
             wait_for = ['--wait-for', COLLECTOR, *(['--wait-for', RECORDER] if record_path is not None else [])]
             outcome_file = Path(tmp) / 'outcome.json'
@@ -154,11 +166,13 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
             code = procs[PLANT].returncode
             drain(None, collector, p, ran_to_end=code == 0)
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
+            external_codes = others.stop()
             outcome = Outcome.read(outcome_file)
             if outcome is None or outcome.exit_code != code:
                 raise SilError(f'{PLANT} exited with code {code} without an outcome: {_tail(logs[PLANT])}')
             return finish_record(collector, 'processes', p, domain_id, started, outcome.aborted, exit_codes=codes,
-                                 parameter_changes=outcome.parameter_changes, authenticated=authenticate)
+                                 parameter_changes=outcome.parameter_changes, authenticated=authenticate,
+                                 external=external, external_exit_codes=external_codes)
         finally:
             for proc in procs.values():
                 if proc.poll() is None:

@@ -25,6 +25,7 @@ from hsv_ros.parameters import NODES, Config
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import Progress
+from hsv_sil.external import described
 from hsv_sil.inproc import run_inproc
 from hsv_sil.processes import run_processes
 
@@ -32,7 +33,8 @@ from hsv_sil.processes import run_processes
 def run(engine: str, values: Mapping[str, Any] | Config, *, record_path: str | Path | None = None,
         progress: Progress | None = None, domain_id: int | None = None, scenario: str = '',
         allow_runtime_changes: bool = True, authenticate: bool = True,
-        extra_nodes: Iterable[Callable[[Context], Node]] = ()) -> RunRecord:
+        extra_nodes: Iterable[Callable[[Context], Node]] = (), external: Mapping[str, str | None] | None = None,
+        log_dir: str | Path | None = None) -> RunRecord:
     """One SIL run with ``engine`` ``inproc`` or ``processes``, optionally recorded to MCAP.
 
     ``allow_runtime_changes`` is the nodes' option of that name: false, they refuse every
@@ -45,12 +47,17 @@ def run(engine: str, values: Mapping[str, Any] | Config, *, record_path: str | P
     runs on the suite's executor; as a process it reads them from a file.
 
     :param extra_nodes: in process: further nodes for the run (:func:`hsv_sil.inproc.run_inproc`).
+    :param external: suite roles taken by nodes of another make, each with its command or ``None``
+        (:mod:`hsv_sil.external`); the recording says so (``hsv_run`` ``foreign.<node>``).
+    :param log_dir: where the commands of ``external`` write their output.
     :raises ValueError: an unknown engine.
     """
+    external = dict(external or {})
+    foreign = described(external)
     if engine == 'processes':
         return run_processes(values, domain_id=domain_id, progress=progress, record_path=record_path,
                              scenario=scenario, allow_runtime_changes=allow_runtime_changes,
-                             authenticate=authenticate)
+                             authenticate=authenticate, external=external, log_dir=log_dir)
     if engine != 'inproc':
         raise ValueError(f'unknown SIL engine {engine!r} (inproc or processes)')
     # hsv sil reports the run itself: the nodes' start and outcome lines would interleave with it.
@@ -62,10 +69,10 @@ def run(engine: str, values: Mapping[str, Any] | Config, *, record_path: str | P
         rclpy.logging.set_logger_level(NODE_NAME, rclpy.logging.LoggingSeverity.WARN)
         node = RecorderNode(context=context, parameter_overrides=[
             Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True), *keyed])
-        for name, data in run_metadata(values, engine, scenario).items():
+        for name, data in run_metadata(values, engine, scenario, foreign=foreign).items():
             node.add_metadata(name, data)
         return node
 
     return run_inproc(values, domain_id=domain_id, recorder=None if record_path is None else recorder,
                       progress=progress, allow_runtime_changes=allow_runtime_changes, authenticate=authenticate,
-                      extra_nodes=extra_nodes)
+                      extra_nodes=extra_nodes, external=external, log_dir=log_dir)

@@ -39,6 +39,7 @@ CHANGES_RECORD = 'hsv_parameter_changes'
 #: Key of ``hsv_run`` saying why a recording has no ``hsv_parameters`` (which node never answered).
 PARAMETERS_UNKNOWN = 'parameters_unknown'
 RECORDING_RECORD = 'hsv_recording'
+PUBLISHERS_RECORD = 'hsv_publishers'  #: every publisher the recorder saw on a recorded topic, per topic
 #: Key prefix of ``hsv_run``: ``foreign.<node>``, a node of another make took that suite role (:func:`foreign_nodes`).
 FOREIGN = 'foreign'
 #: Key of ``hsv_recording``: ``true`` when the run's messages carried codes (:mod:`hsv_ros.ros.auth`).
@@ -60,6 +61,12 @@ def controller_flown(meta: Mapping[str, Mapping[str, str]]) -> str:
     ``controller``, or a node of another make, by name, what it told and its publishers' GIDs."""
     foreign = foreign_nodes(meta).get(CONTROLLER)
     if foreign is not None:
+        if ' gid ' not in foreign:  # what the recorder saw publishing in that role (hsv_publishers)
+            seen = [f'{topic} gid {entry.split("(gid ", 1)[1].split(",", 1)[0]}'
+                    for topic, line in meta.get(PUBLISHERS_RECORD, {}).items()
+                    if topic in (signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)
+                    for entry in line.split('; ') if entry.startswith(f'/{CONTROLLER} (gid ')]
+            foreign += f'; publishes {", ".join(seen)}' if seen else ''
         return f'not the suite\'s: a node of another make as {CONTROLLER}, {foreign}'
     name = meta.get(PARAMETERS_RECORD, {}).get(f'{CONTROLLER}.controller')
     return f'the suite\'s {name!r} ({CONTROLLER})' if name else 'unknown (no parameters recorded)'
