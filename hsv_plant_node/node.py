@@ -65,7 +65,7 @@ from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config, C
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import auth, command_line, graph, parameter_changes, topics
 from hsv_ros.ros.diagnostics import ERROR_MISSED, WARN_RATE, Diagnostics, Health
-from hsv_ros.ros.inputs import LOG_THROTTLE, STAMP_AHEAD, STAMP_BACK, InputChecks
+from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, STAMP_AHEAD, STAMP_BACK, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 from hsv_ros.ros.parameter_changes import Change, ParameterChanges
@@ -152,6 +152,7 @@ class PlantNode(InputChecks, Node):
         self._truth_codec = self._codec(topics.STATE_TRUE.name, topics.STATE_TRUE.signals)
         self._command_codec = JointStateCodec()
         self._state_bytes = b''
+        self._refusal: str | None = None  # why the last command refused for the state on was, if any
         self._published_at = 0.0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._latency = LogHistogram()  # constant memory however long the run
@@ -354,6 +355,7 @@ class PlantNode(InputChecks, Node):
                 raise
             return  # SIGINT/SIGTERM shut the context down under this callback: the node is stopping
         self._published_at = now = time.monotonic()
+        self._refusal = None
         self._next_retry = now + self._retry_interval()
         if not self.lockstep:
             self._publish_times.append((ns, now))
@@ -543,7 +545,7 @@ class PlantNode(InputChecks, Node):
             self.timeouts += 1
             t = self.k * self.period_ns * 1e-9
             if self.config.timeout_policy == 'abort':
-                self._finish(f'no command for t={t:.3f} s within command_timeout={timeout:g} s')
+                self._finish(f'no command for t={t:.3f} s within command_timeout={timeout:g} s{self._why_none()}')
                 return
             self._held_in_row += 1
             if self._held_in_row > self.config.max_held_commands:
@@ -556,6 +558,21 @@ class PlantNode(InputChecks, Node):
         elif now >= self._next_retry:
             self._next_retry = now + self._retry_interval()
             self._state_pub.publish(self._state_bytes)
+
+    def _why_none(self) -> str:
+        """What the plant knows of a missing command: the last one it refused for this state, and who publishes
+        commands (a node of another make breaking the contract is named, docs/interface.md)."""
+        refused = f'; refused: {self._refusal}' if self._refusal else ''
+        return f'{refused}; {signals.TOPIC_COMMAND} publishers: {graph.describe(self, signals.TOPIC_COMMAND)}'
+
+    def _reject(self, why: str, reason: str = MALFORMED) -> None:
+        self._refusal = why  # a refused command: said if the state then goes unanswered
+        super()._reject(why, reason)
+
+    def _drop(self, topic: str, what: str, reason: str) -> None:
+        if topic == signals.TOPIC_COMMAND:
+            self._refusal = f'a {what} {reason} (without the run\'s code: does the controller sign? docs/interface.md)'
+        super()._drop(topic, what, reason)
 
     # -- free-run ---------------------------------------------------------------
 

@@ -121,6 +121,8 @@ ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the reco
 #: What a node in a suite role that serves none of the role's parameters told (any rclpy or rclcpp node answers
 #: a request for parameters it has not declared, with no values).
 FOREIGN_TOLD_NONE = 'told no parameters'
+#: What one that serves none told, once ``parameter_wait`` is over (an rclcpp node with its parameter services off).
+FOREIGN_NO_SERVICE = 'told no parameters (no parameter service)'
 
 
 def _metadata_records(path: str) -> dict[str, dict[str, str]]:
@@ -314,6 +316,12 @@ class RecorderNode(Node):
             if future.done():
                 del self._queries[node]
                 self._got_parameters(node, future)
+        if now > self._read_deadline:  # a node in its role that serves no parameters at all tells none
+            present = set(self.get_node_names())
+            for node, client in self._param_clients.items():
+                if node not in self._peer_values and node in present and not client.service_is_ready():
+                    self._peer_values[node] = None
+                    self._foreign[node] = FOREIGN_NO_SERVICE
         if self._run_values is None and len(self._peer_values) == len(NODES):
             self._write_run_records()
         if self._read_timer is None:

@@ -8,7 +8,8 @@ in the controller's role the ROS way::
 
 ``MISBEHAVIOUR`` makes it break the contract once the stamp of 0.5 s comes (tests of the
 one-line errors): ``names`` (wrong signal names), ``nan``, ``stamp`` (another stamp than the
-state's), ``late`` (answers 5 s late), ``twice`` (a second, different answer).
+state's), ``late`` (answers 5 s late), ``twice`` (a second, different answer); ``no-parameter-service``
+makes it a node without parameter services (as an rclcpp node may be), well behaved.
 """
 import contextlib
 import sys
@@ -27,7 +28,7 @@ FROM_NS = 500_000_000  #: misbehave from this stamp on
 
 class HoldController(Node):
     def __init__(self, misbehaviour: str) -> None:
-        super().__init__('hold_controller')
+        super().__init__('hold_controller', start_parameter_services=misbehaviour != 'no-parameter-service')
         self.misbehaviour = misbehaviour
         self.pub = self.create_publisher(JointState, '/hsv/actuator_cmd', QOS)
         self.create_subscription(JointState, '/hsv/state', self.on_state, QOS)
