@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from hsv_ros import signals
 from hsv_ros.control.registry import controller_class
 from hsv_ros.envelope import is_departure
-from hsv_ros.parameters import Config
+from hsv_ros.parameters import CONTROLLER, Config
 from hsv_ros.ros import topics
 from hsv_ros.ros.auth import Authenticator
 from hsv_ros.ros.inputs import NEW, SAME, Input
@@ -78,8 +78,6 @@ class Collector:
                  every: int = 1, auth: Authenticator | None = None) -> None:
         self.names: dict[str, tuple[str, ...] | None] = {
             **{topic: signals.SIGNALS[topic] for topic in RECORDED[:-1]}, topics.INTERNALS.name: internals}
-        #: what answers a state: a lock-step step is complete when all of them are in
-        self.answers = ANSWERS if internals is not None else tuple(t for t in ANSWERS if t != topics.INTERNALS.name)
         self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
         self._pending: dict[str, list[bytes]] = {topic: [] for topic in RECORDED}
         self._codecs = {topic: JointStateCodec() for topic in RECORDED}
@@ -90,6 +88,7 @@ class Collector:
         self._progress = progress
         self._every = max(1, every)
         self._subs: dict[str, Any] = {}
+        self._node: Node | None = None
         self._polled: list[tuple[Any, Callable[[bytes], None]]] = []
         self.first_state_at: float | None = None
         self.last_state_at: float | None = None
@@ -101,6 +100,14 @@ class Collector:
         publishes, if any), ``progress`` every 1 % of the steps."""
         return cls(p.control_period_ns, None if foreign_controller else controller_class(p.controller).INTERNALS,
                    progress=progress, every=p.step_count // 100, auth=auth)
+
+    @property
+    def answers(self) -> tuple[str, ...]:
+        """What answers a state: a lock-step step is complete when all of them are in (the internals of a
+        controller of another make once it has published one)."""
+        if self.names[topics.INTERNALS.name] is not None:
+            return ANSWERS
+        return tuple(t for t in ANSWERS if t != topics.INTERNALS.name)
 
     def _values(self, topic: str, _ns: int, names: tuple[str, ...], values: tuple[float, ...]) -> tuple[float, ...]:
         """The signals of ``topic`` from a sample, in their order (checked); the first sample names those of a
@@ -129,6 +136,7 @@ class Collector:
             not return between messages, so there would be no time to poll).
         """
         sinks = self.sinks()
+        self._node = node
         self._subs = {topic: node.create_subscription(JointState, topic, _unused if polled else sink,
                                                       topics.COLLECTING, raw=True)
                       for topic, sink in sinks.items()}
@@ -183,8 +191,17 @@ class Collector:
             pending.clear()
 
     def matched(self, names: Iterable[str]) -> bool:
-        """Every topic of ``names`` has a matched publisher (own subscriptions only)."""
-        return all(self._subs[t].get_publisher_count() >= 1 for t in names)
+        """Every topic of ``names`` has a matched publisher (own subscriptions only); with a controller of
+        another make, also every publisher of internals it has once it subscribes to the state (it makes its
+        publishers first, docs/interface.md)."""
+        if not all(self._subs[t].get_publisher_count() >= 1 for t in names):
+            return False
+        if self.names[topics.INTERNALS.name] is not None or self._node is None:
+            return True
+        node = self._node
+        if CONTROLLER not in {i.node_name for i in node.get_subscriptions_info_by_topic(topics.STATE.name)}:
+            return False
+        return self._subs[topics.INTERNALS.name].get_publisher_count() >= node.count_publishers(topics.INTERNALS.name)
 
     def last_state_ns(self) -> int | None:
         self._absorb()

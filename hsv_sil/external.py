@@ -18,7 +18,7 @@ import shlex
 import signal
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import TracebackType
 
@@ -93,12 +93,19 @@ class Externals:
         env = {'ROS_DOMAIN_ID': str(self.domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
         return env if self.key_file is None else {**env, auth.ENV: str(self.key_file)}
 
-    def start(self) -> None:
-        """Start every command; say what a node the user starts must be given."""
+    def start(self, present: Iterable[str] = ()) -> None:
+        """Start every command; say what a node the user starts must be given.
+
+        :param present: names of the nodes in the run already (in process): a role one of them takes needs
+            nobody else.
+        """
         from hsv_ros.ros import auth
         env = {k: v for k, v in os.environ.items() if k != auth.ENV}
         env.update(self.environment())
+        present = set(present)
         for node, command in self.roles.items():
+            if command is None and node in present:
+                continue
             if command is None:
                 given = ' '.join(f'{k}={shlex.quote(v)}' for k, v in self.environment().items())
                 print(f'hsv sil: waiting for your {node} (start it with {given} and '

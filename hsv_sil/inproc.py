@@ -127,7 +127,7 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             executor = EventsExecutor(context=context)
             for node in nodes:
                 executor.add_node(node)
-            others.start()
+            others.start(present={node.get_name() for node in nodes})
             # The answers' first samples must reach whoever keeps them: the plant starts once they matched
             # (a recorder says so itself, and the plant waits for it: PlantNode).
             if not tapped and not spin_until(executor, lambda: collector.matched(collector.answers)

@@ -83,7 +83,7 @@ def _controller_values(values: Mapping[str, Any], controller: str | type | None,
 
 def fly_suite(values: Mapping[str, Any] | None = None, *, nodes: Iterable[NodeFactory] = (),
               controller: str | type | None = None, duration: float | None = None,
-              domain_id: int | None = None) -> SilResult:
+              domain_id: int | None = None, replace: Iterable[str] = ()) -> SilResult:
     """Fly the lock-step node suite in this process (:func:`hsv_sil.inproc.run_inproc`).
 
     :param values: parameter values over the defaults (``hsv_ros/parameters.py``).
@@ -91,6 +91,9 @@ def fly_suite(values: Mapping[str, Any] | None = None, *, nodes: Iterable[NodeFa
         suite's executor and are created before the plant, which waits for their endpoints to match.
     :param controller: a registered controller's name, or a controller class (registered under its
         class name for this process).
+    :param replace: roles (``'controller'``, ``'reference'``: :data:`hsv_sil.external.ROLES`) the suite leaves
+        to a node of ``nodes`` that takes the role's name (``cli_args=['--ros-args', '-r',
+        '__node:=hsv_controller_node']``) and keeps the contract of docs/interface.md.
     :param duration: simulated seconds (the parameter ``duration``).
     :param domain_id: the ROS domain (default: a free one, leased for the run).
     :raises ConfigError: a bad parameter value.
@@ -108,7 +111,13 @@ def fly_suite(values: Mapping[str, Any] | None = None, *, nodes: Iterable[NodeFa
             return made[-1]
         return make
 
-    record = run_inproc(config, domain_id=domain_id, extra_nodes=[wrap(f) for f in nodes])
+    from hsv_sil.external import ROLES
+
+    unknown = sorted(set(replace) - set(ROLES))
+    if unknown:
+        raise ValueError(f'replace: no role {unknown[0]!r} (roles: {", ".join(ROLES)})')
+    record = run_inproc(config, domain_id=domain_id, extra_nodes=[wrap(f) for f in nodes],
+                        external=dict.fromkeys((ROLES[role] for role in replace), None))
     return SilResult(record, config, metrics.compute(record, config), made)
 
 

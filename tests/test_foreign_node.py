@@ -1,30 +1,42 @@
-"""A node of another make in the suite's place: a plain rclpy controller flies and records with the suite's nodes.
+"""A node of another make in the suite's place: plain rclpy controllers fly and record with the suite's nodes.
 
-The controller is ``tests/foreign_controller.py`` (rclpy and sensor_msgs only, no internals, no
-parameters of the suite), started in the controller's role the ROS way
-(``--ros-args -r __node:=hsv_controller_node``) beside the suite's plant, reference and recorder,
-each its own process, as the issue that found the recorder's segmentation fault ran them
-(docs/interface.md).
+- ``tests/foreign_controller.py`` (rclpy and sensor_msgs only, no internals, no parameters of the
+  suite, signs nothing), started in the controller's role the ROS way
+  (``--ros-args -r __node:=hsv_controller_node``) beside the suite's plant, reference and recorder,
+  each its own process, as the issue that found the recorder's segmentation fault ran them; and
+  made to break the contract (docs/interface.md): one line naming node, topic and stamp;
+- ``examples/foreign_controller/pd_controller_node.py``, the example PD law as a plain node that
+  signs, through ``hsv sil --external`` and the pytest plugin, against the plugin form of the law.
 """
 from __future__ import annotations
 
+import importlib.util
+import json
+import os
+import re
+import shlex
 import signal
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
+import pytest
 from mcap.reader import make_reader
 from ros_fixtures import REPO, node_env
 
 FOREIGN = Path(__file__).with_name('foreign_controller.py')
+EXAMPLE = REPO / 'examples' / 'foreign_controller' / 'pd_controller_node.py'
 ROLE = ['--ros-args', '-r', '__node:=hsv_controller_node']
+#: The gains of example_pd's plugin form that the example node has as its defaults (pd.yaml).
+PD = {'k_V': 0.1, 'k_gamma': 8.0, 'k_theta': 8.0, 'k_Q': 4.0}
 
 
 def _node(module: str, *args: str) -> list[str]:
     return [sys.executable, '-m', module, *args]
 
 
-def _fly(domain: int, tmp_path: Path, controller: list[str], *plant_args: str) -> tuple[int, str, dict[str, int]]:
+def _fly(domain: int, tmp_path: Path, controller: list[str]) -> tuple[int, str, dict[str, int]]:
     """Foreign controller, reference and recorder, then the plant waiting for the recorder; the plant's exit
     code and log, and the others' exit codes after SIGINT."""
     env = {**node_env(domain), 'PYTHONFAULTHANDLER': '1'}
@@ -35,12 +47,13 @@ def _fly(domain: int, tmp_path: Path, controller: list[str], *plant_args: str) -
         'reference': subprocess.Popen(_node('hsv_reference_node.node', '--ros-args', '-p', 'duration:=2.0'),
                                       env=env, stdout=logs['reference'], stderr=subprocess.STDOUT),
         'recorder': subprocess.Popen(_node('hsv_recorder_node.node', '--ros-args', '-p',
-                                           f'output:={tmp_path / "run.mcap"}', '-p', 'use_sim_time:=true'),
+                                           f'output:={tmp_path / "run.mcap"}', '-p', 'use_sim_time:=true',
+                                           '-p', 'parameter_wait:=3.0'),
                                      env=env, stdout=logs['recorder'], stderr=subprocess.STDOUT)}
     try:
         plant = subprocess.run(_node('hsv_plant_node.node', '--state-subscribers', '3', '--wait-for',
                                      'hsv_recorder_node', '--ros-args', '-p', 'duration:=2.0',
-                                     '-p', 'peer_wait_timeout:=60.0', *plant_args),
+                                     '-p', 'peer_wait_timeout:=60.0'),
                                env=env, stdout=logs['plant'], stderr=subprocess.STDOUT, timeout=120)
         for proc in procs.values():
             proc.send_signal(signal.SIGINT)
@@ -60,8 +73,10 @@ def _hsv(*args: str) -> subprocess.CompletedProcess[str]:
                           cwd=REPO)
 
 
-def test_a_foreign_controller_flies_lock_step_and_is_recorded_complete(ros_domain_id: int, tmp_path: Path) -> None:
-    code, plant_log, codes = _fly(ros_domain_id, tmp_path, [sys.executable, str(FOREIGN), *ROLE])
+@pytest.mark.parametrize('services', ['', 'no-parameter-service'])
+def test_a_foreign_controller_flies_lock_step_and_is_recorded_complete(ros_domain_id: int, tmp_path: Path,
+                                                                       services: str) -> None:
+    code, plant_log, codes = _fly(ros_domain_id, tmp_path, [sys.executable, str(FOREIGN), services, *ROLE])
     recorder_log = (tmp_path / 'recorder.log').read_text()
     assert 'Segmentation fault' not in recorder_log and codes == {'controller': 0, 'reference': 0, 'recorder': 0}, \
         (codes, recorder_log[-2000:])
@@ -77,17 +92,151 @@ def test_a_foreign_controller_flies_lock_step_and_is_recorded_complete(ros_domai
     assert '/hsv/controller/internals' not in counts
     assert metadata['hsv_recording']['complete'] == 'true', metadata['hsv_recording']
     foreign = metadata['hsv_run']['foreign.hsv_controller_node']
-    assert foreign.startswith('told no parameters; publishes /hsv/actuator_cmd gid '), foreign
+    told = 'told no parameters' + (' (no parameter service)' if services else '')
+    assert foreign.startswith(f'{told}; publishes /hsv/actuator_cmd gid '), foreign
     assert not any(key.startswith('hsv_controller_node.') for key in metadata['hsv_parameters'])
     assert metadata['hsv_parameters']['hsv_plant_node.duration'] == '2.0'
 
     info = _hsv('info', str(tmp_path / 'run.mcap'))
     assert info.returncode == 0, info.stderr
     line = next(ln for ln in info.stdout.splitlines() if ln.startswith('Controller:'))
-    assert 'not the suite\'s: a node of another make as hsv_controller_node, told no parameters' in line
+    assert f'not the suite\'s: a node of another make as hsv_controller_node, {told}' in line
     assert foreign.rsplit('gid ', 1)[1] in line  # its GID
 
     verify = _hsv('replay', '--verify-controller', str(tmp_path / 'run.mcap'))
     assert verify.returncode == 2 and verify.stdout == '', (verify.returncode, verify.stdout)
     assert verify.stderr.count('\n') == 1 and 'is not one of the suite\'s' in verify.stderr
     assert 'cannot be re-flown' in verify.stderr
+
+
+def _example() -> ModuleType:
+    spec = importlib.util.spec_from_file_location('pd_controller_node', EXAMPLE)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_example_node_imports_only_rclpy_and_message_packages() -> None:
+    imported = set(re.findall(r'^(?:from|import) (\w+)', EXAMPLE.read_text(), re.M))
+    assert imported == {'__future__', 'hashlib', 'hmac', 'os', 'sys', 'typing', 'rclpy', 'sensor_msgs'}, imported
+
+
+def test_the_example_nodes_trim_is_the_suites() -> None:
+    """The trim the example node has as constants is the one example_pd computes at the default initial state."""
+    from hsv_ros.parameters import Config
+    from hsv_ros.trim import trim
+    from hsv_ros.vehicle import Vehicle
+
+    config = Config()
+    point = trim(Vehicle(), config.V0, config.h0)
+    text = EXAMPLE.read_text()
+    for name, value in (('alpha_trim', point.alpha), ('delta_e_trim', point.delta_e), ('beta_trim', point.beta)):
+        assert f"('{name}', {value!r})" in text, name
+    assert f"('period', {config.control_period!r})" in text
+
+
+@pytest.fixture
+def plugin_pd(monkeypatch: pytest.MonkeyPatch) -> type:
+    """example_pd, the plugin form of the example node's law (examples/hsv_example_controllers)."""
+    from hsv_ros.control import registry
+
+    monkeypatch.syspath_prepend(str(REPO / 'examples' / 'hsv_example_controllers'))
+    monkeypatch.setattr(registry, '_CONTROLLERS', dict(registry._CONTROLLERS))
+    from hsv_example_controllers.pd import PDController
+    return PDController
+
+
+@pytest.mark.ros
+def test_hsv_sil_external_flies_the_example_node_as_the_plugin_flies_bit_for_bit(tmp_path: Path,
+                                                                                 plugin_pd: type) -> None:
+    from hsv_ros.ros.run_bag import read_run
+    from hsv_sil.testing import assert_records_equal, fly_direct
+
+    command = shlex.join([sys.executable, str(EXAMPLE), *ROLE])
+    done = _hsv('sil', '--case', 'nominal', '--duration', '3', '--out', str(tmp_path), '--quiet',
+                '--external', f'controller={command}')
+    assert done.returncode == 0, done.stderr
+    assert 'figures (from the recordings)' in done.stdout and (tmp_path / 'internals.png').exists()
+    run = json.loads((tmp_path / 'run.json').read_text())
+    assert run['authenticated'] is True and run['external'] == {'hsv_controller_node': command}
+    log = (tmp_path / 'nominal-hsv_controller_node.log').read_text()
+    assert 'without the run\'s code' not in log  # it took every suite sample: the codes check out both ways
+    record = read_run(tmp_path / 'nominal.mcap')
+    assert record.meta['hsv_recording']['complete'] == 'true'
+    assert record.meta['hsv_recording']['authenticated'] == 'true'
+    assert_records_equal(record, fly_direct({**PD, 'duration': 3.0}, controller=plugin_pd).record, 'example_pd')
+    info = _hsv('info', str(tmp_path / 'nominal.mcap')).stdout
+    assert re.search(r'^Controller: +not the suite\'s: a node of another make as hsv_controller_node, started by '
+                     r'hsv sil --external: .*; publishes /hsv/actuator_cmd gid [0-9a-f]+, '
+                     r'/hsv/controller/internals gid [0-9a-f]+$', info, re.M), info
+
+
+@pytest.mark.ros
+def test_the_plugin_flies_the_example_node_in_process_as_the_plugin_flies_bit_for_bit(hsv_sil, plugin_pd: type
+                                                                                       ) -> None:
+    from hsv_sil.testing import assert_records_equal, fly_direct
+
+    node = _example().PDControllerNode
+    result = hsv_sil({'duration': 3.0}, nodes=[lambda **kw: node(cli_args=ROLE, **kw)], replace=['controller'])
+    mine, = result.nodes
+    assert result.verdict['completed'] and mine.answered == (2, 990_000_000)  # it answered the last state
+    assert_records_equal(result.record, fly_direct({**PD, 'duration': 3.0}, controller=plugin_pd).record,
+                         'example_pd')
+
+
+@pytest.mark.ros
+def test_hsv_sil_waits_for_a_node_the_user_starts_and_says_what_to_give_it(tmp_path: Path) -> None:
+    hsv = subprocess.Popen([sys.executable, '-m', 'hsv_sil.cli', 'sil', '--case', 'nominal', '--duration', '1',
+                            '--no-record', '--quiet', '--external', 'controller', '-p', 'peer_wait_timeout:=60.0'],
+                           cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    node = None
+    try:
+        assert hsv.stderr is not None
+        line = hsv.stderr.readline()
+        said = re.fullmatch(r'hsv sil: waiting for your hsv_controller_node \(start it with ROS_DOMAIN_ID=(\d+) '
+                            r'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST HSV_AUTH_KEY_FILE=(\S+) and '
+                            r'--ros-args -r __node:=hsv_controller_node\)\n', line)
+        assert said, line
+        env = {**os.environ, 'ROS_DOMAIN_ID': said[1], 'HSV_AUTH_KEY_FILE': said[2]}
+        node = subprocess.Popen([sys.executable, str(EXAMPLE), *ROLE], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        out, err = hsv.communicate(timeout=120)
+        assert hsv.returncode == 0, err
+        assert '| nominal |' in out
+    finally:
+        for proc in (hsv, node):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(('misbehaviour', 'said'), [
+    ('names', r'no command for t=0\.500 s within command_timeout=1 s; refused: bad command: missing signal\(s\) '
+              r'delta_e_cmd, beta_cmd; /hsv/actuator_cmd publishers: /hsv_controller_node \(gid [0-9a-f]+'),
+    ('nan', r'no command for t=0\.500 s .*refused: bad command: non-finite value of delta_e_cmd; '
+            r'/hsv/actuator_cmd publishers: /hsv_controller_node \(gid '),
+    ('stamp', r'no command for t=0\.500 s .*refused: command stamp 500000001 ns is ahead of the state '
+              r'\(500000000 ns\); /hsv/actuator_cmd publishers: /hsv_controller_node \(gid '),
+    ('late', r'no command for t=0\.500 s within command_timeout=1 s; /hsv/actuator_cmd publishers: '
+             r'/hsv_controller_node \(gid '),
+    ('twice', r'conflict on /hsv/actuator_cmd at stamp 500000000 ns: a second, different message for a stamp '
+              r'already taken; publishers: /hsv_controller_node \(gid '),
+    ('unsigned', r'no command for t=0\.000 s .*refused: a command unauthenticated \(without the run\'s code: does '
+                 r'the controller sign\? docs/interface.md\); /hsv/actuator_cmd publishers: /hsv_controller_node'),
+    ('absent', r'the run\'s collector did not match hsv_reference_node and your hsv_controller_node within '
+               r'peer_wait_timeout \(2 s\)'),
+])
+def test_bad_behaviour_of_a_foreign_controller_is_one_line_naming_node_topic_and_stamp(
+        tmp_path: Path, misbehaviour: str, said: str) -> None:
+    command = shlex.join([sys.executable, str(FOREIGN), misbehaviour, *ROLE])
+    external = {'absent': 'controller', 'unsigned': f'controller={shlex.join([sys.executable, str(FOREIGN), *ROLE])}'
+                }.get(misbehaviour, f'controller={command}')
+    done = _hsv('sil', '--case', 'nominal', '--duration', '1', '--no-record', '--quiet', '--out', str(tmp_path),
+                '-p', 'command_timeout:=1.0', '-p', 'peer_wait_timeout:=2.0', '--external', external,
+                *([] if misbehaviour == 'unsigned' else ['--unauthenticated']))
+    assert done.returncode == 1, (done.returncode, done.stderr)
+    assert 'Traceback' not in done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert re.search(said, last), last

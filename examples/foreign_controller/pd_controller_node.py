@@ -24,6 +24,7 @@ import hashlib
 import hmac
 import os
 import sys
+from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -74,8 +75,9 @@ def authentic(key: bytes, topic: str, data: bytes) -> bool:
 class PDControllerNode(Node):
     """The PD law of ``example_pd``, one step per stamp."""
 
-    def __init__(self) -> None:
-        super().__init__('pd_controller')  # --ros-args -r __node:=hsv_controller_node puts it in the role
+    def __init__(self, **kwargs: Any) -> None:
+        # --ros-args -r __node:=hsv_controller_node puts it in the role (kwargs: rclpy's, e.g. context, cli_args)
+        super().__init__('pd_controller', **kwargs)
         self.gains = {name: self.declare_parameter(name, default).value for name, default in (
             ('gain_velocity', 0.1),            # beta per m/s of velocity error, a tenth of it per m of its integral
             ('gain_flight_path', 8.0),         # pitch command per rad of flight-path error
