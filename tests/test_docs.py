@@ -72,6 +72,16 @@ RUN_BY: dict[str, str] = {
         'tests/test_bag.py::test_recover_keeps_every_chunk_that_ends_before_the_cut',
     'ros2 param set /hsv_plant_node fault_elevator_effectiveness 0.5':
         'tests/test_fault_injection.py::test_a_fault_set_at_run_time_is_recorded_and_reflown_bit_for_bit',
+    'python examples/foreign_controller/pd_controller_node.py --ros-args -r __node:=hsv_controller_node':
+        'tests/test_foreign_node.py::test_hsv_sil_waits_for_a_node_the_user_starts_and_says_what_to_give_it',
+    'hsv sil --case nominal --external controller=python examples/foreign_controller/pd_controller_node.py '
+    '--ros-args -r __node:=hsv_controller_node':
+        'tests/test_foreign_node.py::test_hsv_sil_external_flies_the_example_node_as_the_plugin_flies_bit_for_bit',
+    'hsv sil --case nominal --external controller':
+        'tests/test_foreign_node.py::test_hsv_sil_waits_for_a_node_the_user_starts_and_says_what_to_give_it',
+    'hsv sil --case nominal --unauthenticated --external controller=python my_node.py --ros-args -r '
+    '__node:=hsv_controller_node':
+        'tests/test_foreign_node.py::test_bad_behaviour_of_a_foreign_controller_is_one_line_naming_node_topic_and_stamp',
     'pytest examples/hsv_example_controllers/tests':
         'tests/test_examples.py::test_the_example_tests_pass_as_a_user_runs_them',
 }
@@ -389,6 +399,12 @@ def check(program: str, words: list[str], resolve: bool, monkeypatch: pytest.Mon
                 module = importlib.import_module(node.module)
                 for alias in node.names:
                     assert hasattr(module, alias.name), f'python -c: {node.module} has no {alias.name}'
+    elif program == 'python' and words[0].startswith('examples/') and words[0].endswith('.py'):
+        assert (REPO / words[0]).is_file(), f'no {words[0]}'  # a node of another make: rcl parses its ROS arguments
+        from rclpy.utilities import remove_ros_args
+        remove_ros_args(words)
+        roles = {f'__node:={node}' for node in ('hsv_controller_node', 'hsv_reference_node')}
+        assert roles & set(words), f'{shlex.join(words)}: takes no suite role (-r __node:=...)'
     elif program == 'python' and words[0].startswith('bench/'):
         script = REPO / words[0]
         assert script.is_file(), f'no {words[0]}'
