@@ -85,7 +85,7 @@ def test_a_foreign_controller_flies_lock_step_and_is_recorded_complete(ros_domai
     with open(tmp_path / 'run.mcap', 'rb') as f:  # an independent reader
         reader = make_reader(f)
         summary = reader.get_summary()
-        assert summary is not None
+        assert summary is not None and summary.statistics is not None
         counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     assert counts['/hsv/state'] == counts['/hsv/reference'] == counts['/hsv/actuator_cmd'] == 200
@@ -143,7 +143,7 @@ def plugin_pd(monkeypatch: pytest.MonkeyPatch) -> type:
 
     monkeypatch.syspath_prepend(str(REPO / 'examples' / 'hsv_example_controllers'))
     monkeypatch.setattr(registry, '_CONTROLLERS', dict(registry._CONTROLLERS))
-    from hsv_example_controllers.pd import PDController
+    from hsv_example_controllers.pd import PDController  # type: ignore[import-not-found]
     return PDController
 
 

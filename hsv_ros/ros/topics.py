@@ -2,7 +2,8 @@
 
 Every node, runner, recorder, replay, benchmark and test takes a topic from
 :data:`TOPICS` (or the constants below); the names of topics and signals come from
-the core's :mod:`hsv_ros.signals`, this module adds what only ROS needs.
+the core's :mod:`hsv_ros.signals`, this module adds what only ROS needs. docs/interface.md is the
+contract a node of another make keeps, written from this module (and :mod:`hsv_ros.ros.auth`).
 """
 from __future__ import annotations
 
