@@ -117,6 +117,9 @@ class Collector:
             wanted = self.names[topic] = names
         if names == wanted and len(values) == len(wanted):
             return values
+        if topic == topics.REFERENCE.name and not {'V_governed', 'h_governed'} & set(names):
+            # the tracked signals only (a reference of another make): the governor flags are 0, as the nodes take it
+            return (*signals.lookup(names, values, signals.TRACKED), 0.0, 0.0)
         return tuple(signals.lookup(names, values, wanted))
 
     def sinks(self) -> dict[str, Callable[[bytes], None]]:

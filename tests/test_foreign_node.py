@@ -240,3 +240,24 @@ def test_bad_behaviour_of_a_foreign_controller_is_one_line_naming_node_topic_and
     assert 'Traceback' not in done.stderr
     last = done.stderr.strip().splitlines()[-1]
     assert re.search(said, last), last
+
+
+@pytest.mark.ros
+def test_hsv_sil_external_flies_a_foreign_reference_with_the_suites_controller(tmp_path: Path) -> None:
+    from hsv_ros.ros.run_bag import read_run
+
+    command = shlex.join([sys.executable, str(Path(__file__).with_name('foreign_reference.py')),
+                          '--ros-args', '-r', '__node:=hsv_reference_node'])
+    done = _hsv('sil', '--case', 'nominal', '--duration', '2', '--out', str(tmp_path), '--quiet', '--no-plot',
+                '--unauthenticated', '--external', f'reference={command}')
+    assert done.returncode == 0, done.stderr
+    assert json.loads((tmp_path / 'run.json').read_text())['authenticated'] is False
+    record = read_run(tmp_path / 'nominal.mcap')
+    h_c = record['/hsv/reference']['h_c']
+    assert len(h_c) == 200 and h_c[-1] == 33528.0 + 10.0 * 1.99  # the foreign reference's, every stamp
+    assert record.meta['hsv_recording']['complete'] == 'true'
+    assert record.meta['hsv_run']['foreign.hsv_reference_node'].startswith('started by hsv sil --external: ')
+    assert not any(k.startswith('hsv_reference_node.') for k in record.meta['hsv_parameters'])
+    assert record.meta['parameters']['controller'] == 'ii'  # the suite's controller flew it
+    info = _hsv('info', str(tmp_path / 'nominal.mcap')).stdout
+    assert re.search(r'^Authenticated: +no$', info, re.M) and re.search(r"^Controller: +the suite's 'ii'", info, re.M)
