@@ -261,3 +261,19 @@ def test_hsv_sil_external_flies_a_foreign_reference_with_the_suites_controller(t
     assert record.meta['parameters']['controller'] == 'ii'  # the suite's controller flew it
     info = _hsv('info', str(tmp_path / 'nominal.mcap')).stdout
     assert re.search(r'^Authenticated: +no$', info, re.M) and re.search(r"^Controller: +the suite's 'ii'", info, re.M)
+
+
+@pytest.mark.parametrize(('args', 'said'), [
+    (['--external', 'plant=my_plant'], "hsv sil: --external 'plant=my_plant': no such role (roles: controller, "
+                                       "reference; the plant is the suite's)"),
+    (['--external', 'controller', '--external', 'controller=x'], 'hsv sil: --external controller: given twice'),
+    (['--external', 'controller=python "my node.py'], "hsv sil: --external 'controller=python \"my node.py': "
+                                                      'No closing quotation'),
+    (['--engine', 'direct', '--external', 'controller'],
+     'hsv sil: --external needs the node suite (--engine inproc or processes)'),
+    (['--engine', 'direct', '--unauthenticated'],
+     'hsv sil: --unauthenticated applies to the node suite (--engine inproc or processes)'),
+])
+def test_a_bad_external_is_one_line_exit_2(tmp_path: Path, args: list[str], said: str) -> None:
+    done = _hsv('sil', '--case', 'nominal', '--duration', '1', '--no-record', '--out', str(tmp_path), *args)
+    assert (done.returncode, done.stderr) == (2, said + '\n')
