@@ -277,3 +277,29 @@ def test_hsv_sil_external_flies_a_foreign_reference_with_the_suites_controller(t
 def test_a_bad_external_is_one_line_exit_2(tmp_path: Path, args: list[str], said: str) -> None:
     done = _hsv('sil', '--case', 'nominal', '--duration', '1', '--no-record', '--out', str(tmp_path), *args)
     assert (done.returncode, done.stderr) == (2, said + '\n')
+
+
+RAISING_TASK = '''
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.task import Future
+rclpy.init()
+node = Node('one')
+executor = EventsExecutor()
+executor.add_node(node)
+future = Future(executor=executor)
+future.add_done_callback(lambda f: {}['control_rate_hz'])
+future.set_result(None)
+executor.spin_until_future_complete(Future(), timeout_sec=1.0)
+print('survived')
+'''
+
+
+def test_rclpy_events_executor_dies_when_a_done_callback_raises(ros_domain_id: int) -> None:
+    """Why the suite's nodes take their futures' results in timers: with one node on rclpy 7.1's EventsExecutor a
+    done callback that raises kills the process (ros2/rclpy#1641, fixed upstream by ros2/rclpy#1718), as the
+    recorder's KeyError on a foreign controller's answer did. Should this fail, rclpy has the fix."""
+    done = subprocess.run([sys.executable, '-c', RAISING_TASK], env=node_env(ros_domain_id), capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == -signal.SIGSEGV and 'survived' not in done.stdout, (done.returncode, done.stderr[-500:])
