@@ -63,6 +63,11 @@ def described(roles: Mapping[str, str | None]) -> dict[str, str]:
             for node, command in roles.items()}
 
 
+def answering(roles: Mapping[str, str | None]) -> str:
+    """Who answers the states, in words (the suite's nodes, or the roles' external nodes)."""
+    return ' and '.join(f'{"your " if node in roles else ""}{node}' for node in (REFERENCE, CONTROLLER))
+
+
 def _tail(path: Path, lines: int = 3) -> str:
     text = path.read_text(errors='replace').strip().splitlines() if path.exists() else []
     return ' | '.join(text[-lines:]) or 'no output'
@@ -162,4 +167,4 @@ def _signal(proc: subprocess.Popen[bytes], signum: int) -> None:
         os.killpg(proc.pid, signum)
 
 
-__all__ = ['ROLES', 'ExternalError', 'Externals', 'described', 'parse']
+__all__ = ['ROLES', 'ExternalError', 'Externals', 'answering', 'described', 'parse']

@@ -33,17 +33,12 @@ from hsv_sil.collector import (
     drain,
     finish_record,
 )
-from hsv_sil.external import Externals
+from hsv_sil.external import Externals, answering
 
 
 def _overrides(node: str, config: Config, allow_runtime_changes: bool) -> list[Parameter]:
     return [*(Parameter(name, value=value) for name, value in config.section(node).items()),
             Parameter(ALLOW_RUNTIME_CHANGES.name, value=allow_runtime_changes)]
-
-
-def _answering(external: Mapping[str, str | None]) -> str:
-    """Who answers the states, in words (the suite's nodes, or the roles' external nodes)."""
-    return ' and '.join(f'{"your " if node in external else ""}{node}' for node in (REFERENCE, CONTROLLER))
 
 
 def rec_auth(keyed: list[Parameter]) -> auth.Authenticator | None:
@@ -132,7 +127,7 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             # (a recorder says so itself, and the plant waits for it: PlantNode).
             if not tapped and not spin_until(executor, lambda: collector.matched(collector.answers)
                                              or others.failure() is not None, p.peer_wait_timeout):
-                raise SilError(f'the run\'s collector did not match {_answering(external)} within '
+                raise SilError(f'the run\'s collector did not match {answering(external)} within '
                                f'peer_wait_timeout ({p.peer_wait_timeout:g} s)')
             if others.failure():
                 raise SilError(others.failure())

@@ -37,8 +37,7 @@ from hsv_sil.collector import (
     drain,
     finish_record,
 )
-from hsv_sil.external import Externals, described
-from hsv_sil.inproc import _answering
+from hsv_sil.external import Externals, answering, described
 
 #: s a node process gets to exit after SIGINT before it is killed: a deadline for a hung node, not a speed
 #: (six parallel runs, 24 node processes on 2 loaded cores, took the reference node over 5 s)
@@ -152,7 +151,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                                  '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true'])
             if not spin_until(None, lambda: collector.matched(collector.answers) or failure() is not None,
                               p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) or failure():
-                raise SilError(failure() or f'{_answering(external)} did not appear within peer_wait_timeout '
+                raise SilError(failure() or f'{answering(external)} did not appear within peer_wait_timeout '
                                f'({p.peer_wait_timeout:g} s)')
             subscribers = 3 + (record_path is not None)
             wait_for = ['--wait-for', COLLECTOR, *(['--wait-for', RECORDER] if record_path is not None else [])]
