@@ -62,7 +62,8 @@ def test_an_aborted_plant_hands_its_outcome_over_as_data(ros_domain_id: int, tmp
                              'peer_wait_timeout:=0.1', '-p', 'command_timeout:=0.3'],
                             env=node_env(ros_domain_id), capture_output=True, text=True, timeout=30)
     assert result.returncode == 1, result.stderr
-    assert Outcome.read(outcome) == Outcome(1, 'no command for t=0.000 s within command_timeout=0.3 s', False, 0)
+    assert Outcome.read(outcome) == Outcome(1, 'no command for t=0.000 s within command_timeout=0.3 s; '
+                                               '/hsv/actuator_cmd publishers: none known', False, 0)
 
 
 @pytest.mark.parametrize(('node', 'text', 'named'), [
