@@ -303,3 +303,17 @@ def test_rclpy_events_executor_dies_when_a_done_callback_raises(ros_domain_id: i
     done = subprocess.run([sys.executable, '-c', RAISING_TASK], env=node_env(ros_domain_id), capture_output=True,
                           text=True, timeout=60)
     assert done.returncode == -signal.SIGSEGV and 'survived' not in done.stdout, (done.returncode, done.stderr[-500:])
+
+
+@pytest.mark.ros
+def test_hsv_sil_external_flies_as_processes_too(tmp_path: Path, plugin_pd: type) -> None:
+    from hsv_ros.ros.run_bag import read_run
+    from hsv_sil.testing import assert_records_equal, fly_direct
+
+    done = _hsv('sil', '--engine', 'processes', '--case', 'nominal', '--duration', '1', '--out', str(tmp_path),
+                '--quiet', '--no-plot', '--external', f'controller={shlex.join([sys.executable, str(EXAMPLE), *ROLE])}')
+    assert done.returncode == 0, done.stderr
+    record = read_run(tmp_path / 'nominal.mcap')
+    assert record.meta['hsv_recording']['complete'] == 'true'
+    assert 'foreign.hsv_controller_node' in record.meta['hsv_run']
+    assert_records_equal(record, fly_direct({**PD, 'duration': 1.0}, controller=plugin_pd).record, 'example_pd')
