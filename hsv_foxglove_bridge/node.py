@@ -172,6 +172,7 @@ class BridgeNode(Node):
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters') for node in NODES}
         self._queried: set[str] = set()
+        self._answers: dict[str, tuple[Any, ...]] = {}  # the request in flight per node: future, client, flown, names
         self.create_subscription(ParameterEvent, '/parameter_events', self._parameter_event, 100)
         self._read_timer = self.create_timer(READ_PERIOD, quiet_after_shutdown(self.context, self._read_parameters),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -227,6 +228,12 @@ class BridgeNode(Node):
     # -- parameters of the suite ----------------------------------------------
 
     def _read_parameters(self) -> None:
+        """Take the answers that came (here, not in a future's done callback: one that raised would kill the
+        process, ros2/rclpy#1641, see the recorder), then ask the nodes not asked yet."""
+        for node, (future, *asked) in list(self._answers.items()):
+            if future.done():
+                del self._answers[node]
+                self._got_parameters(node, future, *asked)
         for node, client in self._param_clients.items():
             if node in self._queried or not client.service_is_ready():
                 continue
@@ -235,15 +242,14 @@ class BridgeNode(Node):
 
     def _ask(self, node: str, client: Any, flown: str) -> None:
         names = [spec.name for spec in specs_for(node, flown)]
-        future = client.call_async(GetParameters.Request(names=names))
-        future.add_done_callback(lambda f: self._got_parameters(node, client, flown, names, f))
+        self._answers[node] = (client.call_async(GetParameters.Request(names=names)), client, flown, names)
 
-    def _got_parameters(self, node: str, client: Any, flown: str, names: list[str], future: Any) -> None:
-        if future.exception() is not None:  # the node went away meanwhile: ask the next one that comes
+    def _got_parameters(self, node: str, future: Any, client: Any, flown: str, names: list[str]) -> None:
+        if future.cancelled() or future.exception() is not None:  # the node went away: ask the next one that comes
             self._queried.discard(node)
             return
         told = {name: parameter_value_to_python(v) for name, v in zip(names, future.result().values)}
-        controller = told.get('controller')
+        controller = told.get('controller')  # none from a node of another make
         if node == CONTROLLER and isinstance(controller, str) and controller != flown:
             with contextlib.suppress(ValueError):  # a controller this process cannot load: its parameters as asked
                 specs_for(node, controller)

@@ -22,7 +22,7 @@ from std_msgs.msg import String
 from hsv_ros import environment, signals
 from hsv_ros.configuration import Config, controller_table, known_specs
 from hsv_ros.control import registry
-from hsv_ros.parameters import NODES, ParamSpec, value_text
+from hsv_ros.parameters import CONTROLLER, NODES, ParamSpec, value_text
 from hsv_ros.provenance import HSV_ROS_VERSION, git_revision
 from hsv_ros.ros import auth
 from hsv_ros.ros.bag import BagError, BagMessage, BagReader, BagWriter
@@ -42,6 +42,9 @@ CHANGES_RECORD = 'hsv_parameter_changes'
 #: Key of ``hsv_run`` saying why a recording has no ``hsv_parameters`` (which node never answered).
 PARAMETERS_UNKNOWN = 'parameters_unknown'
 RECORDING_RECORD = 'hsv_recording'
+PUBLISHERS_RECORD = 'hsv_publishers'  #: every publisher the recorder saw on a recorded topic, per topic
+#: Key prefix of ``hsv_run``: ``foreign.<node>``, a node of another make took that suite role (:func:`foreign_nodes`).
+FOREIGN = 'foreign'
 #: Key of ``hsv_recording``: ``true`` when the run's messages carried codes (:mod:`hsv_ros.ros.auth`).
 AUTHENTICATED = 'authenticated'
 
@@ -54,6 +57,22 @@ def authenticated(meta: Mapping[str, Mapping[str, str]]) -> str:
     if said == 'false':
         return 'no'
     return 'no (not recorded by hsv_recorder_node: no messages were exchanged)'
+
+
+def controller_flown(meta: Mapping[str, Mapping[str, str]]) -> str:
+    """Which controller flew a recorded run, in words (``hsv info``): the suite's, by its parameter
+    ``controller``, or a node of another make, by name, what it told and its publishers' GIDs."""
+    foreign = foreign_nodes(meta).get(CONTROLLER)
+    if foreign is not None:
+        if ' gid ' not in foreign:  # what the recorder saw publishing in that role (hsv_publishers)
+            seen = [f'{topic} gid {entry.split("(gid ", 1)[1].split(",", 1)[0]}'
+                    for topic, line in meta.get(PUBLISHERS_RECORD, {}).items()
+                    if topic in (signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS)
+                    for entry in line.split('; ') if entry.startswith(f'/{CONTROLLER} (gid ')]
+            foreign += f'; publishes {", ".join(seen)}' if seen else ''
+        return f'not the suite\'s: a node of another make as {CONTROLLER}, {foreign}'
+    name = meta.get(PARAMETERS_RECORD, {}).get(f'{CONTROLLER}.controller')
+    return f'the suite\'s {name!r} ({CONTROLLER})' if name else 'unknown (no parameters recorded)'
 
 
 def write_run(record: RunRecord, path: str | os.PathLike[str],
@@ -150,12 +169,17 @@ def decode_joint_state(path: str | os.PathLike[str], message: BagMessage) -> Joi
                        f'JointState ({type(exc).__name__}: {exc})'.splitlines()[0]) from None
 
 
-def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str) -> dict[str, dict[str, str]]:
+def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str,
+                 foreign: Mapping[str, str] | None = None) -> dict[str, dict[str, str]]:
     """The metadata records a run file carries: ``hsv_run`` (how) and ``hsv_parameters`` (with what).
 
     ``hsv_parameters`` lists every parameter (``values`` over the defaults) the way
     the nodes declare them, keyed ``<node>.<name>`` (the common ``control_rate_hz``
     under each node); floats keep every digit (``repr``), booleans are ``true``/``false``.
+
+    :param foreign: the suite roles a node of another make took (docs/interface.md), each with what is
+        known of it: ``hsv_run`` says it under ``foreign.<node>`` (:func:`foreign_nodes`) and
+        ``hsv_parameters`` has none of that role's parameters.
     """
     config = Config.of(values)
     run = {
@@ -166,9 +190,17 @@ def run_metadata(values: Mapping[str, Any] | Config, engine: str, scenario: str)
         'hsv_ros_version': HSV_ROS_VERSION,
         'git_revision': git_revision(),
     }
+    foreign = dict(foreign or {})
+    run.update({f'{FOREIGN}.{node}': text for node, text in foreign.items()})
     parameters = {f'{node}.{spec.name}': value_text(getattr(config, spec.name)) for node in NODES
-                  for spec in config.specs_for(node)}
+                  if node not in foreign for spec in config.specs_for(node)}
     return {RUN_RECORD: run, PARAMETERS_RECORD: parameters}
+
+
+def foreign_nodes(meta: Mapping[str, Mapping[str, str]]) -> dict[str, str]:
+    """The suite roles a node of another make took in a recorded run, and what is known of it (:func:`run_metadata`)."""
+    prefix = FOREIGN + '.'
+    return {key[len(prefix):]: text for key, text in meta.get(RUN_RECORD, {}).items() if key.startswith(prefix)}
 
 
 def unknown_parameters_record(engine: str, why: str) -> dict[str, str]:
