@@ -34,7 +34,6 @@ drops (WARN for a drop in the period), the suite's publishers present, foreign p
 """
 from __future__ import annotations
 
-import contextlib
 import logging
 import struct
 import sys
@@ -54,9 +53,9 @@ from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.subscription import Subscription
 
-from hsv_ros.configuration import specs_for
+from hsv_ros.configuration import base_specs_for, specs_for
 from hsv_ros.control import registry
-from hsv_ros.parameters import CONTROLLER, NODES, ConfigError
+from hsv_ros.parameters import CONTROLLER, NODES, ConfigError, ParamSpec
 from hsv_ros.ros import graph
 from hsv_ros.ros.bag import schema_text
 from hsv_ros.ros.diagnostics import Diagnostics, Health
@@ -172,7 +171,7 @@ class BridgeNode(Node):
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters') for node in NODES}
         self._queried: set[str] = set()
-        self._answers: dict[str, tuple[Any, ...]] = {}  # the request in flight per node: future, client, flown, names
+        self._answers: dict[str, tuple[Any, ...]] = {}  # the request in flight per node: future, client, names
         self.create_subscription(ParameterEvent, '/parameter_events', self._parameter_event, 100)
         self._read_timer = self.create_timer(READ_PERIOD, quiet_after_shutdown(self.context, self._read_parameters),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -238,23 +237,28 @@ class BridgeNode(Node):
             if node in self._queried or not client.service_is_ready():
                 continue
             self._queried.add(node)
-            self._ask(node, client, registry.DEFAULT)
+            self._ask(node, client, [registry.PARAMETERS[0]] if node == CONTROLLER else specs_for(node))
 
-    def _ask(self, node: str, client: Any, flown: str) -> None:
-        names = [spec.name for spec in specs_for(node, flown)]
-        self._answers[node] = (client.call_async(GetParameters.Request(names=names)), client, flown, names)
+    def _ask(self, node: str, client: Any, specs: list[ParamSpec]) -> None:
+        names = [spec.name for spec in specs]
+        self._answers[node] = (client.call_async(GetParameters.Request(names=names)), client, names)
 
-    def _got_parameters(self, node: str, future: Any, client: Any, flown: str, names: list[str]) -> None:
+    def _got_parameters(self, node: str, future: Any, client: Any, names: list[str]) -> None:
+        """Show what a node told. A controller node is asked first which controller it flies (a node answers
+        nothing when asked for one name it lacks), then for that controller's parameters."""
         if future.cancelled() or future.exception() is not None:  # the node went away: ask the next one that comes
             self._queried.discard(node)
             return
         told = {name: parameter_value_to_python(v) for name, v in zip(names, future.result().values)}
-        controller = told.get('controller')  # none from a node of another make
-        if node == CONTROLLER and isinstance(controller, str) and controller != flown:
-            with contextlib.suppress(ValueError):  # a controller this process cannot load: its parameters as asked
-                specs_for(node, controller)
-                self._ask(node, client, controller)  # another controller flies: ask for its own parameters
-                return
+        if node == CONTROLLER and names == ['controller']:
+            flown = told.get('controller')  # none from a node of another make
+            if isinstance(flown, str):
+                try:
+                    specs = specs_for(node, flown)
+                except ValueError:  # a controller this process cannot load: the parameters every one has
+                    specs = base_specs_for(node)
+                self._ask(node, client, specs)
+            return
         self._update({f'/{node}.{name}': _native(value) for name, value in told.items()})
 
     def _parameter_event(self, event: ParameterEvent) -> None:

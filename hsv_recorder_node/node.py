@@ -85,9 +85,9 @@ from rclpy.time import Time
 from rclpy.timer import Timer
 from std_msgs.msg import String
 
-from hsv_ros.configuration import Config, specs_for
+from hsv_ros.configuration import Config, base_specs_for, specs_for
 from hsv_ros.control import registry
-from hsv_ros.parameters import CONTROLLER, NODES, PLANT, ConfigError, read_yaml
+from hsv_ros.parameters import CONTROLLER, NODES, PLANT, ConfigError, ParamSpec, read_yaml
 from hsv_ros.ros import auth, graph, parameter_changes
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.diagnostics import Diagnostics, Health
@@ -191,7 +191,7 @@ class RecorderNode(Node):
         self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
         self._peer_values: dict[str, dict[str, Any] | None] = {}  # None: told none of the suite's parameters
         self._foreign: dict[str, str] = {}  # nodes of another make in a suite role, and what they told
-        self._flown = registry.DEFAULT  # the controller whose parameters are asked of the controller node
+        self._flown: str | None = None  # the controller the controller node flies, once it told
         #: the request in flight per node, when it was sent and the names it asks
         self._queries: dict[str, tuple[Future, float, list[str]]] = {}
         self._asked = dict.fromkeys(NODES, 0)
@@ -341,7 +341,7 @@ class RecorderNode(Node):
                 continue
             if query is not None:
                 client.remove_pending_request(query[0])  # its answer is lost: ask again
-            names = [spec.name for spec in specs_for(node, self._flown)]
+            names = [spec.name for spec in self._asked_specs(node)]
             self._queries[node] = (client.call_async(GetParameters.Request(names=names)), now, names)
             self._asked[node] += 1
 
@@ -349,7 +349,7 @@ class RecorderNode(Node):
         """Keep a node's answer: its values of the suite's parameters of its role, or ``None`` when it told
         none of them (a node of another make under the role's name: its answer has no value, or one
         not set, :data:`FOREIGN_TOLD_NONE`) or one that is not a value the suite takes (named). A controller
-        node that flies another controller than the one asked about is asked again, for that one's own."""
+        node's first answer says which controller it flies (:meth:`_asked_specs`)."""
         if future.cancelled() or future.exception() is not None:
             return  # the node went away meanwhile: ask again when it comes
         answer = list(future.result().values)
@@ -357,19 +357,16 @@ class RecorderNode(Node):
             self._peer_values[node] = None
             self._foreign[node] = FOREIGN_TOLD_NONE
             return
-        flown = parameter_value_to_python(answer[names.index('controller')]) if 'controller' in names else None
-        if node == CONTROLLER and isinstance(flown, str) and flown != self._flown:
-            try:
-                specs_for(node, flown)
-            except ValueError as exc:
-                self.get_logger().warning(f'controller {flown!r} of {node}: {exc}; recording its parameters '
-                                          f'as those of {self._flown}')
+        if node == CONTROLLER and self._flown is None:  # its answer to "which controller?"
+            flown = parameter_value_to_python(answer[0])
+            if not isinstance(flown, str):
+                self._peer_values[node] = None
+                self._foreign[node] = f'told controller {flown!r}'[:200]
             else:
-                self._flown = flown  # asked again at the next look, for its own parameters
-                return
+                self._flown = flown  # asked again at the next look, for that controller's own parameters
             return
         values = {}
-        for spec, value in zip(specs_for(node, self._flown if node == CONTROLLER else registry.DEFAULT), answer):
+        for spec, value in zip(self._asked_specs(node), answer):
             try:
                 values[spec.name] = spec.validate(parameter_value_to_python(value))
             except ValueError as exc:
@@ -377,6 +374,19 @@ class RecorderNode(Node):
                 self._foreign[node] = f'told {spec.name} {exc}'[:200]
                 return
         self._peer_values[node] = values
+
+    def _asked_specs(self, node: str) -> list[ParamSpec]:
+        """What to ask ``node``: the parameters of its role; a controller node is first asked which controller
+        it flies (a node answers nothing when asked for one name it lacks, and the tables differ), then that
+        controller's table, or the parameters every controller node has where this process cannot load it."""
+        if node != CONTROLLER:
+            return specs_for(node)
+        if self._flown is None:
+            return [registry.PARAMETERS[0]]
+        try:
+            return specs_for(node, self._flown)
+        except ValueError:
+            return base_specs_for(node)
 
     def _write_run_records(self) -> None:
         """``hsv_run`` and ``hsv_parameters`` from what the nodes told (:func:`~hsv_ros.ros.run_bag.run_metadata`):
@@ -395,7 +405,15 @@ class RecorderNode(Node):
             self.get_logger().warning('the nodes run at different control rates: '
                                       + ', '.join(f'{n} {r:g} Hz' for n, r in rates.items()))
         foreign = {node: self._foreign_line(node) for node in self._foreign}
-        for name, data in run_metadata(values, ENGINE, '', foreign=foreign).items():
+        try:
+            records = run_metadata(values, ENGINE, '', foreign=foreign)
+        except ConfigError as exc:  # e.g. a plugin controller this process cannot load: the run stays unknown
+            self._unknown_why = f'the told parameters make no run here: {exc}'[:300]
+            self._stop_reading()
+            self.add_metadata(RUN_RECORD, unknown_parameters_record(ENGINE, self._unknown_why))
+            self._subscribe()
+            return
+        for name, data in records.items():
             self.add_metadata(name, data)
         others = f'; foreign: {"; ".join(f"{n} {t}" for n, t in foreign.items())}' if foreign else ''
         self.get_logger().info(f'run parameters read from {", ".join(told)}: {values["uncertainty_case"]}, '

@@ -128,7 +128,7 @@ def foreign_problem(name: str, controller: str) -> str:
     return f'unknown parameter {name!r}'
 
 
-def _default_of_another(name: str) -> Any:
+def default_elsewhere(name: str) -> Any:
     """The default of ``name`` in another loaded controller's table (``...`` if none declares it)."""
     for cls in registry.loaded().values():
         for spec in registry.parameters_of(cls):
@@ -155,7 +155,7 @@ class Config:
         known = {s.name for s in specs}
         for name in values:
             if name not in known:
-                default = _default_of_another(name)
+                default = default_elsewhere(name)
                 if default is ... or values[name] != default:
                     raise ConfigError(foreign_problem(name, controller))
         out = self.__dict__
@@ -295,6 +295,11 @@ def spec_named(name: str) -> ParamSpec | None:
 def specs_for(node: str, controller: str = registry.DEFAULT) -> list[ParamSpec]:
     """Parameters ``node`` declares when the run flies ``controller``: the common ones plus its own section."""
     return [s for s in controller_table(controller) if s.section in (COMMON, node)]
+
+
+def base_specs_for(node: str) -> list[ParamSpec]:
+    """Parameters ``node`` declares whatever controller the run flies (:data:`BASE`'s of its section)."""
+    return [s for s in BASE if s.section in (COMMON, node)]
 
 
 def shipped_specs() -> tuple[ParamSpec, ...]:

@@ -92,6 +92,7 @@ def test_explicit_overrides_win_over_the_command_line(init_with: Any) -> None:
 @pytest.mark.parametrize(('args', 'message'), [
     (['-p', 'duration:=-5'], 'duration must be > 0, got -5.0'),
     (['-p', 'hsv_plant_node:durration:=5.0'], "unknown parameter 'durration'"),
+    (['-p', 'beta_max:=-1.0'], 'beta_max must be > 0, got -1.0'),
 ])
 def test_bad_values_are_refused_by_the_parameters_rule(init_with: Any, args: list[str], message: str) -> None:
     with pytest.raises(ConfigError, match=message):
@@ -137,3 +138,26 @@ def test_command_line_reading_follows_rcl() -> None:
         'prog', '--x', '--y']
     with pytest.raises(ValueError, match='expected'):
         command_line.parse(['--ros-args', '-p', 'novalue'])
+
+
+@pytest.mark.parametrize(('args', 'message'), [
+    (['-p', 'controller:=ce', '-p', 'r_V:=1.0'],
+     '^hsv_controller_node: r_V belongs to controllers? ii.*; this run flies ce$'),
+    (['-p', 'hsv_controller_node:Gamma_V:=0.1'], '^hsv_controller_node: Gamma_V belongs to controllers ce, oracle.*; '
+     'this run flies ii$'),
+    (['-p', 'controller:=ce', '-p', 'Gamma_V:=-1.0'], '^hsv_controller_node: Gamma_V must be > 0, got -1.0$'),
+])
+def test_the_controller_node_refuses_what_its_controller_would_ignore(init_with: Any, args: list[str],
+                                                                      message: str) -> None:
+    """Issue 34: a value for another controller's parameter is one line, not silently unused; at its default
+    it passes (the shipped file lists every built-in controller's parameters)."""
+    from hsv_controller_node.node import ControllerNode
+
+    with pytest.raises(ConfigError, match=message):
+        ControllerNode(context=init_with('--ros-args', *args))
+    node = ControllerNode(context=init_with('--ros-args', '--params-file', PARAMS, '-p', 'controller:=ce'))
+    try:
+        assert node.get_parameter('Gamma_V').value == 3e-4 and not node.has_parameter('r_V')
+        assert node.describe_parameter('Gamma_V').additional_constraints == '> 0'
+    finally:
+        node.destroy_node()

@@ -207,14 +207,17 @@ class LateParameters:
         self.node.destroy_node()
 
 
-def suite_stand_ins(harness: Harness) -> None:
-    """Plant and controller with their parameters and services (nothing else: the recorder only asks them)."""
+def suite_stand_ins(harness: Harness, *nodes: str, **controller: Any) -> None:
+    """Suite nodes (plant and controller by default) with their parameters and services, nothing else (the
+    recorder only asks them); ``controller`` values go to the controller node (``controller='ce'``)."""
     from rclpy.node import Node
+    from rclpy.parameter import Parameter
 
     from hsv_ros.ros.node_params import declare_parameters
 
-    for name in (PLANT, CONTROLLER):
-        declare_parameters(harness.add(Node(name, context=harness.context)), name)
+    for name in nodes or (PLANT, CONTROLLER):
+        overrides = [Parameter(k, value=v) for k, v in controller.items()] if name == CONTROLLER else []
+        declare_parameters(harness.add(Node(name, context=harness.context, parameter_overrides=overrides)), name)
 
 
 def recorder_of(harness: Harness, path: Path, wait: float) -> Any:
@@ -243,6 +246,29 @@ def test_the_recorder_asks_again_a_node_whose_answer_was_lost(harness: Harness, 
     with BagReader(tmp_path / 'late.mcap') as bag:
         assert f'{REFERENCE}.k_h' in bag.metadata['hsv_parameters']
         assert parameters_from_metadata(bag.metadata) == Config().values()
+
+
+@pytest.mark.parametrize('flown', [{'controller': 'ce', 'Gamma_V': 5e-4},
+                                   {'controller': 'rate_damper', 'rate_damper_gain': 0.9}], ids=['ce', 'plugin'])
+def test_the_recorder_records_the_parameters_of_the_controller_that_flies(harness: Harness, tmp_path: Path,
+                                                                         monkeypatch: pytest.MonkeyPatch,
+                                                                         flown: dict[str, Any]) -> None:
+    """A standalone recorder asks the controller node which controller it flies, then that one's own table (a node
+    answers nothing when asked for a name it lacks: asked for the I&I table, a ce node told none, and the
+    recorder died, 3 of 3 under ros2 launch)."""
+    from hsv_ros.control import registry
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.run_bag import parameters_from_metadata
+
+    monkeypatch.setattr(registry, '_CONTROLLERS', dict(registry._CONTROLLERS))
+    registry.register('rate_damper', RateDamper)
+    suite_stand_ins(harness, PLANT, REFERENCE, CONTROLLER, **flown)
+    recorder = recorder_of(harness, tmp_path / 'flown.mcap', 10.0)
+    assert harness.spin_until(lambda: recorder.recording, 8.0), 'the parameters never came'
+    recorder.close()
+    with BagReader(tmp_path / 'flown.mcap') as bag:
+        assert 'foreign' not in ' '.join(bag.metadata['hsv_run']), bag.metadata['hsv_run']
+        assert parameters_from_metadata(bag.metadata) == Config.of(flown).values()
 
 
 def test_a_node_that_never_answers_is_named_and_verification_says_so(harness: Harness, tmp_path: Path,

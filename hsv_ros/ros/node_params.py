@@ -16,7 +16,6 @@ file's node section, and a whole number given for a double (``-p duration:=30``,
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import signal
 import sys
@@ -107,7 +106,8 @@ def user_overrides(node: str, names: Iterable[str], kwargs: dict[str, Any]) -> d
 
     :param node: the node's name.
     :param names: the parameters it declares.
-    :raises ConfigError: a ``-p node:name:=value`` for a parameter this node does not have.
+    :raises ConfigError: a ``-p node:name:=value`` for a parameter this node does not have, or a value for
+        a parameter of another controller than the one the controller node flies (it would be ignored).
     """
     names = set(names) | set(NODE_OPTIONS)
     arguments = _arguments(kwargs)
@@ -118,14 +118,22 @@ def user_overrides(node: str, names: Iterable[str], kwargs: dict[str, Any]) -> d
         values.update(common)
         node_values.update(own)
     plain, qualified = arguments.for_node(node)
-    if node == parameters.CONTROLLER:  # the flown controller's own parameters too
-        flown = {**values, **node_values, **plain, **qualified}.get('controller', registry.DEFAULT)
-        with contextlib.suppress(ValueError):  # an unusable controller: its declaration says so in one line
-            names |= {s.name for s in specs_for(node, registry.PARAMETERS[0].validate(flown))}
+    merged = {**values, **node_values, **plain, **qualified}
+    if node == parameters.CONTROLLER:  # the flown controller's table, not the default's
+        flown = merged.get('controller', registry.DEFAULT)
+        try:
+            table = specs_for(node, registry.PARAMETERS[0].validate(flown))
+        except ValueError:
+            table = []  # an unusable controller: its declaration says so in one line
+        if table:
+            names = {s.name for s in table} | set(NODE_OPTIONS)
+        for name, value in merged.items() if table else ():  # another controller's parameter: it would be ignored
+            default = configuration.default_elsewhere(name)
+            if name not in names and default is not ... and coerce(name, value) != default:
+                raise ConfigError(f'{node}: {configuration.foreign_problem(name, flown)}')
     unknown = sorted(set(qualified) - names - {'use_sim_time', auth.PARAMETER})
     if unknown:
         raise ConfigError(f'{node}: unknown parameter {unknown[0]!r} (-p {node}:{unknown[0]}:=...)')
-    merged = {**values, **node_values, **plain, **qualified}
     overrides = [Parameter(name, value=coerce(name, merged[name])) for name in names if name in merged]
     return {**kwargs, 'parameter_overrides': [*overrides, *(kwargs.get('parameter_overrides') or [])]}
 
@@ -193,6 +201,12 @@ def declare_parameters(node: Node, section: str,
     values: dict[str, Any] = {}
 
     def declare(spec: ParamSpec) -> Any:
+        given = getattr(node, '_parameter_overrides', {}).get(spec.name)  # rclpy's overrides: say our rule first
+        if given is not None:
+            try:
+                spec.validate(coerce(spec.name, given.value))
+            except ValueError as exc:
+                raise ConfigError(f'{where}: {spec.name} {exc}') from None
         try:
             value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
         except ParameterException as exc:
