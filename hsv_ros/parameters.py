@@ -188,6 +188,22 @@ class Config:
     sensor_quant_gamma: float = _p(PLANT, 0.0, "Sensor: quantisation step of gamma (rad); 0: the profile's.", low=0.0)
     sensor_quant_theta: float = _p(PLANT, 0.0, "Sensor: quantisation step of theta (rad); 0: the profile's.", low=0.0)
     sensor_quant_Q: float = _p(PLANT, 0.0, "Sensor: quantisation step of Q (rad/s); 0: the profile's.", low=0.0)
+    # Navigation filter (hsv_ros/navigation.py, issue 32): an EKF between the sensors and the control law;
+    # docs/design.md, "Navigation". Its measurement noise and sensor-error models are the sensor model's.
+    navigation: str = _p(PLANT, 'none', 'Navigation: none (reference and controller see /hsv/state) or ekf (they see '
+        "the extended Kalman filter's estimate of it; needs a sensor model).", choices=('none', 'ekf'))
+    navigation_measurement_scale: float = _p(PLANT, 1.0, "Navigation: the filter's measurement noise is the sensor "
+        "model's (white noise and quantisation) times this.", positive=True)
+    navigation_process_V: float = _p(PLANT, 0.05, "Navigation: random-walk intensity of the model error in V' "
+        '(m/s^2 per sqrt(s)).', low=0.0)
+    navigation_process_gamma: float = _p(PLANT, 1e-4, "Navigation: random-walk intensity of the model error in "
+        "gamma' (rad/s per sqrt(s)).", low=0.0)
+    navigation_process_Q: float = _p(PLANT, 1e-3, "Navigation: random-walk intensity of the model error in Q' "
+        '(rad/s^2 per sqrt(s)).', low=0.0)
+    navigation_nis_gate: float = _p(PLANT, 40.0, 'Navigation: the filter has diverged when its normalised '
+        'innovation squared (5 degrees of freedom) stays beyond this for navigation_divergence_time.', positive=True)
+    navigation_divergence_time: float = _p(PLANT, 1.0, 'Navigation: how long the NIS may stay beyond its gate (s).',
+        positive=True)
     # Actuator faults (hsv_ros/environment.py), each from its onset (s); set at run time, from the next stamp.
     fault_elevator_effectiveness: float = _p(PLANT, 1.0, 'Fault: the elevator deflection the vehicle feels is '
         'this times the actuator output (1: healthy).', low=0.0, high=2.0, read_only=False)
@@ -349,6 +365,12 @@ class Config:
         for low, high in ORDERED:
             if not getattr(self, low) < getattr(self, high):
                 raise ConfigError(f'{low} ({getattr(self, low)}) must be < {high} ({getattr(self, high)})')
+        if self.navigation != 'none':  # issue 32: a filter has nothing to filter without a sensor model
+            from hsv_ros import sensors
+
+            if not sensors.is_on(sensors.parameters(self)):
+                raise ConfigError(f'navigation {self.navigation} needs a sensor model: sensor_profile '
+                                  f'{self.sensor_profile} with no sensor_* errors delivers the truth')
         if self.sensor_delay_periods >= self.step_count:
             raise ConfigError(f'sensor_delay_periods ({self.sensor_delay_periods}) must be < the run\'s '
                               f'{self.step_count} control periods')

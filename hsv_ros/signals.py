@@ -21,6 +21,8 @@ TOPIC_REFERENCE = '/hsv/reference'
 TOPIC_COMMAND = '/hsv/actuator_cmd'
 TOPIC_INTERNALS = '/hsv/controller/internals'
 TOPIC_SETPOINT = '/hsv/setpoint'
+#: The navigation filter's estimate and diagnostics (:mod:`hsv_ros.navigation`), when it is on.
+TOPIC_NAVIGATION = '/hsv/navigation'
 
 STATE = ('V', 'h', 'gamma', 'theta', 'Q', 'alpha', 'delta_e', 'beta', 'beta_dot')
 #: What the controller tracks; a reference carrying only these is accepted (the governor flags are 0).
@@ -28,11 +30,15 @@ TRACKED = ('V_c', 'V_c_dot', 'h_c', 'h_c_dot', 'gamma_c', 'gamma_c_dot')
 REFERENCE = (*TRACKED, 'V_governed', 'h_governed')
 COMMAND = ('delta_e_cmd', 'beta_cmd')
 SETPOINT = ('h_cmd', 'V_cmd')
+#: The estimate at the stamp (``/hsv/state``'s names), each measured signal's sensor-error estimate, the
+#: model-error accelerations, the innovations and their normalised square (:mod:`hsv_ros.navigation`).
+NAVIGATION = (*STATE, 'e_V', 'e_h', 'e_gamma', 'e_theta', 'e_Q', 'a_V', 'a_gamma', 'a_Q',
+              'nu_V', 'nu_h', 'nu_gamma', 'nu_theta', 'nu_Q', 'nis')
 
 #: Signal names of the topics whose schema is fixed. The names of ``/hsv/controller/internals``
 #: are declared by the controller that publishes them (:attr:`hsv_ros.control.base.Controller.INTERNALS`).
 SIGNALS = {TOPIC_STATE: STATE, TOPIC_STATE_TRUE: STATE, TOPIC_REFERENCE: REFERENCE, TOPIC_COMMAND: COMMAND,
-           TOPIC_SETPOINT: SETPOINT}
+           TOPIC_SETPOINT: SETPOINT, TOPIC_NAVIGATION: NAVIGATION}
 
 
 class SignalError(ValueError):

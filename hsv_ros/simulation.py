@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from hsv_ros import components, envelope, plant, reference, sensors, signals
+from hsv_ros import components, envelope, navigation, plant, reference, sensors, signals
 from hsv_ros.control.base import CompiledController, Controller
 from hsv_ros.jit import CONTROL_STEP, interpreted, jit, ready
 from hsv_ros.parameters import Config
@@ -35,26 +35,33 @@ PROGRESS_SEGMENTS = 100
 
 
 @jit('i8(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], control_t, f8[::1], f8[::1], f8[::1], '
-     'f8[::1], f8[::1], f8[:, ::1], i8, i8, f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1])',
+     'f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], i8, i8, f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], '
+     'f8[:, ::1], f8[:, ::1], f8[::1])',
      types={'control_t': CONTROL_STEP})
 def fly(plant_x: np.ndarray, plant_p: np.ndarray, faults: np.ndarray, wind: np.ndarray, ref_x: np.ndarray,
         ref_p: np.ndarray, control: Callable[..., None], ctrl_x: np.ndarray, ctrl_p: np.ndarray, limits: np.ndarray,
-        sensor_p: np.ndarray, sensor_x: np.ndarray, sensor_rnd: np.ndarray, k0: int, k1: int, truths: np.ndarray,
-        states: np.ndarray, refs: np.ndarray, cmds: np.ndarray, internals: np.ndarray, work: np.ndarray) -> int:
+        sensor_p: np.ndarray, sensor_x: np.ndarray, sensor_rnd: np.ndarray, nav_x: np.ndarray, nav_p: np.ndarray,
+        k0: int, k1: int, truths: np.ndarray, states: np.ndarray, refs: np.ndarray, cmds: np.ndarray,
+        internals: np.ndarray, navs: np.ndarray, work: np.ndarray) -> int:
     """Fly control periods ``k0 .. k1 - 1``, writing sample ``k`` of each trace; every state advances in place.
 
     The envelope watches the truth (:func:`hsv_ros.plant.output`); reference and controller see the
-    measurement (:func:`hsv_ros.sensors.measure`); the period is flown with its faults and wind
+    measurement (:func:`hsv_ros.sensors.measure`), or with the navigation filter on its estimate
+    (:func:`hsv_ros.navigation.step`, fed the command of the period before; ``navs`` its trace, empty when
+    it is off); the period is flown with its faults and wind
     (:func:`hsv_ros.plant.environment`). The traces are a row per signal (``truths[:, k]`` is the truth at
     ``t_k``): a signal's samples lie side by side, as the metrics read them (a record's ``values`` are
     their transposes, no copy); the steps write into vectors of ``work`` (:func:`work_size` entries).
 
-    :return: the first ``k`` whose true state left the envelope, else ``k1``.
+    :return: the first ``k`` whose true state left the envelope (or whose filter diverged:
+        :func:`hsv_ros.navigation.diverged`), else ``k1``.
     """
     truth, y = work[:N_OUTPUT], work[N_OUTPUT:2 * N_OUTPUT]
     ref = work[2 * N_OUTPUT:2 * N_OUTPUT + N_REFERENCE]
     cmd = work[2 * N_OUTPUT + N_REFERENCE:2 * N_OUTPUT + N_REFERENCE + 2]
-    internal = work[2 * N_OUTPUT + N_REFERENCE + 2:]
+    nav = work[2 * N_OUTPUT + N_REFERENCE + 2:2 * N_OUTPUT + N_REFERENCE + 2 + navigation.N_OUT]
+    internal = work[2 * N_OUTPUT + N_REFERENCE + 2 + navigation.N_OUT:]
+    filtered = nav_p[navigation.N_ON] != 0.0
     for k in range(k0, k1):
         plant.output(plant_x, plant_p, truth)
         for i in range(N_OUTPUT):
@@ -62,8 +69,16 @@ def fly(plant_x: np.ndarray, plant_p: np.ndarray, faults: np.ndarray, wind: np.n
         if envelope.departure(truth, limits) != envelope.INSIDE:
             return k
         sensors.measure(sensor_p, sensor_x, k, truth, sensor_rnd, y)
-        reference.step(ref_x, ref_p, y, ref)
-        control(ctrl_x, ctrl_p, y, ref, cmd, internal)
+        seen = y
+        if filtered:
+            navigation.step(nav_x, nav_p, y, cmd, nav)
+            for i in range(navigation.N_OUT):
+                navs[i, k] = nav[i]
+            if navigation.diverged(nav_x, nav_p):
+                return k
+            seen = nav[:N_OUTPUT]
+        reference.step(ref_x, ref_p, seen, ref)
+        control(ctrl_x, ctrl_p, seen, ref, cmd, internal)
         for i in range(N_OUTPUT):
             states[i, k] = y[i]
         for i in range(N_REFERENCE):
@@ -77,8 +92,9 @@ def fly(plant_x: np.ndarray, plant_p: np.ndarray, faults: np.ndarray, wind: np.n
 
 
 def work_size(internals: int) -> int:
-    """Entries of :func:`fly`'s ``work``: true and measured output, reference, command and ``internals``."""
-    return 2 * N_OUTPUT + N_REFERENCE + 2 + internals
+    """Entries of :func:`fly`'s ``work``: true and measured output, reference, command, the navigation
+    filter's output and ``internals``."""
+    return 2 * N_OUTPUT + N_REFERENCE + 2 + navigation.N_OUT + internals
 
 
 @dataclass
@@ -154,6 +170,7 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
     config = Config.of(values)
     p = components.make_plant(config)
     sensor = sensors.Sensor(config)
+    nav = navigation.Navigation(config)
     ref = components.make_reference(config, PlantState(0.0, *(float(v) for v in sensor.first(p.output().array()))))
     controller = components.make_controller(config)
     n = config.step_count
@@ -167,6 +184,7 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
     refs = traces('refs', len(signals.REFERENCE), n)
     cmds = traces('cmds', len(signals.COMMAND), n)
     internals = traces('internals', len(controller.INTERNALS), n)
+    navs = traces('navs', len(signals.NAVIGATION), n) if nav.on else np.zeros((0, 0))
     if isinstance(controller, CompiledController):
         loop, step, ctrl_x, ctrl_p = ready(fly), ready(type(controller).STEP), controller.x, controller.p
     else:
@@ -179,7 +197,7 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
     for i in range(1, segments + 1):
         end = n * i // segments
         k = loop(p.x, p.p, p.faults, p.wind, ref.x, ref.p, step, ctrl_x, ctrl_p, limits, sensor.p, sensor.x,
-                 sensor.rnd, k, end, truths, states, refs, cmds, internals, work)
+                 sensor.rnd, nav.x, nav.p, k, end, truths, states, refs, cmds, internals, navs, work)
         if k < end:
             break
         if progress is not None:
@@ -192,6 +210,8 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
     samples = k
     code = int(envelope.departure(last, limits))
     why = envelope.reason(code, last, k * period_ns * 1e-9)
+    if why is None and k < n:
+        why = navigation.reason(nav.x, nav.p, k * period_ns * 1e-9)
     t = np.arange(samples) * period_ns * 1e-9
     topics = {signals.TOPIC_STATE: TopicTrace(signals.STATE, t, states[:, :samples].T),
               signals.TOPIC_REFERENCE: TopicTrace(signals.REFERENCE, t, refs[:, :samples].T),
@@ -199,6 +219,8 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
               signals.TOPIC_INTERNALS: TopicTrace(tuple(controller.INTERNALS), t, internals[:, :samples].T)}
     if sensor.on:
         topics[signals.TOPIC_STATE_TRUE] = TopicTrace(signals.STATE, t, truths[:, :samples].T)
+    if nav.on:
+        topics[signals.TOPIC_NAVIGATION] = TopicTrace(signals.NAVIGATION, t, navs[:, :samples].T)
     meta = {'engine': 'direct', 'parameters': config.values(), 'steps': samples, 'diverged': why is not None,
             'reason': why}
     return RunRecord(topics, meta)
