@@ -60,6 +60,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     'observer_0.4_innovation_3_rate_aware_engagement_3': {
         'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
         'bumpless_order': 3, 'bumpless_wn': 0.08},
+    'observer_0.4_innovation_3_rate_aware_engagement_3_ekf': {
+        'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
+        'bumpless_order': 3, 'bumpless_wn': 0.08, 'navigation': 'ekf'},
+    'engagement_3_ekf': {'bumpless_order': 3, 'bumpless_wn': 0.08, 'navigation': 'ekf'},
 }
 SEEDS = (0, 1, 2)
 EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
@@ -72,6 +76,19 @@ EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
 #: paper grid's 0.05 m/s and 0.5 m (and the convergence test's 0.05 m/s, 0.5 m from the targets) are
 #: replaced by these for noisy runs; every other bound of issue 10 is unchanged.
 NOISY_FINAL_V, NOISY_FINAL_H = 0.3, 3.0
+#: The same per sensor profile (``--profile``): bounds on the final ``|V - V_c|``, ``|V - V_cmd|``, ``|h - h_c|``,
+#: ``|h - h_cmd|``. ``air_data_poor``: its V and h carry a bias ``b`` and a drift (``sigma_d``, 60 s) no filter
+#: can remove (nothing else measures speed or altitude; docs/design.md, "Navigation"), so the truth ends up to
+#: ``|b| + 4 sigma_d`` from the reference the loop tracks (1 + 4 x 1 m/s, 5 + 4 x 10 m); the targets are set
+#: from the first sample (``h_cmd = h_m(0) + h_step``), so against them the bias cancels and the drift's change
+#: over 200 s and the first sample's white noise remain: ``4 sqrt(2 sigma_d^2 + sigma_w^2)`` (9.8 m/s, 69 m).
+#: Four sigmas: a run misses one by chance with a probability below 1e-4.
+NOISY_FINAL = {'ins_grade': (NOISY_FINAL_V,) * 2 + (NOISY_FINAL_H,) * 2, 'air_data_poor': (5.0, 9.8, 45.0, 69.0)}
+#: The part no navigation filter can remove (the bias plus 4 drift sigmas of V and h): the truth sits up to this
+#: far from the signal the loop tracks all along, so under air_data_poor the peak-error and overshoot bounds of
+#: issue 10 are judged on the errors less it (each grid's bounds as written).
+UNOBSERVABLE = {'ins_grade': (0.0, 0.0), 'air_data_poor': (5.0, 45.0)}
+PROFILE = 'ins_grade'  #: the sensor profile of the noisy runs (``--profile``)
 MISSED: dict[str, int] = {}
 THREADS: int | None = None  #: the batch engine's threads (``--threads``; None: one per core)
 SENSOR_SEEDS: tuple[int, ...] = (0,)  #: the sensor seeds of the grids and the events (``--sensor-seed``)
@@ -84,15 +101,23 @@ def judge(m: dict[str, Any], diverged: bool, noisy: bool, grid: str = 'paper',
     """Whether run ``m`` meets the bounds of issue 10 of ``grid`` (``bench/envelope.py``; the paper grid's for
     the paper set and the random cases) on the truth, the final ones noise-sized for a noisy run; counts what it
     misses in :data:`MISSED`."""
+    if noisy and UNOBSERVABLE[PROFILE][0]:  # the truth sits up to the unobservable error from what the loop tracks
+        offset_v, offset_h = UNOBSERVABLE[PROFILE]
+        v = values or {}
+        allowed = {'peak_abs_V_error': offset_v, 'peak_abs_h_error': offset_h,
+                   'V_overshoot_pct': 100.0 * offset_v / abs(v.get('V_step', BASE['V_step'])),
+                   'h_overshoot_pct': 100.0 * offset_h / abs(v.get('h_step', BASE['h_step']))}
+        m = {**m, **{k: max(0.0, m[k] - a) for k, a in allowed.items()}}
     bounds = violations(grid, values or {}, m)
     if not noisy:
         bad = bounds
     else:
+        final_v, final_v_cmd, final_h, final_h_cmd = NOISY_FINAL[PROFILE]
         bad = [b for b in bounds if not b.startswith(('final |', 'not converged ('))]
         if diverged or not m['completed']:
             bad.append('not completed')
-        for key, bound in (('final_abs_V_error', NOISY_FINAL_V), ('final_abs_V_cmd_error', NOISY_FINAL_V),
-                           ('final_abs_h_error', NOISY_FINAL_H), ('final_abs_h_cmd_error', NOISY_FINAL_H)):
+        for key, bound in (('final_abs_V_error', final_v), ('final_abs_V_cmd_error', final_v_cmd),
+                           ('final_abs_h_error', final_h), ('final_abs_h_cmd_error', final_h_cmd)):
             if not m[key] <= bound:
                 bad.append(f'{key} > {bound:g}')
     for b in bad:
@@ -129,7 +154,7 @@ def grids(name: str, which: list[str], random_cases: int) -> None:
                     for i in range(random_cases)]
         else:
             runs = [({**v, **ov, 'uncertainty_case': c}, f'{label}, {c}') for label, ov in points(grid) for c in CASES]
-        runs = [({**r, 'sensor_profile': 'ins_grade', 'sensor_seed': seed}, f'seed {seed}: {label}')
+        runs = [({**r, 'sensor_profile': PROFILE, 'sensor_seed': seed}, f'seed {seed}: {label}')
                 for seed in SENSOR_SEEDS for r, label in runs]
         start = time.perf_counter()
         res = fly([r for r, _ in runs], 'paper' if grid == 'random' else grid)
@@ -138,7 +163,7 @@ def grids(name: str, which: list[str], random_cases: int) -> None:
                            'final_abs_V_error')}
         seeds = (f'seed {SENSOR_SEEDS[0]}' if len(SENSOR_SEEDS) == 1
                  else f'seeds {SENSOR_SEEDS[0]}-{SENSOR_SEEDS[-1]}')
-        print(f'| {name}{"".join(f", {k}={val}" for k, val in OVERRIDES.items())} | {grid} (ins_grade, {seeds}) | '
+        print(f'| {name}{"".join(f", {k}={val}" for k, val in OVERRIDES.items())} | {grid} ({PROFILE}, {seeds}) | '
               f'{count(res)} | '
               f'alpha {worst["max_abs_alpha_deg"]:.2f} deg, '
               f'Q {worst["max_abs_Q_deg_s"]:.2f} deg/s, peak dh {worst["peak_abs_h_error"]:.1f} m, final dh '
@@ -169,9 +194,11 @@ def main() -> None:
     ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                     help='a parameter on top of every variant (VALUE as JSON, else text: 30, true, ideal; repeatable)')
     ap.add_argument('--misses', action='store_true', help='with --grid: list every run that misses a bound')
+    ap.add_argument('--profile', choices=tuple(NOISY_FINAL), default='ins_grade',
+                    help='the sensor profile of the noisy runs (default ins_grade)')
     args = ap.parse_args()
-    global THREADS, SENSOR_SEEDS, LIST_MISSES
-    THREADS, LIST_MISSES = args.threads, args.misses
+    global THREADS, SENSOR_SEEDS, LIST_MISSES, PROFILE
+    THREADS, LIST_MISSES, PROFILE = args.threads, args.misses, args.profile
     try:
         first, _, last = (args.sensor_seed or '0').partition('-')
         if not (first.isdigit() and (last.isdigit() or not last)):
@@ -200,17 +227,17 @@ def main() -> None:
         for name in args.variant or VARIANTS:
             grids(name, args.grid, args.random)
         return
-    print(f'| variant | ins_grade, paper set x {len(paper_seeds)} seeds | gust | elevator -50 % | thrust -30 % | '
+    print(f'| variant | {PROFILE}, paper set x {len(paper_seeds)} seeds | gust | elevator -50 % | thrust -30 % | '
           'noise-free paper set | noise-free worst: peak dV, peak dh, alpha, Q |')
     print('|---|---|---|---|---|---|---|')
     for name in args.variant or VARIANTS:
         v = {**VARIANTS[name], **OVERRIDES, 'duration': args.duration}
         start = time.perf_counter()
-        noisy = fly([{**v, 'uncertainty_case': c, 'sensor_profile': 'ins_grade', 'sensor_seed': s}
+        noisy = fly([{**v, 'uncertainty_case': c, 'sensor_profile': PROFILE, 'sensor_seed': s}
                      for c in PAPER_CASES for s in paper_seeds])
-        events = {e: fly([{**v, **ev, 'uncertainty_case': c, 'sensor_profile': 'ins_grade', 'sensor_seed': s}
+        events = {e: fly([{**v, **ev, 'uncertainty_case': c, 'sensor_profile': PROFILE, 'sensor_seed': s}
                           for c in ('nominal', 'minus40') for s in SENSOR_SEEDS]) for e, ev in EVENTS.items()}
-        clean = fly([{**v, 'uncertainty_case': c} for c in PAPER_CASES])
+        clean = fly([{**v, 'uncertainty_case': c, 'navigation': 'none'} for c in PAPER_CASES])  # no sensors to filter
         worst = [max(m[k] for _, _, m in clean) for k in
                  ('peak_abs_V_error', 'peak_abs_h_error', 'max_abs_alpha_deg', 'max_abs_Q_deg_s')]
         label = name + ''.join(f', {k}={val}' for k, val in OVERRIDES.items())

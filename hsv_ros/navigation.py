@@ -358,7 +358,7 @@ def parameters(c: Config) -> np.ndarray:
 MIN_VARIANCE = (1e-6, 1e-4, 1e-12, 1e-12, 1e-12)
 #: Prior standard deviation of each model-error acceleration (m/s^2, rad/s, rad/s^2): about what +-40 %
 #: of the coefficients gives at the paper's trim (docs/design.md, "Navigation").
-ACCEL_PRIOR = (1.0, 1e-3, 1e-2)
+ACCEL_PRIOR = (1.0, 2e-3, 0.1)
 
 
 def state(npar: np.ndarray) -> np.ndarray:

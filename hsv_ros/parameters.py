@@ -198,7 +198,7 @@ class Config:
         '(m/s^2 per sqrt(s)).', low=0.0)
     navigation_process_gamma: float = _p(PLANT, 1e-4, "Navigation: random-walk intensity of the model error in "
         "gamma' (rad/s per sqrt(s)).", low=0.0)
-    navigation_process_Q: float = _p(PLANT, 1e-3, "Navigation: random-walk intensity of the model error in Q' "
+    navigation_process_Q: float = _p(PLANT, 0.1, "Navigation: random-walk intensity of the model error in Q' "
         '(rad/s^2 per sqrt(s)).', low=0.0)
     navigation_nis_gate: float = _p(PLANT, 40.0, 'Navigation: the filter has diverged when its normalised '
         'innovation squared (5 degrees of freedom) stays beyond this for navigation_divergence_time.', positive=True)

@@ -117,7 +117,12 @@ def cmd_sil(args: argparse.Namespace) -> int:
 
 def _sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
-    duration = parameters.Config.of(values).duration  # a --params file need not set it
+    config = parameters.Config.of(values)
+    duration = config.duration  # a --params file need not set it
+    if config.navigation != 'none' and args.engine != 'direct':
+        raise UsageError(f'navigation {config.navigation}: the navigation filter flies on the direct engine '
+                         '(and the batch engine of hsv campaign); the node suite has no navigation node yet: '
+                         '--engine direct')
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.engine, args.scenario, {**values, 'uncertainty_case': case},
