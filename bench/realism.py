@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from envelope import violations
 
-from hsv_ros import parameters
+from hsv_ros import parameters, sensors
 from hsv_ros.batch import simulate_batch
 from hsv_ros.parameters import ConfigError
 
@@ -87,9 +87,19 @@ def verdict(values: dict[str, Any], m: dict[str, Any]) -> tuple[str, list[str]]:
     return ('meets' if not bad else 'converged'), bad
 
 
+def without_nothing_to_filter(values: dict[str, Any]) -> dict[str, Any]:
+    """``values``, flown without the navigation filter where the sensor model is off (the noise-free, undelayed
+    cell of the noise-delay map: nothing to filter, and the filter is refused there)."""
+    if values.get('navigation', 'none') == 'none':
+        return values
+    plain = {**values, 'navigation': 'none'}
+    return values if sensors.is_on(sensors.parameters(parameters.Config.of(plain))) else plain
+
+
 def fly_map(name: str, cases: tuple[str, ...], base: dict[str, Any], threads: int | None) -> list[dict[str, Any]]:
     x_name, _, _, y_name, _, _, fixed = MAPS[name]
-    runs = [{**base, **fixed, 'uncertainty_case': case, x_name: x, y_name: y} for case, x, y in cells(name, cases)]
+    runs = [without_nothing_to_filter({**base, **fixed, 'uncertainty_case': case, x_name: x, y_name: y})
+            for case, x, y in cells(name, cases)]
     outcomes = simulate_batch(runs, threads=threads)
     rows = []
     for (case, x, y), values, out in zip(cells(name, cases), runs, outcomes):

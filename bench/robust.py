@@ -64,6 +64,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
         'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
         'bumpless_order': 3, 'bumpless_wn': 0.08, 'navigation': 'ekf'},
     'engagement_3_ekf': {'bumpless_order': 3, 'bumpless_wn': 0.08, 'navigation': 'ekf'},
+    'rate_aware_engagement_3_ekf': {'rate_aware_adaptation': True, 'bumpless_order': 3, 'bumpless_wn': 0.08,
+                                    'navigation': 'ekf'},
+    'alpha_c_2_rate_aware_engagement_3_ekf': {'alpha_c_filter_wn': 2.0, 'rate_aware_adaptation': True,
+                                              'bumpless_order': 3, 'bumpless_wn': 0.08, 'navigation': 'ekf'},
 }
 SEEDS = (0, 1, 2)
 EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
@@ -104,9 +108,10 @@ def judge(m: dict[str, Any], diverged: bool, noisy: bool, grid: str = 'paper',
     if noisy and UNOBSERVABLE[PROFILE][0]:  # the truth sits up to the unobservable error from what the loop tracks
         offset_v, offset_h = UNOBSERVABLE[PROFILE]
         v = values or {}
-        allowed = {'peak_abs_V_error': offset_v, 'peak_abs_h_error': offset_h,
-                   'V_overshoot_pct': 100.0 * offset_v / abs(v.get('V_step', BASE['V_step'])),
-                   'h_overshoot_pct': 100.0 * offset_h / abs(v.get('h_step', BASE['h_step']))}
+        steps = abs(v.get('V_step', BASE['V_step'])), abs(v.get('h_step', BASE['h_step']))
+        allowed = {'peak_abs_V_error': offset_v, 'peak_abs_h_error': offset_h,  # no overshoot of a step of 0
+                   'V_overshoot_pct': 100.0 * offset_v / steps[0] if steps[0] else 0.0,
+                   'h_overshoot_pct': 100.0 * offset_h / steps[1] if steps[1] else 0.0}
         m = {**m, **{k: max(0.0, m[k] - a) for k, a in allowed.items()}}
     bounds = violations(grid, values or {}, m)
     if not noisy:
