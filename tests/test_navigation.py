@@ -172,3 +172,52 @@ def test_the_node_suite_refuses_the_filter_in_one_line(capsys, tmp_path):
                      '-p', 'navigation:=ekf', '-p', 'sensor_profile:=ins_grade'])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and 'no navigation node yet' in err[0]
+
+
+def test_the_rows_fused_one_at_a_time_are_the_joint_update():
+    """The sequential update of the five rows (diagonal R) against the textbook joint one, written out in numpy:
+    ``K = P H' (H P H' + R)^-1``, ``x += K nu``, ``P = (I - K H) P``, ``NIS = nu' S^-1 nu`` (Bar-Shalom 5.2)."""
+    c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 2.0})
+    p = components.make_plant(c)
+    sensor, nav = sensors.Sensor(c), navigation.Navigation(c)
+    y, cmd = np.empty(plant.N_OUTPUT), np.array([0.01, 0.2])
+    for k in range(40):  # a covariance with correlations: drifts, accelerations, a few periods of prediction
+        plant.output(p.x, p.p, y)
+        nav.step(sensor.measure(k, y), cmd)
+        p.step(*cmd)
+    n, R = navigation.N_X, nav.p[navigation.N_R:navigation.N_R + 5]
+    x0 = nav.x[navigation.NX_X:navigation.NX_X + n].copy()
+    P0 = nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(n, n).copy()
+    H = np.zeros((5, n))
+    for s, r in enumerate((0, 2, 1, 3, 4)):  # V, h, gamma, theta, Q of the rigid state [V, gamma, h, theta, Q]
+        H[s, r] = H[s, navigation.X_ERROR + s] = 1.0
+    z = H @ x0 + np.array([0.7, -4.0, 2e-3, -5e-4, 3e-4])
+    S = H @ P0 @ H.T + np.diag(R)
+    K = P0 @ H.T @ np.linalg.inv(S)
+    nu = z - H @ x0
+    y_in = np.zeros(plant.N_OUTPUT)
+    y_in[:5] = z
+    navigation._update(nav.x, nav.p, y_in)
+    np.testing.assert_allclose(nav.x[navigation.NX_X:navigation.NX_X + n], x0 + K @ nu, rtol=1e-9, atol=1e-12)
+    P = nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(n, n)
+    np.testing.assert_allclose(P, (np.eye(n) - K @ H) @ P0, rtol=1e-7, atol=1e-9 * np.abs(P0).max())
+    assert nav.x[navigation.NX_NIS] == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-9)
+
+
+def test_hsv_sil_records_the_estimate_and_an_independent_reader_reads_it(tmp_path, capsys):
+    """``hsv sil --engine direct -p navigation:=ekf`` writes /hsv/navigation into the MCAP file, which mcap's own
+    reader decodes (mcap_ros2) to the direct engine's values."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    values = {'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 2.0,
+              'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0}
+    code = cli.main(['sil', '--engine', 'direct', '--case', 'nominal', '--no-plot', '--quiet', '--out',
+                     str(tmp_path), *(f'-p{k}:={v}' for k, v in values.items())])
+    assert code == 0, capsys.readouterr().err
+    direct = simulate({**values, 'uncertainty_case': 'nominal'})[signals.TOPIC_NAVIGATION]
+    with open(tmp_path / 'nominal.mcap', 'rb') as f:
+        messages = [(m.name, m.position) for _, _, _, m in make_reader(f, decoder_factories=[DecoderFactory()])
+                    .iter_decoded_messages(topics=[signals.TOPIC_NAVIGATION])]
+    assert len(messages) == 200 and tuple(messages[0][0]) == signals.NAVIGATION
+    np.testing.assert_array_equal(np.array([m[1] for m in messages]), direct.values)
