@@ -12,7 +12,9 @@
   carries, one panel a name (runs of different controllers overlay the names they share).
 
 With a sensor model on (a run with ``/hsv/state_true``) the lines are the truth and what the
-controller saw (``/hsv/state``) is drawn under them, thin and grey, labelled ``measured``.
+sensors delivered (``/hsv/state``) is drawn under them, thin and grey, labelled ``measured``; with the
+navigation filter on (a run with ``/hsv/navigation``) its estimate, what the controller saw, is drawn
+over that, thin and green, labelled ``estimated``.
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ import numpy as np
 
 from hsv_ros.parameters import Config
 from hsv_ros.run_record import RunRecord, TopicTrace
-from hsv_ros.signals import STATE, TOPIC_INTERNALS, TOPIC_REFERENCE, TOPIC_STATE, TOPIC_STATE_TRUE
+from hsv_ros.signals import STATE, TOPIC_INTERNALS, TOPIC_NAVIGATION, TOPIC_REFERENCE, TOPIC_STATE, TOPIC_STATE_TRUE
 
 DPI = 120
 FIGSIZE = (10.0, 7.5)
@@ -40,12 +42,18 @@ def _style(case: str, i: int) -> dict[str, Any]:
 
 
 MEASURED = {'color': '0.6', 'lw': 0.6}
+ESTIMATED = {'color': 'g', 'lw': 0.6}
 
 
 def _truth(record: RunRecord) -> tuple[TopicTrace, TopicTrace | None]:
     """The true state, and the measured one when they differ (a sensor model was on)."""
     truth = record.topics.get(TOPIC_STATE_TRUE)
     return (record[TOPIC_STATE], None) if truth is None else (truth, record[TOPIC_STATE])
+
+
+def _estimate(record: RunRecord) -> TopicTrace | None:
+    """The navigation filter's estimate (:data:`hsv_ros.signals.NAVIGATION`), when it flew."""
+    return record.topics.get(TOPIC_NAVIGATION)
 
 
 def _limits(record: RunRecord) -> Config:
@@ -67,6 +75,10 @@ def fig1(runs: dict[str, RunRecord], path: Path) -> Path:
         if seen is not None:
             for a, name in ((ax[0, 0], 'V'), (ax[0, 1], 'h')):
                 a.plot(seen.t, seen[name], **MEASURED, label=f'{name} measured ({case})')
+        est = _estimate(rec)
+        if est is not None:
+            for a, name in ((ax[0, 0], 'V'), (ax[0, 1], 'h')):
+                a.plot(est.t, est[name], **ESTIMATED, label=f'{name} estimated ({case})')
         ax[0, 0].plot(s.t, s['V'], **st)
         ax[0, 1].plot(s.t, s['h'], **st)
         ax[1, 0].plot(r.t, s['V'][:n] - r['V_c'], **st)
@@ -117,12 +129,14 @@ def fig2(runs: dict[str, RunRecord], path: Path) -> Path:
     fig, ax = plt.subplots(rows, cols, figsize=(max(FIGSIZE[0], 3.2 * cols), max(FIGSIZE[1], 2.5 * rows)),
                            sharex=True, squeeze=False)
     for j, (case, rec) in enumerate(runs.items()):
-        s, seen = _truth(rec)
+        (s, seen), est = _truth(rec), _estimate(rec)
         for i, (name, tc, xc) in enumerate(per_run[case]):
             scale, unit = _scale(name)
             a = ax[i, j]
             if seen is not None:
                 a.plot(seen.t, seen[name] * scale, **MEASURED, label=f'{name} measured')
+            if est is not None:
+                a.plot(est.t, est[name] * scale, **ESTIMATED, label=f'{name} estimated')
             a.plot(s.t, s[name] * scale, 'b', lw=1.2, label=name)
             a.plot(tc, xc * scale, 'r--', lw=1.0, label=f'{name}_c')
             a.grid(True, alpha=0.3)

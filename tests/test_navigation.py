@@ -221,3 +221,37 @@ def test_hsv_sil_records_the_estimate_and_an_independent_reader_reads_it(tmp_pat
                     .iter_decoded_messages(topics=[signals.TOPIC_NAVIGATION])]
     assert len(messages) == 200 and tuple(messages[0][0]) == signals.NAVIGATION
     np.testing.assert_array_equal(np.array([m[1] for m in messages]), direct.values)
+
+
+def test_with_the_filter_the_figures_draw_truth_measurement_and_estimate(monkeypatch: pytest.MonkeyPatch,
+                                                                           tmp_path) -> None:
+    """Figs. 1 and 2 of a run with the filter: the truth, the measurement (grey) and the estimate the controller
+    saw (green, labelled estimated); a run without the filter has no estimated line."""
+    import matplotlib.pyplot as plt
+
+    from hsv_ros import plots
+
+    drawn: list = []
+
+    def keep(fig, path, dpi=plots.DPI):  # instead of writing the figure: keep it to read its lines
+        drawn.append(fig)
+        return path
+
+    monkeypatch.setattr(plots, 'save_figure', keep)
+    base = {'duration': 1.0, 'sensor_profile': 'ins_grade'}
+    lines = {}
+    for name, rec in (('filtered', simulate({**base, 'navigation': 'ekf'})), ('plain', simulate(base))):
+        drawn.clear()
+        plots.fig1({'nominal': rec}, tmp_path / 'fig1.png')
+        plots.fig2({'nominal': rec}, tmp_path / 'fig2.png')
+        lines[name] = {ln.get_label(): ln.get_ydata() for fig in drawn for a in fig.axes for ln in a.get_lines()}
+        for fig in drawn:
+            plt.close(fig)
+        if name == 'filtered':
+            filtered = rec
+    assert not any('estimated' in label for label in lines['plain'])
+    est = filtered[signals.TOPIC_NAVIGATION]
+    np.testing.assert_array_equal(lines['filtered']['h estimated (nominal)'], est['h'])
+    np.testing.assert_array_equal(lines['filtered']['Q estimated'], np.degrees(est['Q']))
+    np.testing.assert_array_equal(lines['filtered']['Q measured'], np.degrees(filtered[signals.TOPIC_STATE]['Q']))
+    np.testing.assert_array_equal(lines['filtered']['Q'], np.degrees(filtered[signals.TOPIC_STATE_TRUE]['Q']))
