@@ -125,6 +125,9 @@ class PlantNode(InputChecks, Node):
         # The plant's run-time parameters act at once, from the state it is on.
         self.changes = ParameterChanges(self, now=lambda: self.k * self.period_ns)
         self.config = declare_parameters(self, PLANT, self._apply, self.changes)
+        if self.config.navigation != 'none':  # issue 32: the filter flies in the direct and batch engines only
+            raise ConfigError(f'{PLANT}: navigation {self.config.navigation}: the node suite has no navigation node '
+                              'yet (hsv sil --engine direct flies the filter)')
         self.plant = components.make_plant(self.config)
         self.sensor = sensors.Sensor(self.config)
         #: Faults set at run time, each ``name:=value ... (onset)`` as published on /hsv/faults.

@@ -21,6 +21,9 @@ MODULES = {'plant': 'hsv_plant_node.node', 'reference': 'hsv_reference_node.node
     ('controller', ['-p', 'lam:=-1.0'], 'lam'),
     ('plant', ['-p', 'gamma0:=1.0'], 'gamma0'),
     ('reference', ['-p', 'k_h:=0.0'], 'k_h'),
+    ('plant', ['-p', 'navigation:=kalman'], "navigation must be one of none, ekf, got 'kalman'"),
+    ('plant', ['-p', 'navigation:=ekf'], 'navigation ekf needs a sensor model'),
+    ('plant', ['-p', 'navigation:=ekf', '-p', 'sensor_profile:=ins_grade'], 'no navigation node yet'),
 ])
 def test_bad_start_up_parameter_exits_with_one_line_naming_it(ros_domain_id: int, node: str, args: list[str],
                                                               named: str) -> None:
