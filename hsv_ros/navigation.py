@@ -18,7 +18,8 @@ plus ``a`` (``V += a_V T``, ``gamma += a_gamma T``, ``Q += a_Q T``, ``theta += a
 sensor errors times ``phi_s = exp(-T / tau_s)``; the covariance ``P = Phi P Phi' + Q_d`` with
 ``Phi = I + A T + (A T)^2 / 2`` for the rigid block (``A = df/dx`` of (1) by central differences),
 ``T`` (and ``T^2 / 2``) coupling ``a``, ``phi_s`` the sensor errors. ``Q_d``: ``q_a^2 T`` for each ``a``
-(``navigation_process_*``), ``sigma_d^2 (1 - phi_s^2)`` for each drift.
+(``navigation_process_*``), ``(b^2 + sigma_d^2) (1 - phi_s^2)`` for each sensor error (the bias folded into the
+drift, which keeps the stationary variance ``b^2 + sigma_d^2``).
 
 Update: ``z = H x + v``, ``H`` a one for ``x_s`` and for ``e_s`` in row ``s``; ``R`` diagonal,
 ``noise^2 + quant^2 / 12`` of the sensor model times ``navigation_measurement_scale^2``; the five
@@ -338,7 +339,7 @@ def parameters(c: Config) -> np.ndarray:
         npar[N_R + s] = max((e.noise ** 2 + e.quant ** 2 / 12.0) * scale ** 2, MIN_VARIANCE[s])
         if e.drift > 0.0:
             phi = math.exp(-dt / e.drift_tau)
-            npar[N_PHI + s], npar[N_QE + s] = phi, e.drift ** 2 * (1.0 - phi * phi)
+            npar[N_PHI + s], npar[N_QE + s] = phi, (e.bias ** 2 + e.drift ** 2) * (1.0 - phi * phi)
         else:
             npar[N_PHI + s] = 1.0 if e.bias != 0.0 else 0.0
         npar[N_P0E + s] = e.bias ** 2 + e.drift ** 2

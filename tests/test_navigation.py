@@ -82,7 +82,7 @@ def test_the_filter_is_consistent_over_monte_carlo_runs_of_the_sensor_model():
 
 def test_the_filter_estimates_what_it_can_observe_better_than_the_sensor():
     """air_data_poor over the paper's nominal case (RMS error from t = 1 s): the filter's gamma, theta and alpha at
-    least 3x closer to the truth than the measurement (measured 6.2x, 10.6x, 6.2x), Q 1.5x (2.2x: its model error
+    least 3x closer to the truth than the measurement (measured 6.2x, 10.6x, 6.1x), Q 1.5x (2.2x: its model error
     is the largest, navigation_process_Q), V and h, whose biases are unobservable, closer (2.0x, 1.3x: the white
     noise and the delay removed, the bias and drift left)."""
     r = simulate({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 60.0, 'gamma_observer_wn': 0.4,
