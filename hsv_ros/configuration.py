@@ -29,6 +29,7 @@ from hsv_ros import (
     envelope,
     environment,
     governor,
+    navigation,
     plant,
     reference,
     run_options,
@@ -50,8 +51,8 @@ from hsv_ros.parameters import (
 )
 
 #: The components whose tables every run has, in the order of the shipped parameter file.
-COMPONENTS = (run_options, actuators, uncertainty, plant, envelope, sensors, environment, atmosphere, reference,
-              governor)
+COMPONENTS = (run_options, actuators, uncertainty, plant, envelope, sensors, navigation, environment, atmosphere,
+              reference, governor)
 #: Their parameters and the choice of controller: the table of every run, whatever it flies.
 BASE: tuple[ParamSpec, ...] = (*(s for m in COMPONENTS for s in m.PARAMETERS), *registry.PARAMETERS)
 _BASE_BY_NAME = {s.name: s for s in BASE}

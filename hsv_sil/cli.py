@@ -137,7 +137,12 @@ def _externals(args: argparse.Namespace) -> dict[str, str | None]:
 def _sil(args: argparse.Namespace) -> int:
     external = _externals(args)
     values, cases = run_values(args)
-    duration = configuration.Config.of(values).duration  # a --params file need not set it
+    config = configuration.Config.of(values)
+    duration = config.duration  # a --params file need not set it
+    if config.navigation != 'none' and args.engine != 'direct':
+        raise UsageError(f'navigation {config.navigation}: the navigation filter flies on the direct engine '
+                         '(and the batch engine of hsv campaign); the node suite has no navigation node yet: '
+                         '--engine direct')
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.engine, args.scenario, {**values, 'uncertainty_case': case},
