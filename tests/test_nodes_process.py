@@ -100,6 +100,30 @@ def test_signal_stops_a_free_running_plant_with_128_plus_the_signal(ros_domain_i
     assert 'Traceback' not in output and 'FATAL' not in output and 'Exception' not in output, output
 
 
+@pytest.mark.parametrize('delay', [0.0, 0.002, 0.005, 0.01], ids=['0ms', '2ms', '5ms', '10ms'])
+def test_a_sigterm_during_the_executors_first_update_exits_143_not_an_abort(ros_domain_id: int, tmp_path: Path,
+                                                                             delay: float) -> None:
+    """A SIGTERM right after the plant's start line lands in the EventsExecutor's first entity update, which
+    can leave a callback registered; rclpy 7.1's destructor then aborted the process (exit -6, 9 of 160 such
+    stops before ``hsv_ros.ros.node_params._never_destroyed``). The executor is never destroyed: 143, every
+    time (``bench/stress.py`` runs this 50 times under load)."""
+    import time
+
+    log = tmp_path / 'plant.log'
+    proc = start_node(MODULES['plant'], ros_domain_id, '--ros-args', '-p', 'peer_wait_timeout:=30.0', log=log)
+    try:
+        assert wait_for(lambda: 'flying nominal' in log.read_text(), START_DEADLINE, poll=0.001), log.read_text()
+        time.sleep(delay)
+        proc.send_signal(signal.SIGTERM)
+        code = stop(proc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    output = log.read_text()
+    assert code == 128 + signal.SIGTERM, (code, output)
+    assert 'Destroying callback manager' not in output and 'Traceback' not in output, output
+
+
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_signal_stops_a_waiting_controller_cleanly(ros_context, ros_domain_id: int, tmp_path: Path,
                                                    sig: int) -> None:

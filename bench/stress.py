@@ -1,0 +1,106 @@
+"""Stress: the process-engine and signal tests, run again and again with busy loops beside them.
+
+A flaky test fails now and then on a loaded machine; this runs the tests that start node
+processes, signal them and wait on them (``tests/test_nodes_process.py``, the recorder's signal
+tests, the process engine's runs) ``--runs`` times, each time in a fresh pytest, while
+``--busy`` processes spin (``while True: pass``) on the same cores, and counts every
+failure by test. It also counts the exit codes -6 (SIGABRT: rclpy 7.1's EventsExecutor
+aborting in its destructor, :func:`hsv_ros.ros.node_params._never_destroyed`) anywhere in the
+output. Prints a table and writes ``bench/results/stress-<date>-<host>.json``.
+
+    .venv/bin/python bench/stress.py                 # 50 runs, 2 busy loops
+    .venv/bin/python bench/stress.py --runs 5 --busy 0
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+from datetime import UTC, datetime
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = Path(__file__).resolve().parent / 'results'
+#: The tests that start node processes and stop them with signals.
+TESTS = (
+    'tests/test_nodes_process.py',
+    'tests/test_recorder_node.py::test_recorder_process_finishes_the_file_on_a_signal',
+    'tests/test_recorder_node.py::test_a_stop_while_the_recorder_subscribes_still_finishes_the_file',
+    'tests/test_sil_runs.py::test_processes_lockstep_equals_the_direct_engine',
+    'tests/test_sil_runs.py::test_processes_recording_is_complete_and_says_how_it_was_made',
+)
+ABORT_MARKS = ('-6', 'SIGABRT', 'Destroying callback manager')
+
+
+def outcomes(junit: Path) -> dict[str, str]:
+    """``{test id: passed | failed | error | skipped}`` of a pytest JUnit XML file."""
+    out = {}
+    for case in ET.parse(junit).getroot().iter('testcase'):
+        name = f'{case.get("classname", "")}::{case.get("name", "")}'
+        kinds = {child.tag for child in case}
+        out[name] = next((k for k in ('failure', 'error', 'skipped') if k in kinds), 'passed')
+        out[name] = {'failure': 'failed'}.get(out[name], out[name])
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--runs', type=int, default=50, help='pytest runs of the tests (default 50)')
+    parser.add_argument('--busy', type=int, default=2, help='busy loops beside them (default 2)')
+    parser.add_argument('--tests', nargs='*', default=list(TESTS), help='pytest node ids (default: see TESTS)')
+    parser.add_argument('--out', type=Path, help='result JSON (default bench/results/stress-<date>-<host>.json)')
+    options = parser.parse_args()
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(options.busy)]
+    started = datetime.now(UTC)
+    runs = []
+    failures: dict[str, int] = {}
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for i in range(options.runs):
+                junit = Path(tmp) / f'run{i}.xml'
+                t0 = time.monotonic()
+                proc = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-n', '0',
+                                       f'--junitxml={junit}', *options.tests], cwd=ROOT, capture_output=True,
+                                      text=True, env=os.environ.copy())
+                wall = time.monotonic() - t0
+                result = outcomes(junit) if junit.exists() else {}
+                failed = sorted(name for name, kind in result.items() if kind in ('failed', 'error'))
+                for name in failed:
+                    failures[name] = failures.get(name, 0) + 1
+                aborts = sum(proc.stdout.count(mark) for mark in ABORT_MARKS[1:])
+                runs.append({'run': i, 'exit': proc.returncode, 'wall_s': round(wall, 1), 'tests': len(result),
+                             'passed': sum(1 for k in result.values() if k == 'passed'),
+                             'skipped': sum(1 for k in result.values() if k == 'skipped'),
+                             'failed': failed, 'abort_marks': aborts,
+                             'tail': proc.stdout[-3000:] if failed or proc.returncode else ''})
+                print(f'run {i + 1}/{options.runs}: exit {proc.returncode}, {runs[-1]["passed"]} passed, '
+                      f'{runs[-1]["skipped"]} skipped, {len(failed)} failed{": " + ", ".join(failed) if failed else ""}'
+                      f', {wall:.0f} s', flush=True)
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    tests = sum(r['tests'] for r in runs)
+    summary = {'started': started.isoformat(timespec='seconds'), 'host': socket.gethostname(),
+               'cpus': os.cpu_count(), 'busy_loops': options.busy, 'runs': len(runs), 'tests': options.tests,
+               'test_executions': tests, 'failed_runs': sum(1 for r in runs if r['failed'] or r['exit']),
+               'failures': failures, 'abort_marks': sum(r['abort_marks'] for r in runs),
+               'wall_s': round(sum(r['wall_s'] for r in runs), 1), 'per_run': runs}
+    out = options.out or RESULTS / f'stress-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(summary, indent=1) + '\n')
+    print(f'{len(runs)} runs, {tests} test executions, {summary["failed_runs"]} runs with a failure, '
+          f'{summary["abort_marks"]} SIGABRT marks; {out}')
+    for name, n in sorted(failures.items()):
+        print(f'  {n:3d}x {name}')
+    return 1 if summary['failed_runs'] else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
