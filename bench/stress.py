@@ -4,7 +4,7 @@ A flaky test fails now and then on a loaded machine; this runs the tests that st
 processes, signal them and wait on them (``tests/test_nodes_process.py``, the recorder's signal
 tests, the process engine's runs) ``--runs`` times, each time in a fresh pytest, while
 ``--busy`` processes spin (``while True: pass``) on the same cores, and counts every
-failure by test. It also counts the exit codes -6 (SIGABRT: rclpy 7.1's EventsExecutor
+failure by test. It also counts the marks of an abort (SIGABRT: rclpy 7.1's EventsExecutor
 aborting in its destructor, :func:`hsv_ros.ros.node_params._never_destroyed`) anywhere in the
 output. Prints a table and writes ``bench/results/stress-<date>-<host>.json``.
 
@@ -35,7 +35,7 @@ TESTS = (
     'tests/test_sil_runs.py::test_processes_lockstep_equals_the_direct_engine',
     'tests/test_sil_runs.py::test_processes_recording_is_complete_and_says_how_it_was_made',
 )
-ABORT_MARKS = ('-6', 'SIGABRT', 'Destroying callback manager')
+ABORT_MARKS = ('SIGABRT', 'Destroying callback manager')  #: what an abort leaves in the output
 
 
 def outcomes(junit: Path) -> dict[str, str]:
@@ -49,6 +49,23 @@ def outcomes(junit: Path) -> dict[str, str]:
     return out
 
 
+def summarize(runs: list[dict], options: argparse.Namespace, started: datetime, out: Path) -> dict:
+    """The result so far, written to ``out`` (after every run: a stress run stopped early keeps what it has)."""
+    failures: dict[str, int] = {}
+    for r in runs:
+        for name in r['failed']:
+            failures[name] = failures.get(name, 0) + 1
+    summary = {'started': started.isoformat(timespec='seconds'), 'host': socket.gethostname(),
+               'cpus': os.cpu_count(), 'busy_loops': options.busy, 'runs': len(runs), 'tests': options.tests,
+               'test_executions': sum(r['tests'] for r in runs),
+               'failed_runs': sum(1 for r in runs if r['failed'] or r['exit']),
+               'failures': failures, 'abort_marks': sum(r['abort_marks'] for r in runs),
+               'wall_s': round(sum(r['wall_s'] for r in runs), 1), 'per_run': runs}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(summary, indent=1) + '\n')
+    return summary
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=50, help='pytest runs of the tests (default 50)')
@@ -58,8 +75,8 @@ def main() -> int:
     options = parser.parse_args()
     busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(options.busy)]
     started = datetime.now(UTC)
-    runs = []
-    failures: dict[str, int] = {}
+    runs: list[dict] = []
+    out = options.out or RESULTS / f'stress-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for i in range(options.runs):
@@ -71,9 +88,7 @@ def main() -> int:
                 wall = time.monotonic() - t0
                 result = outcomes(junit) if junit.exists() else {}
                 failed = sorted(name for name, kind in result.items() if kind in ('failed', 'error'))
-                for name in failed:
-                    failures[name] = failures.get(name, 0) + 1
-                aborts = sum(proc.stdout.count(mark) for mark in ABORT_MARKS[1:])
+                aborts = sum(proc.stdout.count(mark) for mark in ABORT_MARKS)
                 runs.append({'run': i, 'exit': proc.returncode, 'wall_s': round(wall, 1), 'tests': len(result),
                              'passed': sum(1 for k in result.values() if k == 'passed'),
                              'skipped': sum(1 for k in result.values() if k == 'skipped'),
@@ -82,19 +97,13 @@ def main() -> int:
                 print(f'run {i + 1}/{options.runs}: exit {proc.returncode}, {runs[-1]["passed"]} passed, '
                       f'{runs[-1]["skipped"]} skipped, {len(failed)} failed{": " + ", ".join(failed) if failed else ""}'
                       f', {wall:.0f} s', flush=True)
+                summary = summarize(runs, options, started, out)
     finally:
         for p in busy:
             p.kill()
             p.wait()
-    tests = sum(r['tests'] for r in runs)
-    summary = {'started': started.isoformat(timespec='seconds'), 'host': socket.gethostname(),
-               'cpus': os.cpu_count(), 'busy_loops': options.busy, 'runs': len(runs), 'tests': options.tests,
-               'test_executions': tests, 'failed_runs': sum(1 for r in runs if r['failed'] or r['exit']),
-               'failures': failures, 'abort_marks': sum(r['abort_marks'] for r in runs),
-               'wall_s': round(sum(r['wall_s'] for r in runs), 1), 'per_run': runs}
-    out = options.out or RESULTS / f'stress-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(summary, indent=1) + '\n')
+    summary = summarize(runs, options, started, out)
+    tests, failures = summary['test_executions'], summary['failures']
     print(f'{len(runs)} runs, {tests} test executions, {summary["failed_runs"]} runs with a failure, '
           f'{summary["abort_marks"]} SIGABRT marks; {out}')
     for name, n in sorted(failures.items()):
