@@ -89,7 +89,7 @@ from hsv_ros.parameters import NODES, Config, ConfigError, read_yaml, specs_for
 from hsv_ros.ros import auth, graph, parameter_changes
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.diagnostics import Diagnostics, Health
-from hsv_ros.ros.inputs import LOG_THROTTLE, MAX_MESSAGE_BYTES, TOO_BIG
+from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, MAX_MESSAGE_BYTES, TOO_BIG
 from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import declare_authentication, run, user_overrides
 from hsv_ros.ros.run_bag import (
@@ -103,7 +103,18 @@ from hsv_ros.ros.run_bag import (
     unknown_parameters_record,
 )
 from hsv_ros.ros.spin import quiet_after_shutdown
-from hsv_ros.ros.topics import CLOCK, DIAGNOSTICS, FAULTS, OPTIONAL, PARAMETER_CHANGES, READY, RECORDING, TOPICS
+from hsv_ros.ros.topics import (
+    CLOCK,
+    DIAGNOSTICS,
+    FAULTS,
+    JOINT_STATE,
+    OPTIONAL,
+    PARAMETER_CHANGES,
+    READY,
+    RECORDING,
+    TOPICS,
+)
+from hsv_ros.ros.wire import checker
 from hsv_ros.stamp_set import StampSet
 
 NODE_NAME = 'hsv_recorder_node'
@@ -135,6 +146,11 @@ def _metadata_records(path: str) -> dict[str, dict[str, str]]:
 
 #: Event topics whose messages carry the run's code in an authenticated run (the JointStates aside).
 SIGNED_EVENTS = (FAULTS.name, PARAMETER_CHANGES.name)
+#: Why a message was not recorded (besides :data:`~hsv_ros.ros.inputs.TOO_BIG`, :data:`~hsv_ros.ros.inputs.MALFORMED`
+#: and the codes' reasons): a stamp no sample of the run can have (negative, off the period grid, past the
+#: run's end: a foreign sample, :meth:`RecorderNode._foreign_stamp`).
+FOREIGN_STAMP = 'stamp not of the run'
+REASONS = (TOO_BIG, auth.UNAUTHENTICATED, auth.BAD_CODE, MALFORMED, FOREIGN_STAMP)
 
 
 class RecorderNode(Node):
@@ -192,9 +208,13 @@ class RecorderNode(Node):
         self._read_deadline = time.monotonic() + self._parameter_wait
         self._counts = dict.fromkeys(topics, 0)
         self._stamps = {topic: StampSet(Config().control_period_ns) for topic in topics}  # again at _subscribe
-        self._refused = dict.fromkeys(topics, 0)  # too big to be a suite message
-        #: samples of a suite topic dropped for their code, per topic and reason (authenticated runs)
-        self.dropped = {topic: dict.fromkeys((auth.UNAUTHENTICATED, auth.BAD_CODE), 0) for topic in topics}
+        #: messages not recorded, per topic and reason (:data:`REASONS`)
+        self.dropped = {topic: dict.fromkeys(REASONS, 0) for topic in topics}
+        #: the foreign publishers the graph showed on a topic when one of its messages was not recorded, by reason
+        self._suspects: dict[tuple[str, str], set[graph.Publisher]] = {}
+        self._checks = {topic: checker(TOPICS[topic].type_name) for topic in topics}
+        self._joint_states = {t for t in topics if TOPICS[t].type_name == JOINT_STATE}
+        self._periodic = {t for t in topics if t in graph.EXPECTED_PUBLISHER}  # /clock and the JointStates
         self._checked_topics = {t for t in topics if t in graph.EXPECTED_PUBLISHER and t != CLOCK.name}
         self._first_look = time.monotonic()
         self._seen: dict[tuple[str, graph.Publisher], list[float]] = {}  # first and last look, s since start
@@ -256,7 +276,7 @@ class RecorderNode(Node):
     @property
     def refused(self) -> dict[str, int]:
         """Messages not recorded, by reason (for /diagnostics)."""
-        return {TOO_BIG: sum(self._refused.values())}
+        return {reason: sum(counts[reason] for counts in self.dropped.values()) for reason in REASONS}
 
     def _health(self, _dt: float) -> Health:
         health = Health(sum(self._counts.values()), {'recording': 'yes' if self._recording else 'not yet',
@@ -426,42 +446,88 @@ class RecorderNode(Node):
             self._seen.setdefault((topic, pub), [now, now])[1] = now
 
     def _receive(self, topic: str, data: bytes) -> None:
+        """Record a message of ``topic`` once it is one: not too big, with the run's code (authenticated, a suite
+        topic), of the topic's type (:mod:`hsv_ros.ros.wire`), with a stamp of the run (:meth:`_foreign_stamp`)."""
         if len(data) > MAX_MESSAGE_BYTES:
-            self._refused[topic] += 1
-            self.get_logger().warning(f'{topic}: a message of {len(data)} bytes, more than a suite message '
-                                      f'has ({MAX_MESSAGE_BYTES}); not recorded', throttle_duration_sec=LOG_THROTTLE)
+            self._drop(topic, TOO_BIG, f'a message of {len(data)} bytes, more than a suite message has '
+                                       f'({MAX_MESSAGE_BYTES})')
             return
         if self.auth is not None and topic in self._checked_topics:
             reason = self.auth.check(topic, data)
             if reason is not None:
-                self.dropped[topic][reason] += 1
-                self.get_logger().warning(f'{topic}: a message {reason} (not from a node of this run); not recorded',
-                                          throttle_duration_sec=LOG_THROTTLE)
+                self._drop(topic, reason, f'a message {reason} (not from a node of this run)')
                 return
-        if len(data) >= 12 and topic not in (DIAGNOSTICS.name, FAULTS.name):  # a sim-time stamp first
-            sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
-            stamp_ns = sec * 1_000_000_000 + nanosec
-            self._stamps[topic].add(stamp_ns)
-            if topic == CLOCK.name:
-                self._tick(stamp_ns)
+        try:
+            decoded: Any = self._checks[topic](data)
+            change = parameter_changes.decode(data) if topic == PARAMETER_CHANGES.name else None
+        except ValueError as exc:
+            self._drop(topic, MALFORMED, str(exc))
+            return
         if self.auth is not None and topic in SIGNED_EVENTS:
             reason = self._unsigned_event(topic, data)
             if reason is not None:
-                self.dropped[topic][reason] += 1
-                self.get_logger().warning(f'{topic}: a message {reason} (not from a node of this run); not recorded',
-                                          throttle_duration_sec=LOG_THROTTLE)
+                self._drop(topic, reason, f'a message {reason} (not from a node of this run)')
                 return
-        if topic == PARAMETER_CHANGES.name:
-            try:
-                self._changes.append(str(parameter_changes.decode(data)))
-            except ValueError as exc:
-                self._changes.append(f'undecodable: {exc}')
+        if topic not in (DIAGNOSTICS.name, FAULTS.name):  # a sim-time stamp first
+            if topic == CLOCK.name:
+                stamp_ns = decoded
+            elif topic in self._joint_states:
+                stamp_ns = decoded[0]
+            else:
+                sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+                stamp_ns = sec * 1_000_000_000 + nanosec
+            if topic in self._periodic:
+                why = self._foreign_stamp(topic, stamp_ns)
+                if why is not None:
+                    self._drop(topic, FOREIGN_STAMP, why)
+                    return
+            self._stamps[topic].add(stamp_ns)
+            if topic == CLOCK.name:
+                self._tick(stamp_ns)
+        if change is not None:
+            self._changes.append(str(change))
         if self._counts[topic] == 0:
             self._add_topic(topic)
         self._bag.write(topic, data, self._now())
         self._counts[topic] += 1
         for sink in self._taps[topic]:
             sink(data)
+
+    def _foreign_stamp(self, topic: str, stamp_ns: int) -> str | None:
+        """Why ``stamp_ns`` is no stamp of the run on periodic ``topic``, else ``None``.
+
+        A message does not say who sent it (rclpy 7.1 gives no publisher GID,
+        :mod:`hsv_ros.ros.graph`), and ``/clock`` carries no code even in an authenticated run; but every
+        sample of the run has a stamp ``k T`` from 0 to the run's last (once the run's parameters are
+        known). A stamp that is not one of those is a stranger's: it would otherwise stretch the stamp
+        range (a complete recording taken for one with thousands of stamps missing) or move the log time.
+        Nothing more can be said of a stamp: the writers re-send what a stalled recorder missed in any
+        order across topics, and a free run may drop samples (the stamp after a gap is the run's).
+        """
+        period = self._stamps[topic].period_ns
+        if stamp_ns < 0 or stamp_ns % period:
+            return f'stamp {stamp_ns} ns is off the {period} ns grid of the run'
+        if self._run_values is not None:
+            final = self._final_ns()
+            if stamp_ns > final:
+                return f'stamp {stamp_ns} ns is past the run\'s last ({final} ns)'
+        return None
+
+    def _final_ns(self) -> int:
+        """Stamp of the run's last state (its parameters known)."""
+        assert self._run_values is not None
+        run = Config.of({name: self._run_values[name] for name in ('duration', 'control_rate_hz')
+                         if name in self._run_values})
+        return (run.step_count - 1) * run.control_period_ns
+
+    def _drop(self, topic: str, reason: str, why: str) -> None:
+        """Count a message of ``topic`` not recorded for ``reason``, with the foreign publishers the topic has now
+        (one of them sent it: a message does not say which), and warn (throttled)."""
+        self.dropped[topic][reason] += 1
+        foreign = self.graph.foreign.get(topic)
+        if foreign:
+            self._suspects.setdefault((topic, reason), set()).update(foreign)
+        self.get_logger().warning(f'{topic}: {why}; not recorded', throttle_duration_sec=LOG_THROTTLE)
 
     def _unsigned_event(self, topic: str, data: bytes) -> str | None:
         """Why a serialized event of :data:`SIGNED_EVENTS` lacks the run's code, else ``None``: the plant's
@@ -569,11 +635,11 @@ class RecorderNode(Node):
         line = f'{self._counts[topic]} messages, {stamps.distinct} stamps, {missing} missing'
         if stamps.off_grid:
             line += f', {stamps.off_grid} off the {stamps.period_ns} ns grid'
-        if self._refused[topic]:
-            line += f', {self._refused[topic]} too big (not recorded)'
         for reason, count in self.dropped[topic].items():
             if count:
-                line += f', {count} {reason} (not recorded)'
+                suspects = sorted(str(p) for p in self._suspects.get((topic, reason), ()))
+                line += f', {count} {reason} (not recorded' + (
+                    f'; foreign publishers then: {", ".join(suspects)})' if suspects else ')')
         return line
 
     def _publisher_lines(self) -> dict[str, str]:

@@ -147,7 +147,8 @@ def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context:
         for k, row in enumerate(rows):
             clock_pub.publish(clock(7_000_000_000 + k * 10_000_000))
             assert spin_until(executor, lambda: rec.counts[TOPIC_CLOCK] == k + 1, 10.0)
-            state_pub.publish(joint_state(k, STATE, row))  # the stamp says nothing about the log time
+            # the stamp says nothing about the log time (on the period grid: a stamp off it is nobody's of a run)
+            state_pub.publish(joint_state(k * 10_000_000, STATE, row))
             assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == k + 1, 10.0)
         # One /clock subscription, the recording one; the node's own clock follows it.
         assert source.count_subscribers(TOPIC_CLOCK) == 1

@@ -90,6 +90,7 @@ class JointStateCodec:
         self._key_names: tuple[str, ...] = ()
         self._key_values = _NO_VALUES
         self._key_offset = 0
+        self._key_length = -1  # its whole length (empty velocity and effort)
         self.decode(bytes(self._template))
         self._values = self._key_values
         self._offset = self._key_offset
@@ -111,16 +112,25 @@ class JointStateCodec:
     def decode(self, data: bytes) -> tuple[int, tuple[str, ...], tuple[float, ...]]:
         """``(stamp_ns, names, positions)`` of serialized JointState bytes (whatever their frame_id).
 
+        The whole message is checked, as strict CDR readers (rosbags) read it: the header, every
+        length within the data, every string NUL-terminated UTF-8, ``velocity`` and ``effort``
+        read too, and nothing after the end but up to 3 bytes of padding.
+
         :raises ValueError: bytes that are not a serialized JointState.
         """
         try:
-            if data[1] == 1 and _U32.unpack_from(data, _NAMES_AT)[0] == self._key_frame \
-                    and data.startswith(self._key, self._key_at):
-                offset = self._key_at + len(self._key)
-                if _U32.unpack_from(data, offset)[0] == len(self._key_names):
-                    sec, nanosec = _STAMP.unpack_from(data, 4)
-                    return (sec * 1_000_000_000 + nanosec, self._key_names,
-                            self._key_values.unpack_from(data, self._key_offset))
+            if data[1] == 1 and len(data) == self._key_length \
+                    and _U32.unpack_from(data, _NAMES_AT)[0] == self._key_frame \
+                    and data.startswith(self._key, self._key_at) and data.endswith(_NO_VELOCITY_NOR_EFFORT) \
+                    and _U32.unpack_from(data, self._key_at + len(self._key))[0] == len(self._key_names):
+                if self._key_frame > 1:  # the frame_id (an authenticated run's code): text, NUL-terminated
+                    end = _FRAME_AT + self._key_frame - 1
+                    if data[end]:
+                        raise ValueError('not a serialized JointState: frame_id not NUL-terminated')
+                    data[_FRAME_AT:end].decode()
+                sec, nanosec = _STAMP.unpack_from(data, 4)
+                return (sec * 1_000_000_000 + nanosec, self._key_names,
+                        self._key_values.unpack_from(data, self._key_offset))
             return self._parse(data)
         except (struct.error, IndexError, UnicodeDecodeError) as exc:
             raise ValueError(f'not a serialized JointState: {exc}') from None
@@ -136,29 +146,58 @@ class JointStateCodec:
         def count(offset: int, size: int) -> tuple[int, int]:
             offset = _align(offset, 4)
             n = u32.unpack_from(data, offset)[0]
-            if n * size > len(data):
+            if offset + 4 + n * size > len(data):
                 raise ValueError(f'not a serialized JointState: length {n} beyond the data')
             return n, offset + 4
 
-        frame, offset = count(_NAMES_AT, 1)
-        offset += frame
+        def text(offset: int) -> tuple[str, int]:
+            length, offset = count(offset, 1)
+            if length < 1 or data[offset + length - 1]:
+                raise ValueError('not a serialized JointState: a string not NUL-terminated')
+            return data[offset:offset + length - 1].decode(), offset + length
+
+        _frame_id, offset = text(_NAMES_AT)
+        frame = offset - _FRAME_AT
         names_at = _align(offset, 4)
         n_names, offset = count(offset, 4)
         names = []
         for _ in range(n_names):
-            length, offset = count(offset, 1)
-            names.append(data[offset:offset + length - 1].decode())
-            offset += length
+            name, offset = text(offset)
+            names.append(name)
         key_end = _align(offset, 4)
         n_values, offset = count(offset, 8)
         offset = _align(offset, 8)
         values = struct.Struct(f'{order}{n_values}d')
-        result = sec * 1_000_000_000 + nanosec, tuple(names), values.unpack_from(data, offset)
-        if little and n_values == n_names:
+        positions = values.unpack_from(data, offset)
+        end = offset + values.size
+        for _ in ('velocity', 'effort'):
+            n, end = count(end, 8)
+            if n:
+                end = _align(end, 8) + 8 * n
+        if not 0 <= len(data) - end <= 3:
+            raise ValueError(f'not a serialized JointState: {len(data) - end} bytes after its end' if len(data) > end
+                             else 'not a serialized JointState: truncated')
+        result = sec * 1_000_000_000 + nanosec, tuple(names), positions
+        if little and n_values == n_names and end == offset + values.size + 8 and len(data) == end:
             self._key, self._key_names = data[names_at:key_end], result[1]
             self._key_frame, self._key_at = frame, names_at
-            self._key_values, self._key_offset = values, offset
+            self._key_values, self._key_offset, self._key_length = values, offset, end
         return result
+
+
+def clock_ns(data: bytes) -> int:
+    """The time a serialized ``rosgraph_msgs/Clock`` says, in ns: a ROS time (not negative, ``nanosec`` below 1e9).
+
+    :raises ValueError: bytes that are not one (a header, 8 bytes, at most 3 of padding), or a time ROS has not
+        (rclpy's ``Time`` refuses a negative one).
+    """
+    if not 12 <= len(data) <= 15 or data[0] != 0 or data[1] not in (0, 1):
+        raise ValueError(f'not a serialized Clock ({len(data)} bytes)' if data[:1] == b'\0' and len(data) > 1
+                         else 'not a serialized Clock: bad CDR header')
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        raise ValueError(f'not a ROS time: sec {sec}, nanosec {nanosec}')
+    return sec * 1_000_000_000 + nanosec
 
 
 def clock_bytes(ns: int) -> bytes:
@@ -168,6 +207,7 @@ def clock_bytes(ns: int) -> bytes:
 
 _STAMP = struct.Struct('<iI')
 _NO_VALUES = struct.Struct('<')  #: before the first decode (never used: no layout matches yet)
+_NO_VELOCITY_NOR_EFFORT = bytes(8)  #: the end of a suite JointState: two empty sequences
 _U32 = struct.Struct('<I')
 _NAMES_AT = 12  #: offset of ``frame_id`` (its length): after the header (4) and the stamp (8)
 _FRAME_AT = _NAMES_AT + 4  #: its first character
