@@ -22,7 +22,9 @@ costs the run nothing; its subscriptions are BEST_EFFORT (a RELIABLE writer neit
 for nor resends to them); it is none of the plant's peers. A plant that starts while the
 bridge subscribes counts the bridge's subscriptions as it counts every subscriber (it steps
 once all have matched, so that no subscriber stands in for another); once it steps, the
-bridge coming or going changes nothing. What it cannot take is
+bridge coming or going changes nothing. A message that is not one of its topic's type (or bigger than
+any suite message) is not forwarded, and counted by topic and reason (:mod:`hsv_ros.ros.wire`;
+:attr:`BridgeNode.refused`, WARN on ``/diagnostics``). What it cannot take is
 dropped, and counted on ``/diagnostics``: samples DDS lost before the bridge took them
 (``message_lost`` events), and, per client, the server's outbox overflowing (the SDK
 then drops the oldest queued message; ``backlog`` messages are queued per client; the SDK
@@ -57,10 +59,12 @@ from hsv_ros.parameters import NODES, ConfigError, specs_for
 from hsv_ros.ros import graph
 from hsv_ros.ros.bag import schema_text
 from hsv_ros.ros.diagnostics import Diagnostics, Health
+from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, MAX_MESSAGE_BYTES, TOO_BIG
 from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
 from hsv_ros.ros.spin import quiet_after_shutdown
 from hsv_ros.ros.topics import CLOCK, OBSERVING, TOPICS
+from hsv_ros.ros.wire import checker, read
 
 NODE_NAME = 'hsv_foxglove_bridge'
 PARAMETERS = ('port', 'host', 'topics', 'backlog')
@@ -72,6 +76,7 @@ READ_PERIOD = 0.5  #: s (steady clock) between looks for the suite's parameter s
 OUTBOX_LOGGER = 'foxglove.websocket.connected_client.send_lossy'
 #: Topics whose messages carry the simulation time they belong to in their header stamp.
 SIM_STAMPED = frozenset(graph.EXPECTED_PUBLISHER)
+PARAMETER_EVENTS = '/parameter_events'  #: where it hears of the suite's parameter changes
 
 
 class _OutboxWatch(logging.Handler):
@@ -141,6 +146,9 @@ class BridgeNode(Node):
             raise ConfigError(f'{NODE_NAME}: port must be in 0..65535 and backlog >= 1 (got {port}, {backlog})')
         self.forwarded = dict.fromkeys(topics, 0)
         self.lost = dict.fromkeys(topics, 0)
+        #: messages not forwarded, per topic (and ``/parameter_events``) and reason: too big, or not of its type
+        self.refused = {topic: dict.fromkeys((TOO_BIG, MALFORMED), 0) for topic in (*topics, PARAMETER_EVENTS)}
+        self._checks = {topic: checker(TOPICS[topic].type_name) for topic in topics}
         self._sim_ns: int | None = None
         self._lock = threading.Lock()  # the parameter cache, read from the server's threads
         self._params: dict[str, Any] = {}
@@ -169,11 +177,11 @@ class BridgeNode(Node):
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters') for node in NODES}
         self._queried: set[str] = set()
-        self.create_subscription(ParameterEvent, '/parameter_events', self._parameter_event, 100)
+        self.create_subscription(ParameterEvent, PARAMETER_EVENTS, self._parameter_event, 100, raw=True)
         self._read_timer = self.create_timer(READ_PERIOD, quiet_after_shutdown(self.context, self._read_parameters),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._diagnostics = Diagnostics(self, topics, self._health, 'messages')
-        self._reported_drops = 0
+        self._reported_drops = self._reported_refused = 0
         self.get_logger().info(f'serving {len(topics)} topics on ws://{host}:{self.port} ({SUBPROTOCOL})')
 
     def _declare(self, name: str, default: Any, description: str) -> Any:
@@ -204,8 +212,28 @@ class BridgeNode(Node):
         """The topics the bridge subscribes to now."""
         return set(self._taps)
 
+    def _refuse(self, topic: str, reason: str, why: str) -> None:
+        self.refused[topic][reason] += 1
+        self.get_logger().warning(f'{topic}: {why}; not forwarded', throttle_duration_sec=LOG_THROTTLE)
+
+    def _checked(self, topic: str, data: bytes) -> bool:
+        """``data`` is a message of ``topic``'s type (:mod:`hsv_ros.ros.wire`), else it is counted."""
+        if len(data) > MAX_MESSAGE_BYTES:
+            self._refuse(topic, TOO_BIG, f'a message of {len(data)} bytes, more than a suite message has')
+            return False
+        try:
+            self._checks[topic](data)
+        except ValueError as exc:
+            self._refuse(topic, MALFORMED, str(exc))
+            return False
+        return True
+
     def _forward(self, topic: str, data: bytes) -> None:
+        if not self._checked(topic, data):
+            return
         stamp = _stamp_ns(data) if topic in SIM_STAMPED else None
+        if stamp is not None and stamp < 0:  # a JointState may say so; no log time can
+            stamp = None
         if topic == CLOCK.name and stamp is not None:
             self._sim_ns = stamp
             self.server.broadcast_time(stamp)
@@ -214,7 +242,7 @@ class BridgeNode(Node):
             return
         log_time = stamp if stamp is not None else self._sim_ns
         if log_time is None:
-            log_time = _stamp_ns(data) or 0
+            log_time = max(0, _stamp_ns(data) or 0)
         channel.log(data, log_time=log_time)
         self.forwarded[topic] += 1
 
@@ -240,7 +268,12 @@ class BridgeNode(Node):
                   for name, v in zip(names, future.result().values)}
         self._update(values)
 
-    def _parameter_event(self, event: ParameterEvent) -> None:
+    def _parameter_event(self, data: bytes) -> None:
+        try:
+            event = read(ParameterEvent, data)
+        except ValueError as exc:
+            self._refuse(PARAMETER_EVENTS, MALFORMED, str(exc))
+            return
         node = event.node.rsplit('/', 1)[-1]
         if node not in NODES:
             return
@@ -264,9 +297,15 @@ class BridgeNode(Node):
         with self._lock:
             clients = sum(1 for channels in self._ws_clients.values() if channels)
         drops = sum(self.lost.values()) + self._outbox.full
+        refused = sum(n for counts in self.refused.values() for n in counts.values())
         health = Health(sum(self.forwarded.values()), {
             'port': self.port, 'clients subscribed': clients, 'lost in DDS': sum(self.lost.values()),
-            'client outbox overflows': self._outbox.full, 'parameters': len(self._params)})
+            'client outbox overflows': self._outbox.full, 'parameters': len(self._params),
+            'refused (too big or not of the topic\'s type)': refused})
+        if refused > self._reported_refused:
+            health.warnings.append(f'{refused - self._reported_refused} messages refused (too big or not of '
+                                   'their topic\'s type)')
+        self._reported_refused = refused
         if drops > self._reported_drops:
             health.warnings.append(f'dropped messages: {sum(self.lost.values())} lost in DDS, '
                                    f'{self._outbox.full} client outbox overflow(s) so far')

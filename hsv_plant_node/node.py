@@ -63,9 +63,9 @@ from hsv_ros.histogram import LogHistogram
 from hsv_ros.outcome import Outcome
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, Config, ConfigError, specs_for
 from hsv_ros.plant import PlantState
-from hsv_ros.ros import auth, command_line, graph, parameter_changes, topics
+from hsv_ros.ros import auth, command_line, graph, parameter_changes, topics, wire
 from hsv_ros.ros.diagnostics import ERROR_MISSED, WARN_RATE, Diagnostics, Health
-from hsv_ros.ros.inputs import LOG_THROTTLE, STAMP_AHEAD, STAMP_BACK, InputChecks
+from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, MAX_MESSAGE_BYTES, STAMP_AHEAD, STAMP_BACK, TOO_BIG, InputChecks
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 from hsv_ros.ros.parameter_changes import Change, ParameterChanges
@@ -178,10 +178,10 @@ class PlantNode(InputChecks, Node):
         self.parameter_changes: list[Change] = []  # the first ones heard (its own included), for the outcome
         self.parameter_change_count = 0
         self.create_subscription(ParameterEvent, topics.PARAMETER_CHANGES.name, self._heard_change,
-                                 topics.PARAMETER_CHANGES.qos)
+                                 topics.PARAMETER_CHANGES.qos, raw=True)
         self._recorder_matches: dict[str, set[str]] | None = None  # what the recorder said it matched
         if RECORDER in self.peers:
-            self.create_subscription(String, topics.READY.name, self._on_recorder_ready, topics.READY_READER)
+            self.create_subscription(String, topics.READY.name, self._on_recorder_ready, topics.READY_READER, raw=True)
         self._timer: Timer | None = None
         self._start_wait = time.monotonic()
         self._peer_timer: Timer | None = self.create_timer(
@@ -233,7 +233,10 @@ class PlantNode(InputChecks, Node):
                 missing.append(f'{what} matched: {have} of {want}')
         return missing
 
-    def _on_recorder_ready(self, msg: String) -> None:
+    def _on_recorder_ready(self, data: bytes) -> None:
+        msg = self._read(String, data, topics.READY.name, 'word')
+        if msg is None:
+            return
         text = auth.strip_code(msg.data)
         if self.auth is not None:
             text, reason = self.auth.open_text(topics.READY.name, msg.data)
@@ -415,9 +418,24 @@ class PlantNode(InputChecks, Node):
                     ).write(self.outcome_path)
         self.finished.set_result(abort_reason is None)
 
-    def _heard_change(self, msg: ParameterEvent) -> None:
+    def _read(self, cls: Any, data: bytes, topic: str, what: str) -> Any:
+        """The message of ``data`` (an event topic's), or ``None`` once refused: too big or not one (:mod:`wire`)."""
+        if len(data) > MAX_MESSAGE_BYTES:
+            self._reject(f'bad {what} on {topic}: {len(data)} bytes, more than a suite message has', TOO_BIG)
+            return None
+        try:
+            return wire.read(cls, data)
+        except ValueError as exc:
+            self._reject(f'bad {what} on {topic}: {exc}')
+            self._suspect(topic, what, MALFORMED)
+            return None
+
+    def _heard_change(self, data: bytes) -> None:
         """A suite node's parameter change (:mod:`hsv_ros.ros.parameter_changes`): say it in the outcome (in an
         authenticated run only one with the run's code)."""
+        msg = self._read(ParameterEvent, data, topics.PARAMETER_CHANGES.name, 'parameter change')
+        if msg is None:
+            return
         if self.auth is not None:
             reason = parameter_changes.check(msg, self.auth.signer(topics.PARAMETER_CHANGES.name))
             if reason is not None:

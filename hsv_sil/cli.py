@@ -232,7 +232,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
                                                                                file=sys.stderr))
             count = player.play(keep_going=rclpy.ok)
             if not args.quiet:
-                print(f'{args.file}: published {count} message(s)')
+                refused = sum(player.refused.values())
+                skipped = f', skipped {refused} not of their topic\'s type' if refused else ''
+                print(f'{args.file}: published {count} message(s){skipped}')
         except KeyboardInterrupt:
             pass
         finally:

@@ -22,7 +22,18 @@ from hsv_ros.envelope import is_departure
 from hsv_ros.parameters import Config
 from hsv_ros.ros import topics
 from hsv_ros.ros.auth import Authenticator
-from hsv_ros.ros.inputs import NEW, SAME, Input
+from hsv_ros.ros.inputs import (
+    BACK,
+    MALFORMED,
+    MAX_MESSAGE_BYTES,
+    NEW,
+    REASONS,
+    SAME,
+    STAMP_AHEAD,
+    STAMP_BACK,
+    TOO_BIG,
+    Input,
+)
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.spin import spin_until
 from hsv_ros.run_record import RunRecord, TraceBuilder
@@ -66,7 +77,9 @@ class Collector:
     :param auth: the run's key (:mod:`hsv_ros.ros.auth`): samples without its code are skipped
         (``None`` also when the samples come from a recorder, which checked them).
     :ivar conflict: why the samples cannot be trusted, else ``None``.
-    :ivar refused: samples skipped (without the run's code, malformed, stamp going back or too far ahead).
+    :ivar refused: samples skipped, by reason (:data:`~hsv_ros.ros.inputs.REASONS`: without the run's code,
+        too big, malformed, stamp going back or too far ahead; a sample the collector cannot decode never
+        reaches the run's record).
     :ivar first_state_at: monotonic time the first state was taken (``None`` before).
     :ivar last_state_at: monotonic time the latest state was taken: the run stepped
         ``last_state_at - first_state_at`` seconds of wall time (to a polling period).
@@ -81,7 +94,7 @@ class Collector:
         self._inputs = {topic: Input(topic, topic, partial(_values, self.names[topic]), period_ns)
                         for topic in RECORDED}
         self.conflict: str | None = None
-        self.refused = 0
+        self.refused = dict.fromkeys(REASONS, 0)
         self.auth = auth
         self._progress = progress
         self._every = max(1, every)
@@ -134,7 +147,12 @@ class Collector:
         if self._progress is None:
             return
         if (len(pending) + len(self.samples[topics.STATE.name]) - 1) % self._every == 0:
-            self._progress(self._codecs[topics.STATE.name].decode(data)[0] * 1e-9)
+            try:
+                ns = self._codecs[topics.STATE.name].decode(data)[0]
+            except ValueError:  # not a state: _absorb counts it
+                return
+            if ns >= 0:
+                self._progress(ns * 1e-9)
 
     def received(self) -> int:
         """Samples received so far (repeats included)."""
@@ -147,14 +165,19 @@ class Collector:
             for data in pending:
                 if data == inp.data:
                     continue  # a re-sent sample
-                if self.auth is not None and self.auth.check(topic, data) is not None:
-                    self.refused += 1
+                if len(data) > MAX_MESSAGE_BYTES:
+                    self.refused[TOO_BIG] += 1
                     continue
+                if self.auth is not None:
+                    reason = self.auth.check(topic, data)
+                    if reason is not None:
+                        self.refused[reason] += 1
+                        continue
                 try:
                     ns, msg_names, values = codec.decode(data)
                     values = inp.convert(ns, msg_names, values)
                 except ValueError:
-                    self.refused += 1
+                    self.refused[MALFORMED] += 1
                     continue
                 kind = inp.classify(ns)
                 if kind is NEW:
@@ -163,7 +186,7 @@ class Collector:
                 elif kind is SAME and values != inp.value:
                     self.conflict = self.conflict or f'conflict on {topic} at stamp {ns} ns: two different samples'
                 elif kind is not SAME:
-                    self.refused += 1
+                    self.refused[STAMP_BACK if kind is BACK else STAMP_AHEAD] += 1
             pending.clear()
 
     def matched(self, names: Iterable[str]) -> bool:
@@ -198,8 +221,8 @@ class Collector:
 
 
 def _values(wanted: tuple[str, ...], _ns: int, names: tuple[str, ...], values: tuple[float, ...]) -> tuple[float, ...]:
-    """The signals ``wanted`` from a sample, in their order (checked)."""
-    return values if names == wanted and len(values) == len(wanted) else tuple(signals.lookup(names, values, wanted))
+    """The signals ``wanted`` from a sample, in their order (checked: present, finite)."""
+    return tuple(signals.lookup(names, values, wanted))
 
 
 def _unused(_data: bytes) -> None:
@@ -243,7 +266,8 @@ def finish_record(collector: Collector, engine: str, p: Config, domain_id: int, 
     A run that ends early because the state left the envelope diverged (the plant stops
     at the first state outside it, as the direct engine does): ``meta['reason']`` says
     where and when, ``meta['aborted']`` is ``None``. ``meta['complete']`` says whether
-    every state but the last was answered (not so when commands timed out).
+    every state but the last was answered (not so when commands timed out). ``meta['refused']``
+    (per node, samples refused by reason) gets the collector's own under :data:`COLLECTOR`, if any.
 
     :raises SilError: a lock-step run with a state missing.
     """
@@ -263,4 +287,7 @@ def finish_record(collector: Collector, engine: str, p: Config, domain_id: int, 
                    'domain_id': domain_id, 'wall_time': time.monotonic() - started,
                    'stepping_time': (collector.last_state_at or 0.0) - (collector.first_state_at or 0.0),
                    'stepping_start': collector.first_state_at, **extra}
+    own = {reason: n for reason, n in collector.refused.items() if n}
+    if own:  # what the run's collector skipped, beside what the nodes refused
+        record.meta['refused'] = {**record.meta.get('refused', {}), COLLECTOR: own}
     return record

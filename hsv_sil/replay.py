@@ -2,7 +2,8 @@
 
 :class:`Player` mirrors ``ros2 bag play``: recorded CDR bytes are published as
 they are (no decoding), at the recorded log-time spacing divided by ``rate``, with
-the QoS the recording's publishers offered; ``--clock`` publishes ``/clock`` with
+the QoS the recording's publishers offered (a message that is not one of its topic's type,
+:mod:`hsv_ros.ros.wire`, is skipped and counted: :attr:`Player.refused`); ``--clock`` publishes ``/clock`` with
 the playback time, ``--loop`` repeats, ``--start-offset`` skips the beginning,
 remaps rename topics.
 """
@@ -21,6 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagMessage, BagReader
 from hsv_ros.ros.messages import clock, message_class
+from hsv_ros.ros.wire import checker
 
 
 class ReplayError(Exception):
@@ -91,7 +93,9 @@ class Player:
         self.node, self.reader, self.options = node, reader, options
         self.warn = warn or node.get_logger().warning
         self.publishers: dict[str, Any] = {}
+        self._checks: dict[str, Callable[[bytes], object]] = {}
         self.published = 0
+        self.refused: dict[str, int] = {}  #: messages skipped per topic: not of the topic's type
         wanted = set(options.topics) if options.topics else set(reader.topics)
         for topic, info in reader.topics.items():
             if topic not in wanted or topic in options.exclude_topics:
@@ -104,6 +108,7 @@ class Player:
                 self.warn(f'skipping topic {topic}: {exc}')
                 continue
             name = options.remaps.get(topic, topic)
+            self._checks[topic] = checker(info.type_name)
             self.publishers[topic] = node.create_publisher(cls, name, qos_from_offered(info.offered_qos_profiles))
         missing = set(options.topics) - set(reader.topics)
         if missing:
@@ -153,10 +158,23 @@ class Player:
                     time.sleep(max(0.0, min(wake - now, 0.05)))
                     if not keep_going():
                         return self.published
-                self.publishers[msg.topic].publish(msg.data)
-                self.published += 1
+                if self._publishable(msg):
+                    self.publishers[msg.topic].publish(msg.data)
+                    self.published += 1
             if not self.options.loop or bag_start is None or not keep_going():
                 return self.published
+
+    def _publishable(self, msg: BagMessage) -> bool:
+        """``msg`` is one of its topic's type, else it is counted (and the first of a topic warned about)."""
+        try:
+            self._checks[msg.topic](msg.data)
+        except ValueError as exc:
+            if msg.topic not in self.refused:
+                self.warn(f'{msg.topic}: skipping messages that are not {self.reader.topics[msg.topic].type_name} '
+                          f'(the first at log time {msg.log_time_ns} ns: {exc})')
+            self.refused[msg.topic] = self.refused.get(msg.topic, 0) + 1
+            return False
+        return True
 
     def _publish_clock(self, ns: int) -> None:
         assert self.clock_pub is not None

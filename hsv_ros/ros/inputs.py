@@ -156,13 +156,17 @@ class InputChecks:
         return False
 
     def _drop(self, topic: str, what: str, reason: str) -> None:
-        """Count a sample without the run's code and warn once per publisher of the topic (node, GID).
+        """Count a sample without the run's code and warn once per publisher of the topic (:meth:`_suspect`)."""
+        self.rejected += 1
+        self.refused[reason] += 1
+        self._suspect(topic, what, f'{reason}: not from a node of this run')
+
+    def _suspect(self, topic: str, what: str, why: str) -> None:
+        """Warn once per publisher of ``topic`` (node, GID) that a dropped sample may come from it.
 
         A message does not say who sent it (:mod:`hsv_ros.ros.graph`), so the warning names the
         topic's publishers not named before; the graph is looked at once a second at most.
         """
-        self.rejected += 1
-        self.refused[reason] += 1
         now = time.monotonic()
         if now - self._looked_at.get(topic, -LOG_THROTTLE) < LOG_THROTTLE:
             return
@@ -172,8 +176,7 @@ class InputChecks:
             return
         self._named.update((topic, p) for p in new)
         self.get_logger().warning(  # type: ignore[attr-defined]
-            f'dropped a {what} on {topic} ({reason}: not from a node of this run); it comes from one of '
-            f'{", ".join(str(p) for p in new)}')
+            f'dropped a {what} on {topic} ({why}); it comes from one of {", ".join(str(p) for p in new)}')
 
     def _checked(self, codec: JointStateCodec, data: bytes, convert: Callable[..., Any],
                  what: str, topic: str) -> tuple[int, Any] | None:
@@ -190,7 +193,8 @@ class InputChecks:
                 raise ValueError(f'{len(names)} names, more than a suite message has ({MAX_NAMES})')
             return ns, convert(ns * 1e-9, names, values)
         except ValueError as exc:  # SignalError included
-            self._reject(f'bad {what}: {exc}')
+            self._reject(f'bad {what} on {topic}: {exc}')
+            self._suspect(topic, what, MALFORMED)
             return None
 
     def _take(self, inp: Input, data: bytes) -> str | None:

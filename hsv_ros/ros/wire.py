@@ -15,7 +15,9 @@ message of the topic's type, as strict CDR readers (rosbags) read it:
   and length within the data, every string NUL-terminated UTF-8 within its bound, every
   bounded sequence within its bound, and at most 3 bytes of padding after the end.
 
-A check raises :class:`ValueError` with what is wrong; :func:`checker` gives the check of a type.
+A check raises :class:`ValueError` with what is wrong; :func:`checker` gives the check of a type,
+:func:`read` the message object of checked bytes (what a receiver that needs one takes instead of
+rclpy's own deserialization, which drops bad bytes silently, uncounted, and prints rcutils' error state).
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ import struct
 from collections.abc import Callable
 from typing import Any
 
+from rclpy.serialization import deserialize_message
 from rosidl_parser.definition import (
     AbstractNestedType,
     AbstractString,
@@ -128,6 +131,18 @@ def check_cdr(cls: Any, data: bytes) -> None:
         raise ValueError(f'not a serialized {cls.__name__}: {exc}') from None
 
 
+def read(cls: Any, data: bytes) -> Any:
+    """The ``cls`` message of serialized ``data``, once :func:`check_cdr` found it one.
+
+    :raises ValueError: bytes that are not one.
+    """
+    check_cdr(cls, data)
+    try:
+        return deserialize_message(data, cls)
+    except Exception as exc:  # Fast CDR's exceptions reach Python as several types
+        raise ValueError(f'not a serialized {cls.__name__} ({type(exc).__name__})') from None
+
+
 def checker(type_name: str) -> Callable[[bytes], object]:
     """The check of messages of ``type_name`` (``pkg/msg/Type``): raises :class:`ValueError` for bytes that are
     not one (one codec per call for a JointState: it remembers the last layout it read)."""
@@ -139,4 +154,4 @@ def checker(type_name: str) -> Callable[[bytes], object]:
     return lambda data: check_cdr(cls, data)
 
 
-__all__ = ['check_cdr', 'checker']
+__all__ = ['check_cdr', 'checker', 'read']
