@@ -62,6 +62,7 @@ from hsv_ros.ros.diagnostics import Diagnostics, Health
 from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, MAX_MESSAGE_BYTES, TOO_BIG
 from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
+from hsv_ros.ros.parameter_changes import value_of
 from hsv_ros.ros.spin import quiet_after_shutdown
 from hsv_ros.ros.topics import CLOCK, OBSERVING, TOPICS
 from hsv_ros.ros.wire import checker, read
@@ -271,14 +272,14 @@ class BridgeNode(Node):
     def _parameter_event(self, data: bytes) -> None:
         try:
             event = read(ParameterEvent, data)
+            node = event.node.rsplit('/', 1)[-1]
+            values = {f'/{node}.{p.name}': _native(value_of(p.value))
+                      for p in (*event.new_parameters, *event.changed_parameters)}
         except ValueError as exc:
             self._refuse(PARAMETER_EVENTS, MALFORMED, str(exc))
             return
-        node = event.node.rsplit('/', 1)[-1]
-        if node not in NODES:
-            return
-        self._update({f'/{node}.{p.name}': _native(parameter_value_to_python(p.value))
-                      for p in (*event.new_parameters, *event.changed_parameters)})
+        if node in NODES:
+            self._update(values)
 
     def _update(self, values: dict[str, Any]) -> None:
         with self._lock:

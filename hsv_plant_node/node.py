@@ -436,14 +436,19 @@ class PlantNode(InputChecks, Node):
         msg = self._read(ParameterEvent, data, topics.PARAMETER_CHANGES.name, 'parameter change')
         if msg is None:
             return
-        if self.auth is not None:
-            reason = parameter_changes.check(msg, self.auth.signer(topics.PARAMETER_CHANGES.name))
-            if reason is not None:
-                self._drop(topics.PARAMETER_CHANGES.name, 'parameter change', reason)
-                return
+        try:
+            reason = None if self.auth is None else parameter_changes.check(
+                msg, self.auth.signer(topics.PARAMETER_CHANGES.name))
+            change = parameter_changes.from_message(msg)
+        except ValueError as exc:  # a parameter type rclpy does not know
+            self._reject(f'bad parameter change on {topics.PARAMETER_CHANGES.name}: {exc}')
+            return
+        if reason is not None:
+            self._drop(topics.PARAMETER_CHANGES.name, 'parameter change', reason)
+            return
         self.parameter_change_count += 1
         if len(self.parameter_changes) < CHANGES_KEPT:
-            self.parameter_changes.append(parameter_changes.from_message(msg))
+            self.parameter_changes.append(change)
 
     def _keep_reference(self, data: bytes) -> None:
         if self.k * self.period_ns >= self._window_from_ns and (  # the reference of a state in the window

@@ -61,17 +61,31 @@ class Change:
         return f'{self.node} {values} from t={self.stamp_ns * 1e-9:.3f} s'
 
 
+def value_of(value: Any) -> Any:
+    """The Python value of an ``rcl_interfaces/ParameterValue``.
+
+    :raises ValueError: a type it does not know (rclpy raises ``RuntimeError``: a well-formed message may say any).
+    """
+    try:
+        return parameter_value_to_python(value)
+    except RuntimeError as exc:
+        raise ValueError(f'not a parameter change: {exc}') from None
+
+
 def from_message(msg: ParameterEvent) -> Change:
-    """The change a ``ParameterEvent`` of the topic says (the node's name without its namespace or code)."""
+    """The change a ``ParameterEvent`` of the topic says (the node's name without its namespace or code).
+
+    :raises ValueError: a parameter value of a type rclpy does not know.
+    """
     return Change(msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec, msg.node.split(' ', 1)[0].rsplit('/', 1)[-1],
-                  {p.name: parameter_value_to_python(p.value) for p in msg.changed_parameters})
+                  {p.name: value_of(p.value) for p in msg.changed_parameters})
 
 
 def _signed_text(event: ParameterEvent, node: str) -> bytes:
     """What the code of ``event`` covers: stamp, node and every parameter's name, type and value, as text (the
     CDR bytes of a message rclpy serializes hold uninitialised padding: not the same twice)."""
     def parameters(msgs: Iterable[Any]) -> list[list[Any]]:
-        return [[p.name, p.value.type, repr(parameter_value_to_python(p.value))] for p in msgs]
+        return [[p.name, p.value.type, repr(value_of(p.value))] for p in msgs]
     return json.dumps([event.stamp.sec, event.stamp.nanosec, node, parameters(event.new_parameters),
                        parameters(event.changed_parameters), parameters(event.deleted_parameters)]).encode()
 
@@ -83,7 +97,10 @@ def sign(event: ParameterEvent, signer: Signer) -> ParameterEvent:
 
 
 def check(event: ParameterEvent, signer: Signer) -> str | None:
-    """``None`` if ``event`` carries the right code (:func:`sign`), else why not (``auth``'s reasons)."""
+    """``None`` if ``event`` carries the right code (:func:`sign`), else why not (``auth``'s reasons).
+
+    :raises ValueError: a parameter value of a type rclpy does not know.
+    """
     name, _, code = event.node.partition(' ')
     if not code.startswith(PREFIX.decode()):
         return UNAUTHENTICATED
@@ -104,7 +121,7 @@ def event(data: bytes) -> ParameterEvent:
 def decode(data: bytes) -> Change:
     """The change in a serialized ``ParameterEvent``.
 
-    :raises ValueError: bytes that are not one.
+    :raises ValueError: bytes that are not one, or a parameter value of a type rclpy does not know.
     """
     return from_message(event(data))
 
