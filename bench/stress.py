@@ -93,7 +93,11 @@ def main() -> int:
                              'passed': sum(1 for k in result.values() if k == 'passed'),
                              'skipped': sum(1 for k in result.values() if k == 'skipped'),
                              'failed': failed, 'abort_marks': aborts,
-                             'tail': proc.stdout[-3000:] if failed or proc.returncode else ''})
+                             'log': ''})
+                if failed or proc.returncode:  # the whole output beside the result
+                    log = out.with_name(f'{out.stem}-run{i}.log')
+                    log.write_text(proc.stdout + proc.stderr)
+                    runs[-1]['log'] = str(log)
                 print(f'run {i + 1}/{options.runs}: exit {proc.returncode}, {runs[-1]["passed"]} passed, '
                       f'{runs[-1]["skipped"]} skipped, {len(failed)} failed{": " + ", ".join(failed) if failed else ""}'
                       f', {wall:.0f} s', flush=True)

@@ -186,7 +186,12 @@ def test_ctrl_c_while_starting_exits_quietly(ros_domain_id: int, tmp_path: Path,
     for attempt in range(4):
         proc = subprocess.Popen([str(exe), *(a.format(tmp=tmp_path) for a in args)], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        time.sleep(delay + 0.15 * attempt)
+        # Python's own start-up (before the program's first line) takes 30 ms on an idle machine, more than
+        # 0.3 s on a loaded one (load average 20: bench/stress.py): the delay counts from the program's
+        # imports, once it has loaded a C extension of its own (numpy, rclpy, yaml), so that the signal lands
+        # in the program and not before it.
+        wait_for(lambda: proc.poll() is not None or _importing(proc.pid), START_DEADLINE, poll=0.005)
+        time.sleep(delay - 0.1 + 0.15 * attempt)
         proc.send_signal(signal.SIGINT)
         out, exited = _communicate(proc, EXIT_DEADLINE)
         if not exited:
@@ -204,6 +209,14 @@ def test_ctrl_c_while_starting_exits_quietly(ros_domain_id: int, tmp_path: Path,
     assert 'Traceback' not in out, out
     # hsv may have finished already (no such file: 2), or be exiting when the signal comes (-2).
     assert proc.returncode in ((code, 2, -signal.SIGINT) if program == 'hsv' else (code,)), out
+
+
+def _importing(pid: int) -> bool:
+    """Process ``pid`` has loaded a C extension from site-packages: its program's imports have begun."""
+    try:
+        return 'site-packages' in Path(f'/proc/{pid}/maps').read_text()
+    except OSError:
+        return False
 
 
 def _communicate(proc: subprocess.Popen[str], timeout: float) -> tuple[str, bool]:
