@@ -61,7 +61,6 @@ def summarize(runs: list[dict], options: argparse.Namespace, started: datetime, 
                'failed_runs': sum(1 for r in runs if r['failed'] or r['exit']),
                'failures': failures, 'abort_marks': sum(r['abort_marks'] for r in runs),
                'wall_s': round(sum(r['wall_s'] for r in runs), 1), 'per_run': runs}
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(summary, indent=1) + '\n')
     return summary
 
@@ -77,6 +76,7 @@ def main() -> int:
     started = datetime.now(UTC)
     runs: list[dict] = []
     out = options.out or RESULTS / f'stress-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
+    out.parent.mkdir(parents=True, exist_ok=True)
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for i in range(options.runs):

@@ -1,0 +1,135 @@
+"""A flood of malformed messages on every topic, from a real rclpy node in a process of its own (tests/flooder.py).
+
+An authenticated run (in process, and as processes) under the flood ends as without it: bit for bit
+equal to the direct engine, its recording complete, every message in it read by rosbags and by the
+MCAP ROS 2 decoder Foxglove's tools use (mcap-ros2-support); what it refused is counted by topic and
+reason. An unauthenticated recording holds only stamps of the run (docs/faults.md).
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from ros_fixtures import START_DEADLINE, node_env, wait_for
+from test_sil_runs import assert_bitwise_equal
+
+from hsv_ros import signals
+from hsv_ros.simulation import simulate
+
+pytestmark = pytest.mark.ros
+
+VALUES = {'duration': 2.0, 'uncertainty_case': 'minus40', 'command_timeout': 5.0, 'peer_wait_timeout': 60.0}
+FLOODER = Path(__file__).with_name('flooder.py')
+RATE = 1000  #: messages a second on each topic
+
+
+@pytest.fixture
+def flood(ros_domain_id: int, tmp_path: Path) -> Any:
+    """The flooder on the test's domain, publishing from before the run starts to after it ended."""
+    log = tmp_path / 'flooder.log'
+    with open(log, 'wb') as out:
+        proc = subprocess.Popen([sys.executable, str(FLOODER), '--rate', str(RATE), '--seconds', '600'],
+                                env=node_env(ros_domain_id), stdout=out, stderr=subprocess.STDOUT)
+    try:
+        assert wait_for(lambda: 'flooding' in log.read_text(), START_DEADLINE), log.read_text()
+        yield log
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    print(log.read_text())  # how many it sent, for the docs
+
+
+def read_back(path: Path) -> dict[str, int]:
+    """Messages per topic of the recording, each decoded by rosbags and by mcap-ros2-support's decoder."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    counts: dict[str, int] = {}
+    with open(path, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert schema is not None
+            store.deserialize_cdr(message.data, schema.name)
+            assert decoded is not None
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
+
+
+def recording(path: Path) -> dict[str, str]:
+    from hsv_ros.ros.bag import BagReader
+
+    with BagReader(path) as bag:
+        return dict(bag.metadata['hsv_recording'])
+
+
+def refused(line: str) -> int:
+    """Messages a line of ``hsv_recording`` says were not recorded."""
+    return sum(int(part.split()[0]) for part in line.split(', ') if '(not recorded' in part)
+
+
+@pytest.mark.parametrize('engine', ['inproc', 'processes'])
+def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_recording_complete(
+        engine: str, ros_domain_id: int, tmp_path: Path, flood: Path) -> None:
+    from hsv_sil.suite import run
+
+    direct = simulate(VALUES)
+    path = tmp_path / 'run.mcap'
+    record = run(engine, VALUES, record_path=path, domain_id=ros_domain_id, authenticate=True)
+    assert record.meta['aborted'] is None, record.meta['aborted']
+    assert_bitwise_equal(record, direct)
+    stats = recording(path)
+    assert stats['complete'] == 'true', stats
+    counts = read_back(path)
+    steps = direct.meta['steps']
+    for topic in (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+                  signals.TOPIC_INTERNALS):
+        assert counts[topic] >= steps, (topic, counts, stats)  # the suite's, and its re-sent states
+        assert refused(stats[topic]) > 0, (topic, stats[topic])  # the flood reached the recorder all along
+    assert signals.TOPIC_SETPOINT not in counts, stats  # every setpoint of the flood was not one
+    if engine == 'inproc':  # the nodes' own counts (a process's are in its /diagnostics)
+        for node in ('hsv_reference_node', 'hsv_controller_node', 'hsv_plant_node'):
+            assert sum(record.meta['refused'][node].values()) > 0, record.meta['refused']
+
+
+def test_an_unauthenticated_recording_keeps_no_foreign_stamp(ros_domain_id: int, tmp_path: Path) -> None:
+    """A well-formed state stamped +1000 s from a foreign node: refused by the nodes (a stamp ahead) and by
+    the recorder (past the run's end): the recording is complete, its stamp range the run's."""
+    from intruder import Intruder, factory
+    from rclpy.parameter import Parameter
+
+    from hsv_recorder_node.node import RecorderNode
+    from hsv_ros.ros.run_bag import run_metadata
+    from hsv_sil.inproc import run_inproc
+
+    values = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 2.0}
+    direct = simulate(values)
+    path = tmp_path / 'run.mcap'
+    meta = tmp_path / 'meta.yaml'
+    import yaml
+
+    meta.write_text(yaml.safe_dump(run_metadata(values, 'inproc', '')))
+
+    def recorder(context: Any, keyed: list[Any]) -> RecorderNode:
+        return RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(path)), Parameter('metadata', value=str(meta)), *keyed])
+
+    made: list[Intruder] = []
+    state = list(direct[signals.TOPIC_STATE].values[20])
+    record = run_inproc(values, domain_id=ros_domain_id, recorder=recorder, extra_nodes=[factory(
+        made, topic=signals.TOPIC_STATE, names=signals.STATE, values=state, stamp_ns=1000 * 10**9 + 200_000_000,
+        trigger=signals.TOPIC_STATE, at_ns=200_000_000)])
+    assert made[0].sent == 1, 'the intruder never struck'
+    assert record.meta['aborted'] is None, record.meta['aborted']
+    assert_bitwise_equal(record, direct)
+    stats = recording(path)
+    assert stats['complete'] == 'true', stats
+    assert stats[signals.TOPIC_STATE].startswith('50 messages, 50 stamps, 0 missing, 1 stamp not of the run'), stats
