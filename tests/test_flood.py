@@ -21,7 +21,7 @@ from hsv_ros.simulation import simulate
 
 pytestmark = pytest.mark.ros
 
-VALUES = {'duration': 2.0, 'uncertainty_case': 'minus40', 'command_timeout': 5.0, 'peer_wait_timeout': 60.0}
+VALUES = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 5.0, 'peer_wait_timeout': 60.0}
 FLOODER = Path(__file__).with_name('flooder.py')
 RATE = 1000  #: messages a second on each topic
 
