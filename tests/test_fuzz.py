@@ -141,6 +141,15 @@ def refused_or_taken(check: Any, data: bytes) -> Any:
         return None
 
 
+def takes(check: Any, data: bytes) -> bool:
+    """``check`` takes ``data`` (else it refused them with its own refusal)."""
+    try:
+        check(data)
+    except ValueError:
+        return False
+    return True
+
+
 # -- the decoders and checks ----------------------------------------------------------------
 
 
@@ -184,15 +193,16 @@ def test_the_other_types_checks_refuse_or_read_what_rosbags_reads(pair: tuple[An
     from hsv_ros.ros.wire import check_cdr, checker, read
 
     cls, data = pair
-    taken = refused_or_taken(checker(type_name(cls)), data) is not None or \
-        refused_or_taken(lambda d: check_cdr(cls, d) or True, data) is not None
+    taken = takes(checker(type_name(cls)), data)  # a Clock's also needs a ROS time
+    walked = takes(lambda d: check_cdr(cls, d), data)
+    assert walked or not taken
     if type_name(cls) == 'rosgraph_msgs/msg/Clock':
         ns = refused_or_taken(clock_ns, data)
         assert ns is None or ns >= 0
     msg = refused_or_taken(lambda d: read(cls, d), data)
     if msg is None:
         return
-    assert taken
+    assert walked
     STORE.deserialize_cdr(data, type_name(cls))  # what the check took, rosbags reads
     if cls is String:
         refused_or_taken(lambda _d: graph.announced(auth.strip_code(msg.data)), data)

@@ -49,7 +49,9 @@ def test_a_bad_auth_key_file_exits_2_with_one_line(ros_domain_id: int, tmp_path:
         args += ['-p', f'auth_key_file:={key}']
     else:
         env = {**env, 'HSV_AUTH_KEY_FILE': str(key)}
-    result = subprocess.run([PYTHON, '-m', module, *args], env=env, capture_output=True, text=True, timeout=30)
+    # a Python start with rclpy's imports: 1 s idle, more than 30 s at a load average of 27 (bench/stress.py)
+    result = subprocess.run([PYTHON, '-m', module, *args], env=env, capture_output=True, text=True,
+                            timeout=START_DEADLINE)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f'auth key file {key}: {says}' in lines[0], result.stderr

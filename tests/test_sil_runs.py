@@ -5,6 +5,7 @@ from typing import TypedDict
 
 import numpy as np
 import pytest
+from ros_fixtures import START_DEADLINE
 
 from hsv_ros import signals
 from hsv_ros.simulation import simulate
@@ -67,7 +68,7 @@ def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int, control
     from hsv_sil.processes import run_processes
 
     values = {'duration': 1.0, 'uncertainty_case': 'minus40', 'gamma0': -0.01, 'theta0': -0.01,  # bumpless start
-              'controller': controller}
+              'controller': controller, 'peer_wait_timeout': START_DEADLINE}
     record = run_processes(values, domain_id=ros_domain_id)
     assert_bitwise_equal(record, simulate(values))
     assert record.meta['engine'] == 'processes'
@@ -121,7 +122,7 @@ def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id:
     from hsv_sil.suite import run
 
     path = tmp_path / 'processes.mcap'
-    values = {'duration': 0.5, 'uncertainty_case': 'plus40'}
+    values = {'duration': 0.5, 'uncertainty_case': 'plus40', 'peer_wait_timeout': START_DEADLINE}
     record = run('processes', values, record_path=path, domain_id=ros_domain_id, scenario='test')
     assert len(record[signals.TOPIC_STATE]) == 50
     assert_recording_equals(path, simulate(values))  # every sample from t = 0, each stamp once (a re-send twice)
