@@ -24,7 +24,7 @@ bridge subscribes counts the bridge's subscriptions as it counts every subscribe
 once all have matched, so that no subscriber stands in for another); once it steps, the
 bridge coming or going changes nothing. A message that is not one of its topic's type (or bigger than
 any suite message) is not forwarded, and counted by topic and reason (:mod:`hsv_ros.ros.wire`;
-:attr:`BridgeNode.refused`, WARN on ``/diagnostics``). What it cannot take is
+:attr:`BridgeNode.dropped`, WARN on ``/diagnostics``). What it cannot take is
 dropped, and counted on ``/diagnostics``: samples DDS lost before the bridge took them
 (``message_lost`` events), and, per client, the server's outbox overflowing (the SDK
 then drops the oldest queued message; ``backlog`` messages are queued per client; the SDK
@@ -148,7 +148,7 @@ class BridgeNode(Node):
         self.forwarded = dict.fromkeys(topics, 0)
         self.lost = dict.fromkeys(topics, 0)
         #: messages not forwarded, per topic (and ``/parameter_events``) and reason: too big, or not of its type
-        self.refused = {topic: dict.fromkeys((TOO_BIG, MALFORMED), 0) for topic in (*topics, PARAMETER_EVENTS)}
+        self.dropped = {topic: dict.fromkeys((TOO_BIG, MALFORMED), 0) for topic in (*topics, PARAMETER_EVENTS)}
         self._checks = {topic: checker(TOPICS[topic].type_name) for topic in topics}
         self._sim_ns: int | None = None
         self._lock = threading.Lock()  # the parameter cache, read from the server's threads
@@ -182,7 +182,7 @@ class BridgeNode(Node):
         self._read_timer = self.create_timer(READ_PERIOD, quiet_after_shutdown(self.context, self._read_parameters),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._diagnostics = Diagnostics(self, topics, self._health, 'messages')
-        self._reported_drops = self._reported_refused = 0
+        self._reported_drops = 0
         self.get_logger().info(f'serving {len(topics)} topics on ws://{host}:{self.port} ({SUBPROTOCOL})')
 
     def _declare(self, name: str, default: Any, description: str) -> Any:
@@ -213,24 +213,31 @@ class BridgeNode(Node):
         """The topics the bridge subscribes to now."""
         return set(self._taps)
 
+    @property
+    def refused(self) -> dict[str, int]:
+        """Messages not forwarded, by reason (for /diagnostics)."""
+        return {reason: sum(counts[reason] for counts in self.dropped.values()) for reason in (TOO_BIG, MALFORMED)}
+
     def _refuse(self, topic: str, reason: str, why: str) -> None:
-        self.refused[topic][reason] += 1
+        self.dropped[topic][reason] += 1
         self.get_logger().warning(f'{topic}: {why}; not forwarded', throttle_duration_sec=LOG_THROTTLE)
 
-    def _checked(self, topic: str, data: bytes) -> bool:
-        """``data`` is a message of ``topic``'s type (:mod:`hsv_ros.ros.wire`), else it is counted."""
+    def _checked(self, topic: str, data: bytes) -> bytes | None:
+        """The message in ``data`` if it is one of ``topic``'s type (:mod:`hsv_ros.ros.wire`: without the bytes
+        after its end), else ``None``, counted."""
         if len(data) > MAX_MESSAGE_BYTES:
             self._refuse(topic, TOO_BIG, f'a message of {len(data)} bytes, more than a suite message has')
-            return False
+            return None
         try:
-            self._checks[topic](data)
+            end = self._checks[topic](data)
         except ValueError as exc:
             self._refuse(topic, MALFORMED, str(exc))
-            return False
-        return True
+            return None
+        return data[:end] if end < len(data) else data
 
-    def _forward(self, topic: str, data: bytes) -> None:
-        if not self._checked(topic, data):
+    def _forward(self, topic: str, received: bytes) -> None:
+        data = self._checked(topic, received)
+        if data is None:
             return
         stamp = _stamp_ns(data) if topic in SIM_STAMPED else None
         if stamp is not None and stamp < 0:  # a JointState may say so; no log time can
@@ -298,15 +305,9 @@ class BridgeNode(Node):
         with self._lock:
             clients = sum(1 for channels in self._ws_clients.values() if channels)
         drops = sum(self.lost.values()) + self._outbox.full
-        refused = sum(n for counts in self.refused.values() for n in counts.values())
         health = Health(sum(self.forwarded.values()), {
             'port': self.port, 'clients subscribed': clients, 'lost in DDS': sum(self.lost.values()),
-            'client outbox overflows': self._outbox.full, 'parameters': len(self._params),
-            'refused (too big or not of the topic\'s type)': refused})
-        if refused > self._reported_refused:
-            health.warnings.append(f'{refused - self._reported_refused} messages refused (too big or not of '
-                                   'their topic\'s type)')
-        self._reported_refused = refused
+            'client outbox overflows': self._outbox.full, 'parameters': len(self._params)})
         if drops > self._reported_drops:
             health.warnings.append(f'dropped messages: {sum(self.lost.values())} lost in DDS, '
                                    f'{self._outbox.full} client outbox overflow(s) so far')

@@ -107,7 +107,6 @@ from hsv_ros.ros.topics import (
     CLOCK,
     DIAGNOSTICS,
     FAULTS,
-    JOINT_STATE,
     OPTIONAL,
     PARAMETER_CHANGES,
     READY,
@@ -213,7 +212,6 @@ class RecorderNode(Node):
         #: the foreign publishers the graph showed on a topic when one of its messages was not recorded, by reason
         self._suspects: dict[tuple[str, str], set[graph.Publisher]] = {}
         self._checks = {topic: checker(TOPICS[topic].type_name) for topic in topics}
-        self._joint_states = {t for t in topics if TOPICS[t].type_name == JOINT_STATE}
         self._periodic = {t for t in topics if t in graph.EXPECTED_PUBLISHER}  # /clock and the JointStates
         self._checked_topics = {t for t in topics if t in graph.EXPECTED_PUBLISHER and t != CLOCK.name}
         self._first_look = time.monotonic()
@@ -447,7 +445,8 @@ class RecorderNode(Node):
 
     def _receive(self, topic: str, data: bytes) -> None:
         """Record a message of ``topic`` once it is one: not too big, with the run's code (authenticated, a suite
-        topic), of the topic's type (:mod:`hsv_ros.ros.wire`), with a stamp of the run (:meth:`_foreign_stamp`)."""
+        topic), of the topic's type (:mod:`hsv_ros.ros.wire`; the bytes after its end are not recorded), with a
+        stamp of the run (:meth:`_foreign_stamp`)."""
         if len(data) > MAX_MESSAGE_BYTES:
             self._drop(topic, TOO_BIG, f'a message of {len(data)} bytes, more than a suite message has '
                                        f'({MAX_MESSAGE_BYTES})')
@@ -458,24 +457,21 @@ class RecorderNode(Node):
                 self._drop(topic, reason, f'a message {reason} (not from a node of this run)')
                 return
         try:
-            decoded: Any = self._checks[topic](data)
+            end = self._checks[topic](data)
             change = parameter_changes.decode(data) if topic == PARAMETER_CHANGES.name else None
         except ValueError as exc:
             self._drop(topic, MALFORMED, str(exc))
             return
+        if end < len(data):  # what rclpy's publishers send beyond the message (wire.py): rosbags refuses it
+            data = data[:end]
         if self.auth is not None and topic in SIGNED_EVENTS:
             reason = self._unsigned_event(topic, data)
             if reason is not None:
                 self._drop(topic, reason, f'a message {reason} (not from a node of this run)')
                 return
         if topic not in (DIAGNOSTICS.name, FAULTS.name):  # a sim-time stamp first
-            if topic == CLOCK.name:
-                stamp_ns = decoded
-            elif topic in self._joint_states:
-                stamp_ns = decoded[0]
-            else:
-                sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
-                stamp_ns = sec * 1_000_000_000 + nanosec
+            sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+            stamp_ns = sec * 1_000_000_000 + nanosec
             if topic in self._periodic:
                 why = self._foreign_stamp(topic, stamp_ns)
                 if why is not None:

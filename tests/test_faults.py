@@ -284,7 +284,8 @@ def test_in_an_authenticated_run_a_forged_truth_is_dropped_by_the_recorder(ros_d
         record.meta['refused']
     with BagReader(path) as bag:
         stats = bag.metadata['hsv_recording']
-    assert stats[signals.TOPIC_STATE_TRUE] == '50 messages, 50 stamps, 0 missing, 1 unauthenticated (not recorded)'
+    assert stats[signals.TOPIC_STATE_TRUE].startswith('50 messages, 50 stamps, 0 missing, 1 unauthenticated (not '
+                                                      f'recorded; foreign publishers then: /{NAME} (gid ')
 
 
 # -- 5. start-up ----------------------------------------------------------------------------

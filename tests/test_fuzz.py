@@ -7,7 +7,8 @@ header, bytes appended, random bytes. Properties:
 
 - every decoder and check either takes the bytes or refuses them with its own refusal (``ValueError``):
   nothing else escapes (no ``struct.error``, ``IndexError``, ``UnicodeDecodeError``, ``OverflowError``);
-- what a check takes, rosbags reads, to the same values (a recording holds nothing a strict reader refuses);
+- what a check takes, rosbags reads, to the same values, up to the end the check says (a recording holds
+  nothing a strict reader refuses);
 - the real nodes' receiving callbacks (reference, controller, recorder) never raise on such bytes, and
   the recorder's file, read back by rosbags, holds only messages of their topics' types.
 """
@@ -173,7 +174,8 @@ def test_joint_state_decoders_refuse_or_read_what_rosbags_reads(data: bytes) -> 
     if decoded is None:
         return
     stamp, msg_names, values = decoded
-    msg = STORE.deserialize_cdr(data, 'sensor_msgs/msg/JointState')  # what the check took, rosbags reads
+    # what the check took, rosbags reads (to its end: a publisher's stray bytes after it are not the message's)
+    msg = STORE.deserialize_cdr(data[:cold.end], 'sensor_msgs/msg/JointState')
     assert stamp == msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
     assert list(msg_names) == list(msg.name) and _same_floats(values, msg.position)
     for convert in (signals.state_from, signals.reference_from, signals.command_from):
@@ -203,7 +205,7 @@ def test_the_other_types_checks_refuse_or_read_what_rosbags_reads(pair: tuple[An
     if msg is None:
         return
     assert walked
-    STORE.deserialize_cdr(data, type_name(cls))  # what the check took, rosbags reads
+    STORE.deserialize_cdr(data[:check_cdr(cls, data)], type_name(cls))  # what the check took, rosbags reads
     if cls is String:
         refused_or_taken(lambda _d: graph.announced(auth.strip_code(msg.data)), data)
         assert auth.Authenticator(KEY).open_text('/hsv/recorder/ready', msg.data)[1] in (None, 'unauthenticated',
@@ -220,10 +222,10 @@ def test_the_other_types_checks_refuse_or_read_what_rosbags_reads(pair: tuple[An
     b'\x00\x01\x00\x00' + bytes(8) + struct.pack('<I', 2) + b'\xff\x00\x00\x00' + bytes(12),  # not UTF-8
 ], ids=['empty', 'one-byte', 'header-only', 'bad-header', 'length-2^31', 'not-utf8'])
 def test_the_issues_bytes_are_refused_by_every_check(data: bytes) -> None:
-    from hsv_ros.ros.messages import JointStateCodec, clock_ns
+    from hsv_ros.ros.messages import JointStateCodec
     from hsv_ros.ros.wire import checker
 
-    for check in (JointStateCodec().decode, clock_ns, checker('std_msgs/msg/String'),
+    for check in (JointStateCodec().decode, checker('std_msgs/msg/String'),
                   checker('rcl_interfaces/msg/ParameterEvent'), checker('diagnostic_msgs/msg/DiagnosticArray')):
         with pytest.raises(ValueError):
             check(data)
@@ -234,6 +236,9 @@ def test_a_negative_clock_is_no_ros_time() -> None:
 
     with pytest.raises(ValueError, match='not a ROS time'):
         clock_ns(b'\x00\x01\x00\x00' + struct.pack('<iI', -5, 0))
+    for data in (b'', b'\x00\x01\x00\x00', b'\x01\x01\x00\x00' + bytes(8)):
+        with pytest.raises(ValueError, match='not a serialized Clock'):
+            clock_ns(data)
     assert clock_ns(clock_bytes(5)) == 5
 
 

@@ -91,6 +91,7 @@ class JointStateCodec:
         self._key_values = _NO_VALUES
         self._key_offset = 0
         self._key_length = -1  # its whole length (empty velocity and effort)
+        self.end = 0  #: where the message last decoded ends in its bytes
         self.decode(bytes(self._template))
         self._values = self._key_values
         self._offset = self._key_offset
@@ -114,7 +115,9 @@ class JointStateCodec:
 
         The whole message is checked, as strict CDR readers (rosbags) read it: the header, every
         length within the data, every string NUL-terminated UTF-8, ``velocity`` and ``effort``
-        read too, and nothing after the end but up to 3 bytes of padding.
+        read too. Bytes after its end are not the message's (:attr:`end` says where it ends): a
+        message object published by rclpy arrives with the stray bytes of rmw_fastrtps's size
+        estimate behind it (40 for a setpoint with a velocity, measured), which rosbags refuses.
 
         :raises ValueError: bytes that are not a serialized JointState.
         """
@@ -129,6 +132,7 @@ class JointStateCodec:
                         raise ValueError('not a serialized JointState: frame_id not NUL-terminated')
                     data[_FRAME_AT:end].decode()
                 sec, nanosec = _STAMP.unpack_from(data, 4)
+                self.end = self._key_length
                 return (sec * 1_000_000_000 + nanosec, self._key_names,
                         self._key_values.unpack_from(data, self._key_offset))
             return self._parse(data)
@@ -166,7 +170,8 @@ class JointStateCodec:
             names.append(name)
         key_end = _align(offset, 4)
         n_values, offset = count(offset, 8)
-        offset = _align(offset, 8)
+        if n_values:  # no alignment before an empty sequence's (no) elements
+            offset = _align(offset, 8)
         values = struct.Struct(f'{order}{n_values}d')
         positions = values.unpack_from(data, offset)
         end = offset + values.size
@@ -174,9 +179,7 @@ class JointStateCodec:
             n, end = count(end, 8)
             if n:
                 end = _align(end, 8) + 8 * n
-        if not 0 <= len(data) - end <= 3:
-            raise ValueError(f'not a serialized JointState: {len(data) - end} bytes after its end' if len(data) > end
-                             else 'not a serialized JointState: truncated')
+        self.end = end
         result = sec * 1_000_000_000 + nanosec, tuple(names), positions
         if little and n_values == n_names and end == offset + values.size + 8 and len(data) == end:
             self._key, self._key_names = data[names_at:key_end], result[1]
@@ -188,10 +191,10 @@ class JointStateCodec:
 def clock_ns(data: bytes) -> int:
     """The time a serialized ``rosgraph_msgs/Clock`` says, in ns: a ROS time (not negative, ``nanosec`` below 1e9).
 
-    :raises ValueError: bytes that are not one (a header, 8 bytes, at most 3 of padding), or a time ROS has not
+    :raises ValueError: bytes that are not one (a header and 8 bytes; any after them are not its), or a time ROS has not
         (rclpy's ``Time`` refuses a negative one).
     """
-    if not 12 <= len(data) <= 15 or data[0] != 0 or data[1] not in (0, 1):
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
         raise ValueError(f'not a serialized Clock ({len(data)} bytes)' if data[:1] == b'\0' and len(data) > 1
                          else 'not a serialized Clock: bad CDR header')
     sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)

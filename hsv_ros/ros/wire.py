@@ -13,9 +13,13 @@ message of the topic's type, as strict CDR readers (rosbags) read it:
   ``diagnostic_msgs/DiagnosticArray``): :func:`check_cdr`, a walk of its classic-CDR layout
   from the type's own definition (rosidl's ``SLOT_TYPES``): the header, every primitive
   and length within the data, every string NUL-terminated UTF-8 within its bound, every
-  bounded sequence within its bound, and at most 3 bytes of padding after the end.
+  bounded sequence within its bound.
 
-A check raises :class:`ValueError` with what is wrong; :func:`checker` gives the check of a type,
+Bytes after a message's end are not its: rmw_fastrtps 8.4 sends its size estimate, so a
+message object published by rclpy arrives with stray bytes behind it (40 for a small
+JointState, measured), which strict readers refuse; a check says where the message ends,
+and the recorder and the bridge keep only that much. A check raises :class:`ValueError`
+with what is wrong; :func:`checker` gives the check of a type,
 :func:`read` the message object of checked bytes (what a receiver that needs one takes instead of
 rclpy's own deserialization, which drops bad bytes silently, uncounted, and prints rcutils' error state).
 """
@@ -106,25 +110,20 @@ class _Walk:
         for kind in cls.SLOT_TYPES:
             self.field(kind)
 
-    def end(self) -> None:
-        extra = len(self.data) - self.pos
-        if extra > 3:
-            raise ValueError(f'{extra} bytes after its end')
-
 
 def _class_of(kind: NamespacedType) -> Any:
     return getattr(importlib.import_module('.'.join(kind.namespaces)), kind.name)
 
 
-def check_cdr(cls: Any, data: bytes) -> None:
-    """Check that ``data`` is a serialized ``cls`` (a ROS message class).
+def check_cdr(cls: Any, data: bytes) -> int:
+    """Check that ``data`` is a serialized ``cls`` (a ROS message class); where it ends in ``data``.
 
     :raises ValueError: what is wrong, and where.
     """
     try:
         walk = _Walk(data)
         walk.message(cls)
-        walk.end()
+        return walk.pos
     except (struct.error, UnicodeDecodeError) as exc:
         raise ValueError(f'not a serialized {cls.__name__}: {exc}') from None
     except ValueError as exc:
@@ -143,15 +142,27 @@ def read(cls: Any, data: bytes) -> Any:
         raise ValueError(f'not a serialized {cls.__name__} ({type(exc).__name__})') from None
 
 
-def checker(type_name: str) -> Callable[[bytes], object]:
-    """The check of messages of ``type_name`` (``pkg/msg/Type``): raises :class:`ValueError` for bytes that are
-    not one (one codec per call for a JointState: it remembers the last layout it read)."""
+def checker(type_name: str) -> Callable[[bytes], int]:
+    """The check of messages of ``type_name`` (``pkg/msg/Type``): where the message ends in the bytes, or
+    :class:`ValueError` for bytes that are not one (one codec per call for a JointState: it remembers the
+    last layout it read)."""
     if type_name == JOINT_STATE:
-        return JointStateCodec().decode
+        codec = JointStateCodec()
+
+        def joint_state(data: bytes) -> int:
+            codec.decode(data)
+            return codec.end
+        return joint_state
     if type_name == CLOCK_TYPE:
-        return clock_ns
+        def clock(data: bytes) -> int:
+            clock_ns(data)
+            return _CLOCK_LENGTH
+        return clock
     cls = message_class(type_name)
     return lambda data: check_cdr(cls, data)
+
+
+_CLOCK_LENGTH = 12  #: a Clock's header and stamp
 
 
 __all__ = ['check_cdr', 'checker', 'read']
