@@ -569,8 +569,12 @@ class RecorderNode(Node):
             return
         self._closed = True
         for topic, subscription in self._recording.items():
-            # Taking directly works after the context shut down (SIGINT), when no executor spins any more.
-            while (taken := subscription.handle.take_message(subscription.msg_type, True)) is not None:
+            # Taking directly works after the context shut down (SIGINT), when no executor spins any more. At most
+            # what the reader can hold: a publisher that goes on flooding the topic must not keep the file open.
+            for _ in range(RECORDING.depth):
+                taken = subscription.handle.take_message(subscription.msg_type, True)
+                if taken is None:
+                    break
                 self._receive(topic, taken[0])
             self.destroy_subscription(subscription)
         self._recording = {}

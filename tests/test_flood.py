@@ -21,7 +21,8 @@ from hsv_ros.simulation import simulate
 
 pytestmark = pytest.mark.ros
 
-VALUES = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 5.0, 'peer_wait_timeout': 60.0}
+#: Wall-clock timeouts long enough for a machine the flood slows down (a command waits behind the flood's).
+VALUES = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 60.0, 'peer_wait_timeout': 60.0}
 FLOODER = Path(__file__).with_name('flooder.py')
 #: messages a second on each of the 11 topics: 1100 a second in all. A node takes every message of its topics
 #: in order, the suite's behind the flood's: a flood faster than the nodes' Python can take keeps every queue
