@@ -22,7 +22,9 @@ costs the run nothing; its subscriptions are BEST_EFFORT (a RELIABLE writer neit
 for nor resends to them); it is none of the plant's peers. A plant that starts while the
 bridge subscribes counts the bridge's subscriptions as it counts every subscriber (it steps
 once all have matched, so that no subscriber stands in for another); once it steps, the
-bridge coming or going changes nothing. What it cannot take is
+bridge coming or going changes nothing. A message that is not one of its topic's type (or bigger than
+any suite message) is not forwarded, and counted by topic and reason (:mod:`hsv_ros.ros.wire`;
+:attr:`BridgeNode.dropped`, WARN on ``/diagnostics``). What it cannot take is
 dropped, and counted on ``/diagnostics``: samples DDS lost before the bridge took them
 (``message_lost`` events), and, per client, the server's outbox overflowing (the SDK
 then drops the oldest queued message; ``backlog`` messages are queued per client; the SDK
@@ -59,10 +61,13 @@ from hsv_ros.parameters import CONTROLLER, NODES, ConfigError, ParamSpec
 from hsv_ros.ros import graph
 from hsv_ros.ros.bag import schema_text
 from hsv_ros.ros.diagnostics import Diagnostics, Health
+from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, MAX_MESSAGE_BYTES, TOO_BIG
 from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
+from hsv_ros.ros.parameter_changes import value_of
 from hsv_ros.ros.spin import quiet_after_shutdown
 from hsv_ros.ros.topics import CLOCK, OBSERVING, TOPICS
+from hsv_ros.ros.wire import checker, read
 
 NODE_NAME = 'hsv_foxglove_bridge'
 PARAMETERS = ('port', 'host', 'topics', 'backlog')
@@ -74,6 +79,7 @@ READ_PERIOD = 0.5  #: s (steady clock) between looks for the suite's parameter s
 OUTBOX_LOGGER = 'foxglove.websocket.connected_client.send_lossy'
 #: Topics whose messages carry the simulation time they belong to in their header stamp.
 SIM_STAMPED = frozenset(graph.EXPECTED_PUBLISHER)
+PARAMETER_EVENTS = '/parameter_events'  #: where it hears of the suite's parameter changes
 
 
 class _OutboxWatch(logging.Handler):
@@ -143,6 +149,9 @@ class BridgeNode(Node):
             raise ConfigError(f'{NODE_NAME}: port must be in 0..65535 and backlog >= 1 (got {port}, {backlog})')
         self.forwarded = dict.fromkeys(topics, 0)
         self.lost = dict.fromkeys(topics, 0)
+        #: messages not forwarded, per topic (and ``/parameter_events``) and reason: too big, or not of its type
+        self.dropped = {topic: dict.fromkeys((TOO_BIG, MALFORMED), 0) for topic in (*topics, PARAMETER_EVENTS)}
+        self._checks = {topic: checker(TOPICS[topic].type_name) for topic in topics}
         self._sim_ns: int | None = None
         self._lock = threading.Lock()  # the parameter cache, read from the server's threads
         self._params: dict[str, Any] = {}
@@ -172,7 +181,7 @@ class BridgeNode(Node):
         self._param_clients = {node: self.create_client(GetParameters, f'/{node}/get_parameters') for node in NODES}
         self._queried: set[str] = set()
         self._answers: dict[str, tuple[Any, ...]] = {}  # the request in flight per node: future, client, names
-        self.create_subscription(ParameterEvent, '/parameter_events', self._parameter_event, 100)
+        self.create_subscription(ParameterEvent, PARAMETER_EVENTS, self._parameter_event, 100, raw=True)
         self._read_timer = self.create_timer(READ_PERIOD, quiet_after_shutdown(self.context, self._read_parameters),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._diagnostics = Diagnostics(self, topics, self._health, 'messages')
@@ -207,8 +216,35 @@ class BridgeNode(Node):
         """The topics the bridge subscribes to now."""
         return set(self._taps)
 
-    def _forward(self, topic: str, data: bytes) -> None:
+    @property
+    def refused(self) -> dict[str, int]:
+        """Messages not forwarded, by reason (for /diagnostics)."""
+        return {reason: sum(counts[reason] for counts in self.dropped.values()) for reason in (TOO_BIG, MALFORMED)}
+
+    def _refuse(self, topic: str, reason: str, why: str) -> None:
+        self.dropped[topic][reason] += 1
+        self.get_logger().warning(f'{topic}: {why}; not forwarded', throttle_duration_sec=LOG_THROTTLE)
+
+    def _checked(self, topic: str, data: bytes) -> bytes | None:
+        """The message in ``data`` if it is one of ``topic``'s type (:mod:`hsv_ros.ros.wire`: without the bytes
+        after its end), else ``None``, counted."""
+        if len(data) > MAX_MESSAGE_BYTES:
+            self._refuse(topic, TOO_BIG, f'a message of {len(data)} bytes, more than a suite message has')
+            return None
+        try:
+            end = self._checks[topic](data)
+        except ValueError as exc:
+            self._refuse(topic, MALFORMED, str(exc))
+            return None
+        return data[:end] if end < len(data) else data
+
+    def _forward(self, topic: str, received: bytes) -> None:
+        data = self._checked(topic, received)
+        if data is None:
+            return
         stamp = _stamp_ns(data) if topic in SIM_STAMPED else None
+        if stamp is not None and stamp < 0:  # a JointState may say so; no log time can
+            stamp = None
         if topic == CLOCK.name and stamp is not None:
             self._sim_ns = stamp
             self.server.broadcast_time(stamp)
@@ -217,7 +253,7 @@ class BridgeNode(Node):
             return
         log_time = stamp if stamp is not None else self._sim_ns
         if log_time is None:
-            log_time = _stamp_ns(data) or 0
+            log_time = max(0, _stamp_ns(data) or 0)
         channel.log(data, log_time=log_time)
         self.forwarded[topic] += 1
 
@@ -261,12 +297,17 @@ class BridgeNode(Node):
             return
         self._update({f'/{node}.{name}': _native(value) for name, value in told.items()})
 
-    def _parameter_event(self, event: ParameterEvent) -> None:
-        node = event.node.rsplit('/', 1)[-1]
-        if node not in NODES:
+    def _parameter_event(self, data: bytes) -> None:
+        try:
+            event = read(ParameterEvent, data)
+            node = event.node.rsplit('/', 1)[-1]
+            values = {f'/{node}.{p.name}': _native(value_of(p.value))
+                      for p in (*event.new_parameters, *event.changed_parameters)}
+        except ValueError as exc:
+            self._refuse(PARAMETER_EVENTS, MALFORMED, str(exc))
             return
-        self._update({f'/{node}.{p.name}': _native(parameter_value_to_python(p.value))
-                      for p in (*event.new_parameters, *event.changed_parameters)})
+        if node in NODES:
+            self._update(values)
 
     def _update(self, values: dict[str, Any]) -> None:
         with self._lock:

@@ -52,7 +52,9 @@ def test_a_bad_auth_key_file_exits_2_with_one_line(ros_domain_id: int, tmp_path:
         args += ['-p', f'auth_key_file:={key}']
     else:
         env = {**env, 'HSV_AUTH_KEY_FILE': str(key)}
-    result = subprocess.run([PYTHON, '-m', module, *args], env=env, capture_output=True, text=True, timeout=30)
+    # a Python start with rclpy's imports: 1 s idle, more than 30 s at a load average of 27 (bench/stress.py)
+    result = subprocess.run([PYTHON, '-m', module, *args], env=env, capture_output=True, text=True,
+                            timeout=START_DEADLINE)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f'auth key file {key}: {says}' in lines[0], result.stderr
@@ -102,6 +104,30 @@ def test_signal_stops_a_free_running_plant_with_128_plus_the_signal(ros_domain_i
     output = log.read_text()
     assert f'run interrupted by {signal.Signals(sig).name}, incomplete' in output, output
     assert 'Traceback' not in output and 'FATAL' not in output and 'Exception' not in output, output
+
+
+@pytest.mark.parametrize('delay', [0.0, 0.002, 0.005, 0.01], ids=['0ms', '2ms', '5ms', '10ms'])
+def test_a_sigterm_during_the_executors_first_update_exits_143_not_an_abort(ros_domain_id: int, tmp_path: Path,
+                                                                             delay: float) -> None:
+    """A SIGTERM right after the plant's start line lands in the EventsExecutor's first entity update, which
+    can leave a callback registered; rclpy 7.1's destructor then aborted the process (exit -6, 9 of 160 such
+    stops before ``hsv_ros.ros.node_params._never_destroyed``). The executor is never destroyed: 143, every
+    time (``bench/stress.py`` runs this 50 times under load)."""
+    import time
+
+    log = tmp_path / 'plant.log'
+    proc = start_node(MODULES['plant'], ros_domain_id, '--ros-args', '-p', 'peer_wait_timeout:=30.0', log=log)
+    try:
+        assert wait_for(lambda: 'flying nominal' in log.read_text(), START_DEADLINE, poll=0.001), log.read_text()
+        time.sleep(delay)
+        proc.send_signal(signal.SIGTERM)
+        code = stop(proc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    output = log.read_text()
+    assert code == 128 + signal.SIGTERM, (code, output)
+    assert 'Destroying callback manager' not in output and 'Traceback' not in output, output
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
@@ -166,7 +192,12 @@ def test_ctrl_c_while_starting_exits_quietly(ros_domain_id: int, tmp_path: Path,
     for attempt in range(4):
         proc = subprocess.Popen([str(exe), *(a.format(tmp=tmp_path) for a in args)], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        time.sleep(delay + 0.15 * attempt)
+        # Python's own start-up (before the program's first line) takes 30 ms on an idle machine, more than
+        # 0.3 s on a loaded one (load average 20: bench/stress.py): the delay counts from the program's
+        # imports, once it has loaded a C extension of its own (numpy, rclpy, yaml), so that the signal lands
+        # in the program and not before it.
+        wait_for(lambda: proc.poll() is not None or _importing(proc.pid), START_DEADLINE, poll=0.005)
+        time.sleep(delay - 0.1 + 0.15 * attempt)
         proc.send_signal(signal.SIGINT)
         out, exited = _communicate(proc, EXIT_DEADLINE)
         if not exited:
@@ -184,6 +215,14 @@ def test_ctrl_c_while_starting_exits_quietly(ros_domain_id: int, tmp_path: Path,
     assert 'Traceback' not in out, out
     # hsv may have finished already (no such file: 2), or be exiting when the signal comes (-2).
     assert proc.returncode in ((code, 2, -signal.SIGINT) if program == 'hsv' else (code,)), out
+
+
+def _importing(pid: int) -> bool:
+    """Process ``pid`` has loaded a C extension from site-packages: its program's imports have begun."""
+    try:
+        return 'site-packages' in Path(f'/proc/{pid}/maps').read_text()
+    except OSError:
+        return False
 
 
 def _communicate(proc: subprocess.Popen[str], timeout: float) -> tuple[str, bool]:
