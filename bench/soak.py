@@ -1,34 +1,58 @@
-"""Soak: every node's resident memory over a long free run, and its growth per hour.
+"""Soak: a free-run real-time SIL for an hour under load: missing stamps, late commands, memory per process.
 
-Starts reference, controller, recorder and a free-running plant as processes (as a
-deployment runs them), samples each process's RSS (``/proc/<pid>/status``) every
-``--every`` seconds, and fits a line to the samples after a warm-up (the first
-``--warmup`` seconds: imports, DDS buffers, the first chunk). Prints a table and
-writes ``bench/results/soak-<date>-<host>.json``.
+Starts the suite as a deployment runs it, each node its own process: reference,
+controller, recorder (writing an MCAP file), a free-running plant, and the Foxglove
+bridge with a WebSocket client subscribed to every channel; beside them
+``--busy`` busy loops (``while True: pass``) at ``nice -n 19``, so that they take
+what the suite leaves of the cores without starving it (the machine is shared). The
+plant flies ``--minutes`` of wall-clock time and ends the run itself. Meanwhile each
+process's resident memory (``/proc/<pid>/status``) is sampled every ``--every`` s.
 
-    .venv/bin/python bench/soak.py                # 30 minutes at 1x real time
-    .venv/bin/python bench/soak.py --minutes 3 --rate 10   # 30 simulated minutes in 3
+Reported:
+
+- missing stamps per topic, from the recording's own account (``hsv_recording``, read
+  back with the ``mcap`` reader);
+- late commands: the plant's count of commands that reached it after it had taken the
+  next step (the bound: one control period after the state they answer), its count of
+  steps taken without their command (missed), and the command latency (median, p99, max);
+- memory per process: the slope of the least-squares line through the RSS samples after
+  the first ``--warmup`` s, in MB per hour.
+
+Writes ``bench/results/soak-<date>-<host>.json`` (``--out`` to choose).
+
+    .venv/bin/python bench/soak.py                          # one hour at 1x real time
+    .venv/bin/python bench/soak.py --minutes 2 --warmup 30  # a trial
 """
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
+import os
+import re
 import socket
 import subprocess
+import sys
 import tempfile
+import threading
 import time
-from datetime import date
+from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
+from mcap.reader import make_reader
 
 from hsv_ros import parameters
 from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros.domain import lease
+from hsv_sil.live import BRIDGE, start_bridge, stop_bridge
 from hsv_sil.processes import node_command, node_env
 
 RESULTS = Path(__file__).resolve().parent / 'results'
+PORT = 8798
+STOP_TIMEOUT = 30.0  #: s a node has to exit after SIGINT (the recorder finishes an hour's file)
 
 
 def rss_bytes(pid: int) -> int:
@@ -43,61 +67,160 @@ def growth_per_hour(t: np.ndarray, rss: np.ndarray) -> float:
     return float(np.polyfit(t, rss, 1)[0] * 3600.0) if len(t) >= 2 else float('nan')
 
 
+def client(port: int, stop: threading.Event, received: list[int], ready: threading.Event) -> None:
+    """A Foxglove client: subscribe to every channel the bridge advertises and count the messages until ``stop``."""
+    import websockets
+
+    async def session() -> None:
+        async with websockets.connect(f'ws://127.0.0.1:{port}', subprotocols=['foxglove.sdk.v1'],  # type: ignore[list-item]
+                                      max_size=None) as ws:
+            subscribed: set[int] = set()
+            while not stop.is_set():
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), 0.2)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, bytes):
+                    received[0] += frame[0] == 1
+                    continue
+                message = json.loads(frame)
+                if message.get('op') == 'advertise':
+                    new = [c['id'] for c in message['channels'] if c['id'] not in subscribed]
+                    subscribed.update(new)
+                    await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                        {'id': c, 'channelId': c} for c in new]}))
+                    ready.set()
+
+    asyncio.run(session())
+
+
+def recording_gaps(path: Path) -> dict[str, Any]:
+    """The recording's own account (``hsv_recording`` metadata): per topic messages, stamps, missing stamps."""
+    with open(path, 'rb') as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    recording = meta.get('hsv_recording', {})
+    topics = {}
+    for topic, line in recording.items():
+        found = re.search(r'(\d+) messages, (\d+) stamps, (\d+) missing', line)
+        if found:
+            topics[topic] = dict(zip(('messages', 'stamps', 'missing'), map(int, found.groups()), strict=True))
+    return {'topics': topics, 'complete': recording.get('complete'), 'completeness': recording.get('completeness'),
+            'bytes': path.stat().st_size}
+
+
+def plant_stats(log: Path) -> dict[str, float]:
+    """The plant's own account of the free run: its ``free run: steps N, commands N, missed N, ...`` line."""
+    for line in log.read_text(errors='replace').splitlines():
+        if 'free run: ' in line:
+            pairs = (item.split(' ') for item in line.split('free run: ', 1)[1].split(', '))
+            return {key: float(value) for key, value in pairs}
+    raise SystemExit(f'soak: no "free run:" line in {log}')
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--minutes', type=float, default=30.0, help='wall-clock length of the run (default 30)')
-    parser.add_argument('--rate', type=float, default=1.0, help='real_time_factor of the free run (default 1)')
+    parser.add_argument('--minutes', type=float, default=60.0, help='wall-clock length of the run (default 60)')
+    parser.add_argument('--busy', type=int, default=2, help='busy loops at nice 19 beside the suite (default 2)')
     parser.add_argument('--every', type=float, default=5.0, help='s between RSS samples (default 5)')
     parser.add_argument('--warmup', type=float, default=60.0, help='s left out of the fit (default 60)')
+    parser.add_argument('--out', type=Path, help='JSON file (default bench/results/soak-<date>-<host>.json)')
     args = parser.parse_args()
     wall = args.minutes * 60.0
-    values = {'lockstep': False, 'real_time_factor': args.rate, 'duration': wall * args.rate + 10.0}
+    values = {'lockstep': False, 'real_time_factor': 1.0, 'duration': wall}
+    config = parameters.Config.of(values)
+    started = datetime.now(UTC)
     samples: dict[str, list[tuple[float, int]]] = {}
-    with lease() as held, tempfile.TemporaryDirectory(prefix='hsv_soak_') as tmp:
-        params = Path(tmp) / 'params.yaml'
-        params.write_text(yaml.safe_dump(parameters.ros_parameter_file(parameters.Config.of(values), told=True)))
+    load: list[tuple[float, float]] = []
+    busy: list[subprocess.Popen[bytes]] = []
+    with lease() as held, tempfile.TemporaryDirectory(prefix='hsv_soak_') as tmp_name:
+        tmp = Path(tmp_name)
+        params = tmp / 'params.yaml'
+        params.write_text(yaml.safe_dump(parameters.ros_parameter_file(config, told=True)))
+        mcap_path = tmp / 'soak.mcap'
         commands = {
             REFERENCE: node_command(REFERENCE, params),
             CONTROLLER: node_command(CONTROLLER, params),
-            RECORDER: [*node_command(RECORDER, None), '-p', f'output:={Path(tmp) / "soak.mcap"}'],
-            PLANT: node_command(PLANT, params, '--wait-for', RECORDER),
+            RECORDER: [*node_command(RECORDER, None), '-p', f'output:={mcap_path}'],
+            PLANT: node_command(PLANT, params, '--state-subscribers', '3', '--wait-for', RECORDER),
         }
         procs: dict[str, subprocess.Popen[bytes]] = {}
+        stop, ready, received = threading.Event(), threading.Event(), [0]
+        thread = threading.Thread(target=client, args=(PORT, stop, received, ready), daemon=True)
         try:
+            procs[BRIDGE] = start_bridge(PORT, held.domain_id, tmp / f'{BRIDGE}.log')
+            thread.start()
+            if not ready.wait(30.0):
+                raise SystemExit('soak: the bridge advertised no channel within 30 s')
+            busy = [subprocess.Popen(['nice', '-n', '19', sys.executable, '-c', 'while True: pass'])
+                    for _ in range(args.busy)]
             for name, command in commands.items():
-                procs[name] = subprocess.Popen(command, env=node_env(held.domain_id), stdout=subprocess.DEVNULL,
-                                               stderr=subprocess.DEVNULL)
+                with open(tmp / f'{name}.log', 'wb') as log:
+                    procs[name] = subprocess.Popen(command, env=node_env(held.domain_id), stdout=log,
+                                                   stderr=subprocess.STDOUT)
             start = time.monotonic()
-            while (now := time.monotonic() - start) < wall:
+            while procs[PLANT].poll() is None:
+                now = time.monotonic() - start
+                if now > wall + 300.0:
+                    raise SystemExit(f'soak: the plant has not ended the run {now:.0f} s after its start')
                 for name, proc in procs.items():
-                    if proc.poll() is not None:
+                    if proc.poll() is not None and name != PLANT:
                         raise SystemExit(f'soak: {name} exited with code {proc.returncode} after {now:.0f} s')
                     samples.setdefault(name, []).append((now, rss_bytes(proc.pid)))
+                load.append((now, os.getloadavg()[0]))
                 time.sleep(args.every)
+            if procs[PLANT].returncode != 0:
+                raise SystemExit(f'soak: the plant exited with code {procs[PLANT].returncode}')
         finally:
-            for proc in procs.values():
-                if proc.poll() is None:
+            for spinner in busy:
+                spinner.kill()
+                spinner.wait()
+            stop.set()
+            thread.join(5.0)
+            for name, proc in procs.items():
+                if name != BRIDGE and proc.poll() is None:
                     proc.send_signal(2)
-            for proc in procs.values():
-                try:
-                    proc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
+            for name, proc in procs.items():
+                if name != BRIDGE:
+                    try:
+                        proc.wait(timeout=STOP_TIMEOUT)
+                    except subprocess.TimeoutExpired:
+                        proc.kill()
+            if BRIDGE in procs:
+                stop_bridge(procs[BRIDGE])
+        recording = recording_gaps(mcap_path)
+        plant = plant_stats(tmp / f'{PLANT}.log')
     rows = {}
     for name, points in samples.items():
         t = np.array([p[0] for p in points])
         rss = np.array([p[1] for p in points], dtype=float)
         kept = t >= min(args.warmup, t[-1] / 2)
-        rows[name] = {'rss_start_mb': rss[kept][0] / 2**20, 'rss_end_mb': rss[-1] / 2**20,
-                      'growth_mb_per_hour': growth_per_hour(t[kept], rss[kept]) / 2**20, 'samples': int(kept.sum())}
-    print(f'| node | RSS after warm-up (MB) | RSS at the end (MB) | growth (MB/h) |  '
-          f'({args.minutes:g} min at {args.rate:g}x real time)')
+        rows[name] = {'rss_after_warmup_mb': rss[kept][0] / 2**20, 'rss_end_mb': rss[-1] / 2**20,
+                      'rss_max_mb': rss.max() / 2**20,
+                      'growth_mb_per_hour': growth_per_hour(t[kept], rss[kept]) / 2**20, 'samples': int(kept.sum()),
+                      'trace': [[round(a, 1), round(b / 2**20, 3)] for a, b in points]}
+    period = config.control_period_ns * 1e-9
+    print(f'{args.minutes:g} min free run at 1x, {args.busy} busy loops at nice 19, bridge + 1 client; '
+          f'load average {np.mean([v for _, v in load]):.2f} (mean of samples)')
+    print('| process | RSS after warm-up (MB) | RSS at the end (MB) | growth (MB/h) |')
     print('|---|---|---|---|')
     for name, row in rows.items():
-        print(f'| {name} | {row["rss_start_mb"]:.1f} | {row["rss_end_mb"]:.1f} | {row["growth_mb_per_hour"]:+.2f} |')
-    RESULTS.mkdir(exist_ok=True)
-    out = RESULTS / f'soak-{date.today()}-{socket.gethostname()}.json'
-    out.write_text(json.dumps({'minutes': args.minutes, 'rate': args.rate, 'nodes': rows}, indent=2) + '\n')
+        print(f'| {name} | {row["rss_after_warmup_mb"]:.1f} | {row["rss_end_mb"]:.1f} | '
+              f'{row["growth_mb_per_hour"]:+.2f} |')
+    missing = {t: v['missing'] for t, v in recording['topics'].items()}
+    print(f'missing stamps: {missing}; recording {recording["complete"]}: {recording["completeness"]}')
+    print(f'plant: {plant["steps"]:.0f} steps, {plant["late"]:.0f} late commands (bound: {period * 1e3:g} ms, '
+          f'the next step), {plant["missed"]:.0f} steps without their command; latency median / p99 / max '
+          f'{plant["latency_median"] * 1e3:.2f} / {plant["latency_p99"] * 1e3:.2f} / '
+          f'{plant["latency_max"] * 1e3:.2f} ms')
+    print(f'bridge client received {received[0]} messages')
+    out = args.out or RESULTS / f'soak-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({
+        'started_utc': started.isoformat(timespec='seconds'), 'minutes': args.minutes, 'busy_loops_nice_19': args.busy,
+        'command': ' '.join(['bench/soak.py', *sys.argv[1:]]), 'cpus': os.cpu_count(),
+        'late_bound_s': period, 'plant': plant, 'recording': recording, 'bridge_client_received': received[0],
+        'load_average': {'mean': float(np.mean([v for _, v in load])), 'max': float(max(v for _, v in load))},
+        'processes': rows}, indent=1) + '\n')
     print(f'results: {out}')
     return 0
 
