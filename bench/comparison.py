@@ -161,11 +161,11 @@ def main() -> None:
     ap.add_argument('--noise', type=Path, help='also the ins_grade variants, flown as a campaign of their own')
     args = ap.parse_args()
     document, spec = load(args.folder)
-    runs = spec.runs()
     table = document['runs']
-    figures = [str(p) for p in report.figures(table, spec.varied_names(), args.folder)]
-    (args.folder / 'report.md').write_text(report.report_markdown(document, table, runs, spec, figures))
-    side = report.side_by_side(table, runs, spec, document['parameters'])
+    gathered = report.Summary.of(spec, table)
+    figures = [str(p) for p in report.figures(gathered, args.folder)]
+    (args.folder / 'report.md').write_text(report.report_markdown(document, gathered, figures))
+    side = report.side_by_side(gathered, document['parameters'])
     paired, summary = head_to_head(table)
     print('## Side by side, every case\n\n' + side + '\n\n## The paper set\n\n' + paper_table(table)
           + '\n\n## I&I against CE, case by case (shipped gains)\n\n' + paired)
@@ -174,13 +174,11 @@ def main() -> None:
     noise: dict[str, Any] = {}
     if args.noise:
         noisy, noisy_spec = load(args.noise)
-        noisy_runs = noisy_spec.runs()
-        noise_figures = [str(p) for p in report.figures(noisy['runs'], noisy_spec.varied_names(), args.noise)]
-        (args.noise / 'report.md').write_text(report.report_markdown(noisy, noisy['runs'], noisy_runs, noisy_spec,
-                                                                     noise_figures))
+        noisy_gathered = report.Summary.of(noisy_spec, noisy['runs'])
+        noise_figures = [str(p) for p in report.figures(noisy_gathered, args.noise)]
+        (args.noise / 'report.md').write_text(report.report_markdown(noisy, noisy_gathered, noise_figures))
         paired_noise, noise = head_to_head(noisy['runs'], NOISY_II, NOISY_CE, NOISY_ORACLE)
-        print('\n## ins_grade, side by side\n\n' + report.side_by_side(noisy['runs'], noisy_runs, noisy_spec,
-                                                                        noisy['parameters'])
+        print('\n## ins_grade, side by side\n\n' + report.side_by_side(noisy_gathered, noisy['parameters'])
               + f'\n\n## ins_grade: {NOISY_II} against {NOISY_CE}\n\n' + paired_noise)
         print(f"\n{len(noisy['runs'])} runs, {noisy['wall_time_s']:.0f} s wall")
         noise['wall_time_s'] = noisy['wall_time_s']

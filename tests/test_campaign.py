@@ -5,11 +5,14 @@ import csv
 import json
 import os
 import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
 from hsv_sil import cli
-from hsv_sil.campaign import execute
+from hsv_sil.campaign import execute, report, store
 from hsv_sil.campaign.spec import CampaignSpec, expand_cases
 
 TINY = ['--cases', 'nominal,random0-2', '--grid', 'V_step=-100,100', '--duration', '1.0', '--quiet']
@@ -156,11 +159,17 @@ def test_same_runs_bit_for_bit_in_process_one_worker_and_two(tmp_path, cluster):
         == json.dumps(two['runs'])
 
 
-def test_a_worker_killed_mid_campaign_loses_no_run(cluster):
+def _parts(runs, size):
+    return ((chunk, [r.overrides() for r in chunk]) for chunk in execute.batches(runs, size))
+
+
+def test_a_worker_killed_mid_campaign_loses_no_run_and_writes_none_twice(tmp_path, cluster):
+    """A worker process SIGKILLed while the campaign flies on the LocalCluster: its chunks fly again
+    elsewhere, and the results file holds every run once, with the bits of the runs flown here."""
     _, client = cluster
-    base = {'duration': 2.0}
-    runs = [{'uncertainty_case': f'random{i}'} for i in range(8)]
-    expected = execute.fly(base, runs, 'batch', 8, None, lambda done: None)
+    spec = CampaignSpec.from_mapping({'cases': ['random0-7'], 'duration': 2.0}, 'test')
+    base, runs = spec.base_values(), spec.runs()
+    expected = [m for _, ms in execute.fly(base, _parts(runs, 8), 'batch', None, lambda done: None) for m in ms]
     pids = list(client.run(os.getpid).values())
     killed = []
 
@@ -169,10 +178,76 @@ def test_a_worker_killed_mid_campaign_loses_no_run(cluster):
             os.kill(pids[0], signal.SIGKILL)
             killed.append(done)
 
-    got = execute.fly(base, runs, 'batch', 1, client, kill_one)
+    store.create(tmp_path, {})
+    rows = store.Rows(tmp_path, len(runs))
+    for chunk, metrics in execute.fly(base, _parts(runs, 1), 'batch', client, kill_one):
+        rows.append(report.rows(chunk, metrics, base))
     assert killed and killed[0] < len(runs)
     assert pids[0] not in client.run(os.getpid).values()  # the nanny started a new worker
-    assert json.dumps(got) == json.dumps(expected)
+    lines = (tmp_path / store.RUNS).read_text().splitlines()
+    assert sorted(json.loads(line)['index'] for line in lines) == list(range(len(runs)))
+    assert json.dumps(list(rows.in_order())) == json.dumps(report.rows(runs, expected, base))
+
+
+def _lines(path):
+    return path.read_bytes().count(b'\n') if path.exists() else 0
+
+
+def _stop_partway(out, args, sig):
+    """Start ``hsv campaign`` in a process of its own, send it ``sig`` once a chunk is on disk; its exit code
+    and stderr, and how many runs were on disk then."""
+    proc = subprocess.Popen([sys.executable, '-m', 'hsv_sil.cli', 'campaign', *args], stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True)
+    while _lines(out / store.RUNS) == 0 and proc.poll() is None:
+        time.sleep(0.002)
+    on_disk = _lines(out / store.RUNS)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, err, on_disk
+
+
+def test_a_campaign_stopped_partway_resumes_to_the_bits_of_one_flown_whole(tmp_path):
+    """SIGINT, then SIGKILL of a resumed one, then --resume to the end: campaign.json's runs and runs.csv
+    are those of the campaign flown without a stop."""
+    what = ['--cases', 'random0-199', '--duration', '20', '--jobs', '0', '--quiet', '--no-plot']
+    whole, cut = tmp_path / 'whole', tmp_path / 'cut'
+    assert cli.main(['campaign', *what, '--out', str(whole)]) == 0
+    code, err, first = _stop_partway(cut, [*what, '--engine', 'direct', '--chunk-size', '3', '--out', str(cut)],
+                                     signal.SIGINT)
+    assert code == 130 and f'continue with hsv campaign --resume {cut}' in err and err.count('\n') == 1, err
+    assert 0 < first < 200
+    code, _, second = _stop_partway(cut, ['--resume', str(cut), '--chunk-size', '7', '--quiet'], signal.SIGKILL)
+    assert code == -signal.SIGKILL and first <= second < 200
+    assert cli.main(['campaign', '--resume', str(cut), '--quiet', '--no-plot']) == 0
+    done, again = (json.loads((f / 'campaign.json').read_text()) for f in (whole, cut))
+    assert json.dumps(again['runs']) == json.dumps(done['runs'])
+    assert (cut / 'runs.csv').read_bytes() == (whole / 'runs.csv').read_bytes()
+    assert done['runs_flown'] == 200 and 0 < again['runs_flown'] <= 200 - second
+    assert sorted(json.loads(line)['index'] for line in (cut / store.RUNS).read_text().splitlines()) \
+        == list(range(200))
+
+
+def test_resume_takes_only_its_own_campaign(tmp_path, capsys):
+    def refused(args, message):
+        assert cli.main(['campaign', *args]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count('\n') == 1 and err.startswith('hsv campaign: '), err
+
+    refused(['--resume', str(tmp_path), '--quiet'], f'--resume {tmp_path}: not a campaign folder')
+    _, out = _campaign(tmp_path, 'c', '--jobs', '0')
+    refused([*TINY, '--grid', 'V_step=-100,50', '--resume', str(out)], 'the spec differ(s) from the campaign')
+    refused([*TINY, '-p', 'k_V:=0.09', '--resume', str(out)], 'the spec differ(s)')
+    refused([*TINY, '--out', str(out)], f'{out} holds a campaign already: continue it with --resume {out}')
+    refused(['--resume', str(out), '--out', str(tmp_path / 'elsewhere')], 'leave out --out')
+    (out / store.PLAN).write_text('{"spec": 1}')
+    refused(['--resume', str(out)], 'plan.json is not a campaign plan')
+
+
+def test_resuming_a_finished_campaign_flies_nothing_and_writes_the_same_report(tmp_path):
+    doc, out = _campaign(tmp_path, 'c', '--jobs', '0')
+    assert cli.main(['campaign', '--resume', str(out), '--quiet', '--no-plot']) == 0
+    again = json.loads((out / 'campaign.json').read_text())
+    assert again['runs_flown'] == 0 and json.dumps(again['runs']) == json.dumps(doc['runs'])
 
 
 def test_variants_and_the_study_specs_check_out():

@@ -1,6 +1,10 @@
 """``hsv campaign``: fly many runs (cases x grids x samples) and write their report.
 
 Every input is checked before anything flies; bad input is one line and exit code 2.
+Each chunk's results go to the campaign's folder as the chunk is flown
+(:mod:`hsv_sil.campaign.store`), and the report is built from there a row at a time
+(:mod:`hsv_sil.campaign.report`): the command's memory does not grow with its runs,
+and ``--resume DIR`` continues a campaign that was stopped.
 """
 from __future__ import annotations
 
@@ -16,8 +20,12 @@ from pathlib import Path
 from typing import Any
 
 from hsv_ros.parameters import ConfigError
-from hsv_sil.campaign import execute, report
-from hsv_sil.campaign.spec import SAMPLING, CampaignSpec, Run, expand_cases, load_spec
+from hsv_sil.campaign import execute, report, store
+from hsv_sil.campaign.spec import SAMPLING, CampaignSpec, expand_cases, load_spec
+
+#: The options that say what a campaign flies (``--resume`` without any of them flies the recorded spec).
+SPEC_OPTIONS = ('spec', 'cases', 'grid', 'sample', 'samples', 'seed', 'sampling', 'set', 'params', 'duration',
+                'noise_seeds', 'oracle_distance')
 
 
 def add_parser(sub: Any) -> None:
@@ -55,6 +63,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument('--chunk-size', type=int, metavar='N', help='runs per task (default: on Dask about four tasks '
                    f'a worker, at most {execute.DEFAULT_CHUNK} runs each; in process one)')
     p.add_argument('--out', help='output folder (default: runs/campaign-<timestamp>)')
+    p.add_argument('--resume', metavar='DIR', help='continue the campaign in DIR (stopped before its end): fly the '
+                   'runs it has not flown, then write its report; a spec given as well must be the one recorded there')
     p.add_argument('--mcap-worst', type=int, default=0, metavar='K',
                    help='re-fly the K worst runs with the direct engine and record them to MCAP')
     p.add_argument('--no-plot', action='store_true', help='no figures')
@@ -107,10 +117,10 @@ def _provenance() -> dict[str, str]:
 class _Bar:
     """tqdm over runs on stderr (when it is a terminal), fed with the absolute number of runs done."""
 
-    def __init__(self, total: int, quiet: bool) -> None:
+    def __init__(self, total: int, quiet: bool, initial: int) -> None:
         from tqdm import tqdm  # type: ignore[import-untyped]
-        self.bar = tqdm(total=total, unit='run', disable=quiet or not sys.stderr.isatty(), file=sys.stderr,
-                        dynamic_ncols=True,
+        self.bar = tqdm(total=total, initial=initial, unit='run', disable=quiet or not sys.stderr.isatty(),
+                        file=sys.stderr, dynamic_ncols=True,
                         bar_format='{l_bar}{bar}| {n:.0f}/{total} runs [{elapsed}<{remaining}, {rate_fmt}]')
 
     def __call__(self, done: float) -> None:
@@ -120,35 +130,44 @@ class _Bar:
         self.bar.close()
 
 
-def _fly(args: argparse.Namespace, base: dict[str, Any], runs: list[Run], oracle: bool,
-         interpreted: list[str]) -> tuple[list[dict[str, Any]], dict]:
-    overrides = [r.overrides() for r in runs]
+def _fly(args: argparse.Namespace, base: dict[str, Any], spec: CampaignSpec, rows: store.Rows,
+         interpreted: list[str]) -> dict[str, Any]:
+    """Fly the runs not in ``rows`` yet, chunk by chunk, each chunk's rows appended as it is flown;
+    return where they flew."""
     jobs = args.jobs
     if jobs is None:
         jobs = (os.cpu_count() or 1) if interpreted else 0
-    bar = _Bar(len(runs), args.quiet)
+    already = rows.done
+    remaining = len(rows.offsets) - already
+    bar = _Bar(len(rows.offsets), args.quiet, already)
+
+    def parts(size: int) -> Any:
+        todo = (run for run in spec.iter_runs() if not rows.flown(run.index))
+        return ((chunk, [run.overrides() for run in chunk]) for chunk in execute.batches(todo, size))
+
     try:
         if jobs == 0 and args.scheduler is None:
             from hsv_ros.batch import default_threads
-            # One chunk: the threads take the runs one by one to the end (chunks would wait for their last).
-            size = args.chunk_size or max(1, len(runs))
+            size = args.chunk_size or max(1, min(remaining, execute.IN_PROCESS_CHUNK))
             threads = 1 if args.engine == 'direct' else default_threads()
-            return execute.fly(base, overrides, args.engine, size, None, bar, oracle), {
-                'scheduler': f'in process ({threads} thread{"s" if threads > 1 else ""})', 'workers': 1,
-                'chunk_size': size}
+            for chunk, metrics in execute.fly(base, parts(size), args.engine, None, lambda d: bar(already + d),
+                                              spec.oracle_distance):
+                rows.append(report.rows(chunk, metrics, base))
+            return {'scheduler': f'in process ({threads} thread{"s" if threads > 1 else ""})', 'workers': 1,
+                    'chunk_size': size}
         with execute.dask_client(args.scheduler, jobs) as client:
             workers = execute.check_workers(client)
-            size = args.chunk_size or execute.default_chunk_size(len(runs), workers, args.engine)
-            return execute.fly(base, overrides, args.engine, size, client, bar, oracle), {
-                'scheduler': args.scheduler or f'LocalCluster ({jobs} process{"es" if jobs != 1 else ""})',
-                'workers': workers,
-                'chunk_size': size}
+            size = args.chunk_size or execute.default_chunk_size(remaining, workers, args.engine)
+            for chunk, metrics in execute.fly(base, parts(size), args.engine, client, lambda d: bar(already + d),
+                                              spec.oracle_distance):
+                rows.append(report.rows(chunk, metrics, base))
+            return {'scheduler': args.scheduler or f'LocalCluster ({jobs} process{"es" if jobs != 1 else ""})',
+                    'workers': workers, 'chunk_size': size}
     finally:
         bar.close()
 
 
-def record_worst(base: dict[str, Any], runs: list[Run], table: list[dict[str, Any]], k: int,
-                 out: Path) -> list[str]:
+def record_worst(base: dict[str, Any], spec: CampaignSpec, summary: report.Summary, k: int, out: Path) -> list[str]:
     """Re-fly the ``k`` worst runs with the direct engine into ``out/worst/<run>-<case>.mcap``.
 
     :return: lines saying where each went and how its metrics compare with the campaign's.
@@ -159,8 +178,8 @@ def record_worst(base: dict[str, Any], runs: list[Run], table: list[dict[str, An
     folder = out / 'worst'
     folder.mkdir(exist_ok=True)
     lines = []
-    for row in report.worst(table, k):
-        run = runs[row['index']]
+    for row in summary.worst.rows()[:k]:
+        run = spec.run(row['index'])
         values = run.values(base)
         record = simulate(values)
         path = folder / f'{run.index}-{run.case}.mcap'
@@ -173,12 +192,27 @@ def record_worst(base: dict[str, Any], runs: list[Run], table: list[dict[str, An
     return lines
 
 
-def interpreted_controllers(base: dict[str, Any], runs: list[Run]) -> list[str]:
+def interpreted_controllers(base: dict[str, Any], spec: CampaignSpec) -> list[str]:
     """The controllers of the campaign without a compiled step (flown interpreted, never refused)."""
     from hsv_ros.control.registry import is_compiled
     from hsv_ros.parameters import Config
     default = base.get('controller', Config().controller)
-    return sorted(n for n in {r.overrides().get('controller', default) for r in runs} if not is_compiled(n))
+    named = {default, *spec.grid.get('controller', []), *(v['controller'] for v in spec.variants.values()
+                                                          if 'controller' in v)}
+    return sorted(n for n in named if not is_compiled(n))
+
+
+def _spec_and_folder(args: argparse.Namespace) -> tuple[CampaignSpec, Path, dict[str, Any] | None]:
+    """The spec to fly, its folder and, with ``--resume``, the plan recorded there."""
+    if args.resume is None:
+        return spec_from_args(args), Path(args.out or f'runs/campaign-{time.strftime("%Y%m%d-%H%M%S")}'), None
+    folder = Path(args.resume)
+    recorded = store.read_plan(folder)
+    if args.out is not None and Path(args.out).resolve() != folder.resolve():
+        raise ConfigError(f'--resume {folder} writes into {folder}: leave out --out {args.out}')
+    given = any(getattr(args, k) not in (None, []) for k in SPEC_OPTIONS)
+    spec = spec_from_args(args) if given else CampaignSpec.from_mapping(recorded['spec'], str(folder / store.PLAN))
+    return spec, folder, recorded
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
@@ -188,36 +222,47 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         raise ConfigError(f'--chunk-size must be >= 1, got {args.chunk_size}')
     if args.mcap_worst < 0:
         raise ConfigError(f'--mcap-worst must be >= 0, got {args.mcap_worst}')
-    spec = spec_from_args(args)
-    runs = spec.runs()
+    spec, out, recorded = _spec_and_folder(args)
+    n = spec.run_count()
+    for _ in spec.iter_runs():  # every run's combination checked before anything flies
+        pass
     base = spec.base_values()
-    out = Path(args.out or f'runs/campaign-{time.strftime("%Y%m%d-%H%M%S")}')
-    out.mkdir(parents=True, exist_ok=True)
-    interpreted = interpreted_controllers(base, runs)
+    plan = {'spec': spec.to_dict(), 'parameters': base, 'runs': n, 'code_fingerprint': execute.code_fingerprint()}
+    if recorded is None:
+        store.create(out, plan)
+    else:
+        store.check_same(out, recorded, plan)
+    rows = store.Rows(out, n)
+    flown = n - rows.done
+    interpreted = interpreted_controllers(base, spec)
     for name in interpreted:
         print(f'hsv campaign: controller {name!r} has no compiled step: its runs fly interpreted with the direct '
               f'engine\'s loop, one at a time on each worker ({args.engine} engine)', file=sys.stderr)
     start = time.perf_counter()
-    with ThreadPoolExecutor(1) as pool:  # git and the source hash wait while the runs fly (0.2-0.3 s)
+    with ThreadPoolExecutor(1) as pool:  # git waits while the runs fly
         provenance = pool.submit(_provenance)
-        results, where = _fly(args, base, runs, spec.oracle_distance, interpreted)
+        try:
+            where = _fly(args, base, spec, rows, interpreted)
+        except KeyboardInterrupt:
+            print(f'hsv campaign: interrupted with {rows.done} of {n} runs flown; continue with '
+                  f'hsv campaign --resume {out}', file=sys.stderr)
+            return 130
         wall = time.perf_counter() - start
-        table = report.rows(runs, results, base)
         document = {'spec': spec.to_dict(), 'engine': args.engine, **where, 'machine': _machine(),
-                    **provenance.result(), 'wall_time_s': wall, 'duration_s': base['duration'], 'parameters': base,
-                    'runs': table}
-    report.write_json(out / 'campaign.json', document)
-    report.write_csv(out / 'runs.csv', table)
-    figures = [] if args.no_plot else [str(p) for p in report.figures(table, spec.varied_names(), out)]
-    (out / 'report.md').write_text(report.report_markdown(document, table, runs, spec, figures))
-    c = report.counts(table)
-    print(f'{len(table)} runs, engine {args.engine}, {where["workers"]} worker(s) ({where["scheduler"]}): '
-          f'{wall:.1f} s wall '
-          f'({len(table) / wall:.1f} runs/s); converged {c["converged"]}, not converged {c["not converged"]}, '
+                    **provenance.result(), 'wall_time_s': wall, 'runs_flown': flown, 'duration_s': base['duration'],
+                    'parameters': base}
+    summary = report.Summary(spec, args.mcap_worst)
+    report.write_tables(out, document, zip(spec.iter_runs(), rows.in_order(), strict=True), rows.names(), summary)
+    figures = [] if args.no_plot else [str(p) for p in report.figures(summary, out)]
+    (out / 'report.md').write_text(report.report_markdown(document, summary, figures))
+    c = summary.counts
+    print(f'{n} runs' + (f' ({n - flown} flown before)' if flown != n else '')
+          + f', engine {args.engine}, {where["workers"]} worker(s) ({where["scheduler"]}): {wall:.1f} s wall '
+          f'({flown / wall:.1f} runs/s); converged {c["converged"]}, not converged {c["not converged"]}, '
           f'diverged {c["diverged"]}')
-    print(report.percentile_table(table))
+    print(report.percentile_table(summary))
     if args.mcap_worst:
-        for line in record_worst(base, runs, table, args.mcap_worst, out):
+        for line in record_worst(base, spec, summary, args.mcap_worst, out):
             print(line)
     print(f'results: {out}/campaign.json, {out}/runs.csv, {out}/report.md'
           + (f'; figures: {", ".join(figures)}' if figures else ''))

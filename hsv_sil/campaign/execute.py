@@ -1,29 +1,40 @@
 """Fly a campaign's runs in chunks: in this process, on an embedded Dask LocalCluster, or on a cluster.
 
-A chunk is a list of runs flown by one engine call (:func:`fly_chunk`); on Dask
-each chunk is one task, so a worker that dies loses nothing: the scheduler runs
-its chunks again elsewhere. A run's result does not depend on which chunk or
-worker flew it (``tests/test_batch.py``, ``tests/test_campaign.py``).
+A chunk is a list of runs flown by one engine call (:func:`fly_chunk`); :func:`fly`
+hands each chunk's results back as it is flown (the command writes them to disk),
+and on Dask each chunk is one task, so a worker that dies loses nothing: the
+scheduler runs its chunks again elsewhere, and each chunk's results come back
+once. A run's result does not depend on which chunk or worker flew it
+(``tests/test_batch.py``, ``tests/test_campaign.py``).
 """
 from __future__ import annotations
 
 import hashlib
+import itertools
 import logging
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from hsv_ros.parameters import ConfigError
 
 ENGINES = ('batch', 'direct')
 DEFAULT_CHUNK = 50  #: runs per chunk at most: a chunk costs a Dask round trip, a run ~0.05 s of a core
+#: runs per chunk in process: each chunk's rows go to disk when it is flown; its threads wait for its last
+#: run (on two cores about one run in a thousand lost)
+IN_PROCESS_CHUNK = 1000
+IN_FLIGHT = 4  #: chunks submitted ahead a Dask worker: enough to keep it busy, few enough to hold little
 RETRIES = 3  #: times a chunk that raised is tried again (a lost worker counts against Dask's allowed-failures)
 PROGRESS_TOPIC = 'hsv-campaign-progress'
 REPORTS_PER_CHUNK = 50  #: progress events a chunk sends the client while it flies
 
 Progress = Callable[[float], None]
+
+
+K = TypeVar('K')
+T = TypeVar('T')
 
 
 def fly_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]], engine: str,
@@ -64,8 +75,11 @@ def fly_chunk_on_worker(base: dict[str, Any], overrides: Sequence[dict[str, Any]
     return fly_chunk(base, overrides, engine, report, threads=worker.state.nthreads, oracle=oracle)
 
 
-def chunks(n: int, size: int) -> list[range]:
-    return [range(i, min(n, i + size)) for i in range(0, n, size)]
+def batches(items: Iterable[T], size: int) -> Iterator[list[T]]:
+    """``items`` in lists of ``size`` (the last shorter), taken as they are asked for."""
+    it = iter(items)
+    while batch := list(itertools.islice(it, size)):
+        yield batch
 
 
 def default_chunk_size(n_runs: int, workers: int, engine: str) -> int:
@@ -121,45 +135,45 @@ def check_workers(client: Any) -> int:
     return len(theirs)
 
 
-def fly(base: dict[str, Any], runs: Sequence[dict[str, Any]], engine: str, chunk_size: int, client: Any | None,
-        progress: Callable[[float], None], oracle: bool = False) -> list[dict[str, Any]]:
-    """Metrics of every run (``runs[i]`` over ``base``), in order; chunks flown here (``client`` None)
-    or as Dask tasks.
+def fly(base: dict[str, Any], parts: Iterable[tuple[K, list[dict[str, Any]]]], engine: str, client: Any | None,
+        progress: Callable[[float], None], oracle: bool = False) -> Iterator[tuple[K, list[dict[str, Any]]]]:
+    """Fly each part (a chunk: a key and its runs' overrides of ``base``) here (``client`` None) or as
+    a Dask task, and yield each key with its runs' metrics as the part is flown: in order here, in the
+    order they finish on Dask, each part once (a part whose worker died is flown again elsewhere and
+    yielded once). Parts are taken from ``parts`` as they are needed: here one at a time, on Dask
+    :data:`IN_FLIGHT` a worker, so that neither the parts nor their results pile up.
 
-    :param progress: called with the number of runs done so far (fractional: chunks report as they fly).
+    :param progress: called with the number of runs done so far by this call (fractional: chunks
+        report as they fly).
     :param oracle: add each run's distance to its oracle twin (flown in the same chunk).
     """
-    parts = [[runs[j] for j in part] for part in chunks(len(runs), chunk_size)]
-    flown = _fly_here(base, parts, engine, progress, oracle) if client is None else _fly_on_dask(
-        base, parts, engine, client, progress, oracle)
-    return [m for part in flown for m in part]
+    if client is None:
+        done = 0
+        for key, part in parts:
+            yield key, fly_chunk(base, part, engine, lambda f: progress(done + f * len(part)), oracle=oracle)
+            done += len(part)
+            progress(done)
+        return
+    yield from _fly_on_dask(base, iter(parts), engine, client, progress, oracle)
 
 
-def _fly_here(base: dict[str, Any], parts: list[list[dict[str, Any]]], engine: str,
-              progress: Callable[[float], None], oracle: bool) -> list[list[dict[str, Any]]]:
-    out: list[list[dict[str, Any]]] = []
-    for part in parts:
-        done = sum(len(p) for p in out)
-        out.append(fly_chunk(base, part, engine, lambda f: progress(done + f * len(part)), oracle=oracle))
-        progress(done + len(part))
-    return out
-
-
-def _fly_on_dask(base: dict[str, Any], parts: list[list[dict[str, Any]]], engine: str, client: Any,
-                 progress: Callable[[float], None], oracle: bool) -> list[list[dict[str, Any]]]:
+def _fly_on_dask(base: dict[str, Any], parts: Iterator[tuple[K, list[dict[str, Any]]]], engine: str, client: Any,
+                 progress: Callable[[float], None], oracle: bool) -> Iterator[tuple[K, list[dict[str, Any]]]]:
     import threading
     import uuid
 
     from distributed import as_completed
     campaign = uuid.uuid4().hex[:8]
-    fraction = [0.0] * len(parts)  # of each chunk, as its worker last reported
+    flying: dict[int, tuple[K, int, float]] = {}  # part number: key, runs, fraction its worker last reported
+    done = [0]  # runs of the parts yielded
     lock = threading.Lock()
 
     def advance(i: int, f: float) -> None:
         with lock:
-            if fraction[i] < 1.0:  # a chunk's last event may arrive after its result
-                fraction[i] = f
-                progress(sum(f * len(p) for f, p in zip(fraction, parts)))
+            if i in flying:  # a chunk's last event may arrive after its result
+                key, n, _ = flying[i]
+                flying[i] = key, n, f
+                progress(done[0] + sum(n * f for _, n, f in flying.values()))
 
     def on_event(event: tuple[float, tuple[str, float]]) -> None:
         tag, f = event[1]
@@ -167,16 +181,36 @@ def _fly_on_dask(base: dict[str, Any], parts: list[list[dict[str, Any]]], engine
         if mine == campaign:
             advance(int(index), f)
 
-    results: list[list[dict[str, Any]]] = [[] for _ in parts]
+    numbers = itertools.count()
+    pending = as_completed()
+    futures: dict[Any, int] = {}
+
+    def submit() -> None:
+        taken = next(parts, None)
+        if taken is None:
+            return
+        key, part = taken
+        i = next(numbers)
+        with lock:
+            flying[i] = key, len(part), 0.0
+        future = client.submit(fly_chunk_on_worker, base, part, engine, f'{campaign}-{i}', oracle,
+                               key=f'hsv-chunk-{campaign}-{i}', retries=RETRIES, pure=False)
+        futures[future] = i
+        pending.add(future)
+
     client.subscribe_topic(PROGRESS_TOPIC, on_event)
     try:
-        futures = {client.submit(fly_chunk_on_worker, base, part, engine, f'{campaign}-{i}', oracle,
-                                 key=f'hsv-chunk-{campaign}-{i}', retries=RETRIES, pure=False): i
-                   for i, part in enumerate(parts)}
-        for future in as_completed(futures):
-            i = futures[future]
-            results[i] = future.result()
-            advance(i, 1.0)
+        for _ in range(IN_FLIGHT * max(1, len(client.scheduler_info()['workers']))):
+            submit()
+        for future in pending:
+            i = futures.pop(future)
+            metrics = future.result()
+            future.release()
+            with lock:
+                key, n, _ = flying.pop(i)
+                done[0] += n
+            progress(done[0] + sum(n * f for _, n, f in flying.values()))
+            yield key, metrics
+            submit()
     finally:
         client.unsubscribe_topic(PROGRESS_TOPIC)
-    return results

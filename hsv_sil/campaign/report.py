@@ -1,5 +1,11 @@
 """A flown campaign on disk: ``campaign.json``, ``runs.csv``, ``report.md`` and figures.
 
+They are built from the campaign's results file (:mod:`hsv_sil.campaign.store`) a row at
+a time: :func:`write_tables` streams the rows into ``campaign.json`` and ``runs.csv``
+and gathers into a :class:`Summary` what the report and the figures quote (counts,
+the quoted metrics' values, the worst runs, the map's points), so that the memory a
+report takes grows by 8 bytes a run per quoted metric, not by the runs' rows.
+
 Each run's row: its index, case and controller, every varied parameter, every
 metric of :func:`hsv_ros.metrics.compute`, its ``outcome`` (``converged``, ``not
 converged`` or ``diverged``) and, unless it converged, the ``reason``.
@@ -14,9 +20,13 @@ run with the command that flies it alone.
 from __future__ import annotations
 
 import csv
+import heapq
 import json
 import math
 import shlex
+from array import array
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -82,29 +92,27 @@ def compares_controllers(spec: CampaignSpec) -> bool:
     return 'controller' in spec.grid or any('controller' in v for v in spec.variants.values())
 
 
-def side_by_side(table: list[dict[str, Any]], runs: list[Run], spec: CampaignSpec, parameters: dict[str, Any]) -> str:
+def side_by_side(summary: Summary, parameters: dict[str, Any]) -> str:
     """Markdown: the runs' metrics per column (:func:`column`), median / p90 / worst of each."""
-    columns: dict[str, list[dict[str, Any]]] = {}
-    for row in table:
-        columns.setdefault(column(runs[row['index']], spec), []).append(row)
+    spec = summary.spec
+    columns = summary.columns
     names = list(columns)
     lines = ['| metric | ' + ' | '.join(names) + ' |', '|---|' + '---|' * len(names)]
     lines.append('| runs: converged / not / diverged | ' + ' | '.join(
-        '{converged} / {not converged} / {diverged}'.format(**counts(rs)) for rs in columns.values()) + ' |')
+        '{converged} / {not converged} / {diverged}'.format(**c.counts) for c in columns.values()) + ' |')
     for name, unit in COMPARISON_METRICS:
         cells = []
-        for rs in columns.values():
-            x = np.array([r.get(name, math.nan) for r in rs if r['outcome'] != 'diverged'], dtype=float)
-            x = x[np.isfinite(x)]
+        for c in columns.values():
+            x = np.frombuffer(c.values[name], dtype=float)
             cells.append(' / '.join(f'{v:.3g}' for v in (*np.percentile(x, (50, 90)), x.max())) if len(x) else '-')
         if any(c != '-' for c in cells):
             lines.append(f'| {name}' + (f' ({unit})' if unit else '') + ' | ' + ' | '.join(cells) + ' |')
     lines += ['', 'Each column\'s worst run (as in "The worst runs" below):', '']
-    for label, rs in columns.items():
-        row = worst(rs, 1)[0]
+    for label, c in columns.items():
+        row = c.worst.rows()[0]
         lines.append(f'- {label}: run {row["index"]} ({row["case"]}, {row["outcome"]}, peak dV '
                      f'{row["peak_abs_V_error"]:.4g} m/s, peak dh {row["peak_abs_h_error"]:.4g} m): '
-                     f'`{reproduce_command(spec, runs[row["index"]], parameters)}`')
+                     f'`{reproduce_command(spec, spec.run(row["index"]), parameters)}`')
     return '\n'.join(lines)
 
 
@@ -115,8 +123,23 @@ def badness(row: dict[str, Any]) -> tuple[int, float]:
     return rank, peak if math.isfinite(peak) else math.inf
 
 
-def worst(table: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
-    return sorted(table, key=badness, reverse=True)[:k]
+class Worst:
+    """The ``k`` worst rows seen (:func:`badness`; of two as bad, the earlier run), kept as they come."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self._heap: list[tuple[tuple[int, float], int, dict[str, Any]]] = []
+
+    def add(self, row: dict[str, Any]) -> None:
+        item = (badness(row), -row['index'], row)
+        if len(self._heap) < self.k:
+            heapq.heappush(self._heap, item)
+        elif item[:2] > self._heap[0][:2]:
+            heapq.heapreplace(self._heap, item)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Worst first."""
+        return [row for *_, row in sorted(self._heap, key=lambda item: item[:2], reverse=True)]
 
 
 def reproduce_command(spec: CampaignSpec, run: Run, base: dict[str, Any]) -> str:
@@ -130,73 +153,159 @@ def reproduce_command(spec: CampaignSpec, run: Run, base: dict[str, Any]) -> str
     return shlex.join(words + ['--out', f'runs/campaign-run-{run.index}'])
 
 
-def write_json(path: Path, document: dict[str, Any]) -> None:
-    """``document`` as JSON, its objects indented and every list an item a line (a run of ``runs`` a line):
-    each item through json's C encoder (``indent=`` takes its Python one: 0.21 against 0.11 s for a thousand
-    runs). An object with keys that are not strings is written as json writes it, on one line."""
-    def text(value: Any, pad: str) -> str:
-        inner = pad + ' '
-        if isinstance(value, dict) and value and all(isinstance(k, str) for k in value):
-            return '{\n' + ',\n'.join(f'{inner}{json.dumps(k)}: {text(v, inner)}' for k, v in value.items()) \
-                + f'\n{pad}}}'
-        if isinstance(value, list) and value:
-            return '[\n' + ',\n'.join(inner + json.dumps(v) for v in value) + f'\n{pad}]'
-        return json.dumps(value)
-
-    path.write_text(text(document, '') + '\n')
+def _json_text(value: Any, pad: str) -> str:
+    """``value`` as JSON, its objects indented and every list an item a line, each item through json's C
+    encoder (``indent=`` takes its Python one: 0.21 against 0.11 s for a thousand runs). An object with keys
+    that are not strings is written as json writes it, on one line."""
+    inner = pad + ' '
+    if isinstance(value, dict) and value and all(isinstance(k, str) for k in value):
+        return '{\n' + ',\n'.join(f'{inner}{json.dumps(k)}: {_json_text(v, inner)}' for k, v in value.items()) \
+            + f'\n{pad}}}'
+    if isinstance(value, list) and value:
+        return '[\n' + ',\n'.join(inner + json.dumps(v) for v in value) + f'\n{pad}]'
+    return json.dumps(value)
 
 
-def write_csv(path: Path, table: list[dict[str, Any]]) -> None:
-    names = list(dict.fromkeys(k for row in table for k in row))
-    with path.open('w', newline='') as f:
+def write_tables(out: Path, document: dict[str, Any], rows: Iterable[tuple[Run, dict[str, Any]]],
+                 names: list[str], summary: Summary) -> None:
+    """``campaign.json`` (``document`` and, last, its ``runs``: a run a line) and ``runs.csv`` (columns
+    ``names``), written a row at a time; each row also goes into ``summary``.
+
+    :param rows: every run with its row, in index order.
+    """
+    head = _json_text(document, '')
+    with (out / 'campaign.json').open('w') as js, (out / 'runs.csv').open('w', newline='') as f:
+        js.write(head[:-2] + ',\n "runs": [')  # the document's last line is its closing brace
         writer = csv.DictWriter(f, fieldnames=names)
         writer.writeheader()
-        writer.writerows({k: repr(v) if isinstance(v, float) else v for k, v in row.items()} for row in table)
+        sep = '\n'
+        for run, row in rows:
+            summary.add(run, row)
+            js.write(sep + '  ' + json.dumps(row))
+            sep = ',\n'
+            writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+        js.write('\n ]\n}\n')
 
 
-def counts(table: list[dict[str, Any]]) -> dict[str, int]:
-    return {kind: sum(r['outcome'] == kind for r in table) for kind in ('converged', 'not converged', 'diverged')}
-
-
-def percentile_table(table: list[dict[str, Any]]) -> str:
+def percentile_table(summary: Summary) -> str:
     """Markdown: min, percentiles and max of every error metric over the runs that completed."""
-    done = [r for r in table if r['outcome'] != 'diverged']
     head = ['metric', 'min', *(f'p{p}' for p in PERCENTILES), 'max']
     lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     for name in ERROR_METRICS:
-        x = np.array([r[name] for r in done], dtype=float)
-        x = x[np.isfinite(x)]
+        x = np.frombuffer(summary.errors[name], dtype=float)
         cells = [f'{v:.4g}' for v in (x.min(), *np.percentile(x, PERCENTILES), x.max())] if len(x) else ['-'] * 5
         lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 
-def report_markdown(document: dict[str, Any], table: list[dict[str, Any]], runs: list[Run], spec: CampaignSpec,
-                    figures: list[str]) -> str:
-    c = counts(table)
+def _counts() -> dict[str, int]:
+    return {'converged': 0, 'not converged': 0, 'diverged': 0}
+
+
+def _finite(x: float) -> bool:
+    return isinstance(x, float) and math.isfinite(x)
+
+
+@dataclass
+class Column:
+    """A column of the side-by-side table: its counts, each comparison metric's finite values over the runs
+    that completed, its worst run."""
+
+    counts: dict[str, int] = field(default_factory=_counts)
+    values: dict[str, array] = field(default_factory=lambda: {n: array('d') for n, _ in COMPARISON_METRICS})
+    worst: Worst = field(default_factory=lambda: Worst(1))
+
+
+class Summary:
+    """What report.md, the printed table and the figures quote of a campaign, gathered a row at a time
+    (:meth:`add`, in index order)."""
+
+    def __init__(self, spec: CampaignSpec, worst: int = WORST) -> None:
+        self.spec = spec
+        self.runs = 0
+        self.counts = _counts()
+        #: Each error metric's finite values over the runs that completed.
+        self.errors = {name: array('d') for name in ERROR_METRICS}
+        self.worst = Worst(max(WORST, worst))  #: the report's worst runs (and those ``--mcap-worst`` re-flies)
+        #: Side-by-side columns (:func:`column`), when the campaign varies the controller.
+        self.columns: dict[str, Column] = {}
+        #: Per controller (in order of appearance), the peak errors of its runs that completed.
+        self.peaks: dict[str, dict[str, array]] = {}
+        grid_numeric = [n for n in spec.grid if all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                      for v in spec.grid[n])]
+        #: The map's two axes (the first two numeric varied parameters) and, per point, runs, converged, diverged.
+        self.map_axes = [n for n in spec.varied_names() if n in spec.sample or n in grid_numeric][:2]
+        self.points: dict[tuple[float, float], list[int]] = {}
+
+    @classmethod
+    def of(cls, spec: CampaignSpec, table: Iterable[dict[str, Any]]) -> Summary:
+        """The summary of a whole table (``campaign.json``'s ``runs``)."""
+        summary = cls(spec)
+        for run, row in zip(spec.iter_runs(), table, strict=True):
+            summary.add(run, row)
+        return summary
+
+    def add(self, run: Run, row: dict[str, Any]) -> None:
+        self.runs += 1
+        kind = row['outcome']
+        self.counts[kind] += 1
+        self.worst.add(row)
+        done = kind != 'diverged'
+        if done:
+            for name, values in self.errors.items():
+                if _finite(row[name]):
+                    values.append(row[name])
+            peaks = self.peaks.setdefault(row['controller'], {'peak_abs_V_error': array('d'),
+                                                              'peak_abs_h_error': array('d')})
+            for name, values in peaks.items():
+                values.append(row[name])
+        else:
+            self.peaks.setdefault(row['controller'], {'peak_abs_V_error': array('d'), 'peak_abs_h_error': array('d')})
+        if compares_controllers(self.spec):
+            c = self.columns.setdefault(column(run, self.spec), Column())
+            c.counts[kind] += 1
+            c.worst.add(row)
+            if done:
+                for name, values in c.values.items():
+                    if _finite(row.get(name, math.nan)):
+                        values.append(row[name])
+        if len(self.map_axes) == 2:
+            point = self.points.setdefault((row[self.map_axes[0]], row[self.map_axes[1]]), [0, 0, 0])
+            point[0] += 1
+            point[1] += kind == 'converged'
+            point[2] += kind == 'diverged'
+
+
+def report_markdown(document: dict[str, Any], summary: Summary, figures: list[str]) -> str:
+    c = summary.counts
+    spec = summary.spec
+    n = summary.runs
+    flown = document.get('runs_flown', n)
     varied = spec.varied_names()
     lines = [
         '# Campaign report', '',
-        f'{len(table)} runs ({len(spec.cases)} case(s)'
+        f'{n} runs ({len(spec.cases)} case(s)'
         + (f' x {len(spec.variants)} variants' if spec.variants else '')
         + (f' x {", ".join(varied)}' if varied else '') + f'), {document["duration_s"]:g} s each, '
         f'engine {document["engine"]}, {document["workers"]} worker(s) ({document["scheduler"]}): '
-        f'{document["wall_time_s"]:.1f} s wall, {len(table) / document["wall_time_s"]:.1f} runs/s.', '',
+        f'{document["wall_time_s"]:.1f} s wall, {flown / document["wall_time_s"]:.1f} runs/s'
+        + (f' (the {flown} runs flown by the last command; {n - flown} were flown before it stopped)'
+           if flown != n else '') + '.', '',
         f'- converged: {c["converged"]}', f'- not converged: {c["not converged"]}', f'- diverged: {c["diverged"]}', '',
         *(['## Controllers side by side', '',
            'Median / 90th percentile / worst over the runs that completed (every case of the column); '
-           'metrics: hsv_ros/metrics.py.', '', side_by_side(table, runs, spec, document['parameters']), '']
+           'metrics: hsv_ros/metrics.py.', '', side_by_side(summary, document['parameters']), '']
           if compares_controllers(spec) else []),
-        f'## Error metrics over the {len(table) - c["diverged"]} runs that completed', '',
-        percentile_table(table), '',
-        f'## The {min(WORST, len(table))} worst runs', '',
+        f'## Error metrics over the {n - c["diverged"]} runs that completed', '',
+        percentile_table(summary), '',
+        f'## The {min(WORST, n)} worst runs', '',
         'Diverged first, then not converged, then by max(peak |V - V_c| / 2 m/s, peak |h - h_c| / 30 m).', '',
         '| run | case | ' + ('variant | ' if spec.variants else '') + ''.join(f'{n} | ' for n in varied)
         + 'outcome | peak dV m/s | peak dh m | max alpha deg | reproduce alone |',
         '|' + '---|' * (7 + bool(spec.variants) + len(varied)),
     ]
-    for row in worst(table, WORST):
-        run = runs[row['index']]
+    for row in summary.worst.rows()[:WORST]:
+        run = spec.run(row['index'])
         lines.append(f'| {row["index"]} | {row["case"]} | ' + (f'{run.variant} | ' if spec.variants else '')
                      + ''.join(f'{_cell(row[n])} | ' for n in varied)
                      + f'{row["outcome"]} | {row["peak_abs_V_error"]:.4g} | {row["peak_abs_h_error"]:.4g} | '
@@ -211,7 +320,7 @@ def _cell(value: Any) -> str:
     return f'{value:.6g}' if isinstance(value, float) else value_text(value)
 
 
-def figures(table: list[dict[str, Any]], varied: list[str], out: Path) -> list[Path]:
+def figures(summary: Summary, out: Path) -> list[Path]:
     """``peak_errors.png`` (histograms, one per controller when the controller varies) and, with two
     varied numeric parameters, ``map.png`` (outcome map)."""
     import matplotlib
@@ -220,32 +329,28 @@ def figures(table: list[dict[str, Any]], varied: list[str], out: Path) -> list[P
 
     from hsv_ros.plots import save_figure
     paths = []
-    done = [r for r in table if r['outcome'] != 'diverged']
-    controllers = list(dict.fromkeys(r['controller'] for r in table))
+    done = summary.runs - summary.counts['diverged']
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for ax, name, unit in zip(axes, ('peak_abs_V_error', 'peak_abs_h_error'), ('m/s', 'm')):
-        x = np.array([r[name] for r in done], dtype=float)
+        per = {c: np.frombuffer(p[name], dtype=float) for c, p in summary.peaks.items()}
+        x = np.concatenate(list(per.values()))
         bins = np.histogram_bin_edges(x[np.isfinite(x)], bins=min(50, max(5, len(x) // 5)))
-        if len(controllers) == 1:
+        if len(per) == 1:
             ax.hist(x[np.isfinite(x)], bins=bins, color='tab:blue')
         else:
-            for c in controllers:
-                xc = np.array([r[name] for r in done if r['controller'] == c], dtype=float)
+            for c, xc in per.items():
                 ax.hist(xc[np.isfinite(xc)], bins=bins, histtype='step', lw=1.5, label=c)
             ax.legend(title='controller')
         ax.set_xlabel(f'{name} ({unit})')
         ax.set_ylabel('runs')
-    fig.suptitle(f'Peak tracking errors of the {len(done)} runs that completed ({len(table) - len(done)} diverged)')
+    fig.suptitle(f'Peak tracking errors of the {done} runs that completed ({summary.runs - done} diverged)')
     paths.append(save_figure(fig, out / 'peak_errors.png', dpi=110))
-    numeric = [n for n in varied if all(isinstance(r[n], (int, float)) and not isinstance(r[n], bool) for r in table)]
-    if len(numeric) >= 2:
-        x_name, y_name = numeric[:2]
-        points: dict[tuple[float, float], list[dict[str, Any]]] = {}
-        for r in table:
-            points.setdefault((r[x_name], r[y_name]), []).append(r)
-        xy = np.array(list(points), dtype=float)
-        share = np.array([sum(r['outcome'] == 'converged' for r in rs) / len(rs) for rs in points.values()])
-        lost = np.array([any(r['outcome'] == 'diverged' for r in rs) for rs in points.values()])
+    if len(summary.map_axes) == 2:
+        x_name, y_name = summary.map_axes
+        xy = np.array(list(summary.points), dtype=float)
+        tallies = np.array(list(summary.points.values()), dtype=float).reshape(-1, 3)
+        share = tallies[:, 1] / tallies[:, 0]
+        lost = tallies[:, 2] > 0
         fig, ax = plt.subplots(figsize=(6.4, 5))
         sc = ax.scatter(xy[:, 0], xy[:, 1], c=share, cmap='RdYlGn', vmin=0, vmax=1, s=60, edgecolors='k')
         if lost.any():
@@ -254,7 +359,7 @@ def figures(table: list[dict[str, Any]], varied: list[str], out: Path) -> list[P
         fig.colorbar(sc, ax=ax, label='share of runs converged')
         ax.set_xlabel(x_name)
         ax.set_ylabel(y_name)
-        per = len(table) // max(1, len(points))
-        ax.set_title(f'Outcome over {x_name} and {y_name} ({per} run(s) a point)')
+        per_point = summary.runs // max(1, len(summary.points))
+        ax.set_title(f'Outcome over {x_name} and {y_name} ({per_point} run(s) a point)')
         paths.append(save_figure(fig, out / 'map.png', dpi=110))
     return paths

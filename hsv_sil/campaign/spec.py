@@ -27,6 +27,7 @@ from __future__ import annotations
 import itertools
 import math
 import re
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -237,33 +238,61 @@ class CampaignSpec:
     def varied_names(self) -> list[str]:
         return [*self.grid, *self.sample]
 
-    def runs(self) -> list[Run]:
-        """Every run of the campaign, each one's values validated together.
+    def run_count(self) -> int:
+        """Number of runs: cases x variants x grid points x sampled points."""
+        return len(self.cases) * max(1, len(self.variants)) * math.prod(len(v) for v in self.grid.values()) \
+            * (self.samples if self.sample else 1)
+
+    def iter_runs(self) -> Iterator[Run]:
+        """Every run of the campaign in index order, made as it is asked for (a hundred thousand
+        need not be held at once), each one's values validated together.
 
         :raises ConfigError: a combination that is not admissible (e.g. ``beta_min >= beta_max``).
         """
         base = self.base_values()
         parameters.validate({'beta_min': base['beta_min'], 'beta_max': base['beta_max']}, 'campaign')
         points = self.sample_points()
-        out: list[Run] = []
+        variants = self._variants()
+        for index, (case, variant, grid_point, sample_point) in enumerate(itertools.product(
+                self.cases, variants, itertools.product(*self.grid.values()), points)):
+            yield self._run(index, case, variant, grid_point, sample_point, base)
+
+    def run(self, index: int) -> Run:
+        """Run ``index`` alone (as :meth:`iter_runs` makes it), from its place in the product."""
+        variants = list(self._variants())
+        axes: list[list[Any]] = [self.cases, variants, *self.grid.values()]
+        points = self.sample_points()
+        rest, sample = divmod(index, len(points))
+        picked = []
+        for axis in reversed(axes):
+            rest, i = divmod(rest, len(axis))
+            picked.append(axis[i])
+        case, variant, *grid_point = reversed(picked)
+        return self._run(index, case, variant, grid_point, points[sample], self.base_values())
+
+    def runs(self) -> list[Run]:
+        """Every run of the campaign (:meth:`iter_runs`), as a list."""
+        return list(self.iter_runs())
+
+    def _variants(self) -> dict[str | None, dict[str, Any]]:
         named: dict[str | None, dict[str, Any]] = dict(self.variants.items())
-        variants = named if named else {None: {}}
-        for case, variant, grid_point, sample_point in itertools.product(
-                self.cases, variants, itertools.product(*self.grid.values()), points):
-            varied = {**variants[variant], **dict(zip(self.grid, grid_point))}
-            varied.update({n: float(v) for n, v in zip(self.sample, sample_point)})
-            if self.noise_seeds:
-                for name in NOISE_SEEDS:
-                    if name not in varied and name not in self.set:
-                        varied[name] = self.seed * 1_000_000 + len(out)
-            run = Run(len(out), case, variant, varied)
-            if {'beta_min', 'beta_max'} & set(varied):
-                # Each value is checked already; what is left is the cross-check of the actuator interval.
-                values = run.values(base)
-                parameters.validate({'beta_min': values['beta_min'], 'beta_max': values['beta_max']},
-                                    f'run {run.index} ({case}, {_describe(varied)})')
-            out.append(run)
-        return out
+        return named if named else {None: {}}
+
+    def _run(self, index: int, case: str, variant: str | None, grid_point: Any, sample_point: Any,
+             base: dict[str, Any]) -> Run:
+        varied = {**self._variants()[variant], **dict(zip(self.grid, grid_point))}
+        varied.update({n: float(v) for n, v in zip(self.sample, sample_point)})
+        if self.noise_seeds:
+            for name in NOISE_SEEDS:
+                if name not in varied and name not in self.set:
+                    varied[name] = self.seed * 1_000_000 + index
+        run = Run(index, case, variant, varied)
+        if {'beta_min', 'beta_max'} & set(varied):
+            # Each value is checked already; what is left is the cross-check of the actuator interval.
+            values = run.values(base)
+            parameters.validate({'beta_min': values['beta_min'], 'beta_max': values['beta_max']},
+                                f'run {run.index} ({case}, {_describe(varied)})')
+        return run
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

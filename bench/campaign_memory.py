@@ -1,0 +1,73 @@
+"""A campaign's peak memory against its number of runs: ``hsv campaign`` of N random cases, N = 1000, 10 000, 100 000.
+
+Each campaign is one fresh ``hsv campaign --cases random0-<N-1> --duration <s>`` process
+(in process, one thread per core: the default), at ``nice -n 19`` when ``--nice`` (the
+machine is shared); its peak resident memory is the kernel's ``ru_maxrss`` of that
+process (``os.wait4``). Prints a table and writes
+``bench/results/campaign-memory-<date>-<host>.json``.
+
+    .venv/bin/python bench/campaign_memory.py --nice                   # 1000, 10 000, 100 000 runs of 50 s
+    .venv/bin/python bench/campaign_memory.py --runs 1000 --duration 5  # a quick look
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).resolve().parent / 'results'
+TARGET = 1.5  #: peak RSS of the largest campaign at most this times the smallest's
+
+
+def campaign(runs: int, duration: float, out: Path, nice: bool, extra: list[str]) -> dict[str, Any]:
+    """Fly one campaign in a fresh process: its peak RSS (MB) and wall time (s)."""
+    command = [sys.executable, '-m', 'hsv_sil.cli', 'campaign', '--cases', f'random0-{runs - 1}',
+               '--duration', str(duration), '--out', str(out), '--quiet', *extra]
+    start = time.perf_counter()
+    proc = subprocess.Popen(['nice', '-n', '19', *command] if nice else command, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - start
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f'bench/campaign_memory.py: {" ".join(command)} exited with '
+                         f'{os.waitstatus_to_exitcode(status)}')
+    sizes = {p.name: p.stat().st_size for p in out.iterdir() if p.is_file()}
+    return {'runs': runs, 'peak_rss_mb': usage.ru_maxrss / 1024, 'wall_s': wall, 'file_bytes': sizes}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--runs', type=int, nargs='+', default=[1000, 10_000, 100_000])
+    ap.add_argument('--duration', type=float, default=50.0)
+    ap.add_argument('--nice', action='store_true', help='run each campaign at nice -n 19')
+    ap.add_argument('--out', type=Path, help='result file (default bench/results/campaign-memory-<date>-<host>.json)')
+    ap.add_argument('extra', nargs='*', help='more hsv campaign options (after --)')
+    args = ap.parse_args()
+    started = datetime.now(UTC)
+    rows = []
+    for runs in args.runs:
+        with tempfile.TemporaryDirectory() as tmp:
+            rows.append(campaign(runs, args.duration, Path(tmp) / 'c', args.nice, args.extra))
+        print(f'{runs:>7} runs of {args.duration:g} s: peak RSS {rows[-1]["peak_rss_mb"]:.0f} MB, '
+              f'{rows[-1]["wall_s"]:.0f} s', flush=True)
+    ratio = rows[-1]['peak_rss_mb'] / rows[0]['peak_rss_mb']
+    print(f'largest / smallest: {ratio:.2f} (target <= {TARGET:g})')
+    path = args.out or RESULTS / f'campaign-memory-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({
+        'started_utc': started.isoformat(timespec='seconds'), 'machine': platform.platform(), 'cpus': os.cpu_count(),
+        'command': ' '.join(['bench/campaign_memory.py', *sys.argv[1:]]), 'duration_s': args.duration,
+        'nice_19': args.nice, 'campaigns': rows, 'largest_over_smallest': ratio, 'target': TARGET}, indent=1) + '\n')
+    print(f'results: {path}')
+
+
+if __name__ == '__main__':
+    main()
