@@ -60,8 +60,9 @@ def add_parser(sub: Any) -> None:
                         'GIL; a cluster would only add its start), or one worker per core when a controller '
                         'flies interpreted')
     p.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='fly on this running Dask cluster instead')
-    p.add_argument('--chunk-size', type=int, metavar='N', help='runs per task (default: on Dask about four tasks '
-                   f'a worker, at most {execute.DEFAULT_CHUNK} runs each; in process one)')
+    p.add_argument('--chunk-size', type=int, metavar='N', help='runs per task, whose rows go to disk together '
+                   f'(default: on Dask about four tasks a worker, at most {execute.DEFAULT_CHUNK} runs each; in '
+                   f'process at most {execute.IN_PROCESS_CHUNK})')
     p.add_argument('--out', help='output folder (default: runs/campaign-<timestamp>)')
     p.add_argument('--resume', metavar='DIR', help='continue the campaign in DIR (stopped before its end): fly the '
                    'runs it has not flown, then write its report; a spec given as well must be the one recorded there')
