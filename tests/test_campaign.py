@@ -280,12 +280,16 @@ def test_the_controller_is_an_axis_like_any_other_and_the_report_sets_them_side_
     with (out / 'runs.csv').open() as f:
         rows = list(csv.DictReader(f))
     assert [r['controller'] for r in rows] == [r['controller'] for r in runs]
-    report = (out / 'report.md').read_text()
-    assert '## Controllers side by side' in report
-    header = next(line for line in report.splitlines() if line.startswith('| metric |'))
+    text = (out / 'report.md').read_text()
+    assert '## Controllers side by side' in text
+    header = next(line for line in text.splitlines() if line.startswith('| metric |'))
     assert header.count('controller=') == 3 * 2  # controller x V_step
-    assert '| oracle_L2_h (m s^0.5) |' in report and '| P_Q_error_final |' in report
+    assert '| oracle_L2_h (m s^0.5) |' in text and '| P_Q_error_final |' in text
     assert (out / 'peak_errors.png').is_file() and (out / 'map.png').exists() is False  # one numeric axis
+    # What bench/comparison.py does: the report again from campaign.json's runs, the same text.
+    spec = CampaignSpec.from_mapping(document['spec'], 'campaign.json')
+    summary = report.Summary.of(spec, runs)
+    assert report.report_markdown(document, summary, [str(out / 'peak_errors.png')]) == text
 
 
 def test_a_campaign_that_varies_no_controller_still_names_it(tmp_path):
