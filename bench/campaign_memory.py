@@ -50,20 +50,28 @@ def campaign(runs: int, duration: float, out: Path, nice: bool, every: float, ex
     proc = subprocess.Popen(['nice', '-n', '19', *command] if nice else command, stdout=subprocess.DEVNULL)
     trace = []
     finished = True
+    ended = None
     try:
-        while proc.poll() is None:
+        while ended is None:
             try:
                 status = _status(proc.pid)
                 done = (out / 'runs.jsonl').read_bytes().count(b'\n') if (out / 'runs.jsonl').exists() else 0
+                trace.append([round(time.perf_counter() - start, 1), done, status.get('VmRSS', 0) / 1024,
+                              status.get('VmHWM', 0) / 1024])
             except (FileNotFoundError, ProcessLookupError):
-                break
-            trace.append([round(time.perf_counter() - start, 1), done, status.get('VmRSS', 0) / 1024,
-                          status.get('VmHWM', 0) / 1024])
-            time.sleep(every)
+                pass  # it has just exited
+            next_sample = time.perf_counter() + every
+            while ended is None and time.perf_counter() < next_sample:
+                time.sleep(0.05)
+                pid, status_code, usage = os.wait4(proc.pid, os.WNOHANG)  # not Popen.poll: it would reap the usage
+                if pid:
+                    ended = status_code, usage
     except KeyboardInterrupt:
         finished = False
         proc.send_signal(signal.SIGINT)
-    _, status_code, usage = os.wait4(proc.pid, 0)
+        _, status_code, usage = os.wait4(proc.pid, 0)
+        ended = status_code, usage
+    status_code, usage = ended
     wall = time.perf_counter() - start
     code = os.waitstatus_to_exitcode(status_code)
     if finished and code != 0:
