@@ -30,6 +30,7 @@ import asyncio
 import json
 import os
 import re
+import shutil
 import socket
 import subprocess
 import sys
@@ -108,13 +109,45 @@ def recording_gaps(path: Path) -> dict[str, Any]:
             'bytes': path.stat().st_size}
 
 
-def plant_stats(log: Path) -> dict[str, float]:
-    """The plant's own account of the free run: its ``free run: steps N, commands N, missed N, ...`` line."""
+def plant_stats(log: Path, mcap: Path) -> dict[str, float]:
+    """The plant's own account of the free run: its ``free run: steps N, commands N, missed N, ...`` line
+    once it ended the run, else (stopped before its end) its last ``/diagnostics`` status in the recording."""
     for line in log.read_text(errors='replace').splitlines():
         if 'free run: ' in line:
             pairs = (item.split(' ') for item in line.split('free run: ', 1)[1].split(', '))
             return {key: float(value) for key, value in pairs}
-    raise SystemExit(f'soak: no "free run:" line in {log}')
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+    last: dict[str, str] = {}
+    with open(mcap, 'rb') as f:
+        for _, _channel, message in make_reader(f).iter_messages(topics=['/diagnostics']):
+            for status in deserialize_message(message.data, DiagnosticArray).status:
+                if status.name == PLANT:
+                    last = {v.key: v.value for v in status.values}
+    if not last:
+        raise SystemExit(f'soak: no "free run:" line in {log} and no {PLANT} status in {mcap}')
+    return {'steps': float(last['steps']), 'missed': float(last['missed']), 'late': float(last['late']),
+            'latency_median': float(last['latency_median_s']), 'latency_p99': float(last['latency_p99_s']),
+            'latency_max': float(last['latency_max_s'])}
+
+
+def summary(args: argparse.Namespace, started: datetime, samples: dict[str, list[tuple[float, int]]],
+            load: list[tuple[float, float]], extra: dict[str, Any]) -> dict[str, Any]:
+    """The JSON of the run so far: every process's RSS fit after the warm-up, and ``extra``."""
+    rows = {}
+    for name, points in samples.items():
+        t = np.array([p[0] for p in points])
+        rss = np.array([p[1] for p in points], dtype=float)
+        kept = t >= min(args.warmup, t[-1] / 2)
+        rows[name] = {'rss_after_warmup_mb': rss[kept][0] / 2**20, 'rss_end_mb': rss[-1] / 2**20,
+                      'rss_max_mb': rss.max() / 2**20,
+                      'growth_mb_per_hour': growth_per_hour(t[kept], rss[kept]) / 2**20, 'samples': int(kept.sum()),
+                      'trace': [[round(a, 1), round(b / 2**20, 3)] for a, b in points]}
+    loads = [v for _, v in load] or [float('nan')]
+    return {'started_utc': started.isoformat(timespec='seconds'), 'minutes': args.minutes,
+            'busy_loops_nice_19': args.busy, 'command': ' '.join(['bench/soak.py', *sys.argv[1:]]),
+            'cpus': os.cpu_count(), 'load_average': {'mean': float(np.mean(loads)), 'max': float(max(loads))},
+            **extra, 'processes': rows}
 
 
 def main() -> int:
@@ -123,12 +156,29 @@ def main() -> int:
     parser.add_argument('--busy', type=int, default=2, help='busy loops at nice 19 beside the suite (default 2)')
     parser.add_argument('--every', type=float, default=5.0, help='s between RSS samples (default 5)')
     parser.add_argument('--warmup', type=float, default=60.0, help='s left out of the fit (default 60)')
-    parser.add_argument('--out', type=Path, help='JSON file (default bench/results/soak-<date>-<host>.json)')
+    parser.add_argument('--grace', type=float, default=600.0,
+                        help='s past --minutes the plant may take to end the run (it falls behind on a loaded '
+                             'machine) before it is stopped (default 600)')
+    parser.add_argument('--out', type=Path, help='JSON file (default bench/results/soak-<date>-<host>-<min>min.json; '
+                        'rewritten every minute while the run flies)')
+    parser.add_argument('--keep', type=Path, help='copy the recording and the node logs into this folder')
+    parser.add_argument('--read', type=Path, metavar='DIR',
+                        help='fly nothing: the missing stamps and late commands of a kept run (DIR: its --keep)')
     args = parser.parse_args()
+    if args.read is not None:
+        found = {'read': str(args.read), 'plant': plant_stats(args.read / f'{PLANT}.log', args.read / 'soak.mcap'),
+                 'recording': recording_gaps(args.read / 'soak.mcap')}
+        print(json.dumps(found, indent=1))
+        if args.out:
+            args.out.write_text(json.dumps(found, indent=1) + '\n')
+        return 0
     wall = args.minutes * 60.0
     values = {'lockstep': False, 'real_time_factor': 1.0, 'duration': wall}
     config = parameters.Config.of(values)
     started = datetime.now(UTC)
+    out = args.out or RESULTS / f'soak-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}-{args.minutes:g}min.json'
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ended: int | None = None
     samples: dict[str, list[tuple[float, int]]] = {}
     load: list[tuple[float, float]] = []
     busy: list[subprocess.Popen[bytes]] = []
@@ -158,18 +208,26 @@ def main() -> int:
                     procs[name] = subprocess.Popen(command, env=node_env(held.domain_id), stdout=log,
                                                    stderr=subprocess.STDOUT)
             start = time.monotonic()
+            last_write = start
             while procs[PLANT].poll() is None:
                 now = time.monotonic() - start
-                if now > wall + 300.0:
-                    raise SystemExit(f'soak: the plant has not ended the run {now:.0f} s after its start')
+                if now > wall + args.grace:
+                    print(f'soak: the plant has not ended the run {now:.0f} s after its start (behind real '
+                          'time): stopping it', file=sys.stderr)
+                    break
                 for name, proc in procs.items():
                     if proc.poll() is not None and name != PLANT:
                         raise SystemExit(f'soak: {name} exited with code {proc.returncode} after {now:.0f} s')
                     samples.setdefault(name, []).append((now, rss_bytes(proc.pid)))
                 load.append((now, os.getloadavg()[0]))
+                if time.monotonic() - last_write > 60.0:  # what a run stopped early has to show
+                    last_write = time.monotonic()
+                    out.write_text(json.dumps(summary(args, started, samples, load, {'finished': False}),
+                                              indent=1) + '\n')
                 time.sleep(args.every)
-            if procs[PLANT].returncode != 0:
-                raise SystemExit(f'soak: the plant exited with code {procs[PLANT].returncode}')
+            ended = procs[PLANT].poll()
+            if ended not in (None, 0):
+                raise SystemExit(f'soak: the plant exited with code {ended}')
         finally:
             for spinner in busy:
                 spinner.kill()
@@ -188,19 +246,19 @@ def main() -> int:
             if BRIDGE in procs:
                 stop_bridge(procs[BRIDGE])
         recording = recording_gaps(mcap_path)
-        plant = plant_stats(tmp / f'{PLANT}.log')
-    rows = {}
-    for name, points in samples.items():
-        t = np.array([p[0] for p in points])
-        rss = np.array([p[1] for p in points], dtype=float)
-        kept = t >= min(args.warmup, t[-1] / 2)
-        rows[name] = {'rss_after_warmup_mb': rss[kept][0] / 2**20, 'rss_end_mb': rss[-1] / 2**20,
-                      'rss_max_mb': rss.max() / 2**20,
-                      'growth_mb_per_hour': growth_per_hour(t[kept], rss[kept]) / 2**20, 'samples': int(kept.sum()),
-                      'trace': [[round(a, 1), round(b / 2**20, 3)] for a, b in points]}
+        plant = plant_stats(tmp / f'{PLANT}.log', mcap_path)
+        if args.keep:
+            args.keep.mkdir(parents=True, exist_ok=True)
+            for path in tmp.iterdir():
+                shutil.copy2(path, args.keep / path.name)
+    document = summary(args, started, samples, load, {
+        'finished': True, 'plant_ended_the_run': ended == 0, 'late_bound_s': config.control_period_ns * 1e-9,
+        'plant': plant, 'recording': recording, 'bridge_client_received': received[0]})
+    rows = document['processes']
     period = config.control_period_ns * 1e-9
     print(f'{args.minutes:g} min free run at 1x, {args.busy} busy loops at nice 19, bridge + 1 client; '
-          f'load average {np.mean([v for _, v in load]):.2f} (mean of samples)')
+          f'load average {document["load_average"]["mean"]:.2f} (mean of samples)'
+          + ('' if ended == 0 else '; stopped before the plant ended the run'))
     print('| process | RSS after warm-up (MB) | RSS at the end (MB) | growth (MB/h) |')
     print('|---|---|---|---|')
     for name, row in rows.items():
@@ -213,14 +271,7 @@ def main() -> int:
           f'{plant["latency_median"] * 1e3:.2f} / {plant["latency_p99"] * 1e3:.2f} / '
           f'{plant["latency_max"] * 1e3:.2f} ms')
     print(f'bridge client received {received[0]} messages')
-    out = args.out or RESULTS / f'soak-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({
-        'started_utc': started.isoformat(timespec='seconds'), 'minutes': args.minutes, 'busy_loops_nice_19': args.busy,
-        'command': ' '.join(['bench/soak.py', *sys.argv[1:]]), 'cpus': os.cpu_count(),
-        'late_bound_s': period, 'plant': plant, 'recording': recording, 'bridge_client_received': received[0],
-        'load_average': {'mean': float(np.mean([v for _, v in load])), 'max': float(max(v for _, v in load))},
-        'processes': rows}, indent=1) + '\n')
+    out.write_text(json.dumps(document, indent=1) + '\n')
     print(f'results: {out}')
     return 0
 
