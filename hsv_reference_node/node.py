@@ -24,20 +24,19 @@ from __future__ import annotations
 
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
 from hsv_ros.configuration import specs_for
-from hsv_ros.parameters import REFERENCE
+from hsv_ros.parameters import REFERENCE, REQUIRE_SETPOINT_AUTH
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import auth, topics
 from hsv_ros.ros.diagnostics import Diagnostics, Health
 from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
+from hsv_ros.ros.node_params import declare_option, declare_parameters, non_defaults, run, user_overrides
 from hsv_ros.ros.parameter_changes import ParameterChanges
 
 
@@ -57,9 +56,7 @@ class ReferenceNode(InputChecks, Node):
         self._init_checks((signals.TOPIC_STATE,))
         self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, self.config.control_period_ns)
         self._setpoint: tuple[float, float] | None = None  # targets of the last setpoint received
-        self.require_setpoint_auth = bool(self.declare_parameter('require_setpoint_auth', False, ParameterDescriptor(
-            description='In an authenticated run, take only setpoints carrying the run\'s code '
-                        '(else also those without one, as ros2 topic pub sends).', read_only=True)).value)
+        self.require_setpoint_auth = bool(declare_option(self, REQUIRE_SETPOINT_AUTH))
         self._reset()
         self._reference_codec = self._codec(topics.REFERENCE.name, topics.REFERENCE.signals)
         self._setpoint_codec = JointStateCodec()

@@ -185,8 +185,15 @@ ALLOW_RUNTIME_CHANGES = ParamSpec(
     description='Accept parameter changes while the node runs (ros2 param set, another node, a live view); each '
     'is logged and published on /hsv/parameter_changes with the stamp from which it acts. hsv sil sets it false '
     '(a SIL run is an experiment) unless --allow-runtime-changes.')
+#: Whether an authenticated reference node takes a setpoint without the run's code (an operator's ``ros2 topic
+#: pub``): a node option of the reference node. ``hsv sil`` requires the code unless --allow-runtime-changes (an
+#: experiment: a stranger's setpoint must not change it; tests/test_flood.py).
+REQUIRE_SETPOINT_AUTH = ParamSpec(
+    name='require_setpoint_auth', section=REFERENCE, default=False, owner='nodes',
+    description="In an authenticated run, take only setpoints carrying the run's code (else also those without "
+    'one, as ros2 topic pub sends). hsv sil sets it true unless --allow-runtime-changes.')
 #: The options of the ROS nodes besides the tables, by name.
-NODE_OPTIONS = {ALLOW_RUNTIME_CHANGES.name: ALLOW_RUNTIME_CHANGES}
+NODE_OPTIONS = {ALLOW_RUNTIME_CHANGES.name: ALLOW_RUNTIME_CHANGES, REQUIRE_SETPOINT_AUTH.name: REQUIRE_SETPOINT_AUTH}
 
 
 def _yaml_problem(exc: yaml.YAMLError) -> str:

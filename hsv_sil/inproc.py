@@ -19,7 +19,7 @@ from hsv_plant_node.node import PEERS, PlantNode
 from hsv_recorder_node.node import RecorderNode
 from hsv_reference_node.node import ReferenceNode
 from hsv_ros.configuration import Config
-from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, PLANT, RECORDER, REFERENCE
+from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, PLANT, RECORDER, REFERENCE, REQUIRE_SETPOINT_AUTH
 from hsv_ros.ros import auth
 from hsv_ros.ros.parameter_changes import summary
 from hsv_ros.ros.spin import private_context, spin_until
@@ -38,8 +38,11 @@ from hsv_sil.external import Externals, answering
 
 
 def _overrides(node: str, config: Config, allow_runtime_changes: bool) -> list[Parameter]:
+    """A node's parameters of the run; a run that refuses changes also refuses a setpoint without the run's code."""
+    setpoints = [Parameter(REQUIRE_SETPOINT_AUTH.name, value=True)] if node == REFERENCE and not \
+        allow_runtime_changes else []
     return [*(Parameter(name, value=value) for name, value in config.section(node).items()),
-            Parameter(ALLOW_RUNTIME_CHANGES.name, value=allow_runtime_changes)]
+            Parameter(ALLOW_RUNTIME_CHANGES.name, value=allow_runtime_changes), *setpoints]
 
 
 def rec_auth(keyed: list[Parameter]) -> auth.Authenticator | None:

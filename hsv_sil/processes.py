@@ -120,6 +120,8 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
         params_file = Path(tmp) / 'params.yaml'
         params = configuration.ros_parameter_file(p, told=True)
         params[parameters.COMMON]['ros__parameters'][parameters.ALLOW_RUNTIME_CHANGES.name] = allow_runtime_changes
+        if not allow_runtime_changes:  # an experiment: a stranger's setpoint must not change it
+            params[parameters.REFERENCE]['ros__parameters'][parameters.REQUIRE_SETPOINT_AUTH.name] = True
         params_file.write_text(yaml.safe_dump(params, sort_keys=False))
         logs: dict[str, Path] = {}
 

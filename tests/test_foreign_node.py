@@ -213,8 +213,9 @@ def test_hsv_sil_waits_for_a_node_the_user_starts_and_says_what_to_give_it(tmp_p
 
 @pytest.mark.ros
 @pytest.mark.parametrize(('misbehaviour', 'said'), [
-    ('names', r'no command for t=0\.500 s within command_timeout=1 s; refused: bad command on /hsv/actuator_cmd: missing signal\(s\) '
-              r'delta_e_cmd, beta_cmd; /hsv/actuator_cmd publishers: /hsv_controller_node \(gid [0-9a-f]+'),
+    ('names', r'no command for t=0\.500 s within command_timeout=1 s; refused: bad command on /hsv/actuator_cmd: '
+              r'missing signal\(s\) delta_e_cmd, beta_cmd; /hsv/actuator_cmd publishers: '
+              r'/hsv_controller_node \(gid [0-9a-f]+'),
     ('nan', r'no command for t=0\.500 s .*refused: bad command on /hsv/actuator_cmd: non-finite value of delta_e_cmd; '
             r'/hsv/actuator_cmd publishers: /hsv_controller_node \(gid '),
     ('stamp', r'no command for t=0\.500 s .*refused: command stamp 500000001 ns is ahead of the state '

@@ -267,6 +267,11 @@ def declare_parameters(node: Node, section: str,
     return current[0]
 
 
+def declare_option(node: Node, spec: ParamSpec) -> Any:
+    """Declare one node option (read-only), e.g. the reference's ``require_setpoint_auth``; its value, checked."""
+    return _declare(node, spec)
+
+
 def _declare(node: Node, spec: ParamSpec) -> Any:
     """Declare one node option (:data:`~hsv_ros.parameters.NODE_OPTIONS`); its start-up value, checked.
 
