@@ -610,6 +610,8 @@ class RecorderNode(Node):
         """Count a message of ``topic`` not recorded for ``reason``, with the foreign publishers the topic has now
         (one of them sent it: a message does not say which), and warn (throttled)."""
         self.dropped[topic][reason] += 1
+        if not self.graph.foreign.get(topic):  # a sender that came since the last look: look now (once it is known,
+            self.graph.check()                  # a flood's next drops do not look again)
         foreign = self.graph.foreign.get(topic)
         if foreign:
             self._suspects.setdefault((topic, reason), set()).update(foreign)

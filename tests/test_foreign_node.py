@@ -18,6 +18,7 @@ import shlex
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from types import ModuleType
 
@@ -55,6 +56,9 @@ def _fly(domain: int, tmp_path: Path, controller: list[str]) -> tuple[int, str, 
                                      'hsv_recorder_node', '--ros-args', '-p', 'duration:=2.0',
                                      '-p', 'peer_wait_timeout:=60.0'),
                                env=env, stdout=logs['plant'], stderr=subprocess.STDOUT, timeout=120)
+        # The last samples may still be on their way to the recorder process when the plant exits, and a
+        # recorder stopped by a signal keeps what DDS delivered (1 run in about 8 here lost 2): let them land.
+        time.sleep(1.0)
         for proc in procs.values():
             proc.send_signal(signal.SIGINT)
         codes = {name: proc.wait(timeout=30) for name, proc in procs.items()}
