@@ -62,6 +62,7 @@ every topic of :data:`hsv_ros.ros.topics.TOPICS`), ``compression``
 """
 from __future__ import annotations
 
+import math
 import struct
 import sys
 import time
@@ -132,6 +133,8 @@ MATCH_PERIOD = 0.02  #: s (steady clock) between looks at its matches until it h
 ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
 #: What a node in a suite role that serves none of the role's parameters told (any rclpy or rclcpp node answers
 #: a request for parameters it has not declared, with no values).
+#: s between two looks at the graph that a dropped message makes (its sender may have come since the last).
+DROP_LOOK_PERIOD = 0.1
 FOREIGN_TOLD_NONE = 'told no parameters'
 #: What one that serves none told, once ``parameter_wait`` is over (an rclcpp node with its parameter services off).
 FOREIGN_NO_SERVICE = 'told no parameters (no parameter service)'
@@ -222,6 +225,7 @@ class RecorderNode(Node):
         self.dropped = {topic: dict.fromkeys(REASONS, 0) for topic in topics}
         #: the foreign publishers the graph showed on a topic when one of its messages was not recorded, by reason
         self._suspects: dict[tuple[str, str], set[graph.Publisher]] = {}
+        self._looked_on_drop = -math.inf  # when a drop last made it look at the graph
         self._checks = {topic: checker(TOPICS[topic].type_name) for topic in topics}
         self._periodic = {t for t in topics if t in graph.EXPECTED_PUBLISHER}  # /clock and the JointStates
         self._checked_topics = {t for t in topics if t in graph.EXPECTED_PUBLISHER and t != CLOCK.name}
@@ -610,8 +614,10 @@ class RecorderNode(Node):
         """Count a message of ``topic`` not recorded for ``reason``, with the foreign publishers the topic has now
         (one of them sent it: a message does not say which), and warn (throttled)."""
         self.dropped[topic][reason] += 1
-        if not self.graph.foreign.get(topic):  # a sender that came since the last look: look now (once it is known,
-            self.graph.check()                  # a flood's next drops do not look again)
+        now = time.monotonic()
+        if not self.graph.foreign.get(topic) and now - self._looked_on_drop > DROP_LOOK_PERIOD:
+            self._looked_on_drop = now  # a sender that came since the last look: look now, at most so often
+            self.graph.check()
         foreign = self.graph.foreign.get(topic)
         if foreign:
             self._suspects.setdefault((topic, reason), set()).update(foreign)

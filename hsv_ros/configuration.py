@@ -130,12 +130,9 @@ def foreign_problem(name: str, controller: str) -> str:
 
 
 def default_elsewhere(name: str) -> Any:
-    """The default of ``name`` in another loaded controller's table (``...`` if none declares it)."""
-    for cls in registry.loaded().values():
-        for spec in registry.parameters_of(cls):
-            if spec.name == name:
-                return spec.default
-    return ...
+    """The default of ``name`` in a loaded controller's table (``...`` if none declares it)."""
+    spec = _known_now().get(name)
+    return ... if spec is None or spec.name in _BASE_BY_NAME else spec.default
 
 
 class Config:
@@ -276,13 +273,24 @@ def _restore(values: dict[str, Any]) -> Config:
     return Config(**values)
 
 
+_known: dict[tuple[type[Controller], ...], dict[str, ParamSpec]] = {}
+
+
+def _known_now() -> dict[str, ParamSpec]:
+    """:func:`known_specs`, built once for each set of controllers (not to be changed)."""
+    classes = tuple(registry.loaded().values())
+    out = _known.get(classes)
+    if out is None:
+        out = _known[classes] = {s.name: s for s in BASE}
+        for cls in classes:
+            for spec in registry.parameters_of(cls):
+                out.setdefault(spec.name, spec)
+    return out
+
+
 def known_specs() -> dict[str, ParamSpec]:
     """Every parameter known now by name: :data:`BASE` and the tables of the controllers registered or loaded."""
-    out = {s.name: s for s in BASE}
-    for cls in registry.loaded().values():
-        for spec in registry.parameters_of(cls):
-            out.setdefault(spec.name, spec)
-    return out
+    return dict(_known_now())
 
 
 def spec_named(name: str) -> ParamSpec | None:

@@ -72,10 +72,20 @@ def _parameter_problem(name: str, cls: Any) -> str:
     return ''
 
 
+_TABLES: dict[type[Controller], tuple[ParamSpec, ...]] = {}
+
+
 def parameters_of(cls: type[Controller]) -> tuple[ParamSpec, ...]:
     """The parameters controller class ``cls`` declares (``PARAMETERS``; none if it declares none), each in
-    the controller node's section and owned by the class."""
-    return table(f'controller class {cls.__qualname__}', getattr(cls, 'PARAMETERS', ()), CONTROLLER)
+    the controller node's section and owned by the class; checked and stamped once a class.
+
+    :raises ValueError: a table that is not usable (:func:`hsv_ros.parameters.table`).
+    """
+    specs = _TABLES.get(cls)
+    if specs is None:
+        specs = _TABLES[cls] = table(f'controller class {cls.__qualname__}', getattr(cls, 'PARAMETERS', ()),
+                                     CONTROLLER)
+    return specs
 
 
 def loaded() -> dict[str, type[Controller]]:
