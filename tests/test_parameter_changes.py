@@ -123,22 +123,21 @@ def drive(harness: Harness, controller: Any, change: dict[str, float]) -> None:
         assert harness.spin_until(lambda: controller.steps == k + 1), k
 
 
-def test_a_change_mid_run_is_recorded_with_its_stamp_and_verified_bit_for_bit(harness: Harness,
-                                                                              tmp_path: Path) -> None:
+def record_a_change(harness: Harness, path: Path, values: dict[str, Any], change: dict[str, float]) -> Any:
+    """A controller node of ``values`` and a recorder: the direct run's states and references played to the
+    controller, ``change`` set before CHANGE_AT (:func:`drive`), everything recorded to ``path``; the controller."""
     from rclpy.parameter import Parameter
 
     from hsv_controller_node.node import ControllerNode
     from hsv_recorder_node.node import RecorderNode
     from hsv_ros.ros import topics
-    from hsv_ros.ros.bag import BagReader, info_text
-    from hsv_ros.ros.run_bag import read_run, run_metadata
-    from hsv_sil.verify import verify_controller
+    from hsv_ros.ros.run_bag import run_metadata
 
-    path = tmp_path / 'changed.mcap'
-    controller = harness.add(ControllerNode(context=harness.context, parameter_overrides=overrides(CONTROLLER)))
+    controller = harness.add(ControllerNode(context=harness.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in Config.of(values).section(CONTROLLER).items()]))
     recorder = harness.add(RecorderNode(context=harness.context, parameter_overrides=[
         Parameter('output', value=str(path))]))
-    for name, data in run_metadata(VALUES, 'test', 'test').items():
+    for name, data in run_metadata(values, 'test', 'test').items():
         recorder.add_metadata(name, data)
     harness.listen(signals.TOPIC_COMMAND)
     for topic in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE):
@@ -147,10 +146,22 @@ def test_a_change_mid_run_is_recorded_with_its_stamp_and_verified_bit_for_bit(ha
         harness.publishers[t].get_subscription_count() == 2 for t in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
         and controller._cmd_pub.get_subscription_count() == 2 and controller.changes._pub.get_subscription_count() == 1
         and harness.matched(), 10.0)
-    drive(harness, controller, {'k_V': 0.5})
+    drive(harness, controller, change)
     assert harness.spin_until(lambda: recorder.counts[signals.TOPIC_COMMAND] == len(harness.received[
         signals.TOPIC_COMMAND]) and recorder.counts[topics.PARAMETER_CHANGES.name] == 1)
     recorder.close()
+    return controller
+
+
+def test_a_change_mid_run_is_recorded_with_its_stamp_and_verified_bit_for_bit(harness: Harness,
+                                                                              tmp_path: Path) -> None:
+
+    from hsv_ros.ros.bag import BagReader, info_text
+    from hsv_ros.ros.run_bag import read_run
+    from hsv_sil.verify import verify_controller
+
+    path = tmp_path / 'changed.mcap'
+    record_a_change(harness, path, VALUES, {'k_V': 0.5})
 
     with BagReader(path) as bag:
         assert bag.metadata['hsv_parameter_changes'] == {'count': '1',
@@ -390,38 +401,17 @@ def test_a_plugins_own_gain_changes_mid_run_and_verification_honours_it(harness:
                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 34: ``ros2 param set`` of a controller's own runtime gain is recorded with its stamp, and
     ``--verify-controller`` restores the gain and replays the change (without it the commands would differ)."""
-    from rclpy.parameter import Parameter
 
-    from hsv_controller_node.node import ControllerNode
-    from hsv_recorder_node.node import RecorderNode
     from hsv_ros.control import registry
-    from hsv_ros.ros import topics
     from hsv_ros.ros.bag import info_text
-    from hsv_ros.ros.run_bag import run_metadata
     from hsv_sil.verify import verify_controller
 
     monkeypatch.setattr(registry, '_CONTROLLERS', dict(registry._CONTROLLERS))
     registry.register('rate_damper', RateDamper)
     values = {**VALUES, 'controller': 'rate_damper', 'rate_damper_gain': 0.7}
     path = tmp_path / 'damper.mcap'
-    controller = harness.add(ControllerNode(context=harness.context, parameter_overrides=[
-        Parameter(k, value=v) for k, v in Config.of(values).section(CONTROLLER).items()]))
-    assert controller.get_parameter('rate_damper_gain').value == 0.7
-    recorder = harness.add(RecorderNode(context=harness.context, parameter_overrides=[
-        Parameter('output', value=str(path))]))
-    for name, data in run_metadata(values, 'test', 'test').items():
-        recorder.add_metadata(name, data)
-    harness.listen(signals.TOPIC_COMMAND)
-    for topic in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE):
-        harness.publisher(topic)
-    assert harness.spin_until(lambda: all(
-        harness.publishers[t].get_subscription_count() == 2 for t in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
-        and controller._cmd_pub.get_subscription_count() == 2 and controller.changes._pub.get_subscription_count() == 1
-        and harness.matched(), 10.0)
-    drive(harness, controller, {'rate_damper_gain': 2.5})
-    assert harness.spin_until(lambda: recorder.counts[signals.TOPIC_COMMAND] == len(harness.received[
-        signals.TOPIC_COMMAND]) and recorder.counts[topics.PARAMETER_CHANGES.name] == 1)
-    recorder.close()
+    controller = record_a_change(harness, path, values, {'rate_damper_gain': 2.5})
+    assert controller.get_parameter('rate_damper_gain').value == 2.5  # started at 0.7 (the recording says)
 
     text = info_text(path)
     assert 'hsv_parameters: hsv_controller_node.rate_damper_gain=0.7' in text
