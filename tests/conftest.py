@@ -17,7 +17,8 @@ os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 #: Test domains; above hsv_ros.ros.domain's 1..101, so tests never talk to a SIL run of the same machine.
-FIRST_TEST_DOMAIN, LAST_TEST_DOMAIN = 102, 232
+#: ``HSV_TEST_DOMAINS=LO-HI`` narrows them, so two test sessions on one machine (two checkouts) never share one.
+FIRST_TEST_DOMAIN, LAST_TEST_DOMAIN = (int(x) for x in os.environ.get('HSV_TEST_DOMAINS', '102-232').split('-'))
 _domains = itertools.count()
 
 
