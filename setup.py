@@ -31,6 +31,7 @@ setup(
             'hsv_plant_node = hsv_sil.entry:plant_node',
             'hsv_reference_node = hsv_sil.entry:reference_node',
             'hsv_controller_node = hsv_sil.entry:controller_node',
+            'hsv_navigation_node = hsv_sil.entry:navigation_node',
             'hsv_recorder_node = hsv_sil.entry:recorder_node',
             'hsv_foxglove_bridge = hsv_sil.entry:foxglove_bridge',
         ],

@@ -1,6 +1,7 @@
 """``hsv_controller_node``: the configured controller on topics (the I&I controller by default).
 
-Holds the ``/hsv/state`` and ``/hsv/reference`` samples not answered yet, by stamp;
+Holds the ``/hsv/state`` (with ``use_navigation``: ``/hsv/navigation``, the navigation node's estimate) and
+``/hsv/reference`` samples not answered yet, by stamp;
 when both of the next stamp are in it steps the controller
 (:class:`hsv_ros.control.base.Controller`, chosen by the parameter ``controller``)
 once and publishes ``/hsv/actuator_cmd`` and ``/hsv/controller/internals`` (the
@@ -25,11 +26,11 @@ from sensor_msgs.msg import JointState
 from hsv_ros import components, signals
 from hsv_ros.configuration import Config, specs_for
 from hsv_ros.control.registry import controller_class
-from hsv_ros.parameters import CONTROLLER, ConfigError
+from hsv_ros.parameters import CONTROLLER, USE_NAVIGATION, ConfigError
 from hsv_ros.ros import topics
 from hsv_ros.ros.diagnostics import Diagnostics, Health
 from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
-from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
+from hsv_ros.ros.node_params import declare_option, declare_parameters, non_defaults, run, user_overrides
 from hsv_ros.ros.parameter_changes import ParameterChanges
 
 MAX_PENDING = 100  #: samples waiting for their other half, per topic; the oldest goes first
@@ -54,19 +55,20 @@ class ControllerNode(InputChecks, Node):
                 and not self.config.oracle_case:
             raise ConfigError(f'controller {self.config.controller} needs oracle_case: the uncertainty case the '
                               'plant flies (this node cannot see the plant\'s uncertainty_case)')
-        self._init_checks((signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
+        state = topics.NAVIGATION if declare_option(self, USE_NAVIGATION) else topics.STATE  # what it reads
+        self._init_checks((state.name, signals.TOPIC_REFERENCE))
         period = self.config.control_period_ns
-        self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, period)
+        self._state = Input(state.name, 'state', signals.state_from, period)
         self._ref = Input(signals.TOPIC_REFERENCE, 'reference', signals.reference_from, period)
         self._reset()
         self._command_codec = self._codec(topics.COMMAND.name, topics.COMMAND.signals)
         self._internals_codec = self._codec(topics.INTERNALS.name, self.controller.INTERNALS)
         self._cmd_pub = self.create_publisher(JointState, topics.COMMAND.name, topics.COMMAND.qos)
         self._int_pub = self.create_publisher(JointState, topics.INTERNALS.name, topics.INTERNALS.qos)
-        self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
+        self.create_subscription(JointState, state.name, self._on_state, state.qos, raw=True)
         self.create_subscription(JointState, topics.REFERENCE.name, self._on_reference, topics.REFERENCE.qos,
                                  raw=True)
-        self._diagnostics = Diagnostics(self, (signals.TOPIC_STATE, signals.TOPIC_REFERENCE),
+        self._diagnostics = Diagnostics(self, (state.name, signals.TOPIC_REFERENCE),
                                         lambda _dt: Health(self.steps), 'steps')
         changed = non_defaults(self.config, CONTROLLER)
         title = getattr(type(self.controller), 'TITLE', f'controller {self.config.controller!r}')
@@ -80,7 +82,7 @@ class ControllerNode(InputChecks, Node):
         self._state.reset()
         self._ref.reset()
         self._stepped_ns = -1
-        self._pending: dict[str, dict[int, Any]] = {signals.TOPIC_STATE: {}, signals.TOPIC_REFERENCE: {}}
+        self._pending: dict[str, dict[int, Any]] = {self._state.topic: {}, signals.TOPIC_REFERENCE: {}}
         self._command_bytes = self._internals_bytes = b''
 
     def _apply(self, config: Config, changed: dict[str, Any]) -> None:
@@ -107,7 +109,7 @@ class ControllerNode(InputChecks, Node):
         so at most one stamp waits; in free-run a late reference leaves states waiting.
         """
         self._pending[inp.topic][inp.ns] = inp.value
-        states, refs = self._pending[signals.TOPIC_STATE], self._pending[signals.TOPIC_REFERENCE]
+        states, refs = self._pending[self._state.topic], self._pending[signals.TOPIC_REFERENCE]
         for ns in sorted(ns for ns in states if ns in refs):
             self._step(ns, states[ns], refs[ns])
         for pending in (states, refs):

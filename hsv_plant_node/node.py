@@ -56,13 +56,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from hsv_ros import components, environment, metrics, sensors, signals
+from hsv_ros import components, environment, metrics, navigation, sensors, signals
 from hsv_ros.configuration import Config, specs_for
 from hsv_ros.control import ActuatorCommand
 from hsv_ros.envelope import Envelope
 from hsv_ros.histogram import LogHistogram
 from hsv_ros.outcome import Outcome
-from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE, ConfigError
+from hsv_ros.parameters import CONTROLLER, NAVIGATION, PLANT, RECORDER, REFERENCE, ConfigError
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import auth, command_line, graph, parameter_changes, topics, wire
 from hsv_ros.ros.diagnostics import ERROR_MISSED, WARN_RATE, Diagnostics, Health
@@ -85,7 +85,16 @@ NEEDS = {
     CONTROLLER: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_COMMAND, 'pub')),
     RECORDER: ((signals.TOPIC_STATE, 'sub'), (topics.READY.name, 'pub')),
 }
+#: With the navigation filter on (``navigation`` not ``none``): the navigation node answers the state, and
+#: reference and controller read its estimate (docs/interface.md, "Lock-step").
+NAVIGATED = {
+    NAVIGATION: ((signals.TOPIC_STATE, 'sub'), (signals.TOPIC_COMMAND, 'sub'), (signals.TOPIC_NAVIGATION, 'pub')),
+    REFERENCE: ((signals.TOPIC_NAVIGATION, 'sub'), (signals.TOPIC_REFERENCE, 'pub')),
+    CONTROLLER: ((signals.TOPIC_NAVIGATION, 'sub'), (signals.TOPIC_COMMAND, 'pub')),
+}
 STATE_SUBSCRIBERS = 2
+#: With the navigation filter on, only the navigation node subscribes to the state among the peers.
+STATE_SUBSCRIBERS_NAVIGATED = 1
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
@@ -108,9 +117,10 @@ class PlantNode(InputChecks, Node):
     :ivar free_run_stats: command latency and lateness of a free run, once it is over.
     """
 
-    def __init__(self, *, state_subscribers: int = STATE_SUBSCRIBERS, peers: tuple[str, ...] = PEERS,
+    def __init__(self, *, state_subscribers: int | None = None, peers: tuple[str, ...] = PEERS,
                  outcome: str | None = None, **kwargs: Any) -> None:
-        """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step.
+        """:param state_subscribers: subscriptions of ``/hsv/state`` to wait for before the first step (default:
+            the peers', :data:`STATE_SUBSCRIBERS`, or :data:`STATE_SUBSCRIBERS_NAVIGATED` with navigation on).
         :param peers: nodes that must subscribe to ``/hsv/state`` (by name) before the first step;
             with :data:`~hsv_ros.parameters.CONTROLLER` among them, the command publisher must be that node;
             with :data:`~hsv_ros.parameters.RECORDER`, it must have said it matched (:meth:`_recorder_unmatched`).
@@ -119,7 +129,6 @@ class PlantNode(InputChecks, Node):
         :raises ConfigError: a bad parameter value.
         """
         super().__init__(PLANT, **user_overrides(PLANT, [s.name for s in specs_for(PLANT)], kwargs))
-        self.state_subscribers = state_subscribers
         self.peers = tuple(peers)
         self.outcome_path = outcome
         if self.get_parameter('use_sim_time').value:
@@ -127,9 +136,13 @@ class PlantNode(InputChecks, Node):
         # The plant's run-time parameters act at once, from the state it is on.
         self.changes = ParameterChanges(self, now=lambda: self.k * self.period_ns)
         self.config = declare_parameters(self, PLANT, self._apply, self.changes)
-        if self.config.navigation != 'none':  # issue 32: the filter flies in the direct and batch engines only
-            raise ConfigError(f'{PLANT}: navigation {self.config.navigation}: the node suite has no navigation node '
-                              'yet (hsv sil --engine direct flies the filter)')
+        navigated = navigation.is_on(self.config)  # the navigation node answers the state, reference and
+        if navigated and NAVIGATION not in self.peers:  # controller its estimate
+            self.peers = (*self.peers, NAVIGATION)
+        self._needs = {**NEEDS, **NAVIGATED} if navigated else NEEDS
+        self.state_subscribers = state_subscribers if state_subscribers is not None else \
+            STATE_SUBSCRIBERS_NAVIGATED if navigated else STATE_SUBSCRIBERS
+        peer_topics = _PEER_TOPICS if navigated else _PEER_TOPICS[:2]
         self.plant = components.make_plant(self.config)
         self.sensor = sensors.Sensor(self.config)
         #: Faults set at run time, each ``name:=value ... (onset)`` as published on /hsv/faults.
@@ -139,7 +152,7 @@ class PlantNode(InputChecks, Node):
         self.steps = self.config.step_count
         self.lockstep = self.config.lockstep
         self.k = 0  # index of the last published state
-        self._init_checks((signals.TOPIC_COMMAND, signals.TOPIC_REFERENCE, signals.TOPIC_STATE, signals.TOPIC_CLOCK),
+        self._init_checks((*peer_topics, signals.TOPIC_STATE, signals.TOPIC_CLOCK),
                           self._peer_changed)
         self.diverged = False
         self.peer_changes: list[str] = []
@@ -192,7 +205,7 @@ class PlantNode(InputChecks, Node):
         self._start_wait = time.monotonic()
         self._peer_timer: Timer | None = self.create_timer(
             PEER_POLL_PERIOD, quiet_after_shutdown(self.context, self._wait_for_peers), clock=self._steady)
-        self._diagnostics = Diagnostics(self, _PEER_TOPICS, self._health, 'steps')
+        self._diagnostics = Diagnostics(self, peer_topics, self._health, 'steps')
         self._missed_reported = self._k_reported = 0
         self.get_logger().info(self.plan())
 
@@ -224,9 +237,9 @@ class PlantNode(InputChecks, Node):
         """
         infos = {(topic, kind): (self.get_subscriptions_info_by_topic if kind == 'sub'
                                  else self.get_publishers_info_by_topic)(topic)
-                 for peer in self.peers for topic, kind in NEEDS.get(peer, ((signals.TOPIC_STATE, 'sub'),))}
+                 for peer in self.peers for topic, kind in self._needs.get(peer, ((signals.TOPIC_STATE, 'sub'),))}
         missing = [f'{peer} {"subscribing to" if kind == "sub" else "publishing"} {topic}'
-                   for peer in self.peers for topic, kind in NEEDS.get(peer, ((signals.TOPIC_STATE, 'sub'),))
+                   for peer in self.peers for topic, kind in self._needs.get(peer, ((signals.TOPIC_STATE, 'sub'),))
                    if peer not in {i.node_name for i in infos[topic, kind]}]
         for what, have, want in (
                 (f'{signals.TOPIC_STATE} subscriptions', self._state_pub.get_subscription_count(),
@@ -662,8 +675,9 @@ class PlantNode(InputChecks, Node):
                 'latency_median': lat.quantile(0.5), 'latency_p99': lat.quantile(0.99), 'latency_max': lat.max}
 
 
-#: Topics whose publishers tell that a peer is there: the controller's commands, the reference's references.
-_PEER_TOPICS = (signals.TOPIC_COMMAND, signals.TOPIC_REFERENCE)
+#: Topics whose publishers tell that a peer is there: the controller's commands, the reference's references,
+#: the navigation node's estimates.
+_PEER_TOPICS = (signals.TOPIC_COMMAND, signals.TOPIC_REFERENCE, signals.TOPIC_NAVIGATION)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -674,9 +688,11 @@ def main(args: list[str] | None = None) -> int:
     """
     argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(prog='hsv_plant_node', description='The hsv plant: owns simulation time.')
-    parser.add_argument('--state-subscribers', type=int, default=STATE_SUBSCRIBERS, metavar='N',
+    parser.add_argument('--state-subscribers', type=int, metavar='N',
                         help='wait for N subscriptions of /hsv/state before the first step '
-                             f'(default {STATE_SUBSCRIBERS}: reference and controller; add one per recorder)')
+                             f'(default {STATE_SUBSCRIBERS}: reference and controller, or '
+                             f'{STATE_SUBSCRIBERS_NAVIGATED} with navigation on: the navigation node; add one per '
+                             'recorder)')
     parser.add_argument('--wait-for', action='append', default=[], metavar='NODE',
                         help=f'also wait for node NODE (e.g. {RECORDER}) to subscribe to /hsv/state before the '
                              f'first step; {RECORDER} must also say it matched every suite publisher on '

@@ -1,6 +1,7 @@
 """``hsv_reference_node``: prefilters and the altitude-to-FPA law (3) on topics.
 
-Answers every ``/hsv/state`` with ``/hsv/reference`` of the same stamp. The
+Answers every ``/hsv/state`` with ``/hsv/reference`` of the same stamp (every ``/hsv/navigation``, the
+navigation node's estimate, with ``use_navigation``). The
 generator is built at start-up and started on the first state (at rest at its ``V, h``,
 or with ``bumpless_start`` from its rates and flight-path angle too), with the targets
 ``V + V_step, h + h_step``; a ``/hsv/setpoint`` (``h_cmd, V_cmd``, absolute)
@@ -30,7 +31,7 @@ from sensor_msgs.msg import JointState
 
 from hsv_ros import components, signals
 from hsv_ros.configuration import specs_for
-from hsv_ros.parameters import REFERENCE, REQUIRE_SETPOINT_AUTH
+from hsv_ros.parameters import REFERENCE, REQUIRE_SETPOINT_AUTH, USE_NAVIGATION
 from hsv_ros.reference import ReferenceGenerator
 from hsv_ros.ros import auth, topics
 from hsv_ros.ros.diagnostics import Diagnostics, Health
@@ -53,15 +54,16 @@ class ReferenceNode(InputChecks, Node):
         super().__init__(REFERENCE, **user_overrides(REFERENCE, [s.name for s in specs_for(REFERENCE)], kwargs))
         self.changes = ParameterChanges(self)  # a change (only use_sim_time may change) acts from the next stamp
         self.config = declare_parameters(self, REFERENCE, changes=self.changes)
-        self._init_checks((signals.TOPIC_STATE,))
-        self._state = Input(signals.TOPIC_STATE, 'state', signals.state_from, self.config.control_period_ns)
+        state = topics.NAVIGATION if declare_option(self, USE_NAVIGATION) else topics.STATE  # what it reads
+        self._init_checks((state.name,))
+        self._state = Input(state.name, 'state', signals.state_from, self.config.control_period_ns)
         self._setpoint: tuple[float, float] | None = None  # targets of the last setpoint received
         self.require_setpoint_auth = bool(declare_option(self, REQUIRE_SETPOINT_AUTH))
         self._reset()
         self._reference_codec = self._codec(topics.REFERENCE.name, topics.REFERENCE.signals)
         self._setpoint_codec = JointStateCodec()
         self._pub = self.create_publisher(JointState, topics.REFERENCE.name, topics.REFERENCE.qos)
-        self.create_subscription(JointState, topics.STATE.name, self._on_state, topics.STATE.qos, raw=True)
+        self.create_subscription(JointState, state.name, self._on_state, state.qos, raw=True)
         self._last_setpoint = b''
         # The TRANSIENT_LOCAL one would warn of every VOLATILE publisher ("no messages will be
         # received"), which the VOLATILE one does receive: only the other one may warn.
@@ -71,7 +73,7 @@ class ReferenceNode(InputChecks, Node):
         self.create_subscription(JointState, topics.SETPOINT.name, self._on_setpoint, topics.SETPOINT_VOLATILE,
                                  raw=True)
         self.answered = 0  #: references published (repeats for a state asked again included)
-        self._diagnostics = Diagnostics(self, (signals.TOPIC_STATE,), lambda _dt: Health(self.answered), 'references')
+        self._diagnostics = Diagnostics(self, (state.name,), lambda _dt: Health(self.answered), 'references')
         c = self.config
         changed = non_defaults(c, REFERENCE, exclude=('V_step', 'h_step'))
         self.get_logger().info(f'reference at {c.control_rate_hz:g} Hz: steps of V {c.V_step:+g} m/s and '

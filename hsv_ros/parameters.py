@@ -30,6 +30,9 @@ PLANT = 'hsv_plant_node'
 REFERENCE = 'hsv_reference_node'
 CONTROLLER = 'hsv_controller_node'
 RECORDER = 'hsv_recorder_node'
+#: The navigation node (``navigation`` not ``none``): it has no section of its own, it flies the plant's values
+#: of the filter's parameters (the sensor model, actuators and ``navigation_*``: :mod:`hsv_navigation_node.node`).
+NAVIGATION = 'hsv_navigation_node'
 NODES = (PLANT, REFERENCE, CONTROLLER)
 
 
@@ -192,8 +195,16 @@ REQUIRE_SETPOINT_AUTH = ParamSpec(
     name='require_setpoint_auth', section=REFERENCE, default=False, owner='nodes',
     description="In an authenticated run, take only setpoints carrying the run's code (else also those without "
     'one, as ros2 topic pub sends). hsv sil sets it true unless --allow-runtime-changes.')
+#: Whether reference and controller read the navigation node's estimate (``/hsv/navigation``) instead of the
+#: measurement (``/hsv/state``): a node option of both, which ``hsv sil``, the launch file and the pytest plugin set
+#: when ``navigation`` is not ``none`` (the plant's parameter, which these nodes do not see).
+USE_NAVIGATION = ParamSpec(
+    name='use_navigation', section=COMMON, default=False, owner='nodes',
+    description='Reference and controller: read the state from /hsv/navigation (the navigation node\'s estimate) '
+    'instead of /hsv/state (the measurement). hsv sil and the launch file set it when navigation is not none.')
 #: The options of the ROS nodes besides the tables, by name.
-NODE_OPTIONS = {ALLOW_RUNTIME_CHANGES.name: ALLOW_RUNTIME_CHANGES, REQUIRE_SETPOINT_AUTH.name: REQUIRE_SETPOINT_AUTH}
+NODE_OPTIONS = {ALLOW_RUNTIME_CHANGES.name: ALLOW_RUNTIME_CHANGES, REQUIRE_SETPOINT_AUTH.name: REQUIRE_SETPOINT_AUTH,
+                USE_NAVIGATION.name: USE_NAVIGATION}
 
 
 def _yaml_problem(exc: yaml.YAMLError) -> str:

@@ -139,10 +139,6 @@ def _sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
     config = configuration.Config.of(values)
     duration = config.duration  # a --params file need not set it
-    if config.navigation != 'none' and args.engine != 'direct':
-        raise UsageError(f'navigation {config.navigation}: the navigation filter flies on the direct engine '
-                         '(and the batch engine of hsv campaign); the node suite has no navigation node yet: '
-                         '--engine direct')
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.engine, args.scenario, {**values, 'uncertainty_case': case},

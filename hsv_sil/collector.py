@@ -16,7 +16,7 @@ from typing import Any
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from hsv_ros import signals
+from hsv_ros import navigation, signals
 from hsv_ros.configuration import Config
 from hsv_ros.control.registry import controller_class
 from hsv_ros.envelope import is_departure
@@ -40,10 +40,11 @@ from hsv_ros.ros.spin import spin_until
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
 #: Topics a run records, in the order of :data:`hsv_ros.signals.SIGNALS` (the internals last).
-#: ``/hsv/state_true`` is there only when the plant's sensor model is on (else kept empty and left out).
-RECORDED = (topics.STATE.name, topics.STATE_TRUE.name, topics.REFERENCE.name, topics.COMMAND.name,
-            topics.INTERNALS.name)
-#: Answers to a state: a lock-step step is complete when all of them are in.
+#: ``/hsv/state_true`` is there only when the plant's sensor model is on, ``/hsv/navigation`` only with the
+#: navigation filter on (else kept empty and left out).
+RECORDED = (topics.STATE.name, topics.STATE_TRUE.name, topics.NAVIGATION.name, topics.REFERENCE.name,
+            topics.COMMAND.name, topics.INTERNALS.name)
+#: Answers to a state: a lock-step step is complete when all of them are in (the estimate with navigation on).
 ANSWERS = RECORDED[2:]
 DRAIN_QUIET = 0.5  #: s without a new sample after which a finished run's traffic is over
 DRAIN_FINAL = 10.0  #: s to wait for the last samples of a run known to have published them all
@@ -79,6 +80,7 @@ class Collector:
     :param progress: called with the simulated time every ``every`` states.
     :param auth: the run's key (:mod:`hsv_ros.ros.auth`): samples without its code are skipped
         (``None`` also when the samples come from a recorder, which checked them).
+    :param navigated: the run flies the navigation filter: its estimate answers every state.
     :ivar conflict: why the samples cannot be trusted, else ``None``.
     :ivar refused: samples skipped, by reason (:data:`~hsv_ros.ros.inputs.REASONS`: without the run's code,
         too big, malformed, stamp going back or too far ahead; a sample the collector cannot decode never
@@ -89,7 +91,7 @@ class Collector:
     """
 
     def __init__(self, period_ns: int, internals: tuple[str, ...] | None, *, progress: Progress | None = None,
-                 every: int = 1, auth: Authenticator | None = None) -> None:
+                 every: int = 1, auth: Authenticator | None = None, navigated: bool = False) -> None:
         self.names: dict[str, tuple[str, ...] | None] = {
             **{topic: signals.SIGNALS[topic] for topic in RECORDED[:-1]}, topics.INTERNALS.name: internals}
         self.samples: dict[str, dict[int, tuple[float, ...]]] = {topic: {} for topic in RECORDED}
@@ -97,6 +99,7 @@ class Collector:
         self._codecs = {topic: JointStateCodec() for topic in RECORDED}
         self._inputs = {topic: Input(topic, topic, partial(self._values, topic), period_ns) for topic in RECORDED}
         self.conflict: str | None = None
+        self.navigated = navigated
         self.refused = dict.fromkeys(REASONS, 0)
         self.auth = auth
         self._progress = progress
@@ -113,15 +116,15 @@ class Collector:
         """The collector of a run of ``p``: its controller's internals (those a controller of another make
         publishes, if any), ``progress`` every 1 % of the steps."""
         return cls(p.control_period_ns, None if foreign_controller else controller_class(p.controller).INTERNALS,
-                   progress=progress, every=p.step_count // 100, auth=auth)
+                   progress=progress, every=p.step_count // 100, auth=auth, navigated=navigation.is_on(p))
 
     @property
     def answers(self) -> tuple[str, ...]:
         """What answers a state: a lock-step step is complete when all of them are in (the internals of a
         controller of another make once it has published one)."""
-        if self.names[topics.INTERNALS.name] is not None:
-            return ANSWERS
-        return tuple(t for t in ANSWERS if t != topics.INTERNALS.name)
+        left_out = ({topics.INTERNALS.name} if self.names[topics.INTERNALS.name] is None else set()) | \
+            (set() if self.navigated else {topics.NAVIGATION.name})
+        return tuple(t for t in ANSWERS if t not in left_out)
 
     def _values(self, topic: str, _ns: int, names: tuple[str, ...], values: tuple[float, ...]) -> tuple[float, ...]:
         """The signals of ``topic`` from a sample, in their order (checked); the first sample names those of a
@@ -248,8 +251,9 @@ class Collector:
         traces = {}
         for topic in RECORDED:
             names = self.names[topic]
-            if names is None or (topic == topics.STATE_TRUE.name and not self.samples[topic]):
-                continue  # internals a controller of another make did not publish, the truth without a sensor model
+            if names is None or (topic in (topics.STATE_TRUE.name, topics.NAVIGATION.name) and not self.samples[topic]):
+                continue  # internals a controller of another make did not publish, the truth without a sensor model,
+                # the estimate without the navigation filter
             builder = TraceBuilder(names)
             for ns in sorted(self.samples[topic]):
                 builder.append(ns * 1e-9, list(self.samples[topic][ns]))

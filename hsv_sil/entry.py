@@ -81,6 +81,10 @@ def controller_node() -> int:
     return _start('hsv_controller_node.node', 0)
 
 
+def navigation_node() -> int:
+    return _start('hsv_navigation_node.node', 0)
+
+
 def recorder_node() -> int:
     return _start('hsv_recorder_node.node', 0)
 

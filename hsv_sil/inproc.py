@@ -19,7 +19,18 @@ from hsv_plant_node.node import PEERS, PlantNode
 from hsv_recorder_node.node import RecorderNode
 from hsv_reference_node.node import ReferenceNode
 from hsv_ros.configuration import Config
-from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, PLANT, RECORDER, REFERENCE, REQUIRE_SETPOINT_AUTH
+from hsv_navigation_node.node import NavigationNode
+from hsv_ros import navigation
+from hsv_ros.parameters import (
+    ALLOW_RUNTIME_CHANGES,
+    CONTROLLER,
+    NAVIGATION,
+    PLANT,
+    RECORDER,
+    REFERENCE,
+    REQUIRE_SETPOINT_AUTH,
+    USE_NAVIGATION,
+)
 from hsv_ros.ros import auth
 from hsv_ros.ros.parameter_changes import summary
 from hsv_ros.ros.spin import private_context, spin_until
@@ -38,11 +49,15 @@ from hsv_sil.external import Externals, answering
 
 
 def _overrides(node: str, config: Config, allow_runtime_changes: bool) -> list[Parameter]:
-    """A node's parameters of the run; a run that refuses changes also refuses a setpoint without the run's code."""
+    """A node's parameters of the run; a run that refuses changes also refuses a setpoint without the run's code;
+    with the navigation filter on, reference and controller read its estimate (the navigation node flies the
+    plant's values)."""
     setpoints = [Parameter(REQUIRE_SETPOINT_AUTH.name, value=True)] if node == REFERENCE and not \
         allow_runtime_changes else []
-    return [*(Parameter(name, value=value) for name, value in config.section(node).items()),
-            Parameter(ALLOW_RUNTIME_CHANGES.name, value=allow_runtime_changes), *setpoints]
+    estimate = [Parameter(USE_NAVIGATION.name, value=True)] if node in (REFERENCE, CONTROLLER) and \
+        navigation.is_on(config) else []
+    return [*(Parameter(name, value=value) for name, value in config.section(PLANT if node == NAVIGATION else node).items()),
+            Parameter(ALLOW_RUNTIME_CHANGES.name, value=allow_runtime_changes), *setpoints, *estimate]
 
 
 def rec_auth(keyed: list[Parameter]) -> auth.Authenticator | None:
@@ -115,7 +130,11 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
                 collector.subscribe(nodes[-1])
             nodes.extend(factory(context) for factory in extra_nodes)
             allow = allow_runtime_changes
-            suite: list[ReferenceNode | ControllerNode | PlantNode] = []  # each stops the run on a fault it sees
+            suite: list[ReferenceNode | ControllerNode | NavigationNode | PlantNode] = []  # each stops the run on a
+            # fault it sees
+            if navigation.is_on(p):
+                suite.append(NavigationNode(context=context,
+                                            parameter_overrides=_overrides(NAVIGATION, p, allow) + keyed))
             if REFERENCE not in external:
                 suite.append(ReferenceNode(context=context,
                                            parameter_overrides=_overrides(REFERENCE, p, allow) + keyed))
@@ -137,7 +156,7 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
                 raise SilError(others.failure())
             peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
             plant = PlantNode(context=context, parameter_overrides=_overrides(PLANT, p, allow) + keyed,
-                              state_subscribers=3, peers=peers)
+                              state_subscribers=2 if navigation.is_on(p) else 3, peers=peers)
             suite.append(plant)
             nodes.append(plant)
             executor.add_node(plant)

@@ -21,10 +21,10 @@ import yaml
 from rclpy.node import Node
 
 import hsv_ros
-from hsv_ros import configuration, parameters
+from hsv_ros import configuration, navigation, parameters
 from hsv_ros.configuration import Config
 from hsv_ros.outcome import Outcome
-from hsv_ros.parameters import CONTROLLER, PLANT, RECORDER, REFERENCE
+from hsv_ros.parameters import CONTROLLER, NAVIGATION, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import auth
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.ros.spin import private_context, spin_until
@@ -44,7 +44,8 @@ from hsv_sil.external import Externals, answering, described
 #: (six parallel runs, 24 node processes on 2 loaded cores, took the reference node over 5 s)
 STOP_TIMEOUT = 15.0
 MODULES = {PLANT: 'hsv_plant_node.node', REFERENCE: 'hsv_reference_node.node',
-           CONTROLLER: 'hsv_controller_node.node', RECORDER: 'hsv_recorder_node.node'}
+           CONTROLLER: 'hsv_controller_node.node', RECORDER: 'hsv_recorder_node.node',
+           NAVIGATION: 'hsv_navigation_node.node'}
 
 
 def node_command(node: str, params_file: str | Path | None, *args: str) -> list[str]:
@@ -122,6 +123,9 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
         params[parameters.COMMON]['ros__parameters'][parameters.ALLOW_RUNTIME_CHANGES.name] = allow_runtime_changes
         if not allow_runtime_changes:  # an experiment: a stranger's setpoint must not change it
             params[parameters.REFERENCE]['ros__parameters'][parameters.REQUIRE_SETPOINT_AUTH.name] = True
+        navigated = navigation.is_on(p)  # reference and controller read the estimate of the navigation node
+        for node in (REFERENCE, CONTROLLER) if navigated else ():
+            params[node]['ros__parameters'][parameters.USE_NAVIGATION.name] = True
         params_file.write_text(yaml.safe_dump(params, sort_keys=False))
         logs: dict[str, Path] = {}
 
@@ -142,7 +146,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                                           foreign_controller=CONTROLLER in external)
             collector_node = Node(COLLECTOR, context=context)  # polled, not spun: this process sleeps
             collector.subscribe(collector_node, polled=True)
-            for node in (REFERENCE, CONTROLLER):
+            for node in (*((NAVIGATION,) if navigated else ()), REFERENCE, CONTROLLER):
                 if node not in external:
                     start(node, node_command(node, params_file))
             others.start()
@@ -156,7 +160,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                               p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) or failure():
                 raise SilError(failure() or f'{answering(external)} did not appear within peer_wait_timeout '
                                f'({p.peer_wait_timeout:g} s)')
-            subscribers = 3 + (record_path is not None)
+            subscribers = (2 if navigated else 3) + (record_path is not None)
             wait_for = ['--wait-for', COLLECTOR, *(['--wait-for', RECORDER] if record_path is not None else [])]
             outcome_file = Path(tmp) / 'outcome.json'
             start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers), *wait_for,

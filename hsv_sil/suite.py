@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 
 from hsv_recorder_node.node import NODE_NAME, RecorderNode
 from hsv_ros.configuration import Config
-from hsv_ros.parameters import NODES
+from hsv_ros.parameters import NAVIGATION, NODES
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import Progress
@@ -62,7 +62,7 @@ def run(engine: str, values: Mapping[str, Any] | Config, *, record_path: str | P
     if engine != 'inproc':
         raise ValueError(f'unknown SIL engine {engine!r} (inproc or processes)')
     # hsv sil reports the run itself: the nodes' start and outcome lines would interleave with it.
-    for node in NODES:
+    for node in (*NODES, NAVIGATION):
         rclpy.logging.set_logger_level(node, rclpy.logging.LoggingSeverity.WARN)
 
     def recorder(context: Context, keyed: list[Parameter]) -> RecorderNode:

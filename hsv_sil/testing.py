@@ -170,7 +170,8 @@ def assert_equal_to_direct(result: SilResult, direct: SilResult | None = None) -
 
 
 def assert_records_equal(record: RunRecord, other: RunRecord, what: str = 'the other run') -> None:
-    """Two runs' records equal bit for bit: the same samples of every signal of every recorded topic.
+    """Two runs' records equal bit for bit: the same samples of every signal of every recorded topic (the
+    navigation filter's estimate too, when either flew it).
 
     :raises AssertionError: naming the first topic, signal and sample that differ.
     """
@@ -178,7 +179,9 @@ def assert_records_equal(record: RunRecord, other: RunRecord, what: str = 'the o
 
     from hsv_ros import signals
 
-    for topic in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS):
+    estimated = [signals.TOPIC_NAVIGATION] if signals.TOPIC_NAVIGATION in {*record.topics, *other.topics} else []
+    for topic in (signals.TOPIC_STATE, *estimated, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
+                  signals.TOPIC_INTERNALS):
         a, b = record[topic], other[topic]
         if a.names != b.names or len(a) != len(b) or not np.array_equal(a.t, b.t):
             raise AssertionError(f'{topic}: {len(a)} samples of {a.names} against {what}\'s {len(b)} of {b.names}')

@@ -34,7 +34,7 @@ from rclpy.qos import ReliabilityPolicy
 from rclpy.subscription import Subscription
 
 from hsv_ros import signals
-from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
+from hsv_ros.parameters import CONTROLLER, NAVIGATION, PLANT, REFERENCE
 from hsv_ros.ros.spin import quiet_after_shutdown
 from hsv_ros.ros.topics import PARAMETER_CHANGES, TOPICS
 
@@ -43,12 +43,13 @@ EXPECTED_PUBLISHER = {
     signals.TOPIC_CLOCK: PLANT,
     signals.TOPIC_STATE: PLANT,
     signals.TOPIC_STATE_TRUE: PLANT,  # only with a sensor model on (topics.OPTIONAL)
+    signals.TOPIC_NAVIGATION: NAVIGATION,  # only with the navigation filter on (topics.OPTIONAL)
     signals.TOPIC_REFERENCE: REFERENCE,
     signals.TOPIC_COMMAND: CONTROLLER,
     signals.TOPIC_INTERNALS: CONTROLLER,
 }
 #: Topics every suite node publishes on its own account (its parameter changes): any of them, nobody else.
-SUITE_PUBLISHERS = {PARAMETER_CHANGES.name: (PLANT, REFERENCE, CONTROLLER)}
+SUITE_PUBLISHERS = {PARAMETER_CHANGES.name: (PLANT, NAVIGATION, REFERENCE, CONTROLLER)}
 WATCH_PERIOD = 0.25  #: s between two looks at the graph (steady clock)
 #: What the graph says before it knows an endpoint's node (its name travels separately).
 UNKNOWN = '_NODE_NAME_UNKNOWN_'

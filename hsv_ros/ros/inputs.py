@@ -209,7 +209,7 @@ class InputChecks:
         ns, value = checked
         kind = inp.classify(ns)
         if kind is NEW:
-            if inp.origin is None and inp.topic == signals.TOPIC_STATE:
+            if inp.origin is None and inp.topic in (signals.TOPIC_STATE, signals.TOPIC_NAVIGATION):
                 self._begin_run(ns)
             inp.take(ns, data, value)
             return TAKEN

@@ -98,7 +98,7 @@ def coerce(name: str, value: Any) -> Any:
     return value
 
 
-def user_overrides(node: str, names: Iterable[str], kwargs: dict[str, Any]) -> dict[str, Any]:
+def user_overrides(node: str, names: Iterable[str], kwargs: dict[str, Any], reads: str = '') -> dict[str, Any]:
     """``kwargs`` for ``Node.__init__`` with the command line's values of ``names`` as parameter overrides.
 
     Precedence as :mod:`hsv_ros.ros.command_line` says; ``parameter_overrides`` already in
@@ -106,6 +106,8 @@ def user_overrides(node: str, names: Iterable[str], kwargs: dict[str, Any]) -> d
 
     :param node: the node's name.
     :param names: the parameters it declares.
+    :param reads: another node whose values of ``names`` this one flies (the navigation node the plant's): its
+        file sections and ``-p reads:name:=value`` rules come before the node's own.
     :raises ConfigError: a ``-p node:name:=value`` for a parameter this node does not have, or a value for
         a parameter of another controller than the one the controller node flies (it would be ignored).
     """
@@ -116,8 +118,12 @@ def user_overrides(node: str, names: Iterable[str], kwargs: dict[str, Any]) -> d
     for path in arguments.params_files:
         common, own = _file_sections(path, node)
         values.update(common)
+        if reads:
+            node_values.update({k: v for k, v in _file_sections(path, reads)[1].items() if k in names})
         node_values.update(own)
     plain, qualified = arguments.for_node(node)
+    if reads:
+        qualified = {**{k: v for k, v in arguments.for_node(reads)[1].items() if k in names}, **qualified}
     merged = {**values, **node_values, **plain, **qualified}
     if node == parameters.CONTROLLER:  # the flown controller's table, not the default's
         flown = merged.get('controller', registry.DEFAULT)
@@ -181,7 +187,7 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 def declare_parameters(node: Node, section: str,
                        apply: Callable[[Config, dict[str, Any]], None] | None = None,
-                       changes: ParameterChanges | None = None) -> Config:
+                       changes: ParameterChanges | None = None, owners: Iterable[str] | None = None) -> Config:
     """Declare the parameters of ``section`` (plus the common ones) and return the node's configuration.
 
     After declaration an on-set callback refuses every change when ``allow_runtime_changes``
@@ -194,6 +200,7 @@ def declare_parameters(node: Node, section: str,
     :param apply: called with the new configuration and ``{name: value}`` of the
         accepted run-time changes.
     :param changes: where accepted changes are logged and published with their stamp.
+    :param owners: of ``section``, only the parameters of these components (:attr:`~hsv_ros.parameters.ParamSpec.owner`).
     :return: the declared parameters' values over the defaults, validated.
     :raises ConfigError: naming the node, the parameter and why its start-up value is unusable.
     """
@@ -221,7 +228,7 @@ def declare_parameters(node: Node, section: str,
     flown = registry.DEFAULT
     if section == parameters.CONTROLLER:  # which controller flies decides the rest of the table
         flown = declare(registry.PARAMETERS[0])
-    table = {s.name: s for s in specs_for(section, flown)}
+    table = {s.name: s for s in specs_for(section, flown) if owners is None or s.section == COMMON or s.owner in owners}
     for spec in table.values():
         if spec.name not in values:
             declare(spec)

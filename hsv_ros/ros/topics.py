@@ -89,6 +89,10 @@ STATE = Topic(signals.TOPIC_STATE, JOINT_STATE, RELIABLE, signals.STATE)
 #: The truth behind ``/hsv/state`` when the plant's sensor model is on (:mod:`hsv_ros.sensors`); not
 #: published otherwise.
 STATE_TRUE = Topic(signals.TOPIC_STATE_TRUE, JOINT_STATE, RELIABLE, signals.STATE)
+#: The navigation node's estimate at the stamp of the state it filtered, with its diagnostics
+#: (:mod:`hsv_ros.navigation`): published only when ``navigation`` is not ``none``; then reference and
+#: controller read it instead of ``/hsv/state`` (its first nine signals are ``/hsv/state``'s).
+NAVIGATION = Topic(signals.TOPIC_NAVIGATION, JOINT_STATE, RELIABLE, signals.NAVIGATION)
 REFERENCE = Topic(signals.TOPIC_REFERENCE, JOINT_STATE, RELIABLE, signals.REFERENCE)
 COMMAND = Topic(signals.TOPIC_COMMAND, JOINT_STATE, RELIABLE, signals.COMMAND)
 #: Its signal names are the controller's (:attr:`hsv_ros.control.base.Controller.INTERNALS`).
@@ -106,14 +110,15 @@ DIAGNOSTICS = Topic('/diagnostics', DIAGNOSTIC_TYPE, DIAGNOSTICS_QOS)
 
 #: Every topic by name, in the publication order within one control period (DESIGN.md "Stepping"),
 #: then the non-periodic ones; what the recorder records and the Foxglove bridge serves by default.
-TOPICS: dict[str, Topic] = {t.name: t for t in (CLOCK, STATE, STATE_TRUE, REFERENCE, COMMAND, INTERNALS, SETPOINT,
-                                                PARAMETER_CHANGES, DIAGNOSTICS, FAULTS)}
+TOPICS: dict[str, Topic] = {t.name: t for t in (CLOCK, STATE, STATE_TRUE, NAVIGATION, REFERENCE, COMMAND, INTERNALS,
+                                                SETPOINT, PARAMETER_CHANGES, DIAGNOSTICS, FAULTS)}
 
 #: Topics that carry no sample per period (events; /hsv/faults messages have no stamp).
 EVENTS = frozenset({SETPOINT.name, FAULTS.name, PARAMETER_CHANGES.name, DIAGNOSTICS.name})
-#: Periodic topics a run may lack: the truth is published only when the plant's sensor model is on, and a
-#: controller's internals are its own business (one of another make need not publish any: docs/interface.md).
-OPTIONAL = frozenset({STATE_TRUE.name, INTERNALS.name})
+#: Periodic topics a run may lack: the truth is published only when the plant's sensor model is on, the
+#: estimate only with the navigation node, and a controller's internals are its own business (one of another
+#: make need not publish any: docs/interface.md).
+OPTIONAL = frozenset({STATE_TRUE.name, NAVIGATION.name, INTERNALS.name})
 
 #: The recorder's word to the plant that it has matched the suite's publishers of every topic it
 #: records (:func:`hsv_ros.ros.graph.announcement`): not a sample stream, so neither recorded nor
