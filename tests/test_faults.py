@@ -185,6 +185,37 @@ def test_in_an_authenticated_run_a_forged_sample_is_dropped_and_the_run_stays_ex
     assert dropped(record) >= 1, record.meta['refused']
 
 
+#: With the navigation node (plant -> navigation -> reference and controller): its estimate is a suite topic too.
+NAVIGATED = {'sensor_profile': 'ins_grade', 'navigation': 'ekf'}
+NAVIGATED_DIRECT = simulate({**VALUES, **NAVIGATED})
+ESTIMATE_K = list(NAVIGATED_DIRECT[signals.TOPIC_NAVIGATION].values[K])
+FORGED_ESTIMATE = {'topic': signals.TOPIC_NAVIGATION, 'names': signals.NAVIGATION,
+                   'values': [ESTIMATE_K[0] + 50.0, *ESTIMATE_K[1:]]}
+
+
+@pytest.mark.parametrize(('stamp', 'trigger'), [
+    (AT + PERIOD, signals.TOPIC_STATE),  # the next stamp, race
+    (AT + PERIOD, signals.TOPIC_COMMAND),  # the next stamp, late
+    (AT, signals.TOPIC_STATE),  # a taken stamp, race: before the navigation node's
+], ids=['next-race', 'next-late', 'taken-race'])
+def test_in_an_authenticated_run_a_forged_estimate_is_dropped_and_the_run_stays_exact(
+        ros_domain_id: int, stamp: int, trigger: str) -> None:
+    """A foreign ``/hsv/navigation`` sample is refused by reference and controller as any other suite topic's."""
+    record = run_with(ros_domain_id, NAVIGATED, authenticate=True, trigger=trigger, at_ns=AT,
+                      stamp_ns=stamp, **FORGED_ESTIMATE)
+    assert record.meta['aborted'] is None, record.meta['aborted']
+    assert_bitwise_equal(record, NAVIGATED_DIRECT)
+    assert dropped(record) >= 1, record.meta['refused']
+
+
+def test_without_authentication_a_forged_estimate_for_a_taken_stamp_stops_the_run(ros_domain_id: int) -> None:
+    record = run_with(ros_domain_id, NAVIGATED, trigger=signals.TOPIC_COMMAND, at_ns=AT, stamp_ns=AT,
+                      **FORGED_ESTIMATE)
+    reason = record.meta['aborted']
+    assert reason is not None and f'conflict on {signals.TOPIC_NAVIGATION} at stamp {AT} ns' in reason, reason
+    assert f'/{NAME} ' in reason and '[foreign]' in reason and graph_name(signals.TOPIC_NAVIGATION) in reason
+
+
 def test_in_an_authenticated_run_a_spoofed_plant_is_dropped(ros_domain_id: int, capfd) -> None:
     """A process naming itself ``hsv_plant_node`` (taken for the suite's own by name) sends the next state:
     dropped by reference and controller, each warning once with the publishers (node, GID) it may come from."""

@@ -28,7 +28,11 @@ def assert_bitwise_equal(sil, direct) -> None:
     ('minus40', {'controller': 'ce'}),
     ('random3', {'controller': 'oracle'}),  # the node is handed the plant's case (oracle_case)
     ('moment_low_lift_high', {'gamma0': -0.01, 'theta0': -0.01, 'bumpless_order': 3, 'bumpless_wn': 0.08}),
-], ids=['ii', 'ii-off-trim', 'ce', 'oracle', 'ii-engagement-3'])
+    # the navigation node between the measurement and reference and controller (plant -> navigation -> ...)
+    ('minus40', {'sensor_profile': 'ins_grade', 'navigation': 'ekf'}),
+    ('plus40', {'sensor_profile': 'air_data_poor', 'sensor_dropout': 0.05, 'sensor_seed': 5, 'navigation': 'ekf',
+                'gamma0': 0.01, 'theta0': 0.04}),  # drifts, a delay of 2 periods, dropouts, a bumpless start
+], ids=['ii', 'ii-off-trim', 'ce', 'oracle', 'ii-engagement-3', 'ii-ekf-ins-grade', 'ii-ekf-air-data-poor'])
 def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str, start: dict) -> None:
     from hsv_sil.inproc import run_inproc
 
@@ -40,6 +44,7 @@ def test_inproc_lockstep_equals_the_direct_engine(ros_domain_id: int, case: str,
     assert record.meta['complete'] and not record.meta['diverged']
     assert record.meta['parameters']['uncertainty_case'] == case
     assert seen and seen == sorted(seen) and seen[-1] <= 3.0
+    assert (signals.TOPIC_NAVIGATION in record.topics) == ('navigation' in start)
 
 
 def test_inproc_lockstep_with_sensors_faults_and_turbulence_equals_the_direct_engine(ros_domain_id: int) -> None:
@@ -63,16 +68,23 @@ def test_inproc_lockstep_with_sensors_faults_and_turbulence_equals_the_direct_en
     assert not np.array_equal(truth.values, record[signals.TOPIC_STATE].values)
 
 
-@pytest.mark.parametrize('controller', ['ii', 'oracle'])  # oracle: the case reaches it through the params file
-def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int, controller: str) -> None:
+@pytest.mark.parametrize(('controller', 'extra'), [
+    ('ii', {}),
+    ('oracle', {}),  # oracle: the case reaches it through the params file
+    ('ii', {'sensor_profile': 'ins_grade', 'navigation': 'ekf'}),  # the navigation node, its parameters the plant's
+    ('ii', {'sensor_profile': 'air_data_poor', 'navigation': 'ekf'}),
+], ids=['ii', 'oracle', 'ii-ekf-ins-grade', 'ii-ekf-air-data-poor'])
+def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int, controller: str, extra: dict) -> None:
     from hsv_sil.processes import run_processes
 
     values = {'duration': 1.0, 'uncertainty_case': 'minus40', 'gamma0': -0.01, 'theta0': -0.01,  # bumpless start
-              'controller': controller, 'peer_wait_timeout': START_DEADLINE}
+              'controller': controller, 'peer_wait_timeout': START_DEADLINE, **extra}
     record = run_processes(values, domain_id=ros_domain_id)
     assert_bitwise_equal(record, simulate(values))
     assert record.meta['engine'] == 'processes'
-    assert record.meta['exit_codes'] == {'hsv_plant_node': 0, 'hsv_reference_node': 0, 'hsv_controller_node': 0}
+    navigated = {'hsv_navigation_node': 0} if extra else {}
+    assert record.meta['exit_codes'] == {'hsv_plant_node': 0, **navigated, 'hsv_reference_node': 0,
+                                         'hsv_controller_node': 0}
     assert 0 < record.meta['stepping_time'] < record.meta['wall_time']
 
 
