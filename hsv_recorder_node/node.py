@@ -111,6 +111,7 @@ from hsv_ros.ros.topics import (
     CLOCK,
     DIAGNOSTICS,
     FAULTS,
+    NAVIGATION,
     OPTIONAL,
     PARAMETER_CHANGES,
     READY,
@@ -716,8 +717,9 @@ class RecorderNode(Node):
         final_ns = (steps - 1) * run.control_period_ns
         for topic, stamps in self._stamps.items():
             # not periodic (setpoints, parameter changes, /diagnostics, /hsv/faults), or the truth of a run
-            # without a sensor model
-            absent = topic in OPTIONAL and not stamps.distinct
+            # without a sensor model; the estimate of a run that flies the navigation filter must be there
+            required = topic == NAVIGATION.name and self._run_values.get('navigation', 'none') != 'none'
+            absent = topic in OPTIONAL and not stamps.distinct and not required
             if absent or (topic not in graph.EXPECTED_PUBLISHER and topic not in OPTIONAL):
                 continue
             if not stamps.distinct:

@@ -1,8 +1,8 @@
 """Re-verify the controller against a recording, bit for bit.
 
 :func:`verify_controller` drives a fresh controller node, configured from the
-file's metadata, with the recorded ``/hsv/state`` and ``/hsv/reference`` in
-lock-step, and compares every command it answers with the recorded
+file's metadata, with the recorded ``/hsv/state`` (with the navigation filter on, ``/hsv/navigation``: what
+the controller read) and ``/hsv/reference`` in lock-step, and compares every command it answers with the recorded
 ``/hsv/actuator_cmd`` bit for bit. The recorded run-time parameter changes of the
 controller (``/hsv/parameter_changes``, :mod:`hsv_ros.ros.parameter_changes`) are
 applied through its parameter interface before the stamp from which each acted, so
@@ -11,7 +11,7 @@ fresh key of its own (:mod:`hsv_ros.ros.auth`): the recorded samples, whose code
 the recorded run's, are signed again with it (same stamps, names and values), so the
 controller takes nothing else that is published on the domain meanwhile.
 
-The driver stands in for the plant and the reference: its two nodes carry their
+The driver stands in for the plant (or the navigation node) and the reference: its nodes carry their
 names, so the controller takes them for the suite's own publishers (as they are
 here, in a domain of their own) and warns of no foreign publisher.
 """
@@ -33,7 +33,7 @@ from hsv_controller_node.node import ControllerNode
 from hsv_ros import signals
 from hsv_ros.configuration import specs_for, validate
 from hsv_ros.control import registry
-from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, PLANT, REFERENCE
+from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, NAVIGATION, PLANT, REFERENCE, USE_NAVIGATION
 from hsv_ros.ros import auth, parameter_changes, topics
 from hsv_ros.ros.bag import BagReader
 from hsv_ros.ros.messages import JointStateCodec, clock, stamp_ns
@@ -76,13 +76,15 @@ class VerifyResult:
 class _Driver(Node):
     """The plant's stand-in (named as the plant): publishes the recorded states and /clock; collects the commands.
 
-    The recorded references go out through :attr:`reference`, the reference's stand-in.
+    The recorded references go out through :attr:`reference`, the reference's stand-in; the recorded estimates
+    (``state`` the navigation topic) through :attr:`source`, the navigation node's.
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, state: topics.Topic = topics.STATE, **kwargs: Any) -> None:
         super().__init__(PLANT, **kwargs)
         self.reference = Node(REFERENCE, **kwargs)
-        self.state_pub = self.create_publisher(JointState, topics.STATE.name, topics.STATE.qos)
+        self.source = self if state is topics.STATE else Node(NAVIGATION, **kwargs)
+        self.state_pub = self.source.create_publisher(JointState, state.name, state.qos)
         self.ref_pub = self.reference.create_publisher(JointState, topics.REFERENCE.name, topics.REFERENCE.qos)
         self.clock_pub = self.create_publisher(type(clock(0)), topics.CLOCK.name, topics.CLOCK.qos)
         self.commands: dict[int, JointState] = {}
@@ -97,6 +99,8 @@ class _Driver(Node):
 
     def destroy_node(self) -> None:
         self.reference.destroy_node()
+        if self.source is not self:
+            self.source.destroy_node()
         super().destroy_node()
 
 
@@ -120,10 +124,11 @@ def verify_controller(path: str | Path, overrides: dict[str, Any] | None = None,
         values = parameters_from_metadata(reader.metadata)
         if not values:
             raise ReplayError(f'{reader.path}: no hsv_parameters metadata record (not an hsv_ros run)')
-        for topic in (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name):
+        state = topics.NAVIGATION if values.get('navigation', 'none') != 'none' else topics.STATE  # it read
+        for topic in (state.name, topics.REFERENCE.name, topics.COMMAND.name):
             if topic not in reader.topics:
                 raise ReplayError(f'{reader.path}: no {topic} recorded')
-        by_stamp: dict[str, dict[int, bytes]] = {topics.STATE.name: {}, topics.REFERENCE.name: {},
+        by_stamp: dict[str, dict[int, bytes]] = {state.name: {}, topics.REFERENCE.name: {},
                                                  topics.COMMAND.name: {}}
         changes: list[Change] = []
         for msg in reader.messages(topics=[*by_stamp, topics.PARAMETER_CHANGES.name]):
@@ -149,12 +154,13 @@ def verify_controller(path: str | Path, overrides: dict[str, Any] | None = None,
     if 'oracle_case' in controller_values and not controller_values['oracle_case']:
         controller_values['oracle_case'] = values.get('uncertainty_case', 'nominal')  # as the runner told the node
     controller_values.update(validate(overrides or {}, 'verification overrides', flown))
-    states, refs, cmds = (by_stamp[t] for t in (topics.STATE.name, topics.REFERENCE.name, topics.COMMAND.name))
+    states, refs, cmds = (by_stamp[t] for t in (state.name, topics.REFERENCE.name, topics.COMMAND.name))
     stamps = sorted(set(states) & set(refs) & set(cmds))
     changes.sort(key=lambda c: c.stamp_ns)  # stable: changes of one stamp keep their order
 
     with private_context(domain_id) as context, auth.run_key(context.get_domain_id()) as key_file:
-        return _verify(context, controller_values, stamps, states, refs, cmds, changes, step_timeout, str(key_file))
+        return _verify(context, controller_values, stamps, states, refs, cmds, changes, step_timeout, str(key_file),
+                       state)
 
 
 def _apply(controller: ControllerNode, change: Change) -> None:
@@ -182,23 +188,24 @@ def _signed(samples: dict[int, bytes], topic: str, signer: auth.Signer) -> dict[
 
 def _verify(context: Any, controller_values: dict[str, Any], stamps: list[int], states: dict[int, bytes],
             refs: dict[int, bytes], cmds: dict[int, bytes], changes: list[Change],
-            step_timeout: float, key_file: str) -> VerifyResult:
+            step_timeout: float, key_file: str, state: topics.Topic) -> VerifyResult:
     nodes: list[Node] = []
     key = auth.authenticator(key_file)
     assert key is not None
-    states = _signed({ns: states[ns] for ns in stamps}, topics.STATE.name, key.signer(topics.STATE.name))
+    states = _signed({ns: states[ns] for ns in stamps}, state.name, key.signer(state.name))
     refs = _signed({ns: refs[ns] for ns in stamps}, topics.REFERENCE.name, key.signer(topics.REFERENCE.name))
     try:
         executor = EventsExecutor(context=context)
         params = [Parameter(k, value=v) for k, v in controller_values.items()]
         params += [Parameter('use_sim_time', value=True), Parameter(auth.PARAMETER, value=key_file),
-                   Parameter(ALLOW_RUNTIME_CHANGES.name, value=True)]  # the recorded changes, as they came
+                   Parameter(ALLOW_RUNTIME_CHANGES.name, value=True),  # the recorded changes, as they came
+                   Parameter(USE_NAVIGATION.name, value=state is topics.NAVIGATION)]
         # The verdict is this command's output; the controller's start line would only interleave.
         rclpy.logging.set_logger_level(CONTROLLER, rclpy.logging.LoggingSeverity.WARN)
         controller = ControllerNode(context=context, parameter_overrides=params)
-        driver = _Driver(context=context)
+        driver = _Driver(state, context=context)
         nodes += [controller, driver]
-        for node in (controller, driver, driver.reference):
+        for node in {controller, driver, driver.reference, driver.source}:
             executor.add_node(node)
         if not spin_until(executor, driver.matched, 30.0):
             raise ReplayError('the controller node did not match the verification driver')

@@ -280,3 +280,38 @@ def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -
     assert recording[TOPIC_STATE] == '6 messages, 6 stamps, 4 missing'
     assert recording['complete'] == 'false' and '4 missing, expected 0 to 0.09 s (10 steps)' in recording[
         'completeness']
+
+
+@pytest.mark.parametrize(('navigation', 'complete'), [('none', 'true'), ('ekf', 'false')])
+def test_the_estimate_of_a_run_with_the_navigation_filter_must_be_recorded(
+        ros_context: Context, tmp_path: Path, navigation: str, complete: str) -> None:
+    """/hsv/navigation is optional (a run without the filter has none), but not in a run that flies the filter."""
+    from hsv_ros.ros.run_bag import run_metadata
+
+    path = tmp_path / 'run.mcap'
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, topics.NAVIGATION.name]),
+        Parameter('parameter_wait', value=0.0)])
+    values = {'duration': 0.1, 'sensor_profile': 'ins_grade', 'navigation': navigation}
+    for name, data in run_metadata(values, 'inproc', '').items():
+        rec.add_metadata(name, data)
+    source = rclpy.create_node('state_source', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    try:
+        executor.add_node(rec)
+        executor.add_node(source)
+        publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, 10.0), 'recorder never matched'
+        for k, row in enumerate(state_rows(10)):
+            publisher.publish(joint_state(k * 10_000_000, STATE, row))
+        assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == 10, 10.0)
+        rec.close()
+    finally:
+        executor.shutdown()
+        source.destroy_node()
+        rec.destroy_node()
+    with BagReader(path) as bag:
+        recording = bag.metadata['hsv_recording']
+    assert recording['complete'] == complete, recording
+    if complete == 'false':
+        assert recording['completeness'] == f'{topics.NAVIGATION.name}: nothing recorded'

@@ -149,6 +149,35 @@ def test_processes_recording_is_complete_and_says_how_it_was_made(ros_domain_id:
         assert parameters_from_metadata(bag.metadata)['uncertainty_case'] == 'plus40'
 
 
+def test_a_recorded_run_with_the_navigation_node_is_complete_and_verifies(ros_domain_id: int, tmp_path) -> None:
+    """Processes, recorded: /hsv/navigation is in the file at every stamp, bit for bit the direct engine's; the
+    recording is complete, reads back with the estimate (what ``hsv plot`` draws), and the controller re-flown
+    on the recorded estimates answers every command bit for bit."""
+    from test_recording_complete import assert_recording_equals, recorded_samples
+
+    from hsv_ros.ros.bag import BagReader
+    from hsv_ros.ros.run_bag import read_run
+    from hsv_sil.suite import run
+    from hsv_sil.verify import verify_controller
+
+    path = tmp_path / 'navigated.mcap'
+    values = {'duration': 0.5, 'uncertainty_case': 'plus40', 'sensor_profile': 'air_data_poor', 'navigation': 'ekf',
+              'peer_wait_timeout': START_DEADLINE}
+    run('processes', values, record_path=path, domain_id=ros_domain_id)
+    direct = simulate(values)
+    assert_recording_equals(path, direct)
+    estimates = recorded_samples(path)[signals.TOPIC_NAVIGATION]
+    trace = direct[signals.TOPIC_NAVIGATION]
+    assert np.array([estimates[ns][1] for ns in sorted(estimates)]).tobytes() == trace.values.tobytes()
+    with BagReader(path) as bag:
+        recording = bag.metadata['hsv_recording']
+    assert recording['complete'] == 'true' and recording[signals.TOPIC_NAVIGATION].endswith(' 50 stamps, 0 missing')
+    assert read_run(path)[signals.TOPIC_NAVIGATION].names == signals.NAVIGATION
+    result = verify_controller(path, domain_id=ros_domain_id)
+    assert result.ok and result.steps == 50, result
+    assert not verify_controller(path, {'k_V': 0.1}, domain_id=ros_domain_id).ok  # the check can fail
+
+
 class Graph(TypedDict, total=False):
     """What the probe notes at the first state."""
     nodes: list[str]
