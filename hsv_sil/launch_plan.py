@@ -14,6 +14,10 @@ declares the parameter, which the hsv nodes apply over the file's sections
 (:mod:`hsv_ros.ros.command_line`). So ``params_file:=free.yaml`` alone flies
 ``free.yaml``; ``params_file:=free.yaml duration:=5.0`` flies it for 5 s.
 
+The parameter file's ``navigation`` (the plant's; launch arguments do not set it) decides whether
+``hsv_navigation_node`` starts: when it is not ``none`` it does, with the plant's parameter rules (it flies
+the plant's values of the filter's parameters), and reference and controller get ``use_navigation:=true``.
+
 Switches (``record``, ``live``) start nodes: ``record:=true`` the recorder (and the plant
 waits for it by name), ``live:=true`` the nodes of :data:`LIVE_NODES` (none in this
 version; a live-view node is added there and started under the same rule).
@@ -32,7 +36,7 @@ import yaml
 
 from hsv_ros import configuration, parameters
 from hsv_ros.configuration import known_specs
-from hsv_ros.parameters import CONTROLLER, NODES, PLANT, RECORDER, REFERENCE, ConfigError
+from hsv_ros.parameters import CONTROLLER, NAVIGATION, NODES, PLANT, RECORDER, REFERENCE, USE_NAVIGATION, ConfigError
 
 NOT_GIVEN = ''  #: the declared default of every argument that may be left out
 #: Parameters of the table a launch argument may set (only when given).
@@ -166,11 +170,17 @@ def plan(given: Mapping[str, str]) -> LaunchPlan:
     def suite_node(name: str, *arguments: str) -> NodeLaunch:
         return NodeLaunch(name, arguments, ('--params-file', params_file, *rules[name]))
 
-    # By name: another subscriber cannot stand in for the recorder (without one: a peer anyway).
-    plant = suite_node(PLANT, '--state-subscribers', '3' if record else '2',
+    navigated = configuration.load_sections(params_file).get(PLANT, {}).get('navigation', 'none') != 'none'
+    if navigated:  # reference and controller read the navigation node's estimate; it flies the plant's values
+        for node in (REFERENCE, CONTROLLER):
+            rules[node] += ['-p', f'{node}:{USE_NAVIGATION.name}:=true']
+        rules[NAVIGATION] = list(rules[PLANT])
+    # By name: another subscriber cannot stand in for the recorder (without one: a peer anyway). The state's
+    # subscribers among the peers: reference and controller, or the navigation node alone.
+    plant = suite_node(PLANT, '--state-subscribers', str((1 if navigated else 2) + record),
                        '--wait-for', RECORDER if record else REFERENCE)
     # Reference and controller take their time from the stamps of their inputs: no /clock needed.
-    nodes = [plant, suite_node(REFERENCE), suite_node(CONTROLLER)]
+    nodes = [plant, *((suite_node(NAVIGATION),) if navigated else ()), suite_node(REFERENCE), suite_node(CONTROLLER)]
     if record:
         nodes.append(NodeLaunch(RECORDER, (), ('-p', f'{RECORDER}:output:={args["output"]}',
                                                 '-p', f'{RECORDER}:use_sim_time:=true')))

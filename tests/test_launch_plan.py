@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from hsv_ros.configuration import Config, known_specs
-from hsv_ros.parameters import CONTROLLER, NODES, PLANT, RECORDER, REFERENCE, ConfigError
+from hsv_ros.parameters import CONTROLLER, NAVIGATION, NODES, PLANT, RECORDER, REFERENCE, ConfigError
 from hsv_sil.launch_plan import ARGUMENTS, PARAMETERS, plan
 
 #: A parameter file whose value of every launch-argument parameter differs from its default.
@@ -131,11 +131,12 @@ def built(ros_domain_id: int) -> Iterator[Any]:
     from rclpy.context import Context
 
     from hsv_controller_node.node import ControllerNode
+    from hsv_navigation_node.node import NavigationNode
     from hsv_plant_node.node import PlantNode
     from hsv_reference_node.node import ReferenceNode
     from hsv_ros.ros.node_params import init
 
-    classes = {PLANT: PlantNode, REFERENCE: ReferenceNode, CONTROLLER: ControllerNode}
+    classes = {PLANT: PlantNode, REFERENCE: ReferenceNode, CONTROLLER: ControllerNode, NAVIGATION: NavigationNode}
     made: list[Any] = []
 
     def build(launch: Any) -> Config:
@@ -182,3 +183,32 @@ def test_given_arguments_win_over_the_file(built: Any, free_file: str) -> None:
 @pytest.mark.ros
 def test_no_argument_flies_the_packaged_file(built: Any) -> None:
     assert built(plan({}).node(PLANT)).values() == Config().values()
+
+
+@pytest.fixture
+def navigated_file(tmp_path: Path) -> str:
+    import yaml
+
+    path = tmp_path / 'navigated.yaml'
+    path.write_text(yaml.safe_dump({PLANT: {'ros__parameters': {
+        'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'navigation_process_V': 0.2}}}))
+    return str(path)
+
+
+def test_a_file_with_navigation_starts_the_navigation_node(navigated_file: str) -> None:
+    suite = plan({'params_file': navigated_file, 'record': 'true', 'duration': '5'})
+    assert [n.name for n in suite.nodes] == [PLANT, NAVIGATION, REFERENCE, CONTROLLER, RECORDER]
+    assert suite.node(PLANT).arguments == ('--state-subscribers', '2', '--wait-for', RECORDER)
+    assert rules(suite.node(NAVIGATION)) == rules(suite.node(PLANT)) == [f'{PLANT}:duration:=5.0']
+    for node in (REFERENCE, CONTROLLER):
+        assert rules(suite.node(node))[-1] == f'{node}:use_navigation:=true'
+    assert plan({'params_file': navigated_file}).node(PLANT).arguments == ('--state-subscribers', '1',
+                                                                            '--wait-for', REFERENCE)
+
+
+@pytest.mark.ros
+def test_the_navigation_node_flies_the_plant_s_values_of_the_file(built: Any, navigated_file: str) -> None:
+    suite = plan({'params_file': navigated_file, 'control_rate_hz': '50'})
+    navigation = built(suite.node(NAVIGATION))
+    assert (navigation.sensor_profile, navigation.navigation, navigation.navigation_process_V,
+            navigation.control_rate_hz) == ('air_data_poor', 'ekf', 0.2, 50.0)

@@ -14,7 +14,9 @@ from hsv_ros.outcome import Outcome
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
 MODULES = {'plant': 'hsv_plant_node.node', 'reference': 'hsv_reference_node.node',
-           'controller': 'hsv_controller_node.node'}
+           'controller': 'hsv_controller_node.node', 'navigation': 'hsv_navigation_node.node'}
+#: What the navigation node flies (it refuses to start without a filter and a sensor model to filter).
+NAVIGATED = ['-p', 'navigation:=ekf', '-p', 'sensor_profile:=ins_grade']
 
 
 @pytest.mark.parametrize(('node', 'args', 'named'), [
@@ -23,7 +25,10 @@ MODULES = {'plant': 'hsv_plant_node.node', 'reference': 'hsv_reference_node.node
     ('reference', ['-p', 'k_h:=0.0'], 'k_h'),
     ('plant', ['-p', 'navigation:=kalman'], "navigation must be one of none, ekf, got 'kalman'"),
     ('plant', ['-p', 'navigation:=ekf'], 'navigation ekf needs a sensor model'),
-    ('plant', ['-p', 'navigation:=ekf', '-p', 'sensor_profile:=ins_grade'], 'no navigation node yet'),
+    ('navigation', [], 'navigation is none: there is no filter to fly'),
+    ('navigation', ['-p', 'navigation:=ekf'], 'navigation ekf needs a sensor model'),
+    ('navigation', [*NAVIGATED, '-p', 'navigation_nis_gate:=0.0'], 'navigation_nis_gate'),
+    ('navigation', [*NAVIGATED, '-p', 'hsv_navigation_node:duration:=5.0'], "unknown parameter 'duration'"),
 ])
 def test_bad_start_up_parameter_exits_with_one_line_naming_it(ros_domain_id: int, node: str, args: list[str],
                                                               named: str) -> None:
@@ -130,17 +135,19 @@ def test_a_sigterm_during_the_executors_first_update_exits_143_not_an_abort(ros_
     assert 'Destroying callback manager' not in output and 'Traceback' not in output, output
 
 
+@pytest.mark.parametrize('node', ['controller', 'navigation'])
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_signal_stops_a_waiting_controller_cleanly(ros_context, ros_domain_id: int, tmp_path: Path,
-                                                   sig: int) -> None:
+def test_signal_stops_a_waiting_node_cleanly(ros_context, ros_domain_id: int, tmp_path: Path, sig: int,
+                                             node: str) -> None:
     from rclpy.node import Node
 
-    log = tmp_path / 'controller.log'
-    proc = start_node(MODULES['controller'], ros_domain_id, log=log)
+    log = tmp_path / f'{node}.log'
+    proc = start_node(MODULES[node], ros_domain_id, *(['--ros-args', *NAVIGATED] if node == 'navigation' else []),
+                      log=log)
     watcher = Node('test_watcher', context=ros_context)
     try:
-        assert wait_for(lambda: 'hsv_controller_node' in watcher.get_node_names(), START_DEADLINE), \
-            'controller not up'
+        assert wait_for(lambda: f'hsv_{node}_node' in watcher.get_node_names(), START_DEADLINE), \
+            f'{node} not up'
         proc.send_signal(sig)
         assert stop(proc) == 0
     finally:
@@ -152,7 +159,8 @@ def test_signal_stops_a_waiting_controller_cleanly(ros_context, ros_domain_id: i
 
 #: Our code in a traceback: the console script's program, its packages, rclpy.
 OURS = ('hsv_sil/entry.py', *(f'/{p}/' for p in ('hsv_ros', 'hsv_sil', 'hsv_plant_node', 'hsv_reference_node',
-                                                 'hsv_controller_node', 'hsv_recorder_node', 'rclpy')))
+                                                 'hsv_controller_node', 'hsv_navigation_node', 'hsv_recorder_node',
+                                                 'rclpy')))
 
 
 def _reached_us(out: str) -> bool:
@@ -168,6 +176,7 @@ ENTRY_IMPORT = re.compile(r'hsv_sil/entry\.py", line \d+, in <module>')
     ('hsv_plant_node', ['--ros-args', '-p', 'duration:=0.5'], 130),
     ('hsv_reference_node', [], 0),
     ('hsv_controller_node', [], 0),
+    ('hsv_navigation_node', ['--ros-args', *NAVIGATED], 0),
     ('hsv_recorder_node', ['--ros-args', '-p', 'output:={tmp}/r.mcap'], 0),
     ('hsv', ['info', '{tmp}/missing.mcap'], 130),
 ])
