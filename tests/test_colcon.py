@@ -14,7 +14,8 @@ from ros_fixtures import REPO, wait_for
 
 pytestmark = pytest.mark.ros  # needs rclpy and DDS
 
-EXECUTABLES = ('hsv', 'hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node', 'hsv_recorder_node')
+EXECUTABLES = ('hsv', 'hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node', 'hsv_navigation_node',
+               'hsv_recorder_node')
 VENV = Path(sys.prefix)
 COLCON = VENV / 'bin' / 'colcon'
 
@@ -168,7 +169,16 @@ def test_installed_package_is_what_the_executables_import(install: Path, ros_dom
     assert Path(out.strip()).is_relative_to(install)
 
 
-def test_installed_nodes_complete_a_lockstep_run(install: Path, ros_domain_id: int, tmp_path: Path) -> None:
+#: The navigation node between the plant and reference and controller, as ``ros2 run`` starts them: it takes the
+#: plant's node-qualified rules (it flies the plant's values), reference and controller read its estimate.
+NAVIGATED = {'hsv_plant_node': ['-p', 'hsv_plant_node:navigation:=ekf', '-p', 'hsv_plant_node:sensor_profile:=ins_grade'],
+             'hsv_reference_node': ['-p', 'hsv_reference_node:use_navigation:=true'],
+             'hsv_controller_node': ['-p', 'hsv_controller_node:use_navigation:=true']}
+
+
+@pytest.mark.parametrize('navigated', [False, True], ids=['measured', 'navigated'])
+def test_installed_nodes_complete_a_lockstep_run(install: Path, ros_domain_id: int, tmp_path: Path,
+                                                 navigated: bool) -> None:
     env = installed_env(install, ros_domain_id)
     find = 'from ament_index_python.packages import get_package_prefix as p; print(p("hsv_ros"))'
     prefix = Path(subprocess.run([sys.executable, '-c', find], env=env, capture_output=True, text=True,
@@ -181,15 +191,18 @@ def test_installed_nodes_complete_a_lockstep_run(install: Path, ros_domain_id: i
     procs = {}
     logs = {}
     try:
-        for name in ('hsv_reference_node', 'hsv_controller_node', 'hsv_plant_node'):
+        serving = ('hsv_navigation_node',) * navigated + ('hsv_reference_node', 'hsv_controller_node')
+        for name in (*serving, 'hsv_plant_node'):
+            rules = NAVIGATED['hsv_plant_node' if name == 'hsv_navigation_node' else name] if navigated else []
             logs[name] = tmp_path / f'{name}.log'
             with open(logs[name], 'wb') as log:
                 procs[name] = subprocess.Popen(
                     [str(prefix / 'lib' / 'hsv_ros' / name), '--ros-args', '--params-file', str(params),
-                     '-p', duration], env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
+                     '-p', duration, *rules], env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
         plant = procs['hsv_plant_node']
         assert plant.wait(timeout=60) == 0, logs['hsv_plant_node'].read_text()
-        for name in ('hsv_reference_node', 'hsv_controller_node'):
+        assert 'every state answered in time' in logs['hsv_plant_node'].read_text()
+        for name in serving:
             assert procs[name].poll() is None, logs[name].read_text()  # still serving until told to stop
             procs[name].send_signal(signal.SIGINT)
             assert procs[name].wait(timeout=10) == 0, logs[name].read_text()
