@@ -18,7 +18,8 @@ from typing import Any
 import pytest
 from ros_fixtures import EXIT_DEADLINE, PYTHON, REPO, START_DEADLINE, node_env, start_node, wait_for
 
-SHORT = {'duration': 0.5, 'command_timeout': 5.0}
+#: With a sensor model and the navigation node: the client sees truth, measurement and estimate.
+SHORT = {'duration': 0.5, 'command_timeout': 5.0, 'sensor_profile': 'ins_grade', 'navigation': 'ekf'}
 SUBPROTOCOL: Any = 'foxglove.sdk.v1'  # websockets types it as its own Subprotocol (a NewType of str)
 OLD_SUBPROTOCOL: Any = 'foxglove.websocket.v1'
 LAYOUT = REPO / 'config' / 'foxglove' / 'hsv_sil.json'
@@ -207,8 +208,8 @@ def _generator() -> Any:
 
 
 def test_every_layout_path_names_the_signal_of_its_label() -> None:
-    """Plot paths address JointState entries by index: each index must be the signal its label names
-    (topics.py's and the controller's orders); the script's names and limits are the suite's."""
+    """Plot paths address JointState entries by index: each index must be the signal its label names (its first
+    word: topics.py's and the controller's orders); the script's names and limits are the suite's."""
     from hsv_ros import signals
     from hsv_ros.configuration import Config
     from hsv_ros.control.registry import controller_class
@@ -233,7 +234,7 @@ def test_every_layout_path_names_the_signal_of_its_label() -> None:
             match = re.fullmatch(r'(/[\w/]+)\.position\[(\d+)\](\.@degrees)?', value)
             assert match, value
             topic, k = match.group(1), int(match.group(2))
-            assert topic in TOPICS and names[topic][k] == item['label'], (panel, item)
+            assert topic in TOPICS and names[topic][k] == item['label'].split(' ')[0], (panel, item)
     assert plotted >= 30
     for who, name in re.findall(r'at\((s|m), "(\w+)"\)', script):
         assert name in (signals.STATE if who == 's' else signals.REFERENCE), name

@@ -2,7 +2,10 @@
 
 Panels as the paper's Figs. 1-3 (V and h with their references and errors; gamma, theta
 and Q with their commands, in degrees; delta_e and beta with their commands and limits),
-the estimates, and /diagnostics. A Plot path cannot pick a JointState entry by name, so
+the estimates, and /diagnostics. With a sensor model the states are also drawn true
+(``/hsv/state_true``), with the navigation filter also estimated (``/hsv/navigation``, and its NIS in
+a panel of its own); a run without them leaves those series empty. A label is the signal's name, then
+what it is when that is not the plain ``/hsv/state``. A Plot path cannot pick a JointState entry by name, so
 signals are addressed by their index in ``name`` (the publication order of
 :mod:`hsv_ros.ros.topics` / :mod:`hsv_ros.signals`, and the controller's ``INTERNALS``);
 the errors and limits come from a user script that looks signals up by name.
@@ -67,9 +70,20 @@ def index(topic: str, signal: str) -> int:
     return names.index(signal)
 
 
-def series(topic: str, signal: str, degrees: bool = False, label: str | None = None) -> dict[str, Any]:
+#: What a state series of another topic than ``/hsv/state`` (the measurement, with a sensor model) is.
+SEEN_AS = {signals.TOPIC_STATE_TRUE: 'true', signals.TOPIC_NAVIGATION: 'estimated'}
+
+
+def series(topic: str, signal: str, degrees: bool = False) -> dict[str, Any]:
     path = f'{topic}.position[{index(topic, signal)}]' + ('.@degrees' if degrees else '')
-    return {'value': path, 'label': label or signal, 'enabled': True, 'timestampMethod': 'receiveTime'}
+    label = f'{signal} ({SEEN_AS[topic]})' if topic in SEEN_AS else signal
+    return {'value': path, 'label': label, 'enabled': True, 'timestampMethod': 'receiveTime'}
+
+
+def states(signal: str, degrees: bool = False) -> list[dict[str, Any]]:
+    """``signal`` as measured (``/hsv/state``), true and estimated."""
+    return [series(topic, signal, degrees)
+            for topic in (signals.TOPIC_STATE, signals.TOPIC_STATE_TRUE, signals.TOPIC_NAVIGATION)]
 
 
 def scripted(field: str) -> dict[str, Any]:
@@ -92,15 +106,16 @@ def stack(ids: list[str], direction: str = 'column') -> Any:
 
 def layout() -> dict[str, Any]:
     S, R, C, INT = signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND, signals.TOPIC_INTERNALS
+    NAV = signals.TOPIC_NAVIGATION
     panels = {
-        'Plot!fig1_V': plot('Fig. 1: V and V_c (m/s)', [series(S, 'V'), series(R, 'V_c')]),
-        'Plot!fig1_h': plot('Fig. 1: h and h_c (m)', [series(S, 'h'), series(R, 'h_c')]),
+        'Plot!fig1_V': plot('Fig. 1: V and V_c (m/s)', [*states('V'), series(R, 'V_c')]),
+        'Plot!fig1_h': plot('Fig. 1: h and h_c (m)', [*states('h'), series(R, 'h_c')]),
         'Plot!fig1_errors': plot('Fig. 1: errors V - V_c (m/s), h - h_c (m)', [scripted('e_V'), scripted('e_h')]),
         'Plot!fig2_gamma': plot('Fig. 2: gamma and gamma_c (deg)',
-                                [series(S, 'gamma', True), series(R, 'gamma_c', True), scripted('e_gamma_deg')]),
-        'Plot!fig2_theta': plot('Fig. 2: theta and theta_c (deg)', [series(S, 'theta', True),
+                                [*states('gamma', True), series(R, 'gamma_c', True), scripted('e_gamma_deg')]),
+        'Plot!fig2_theta': plot('Fig. 2: theta and theta_c (deg)', [*states('theta', True),
                                                                     series(INT, 'theta_c', True)]),
-        'Plot!fig2_Q': plot('Fig. 2: Q and Q_c (deg/s)', [series(S, 'Q', True), series(INT, 'Q_c', True)]),
+        'Plot!fig2_Q': plot('Fig. 2: Q and Q_c (deg/s)', [*states('Q', True), series(INT, 'Q_c', True)]),
         'Plot!fig3_delta_e': plot('Fig. 3: delta_e, its command and limits (deg)', [
             series(S, 'delta_e', True), series(C, 'delta_e_cmd', True),
             scripted('delta_e_min_deg'), scripted('delta_e_max_deg')]),
@@ -109,13 +124,15 @@ def layout() -> dict[str, Any]:
         'Plot!estimates_V': plot('estimates P_V + delta', [series(INT, f'P_V_{i}') for i in range(5)]),
         'Plot!estimates_gamma_Q': plot('estimates P_gamma, P_Q + delta', [
             series(INT, 'P_gamma_0'), *(series(INT, f'P_Q_{i}') for i in range(7))]),
+        'Plot!navigation_nis': plot('navigation: NIS (5 degrees of freedom)', [series(NAV, 'nis')]),
         'DiagnosticSummary!diagnostics': {'minLevel': 0, 'pinnedIds': [], 'hardwareIdFilter': '',
                                           'topicToRender': '/diagnostics', 'sortByLevel': True},
     }
     columns = [stack(['Plot!fig1_V', 'Plot!fig1_h', 'Plot!fig1_errors']),
                stack(['Plot!fig2_gamma', 'Plot!fig2_theta', 'Plot!fig2_Q']),
                stack(['Plot!fig3_delta_e', 'Plot!fig3_beta']),
-               stack(['Plot!estimates_V', 'Plot!estimates_gamma_Q', 'DiagnosticSummary!diagnostics'])]
+               stack(['Plot!estimates_V', 'Plot!estimates_gamma_Q', 'Plot!navigation_nis',
+                      'DiagnosticSummary!diagnostics'])]
     return {'configById': panels, 'globalVariables': {},
             'userNodes': {'hsv_errors': {'name': 'hsv errors and limits', 'sourceCode': SCRIPT}},
             'playbackConfig': {'speed': 1}, 'layout': stack(columns, 'row')}
