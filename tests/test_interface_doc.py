@@ -70,3 +70,37 @@ def test_the_example_node_signs_and_checks_by_the_documented_recipe() -> None:
     assert auth.Signer(KEY, TOPIC).check(data) is None and example.authentic(KEY, TOPIC, data)
     assert not example.authentic(KEY, '/hsv/state', data) and not example.authentic(b'x' * 64, TOPIC, data)
     assert example.authentic(KEY, TOPIC, serialize(_message(_said('frame_id'))))  # the suite's bytes pass it too
+
+
+def _table_rows(first_column: str) -> dict[str, str]:
+    """The rows of the page's table whose first column's head is ``first_column``, by their first cell's code."""
+    table = re.search(rf'^\| {first_column} \|.*?\n((?:\|.*\n)+)', PAGE, re.M)
+    assert table, f'docs/interface.md: no table of {first_column}'
+    rows = {}
+    for line in table[1].splitlines()[1:]:
+        cells = [c.strip() for c in line.strip('|').split('|')]
+        code = re.search(r'`([^`]+)`', cells[0] if first_column == 'topic' else cells[1])
+        assert code, line
+        rows[code[1]] = line
+    return rows
+
+
+def test_every_role_and_periodic_topic_is_on_the_page_with_its_signals() -> None:
+    """The roles are the publishers of the suite's topics; each periodic topic has a row naming the signals
+    it carries beyond /hsv/state's (the estimate's diagnostics too)."""
+    from hsv_ros import signals
+    from hsv_ros.ros import graph, topics
+
+    roles = _table_rows('role')
+    assert set(graph.EXPECTED_PUBLISHER.values()) <= set(roles), roles
+    rows = _table_rows('topic')
+    for topic in graph.EXPECTED_PUBLISHER:
+        assert topic in rows, topic
+        wanted = topics.TOPICS[topic].signals
+        if topic == signals.TOPIC_NAVIGATION:  # "/hsv/state's nine names first, then ..."
+            assert wanted[:len(signals.STATE)] == signals.STATE and "`/hsv/state`'s nine names first" in rows[topic]
+            wanted = wanted[len(signals.STATE):]
+        if topic != signals.TOPIC_STATE_TRUE:  # "as /hsv/state"
+            missing = [n for n in wanted if f'`{n}`' not in rows[topic]]
+            assert not missing, (topic, missing)
+    assert f'reads `{signals.TOPIC_NAVIGATION}`' in PAGE  # what a controller of another make reads then
