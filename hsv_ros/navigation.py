@@ -368,11 +368,20 @@ def state(npar: np.ndarray) -> np.ndarray:
     return np.zeros(NX_RING + 2 * (int(npar[N_DELAY]) + 1))
 
 
+#: How :func:`reason` begins.
+DIVERGED = 'navigation filter diverged: '
+
+
 def reason(nx: np.ndarray, npar: np.ndarray, t: float) -> str:
     """What a diverged filter says: the NIS, its bound and for how long."""
     periods = int(npar[N_GATE_PERIODS])
-    return (f'navigation filter diverged: NIS = {nx[NX_NIS]:.3g} beyond {npar[N_GATE]:g} for {periods} control '
+    return (f'{DIVERGED}NIS = {nx[NX_NIS]:.3g} beyond {npar[N_GATE]:g} for {periods} control '
             f'periods in a row at t = {t:.2f} s')
+
+
+def is_divergence(why: str | None) -> bool:
+    """``why`` (a run's reason) says its filter diverged (:func:`reason`)."""
+    return why is not None and why.startswith(DIVERGED)
 
 
 class Navigation:

@@ -301,8 +301,9 @@ def finish_record(collector: Collector, engine: str, p: Config, domain_id: int, 
     """The record of a finished run, with ``meta``; a lock-step state trace must have no gaps.
 
     A run that ends early because the state left the envelope diverged (the plant stops
-    at the first state outside it, as the direct engine does): ``meta['reason']`` says
-    where and when, ``meta['aborted']`` is ``None``. ``meta['complete']`` says whether
+    at the first state outside it, as the direct engine does), and so does one whose navigation filter
+    diverged (the navigation node stops at that state, which is then no sample, as in the direct engine):
+    ``meta['reason']`` says where and when, ``meta['aborted']`` is ``None``. ``meta['complete']`` says whether
     every state but the last was answered (not so when commands timed out). ``meta['refused']``
     (per node, samples refused by reason) gets the collector's own under :data:`COLLECTOR`, if any.
 
@@ -312,11 +313,16 @@ def finish_record(collector: Collector, engine: str, p: Config, domain_id: int, 
     final_ns = final_state_ns(p)
     last = collector.last_state_ns()
     aborted = aborted or collector.conflict
+    if navigation.is_divergence(aborted):  # as the direct engine: the state whose estimate diverged is no sample
+        answered = max(collector.samples[topics.COMMAND.name], default=-1)
+        for topic in (topics.STATE.name, topics.STATE_TRUE.name):
+            collector.samples[topic] = {ns: v for ns, v in collector.samples[topic].items() if ns <= answered}
+        last = collector.last_state_ns()
     states = len(collector.samples[topics.STATE.name])
     if p.lockstep and (last is None or states != last // period + 1):
         raise SilError(f'lock-step run recorded with gaps: {states} states up to {last} ns')
+    departed = is_departure(aborted) or navigation.is_divergence(aborted)
     record = collector.record({})
-    departed = is_departure(aborted)
     record.meta = {'engine': engine, 'parameters': p.values(), 'steps': len(record[topics.COMMAND.name]),
                    'aborted': None if departed else aborted, 'reason': aborted,
                    'diverged': departed or (aborted is None and (last is None or last < final_ns)),

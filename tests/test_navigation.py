@@ -168,11 +168,19 @@ def test_bad_navigation_input_is_one_line_and_exit_2(values, message, capsys, tm
     assert code == 2 and len(err) == 1 and message in err[0], err
 
 
-def test_the_node_suite_refuses_the_filter_in_one_line(capsys, tmp_path):
-    code = cli.main(['sil', '--engine', 'inproc', '--no-record', '--quiet', '--out', str(tmp_path),
-                     '-p', 'navigation:=ekf', '-p', 'sensor_profile:=ins_grade'])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and 'no navigation node yet' in err[0]
+@pytest.mark.ros
+def test_hsv_sil_flies_the_filter_in_the_node_suite_as_the_direct_engine(capfd, tmp_path):
+    """``hsv sil --engine inproc -p navigation:=ekf``: the navigation node flies it; the recording's estimate is the
+    direct engine's, bit for bit (tests/test_sil_runs.py has every signal, in process and as processes)."""
+    from hsv_ros.ros.run_bag import read_run
+
+    values = {'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 1.0}
+    code = cli.main(['sil', '--engine', 'inproc', '--case', 'nominal', '--no-plot', '--quiet', '--out',
+                     str(tmp_path), *(f'-p{k}:={v}' for k, v in values.items())])
+    assert code == 0, capfd.readouterr().err
+    recorded = read_run(tmp_path / 'nominal.mcap')[signals.TOPIC_NAVIGATION]
+    direct = simulate({**values, 'uncertainty_case': 'nominal'})[signals.TOPIC_NAVIGATION]
+    assert recorded.values.tobytes() == direct.values.tobytes() and len(recorded) == 100
 
 
 def test_the_rows_fused_one_at_a_time_are_the_joint_update():

@@ -88,6 +88,23 @@ def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int, control
     assert 0 < record.meta['stepping_time'] < record.meta['wall_time']
 
 
+def test_a_diverging_filter_ends_the_run_in_process_as_in_the_direct_engine(ros_domain_id: int) -> None:
+    """A filter told its sensors are a thousand times better than they are: the navigation node stops the run at
+    the state whose NIS stayed beyond the gate, which is no sample, as in the direct engine: the same reason and
+    the same bits."""
+    from hsv_ros import navigation
+    from hsv_sil.inproc import run_inproc
+
+    values = {'sensor_profile': 'ins_grade', 'navigation': 'ekf', 'navigation_measurement_scale': 1e-3,
+              'duration': 3.0}
+    record, direct = run_inproc(values, domain_id=ros_domain_id, authenticate=True), simulate(values)
+    assert navigation.is_divergence(direct.meta['reason']) and direct.meta['steps'] < 300
+    assert record.meta['reason'] == direct.meta['reason'] and record.meta['diverged']
+    assert record.meta['aborted'] is None and record.meta['complete']
+    assert_bitwise_equal(record, direct)
+    assert len(record[signals.TOPIC_STATE_TRUE]) == len(direct[signals.TOPIC_STATE_TRUE])
+
+
 def test_free_run_measures_command_latency(ros_domain_id: int) -> None:
     from hsv_sil.inproc import run_inproc
 
