@@ -115,7 +115,8 @@ NOT_FILES = {
     'hsv_ros/batch/': 'the numpy mirror of the loop the compiled core replaced (design.md, envelope.md: history)',
     'hsv_ros/plant.environment': "a module's attribute (hsv_ros/plant.py's environment)",
 }
-NODES = ('hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node', 'hsv_recorder_node', 'hsv_foxglove_bridge')
+NODES = ('hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node', 'hsv_navigation_node', 'hsv_recorder_node',
+         'hsv_foxglove_bridge')
 
 
 # --- reading the pages ---------------------------------------------------------------------------
@@ -294,8 +295,14 @@ def _declared(node: str) -> set[str]:
     """The parameters a node declares."""
     from hsv_ros import configuration, parameters
     extra = {'use_sim_time', 'auth_key_file', parameters.ALLOW_RUNTIME_CHANGES.name}
+    if node in (parameters.REFERENCE, parameters.CONTROLLER):
+        extra.add(parameters.USE_NAVIGATION.name)
     if node in (parameters.PLANT, parameters.REFERENCE, parameters.CONTROLLER):
         return {s.name for s in configuration.specs_for(node)} | extra
+    if node == parameters.NAVIGATION:  # the plant's parameters of the filter's model
+        from hsv_navigation_node.node import MODEL
+        return {s.name for s in configuration.specs_for(parameters.PLANT)
+                if s.section == parameters.COMMON or s.owner in MODEL} | extra
     package = 'hsv_recorder_node' if node == parameters.RECORDER else 'hsv_foxglove_bridge'
     source = (REPO / package / 'node.py').read_text()
     found = re.search(r'^PARAMETERS = (\(.*?\))', source, re.M)
@@ -343,7 +350,9 @@ def check_node(node: str, words: list[str], monkeypatch: pytest.MonkeyPatch) -> 
         assert (REPO / file).is_file(), f'{node}: no parameter file {file}'
         configuration.load_file(REPO / file)
     for rule in ros.rules:
-        assert rule.node in ('', node), f'{node}: -p {rule.node}:{rule.name} names another node'
+        # the navigation node flies the plant's values: it takes the plant's rules too
+        assert rule.node in ('', node, *((parameters.PLANT,) if node == parameters.NAVIGATION else ())), \
+            f'{node}: -p {rule.node}:{rule.name} names another node'
         assert rule.name in declared, f'{node} declares no parameter {rule.name}'
         _check_value(rule.name, rule.value, f'{node} -p')
 
