@@ -161,7 +161,8 @@ def assert_within(result: SilResult, **bounds: float) -> None:
 
 
 def assert_equal_to_direct(result: SilResult, direct: SilResult | None = None) -> None:
-    """Every sample of state, reference, command and internals bit for bit as the direct engine flies it.
+    """Every sample of state, reference, command and internals (and the navigation filter's estimate, when it flies)
+    bit for bit as the direct engine flies it.
 
     :param direct: the direct engine's run to compare with (default: flown now with the same configuration).
     :raises AssertionError: naming the first topic, signal and sample that differ.

@@ -264,3 +264,14 @@ def test_with_the_filter_the_figures_draw_truth_measurement_and_estimate(monkeyp
     np.testing.assert_array_equal(lines['filtered']['Q estimated'], np.degrees(est['Q']))
     np.testing.assert_array_equal(lines['filtered']['Q measured'], np.degrees(filtered[signals.TOPIC_STATE]['Q']))
     np.testing.assert_array_equal(lines['filtered']['Q'], np.degrees(filtered[signals.TOPIC_STATE_TRUE]['Q']))
+
+
+@pytest.mark.ros
+def test_the_pytest_plugin_flies_the_navigation_node(hsv_sil) -> None:
+    """``hsv_sil({... 'navigation': 'ekf'})`` starts the navigation node: the estimate is in the record, every
+    signal bit for bit the direct engine's."""
+    from hsv_sil.testing import assert_equal_to_direct
+
+    result = hsv_sil({'sensor_profile': 'ins_grade', 'navigation': 'ekf'}, duration=0.5)
+    assert len(result.record[signals.TOPIC_NAVIGATION]) == 50
+    assert_equal_to_direct(result)
