@@ -55,7 +55,8 @@ def main() -> None:
                 assert record.meta['steps'] == steps and record.meta['complete'], record.meta
                 per_period[nav].append(record.meta['stepping_time'] / steps * 1e6)
     for nav, us in per_period.items():
-        print(f'navigation {nav:4s}: {statistics.median(us):6.1f} us a period (median; {" ".join(f"{t:.0f}" for t in us)})')
+        runs = ' '.join(f'{t:.0f}' for t in us)
+        print(f'navigation {nav:4s}: {statistics.median(us):6.1f} us a period (median; {runs})')
     print(f'ekf / none: {statistics.median(per_period["ekf"]) / statistics.median(per_period["none"]):.2f} '
           f'(pairs: {" ".join(f"{a / b:.2f}" for a, b in zip(per_period["ekf"], per_period["none"]))})')
     print(f'the filter step alone: {filter_step_us():.1f} us')

@@ -40,7 +40,8 @@ from hsv_ros.ros.inputs import REPEAT, TAKEN, Input, InputChecks
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 from hsv_ros.ros.parameter_changes import ParameterChanges
 
-#: The components of the plant's table whose parameters the filter is built from (:func:`hsv_ros.navigation.parameters`).
+#: The components of the plant's table whose parameters the filter is built from
+#: (:func:`hsv_ros.navigation.parameters`).
 MODEL = ('actuators', 'plant', 'sensors', 'navigation')
 MAX_PENDING = 100  #: states or commands waiting for their other half; the oldest goes first
 

@@ -15,12 +15,12 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from hsv_controller_node.node import ControllerNode
+from hsv_navigation_node.node import NavigationNode
 from hsv_plant_node.node import PEERS, PlantNode
 from hsv_recorder_node.node import RecorderNode
 from hsv_reference_node.node import ReferenceNode
-from hsv_ros.configuration import Config
-from hsv_navigation_node.node import NavigationNode
 from hsv_ros import navigation
+from hsv_ros.configuration import Config
 from hsv_ros.parameters import (
     ALLOW_RUNTIME_CHANGES,
     CONTROLLER,
@@ -56,7 +56,8 @@ def _overrides(node: str, config: Config, allow_runtime_changes: bool) -> list[P
         allow_runtime_changes else []
     estimate = [Parameter(USE_NAVIGATION.name, value=True)] if node in (REFERENCE, CONTROLLER) and \
         navigation.is_on(config) else []
-    return [*(Parameter(name, value=value) for name, value in config.section(PLANT if node == NAVIGATION else node).items()),
+    section = config.section(PLANT if node == NAVIGATION else node)
+    return [*(Parameter(name, value=value) for name, value in section.items()),
             Parameter(ALLOW_RUNTIME_CHANGES.name, value=allow_runtime_changes), *setpoints, *estimate]
 
 

@@ -171,7 +171,8 @@ def test_installed_package_is_what_the_executables_import(install: Path, ros_dom
 
 #: The navigation node between the plant and reference and controller, as ``ros2 run`` starts them: it takes the
 #: plant's node-qualified rules (it flies the plant's values), reference and controller read its estimate.
-NAVIGATED = {'hsv_plant_node': ['-p', 'hsv_plant_node:navigation:=ekf', '-p', 'hsv_plant_node:sensor_profile:=ins_grade'],
+NAVIGATED = {'hsv_plant_node': ['-p', 'hsv_plant_node:navigation:=ekf',
+                                '-p', 'hsv_plant_node:sensor_profile:=ins_grade'],
              'hsv_reference_node': ['-p', 'hsv_reference_node:use_navigation:=true'],
              'hsv_controller_node': ['-p', 'hsv_controller_node:use_navigation:=true']}
 

@@ -189,8 +189,8 @@ def test_in_an_authenticated_run_a_forged_sample_is_dropped_and_the_run_stays_ex
 NAVIGATED = {'sensor_profile': 'ins_grade', 'navigation': 'ekf'}
 NAVIGATED_DIRECT = simulate({**VALUES, **NAVIGATED})
 ESTIMATE_K = list(NAVIGATED_DIRECT[signals.TOPIC_NAVIGATION].values[K])
-FORGED_ESTIMATE = {'topic': signals.TOPIC_NAVIGATION, 'names': signals.NAVIGATION,
-                   'values': [ESTIMATE_K[0] + 50.0, *ESTIMATE_K[1:]]}
+FORGED_ESTIMATE: dict[str, Any] = {'topic': signals.TOPIC_NAVIGATION, 'names': signals.NAVIGATION,
+                                   'values': [ESTIMATE_K[0] + 50.0, *ESTIMATE_K[1:]]}
 
 
 @pytest.mark.parametrize(('stamp', 'trigger'), [

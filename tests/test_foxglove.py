@@ -19,7 +19,7 @@ import pytest
 from ros_fixtures import EXIT_DEADLINE, PYTHON, REPO, START_DEADLINE, node_env, start_node, wait_for
 
 #: With a sensor model and the navigation node: the client sees truth, measurement and estimate.
-SHORT = {'duration': 0.5, 'command_timeout': 5.0, 'sensor_profile': 'ins_grade', 'navigation': 'ekf'}
+SHORT: dict[str, Any] = {'duration': 0.5, 'command_timeout': 5.0, 'sensor_profile': 'ins_grade', 'navigation': 'ekf'}
 SUBPROTOCOL: Any = 'foxglove.sdk.v1'  # websockets types it as its own Subprotocol (a NewType of str)
 OLD_SUBPROTOCOL: Any = 'foxglove.websocket.v1'
 LAYOUT = REPO / 'config' / 'foxglove' / 'hsv_sil.json'

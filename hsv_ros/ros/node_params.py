@@ -200,7 +200,8 @@ def declare_parameters(node: Node, section: str,
     :param apply: called with the new configuration and ``{name: value}`` of the
         accepted run-time changes.
     :param changes: where accepted changes are logged and published with their stamp.
-    :param owners: of ``section``, only the parameters of these components (:attr:`~hsv_ros.parameters.ParamSpec.owner`).
+    :param owners: of ``section``, only the parameters of these components
+        (:attr:`~hsv_ros.parameters.ParamSpec.owner`).
     :return: the declared parameters' values over the defaults, validated.
     :raises ConfigError: naming the node, the parameter and why its start-up value is unusable.
     """
