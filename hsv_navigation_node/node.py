@@ -17,8 +17,9 @@ Its parameters are the plant's of the filter's model (:data:`MODEL`: the sensor 
 integration and ``navigation_*``): it reads them from the ``hsv_plant_node`` section of a parameter file and
 from ``-p hsv_plant_node:name:=value`` rules, as well as from its own (the filter is built from what the plant
 flies). Every input is checked (:mod:`hsv_ros.ros.inputs`, signed in an authenticated run): a conflicting one
-stops the node (exit code 1), as does the filter's divergence (:func:`hsv_ros.navigation.diverged`), which
-ends the run as it ends a direct one; a new plant run starts a new filter. Once a second it reports on
+ends the node (exit code 1), as does the filter's divergence (:func:`hsv_ros.navigation.diverged`), which
+ends the run as it ends a direct one (in one process the run's record is then the direct engine's; as
+processes ``hsv sil`` says the navigation node ended it, and why); a new plant run starts a new filter. Once a second it reports on
 ``/diagnostics`` (:mod:`hsv_ros.ros.diagnostics`): estimates per second, refused samples, the NIS.
 """
 from __future__ import annotations
@@ -137,6 +138,9 @@ class NavigationNode(InputChecks, Node):
 
     def _health(self, _dt: float) -> Health:
         return Health(self.steps, {'nis': f'{self.filter.out[navigation.O_NIS]:.3g}'})
+
+    def interrupt(self, signum: int) -> None:
+        """A signal stopped the node: nothing to say (it serves the plant's run, which says how it ended)."""
 
 
 def main(args: list[str] | None = None) -> int:

@@ -105,6 +105,18 @@ def test_a_diverging_filter_ends_the_run_in_process_as_in_the_direct_engine(ros_
     assert len(record[signals.TOPIC_STATE_TRUE]) == len(direct[signals.TOPIC_STATE_TRUE])
 
 
+def test_a_diverging_filter_ends_a_run_of_processes_saying_why(ros_domain_id: int) -> None:
+    """As processes the navigation node exits 1 at the divergence, and the run fails with its reason (the plant
+    does not wait out command_timeout)."""
+    from hsv_sil.collector import SilError
+    from hsv_sil.processes import run_processes
+
+    values = {'sensor_profile': 'ins_grade', 'navigation': 'ekf', 'navigation_measurement_scale': 1e-3,
+              'duration': 3.0, 'command_timeout': 60.0, 'peer_wait_timeout': START_DEADLINE}
+    with pytest.raises(SilError, match='hsv_navigation_node exited with code 1: .*navigation filter diverged: NIS'):
+        run_processes(values, domain_id=ros_domain_id)
+
+
 def test_free_run_measures_command_latency(ros_domain_id: int) -> None:
     from hsv_sil.inproc import run_inproc
 
