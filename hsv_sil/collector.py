@@ -222,14 +222,15 @@ class Collector:
 
     def matched(self, names: Iterable[str]) -> bool:
         """Every topic of ``names`` has a matched publisher (own subscriptions only); with a controller of
-        another make, also every publisher of internals it has once it subscribes to the state (it makes its
-        publishers first, docs/interface.md)."""
+        another make, also every publisher of internals it has once it subscribes to the state (or the estimate,
+        with the navigation filter on: it makes its publishers first, docs/interface.md)."""
         if not all(self._subs[t].get_publisher_count() >= 1 for t in names):
             return False
         if self.names[topics.INTERNALS.name] is not None or self._node is None:
             return True
         node = self._node
-        if CONTROLLER not in {i.node_name for i in node.get_subscriptions_info_by_topic(topics.STATE.name)}:
+        reads = topics.NAVIGATION if self.navigated else topics.STATE  # what the controller reads
+        if CONTROLLER not in {i.node_name for i in node.get_subscriptions_info_by_topic(reads.name)}:
             return False
         return self._subs[topics.INTERNALS.name].get_publisher_count() >= node.count_publishers(topics.INTERNALS.name)
 

@@ -190,6 +190,23 @@ def test_the_plugin_flies_the_example_node_in_process_as_the_plugin_flies_bit_fo
 
 
 @pytest.mark.ros
+def test_with_the_navigation_filter_the_example_node_reads_the_estimate_bit_for_bit(hsv_sil, plugin_pd: type
+                                                                                    ) -> None:
+    """docs/interface.md: with navigation on a controller of another make reads /hsv/navigation; the example
+    node told so flies as the plugin does on the direct engine, with the filter between."""
+    from hsv_ros import signals
+    from hsv_sil.testing import assert_records_equal, fly_direct
+
+    node = _example().PDControllerNode
+    navigated = {'duration': 2.0, 'sensor_profile': 'ins_grade', 'navigation': 'ekf'}
+    reads = [*ROLE, '-p', f'state_topic:={signals.TOPIC_NAVIGATION}']
+    result = hsv_sil(navigated, nodes=[lambda **kw: node(cli_args=reads, **kw)], replace=['controller'])
+    assert result.verdict['completed'] and result.nodes[0].answered == (1, 990_000_000)
+    assert len(result.record[signals.TOPIC_NAVIGATION]) == 200
+    assert_records_equal(result.record, fly_direct({**PD, **navigated}, controller=plugin_pd).record, 'example_pd')
+
+
+@pytest.mark.ros
 def test_hsv_sil_waits_for_a_node_the_user_starts_and_says_what_to_give_it(tmp_path: Path) -> None:
     hsv = subprocess.Popen([sys.executable, '-m', 'hsv_sil.cli', 'sil', '--case', 'nominal', '--duration', '1',
                             '--no-record', '--quiet', '--external', 'controller', '-p', 'peer_wait_timeout:=60.0'],

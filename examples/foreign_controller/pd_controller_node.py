@@ -12,7 +12,9 @@ ordinary ROS 2 node, following docs/interface.md only:
   ``/hsv/controller/internals``, which a controller may leave out); a state it has
   answered already (the plant asking again) gets the same answer again;
 - in an authenticated run (``HSV_AUTH_KEY_FILE`` names the run's key file) it signs what it
-  publishes and drops every input without the run's code (docs/interface.md, "Authentication").
+  publishes and drops every input without the run's code (docs/interface.md, "Authentication");
+- with the suite's navigation filter on it reads the estimate instead of the measurement:
+  ``-p state_topic:=/hsv/navigation`` (the same stamps; the state's names are among its signals).
 
 Its gains are its own parameters (``-p gain_pitch:=8.0``); the trim values are those of the
 suite's default initial state (V0 4590.3 m/s, h0 33528 m), which a node of another make has
@@ -88,6 +90,7 @@ class PDControllerNode(Node):
             ('alpha_trim', 0.03122646933067909),
             ('delta_e_trim', -0.006945362653614796),
             ('beta_trim', 0.17618794123476))}
+        self.state_topic = self.declare_parameter('state_topic', STATE).value  # /hsv/navigation: the estimate
         key_file = os.environ.get('HSV_AUTH_KEY_FILE', '')
         self.key = read_key(key_file) if key_file else None
         self.V_err_integral = 0.0
@@ -97,7 +100,7 @@ class PDControllerNode(Node):
         self.answer: tuple[bytes, bytes] = (b'', b'')
         self.command_pub = self.create_publisher(JointState, COMMAND, QOS)
         self.internals_pub = self.create_publisher(JointState, INTERNALS, QOS)
-        self.create_subscription(JointState, STATE, self.on_state, QOS, raw=True)
+        self.create_subscription(JointState, self.state_topic, self.on_state, QOS, raw=True)
         self.create_subscription(JointState, REFERENCE, self.on_reference, QOS, raw=True)
 
     def take(self, topic: str, data: bytes) -> tuple[tuple[int, int], dict[str, float]] | None:
@@ -108,7 +111,7 @@ class PDControllerNode(Node):
         return (msg.header.stamp.sec, msg.header.stamp.nanosec), dict(zip(msg.name, msg.position))
 
     def on_state(self, data: bytes) -> None:
-        taken = self.take(STATE, data)
+        taken = self.take(self.state_topic, data)
         if taken is None:
             return
         stamp, values = taken
