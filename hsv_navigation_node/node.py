@@ -44,7 +44,7 @@ from hsv_ros.ros.parameter_changes import ParameterChanges
 #: The components of the plant's table whose parameters the filter is built from
 #: (:func:`hsv_ros.navigation.parameters`).
 MODEL = ('actuators', 'plant', 'sensors', 'navigation')
-MAX_PENDING = 100  #: states or commands waiting for their other half; the oldest goes first
+MAX_PENDING = 100  #: commands kept for states still to come; the oldest goes first
 
 
 def _measured(_t: float, names: Sequence[str], values: Sequence[float]) -> tuple[float, ...]:
