@@ -68,6 +68,8 @@ hsv_plant_node:
     navigation_process_V: 0.05
     navigation_process_gamma: 0.0001
     navigation_process_Q: 0.1
+    navigation_air_data_errors: consider
+    navigation_alignment_time: 10.0
     navigation_nis_gate: 40.0
     navigation_divergence_time: 1.0
     fault_elevator_effectiveness: 1.0

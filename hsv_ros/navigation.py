@@ -33,6 +33,14 @@ filter runs ``D`` periods behind, at ``t_{k-D}`` (fusing each sample at its own 
 "filter on the delayed horizon", as PX4 EKF2), and what it hands on is its estimate predicted to
 ``t_k`` through the ``D`` commands sent since (kept in a ring; the mean only).
 
+Alignment (``navigation_alignment_time`` ``T_a``; docs/design.md, "Navigation"): a navigation filter runs before
+the law engages, so the loop starts from a converged estimate, not from one sample. :func:`align` fuses
+``T_a / T`` samples of the sensor model of the vehicle held at its state at ``t_0`` (the command held at the
+actuators' outputs), drawn from a stream of their own (``default_rng([sensor_seed, 1])``): white noise and dropouts
+as the model draws them, the drifts a stationary Gauss-Markov path that ends at the run's own ``d_0`` (the process
+is time-reversible: the path is drawn backwards from ``d_0`` with the same ``phi``), so the run's samples continue
+it. The reference and the controller then start from its estimate at ``t_0``.
+
 Observability (docs/design.md, "Navigation"): ``theta' = Q`` makes a drift of ``Q`` observable through
 ``theta``; ``h' = V sin(gamma)`` makes a drift of ``gamma`` observable through ``h`` (an error of
 3e-4 rad is a climb rate of 1.4 m/s at 4590 m/s). The biases and drifts of ``V`` and ``h`` are not:
@@ -92,7 +100,8 @@ N_DELAY = N_P0A + N_ACCEL
 N_GATE = N_DELAY + 1  #: the NIS bound of the divergence test
 N_GATE_PERIODS = N_GATE + 1  #: periods in a row beyond it that make the filter diverged
 N_ON = N_GATE_PERIODS + 1
-N_PARAMS = N_ON + 1
+N_CONSIDER = N_ON + 1  #: per measured signal: 1 where its sensor error is a consider state (never updated)
+N_PARAMS = N_CONSIDER + N_MEASURED
 #: Layout of the state vector: estimate, covariance (row-major), actuator outputs at the filter's time,
 #: the period count, the periods in a row beyond the gate, the last sample, the last NIS and innovations,
 #: then the ring of the last ``D + 1`` commands (two entries each).
@@ -216,6 +225,12 @@ def _predict(nx: np.ndarray, npar: np.ndarray, de_cmd: float, beta_cmd: float) -
 
 
 @jit()
+def _considered(npar: np.ndarray, i: int) -> bool:
+    """State ``i`` is a sensor error the filter considers but does not estimate (Schmidt's consider state)."""
+    return i >= X_ERROR and npar[N_CONSIDER + i - X_ERROR] != 0.0
+
+
+@jit()
 def _update(nx: np.ndarray, npar: np.ndarray, y: np.ndarray) -> None:
     """Fuse the measured ``y[:5]`` one row at a time; the innovations and the NIS into the state."""
     x, P = nx[NX_X:NX_X + N_X], nx[NX_P:NX_P + N_P]
@@ -231,70 +246,72 @@ def _update(nx: np.ndarray, npar: np.ndarray, y: np.ndarray) -> None:
         nu = y[s] - x[r] - x[e]
         nis += nu * nu / S
         for i in range(N_X):
-            x[i] += PH[i] / S * nu
+            if not _considered(npar, i):
+                x[i] += PH[i] / S * nu
         for i in range(N_X):
             for j in range(i, N_X):
+                if _considered(npar, i) and _considered(npar, j):
+                    continue  # the Schmidt update: a gain of 0 leaves the consider block as it was
                 v = P[i * N_X + j] - PH[i] * PH[j] / S
                 P[i * N_X + j] = v
                 P[j * N_X + i] = v
     nx[NX_NIS] = nis
 
 
-@jit('void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])')
-def step(nx: np.ndarray, npar: np.ndarray, y: np.ndarray, cmd: np.ndarray, out: np.ndarray) -> None:
-    """The filter at ``t_k``: the sample ``y`` delivered now (``/hsv/state`` order), ``cmd`` the command sent
-    at ``t_{k-1}`` (not read at ``k = 0``); the estimate at ``t_k`` and the diagnostics into ``out`` (``O_*``).
+@jit()
+def _start(nx: np.ndarray, npar: np.ndarray, y: np.ndarray) -> None:
+    """From the first sample ``y``: the sensor errors at their prior mean 0, the covariance of that."""
+    x, P, act = nx[NX_X:NX_X + N_X], nx[NX_P:NX_P + N_P], nx[NX_ACT:NX_ACT + 3]
+    for i in range(N_P):
+        P[i] = 0.0
+    for i in range(N_X):
+        x[i] = 0.0
+    for s in range(N_MEASURED):
+        r, e = _rigid(s), X_ERROR + s
+        x[r] = y[s]
+        p0 = npar[N_P0E + s]
+        P[r * N_X + r] = npar[N_R + s] + p0
+        P[e * N_X + e] = p0
+        P[r * N_X + e] = P[e * N_X + r] = -p0
+        nx[NX_LAST + s] = y[s]
+        nx[NX_NU + s] = 0.0
+    for i in range(N_ACCEL):
+        P[(X_A_V + i) * (N_X + 1)] = npar[N_P0A + i]
+    act[0], act[1], act[2] = y[Y_DELTA_E], y[Y_BETA], y[Y_BETA_DOT]
+    nx[NX_NIS] = 0.0
+    nx[NX_OVER] = 0.0
 
-    Call it once per period, ``k = 0, 1, 2, ...`` in order.
-    """
-    k = int(nx[NX_K])
+
+@jit()
+def _fuse(nx: np.ndarray, npar: np.ndarray, y: np.ndarray) -> None:
+    """Fuse the sample ``y`` unless the sensor delivered its last one again (a dropout), and count the periods in
+    a row beyond the gate."""
+    repeated = True
+    for s in range(N_MEASURED):
+        if y[s] != nx[NX_LAST + s]:
+            repeated = False
+    if not repeated:
+        act = nx[NX_ACT:NX_ACT + 3]
+        act[0], act[1], act[2] = y[Y_DELTA_E], y[Y_BETA], y[Y_BETA_DOT]
+        _update(nx, npar, y)
+        nx[NX_OVER] = nx[NX_OVER] + 1.0 if nx[NX_NIS] > npar[N_GATE] or not math.isfinite(nx[NX_NIS]) else 0.0
+    for s in range(N_MEASURED):
+        nx[NX_LAST + s] = y[s]
+
+
+@jit()
+def _output(nx: np.ndarray, npar: np.ndarray, first: int, last: int, out: np.ndarray) -> None:
+    """The estimate predicted through the commands of periods ``first .. last - 1`` of the ring (the mean only)
+    and the diagnostics into ``out``."""
     delay = int(npar[N_DELAY])
     ring = nx[NX_RING:NX_RING + 2 * (delay + 1)]
     x, act = nx[NX_X:NX_X + N_X], nx[NX_ACT:NX_ACT + 3]
-    if k == 0:  # from the first sample: the errors at their prior mean 0, the covariance of that
-        P = nx[NX_P:NX_P + N_P]
-        for i in range(N_P):
-            P[i] = 0.0
-        for i in range(N_X):
-            x[i] = 0.0
-        for s in range(N_MEASURED):
-            r, e = _rigid(s), X_ERROR + s
-            x[r] = y[s]
-            p0 = npar[N_P0E + s]
-            P[r * N_X + r] = npar[N_R + s] + p0
-            P[e * N_X + e] = p0
-            P[r * N_X + e] = P[e * N_X + r] = -p0
-            nx[NX_LAST + s] = y[s]
-            nx[NX_NU + s] = 0.0
-        for i in range(N_ACCEL):
-            P[(X_A_V + i) * (N_X + 1)] = npar[N_P0A + i]
-        act[0], act[1], act[2] = y[Y_DELTA_E], y[Y_BETA], y[Y_BETA_DOT]
-        nx[NX_NIS] = 0.0
-        nx[NX_OVER] = 0.0
-    else:
-        slot = (k - 1) % (delay + 1)
-        ring[2 * slot], ring[2 * slot + 1] = cmd[0], cmd[1]
-        if k > delay:  # a sample of t_{k-D}: the filter moves on to it
-            slot = (k - 1 - delay) % (delay + 1)
-            _predict(nx, npar, ring[2 * slot], ring[2 * slot + 1])
-            repeated = True
-            for s in range(N_MEASURED):
-                if y[s] != nx[NX_LAST + s]:
-                    repeated = False
-            if not repeated:
-                act[0], act[1], act[2] = y[Y_DELTA_E], y[Y_BETA], y[Y_BETA_DOT]
-                _update(nx, npar, y)
-                nx[NX_OVER] = nx[NX_OVER] + 1.0 if nx[NX_NIS] > npar[N_GATE] or not math.isfinite(nx[NX_NIS]) \
-                    else 0.0
-            for s in range(N_MEASURED):
-                nx[NX_LAST + s] = y[s]
-    # the estimate predicted from the filter's t_{k-D} (t_0 before) to t_k with the commands sent since
     full = local_array(N_PLANT_STATE)
     for i in range(N_RIGID):
         full[i] = x[i]
     full[plant.DELTA_E], full[plant.BETA], full[plant.BETA_DOT] = act[0], act[1], act[2]
     pp = npar[N_PLANT:N_PLANT + plant.N_PARAMS]
-    for j in range(max(k - delay, 0), k):
+    for j in range(first, last):
         slot = j % (delay + 1)
         _advance(full, x[X_A_V:X_A_V + N_ACCEL], pp, ring[2 * slot], ring[2 * slot + 1])
     for s in range(N_MEASURED):
@@ -308,6 +325,29 @@ def step(nx: np.ndarray, npar: np.ndarray, y: np.ndarray, cmd: np.ndarray, out: 
     for i in range(N_ACCEL):
         out[O_ACCEL + i] = x[X_A_V + i]
     out[O_NIS] = nx[NX_NIS]
+
+
+@jit('void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])')
+def step(nx: np.ndarray, npar: np.ndarray, y: np.ndarray, cmd: np.ndarray, out: np.ndarray) -> None:
+    """The filter at ``t_k``: the sample ``y`` delivered now (``/hsv/state`` order), ``cmd`` the command sent
+    at ``t_{k-1}`` (not read at ``k = 0``); the estimate at ``t_k`` and the diagnostics into ``out`` (``O_*``).
+
+    Call it once per period, ``k = 0, 1, 2, ...`` in order (after :func:`align`, ``k`` goes on from there).
+    """
+    k = int(nx[NX_K])
+    delay = int(npar[N_DELAY])
+    ring = nx[NX_RING:NX_RING + 2 * (delay + 1)]
+    if k == 0:
+        _start(nx, npar, y)
+    else:
+        slot = (k - 1) % (delay + 1)
+        ring[2 * slot], ring[2 * slot + 1] = cmd[0], cmd[1]
+        if k > delay:  # a sample of t_{k-D}: the filter moves on to it
+            slot = (k - 1 - delay) % (delay + 1)
+            _predict(nx, npar, ring[2 * slot], ring[2 * slot + 1])
+            _fuse(nx, npar, y)
+    # the estimate predicted from the filter's t_{k-D} (t_0 before) to t_k with the commands sent since
+    _output(nx, npar, max(k - delay, 0), k, out)
     nx[NX_K] = k + 1
 
 
@@ -352,6 +392,8 @@ def parameters(c: Values) -> np.ndarray:
     npar[N_GATE] = c.navigation_nis_gate
     npar[N_GATE_PERIODS] = max(1, round(c.navigation_divergence_time / dt))
     npar[N_ON] = 1.0
+    if c.navigation_air_data_errors == 'consider':
+        npar[N_CONSIDER + sensors.MEASURED.index('V')] = npar[N_CONSIDER + sensors.MEASURED.index('h')] = 1.0
     return npar
 
 
@@ -361,6 +403,78 @@ MIN_VARIANCE = (1e-6, 1e-4, 1e-12, 1e-12, 1e-12)
 #: Prior standard deviation of each model-error acceleration (m/s^2, rad/s, rad/s^2): about what +-40 %
 #: of the coefficients gives at the paper's trim (docs/design.md, "Navigation").
 ACCEL_PRIOR = (1.0, 2e-3, 0.1)
+
+
+#: Default alignment time (s): docs/design.md, "Navigation", "Alignment" has the measurements behind it.
+ALIGNMENT_TIME = 10.0
+
+
+@jit()
+def _predict_held(nx: np.ndarray, npar: np.ndarray) -> None:
+    """One period of the alignment's time update: the vehicle and its actuators held (the rigid states and the
+    accelerations as they are), the sensor errors as in flight (``phi_s``, their process noise)."""
+    x, P = nx[NX_X:NX_X + N_X], nx[NX_P:NX_P + N_P]
+    for s in range(N_MEASURED):
+        e, phi = X_ERROR + s, npar[N_PHI + s]
+        x[e] *= phi
+        for j in range(N_X):
+            P[e * N_X + j] *= phi
+            P[j * N_X + e] *= phi
+        P[e * (N_X + 1)] += npar[N_QE + s]
+
+
+@jit('void(f8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], f8[::1])')
+def align(nx: np.ndarray, npar: np.ndarray, sp: np.ndarray, sx: np.ndarray, rnd: np.ndarray, y0: np.ndarray,
+          cmd: np.ndarray, out: np.ndarray) -> None:
+    """Alignment (module docstring) of a fresh filter state ``nx``: ``len(rnd)`` samples of the sensor model
+    (parameters ``sp``, a fresh state ``sx``, the draws ``rnd`` of :func:`alignment_draws`) of the vehicle held at
+    its output ``y0``, fused on a model that knows it held (:func:`_predict_held`: the samples of a held vehicle are
+    all of its state, so the delay plays no part); the ring then holds the command ``cmd`` held, so that
+    :func:`step` goes on in flight, its first call reading ``cmd`` as the command sent before ``t_0``. The held
+    estimate into ``out``."""
+    y = local_array(N_OUTPUT)
+    for k in range(rnd.shape[0]):
+        sensors.measure(sp, sx, k, y0, rnd, y)
+        if k == 0:
+            _start(nx, npar, y)
+        else:
+            _predict_held(nx, npar)
+            _fuse(nx, npar, y)
+    delay = int(npar[N_DELAY])
+    k = max(rnd.shape[0], delay + 1)  # step's ring and horizon as after k periods of flight
+    ring = nx[NX_RING:NX_RING + 2 * (delay + 1)]
+    for slot in range(delay + 1):
+        ring[2 * slot], ring[2 * slot + 1] = cmd[0], cmd[1]
+    _output(nx, npar, k, k, out)
+    nx[NX_K] = k
+
+
+def alignment_draws(c: Values, sensor_p: np.ndarray, first_draws: np.ndarray) -> np.ndarray:
+    """The random numbers of :func:`align` (``sensors.draws``' columns), ``navigation_alignment_time / T`` rows: the
+    white noise and the dropouts from ``default_rng([sensor_seed, 1])``, the drifts' ``xi`` such that the sensor
+    model's own recursion flies a stationary path that ends where the run's draws ``first_draws`` (its row of
+    ``t_0``) start the drift: ``d_0 = sigma_d xi_0``, the path drawn backwards ``r_{i+1} = phi r_i + sigma_d
+    sqrt(1 - phi^2) eta_i`` and flown forwards, ``xi_j = (r_{n-j} - phi r_{n-j+1}) / (sigma_d sqrt(1 - phi^2))``."""
+    n = round(c.navigation_alignment_time / c.control_period)
+    rng = np.random.default_rng([c.sensor_seed, 1])
+    out = np.empty((n, sensors.N_DRAWS))
+    out[:, :sensors.W_DROPOUT] = rng.standard_normal((n, sensors.W_DROPOUT))
+    out[:, sensors.W_DROPOUT] = rng.random(n)
+    for j in range(sensors.N_MEASURED):
+        sigma = sensor_p[sensors.S_DRIFT + j]
+        if n == 0 or sigma == 0.0:
+            continue
+        phi = math.exp(-c.control_period / sensor_p[sensors.S_DRIFT_TAU + j])
+        w = sigma * math.sqrt(1.0 - phi * phi)
+        r = np.empty(n + 1)  # r[i]: the drift i periods before t_0
+        r[0] = sigma * first_draws[sensors.W_DRIFT + j]
+        eta = out[:, sensors.W_DRIFT + j].copy()  # fresh normals, reused for the backward path
+        for i in range(n):
+            r[i + 1] = phi * r[i] + w * eta[i]
+        path = r[n:0:-1]  # the drift at alignment samples 0 .. n - 1
+        out[0, sensors.W_DRIFT + j] = path[0] / sigma
+        out[1:, sensors.W_DRIFT + j] = (path[1:] - phi * path[:-1]) / w
+    return out
 
 
 def state(npar: np.ndarray) -> np.ndarray:
@@ -389,6 +503,18 @@ class Navigation:
         step(self.x, self.p, y, cmd, self.out)
         return self.out
 
+    def align(self, c: Values, sensor: sensors.Sensor, y0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`align` for the true output ``y0`` at ``t_0`` and the run's ``sensor``: ``(the output to start
+        the reference and the controller from, the command held before t_0)``; without an alignment time, the
+        first sample and the actuators' outputs (the filter then starts from its first sample in flight)."""
+        held = np.array([y0[Y_DELTA_E], y0[Y_BETA]])
+        rnd = alignment_draws(c, sensor.p, sensor.rnd[0]) if self.on else np.zeros((0, sensors.N_DRAWS))
+        if len(rnd) == 0:
+            return sensor.first(y0), held
+        align(self.x, self.p, sensor.p, sensors.state(sensor.p), rnd, np.ascontiguousarray(y0, dtype=float), held,
+              self.out)
+        return self.out[:N_OUTPUT].copy(), held
+
 
 def needs_a_sensor_model(c: Values) -> str:
     """A filter has nothing to filter without a sensor model (issue 32, item 8): '' or the problem."""
@@ -416,6 +542,14 @@ PARAMETERS = table('navigation', (
               description="Navigation: random-walk intensity of the model error in gamma' (rad/s per sqrt(s))."),
     ParamSpec(name='navigation_process_Q', default=0.1, section=PLANT, low=0.0,
               description="Navigation: random-walk intensity of the model error in Q' (rad/s^2 per sqrt(s))."),
+    ParamSpec(name='navigation_air_data_errors', default='consider', section=PLANT, choices=('consider', 'estimate'),
+              description="Navigation: the bias and drift of V and h, which nothing observes: consider (in the "
+                          "filter's covariance, never in its estimate: the Schmidt-Kalman filter) or estimate "
+                          '(states like the others).'),
+    ParamSpec(name='navigation_alignment_time', default=ALIGNMENT_TIME, section=PLANT, low=0.0, high=600.0,
+              description='Navigation: the filter fuses this long (s) of the sensor model of the vehicle held at its '
+                          'initial state before the loop engages, and the reference and controller start from its '
+                          'estimate; 0: from the first sample.'),
     ParamSpec(name='navigation_nis_gate', default=40.0, section=PLANT, positive=True,
               description='Navigation: the filter has diverged when its normalised innovation squared (5 degrees '
                           'of freedom) stays beyond this for navigation_divergence_time.'),

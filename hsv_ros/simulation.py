@@ -171,7 +171,8 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
     p = components.make_plant(config)
     sensor = sensors.Sensor(config)
     nav = navigation.Navigation(config)
-    ref = components.make_reference(config, PlantState(0.0, *(float(v) for v in sensor.first(p.output().array()))))
+    first, held = nav.align(config, sensor, p.output().array())  # the sample of t_0, or the aligned estimate
+    ref = components.make_reference(config, PlantState(0.0, *(float(v) for v in first)))
     controller = components.make_controller(config)
     n = config.step_count
     period_ns = config.control_period_ns
@@ -192,6 +193,7 @@ def simulate(values: Mapping[str, Any] | Config, progress: Callable[[float], Non
         loop, step, ctrl_x, ctrl_p = interpreted(fly), PythonStep(controller, period_ns), np.zeros(0), np.zeros(0)
     limits = envelope.Envelope.from_config(config).array()
     work = np.empty(work_size(len(controller.INTERNALS)))
+    work[2 * N_OUTPUT + N_REFERENCE:2 * N_OUTPUT + N_REFERENCE + 2] = held  # the command before t_0 (the filter's)
     segments = PROGRESS_SEGMENTS if progress is not None else 1
     k = 0
     for i in range(1, segments + 1):

@@ -175,24 +175,59 @@ def test_the_node_suite_refuses_the_filter_in_one_line(capsys, tmp_path):
     assert code == 2 and len(err) == 1 and 'no navigation node yet' in err[0]
 
 
-def test_the_rows_fused_one_at_a_time_are_the_joint_update():
-    """The sequential update of the five rows (diagonal R) against the textbook joint one, written out in numpy:
-    ``K = P H' (H P H' + R)^-1``, ``x += K nu``, ``P = (I - K H) P``, ``NIS = nu' S^-1 nu`` (Bar-Shalom 5.2)."""
-    c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 2.0})
+def filter_after_40_periods(values: dict) -> tuple[navigation.Navigation, np.ndarray, np.ndarray]:
+    """A filter whose covariance has correlations (drifts, accelerations, a few periods of prediction), with the
+    measurement matrix ``H`` and a measurement ``z`` near its estimate."""
+    c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 2.0, **values})
     p = components.make_plant(c)
     sensor, nav = sensors.Sensor(c), navigation.Navigation(c)
     y, cmd = np.empty(plant.N_OUTPUT), np.array([0.01, 0.2])
-    for k in range(40):  # a covariance with correlations: drifts, accelerations, a few periods of prediction
+    for k in range(40):
         plant.output(p.x, p.p, y)
         nav.step(sensor.measure(k, y), cmd)
         p.step(*cmd)
+    H = np.zeros((5, navigation.N_X))
+    for s, r in enumerate((0, 2, 1, 3, 4)):  # V, h, gamma, theta, Q of the rigid state [V, gamma, h, theta, Q]
+        H[s, r] = H[s, navigation.X_ERROR + s] = 1.0
+    x0 = nav.x[navigation.NX_X:navigation.NX_X + navigation.N_X]
+    return nav, H, H @ x0 + np.array([0.7, -4.0, 2e-3, -5e-4, 3e-4])
+
+
+def test_the_considered_errors_are_the_schmidt_update_row_by_row():
+    """``navigation_air_data_errors: consider`` (the shipped value): each row's gain is the Kalman gain with the
+    rows of the errors of V and h set to 0 (their means stay 0), and the covariance the general one of any gain,
+    ``P = (I - K H) P (I - K H)' + K R K'`` (Joseph's form; Simon 2006, 7.5: the Schmidt-Kalman filter), written
+    out in numpy one row after the other."""
+    nav, H, z = filter_after_40_periods({})
+    n, R = navigation.N_X, nav.p[navigation.N_R:navigation.N_R + 5]
+    x = nav.x[navigation.NX_X:navigation.NX_X + n].copy()
+    P = nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(n, n).copy()
+    considered = [navigation.X_ERROR + 0, navigation.X_ERROR + 1]
+    for s in range(5):
+        h = H[s]
+        S = h @ P @ h + R[s]
+        K = P @ h / S
+        K[considered] = 0.0
+        x = x + K * (z[s] - h @ x)
+        A = np.eye(n) - np.outer(K, h)
+        P = A @ P @ A.T + R[s] * np.outer(K, K)
+    y_in = np.zeros(plant.N_OUTPUT)
+    y_in[:5] = z
+    navigation._update(nav.x, nav.p, y_in)
+    np.testing.assert_allclose(nav.x[navigation.NX_X:navigation.NX_X + n], x, rtol=1e-9, atol=1e-12)
+    assert list(nav.x[navigation.NX_X + navigation.X_ERROR:][:2]) == [0.0, 0.0]
+    np.testing.assert_allclose(nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(n, n), P, rtol=1e-7,
+                               atol=1e-9 * np.abs(P).max())
+
+
+def test_the_rows_fused_one_at_a_time_are_the_joint_update():
+    """The sequential update of the five rows (diagonal R) against the textbook joint one, written out in numpy:
+    ``K = P H' (H P H' + R)^-1``, ``x += K nu``, ``P = (I - K H) P``, ``NIS = nu' S^-1 nu`` (Bar-Shalom 5.2), every
+    sensor error estimated."""
+    nav, H, z = filter_after_40_periods({'navigation_air_data_errors': 'estimate'})
     n, R = navigation.N_X, nav.p[navigation.N_R:navigation.N_R + 5]
     x0 = nav.x[navigation.NX_X:navigation.NX_X + n].copy()
     P0 = nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(n, n).copy()
-    H = np.zeros((5, n))
-    for s, r in enumerate((0, 2, 1, 3, 4)):  # V, h, gamma, theta, Q of the rigid state [V, gamma, h, theta, Q]
-        H[s, r] = H[s, navigation.X_ERROR + s] = 1.0
-    z = H @ x0 + np.array([0.7, -4.0, 2e-3, -5e-4, 3e-4])
     S = H @ P0 @ H.T + np.diag(R)
     K = P0 @ H.T @ np.linalg.inv(S)
     nu = z - H @ x0
@@ -256,3 +291,66 @@ def test_with_the_filter_the_figures_draw_truth_measurement_and_estimate(monkeyp
     np.testing.assert_array_equal(lines['filtered']['Q estimated'], np.degrees(est['Q']))
     np.testing.assert_array_equal(lines['filtered']['Q measured'], np.degrees(filtered[signals.TOPIC_STATE]['Q']))
     np.testing.assert_array_equal(lines['filtered']['Q'], np.degrees(filtered[signals.TOPIC_STATE_TRUE]['Q']))
+
+
+def test_the_alignment_drift_path_is_stationary_and_ends_where_the_run_starts_it():
+    """The drifts of :func:`~hsv_ros.navigation.alignment_draws`, flown by the sensor model's own recursion: at the
+    alignment's first sample and at its last they have the stationary variance sigma_d^2, and the last is
+    correlated with the run's d_0 by phi = exp(-T / tau) (one period apart), over 400 seeds."""
+    first, last, d0 = [], [], []
+    for seed in range(400):
+        c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'navigation_alignment_time': 2.0,
+                       'sensor_seed': seed, 'duration': 1.0})
+        sensor = sensors.Sensor(c)
+        rnd = navigation.alignment_draws(c, sensor.p, sensor.rnd[0])
+        assert rnd.shape == (200, sensors.N_DRAWS)
+        sx, out, y = sensors.state(sensor.p), np.empty(plant.N_OUTPUT), np.zeros(plant.N_OUTPUT)
+        for k in range(len(rnd)):
+            sensors.measure(sensor.p, sx, k, y, rnd, out)
+            if k == 0:
+                first.append(sx[sensors.X_DRIFT + 2])  # gamma: sigma_d 3e-4, tau 30 s
+        last.append(sx[sensors.X_DRIFT + 2])
+        sensors.measure(sensor.p, sensor.x, 0, y, sensor.rnd, out)
+        d0.append(sensor.x[sensors.X_DRIFT + 2])
+    first, last, d0 = np.array(first), np.array(last), np.array(d0)
+    for d in (first, last):
+        assert 0.85 < np.std(d) / 3e-4 < 1.15
+    innovation = (d0 - np.exp(-0.01 / 30.0) * last) / 3e-4  # what one period of the drift adds: sqrt(1 - phi^2)
+    assert 0.02 < np.std(innovation) < 0.032  # sqrt(1 - phi^2) = 0.026
+    assert abs(np.corrcoef(first, d0)[0, 1] - np.exp(-2.0 / 30.0)) < 0.03  # 2 s before t_0
+
+
+def test_the_aligned_start_is_closer_to_the_truth_than_the_first_sample():
+    """air_data_poor, 20 seeds: the state the reference and the controller start from after 10 s of alignment has a
+    gamma at least 3x closer to the truth (RMS) than the first sample, which the loop started from before."""
+    errors = {0.0: [], 10.0: []}
+    for seed in range(20):
+        for t in errors:
+            c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'navigation_alignment_time': t,
+                           'sensor_seed': seed})
+            p = components.make_plant(c)
+            truth = p.output().array()
+            start, held = navigation.Navigation(c).align(c, sensors.Sensor(c), truth)
+            errors[t].append(start[plant.Y_GAMMA] - truth[plant.Y_GAMMA])
+            assert list(held) == [truth[plant.Y_DELTA_E], truth[plant.Y_BETA]]
+    rms = {t: np.sqrt(np.mean(np.square(e))) for t, e in errors.items()}
+    assert rms[10.0] < rms[0.0] / 3.0, rms
+
+
+def test_the_air_data_errors_considered_leave_the_estimate_no_worse_than_the_sensor():
+    """minus40 with the elevator's effectiveness halved at 50 s (air_data_poor, sensor seed 1): estimating the
+    unobservable bias and drift of h lets the model's error into them, and the estimate's altitude ends 47 m from
+    the truth where the measurement (less its white noise) is 28 m off; considered (Schmidt), the estimate keeps the
+    sensor's error: over the last 10 s the two differ by less than 3 m, estimated by more than 10 m."""
+    base = {'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'uncertainty_case': 'minus40', 'sensor_seed': 1,
+            'fault_elevator_effectiveness': 0.5, 'fault_elevator_effectiveness_onset': 50.0,
+            'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
+            'bumpless_order': 3, 'bumpless_wn': 0.08}
+    gap = {}
+    for how in ('consider', 'estimate'):
+        r = simulate({**base, 'navigation_air_data_errors': how})
+        h = signals.STATE.index('h')
+        truth, measured = r[signals.TOPIC_STATE_TRUE].values[-1000:, h], r[signals.TOPIC_STATE].values[-1000:, h]
+        estimate = r[signals.TOPIC_NAVIGATION].values[-1000:, h]
+        gap[how] = abs(np.mean(estimate - truth)) - abs(np.mean(measured - truth))
+    assert abs(gap['consider']) < 3.0 and gap['estimate'] > 10.0, gap

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hsv_ros.configuration import Config
-from hsv_ros.control import controller, layout
+from hsv_ros.control import controller, layout, observers
 from hsv_ros.control.ii_module import module_size, module_step
 from hsv_ros.control.robust import dead_zone, robust_module_step
 from hsv_ros.control.truth import SIZES, parameter_box
@@ -254,7 +254,7 @@ def test_fpa_observer_flies_ins_grade_noise_where_the_shipped_law_leaves_the_env
 def test_gamma_c_at_h_hat_is_eq3_at_the_observers_to_first_order():
     """The correction of docs/design.md section 5 against (3) itself: the reference node's gamma_c, gamma_c' from the
     measured h and V sin(gamma) (``reference.step``), moved by
-    :func:`~hsv_ros.control.controller.reference_at_observers` to h_hat = h + dh and V sin(gamma_hat), equal (3)
+    :func:`~hsv_ros.control.observers.reference_at_observers` to h_hat = h + dh and V sin(gamma_hat), equal (3)
     evaluated directly at h_hat and V sin(gamma_hat) with the reference's own h_c, h_c' and integral, to first order:
     the error falls as dh^2 (second order in k_h dh)."""
     from hsv_ros import components, reference
@@ -272,7 +272,7 @@ def test_gamma_c_at_h_hat_is_eq3_at_the_observers_to_first_order():
         out = np.zeros(8)
         reference.step(gen.x, gen.p, y, out)
         h_c, h_c_dot = out[reference.R_H_C], out[reference.R_H_C_DOT]
-        moved = controller.reference_at_observers(out[reference.R_GAMMA_C], out[reference.R_GAMMA_C_DOT], dh, V,
+        moved = observers.reference_at_observers(out[reference.R_GAMMA_C], out[reference.R_GAMMA_C_DOT], dh, V,
                                                   np.sin(gamma_hat), np.sin(gamma), k_h, k_i)
         s = k_h * (y[Y_H] + dh - h_c) + k_i * integral  # (3) at h_hat = h + dh and V sin(gamma_hat)
         exact = (-np.arctan(s), -(k_h * (V * np.sin(gamma_hat) - h_c_dot) + k_i * (y[Y_H] + dh - h_c)) / (1 + s * s))

@@ -66,8 +66,6 @@ from hsv_ros.control.layout import (
     P_DEAD_ZONE,
     P_DT,
     P_GAMMA_OBSERVER,
-    P_H_OBSERVER,
-    P_INNOVATION_FILTER,
     P_K_GAMMA,
     P_K_Q,
     P_K_THETA,
@@ -91,13 +89,14 @@ from hsv_ros.control.layout import (
     P_SATURATION_AWARE,
     P_SIGMA,
 )
+from hsv_ros.control.observers import observe
 from hsv_ros.control.robust import robust_module_step
 from hsv_ros.control.truth import SIZES, parameter_box
 from hsv_ros.filters import advance, binomial_third_order, first_order_lag
 from hsv_ros.jit import jit, local_array
 from hsv_ros.parameters import ParamSpec, require_positive, table
 from hsv_ros.plant import N_OUTPUT, Y_ALPHA, Y_BETA, Y_DELTA_E, Y_GAMMA, Y_H, Y_Q, Y_THETA, Y_V
-from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_H_GOVERNED, R_V_C, R_V_C_DOT
+from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT, R_V_C, R_V_C_DOT
 from hsv_ros.vehicle import CBAR, IYY, MASS, MU, NOMINAL, R_E, S, VehicleConstants, dynamic_pressure
 
 if TYPE_CHECKING:
@@ -183,22 +182,6 @@ def scheduled_gains(p: np.ndarray, qbar_s: float) -> tuple[float, float, float, 
 LOOP_V, LOOP_GAMMA, LOOP_Q = 0, 1, 2
 
 
-@jit('UniTuple(f8, 2)(f8, f8, f8, f8, f8, f8, f8, f8)')
-def reference_at_observers(gamma_c: float, gamma_c_dot: float, dh: float, V: float, sin_gamma_hat: float,
-                           sin_gamma: float, k_h: float, k_i: float) -> tuple[float, float]:
-    """``(gamma_c, gamma_c')`` of (3) moved from the measured ``h``, ``V sin(gamma)`` (the reference's) to the
-    altitude observer's ``h_hat = h + dh`` and ``V sin(gamma_hat)``, to first order in ``k_h dh``
-    (docs/design.md section 5; ``d(-arctan s)/ds = -cos^2(gamma_c)``; ``k_i = 0`` while the altitude prefilter
-    is governed, as the reference drops that term):
-
-        gamma_c  - k_h cos^2(gamma_c) dh,
-        gamma_c' - cos^2(gamma_c) [k_h V (sin gamma_hat - sin gamma) + k_i dh].
-    """
-    cos2 = math.cos(gamma_c) ** 2
-    return (gamma_c - k_h * dh * cos2,
-            gamma_c_dot - (k_h * V * (sin_gamma_hat - sin_gamma) + k_i * dh) * cos2)
-
-
 @jit('i8(f8, f8, f8[::1], f8)')
 def rate_side(delta_e: float, last_command: float, limits: np.ndarray, threshold: float) -> int:
     """Rate-aware adaptation (docs/design.md section 5): ``+1``/``-1`` while the elevator, a first-order lag
@@ -227,16 +210,12 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
     c, limits = p[P_CONSTANTS:P_COMMAND_FILTER], p[P_LIMITS:P_CONSTANTS]
     lam, a, b, dt = p[P_LAM], p[P_LAG_A], p[P_LAG_B], p[P_DT]
     k_V, k_theta, k_Q = p[P_K_V], p[P_K_THETA], p[P_K_Q]
-    observer = p[P_GAMMA_OBSERVER] > 0.0
-    y_m = y  # as measured
-    if observer:  # the controller's gamma and alpha are the FPA observer's (docs/design.md)
-        if x[X_STARTED] == 0.0:
-            x[X_GAMMA_HAT], x[X_GAMMA_HAT + 1], x[X_H_HAT] = y[Y_GAMMA], 0.0, y[Y_H]
-        y = local_array(N_OUTPUT)
-        for i in range(N_OUTPUT):
-            y[i] = y_m[i]
-        y[Y_GAMMA] = x[X_GAMMA_HAT]
-        y[Y_ALPHA] = y[Y_THETA] - x[X_GAMMA_HAT]
+    gamma_c, gamma_c_dot = ref[R_GAMMA_C], ref[R_GAMMA_C_DOT]
+    if p[P_GAMMA_OBSERVER] > 0.0:  # estimation first: the law sees the observers' gamma, alpha, gamma_c, gamma_c'
+        seen = local_array(N_OUTPUT)
+        gamma_c, gamma_c_dot = observe(x[X_GAMMA_HAT:X_LAST_COMMAND], p[P_GAMMA_OBSERVER:P_RATE_AWARE], y, ref, c, dt,
+                                       x[X_STARTED] != 0.0, seen)
+        y = seen
     cos_a = math.cos(y[Y_ALPHA])
     qbar_s = dynamic_pressure(y[Y_V], y[Y_H], c) * c[S]
     qs_m = qbar_s / c[MASS]
@@ -262,7 +241,7 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
 
     # The FPA loop's signals: gamma, gamma_c, gamma_c' as measured, or (robust adaptation) each through the
     # same first-order filter F (unit gain), so F(gamma_c)' = F(gamma_c') still holds (docs/design.md).
-    gamma, gamma_c, gamma_c_dot = y[Y_GAMMA], ref[R_GAMMA_C], ref[R_GAMMA_C_DOT]
+    gamma = y[Y_GAMMA]
     if p[P_REF_A] > 0.0:
         meas = x[X_FPA_INPUT_F:X_FPA_INPUT_F + 3]
         if x[X_STARTED] == 0.0:
@@ -274,11 +253,6 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
             gamma = y[Y_GAMMA]
         meas[1] = p[P_REF_A] * meas[1] + p[P_REF_B] * ref[R_GAMMA_C]
         meas[2] = p[P_REF_A] * meas[2] + p[P_REF_B] * ref[R_GAMMA_C_DOT]
-    if observer and p[P_H_OBSERVER] > 0.0:  # gamma_c, gamma_c' of (3) at h_hat and V sin(gamma_hat) (docs/design.md)
-        gamma_c, gamma_c_dot = reference_at_observers(
-            gamma_c, gamma_c_dot, x[X_H_HAT] - y[Y_H], y[Y_V], math.sin(y[Y_GAMMA]), math.sin(y_m[Y_GAMMA]),
-            p[P_H_OBSERVER + 1], 0.0 if ref[R_H_GOVERNED] != 0.0 else p[P_H_OBSERVER + 2])
-        x[X_H_HAT] += dt * (y[Y_V] * math.sin(y[Y_GAMMA]) + p[P_H_OBSERVER] * (y[Y_H] - x[X_H_HAT]))
     phi_gamma = local_array(1)
     fpa_regressor_of(y[Y_V], y[Y_H], gamma, gamma_c, gamma_c_dot, k_gamma, c, phi_gamma)
     if robust:
@@ -291,19 +265,6 @@ def step(x: np.ndarray, p: np.ndarray, y: np.ndarray, ref: np.ndarray, cmd: np.n
                                                       gamma - gamma_c, phi_gamma, 0.0, elevator,
                                                       internals[I_P_GAMMA:I_P_Q])
     alpha_c = u_gamma * y[Y_V] / qs_m
-    if observer:  # one explicit-Euler step of the FPA observer (docs/design.md), e = gamma - gamma_hat:
-        # gamma_hat' = qS/(mV) C_La_hat (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + l1 e, b' = l2 e
-        r_o, gamma_hat = c[R_E] + y[Y_H], x[X_GAMMA_HAT]
-        innovation = y_m[Y_GAMMA] - gamma_hat
-        if p[P_INNOVATION_FILTER] > 0.0:  # e_f' = w_f (e - e_f) corrects instead of e (docs/design.md)
-            if x[X_STARTED] == 0.0:
-                x[X_INNOVATION_F] = 0.0
-            x[X_INNOVATION_F] = p[P_INNOVATION_FILTER] * x[X_INNOVATION_F] + p[P_INNOVATION_FILTER + 1] * innovation
-            innovation = x[X_INNOVATION_F]
-        model = (qs_m / y[Y_V] * p[P_GAMMA_OBSERVER + 2] * (y[Y_THETA] - gamma_hat)
-                 - (c[MU] - y[Y_V] * y[Y_V] * r_o) * math.cos(gamma_hat) / (y[Y_V] * r_o * r_o))
-        x[X_GAMMA_HAT] = gamma_hat + dt * (model + x[X_GAMMA_HAT + 1] + p[P_GAMMA_OBSERVER] * innovation)
-        x[X_GAMMA_HAT + 1] += dt * p[P_GAMMA_OBSERVER + 1] * innovation
     if p[P_ALPHA_C_A] > 0.0:  # robust adaptation: the angle of attack asked, low-passed (docs/design.md)
         if x[X_STARTED] == 0.0:
             x[X_ALPHA_C_F] = alpha_c
