@@ -357,9 +357,19 @@ def diverged(nx: np.ndarray, npar: np.ndarray) -> bool:
     return nx[NX_OVER] >= npar[N_GATE_PERIODS]  # type: ignore[no-any-return]
 
 
+def resolved(c: Values) -> str:
+    """``navigation`` as every engine flies it: ``auto`` is ``ekf`` when the sensor model has a bias, a drift or a
+    delay (errors a loop on the samples carries to the truth: docs/design.md, "Navigation", "Which runs fly it"),
+    else ``none``."""
+    if c.navigation != 'auto':
+        return str(c.navigation)
+    per_signal, delay = sensors.errors(c)
+    return 'ekf' if delay > 0 or any(e.bias or e.drift for e in per_signal) else 'none'
+
+
 def is_on(c: Values) -> bool:
     """The configuration flies the filter."""
-    return bool(c.navigation != 'none')
+    return resolved(c) != 'none'
 
 
 def parameters(c: Values) -> np.ndarray:
@@ -518,7 +528,7 @@ class Navigation:
 
 def needs_a_sensor_model(c: Values) -> str:
     """A filter has nothing to filter without a sensor model (issue 32, item 8): '' or the problem."""
-    if c.navigation != 'none' and not sensors.is_on(sensors.parameters(c)):
+    if c.navigation == 'ekf' and not sensors.is_on(sensors.parameters(c)):
         return (f'navigation {c.navigation} needs a sensor model: sensor_profile {c.sensor_profile} with no '
                 'sensor_* errors delivers the truth')
     return ''
@@ -530,9 +540,10 @@ CHECKS = (needs_a_sensor_model,)
 #: The parameters of the navigation filter (docs/design.md, "Navigation"); its measurement noise and
 #: sensor-error models are the sensor model's.
 PARAMETERS = table('navigation', (
-    ParamSpec(name='navigation', default='none', section=PLANT, choices=('none', 'ekf'),
-              description='Navigation: none (reference and controller see /hsv/state) or ekf (they see the '
-                          "extended Kalman filter's estimate of it; needs a sensor model)."),
+    ParamSpec(name='navigation', default='none', section=PLANT, choices=('none', 'ekf', 'auto'),
+              description='Navigation: none (reference and controller see /hsv/state), ekf (they see the '
+                          "extended Kalman filter's estimate of it; needs a sensor model) or auto (ekf for a sensor "
+                          'model with a bias, drift or delay, else none).'),
     ParamSpec(name='navigation_measurement_scale', default=1.0, section=PLANT, positive=True,
               description="Navigation: the filter's measurement noise is the sensor model's (white noise and "
                           'quantisation) times this.'),

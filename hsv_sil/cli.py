@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from hsv_ros import configuration, metrics, parameters
+from hsv_ros import configuration, metrics, navigation, parameters
 from hsv_ros.progress import Progress
 from hsv_ros.scenarios import SCENARIOS, get_scenario
 from hsv_ros.signals import TOPIC_REFERENCE, TOPIC_STATE
@@ -139,8 +139,9 @@ def _sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
     config = configuration.Config.of(values)
     duration = config.duration  # a --params file need not set it
-    if config.navigation != 'none' and args.engine != 'direct':
-        raise UsageError(f'navigation {config.navigation}: the navigation filter flies on the direct engine '
+    if navigation.is_on(config) and args.engine != 'direct':
+        how = '' if config.navigation == 'ekf' else ' (for this sensor model: ekf)'
+        raise UsageError(f'navigation {config.navigation}{how}: the navigation filter flies on the direct engine '
                          '(and the batch engine of hsv campaign); the node suite has no navigation node yet: '
                          '--engine direct')
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')

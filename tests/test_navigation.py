@@ -354,3 +354,36 @@ def test_the_air_data_errors_considered_leave_the_estimate_no_worse_than_the_sen
         estimate = r[signals.TOPIC_NAVIGATION].values[-1000:, h]
         gap[how] = abs(np.mean(estimate - truth)) - abs(np.mean(measured - truth))
     assert abs(gap['consider']) < 3.0 and gap['estimate'] > 10.0, gap
+
+
+@pytest.mark.parametrize(('values', 'flies'), [
+    ({'sensor_profile': 'ideal'}, 'none'),
+    ({'sensor_profile': 'ins_grade'}, 'none'),  # white noise only: the law's own filtering suffices
+    ({'sensor_profile': 'ins_grade', 'sensor_delay_periods': 2}, 'ekf'),
+    ({'sensor_profile': 'ins_grade', 'sensor_bias_h': 5.0}, 'ekf'),
+    ({'sensor_profile': 'ideal', 'sensor_drift_gamma': 3e-4}, 'ekf'),
+    ({'sensor_profile': 'air_data_poor'}, 'ekf'),
+])
+def test_auto_is_the_filter_for_a_sensor_model_with_a_bias_drift_or_delay(values, flies):
+    c = Config.of({**values, 'navigation': 'auto'})
+    assert navigation.resolved(c) == flies and navigation.is_on(c) == (flies == 'ekf')
+
+
+def test_auto_flies_as_its_resolution_on_every_engine(capsys, tmp_path):
+    """The direct and batch engines fly ``auto`` as what it resolves to, bit for bit; the node suite refuses it in one
+    line where it resolves to the filter, and flies it where it does not."""
+    poor = {'duration': 3.0, 'sensor_profile': 'air_data_poor', 'sensor_seed': 3}
+    auto, ekf = simulate({**poor, 'navigation': 'auto'}), simulate({**poor, 'navigation': 'ekf'})
+    for topic in (signals.TOPIC_NAVIGATION, signals.TOPIC_COMMAND):
+        np.testing.assert_array_equal(auto[topic].values, ekf[topic].values)
+    batch = simulate_batch([{**poor, 'navigation': 'auto'}], record=True, threads=1)[0].record
+    assert batch is not None
+    np.testing.assert_array_equal(batch[signals.TOPIC_COMMAND].values, ekf[signals.TOPIC_COMMAND].values)
+    white = {'duration': 3.0, 'sensor_profile': 'ins_grade'}
+    np.testing.assert_array_equal(simulate({**white, 'navigation': 'auto'})[signals.TOPIC_COMMAND].values,
+                                  simulate(white)[signals.TOPIC_COMMAND].values)
+    code = cli.main(['sil', '--engine', 'inproc', '--no-record', '--quiet', '--out', str(tmp_path),
+                     '-p', 'navigation:=auto', '-p', 'sensor_profile:=air_data_poor'])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and 'navigation auto (for this sensor model: ekf)' in err[0]
+    assert 'no navigation node yet' in err[0]
