@@ -45,7 +45,11 @@ Observability (docs/design.md, "Navigation"): ``theta' = Q`` makes a drift of ``
 ``theta``; ``h' = V sin(gamma)`` makes a drift of ``gamma`` observable through ``h`` (an error of
 3e-4 rad is a climb rate of 1.4 m/s at 4590 m/s). The biases and drifts of ``V`` and ``h`` are not:
 nothing else measures speed or altitude (their influence on (1) through ``qbar`` is far below the
-+-40 % the model does not know), so the filter carries them at their prior and its covariance says so.
++-40 % the model does not know). With ``navigation_air_data_errors: consider`` (shipped) they are Schmidt's
+consider states (Simon 2006, 7.5): in the covariance, so the gains and the NIS account for them, but never
+updated (their rows of each gain are 0, their block of ``P`` keeps its prediction), so the model's errors cannot
+leak into them and the estimate keeps the sensor's own bias and drift, no more; ``estimate`` updates them like
+the other states.
 
 :func:`step` is the compiled filter, its parameters one vector (``N_*``), its state another (``NX_*``);
 :class:`Navigation` builds both from a configuration.

@@ -33,6 +33,9 @@ third-order filter is the lowest order that gives a bounded second derivative
 from a step in ``theta_c``. At ``wn = 25`` rad/s it adds a lag of ``3/wn = 0.12 s``,
 fast against the FPA loop.
 
+Estimation (the FPA and altitude observers of docs/design.md section 5, with the observer on) is one call
+before the law's equations, :func:`~hsv_ros.control.observers.observe`, which hands the law what it sees.
+
 The step is one compiled function (:func:`step`, the signature of
 :data:`hsv_ros.jit.CONTROL_STEP`) over a state vector (the three modules of
 :mod:`~hsv_ros.control.ii_module`, the filtered pitch error, the command filter
