@@ -150,7 +150,7 @@ def test_a_diverging_filter_stops_the_run_with_one_line(capsys, tmp_path):
 
 
 @pytest.mark.parametrize(('values', 'message'), [
-    ({'navigation': 'kalman'}, "navigation must be one of none, ekf, got 'kalman'"),
+    ({'navigation': 'kalman'}, "navigation must be one of none, ekf, auto, got 'kalman'"),
     ({'navigation': 'ekf', 'sensor_profile': 'ins_grade', 'navigation_process_Q': -0.1},
      'navigation_process_Q must be >= 0.0, got -0.1'),
     ({'navigation': 'ekf', 'sensor_profile': 'ins_grade', 'navigation_measurement_scale': -1.0},

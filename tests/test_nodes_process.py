@@ -21,7 +21,7 @@ MODULES = {'plant': 'hsv_plant_node.node', 'reference': 'hsv_reference_node.node
     ('controller', ['-p', 'lam:=-1.0'], 'lam'),
     ('plant', ['-p', 'gamma0:=1.0'], 'gamma0'),
     ('reference', ['-p', 'k_h:=0.0'], 'k_h'),
-    ('plant', ['-p', 'navigation:=kalman'], "navigation must be one of none, ekf, got 'kalman'"),
+    ('plant', ['-p', 'navigation:=kalman'], "navigation must be one of none, ekf, auto, got 'kalman'"),
     ('plant', ['-p', 'navigation:=ekf'], 'navigation ekf needs a sensor model'),
     ('plant', ['-p', 'navigation:=ekf', '-p', 'sensor_profile:=ins_grade'], 'no navigation node yet'),
 ])
