@@ -387,3 +387,37 @@ def test_auto_flies_as_its_resolution_on_every_engine(capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and 'navigation auto (for this sensor model: ekf)' in err[0]
     assert 'no navigation node yet' in err[0]
+
+
+#: The biases of V and h as good as 0 (a zero parameter is the profile's value): their drifts only.
+BIASES = {'sensor_bias_V': 1e-9, 'sensor_bias_h': 1e-9}
+
+
+def test_the_aligned_filter_is_consistent_over_monte_carlo_runs_of_the_sensor_model():
+    """Bar-Shalom 5.4 on the alignment of air_data_poor (its model of a held vehicle is exact): over 200 seeds the
+    NEES of the aligned estimate (rigid body and the four sensor errors with a drift, 9 degrees of freedom, the
+    errors of V and h considered, not estimated) has an ensemble mean inside the chi-square bounds at 95 %
+    two-sided. The biases of V and h are set to 0 (:data:`BIASES`): a bias is the same number in every seed, not
+    the Gaussian the test assumes (with air_data_poor's 1 m/s and 5 m the mean is 8.38 against [8.42, 9.60]: the
+    filter's prior ``b^2 + sigma_d^2`` is right in the mean square, its distribution is not chi-square)."""
+    runs, nees = 200, []
+    for seed in range(runs):
+        c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'sensor_seed': seed,
+                       'navigation_alignment_time': 5.0, **BIASES})
+        p = components.make_plant(c)
+        y0 = p.output().array()
+        sensor, nav = sensors.Sensor(c), navigation.Navigation(c)
+        sx, out = sensors.state(sensor.p), np.empty(navigation.N_OUT)
+        navigation.align(nav.x, nav.p, sensor.p, sx, navigation.alignment_draws(c, sensor.p, sensor.rnd[0]), y0,
+                         np.array([y0[plant.Y_DELTA_E], y0[plant.Y_BETA]]), out)
+        modelled = [s for s in range(5) if nav.p[navigation.N_P0E + s] > 0.0]
+        assert modelled == [0, 1, 2, 3]  # V, h, gamma, theta
+        keep = [*range(navigation.N_RIGID), *(navigation.X_ERROR + s for s in modelled)]
+        x = nav.x[navigation.NX_X:navigation.NX_X + navigation.N_X]
+        P = nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(navigation.N_X, navigation.N_X)
+        errors = sensor.p[sensors.S_BIAS:sensors.S_BIAS + 5] + sx[sensors.X_DRIFT:sensors.X_DRIFT + 5]
+        e = np.concatenate([p.x[:navigation.N_RIGID], errors[modelled]]) - x[keep]
+        nees.append(e @ np.linalg.solve(P[np.ix_(keep, keep)], e))
+    low, high = chi2.ppf([0.025, 0.975], runs * 9) / runs
+    assert low <= np.mean(nees) <= high, (np.mean(nees), low, high)
+    print(f'NEES mean {np.mean(nees):.2f} in [{low:.2f}, {high:.2f}]')
