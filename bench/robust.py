@@ -84,8 +84,9 @@ NOISY_FINAL_V, NOISY_FINAL_H = 0.3, 3.0
 #: ``|h - h_cmd|``. ``air_data_poor``: its V and h carry a bias ``b`` and a drift (``sigma_d``, 60 s) no filter
 #: can remove (nothing else measures speed or altitude; docs/design.md, "Navigation"), so the truth ends up to
 #: ``|b| + 4 sigma_d`` from the reference the loop tracks (1 + 4 x 1 m/s, 5 + 4 x 10 m); the targets are set
-#: from the first sample (``h_cmd = h_m(0) + h_step``), so against them the bias cancels and the drift's change
-#: over 200 s and the first sample's white noise remain: ``4 sqrt(2 sigma_d^2 + sigma_w^2)`` (9.8 m/s, 69 m).
+#: from the first sample (``h_cmd = h_m(0) + h_step``; with the filter from its aligned estimate, the white noise
+#: averaged out), so against them the bias cancels and the drift's change over 200 s and the first sample's white
+#: noise remain: ``4 sqrt(2 sigma_d^2 + sigma_w^2)`` (9.8 m/s, 69 m; with the filter the noise term is smaller).
 #: Four sigmas: a run misses one by chance with a probability below 1e-4.
 NOISY_FINAL = {'ins_grade': (NOISY_FINAL_V,) * 2 + (NOISY_FINAL_H,) * 2, 'air_data_poor': (5.0, 9.8, 45.0, 69.0)}
 #: The part no navigation filter can remove (the bias plus 4 drift sigmas of V and h): the truth sits up to this
