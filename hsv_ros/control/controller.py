@@ -116,7 +116,8 @@ X_STARTED = X_COMMAND_FILTER + 3
 #: The FPA loop's input filter (robust adaptation): filtered ``gamma``, ``gamma_c``, ``gamma_c'``.
 X_FPA_INPUT_F = X_STARTED + 1
 X_ALPHA_C_F = X_FPA_INPUT_F + 3  #: the low-passed angle of attack asked (robust adaptation)
-#: The FPA observer (robust adaptation, docs/design.md): ``gamma_hat`` and the bias ``b`` of its model.
+#: The observers' state, ``X_GAMMA_HAT:X_LAST_COMMAND`` (the ``O_*`` vector of :mod:`~hsv_ros.control.observers`):
+#: the FPA observer's ``gamma_hat`` and the bias ``b`` of its model (robust adaptation, docs/design.md).
 X_GAMMA_HAT = X_ALPHA_C_F + 1
 X_H_HAT = X_GAMMA_HAT + 2  #: the altitude observer's ``h_hat`` (with the FPA observer)
 X_INNOVATION_F = X_H_HAT + 1  #: the FPA observer's filtered innovation ``e_f`` (with its innovation filter)

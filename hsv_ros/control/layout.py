@@ -33,6 +33,7 @@ P_ALPHA_C_B = P_ALPHA_C_A + 1
 BOX_V, BOX_GAMMA, BOX_Q, BOX_SIZE = 0, 5, 6, 13
 P_BOX_LOW = P_ALPHA_C_B + 1
 P_BOX_HIGH = P_BOX_LOW + BOX_SIZE
+#: The observers' parameters, ``P_GAMMA_OBSERVER:P_RATE_AWARE`` (the ``Q_*`` vector of control/observers.py).
 #: The FPA observer (docs/design.md): its gains ``l_1 = 2 w`` (0: off), ``l_2 = w^2`` and its model's lift slope.
 P_GAMMA_OBSERVER = P_BOX_HIGH + BOX_SIZE
 #: The altitude observer: its gain ``l_h`` (0: off) and the reference's ``k_h``, ``k_i`` of (3), with which
