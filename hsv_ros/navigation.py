@@ -497,10 +497,12 @@ def state(npar: np.ndarray) -> np.ndarray:
 
 
 def reason(nx: np.ndarray, npar: np.ndarray, t: float) -> str:
-    """What a diverged filter says: the NIS, its bound and for how long."""
+    """What a diverged filter says: the NIS, its bound, for how long and when (a filter found diverged at the
+    first period of flight has been beyond its gate since the alignment)."""
     periods = int(npar[N_GATE_PERIODS])
+    when = 'during the alignment, before t = 0' if t == 0.0 and nx[NX_K] > 1 else f'at t = {t:.2f} s'
     return (f'navigation filter diverged: NIS = {nx[NX_NIS]:.3g} beyond {npar[N_GATE]:g} for {periods} control '
-            f'periods in a row at t = {t:.2f} s')
+            f'periods in a row {when}')
 
 
 class Navigation:

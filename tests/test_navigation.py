@@ -138,7 +138,9 @@ def test_a_diverging_filter_stops_the_run_with_one_line(capsys, tmp_path):
     """A filter told its sensors are a thousand times better than they are: its NIS stays beyond the gate, and after
     navigation_divergence_time the run stops, saying so; hsv sil exits 1 with that line."""
     values = {'sensor_profile': 'ins_grade', 'navigation': 'ekf', 'navigation_measurement_scale': 1e-3,
-              'duration': 10.0}
+              'duration': 10.0, 'navigation_alignment_time': 0.0}
+    aligned = simulate({**values, 'navigation_alignment_time': 10.0})  # diverged before the loop engaged
+    assert aligned.meta['steps'] == 0 and aligned.meta['reason'].endswith('in a row during the alignment, before t = 0')
     r = simulate(values)
     assert r.meta['diverged'] and r.meta['reason'].startswith('navigation filter diverged: NIS = ')
     assert 'beyond 40 for 100 control periods in a row at t = ' in r.meta['reason']
