@@ -138,7 +138,9 @@ def test_a_diverging_filter_stops_the_run_with_one_line(capsys, tmp_path):
     """A filter told its sensors are a thousand times better than they are: its NIS stays beyond the gate, and after
     navigation_divergence_time the run stops, saying so; hsv sil exits 1 with that line."""
     values = {'sensor_profile': 'ins_grade', 'navigation': 'ekf', 'navigation_measurement_scale': 1e-3,
-              'duration': 10.0}
+              'duration': 10.0, 'navigation_alignment_time': 0.0}
+    aligned = simulate({**values, 'navigation_alignment_time': 10.0})  # diverged before the loop engaged
+    assert aligned.meta['steps'] == 0 and aligned.meta['reason'].endswith('in a row during the alignment, before t = 0')
     r = simulate(values)
     assert r.meta['diverged'] and r.meta['reason'].startswith('navigation filter diverged: NIS = ')
     assert 'beyond 40 for 100 control periods in a row at t = ' in r.meta['reason']
@@ -150,7 +152,7 @@ def test_a_diverging_filter_stops_the_run_with_one_line(capsys, tmp_path):
 
 
 @pytest.mark.parametrize(('values', 'message'), [
-    ({'navigation': 'kalman'}, "navigation must be one of none, ekf, got 'kalman'"),
+    ({'navigation': 'kalman'}, "navigation must be one of none, ekf, auto, got 'kalman'"),
     ({'navigation': 'ekf', 'sensor_profile': 'ins_grade', 'navigation_process_Q': -0.1},
      'navigation_process_Q must be >= 0.0, got -0.1'),
     ({'navigation': 'ekf', 'sensor_profile': 'ins_grade', 'navigation_measurement_scale': -1.0},
@@ -183,24 +185,59 @@ def test_hsv_sil_flies_the_filter_in_the_node_suite_as_the_direct_engine(capfd, 
     assert recorded.values.tobytes() == direct.values.tobytes() and len(recorded) == 100
 
 
-def test_the_rows_fused_one_at_a_time_are_the_joint_update():
-    """The sequential update of the five rows (diagonal R) against the textbook joint one, written out in numpy:
-    ``K = P H' (H P H' + R)^-1``, ``x += K nu``, ``P = (I - K H) P``, ``NIS = nu' S^-1 nu`` (Bar-Shalom 5.2)."""
-    c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 2.0})
+def filter_after_40_periods(values: dict) -> tuple[navigation.Navigation, np.ndarray, np.ndarray]:
+    """A filter whose covariance has correlations (drifts, accelerations, a few periods of prediction), with the
+    measurement matrix ``H`` and a measurement ``z`` near its estimate."""
+    c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 2.0, **values})
     p = components.make_plant(c)
     sensor, nav = sensors.Sensor(c), navigation.Navigation(c)
     y, cmd = np.empty(plant.N_OUTPUT), np.array([0.01, 0.2])
-    for k in range(40):  # a covariance with correlations: drifts, accelerations, a few periods of prediction
+    for k in range(40):
         plant.output(p.x, p.p, y)
         nav.step(sensor.measure(k, y), cmd)
         p.step(*cmd)
+    H = np.zeros((5, navigation.N_X))
+    for s, r in enumerate((0, 2, 1, 3, 4)):  # V, h, gamma, theta, Q of the rigid state [V, gamma, h, theta, Q]
+        H[s, r] = H[s, navigation.X_ERROR + s] = 1.0
+    x0 = nav.x[navigation.NX_X:navigation.NX_X + navigation.N_X]
+    return nav, H, H @ x0 + np.array([0.7, -4.0, 2e-3, -5e-4, 3e-4])
+
+
+def test_the_considered_errors_are_the_schmidt_update_row_by_row():
+    """``navigation_air_data_errors: consider`` (the shipped value): each row's gain is the Kalman gain with the
+    rows of the errors of V and h set to 0 (their means stay 0), and the covariance the general one of any gain,
+    ``P = (I - K H) P (I - K H)' + K R K'`` (Joseph's form; Simon 2006, 7.5: the Schmidt-Kalman filter), written
+    out in numpy one row after the other."""
+    nav, H, z = filter_after_40_periods({})
+    n, R = navigation.N_X, nav.p[navigation.N_R:navigation.N_R + 5]
+    x = nav.x[navigation.NX_X:navigation.NX_X + n].copy()
+    P = nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(n, n).copy()
+    considered = [navigation.X_ERROR + 0, navigation.X_ERROR + 1]
+    for s in range(5):
+        h = H[s]
+        S = h @ P @ h + R[s]
+        K = P @ h / S
+        K[considered] = 0.0
+        x = x + K * (z[s] - h @ x)
+        A = np.eye(n) - np.outer(K, h)
+        P = A @ P @ A.T + R[s] * np.outer(K, K)
+    y_in = np.zeros(plant.N_OUTPUT)
+    y_in[:5] = z
+    navigation._update(nav.x, nav.p, y_in)
+    np.testing.assert_allclose(nav.x[navigation.NX_X:navigation.NX_X + n], x, rtol=1e-9, atol=1e-12)
+    assert list(nav.x[navigation.NX_X + navigation.X_ERROR:][:2]) == [0.0, 0.0]
+    np.testing.assert_allclose(nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(n, n), P, rtol=1e-7,
+                               atol=1e-9 * np.abs(P).max())
+
+
+def test_the_rows_fused_one_at_a_time_are_the_joint_update():
+    """The sequential update of the five rows (diagonal R) against the textbook joint one, written out in numpy:
+    ``K = P H' (H P H' + R)^-1``, ``x += K nu``, ``P = (I - K H) P``, ``NIS = nu' S^-1 nu`` (Bar-Shalom 5.2), every
+    sensor error estimated."""
+    nav, H, z = filter_after_40_periods({'navigation_air_data_errors': 'estimate'})
     n, R = navigation.N_X, nav.p[navigation.N_R:navigation.N_R + 5]
     x0 = nav.x[navigation.NX_X:navigation.NX_X + n].copy()
     P0 = nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(n, n).copy()
-    H = np.zeros((5, n))
-    for s, r in enumerate((0, 2, 1, 3, 4)):  # V, h, gamma, theta, Q of the rigid state [V, gamma, h, theta, Q]
-        H[s, r] = H[s, navigation.X_ERROR + s] = 1.0
-    z = H @ x0 + np.array([0.7, -4.0, 2e-3, -5e-4, 3e-4])
     S = H @ P0 @ H.T + np.diag(R)
     K = P0 @ H.T @ np.linalg.inv(S)
     nu = z - H @ x0
@@ -275,3 +312,133 @@ def test_the_pytest_plugin_flies_the_navigation_node(hsv_sil) -> None:
     result = hsv_sil({'sensor_profile': 'ins_grade', 'navigation': 'ekf'}, duration=0.5)
     assert len(result.record[signals.TOPIC_NAVIGATION]) == 50
     assert_equal_to_direct(result)
+
+
+def test_the_alignment_drift_path_is_stationary_and_ends_where_the_run_starts_it():
+    """The drifts of :func:`~hsv_ros.navigation.alignment_draws`, flown by the sensor model's own recursion: at the
+    alignment's first sample and at its last they have the stationary variance sigma_d^2, and the last is
+    correlated with the run's d_0 by phi = exp(-T / tau) (one period apart), over 400 seeds."""
+    first, last, d0 = [], [], []
+    for seed in range(400):
+        c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'navigation_alignment_time': 2.0,
+                       'sensor_seed': seed, 'duration': 1.0})
+        sensor = sensors.Sensor(c)
+        rnd = navigation.alignment_draws(c, sensor.p, sensor.rnd[0])
+        assert rnd.shape == (200, sensors.N_DRAWS)
+        sx, out, y = sensors.state(sensor.p), np.empty(plant.N_OUTPUT), np.zeros(plant.N_OUTPUT)
+        for k in range(len(rnd)):
+            sensors.measure(sensor.p, sx, k, y, rnd, out)
+            if k == 0:
+                first.append(sx[sensors.X_DRIFT + 2])  # gamma: sigma_d 3e-4, tau 30 s
+        last.append(sx[sensors.X_DRIFT + 2])
+        sensors.measure(sensor.p, sensor.x, 0, y, sensor.rnd, out)
+        d0.append(sensor.x[sensors.X_DRIFT + 2])
+    first, last, d0 = np.array(first), np.array(last), np.array(d0)
+    for d in (first, last):
+        assert 0.85 < np.std(d) / 3e-4 < 1.15
+    innovation = (d0 - np.exp(-0.01 / 30.0) * last) / 3e-4  # what one period of the drift adds: sqrt(1 - phi^2)
+    assert 0.02 < np.std(innovation) < 0.032  # sqrt(1 - phi^2) = 0.026
+    assert abs(np.corrcoef(first, d0)[0, 1] - np.exp(-2.0 / 30.0)) < 0.03  # 2 s before t_0
+
+
+def test_the_aligned_start_is_closer_to_the_truth_than_the_first_sample():
+    """air_data_poor, 20 seeds: the state the reference and the controller start from after 10 s of alignment has a
+    gamma at least 3x closer to the truth (RMS) than the first sample, which the loop started from before."""
+    errors = {0.0: [], 10.0: []}
+    for seed in range(20):
+        for t in errors:
+            c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'navigation_alignment_time': t,
+                           'sensor_seed': seed})
+            p = components.make_plant(c)
+            truth = p.output().array()
+            start, held = navigation.Navigation(c).align(c, sensors.Sensor(c), truth)
+            errors[t].append(start[plant.Y_GAMMA] - truth[plant.Y_GAMMA])
+            assert list(held) == [truth[plant.Y_DELTA_E], truth[plant.Y_BETA]]
+    rms = {t: np.sqrt(np.mean(np.square(e))) for t, e in errors.items()}
+    assert rms[10.0] < rms[0.0] / 3.0, rms
+
+
+def test_the_air_data_errors_considered_leave_the_estimate_no_worse_than_the_sensor():
+    """minus40 with the elevator's effectiveness halved at 50 s (air_data_poor, sensor seed 1): estimating the
+    unobservable bias and drift of h lets the model's error into them, and the estimate's altitude ends 47 m from
+    the truth where the measurement (less its white noise) is 28 m off; considered (Schmidt), the estimate keeps the
+    sensor's error: over the last 10 s the two differ by less than 3 m, estimated by more than 10 m."""
+    base = {'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'uncertainty_case': 'minus40', 'sensor_seed': 1,
+            'fault_elevator_effectiveness': 0.5, 'fault_elevator_effectiveness_onset': 50.0,
+            'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
+            'bumpless_order': 3, 'bumpless_wn': 0.08}
+    gap = {}
+    for how in ('consider', 'estimate'):
+        r = simulate({**base, 'navigation_air_data_errors': how})
+        h = signals.STATE.index('h')
+        truth, measured = r[signals.TOPIC_STATE_TRUE].values[-1000:, h], r[signals.TOPIC_STATE].values[-1000:, h]
+        estimate = r[signals.TOPIC_NAVIGATION].values[-1000:, h]
+        gap[how] = abs(np.mean(estimate - truth)) - abs(np.mean(measured - truth))
+    assert abs(gap['consider']) < 3.0 and gap['estimate'] > 10.0, gap
+
+
+@pytest.mark.parametrize(('values', 'flies'), [
+    ({'sensor_profile': 'ideal'}, 'none'),
+    ({'sensor_profile': 'ins_grade'}, 'none'),  # white noise only: the law's own filtering suffices
+    ({'sensor_profile': 'ins_grade', 'sensor_delay_periods': 2}, 'ekf'),
+    ({'sensor_profile': 'ins_grade', 'sensor_bias_h': 5.0}, 'ekf'),
+    ({'sensor_profile': 'ideal', 'sensor_drift_gamma': 3e-4}, 'ekf'),
+    ({'sensor_profile': 'air_data_poor'}, 'ekf'),
+])
+def test_auto_is_the_filter_for_a_sensor_model_with_a_bias_drift_or_delay(values, flies):
+    c = Config.of({**values, 'navigation': 'auto'})
+    assert navigation.resolved(c) == flies and navigation.is_on(c) == (flies == 'ekf')
+
+
+def test_auto_flies_as_its_resolution_on_every_engine(capsys, tmp_path):
+    """The direct and batch engines fly ``auto`` as what it resolves to, bit for bit; the node suite refuses it in one
+    line where it resolves to the filter, and flies it where it does not."""
+    poor = {'duration': 3.0, 'sensor_profile': 'air_data_poor', 'sensor_seed': 3}
+    auto, ekf = simulate({**poor, 'navigation': 'auto'}), simulate({**poor, 'navigation': 'ekf'})
+    for topic in (signals.TOPIC_NAVIGATION, signals.TOPIC_COMMAND):
+        np.testing.assert_array_equal(auto[topic].values, ekf[topic].values)
+    batch = simulate_batch([{**poor, 'navigation': 'auto'}], record=True, threads=1)[0].record
+    assert batch is not None
+    np.testing.assert_array_equal(batch[signals.TOPIC_COMMAND].values, ekf[signals.TOPIC_COMMAND].values)
+    white = {'duration': 3.0, 'sensor_profile': 'ins_grade'}
+    np.testing.assert_array_equal(simulate({**white, 'navigation': 'auto'})[signals.TOPIC_COMMAND].values,
+                                  simulate(white)[signals.TOPIC_COMMAND].values)
+    code = cli.main(['sil', '--engine', 'inproc', '--no-record', '--quiet', '--out', str(tmp_path),
+                     '-p', 'navigation:=auto', '-p', 'sensor_profile:=air_data_poor'])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and 'navigation auto (for this sensor model: ekf)' in err[0]
+    assert 'no navigation node yet' in err[0]
+
+
+#: The biases of V and h as good as 0 (a zero parameter is the profile's value): their drifts only.
+BIASES = {'sensor_bias_V': 1e-9, 'sensor_bias_h': 1e-9}
+
+
+def test_the_aligned_filter_is_consistent_over_monte_carlo_runs_of_the_sensor_model():
+    """Bar-Shalom 5.4 on the alignment of air_data_poor (its model of a held vehicle is exact): over 200 seeds the
+    NEES of the aligned estimate (rigid body and the four sensor errors with a drift, 9 degrees of freedom, the
+    errors of V and h considered, not estimated) has an ensemble mean inside the chi-square bounds at 95 %
+    two-sided. The biases of V and h are set to 0 (:data:`BIASES`): a bias is the same number in every seed, not
+    the Gaussian the test assumes (with air_data_poor's 1 m/s and 5 m the mean is 8.38 against [8.42, 9.60]: the
+    filter's prior ``b^2 + sigma_d^2`` is right in the mean square, its distribution is not chi-square)."""
+    runs, nees = 200, []
+    for seed in range(runs):
+        c = Config.of({'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'sensor_seed': seed,
+                       'navigation_alignment_time': 5.0, **BIASES})
+        p = components.make_plant(c)
+        y0 = p.output().array()
+        sensor, nav = sensors.Sensor(c), navigation.Navigation(c)
+        sx, out = sensors.state(sensor.p), np.empty(navigation.N_OUT)
+        navigation.align(nav.x, nav.p, sensor.p, sx, navigation.alignment_draws(c, sensor.p, sensor.rnd[0]), y0,
+                         np.array([y0[plant.Y_DELTA_E], y0[plant.Y_BETA]]), out)
+        modelled = [s for s in range(5) if nav.p[navigation.N_P0E + s] > 0.0]
+        assert modelled == [0, 1, 2, 3]  # V, h, gamma, theta
+        keep = [*range(navigation.N_RIGID), *(navigation.X_ERROR + s for s in modelled)]
+        x = nav.x[navigation.NX_X:navigation.NX_X + navigation.N_X]
+        P = nav.x[navigation.NX_P:navigation.NX_P + navigation.N_P].reshape(navigation.N_X, navigation.N_X)
+        errors = sensor.p[sensors.S_BIAS:sensors.S_BIAS + 5] + sx[sensors.X_DRIFT:sensors.X_DRIFT + 5]
+        e = np.concatenate([p.x[:navigation.N_RIGID], errors[modelled]]) - x[keep]
+        nees.append(e @ np.linalg.solve(P[np.ix_(keep, keep)], e))
+    low, high = chi2.ppf([0.025, 0.975], runs * 9) / runs
+    assert low <= np.mean(nees) <= high, (np.mean(nees), low, high)
+    print(f'NEES mean {np.mean(nees):.2f} in [{low:.2f}, {high:.2f}]')
