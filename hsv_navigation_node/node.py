@@ -19,8 +19,9 @@ from ``-p hsv_plant_node:name:=value`` rules, as well as from its own (the filte
 flies). Every input is checked (:mod:`hsv_ros.ros.inputs`, signed in an authenticated run): a conflicting one
 ends the node (exit code 1), as does the filter's divergence (:func:`hsv_ros.navigation.diverged`), which
 ends the run as it ends a direct one (in one process the run's record is then the direct engine's; as
-processes ``hsv sil`` says the navigation node ended it, and why); a new plant run starts a new filter. Once a second it reports on
-``/diagnostics`` (:mod:`hsv_ros.ros.diagnostics`): estimates per second, refused samples, the NIS.
+processes ``hsv sil`` says the navigation node ended it, and why); a new plant run starts a new filter,
+aligned as in the direct engine. Once a second it reports on ``/diagnostics`` (:mod:`hsv_ros.ros.diagnostics`):
+estimates per second, refused samples, the NIS.
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from hsv_ros import navigation, signals
+from hsv_ros import components, navigation, sensors, signals
 from hsv_ros.configuration import specs_for
 from hsv_ros.control import ActuatorCommand
 from hsv_ros.parameters import COMMON, NAVIGATION, PLANT, ConfigError
@@ -85,12 +86,17 @@ class NavigationNode(InputChecks, Node):
     def _reset(self) -> None:
         """A new run: a new filter, no input, nothing answered."""
         self.filter = navigation.Navigation(self.config)
+        # The alignment before t_0 (navigation.align) on the sensor model of the vehicle held at its initial
+        # state: the draws and that state are the plant's parameters (the plant publishes nothing before t_0).
+        # The initial output depends on the initial state and the actuators only, which the node reads.
+        held = self.filter.align(self.config, sensors.Sensor(self.config),
+                                 components.make_plant(self.config).output().array())[1]
         self.steps = 0
         self._state.reset()
         self._command.reset()
         self._states: dict[int, tuple[float, ...]] = {}
         self._commands: dict[int, ActuatorCommand] = {}
-        self._cmd = np.zeros(2)  # the command the filter flew last
+        self._cmd = held  # the command the filter flew last: before t_0, the actuators held
         self._stepped_ns = -1
         self._estimate_bytes = b''
 

@@ -530,15 +530,20 @@ class Navigation:
 
     def align(self, c: Values, sensor: sensors.Sensor, y0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:func:`align` for the true output ``y0`` at ``t_0`` and the run's ``sensor``: ``(the output to start
-        the reference and the controller from, the command held before t_0)``; without an alignment time, the
-        first sample and the actuators' outputs (the filter then starts from its first sample in flight)."""
+        the reference from, the command held before t_0)``. The reference starts from the first state it is given,
+        as the reference node does: here the filter's estimate of ``t_0`` (the aligned filter having fused the
+        sample of ``t_0``, flown on copies of the filter's and the sensor's states, which stay as aligned); without
+        an alignment time, the first sample (the filter then starts from it in flight, and its estimate of ``t_0``
+        is that sample)."""
         held = np.array([y0[Y_DELTA_E], y0[Y_BETA]])
         rnd = alignment_draws(c, sensor.p, sensor.rnd[0]) if self.on else np.zeros((0, sensors.N_DRAWS))
         if len(rnd) == 0:
             return sensor.first(y0), held
         align(self.x, self.p, sensor.p, sensors.state(sensor.p), rnd, np.ascontiguousarray(y0, dtype=float), held,
               self.out)
-        return self.out[:N_OUTPUT].copy(), held
+        x, out = self.x.copy(), np.empty(N_OUT)
+        step(x, self.p, sensor.first(y0), held, out)
+        return out[:N_OUTPUT].copy(), held
 
 
 def needs_a_sensor_model(c: Values) -> str:

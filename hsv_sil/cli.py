@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from hsv_ros import configuration, metrics, navigation, parameters
+from hsv_ros import configuration, metrics, parameters
 from hsv_ros.progress import Progress
 from hsv_ros.scenarios import SCENARIOS, get_scenario
 from hsv_ros.signals import TOPIC_REFERENCE, TOPIC_STATE

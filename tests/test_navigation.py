@@ -171,12 +171,14 @@ def test_bad_navigation_input_is_one_line_and_exit_2(values, message, capsys, tm
 
 
 @pytest.mark.ros
-def test_hsv_sil_flies_the_filter_in_the_node_suite_as_the_direct_engine(capfd, tmp_path):
-    """``hsv sil --engine inproc -p navigation:=ekf``: the navigation node flies it; the recording's estimate is the
-    direct engine's, bit for bit (tests/test_sil_runs.py has every signal, in process and as processes)."""
+@pytest.mark.parametrize('choice', ['ekf', 'auto'])
+def test_hsv_sil_flies_the_filter_in_the_node_suite_as_the_direct_engine(capfd, tmp_path, choice):
+    """``hsv sil --engine inproc -p navigation:=ekf`` (or ``auto``, the filter for air_data_poor): the navigation
+    node flies it, aligned before t_0 as in the direct engine; the recording's estimate is the direct engine's, bit
+    for bit (tests/test_sil_runs.py has every signal, in process and as processes)."""
     from hsv_ros.ros.run_bag import read_run
 
-    values = {'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'duration': 1.0}
+    values = {'sensor_profile': 'air_data_poor', 'navigation': choice, 'duration': 1.0}
     code = cli.main(['sil', '--engine', 'inproc', '--case', 'nominal', '--no-plot', '--quiet', '--out',
                      str(tmp_path), *(f'-p{k}:={v}' for k, v in values.items())])
     assert code == 0, capfd.readouterr().err
@@ -390,9 +392,9 @@ def test_auto_is_the_filter_for_a_sensor_model_with_a_bias_drift_or_delay(values
     assert navigation.resolved(c) == flies and navigation.is_on(c) == (flies == 'ekf')
 
 
-def test_auto_flies_as_its_resolution_on_every_engine(capsys, tmp_path):
-    """The direct and batch engines fly ``auto`` as what it resolves to, bit for bit; the node suite refuses it in one
-    line where it resolves to the filter, and flies it where it does not."""
+def test_auto_flies_as_its_resolution_on_every_engine():
+    """The direct and batch engines fly ``auto`` as what it resolves to, bit for bit (the node suite: the next
+    test)."""
     poor = {'duration': 3.0, 'sensor_profile': 'air_data_poor', 'sensor_seed': 3}
     auto, ekf = simulate({**poor, 'navigation': 'auto'}), simulate({**poor, 'navigation': 'ekf'})
     for topic in (signals.TOPIC_NAVIGATION, signals.TOPIC_COMMAND):
@@ -403,11 +405,6 @@ def test_auto_flies_as_its_resolution_on_every_engine(capsys, tmp_path):
     white = {'duration': 3.0, 'sensor_profile': 'ins_grade'}
     np.testing.assert_array_equal(simulate({**white, 'navigation': 'auto'})[signals.TOPIC_COMMAND].values,
                                   simulate(white)[signals.TOPIC_COMMAND].values)
-    code = cli.main(['sil', '--engine', 'inproc', '--no-record', '--quiet', '--out', str(tmp_path),
-                     '-p', 'navigation:=auto', '-p', 'sensor_profile:=air_data_poor'])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and 'navigation auto (for this sensor model: ekf)' in err[0]
-    assert 'no navigation node yet' in err[0]
 
 
 #: The biases of V and h as good as 0 (a zero parameter is the profile's value): their drifts only.

@@ -91,12 +91,12 @@ def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int, control
 def test_a_diverging_filter_ends_the_run_in_process_as_in_the_direct_engine(ros_domain_id: int) -> None:
     """A filter told its sensors are a thousand times better than they are: the navigation node stops the run at
     the state whose NIS stayed beyond the gate, which is no sample, as in the direct engine: the same reason and
-    the same bits."""
+    the same bits (no alignment, so that it diverges in flight)."""
     from hsv_ros import navigation
     from hsv_sil.inproc import run_inproc
 
     values = {'sensor_profile': 'ins_grade', 'navigation': 'ekf', 'navigation_measurement_scale': 1e-3,
-              'duration': 3.0}
+              'navigation_alignment_time': 0.0, 'duration': 3.0}
     record, direct = run_inproc(values, domain_id=ros_domain_id, authenticate=True), simulate(values)
     assert navigation.is_divergence(direct.meta['reason']) and direct.meta['steps'] < 300
     assert record.meta['reason'] == direct.meta['reason'] and record.meta['diverged']
@@ -113,7 +113,7 @@ def test_a_diverging_filter_ends_a_run_of_processes_saying_why(ros_domain_id: in
 
     values = {'sensor_profile': 'ins_grade', 'navigation': 'ekf', 'navigation_measurement_scale': 1e-3,
               'duration': 3.0, 'command_timeout': 60.0, 'peer_wait_timeout': START_DEADLINE}
-    with pytest.raises(SilError, match='hsv_navigation_node exited with code 1: .*navigation filter diverged: NIS'):
+    with pytest.raises(SilError, match=r'hsv_navigation_node exited with code 1: .*navigation filter diverged: NIS'):
         run_processes(values, domain_id=ros_domain_id)
 
 
