@@ -35,9 +35,15 @@ from hsv_ros.batch import simulate_batch
 from hsv_ros.scenarios import PAPER_CASES
 
 BASE = configuration.load_file(configuration.default_params_file())
-VARIANTS: dict[str, dict[str, Any]] = {
-    'paper_law': {'paper_literal': True},
-    'shipped': {},
+#: The issue-10 controller: the defaults before the issue-22 setting shipped (issue 32, item 1). The variants of
+#: issue 22's study below are changes to it, as they were measured.
+ISSUE10 = {'gamma_observer_wn': 0.0, 'gamma_observer_innovation_wn': 0.0, 'rate_aware_adaptation': False,
+           'bumpless_order': 2, 'bumpless_wn': 0.07}
+#: The issue-22 setting (docs/design.md section 5, "The setting for item 6"): the shipped defaults since issue 32.
+ITEM6 = {'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
+         'bumpless_order': 3, 'bumpless_wn': 0.08}
+STUDY: dict[str, dict[str, Any]] = {
+    'issue10': {},
     'normalised_off': {'normalised_adaptation': False},
     'dead_zone_gamma_1e-5': {'dead_zone_gamma': 1e-5},
     'projection': {'estimate_projection': True},
@@ -57,18 +63,18 @@ VARIANTS: dict[str, dict[str, Any]] = {
     'observer_0.4_rate_aware': {'gamma_observer_wn': 0.4, 'rate_aware_adaptation': True},
     'observer_0.4_innovation_3_rate_aware': {'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0,
                                              'rate_aware_adaptation': True},
-    'observer_0.4_innovation_3_rate_aware_engagement_3': {
-        'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
-        'bumpless_order': 3, 'bumpless_wn': 0.08},
-    'observer_0.4_innovation_3_rate_aware_engagement_3_ekf': {
-        'gamma_observer_wn': 0.4, 'gamma_observer_innovation_wn': 3.0, 'rate_aware_adaptation': True,
-        'bumpless_order': 3, 'bumpless_wn': 0.08, 'navigation': 'ekf'},
+    'observer_0.4_innovation_3_rate_aware_engagement_3': ITEM6,
+    'observer_0.4_innovation_3_rate_aware_engagement_3_ekf': {**ITEM6, 'navigation': 'ekf'},
     'engagement_3_ekf': {'bumpless_order': 3, 'bumpless_wn': 0.08, 'navigation': 'ekf'},
     'rate_aware_engagement_3_ekf': {'rate_aware_adaptation': True, 'bumpless_order': 3, 'bumpless_wn': 0.08,
                                     'navigation': 'ekf'},
     'alpha_c_2_rate_aware_engagement_3_ekf': {'alpha_c_filter_wn': 2.0, 'rate_aware_adaptation': True,
                                               'bumpless_order': 3, 'bumpless_wn': 0.08, 'navigation': 'ekf'},
 }
+#: Each variant as the parameters it sets over the shipped file: ``paper_law``, ``shipped`` (the issue-22 setting)
+#: and issue 22's study on the issue-10 controller.
+VARIANTS: dict[str, dict[str, Any]] = {'paper_law': {'paper_literal': True}, 'shipped': {},
+                                       **{name: {**ISSUE10, **v} for name, v in STUDY.items()}}
 SEEDS = (0, 1, 2)
 EVENTS = {'gust': {'gust_amplitude': 10.0, 'gust_onset': 50.0},
           'elevator_50': {'fault_elevator_effectiveness': 0.5, 'fault_elevator_effectiveness_onset': 50.0},

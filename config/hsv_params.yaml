@@ -103,8 +103,8 @@ hsv_reference_node:
     h_wn: 0.05                      # altitude prefilter, rad/s (0.1 made cases diverge)
     h_zeta: 0.9
     bumpless_start: true            # start from the vehicle's state (h_c' = V0 sin gamma0, gamma_c(0) = gamma0)
-    bumpless_wn: 0.07               # rad/s: the engagement transient that carries h_c'(0) away (critically damped)
-    bumpless_order: 2               # 2, or 3: the engagement transient (s + w)^3, which asks no pull-up at engagement
+    bumpless_wn: 0.08               # rad/s: the engagement transient that carries h_c'(0) away (critically damped)
+    bumpless_order: 3               # 2, or 3: the engagement transient (s + w)^3, which asks no pull-up at engagement
     reference_governor: true        # prefilters wait for the vehicle while beta / delta_e sit at a limit
     governor_gain: 1.0              # 1/s, closed-loop reference model feedback while governed
     V_step: 100.0                   # m/s, relative to the initial velocity
@@ -136,11 +136,11 @@ hsv_controller_node:
     fpa_reference_filter_wn: 0.0    # rad/s, filter on the gamma_c, gamma_c' the FPA loop tracks; 0: none
     gamma_filter_wn: 0.0            # rad/s, filter on the measured gamma of the FPA loop; 0: none
     alpha_c_filter_wn: 0.0          # rad/s, filter on the angle of attack asked (theta_c - gamma); 0: none
-    gamma_observer_wn: 0.0          # rad/s, FPA observer on the lift model (0.4 flies ins_grade); 0: none
+    gamma_observer_wn: 0.4          # rad/s, FPA observer on the lift model (flies ins_grade); 0: none
     gamma_observer_lift: 0.7        # its model's C_La over the nominal (0.6-1.4, the +-40 % box)
     h_observer_gain: 1.0            # 1/s, with it: altitude observer; gamma_c, gamma_c' at its h, gamma_hat
-    gamma_observer_innovation_wn: 0.0  # rad/s, with it: filter on its innovation (3 flies ins_grade); 0: none
-    rate_aware_adaptation: false    # saturation-aware adaptation also at the elevator's rate limit
+    gamma_observer_innovation_wn: 3.0  # rad/s, with it: filter on its innovation; 0: none
+    rate_aware_adaptation: true     # saturation-aware adaptation also at the elevator's rate limit
     # controller ce (the CE baseline, docs/tuning.md): P_hat' = Proj(Gamma D Phi e), D = box widths squared
     Gamma_V: 0.0003
     Gamma_gamma: 10000.0

@@ -252,11 +252,11 @@ PARAMETERS = table('reference', (
     ParamSpec(name='bumpless_start', default=True, section=REFERENCE,
               description="Start the reference from the vehicle's state: h_c' = V0 sin(gamma0), gamma_c(0) = gamma0"
                           ' (docs/design.md).'),
-    ParamSpec(name='bumpless_wn', default=0.07, section=REFERENCE,
+    ParamSpec(name='bumpless_wn', default=0.08, section=REFERENCE,
               description="Bumpless start: frequency of the engagement transient that carries h_c'(0) = V0 "
                           'sin(gamma0) away, critically damped (rad/s).',
               positive=True),
-    ParamSpec(name='bumpless_order', default=2, section=REFERENCE,
+    ParamSpec(name='bumpless_order', default=3, section=REFERENCE,
               description="Bumpless start: order of the engagement transient, 2 (e'' = -2 w e' - w^2 e) or 3 ((s + "
                           "w)^3, e''(0) = 0: no pull-up asked at engagement) (docs/design.md).",
               low=2, high=3),

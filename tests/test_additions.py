@@ -109,7 +109,7 @@ def test_the_engagement_transient_is_critically_damped_and_gone_by_200_s() -> No
     """h_c = h_f + e: the prefilter at rest at h0 (the paper's) and the initial climb rate in
     e = v0 t exp(-w t), w = bumpless_wn; so h_c(t) - h_c(paper) is exactly e(t), and 46 m/s is gone
     (< 1 cm) at 200 s, where the prefilter's own slow mode would still hold 0.24 m of it."""
-    gamma0, c = -0.01, Config(control_rate_hz=10.0)  # exact discretisation: any rate gives e(t)
+    gamma0, c = -0.01, Config(control_rate_hz=10.0, bumpless_order=2)  # exact discretisation: any rate gives e(t)
     s0, level = state(gamma=gamma0), state(gamma=0.0)
     bumpless = components.make_reference(c, s0)
     paper = components.make_reference(c, level)  # the same prefilter, no initial rate
@@ -236,10 +236,12 @@ def test_normalised_adaptation_schedules_r_on_the_dynamic_pressure() -> None:
 
 
 def test_low_dynamic_pressure_converges() -> None:
-    """minus40 at h0 = 36 km: the paper's law leaves the envelope within 5 s (the estimator is too
-    slow for the short period); normalised, it converges."""
+    """minus40 at h0 = 36 km: the paper's law leaves the envelope within 5 s (the estimator is too slow for the short
+    period), and so does the shipped law without normalisation under the second-order engagement (the issue-10
+    controller's, which asks the pull-up at t = 0); normalised, it converges."""
     values = {'h0': 36000.0, 'uncertainty_case': 'minus40', 'duration': 200.0}
     m = metrics.compute(simulate(values), values)
     assert m['converged'] and m['max_abs_alpha_deg'] < 10.0 and m['max_abs_Q_deg_s'] < 10.0
-    paper = simulate({**values, 'normalised_adaptation': False})
-    assert paper.meta['diverged'] and paper[signals.TOPIC_STATE].t[-1] < 5.0
+    for paper in ({'paper_literal': True}, {'normalised_adaptation': False, 'bumpless_order': 2, 'bumpless_wn': 0.07}):
+        run = simulate({**values, **paper})
+        assert run.meta['diverged'] and run[signals.TOPIC_STATE].t[-1] < 5.0, paper

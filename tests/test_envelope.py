@@ -12,9 +12,9 @@ from hsv_ros.envelope import Envelope, is_departure
 from hsv_ros.plant import PlantState
 from hsv_ros.simulation import simulate
 
-#: A paper run whose pitch rate passes 2 deg/s at t = 0.42 s: an envelope that small is left early.
+#: A paper run whose pitch rate passes 2 deg/s at t = 0.51 s: an envelope that small is left early.
 TIGHT = {'duration': 3.0, 'envelope_Q_deg_s': 2.0}
-TIGHT_REASON = 'left the envelope: Q = 2.0 deg/s at t = 0.42 s'
+TIGHT_REASON = 'left the envelope: Q = 2.0 deg/s at t = 0.51 s'
 
 
 def state(**kw: float) -> PlantState:
@@ -44,7 +44,7 @@ def test_departure_names_signal_value_and_time(changed: dict[str, float], reason
 def test_the_direct_engine_stops_at_the_first_state_outside() -> None:
     record = simulate(TIGHT)
     assert record.meta['diverged'] and record.meta['reason'] == TIGHT_REASON
-    assert record.meta['steps'] == 42 == len(record[signals.TOPIC_STATE])  # the state outside is no sample
+    assert record.meta['steps'] == 51 == len(record[signals.TOPIC_STATE])  # the state outside is no sample
     assert math.degrees(abs(record[signals.TOPIC_STATE]['Q'][-1])) <= 2.0
     m = metrics.compute(record, TIGHT)
     assert not m['completed'] and not m['converged'] and m['reason'] == TIGHT_REASON
@@ -75,7 +75,7 @@ def test_lockstep_processes_stop_the_same_way(ros_domain_id: int, tmp_path) -> N
     with BagReader(path):  # opens: closed and valid
         pass
     from test_recording_complete import assert_recording_equals
-    assert_recording_equals(path, simulate(TIGHT))  # 42 samples per topic, once per stamp, bit for bit
+    assert_recording_equals(path, simulate(TIGHT))  # 51 samples per topic, once per stamp, bit for bit
 
 
 @pytest.mark.ros

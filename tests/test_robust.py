@@ -150,7 +150,7 @@ def test_reference_filter_is_one_linear_filter_on_gamma_c_and_its_derivative():
     command the error uses (central differences of the filter's own outputs, 1 kHz)."""
     from hsv_ros.control.controller import X_FPA_INPUT_F
     from hsv_ros.reference import R_GAMMA_C, R_GAMMA_C_DOT
-    rec = simulate({'duration': 3.0, 'control_rate_hz': 1000.0, 'fpa_reference_filter_wn': 2.0})
+    rec = simulate({**ISSUE10, 'duration': 3.0, 'control_rate_hz': 1000.0, 'fpa_reference_filter_wn': 2.0})
     ref = rec.topics['/hsv/reference']
     assert X_FPA_INPUT_F > 0 and not rec.meta['diverged']
     dt, wn = 1e-3, 2.0
@@ -165,9 +165,13 @@ def test_reference_filter_is_one_linear_filter_on_gamma_c_and_its_derivative():
     assert np.max(np.abs(deriv - f_dot[1:-1])) < 1e-3 * np.max(np.abs(f_dot)) + 1e-9
 
 
-#: The FPA observer's setting of docs/design.md section 5 (``gamma_observer_lift`` 0.7, ``h_observer_gain`` 1: the
-#: defaults).
-OBSERVER = {'gamma_observer_wn': 0.4}
+#: The issue-10 controller: the shipped defaults until issue 32 (item 1) shipped the setting for item 6 (the FPA
+#: observer, its innovation filter and rate-aware adaptation off, the second-order engagement at 0.07 rad/s).
+ISSUE10 = {'gamma_observer_wn': 0.0, 'gamma_observer_innovation_wn': 0.0, 'rate_aware_adaptation': False,
+           'bumpless_order': 2, 'bumpless_wn': 0.07}
+#: The FPA observer's setting of docs/design.md section 5 on the issue-10 controller (``gamma_observer_lift`` 0.7,
+#: ``h_observer_gain`` 1: the defaults).
+OBSERVER = {**ISSUE10, 'gamma_observer_wn': 0.4}
 
 
 def test_paper_literal_and_robust_adaptation_off_turn_the_fpa_observer_off():
@@ -242,11 +246,11 @@ def assert_inside_the_acceptance_bounds(rec) -> None:
     assert np.degrees(np.max(np.abs(truth.values[:, names.index('Q')]))) < 10.0
 
 
-def test_fpa_observer_flies_ins_grade_noise_where_the_shipped_law_leaves_the_envelope():
-    """The shipped controller under ins_grade leaves the envelope within ~2 s (Q = 30 deg/s); with the observer the
+def test_fpa_observer_flies_ins_grade_noise_where_the_issue10_law_leaves_the_envelope():
+    """The issue-10 controller under ins_grade leaves the envelope within ~2 s (Q = 30 deg/s); with the observer the
     first 8 s fly inside the acceptance bounds on the truth (|alpha|, |Q| <= 10 deg, deg/s)."""
     base = {'duration': 8.0, 'sensor_profile': 'ins_grade', 'uncertainty_case': 'nominal'}
-    assert simulate(base).meta['diverged']
+    assert simulate({**base, **ISSUE10}).meta['diverged']
     rec = simulate({**base, **OBSERVER})
     assert_inside_the_acceptance_bounds(rec)
 
@@ -307,19 +311,23 @@ def test_paper_literal_and_robust_adaptation_off_turn_the_innovation_filter_and_
         if 'saturation_aware_adaptation' not in off_switch:
             assert off.gamma_observer_innovation_wn == 0.0 and p[layout.P_INNOVATION_FILTER] == -1.0
     without_observer = controller.ControllerOptions.from_config(
-        Config.of({'gamma_observer_innovation_wn': 3.0}))
+        Config.of({**ISSUE10, 'gamma_observer_innovation_wn': 3.0}))
     assert without_observer.gamma_observer_innovation_wn == 0.0  # only with the observer
 
 
-def test_new_parameters_at_zero_are_the_observer_and_the_shipped_law_bit_for_bit():
+def test_new_parameters_at_zero_are_the_observer_and_the_issue10_law_bit_for_bit():
     """gamma_observer_innovation_wn 0 and rate_aware_adaptation false fly every bit as before they existed: the
-    digests (``tests/test_additions.py``'s ``digest``) of the shipped defaults and of the FPA observer under ins_grade,
-    both taken at a54d41a (main before them)."""
+    digests (``tests/test_additions.py``'s ``digest``) of the issue-10 controller (then the shipped defaults) and of
+    the FPA observer under ins_grade, both taken at a54d41a (main before them); and the shipped defaults, the setting
+    for item 6 since issue 32, fly the digests taken when it became the default (noise-free and under ins_grade)."""
     from test_additions import digest
     base = {'duration': 20.0, 'uncertainty_case': 'minus40', 'gamma0': -0.01, 'theta0': -0.01}
-    assert digest(simulate(base)) == '479d570cd01a8aa3258cfc002a79674d8737f6b3a169d69c124ff122bfeeb665'
+    assert digest(simulate({**base, **ISSUE10})) == '479d570cd01a8aa3258cfc002a79674d8737f6b3a169d69c124ff122bfeeb665'
     assert digest(simulate({**base, **OBSERVER, 'sensor_profile': 'ins_grade'})) == (
         '25de1c63210e644c73af92fb2aa8d75ffcac29aa0d787955c5073095ee64a6d7')
+    assert digest(simulate(base)) == '2d24650249e5478153fe6e6f4c46a1597f14de40cd741d2bbbbed8b38c0f9904'
+    assert digest(simulate({**base, 'sensor_profile': 'ins_grade'})) == (
+        '4e9c10c12eae5c22367ac9ccf848f1be6991ade4c64094a787ac280e8086567b')
 
 
 def test_fpa_observer_with_innovation_filter_is_the_closed_form_of_its_error_dynamics():
@@ -374,7 +382,8 @@ def test_rate_aware_adaptation_is_the_saturation_aware_rule_at_the_rate_limit():
         controller.step(ctl.x, ctl.p, y, ref, cmd, internals)
         return ctl.x[:controller.X_THETA_ERR_F].copy(), cmd.copy(), ctl.x[controller.X_LAST_COMMAND]
 
-    rate_aware, robust_step_only = {'rate_aware_adaptation': True}, {'dead_zone_Q': 1e-300}  # both the robust step
+    # both the robust step
+    rate_aware, robust_step_only = {**ISSUE10, 'rate_aware_adaptation': True}, {**ISSUE10, 'dead_zone_Q': 1e-300}
     free = last_step(rate_aware, 0.0, 0.0)  # the elevator where it was asked to be: the plain update
     acted = 0
     for side in (1.0, -1.0):
@@ -387,8 +396,18 @@ def test_rate_aware_adaptation_is_the_saturation_aware_rule_at_the_rate_limit():
 
 
 #: The setting for item 6: ITEM6 and the reference's third-order engagement (docs/design.md section 5, "An
-#: engagement that asks no pull-up").
+#: engagement that asks no pull-up"): the shipped defaults since issue 32.
 ITEM6_ENGAGED = {**ITEM6, 'bumpless_order': 3, 'bumpless_wn': 0.08}
+
+
+def test_the_shipped_defaults_are_the_setting_for_item_6():
+    """Issue 32, item 1: the defaults (the parameter tables, and the shipped file with them) fly the setting for item 6
+    and leave the issue-10 controller one set of values away."""
+    from hsv_ros import configuration
+    shipped = configuration.load_file(configuration.default_params_file())
+    for name, value in ITEM6_ENGAGED.items():
+        assert getattr(Config(), name) == value == shipped[name], name
+    assert all(getattr(Config(), name) != value for name, value in ISSUE10.items())
 
 
 @pytest.mark.parametrize('case', ['minus40', 'moment_low_lift_high'])

@@ -541,7 +541,7 @@ class IIController(CompiledController):
                   description='Robust adaptation: first-order filter (unit gain) on the angle of attack the FPA loop '
                               'asks, theta_c - gamma (rad/s); 0: none.',
                   low=0.0),
-        ParamSpec(name='gamma_observer_wn', default=0.0,
+        ParamSpec(name='gamma_observer_wn', default=0.4,
                   description="Robust adaptation: bandwidth w (rad/s) of the FPA observer gamma_hat' = qS/(mV) C_La_hat"
                               " (theta - gamma_hat) - (mu - V^2 r) cos(gamma_hat)/(V r^2) + b + 2 w e, b' = w^2 e, e = "
                               'gamma - gamma_hat, whose gamma_hat and alpha = theta - gamma_hat the controller uses '
@@ -556,12 +556,12 @@ class IIController(CompiledController):
                               " V sin(gamma_hat) + l (h - h_hat); gamma_c and gamma_c' of (3) are then taken at h_hat "
                               'and V sin(gamma_hat); 0: none.',
                   low=0.0),
-        ParamSpec(name='gamma_observer_innovation_wn', default=0.0,
+        ParamSpec(name='gamma_observer_innovation_wn', default=3.0,
                   description='Robust adaptation: with the FPA observer, bandwidth w_f (rad/s) of a first-order filter '
                               "on its innovation: e_f' = w_f (gamma - gamma_hat - e_f) takes the place of e in its "
                               'correction (docs/design.md section 5); 0: none (e itself).',
                   low=0.0),
-        ParamSpec(name='rate_aware_adaptation', default=False,
+        ParamSpec(name='rate_aware_adaptation', default=True,
                   description='Robust adaptation: saturation-aware adaptation also while the elevator moves at its rate'
                               ' limit, |clip(delta_e_cmd) - delta_e| > elevator_rate_limit x elevator_time_constant at '
                               'the last command (needs saturation_aware_adaptation; docs/design.md section 5).'),
