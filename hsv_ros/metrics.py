@@ -405,8 +405,15 @@ _COLUMNS = (
 )
 
 
-def table(results: dict[str, dict[str, Any]]) -> str:
-    """A markdown table of per-case metrics."""
+def table(results: dict[str, dict[str, Any]], beside: dict[str, dict[str, Any]] | None = None) -> str:
+    """A markdown table of per-case metrics; with ``beside`` (the same cases flown otherwise) each cell is
+    ``result / beside``."""
+
+    def cell(m: dict[str, Any], key: str | tuple[str, ...], fmt: str) -> str:
+        if isinstance(key, tuple):
+            return fmt.format(*(m[k] for k in key))
+        return fmt.format('yes' if m[key] is True else 'NO' if m[key] is False else m[key])
+
     header = [c[0] for c in _COLUMNS]
     rows = []
     for case, m in results.items():
@@ -414,10 +421,8 @@ def table(results: dict[str, dict[str, Any]]) -> str:
         for _, key, fmt in _COLUMNS:
             if key is None:
                 row.append(case)
-            elif isinstance(key, tuple):
-                row.append(fmt.format(*(m[k] for k in key)))
             else:
-                row.append(fmt.format('yes' if m[key] is True else 'NO' if m[key] is False else m[key]))
+                row.append(cell(m, key, fmt) + ('' if beside is None else f' / {cell(beside[case], key, fmt)}'))
         rows.append(row)
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
     lines = ['| ' + ' | '.join(h.ljust(w) for h, w in zip(header, widths)) + ' |',

@@ -8,14 +8,24 @@ from typing import Any
 PAPER_CASES = ('nominal', 'plus40', 'minus40', 'thrust_low_drag_high', 'moment_low_lift_high')
 
 
+#: The realistic conditions of ``hsv sil --scenario realistic`` (issue 32, item 7): ins_grade sensors (sensor seed 0),
+#: a 1-cos gust of 10 m/s at 50 s and half the elevator's effectiveness lost at 100 s; no navigation filter, so the
+#: node suite flies it.
+REALISTIC = {'sensor_profile': 'ins_grade', 'sensor_seed': 0, 'navigation': 'none',
+             'gust_amplitude': 10.0, 'gust_onset': 50.0,
+             'fault_elevator_effectiveness': 0.5, 'fault_elevator_effectiveness_onset': 100.0}
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """Cases to fly and the parameter values every case shares."""
+    """Cases to fly and the parameter values every case shares; ``conditions``: values that make the flight realistic,
+    whose table ``hsv sil`` prints beside the same cases flown without them (each at its parameter file's value)."""
 
     name: str
     description: str
     cases: tuple[str, ...]
     overrides: dict[str, Any] = field(default_factory=dict)
+    conditions: dict[str, Any] = field(default_factory=dict)
 
 
 SCENARIOS = {
@@ -26,6 +36,9 @@ SCENARIOS = {
                  tuple(f'random{i}' for i in range(20)), {'duration': 200.0}),
         Scenario('short', 'The paper set over the first 20 s (smoke runs, tests).', PAPER_CASES,
                  {'duration': 20.0}),
+        Scenario('realistic', "The paper's Section 4 under ins_grade sensors, a 10 m/s gust at 50 s and a 50 % "
+                 'elevator loss at 100 s, beside the same without them.', PAPER_CASES, {'duration': 200.0},
+                 REALISTIC),
     )
 }
 

@@ -37,12 +37,16 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _file_values(args: argparse.Namespace) -> dict[str, Any]:
+    return configuration.load_file(args.params or configuration.default_params_file())
+
+
 def run_values(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
     """Parameter values shared by every case, and the cases to fly."""
     scenario = get_scenario(args.scenario)
-    values = configuration.load_file(args.params) if args.params else configuration.load_file(
-        configuration.default_params_file())
+    values = _file_values(args)
     values.update(scenario.overrides)
+    values.update(scenario.conditions)
     values.update(configuration.validate(_parse_set(args.set), 'command line', values.get('controller')))
     if args.duration is not None:
         values.update(configuration.validate({'duration': args.duration}, '--duration'))
@@ -145,32 +149,29 @@ def _sil(args: argparse.Namespace) -> int:
                          '--engine direct')
     out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(args.engine, args.scenario, {**values, 'uncertainty_case': case},
-             None if args.no_record else out / f'{case}.mcap') for case in cases]
-    results: dict[str, dict[str, Any]] = {}
-    timings: dict[str, float] = {}
-    if args.jobs > 1 and args.engine == 'direct':
-        from multiprocessing import get_context
-        with get_context('spawn').Pool(args.jobs) as pool:
-            for case, (m, wall) in zip(cases, pool.map(_fly_case_quietly, jobs)):
-                results[case], timings[case] = m, wall
-    else:
-        progress = Progress(len(cases), duration, enabled=not args.quiet)
-        for i, (case, job) in enumerate(zip(cases, jobs)):
-            progress.start_case(i, case)
-            # A SIL run is an experiment: its nodes refuse run-time parameter changes unless told otherwise.
-            results[case], timings[case] = _fly_case(*job, progress.update, args.domain_id,
-                                                     args.allow_runtime_changes, args.live is not None,
-                                                     external, not args.unauthenticated)
-        progress.finish()
+    results, timings = _fly_cases(args, args.engine, values, cases, None if args.no_record else out, external,
+                                  not args.quiet)
     (out / 'metrics.json').write_text(json.dumps(results, indent=2) + '\n')
     run_info = {'scenario': args.scenario, 'engine': args.engine, 'cases': cases,
                 'parameters': values, 'wall_time_s': timings,
                 'authenticated': args.engine != 'direct' and not args.unauthenticated,
                 'external': {node: command or 'started by the user' for node, command in external.items()},
                 'recordings': {} if args.no_record else {c: f'{c}.mcap' for c in cases}}
+    ideal = None
+    conditions = get_scenario(args.scenario).conditions
+    if conditions:  # the same cases without the scenario's conditions, for the table beside
+        file_values = _file_values(args)
+        ideal_values = {**values, **{name: file_values[name] for name in conditions}}
+        # The direct engine flies the suite's nodes bit for bit; a node of another make flies only in the suite.
+        ideal_engine = args.engine if external else 'direct'
+        ideal, _ = _fly_cases(args, ideal_engine, ideal_values, cases, None, external, False)
+        (out / 'metrics-ideal.json').write_text(json.dumps(ideal, indent=2) + '\n')
+        run_info['ideal'] = {'engine': ideal_engine, 'parameters': {n: ideal_values[n] for n in conditions},
+                             'metrics': 'metrics-ideal.json'}
+        changed = ', '.join(f'{n} {ideal_values[n]}' for n in conditions if ideal_values[n] != values[n])
+        print(f'each cell: this run / the same with {changed} (the parameter file\'s; {ideal_engine} engine)')
     (out / 'run.json').write_text(json.dumps(run_info, indent=2) + '\n')
-    print(metrics.table(results))
+    print(metrics.table(results, ideal))
     figures = []
     if not args.no_record and not args.no_plot:
         figures = _figures([out / f'{c}.mcap' for c in cases], out)
@@ -185,6 +186,30 @@ def _sil(args: argparse.Namespace) -> int:
     for case in failed:
         print(f'hsv sil: {case}: {results[case]["reason"] or "did not complete"}', file=sys.stderr)
     return 1 if failed else 0
+
+
+def _fly_cases(args: argparse.Namespace, engine: str, values: dict[str, Any], cases: list[str], out: Path | None,
+               external: dict[str, str | None], show_progress: bool) -> tuple[dict[str, dict[str, Any]],
+                                                                             dict[str, float]]:
+    """Each case's metrics and wall time, recorded to ``out/<case>.mcap`` unless ``out`` is None."""
+    jobs = [(engine, args.scenario, {**values, 'uncertainty_case': case},
+             None if out is None else out / f'{case}.mcap') for case in cases]
+    results: dict[str, dict[str, Any]] = {}
+    timings: dict[str, float] = {}
+    if args.jobs > 1 and engine == 'direct':
+        from multiprocessing import get_context
+        with get_context('spawn').Pool(args.jobs) as pool:
+            for case, (m, wall) in zip(cases, pool.map(_fly_case_quietly, jobs)):
+                results[case], timings[case] = m, wall
+        return results, timings
+    progress = Progress(len(cases), configuration.Config.of(values).duration, enabled=show_progress)
+    for i, (case, job) in enumerate(zip(cases, jobs)):
+        progress.start_case(i, case)
+        # A SIL run is an experiment: its nodes refuse run-time parameter changes unless told otherwise.
+        results[case], timings[case] = _fly_case(*job, progress.update, args.domain_id, args.allow_runtime_changes,
+                                                 args.live is not None, external, not args.unauthenticated)
+    progress.finish()
+    return results, timings
 
 
 def _sil_failure(exc: Exception) -> int:

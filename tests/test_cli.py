@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import cast
 
+import numpy as np
 import pytest
 
 from hsv_sil.cli import main
@@ -87,6 +88,57 @@ def test_plot_from_recordings(tmp_path: Path) -> None:
     assert png_size(tmp_path / 'figs' / 'fig3.png') == (1200, 900)
 
 
+def test_the_realistic_scenario_prints_its_table_beside_the_ideal_one(tmp_path: Path,
+                                                                     capfd: pytest.CaptureFixture[str]) -> None:
+    """``hsv sil --scenario realistic`` on the default engine (the node suite): the paper set under ins_grade with a
+    gust and an elevator loss, each cell ``this run / the same without them``; the ideal side (the parameter file's
+    sensors, air and actuators) is written to metrics-ideal.json and is the paper scenario's flight."""
+    from hsv_ros import metrics as run_metrics
+    from hsv_ros.scenarios import REALISTIC
+    from hsv_ros.simulation import simulate
+    out = tmp_path / 'run'
+    assert main(['sil', '--scenario', 'realistic', '--case', 'nominal', '--duration', '2', '--out', str(out),
+                 '--quiet', '--no-plot']) == 0
+    printed = capfd.readouterr().out
+    assert ('each cell: this run / the same with sensor_profile ideal, gust_amplitude 0.0, gust_onset 0.0, '
+            'fault_elevator_effectiveness 1.0, fault_elevator_effectiveness_onset 0.0') in printed
+    row = next(line for line in printed.splitlines() if line.startswith('| nominal '))
+    assert row.count(' / ') == 14, row  # every column but the case's
+    run = json.loads((out / 'run.json').read_text())
+    assert run['engine'] == 'inproc' and all(run['parameters'][k] == v for k, v in REALISTIC.items())
+    assert run['ideal']['engine'] == 'direct' and run['ideal']['parameters']['sensor_profile'] == 'ideal'
+    flown = json.loads((out / 'metrics.json').read_text())['nominal']
+    ideal = json.loads((out / 'metrics-ideal.json').read_text())['nominal']
+    values = {'uncertainty_case': 'nominal', 'duration': 2.0}
+    assert ideal == json.loads(json.dumps(run_metrics.compute(simulate(values), values)))
+    assert flown == json.loads(json.dumps(run_metrics.compute(simulate({**values, **REALISTIC}), values)))
+    assert flown['rms_V_error'] != ideal['rms_V_error']  # the sensors act from the first sample
+
+
+def test_the_realistic_scenario_flies_its_events_inside_the_bounds(tmp_path: Path) -> None:
+    """The whole 200 s (direct engine, equal to the node suite bit for bit): the gust at 50 s and the elevator loss
+    at 100 s move the vehicle (the errors differ from the noise alone after each onset), and the shipped controller
+    stays inside issue 10's 10 deg and 10 deg/s and converges to the noise-sized bounds of docs/realism.md."""
+    from hsv_ros import signals
+    from hsv_ros.scenarios import REALISTIC
+    from hsv_ros.simulation import simulate
+    out = tmp_path / 'run'
+    assert main(['sil', '--engine', 'direct', '--scenario', 'realistic', '--case', 'minus40', '--out', str(out),
+                 '--quiet', '--no-record']) == 0
+    m = json.loads((out / 'metrics.json').read_text())['minus40']
+    assert m['completed'] and m['max_abs_alpha_deg'] < 10.0 and m['max_abs_Q_deg_s'] < 10.0
+    assert m['final_abs_V_error'] < 0.3 and m['final_abs_h_error'] < 3.0
+    values = {'uncertainty_case': 'minus40', 'duration': 200.0}
+    events = simulate({**values, **REALISTIC})[signals.TOPIC_STATE_TRUE]
+    quiet = simulate({**values, **REALISTIC, 'gust_amplitude': 0.0, 'fault_elevator_effectiveness': 1.0})
+    gust = simulate({**values, **REALISTIC, 'fault_elevator_effectiveness': 1.0})
+    k_gust, k_fault = np.searchsorted(events.t, [50.0, 100.0])
+    for without, onset in ((quiet[signals.TOPIC_STATE_TRUE].values, k_gust),
+                           (gust[signals.TOPIC_STATE_TRUE].values, k_fault)):
+        assert np.array_equal(events.values[:onset], without[:onset])  # the same noise draws until the event
+        assert not np.array_equal(events.values[onset:], without[onset:])
+
+
 def _hsv(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, '-m', 'hsv_sil.cli', *args], capture_output=True, text=True, timeout=60)
 
@@ -99,6 +151,10 @@ def _hsv(*args: str) -> subprocess.CompletedProcess[str]:
     (['info', '/nonexistent.mcap'], 'no such file'),
     (['replay', '/nonexistent.mcap'], 'no such file'),
     (['plot', '/nonexistent.mcap', '--out', '/tmp/x'], 'no such file'),
+    # issue 32, item 8, on the default engine (the node suite), the realistic scenario's sensors included
+    (['sil', '-p', 'navigation:=kalman'], "navigation must be one of"),
+    (['sil', '--scenario', 'realistic', '-p', 'sensor_noise_V:=-0.1'], 'sensor_noise_V must be >= 0.0, got -0.1'),
+    (['sil', '-p', 'navigation:=ekf'], 'navigation ekf needs a sensor model'),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], message: str) -> None:
     result = _hsv(*args, *(['--out', str(tmp_path)] if args[0] == 'sil' else []))
