@@ -31,8 +31,8 @@ from hsv_sil.campaign.spec import CampaignSpec
 
 #: The columns compared head to head: each law at its shipped adaptation gains.
 II, CE, ORACLE = 'ii x1', 'ce x1', 'oracle'
-#: The ins_grade columns compared head to head: I&I with the robust alpha_c filter against CE.
-NOISY_II, NOISY_CE, NOISY_ORACLE = 'ii alpha_c filter ins_grade', 'ce ins_grade', 'oracle ins_grade'
+#: The ins_grade columns compared head to head: each law as shipped.
+NOISY_II, NOISY_CE, NOISY_ORACLE = 'ii ins_grade', 'ce ins_grade', 'oracle ins_grade'
 #: Metrics of the head-to-head table (lower is better for all of them).
 PAIRED = ('peak_abs_V_error', 'peak_abs_h_error', 'peak_abs_gamma_error_deg', 'ise_V_error', 'ise_h_error',
           'iae_gamma_error', 'oracle_L2_V', 'oracle_L2_h', 'max_abs_Q_deg_s', 'tv_delta_e_cmd', 'tv_beta_cmd',

@@ -305,9 +305,9 @@ def test_the_comparison_spec_flies_the_three_controllers_with_the_gains_swept():
     from hsv_sil.campaign.spec import load_spec
     spec = load_spec(Path(__file__).resolve().parents[1] / 'config' / 'campaigns' / 'ii-vs-ce.yaml')
     runs = spec.runs()
-    assert spec.oracle_distance and len(spec.cases) == 1005 and len(runs) == 1005 * 11
+    assert spec.oracle_distance and len(spec.cases) == 1005 and len(runs) == 1005 * 10
     exact = {(r.varied['controller'], r.varied.get('adaptation_gain_factor')) for r in runs
              if 'sensor_profile' not in r.varied}
     assert exact == {(c, f) for c in ('ii', 'ce') for f in (0.1, 1.0, 10.0)} | {('oracle', None)}
     noisy = {r.variant for r in runs if r.varied.get('sensor_profile') == 'ins_grade'}
-    assert noisy == {'ii ins_grade', 'ii alpha_c filter ins_grade', 'ce ins_grade', 'oracle ins_grade'}
+    assert noisy == {'ii ins_grade', 'ce ins_grade', 'oracle ins_grade'}

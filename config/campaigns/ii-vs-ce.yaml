@@ -7,9 +7,8 @@
 # ii; the Gamma of ce). The oracle adapts nothing, so it is flown once per case, not
 # three times; each run's distance to it is measured on its oracle twin
 # (oracle_distance). The ins_grade variants fly the same cases with the INS-grade sensor
-# model (docs/realism.md; the same noise sequence in every run): I&I as shipped, I&I with
-# the robust filter on the angle of attack asked (alpha_c_filter_wn 2, docs/design.md),
-# CE and the oracle. The same controllers as a grid axis:
+# model (docs/realism.md; the same noise sequence in every run): I&I, CE and the oracle as
+# shipped. The same controllers as a grid axis:
 #   hsv campaign --cases nominal --grid controller=ii,ce,oracle --grid adaptation_gain_factor=0.1,1,10
 #
 #   hsv campaign --spec config/campaigns/ii-vs-ce.yaml --out runs/ii-vs-ce
@@ -25,6 +24,5 @@ variants:
   ce x10: {controller: ce, adaptation_gain_factor: 10.0}
   oracle: {controller: oracle}
   ii ins_grade: {controller: ii, sensor_profile: ins_grade}
-  ii alpha_c filter ins_grade: {controller: ii, alpha_c_filter_wn: 2.0, sensor_profile: ins_grade}
   ce ins_grade: {controller: ce, sensor_profile: ins_grade}
   oracle ins_grade: {controller: oracle, sensor_profile: ins_grade}
