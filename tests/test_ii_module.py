@@ -50,9 +50,12 @@ register('ii_printed_34', Printed34)
 
 def _identity_errors(case='minus40', name='ii'):
     """max |u - (u_f' + lambda u_f)| / max |u| per module along a 1 kHz closed-loop run."""
-    # constant gains: with normalised_adaptation r and k vary with qbar, and (19), (34), (55) gain terms in r', k'
+    from test_robust import ISSUE10
+    # constant gains: with normalised_adaptation r and k vary with qbar, and (19), (34), (55) gain terms in r', k';
+    # and the paper's module step: the defaults' FPA observer and rate-aware adaptation select the robust step,
+    # which ii_printed_55 does not patch (the issue-10 controller, whose trajectory the bounds below were set on)
     rec = simulate({'duration': 10.0, 'control_rate_hz': 1000.0, 'plant_substeps': 1, 'uncertainty_case': case,
-                    'normalised_adaptation': False, 'controller': name})
+                    'normalised_adaptation': False, 'controller': name, **ISSUE10})
     internals, dt = rec[signals.TOPIC_INTERNALS], 1e-3
     out = {}
     for u_name, uf_name in PAIRS:
