@@ -61,11 +61,12 @@ from hsv_ros.parameters import CONTROLLER, NODES, ConfigError, ParamSpec
 from hsv_ros.ros import graph
 from hsv_ros.ros.bag import schema_text
 from hsv_ros.ros.diagnostics import Diagnostics, Health
-from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, MAX_MESSAGE_BYTES, TOO_BIG
+from hsv_ros.ros.inputs import MALFORMED, MAX_MESSAGE_BYTES, TOO_BIG
 from hsv_ros.ros.messages import message_class
 from hsv_ros.ros.node_params import run, user_overrides
 from hsv_ros.ros.parameter_changes import value_of
 from hsv_ros.ros.spin import quiet_after_shutdown
+from hsv_ros.ros.throttle import Throttled
 from hsv_ros.ros.topics import CLOCK, OBSERVING, TOPICS
 from hsv_ros.ros.wire import checker, read
 
@@ -137,6 +138,7 @@ class BridgeNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **user_overrides(NODE_NAME, PARAMETERS, kwargs))
+        self._warnings = Throttled(self.get_logger())
         port = int(self._declare('port', DEFAULT_PORT, 'TCP port of the WebSocket server (0: any free one).'))
         host = str(self._declare('host', '127.0.0.1', 'Address to serve on (127.0.0.1: this machine only).'))
         topics = list(self._declare('topics', list(TOPICS), 'Topics to serve; each must be one of the hsv topics.'))
@@ -223,7 +225,7 @@ class BridgeNode(Node):
 
     def _refuse(self, topic: str, reason: str, why: str) -> None:
         self.dropped[topic][reason] += 1
-        self.get_logger().warning(f'{topic}: {why}; not forwarded', throttle_duration_sec=LOG_THROTTLE)
+        self._warnings.warning((topic, reason), f'{topic}: {why}; not forwarded')
 
     def _checked(self, topic: str, data: bytes) -> bytes | None:
         """The message in ``data`` if it is one of ``topic``'s type (:mod:`hsv_ros.ros.wire`: without the bytes

@@ -252,7 +252,7 @@ class PlantNode(InputChecks, Node):
         try:
             self._recorder_matches = graph.announced(text)
         except ValueError as exc:
-            self.get_logger().warning(f'bad {topics.READY.name}: {exc}; ignored', throttle_duration_sec=LOG_THROTTLE)
+            self._warnings.warning(topics.READY.name, f'bad {topics.READY.name}: {exc}; ignored')
 
     def _recorder_unmatched(self) -> list[str]:
         """The topics on which the recorder has not said it matched every publisher of the suite the plant sees."""

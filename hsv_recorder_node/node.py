@@ -68,7 +68,6 @@ import sys
 import time
 from collections.abc import Callable
 from datetime import UTC, datetime
-from functools import partial
 from typing import Any, cast
 
 import rclpy
@@ -80,7 +79,6 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.serialization import deserialize_message
-from rclpy.subscription import Subscription
 from rclpy.task import Future
 from rclpy.time import Time
 from rclpy.timer import Timer
@@ -88,13 +86,13 @@ from std_msgs.msg import String
 
 from hsv_ros.configuration import Config, base_specs_for, specs_for
 from hsv_ros.control import registry
-from hsv_ros.parameters import CONTROLLER, NODES, PLANT, ConfigError, ParamSpec, read_yaml
+from hsv_ros.parameters import CONTROLLER, NODES, PLANT, REQUIRE_SETPOINT_AUTH, ConfigError, ParamSpec, read_yaml
 from hsv_ros.ros import auth, graph, parameter_changes
 from hsv_ros.ros.bag import BagError, BagWriter, type_hash
 from hsv_ros.ros.diagnostics import Diagnostics, Health
-from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, MAX_MESSAGE_BYTES, TOO_BIG
+from hsv_ros.ros.inputs import MALFORMED, MAX_MESSAGE_BYTES, TOO_BIG
 from hsv_ros.ros.messages import message_class
-from hsv_ros.ros.node_params import declare_authentication, run, user_overrides
+from hsv_ros.ros.node_params import declare_authentication, declare_option, run, user_overrides
 from hsv_ros.ros.run_bag import (
     AUTHENTICATED,
     CHANGES_RECORD,
@@ -107,6 +105,8 @@ from hsv_ros.ros.run_bag import (
     unknown_parameters_record,
 )
 from hsv_ros.ros.spin import quiet_after_shutdown
+from hsv_ros.ros.take import GidSubscription
+from hsv_ros.ros.throttle import Throttled
 from hsv_ros.ros.topics import (
     CLOCK,
     DIAGNOSTICS,
@@ -115,6 +115,7 @@ from hsv_ros.ros.topics import (
     PARAMETER_CHANGES,
     READY,
     RECORDING,
+    SETPOINT,
     TOPICS,
 )
 from hsv_ros.ros.wire import checker
@@ -133,8 +134,10 @@ MATCH_PERIOD = 0.02  #: s (steady clock) between looks at its matches until it h
 ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
 #: What a node in a suite role that serves none of the role's parameters told (any rclpy or rclcpp node answers
 #: a request for parameters it has not declared, with no values).
-#: s between two looks at the graph that a dropped message makes (its sender may have come since the last).
-DROP_LOOK_PERIOD = 0.1
+#: s (steady clock) between two takes of every message DDS delivered (:meth:`RecorderNode._take`).
+TAKE_PERIOD = 0.005
+#: s between two looks at the graph for the sender of a message whose GID it has not seen on the topic yet.
+SENDER_LOOK_PERIOD = 0.01
 FOREIGN_TOLD_NONE = 'told no parameters'
 #: What one that serves none told, once ``parameter_wait`` is over (an rclcpp node with its parameter services off).
 FOREIGN_NO_SERVICE = 'told no parameters (no parameter service)'
@@ -160,7 +163,12 @@ SIGNED_EVENTS = (FAULTS.name, PARAMETER_CHANGES.name)
 #: and the codes' reasons): a stamp no sample of the run can have (negative, off the period grid, past the
 #: run's end: a foreign sample, :meth:`RecorderNode._foreign_stamp`).
 FOREIGN_STAMP = 'stamp not of the run'
-REASONS = (TOO_BIG, auth.UNAUTHENTICATED, auth.BAD_CODE, MALFORMED, FOREIGN_STAMP)
+#: ... or a sender that is not the suite's publisher of the topic (:meth:`RecorderNode._from_suite`).
+FOREIGN_SENDER = 'not from a suite publisher'
+REASONS = (TOO_BIG, auth.UNAUTHENTICATED, auth.BAD_CODE, FOREIGN_SENDER, MALFORMED, FOREIGN_STAMP)
+#: The topics whose samples only the suite's publishers send (their node names: :func:`hsv_ros.ros.graph.is_expected`);
+#: a setpoint is anybody's (an operator's), /diagnostics every node's.
+SUITE_SENT = frozenset({*graph.EXPECTED_PUBLISHER, *graph.SUITE_PUBLISHERS})
 
 
 class RecorderNode(Node):
@@ -172,6 +180,7 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **user_overrides(NODE_NAME, PARAMETERS, kwargs))
+        self._warnings = Throttled(self.get_logger())
         default_output = datetime.now(UTC).strftime('hsv_%Y%m%d_%H%M%S.mcap')
         output = self._declare('output', default_output, 'MCAP file to write (overwritten if it exists).')
         topics = self._declare('topics', list(TOPICS), 'Topics to record; each must be one of the hsv topics.')
@@ -183,6 +192,8 @@ class RecorderNode(Node):
             'controller before recording (0: record at once; they are read when they come, asked again '
             f'every {READ_RETRY:g} s until they do).'))
         self.auth = declare_authentication(self)
+        #: in an authenticated run, also a setpoint without the run's code is not recorded (the reference refuses it)
+        self.require_setpoint_auth = bool(declare_option(self, REQUIRE_SETPOINT_AUTH))
         unknown = [t for t in topics if t not in TOPICS]
         if unknown:
             raise ConfigError(f'{NODE_NAME}: cannot record {", ".join(unknown)}: type unknown '
@@ -205,7 +216,12 @@ class RecorderNode(Node):
     def _build(self, topics: list[str], records: dict[str, dict[str, str]]) -> None:
         """The rest of the constructor, once the file is open."""
         self._topics = topics
-        self._recording: dict[str, Subscription] = {}
+        self._recording: dict[str, GidSubscription] = {}
+        self._take_timer: Timer | None = None
+        #: per topic, the GIDs of the publishers seen: the suite's (``True``) or another node's
+        self._senders: dict[str, dict[str, bool]] = {topic: {} for topic in topics}
+        self._sender_looks = dict.fromkeys(topics, -math.inf)  # when the graph was last looked at for a sender
+        self._sender_nodes: dict[str, graph.Publisher] = {}  # every publisher seen with its node, by GID
         self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
         self._peer_values: dict[str, dict[str, Any] | None] = {}  # None: told none of the suite's parameters
         self._foreign: dict[str, str] = {}  # nodes of another make in a suite role, and what they told
@@ -223,9 +239,8 @@ class RecorderNode(Node):
         self._stamps = {topic: StampSet(Config().control_period_ns) for topic in topics}  # again at _subscribe
         #: messages not recorded, per topic and reason (:data:`REASONS`)
         self.dropped = {topic: dict.fromkeys(REASONS, 0) for topic in topics}
-        #: the foreign publishers the graph showed on a topic when one of its messages was not recorded, by reason
-        self._suspects: dict[tuple[str, str], set[graph.Publisher]] = {}
-        self._looked_on_drop = -math.inf  # when a drop last made it look at the graph
+        #: messages not recorded per topic and reason, by the GID of the publisher that sent each
+        self._senders_dropped: dict[tuple[str, str], dict[str, int]] = {}
         self._checks = {topic: checker(TOPICS[topic].type_name) for topic in topics}
         self._periodic = {t for t in topics if t in graph.EXPECTED_PUBLISHER}  # /clock and the JointStates
         self._checked_topics = {t for t in topics if t in graph.EXPECTED_PUBLISHER and t != CLOCK.name}
@@ -270,8 +285,8 @@ class RecorderNode(Node):
                          and 'control_rate_hz' in self._run_values else {})
         self._stamps = {topic: StampSet(rate.control_period_ns) for topic in self._topics}  # on the run's period
         for topic in self._topics:  # one by one: those made before a failure are closed by close()
-            self._recording[topic] = self.create_subscription(message_class(TOPICS[topic].type_name), topic,
-                                                              partial(self._receive, topic), RECORDING, raw=True)
+            self._recording[topic] = GidSubscription(self, message_class(TOPICS[topic].type_name), topic, RECORDING)
+        self._take_timer = self._steady_timer(TAKE_PERIOD, self._take)
         self.get_logger().info(f'recording {len(self._topics)} topics to {self._bag.path}')
 
     def _declare(self, name: str, default: Any, description: str) -> Any:
@@ -464,6 +479,7 @@ class RecorderNode(Node):
                         continue  # the truth without a sensor model: nobody publishes it (a plant that does asks)
                     return
                 matches[topic] = gids
+                self._senders[topic].update(dict.fromkeys(gids, True))
         if not self._recording or (matches == self._announced and self.auth is None):
             return  # authenticated, it says it again at every look: a forged word may have hidden the last one
         if self._announced is None:
@@ -536,40 +552,90 @@ class RecorderNode(Node):
         now = time.monotonic() - self._first_look
         for pub in pubs:
             self._seen.setdefault((topic, pub), [now, now])[1] = now
+            if not graph.unresolved(pub):
+                self._sender_nodes[pub.gid] = pub
+                self._senders[topic].setdefault(pub.gid, graph.is_expected(topic, pub))
 
-    def _receive(self, topic: str, data: bytes) -> None:
-        """Record a message of ``topic`` once it is one: not too big, with the run's code (authenticated, a suite
-        topic), of the topic's type (:mod:`hsv_ros.ros.wire`; the bytes after its end are not recorded), with a
-        stamp of the run (:meth:`_foreign_stamp`)."""
+    def _take(self, limit: int | None = None) -> None:
+        """Take every message DDS has delivered on the recorded topics, in the order they arrived (their receive
+        times), each with its sender's GID (:class:`~hsv_ros.ros.take.GidSubscription`), and record those that
+        are the suite's (:meth:`_receive`). At most ``limit`` a topic (at close: a publisher that goes on
+        flooding a topic must not keep the file open)."""
+        taken: list[tuple[int, int, str, bytes, str]] = []
+        for topic, subscription in self._recording.items():
+            for _ in range(RECORDING.depth if limit is None else limit):
+                message = subscription.take()
+                if message is None:
+                    break
+                received_ns, data, gid = message
+                taken.append((received_ns, len(taken), topic, data, gid))
+        taken.sort()
+        for _received, _order, topic, data, gid in taken:
+            self._receive(topic, data, gid)
+
+    def _from_suite(self, topic: str, gid: str) -> bool | None:
+        """Whether the publisher ``gid`` of ``topic`` is the suite's (:func:`hsv_ros.ros.graph.is_expected`: its
+        node name and the topic's type); ``None`` while the graph does not know its node (looked at again at
+        most every :data:`SENDER_LOOK_PERIOD`, while the context is up: after a signal it cannot be asked)."""
+        verdict = self._senders[topic].get(gid)
+        if verdict is None:
+            self._look_for_senders(topic)
+            verdict = self._senders[topic].get(gid)
+        return verdict
+
+    def _look_for_senders(self, topic: str) -> None:
+        """Look at the publishers of ``topic`` (at most every :data:`SENDER_LOOK_PERIOD`, while the context is up)."""
+        now = time.monotonic()
+        if now - self._sender_looks[topic] >= SENDER_LOOK_PERIOD and self.context.ok():
+            self._sender_looks[topic] = now
+            self._looked(topic, graph.publishers(self, topic))
+
+    def _receive(self, topic: str, data: bytes, gid: str) -> None:
+        """Record a message of ``topic`` from the publisher ``gid`` once it is one: not too big, with the run's
+        code (authenticated, a suite topic; a setpoint with a wrong one, or without one when
+        ``require_setpoint_auth``), from the suite's publisher of the topic (:data:`SUITE_SENT`; one the graph
+        does not know yet counts as one only in an authenticated run, where its code says it, or once the graph
+        cannot be asked: after a signal, the last messages of a sender never seen), of the topic's
+        type (:mod:`hsv_ros.ros.wire`; the bytes after its end are not recorded), with a stamp of the run
+        (:meth:`_foreign_stamp`)."""
         if len(data) > MAX_MESSAGE_BYTES:
             self._drop(topic, TOO_BIG, f'a message of {len(data)} bytes, more than a suite message has '
-                                       f'({MAX_MESSAGE_BYTES})')
+                                       f'({MAX_MESSAGE_BYTES})', gid)
             return
         if self.auth is not None and topic in self._checked_topics:
             reason = self.auth.check(topic, data)
             if reason is not None:
-                self._drop(topic, reason, f'a message {reason} (not from a node of this run)')
+                self._drop(topic, reason, f'a message {reason} (not from a node of this run)', gid)
                 return
+        if self.auth is not None and topic == SETPOINT.name:
+            reason = self.auth.check(topic, data)
+            if reason == auth.BAD_CODE or (reason is not None and self.require_setpoint_auth):
+                self._drop(topic, reason, f'a setpoint {reason} (the reference refuses it)', gid)
+                return
+        if self.auth is None and self._foreign_sender(topic, gid):
+            return
         try:
             end = self._checks[topic](data)
             change = parameter_changes.decode(data) if topic == PARAMETER_CHANGES.name else None
         except ValueError as exc:
-            self._drop(topic, MALFORMED, str(exc))
+            self._drop(topic, MALFORMED, str(exc), gid)
             return
         if end < len(data):  # what rclpy's publishers send beyond the message (wire.py): rosbags refuses it
             data = data[:end]
         if self.auth is not None and topic in SIGNED_EVENTS:
             reason = self._unsigned_event(topic, data)
             if reason is not None:
-                self._drop(topic, reason, f'a message {reason} (not from a node of this run)')
+                self._drop(topic, reason, f'a message {reason} (not from a node of this run)', gid)
                 return
+        if self.auth is not None and self._foreign_sender(topic, gid):  # after its code: the reason it is refused
+            return
         if topic not in (DIAGNOSTICS.name, FAULTS.name):  # a sim-time stamp first
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
             stamp_ns = sec * 1_000_000_000 + nanosec
             if topic in self._periodic:
                 why = self._foreign_stamp(topic, stamp_ns)
                 if why is not None:
-                    self._drop(topic, FOREIGN_STAMP, why)
+                    self._drop(topic, FOREIGN_STAMP, why, gid)
                     return
             self._stamps[topic].add(stamp_ns)
             if topic == CLOCK.name:
@@ -583,14 +649,25 @@ class RecorderNode(Node):
         for sink in self._taps[topic]:
             sink(data)
 
+    def _foreign_sender(self, topic: str, gid: str) -> bool:
+        """Drop (and say ``True``) a message of a topic of :data:`SUITE_SENT` from a publisher that is not the suite's,
+        or that the graph does not know yet in an unauthenticated run while it can be asked (:meth:`_from_suite`)."""
+        if topic not in SUITE_SENT:
+            return False
+        suite = self._from_suite(topic, gid)
+        if suite or (suite is None and (self.auth is not None or not self.context.ok())):
+            return False
+        self._drop(topic, FOREIGN_SENDER, f'a message from {self._sender(topic, gid)}', gid)
+        return True
+
     def _foreign_stamp(self, topic: str, stamp_ns: int) -> str | None:
         """Why ``stamp_ns`` is no stamp of the run on periodic ``topic``, else ``None``.
 
-        A message does not say who sent it (rclpy 7.1 gives no publisher GID,
-        :mod:`hsv_ros.ros.graph`), and ``/clock`` carries no code even in an authenticated run; but every
-        sample of the run has a stamp ``k T`` from 0 to the run's last (once the run's parameters are
-        known). A stamp that is not one of those is a stranger's: it would otherwise stretch the stamp
-        range (a complete recording taken for one with thousands of stamps missing) or move the log time.
+        A stranger under a suite node's name passes the sender check (:meth:`_from_suite`), and ``/clock``
+        carries no code even in an authenticated run; but every sample of the run has a stamp ``k T``
+        from 0 to the run's last (once the run's parameters are known). A stamp that is not one of those
+        is a stranger's: it would otherwise stretch the stamp range (a complete recording taken for one
+        with thousands of stamps missing) or move the log time.
         Nothing more can be said of a stamp: the writers re-send what a stalled recorder missed in any
         order across topics, and a free run may drop samples (the stamp after a gap is the run's).
         """
@@ -610,18 +687,19 @@ class RecorderNode(Node):
                          if name in self._run_values})
         return (run.step_count - 1) * run.control_period_ns
 
-    def _drop(self, topic: str, reason: str, why: str) -> None:
-        """Count a message of ``topic`` not recorded for ``reason``, with the foreign publishers the topic has now
-        (one of them sent it: a message does not say which), and warn (throttled)."""
+    def _drop(self, topic: str, reason: str, why: str, gid: str) -> None:
+        """Count a message of ``topic`` from publisher ``gid`` not recorded for ``reason``, and warn (throttled)."""
         self.dropped[topic][reason] += 1
-        now = time.monotonic()
-        if not self.graph.foreign.get(topic) and now - self._looked_on_drop > DROP_LOOK_PERIOD:
-            self._looked_on_drop = now  # a sender that came since the last look: look now, at most so often
-            self.graph.check()
-        foreign = self.graph.foreign.get(topic)
-        if foreign:
-            self._suspects.setdefault((topic, reason), set()).update(foreign)
-        self.get_logger().warning(f'{topic}: {why}; not recorded', throttle_duration_sec=LOG_THROTTLE)
+        if gid not in self._sender_nodes:
+            self._look_for_senders(topic)  # to name it (its node) while it is there
+        by_sender = self._senders_dropped.setdefault((topic, reason), {})
+        by_sender[gid] = by_sender.get(gid, 0) + 1
+        self._warnings.warning((topic, reason), f'{topic}: {why}; not recorded')
+
+    def _sender(self, topic: str, gid: str) -> str:
+        """A publisher of ``topic`` as the graph showed it (node, GID, type), or its GID alone."""
+        known = self._sender_nodes.get(gid)
+        return str(known) if known is not None else f'gid {gid} (node not known)'
 
     def _unsigned_event(self, topic: str, data: bytes) -> str | None:
         """Why a serialized event of :data:`SIGNED_EVENTS` lacks the run's code, else ``None``: the plant's
@@ -666,15 +744,12 @@ class RecorderNode(Node):
         if self._closed:
             return
         self._closed = True
-        for topic, subscription in self._recording.items():
-            # Taking directly works after the context shut down (SIGINT), when no executor spins any more. At most
-            # what the reader can hold: a publisher that goes on flooding the topic must not keep the file open.
-            for _ in range(RECORDING.depth):
-                taken = subscription.handle.take_message(subscription.msg_type, True)
-                if taken is None:
-                    break
-                self._receive(topic, taken[0])
-            self.destroy_subscription(subscription)
+        if self._take_timer is not None:
+            self.destroy_timer(self._take_timer)
+        # Taking works after the context shut down (SIGINT), when no executor spins any more.
+        self._take(limit=RECORDING.depth)
+        for subscription in self._recording.values():
+            subscription.destroy()
         self._recording = {}
         if self._run_values is None and self._param_clients:
             self._unknown_why = f'no answer from {self._unanswered()} within the recording'
@@ -735,9 +810,9 @@ class RecorderNode(Node):
             line += f', {stamps.off_grid} off the {stamps.period_ns} ns grid'
         for reason, count in self.dropped[topic].items():
             if count:
-                suspects = sorted(str(p) for p in self._suspects.get((topic, reason), ()))
-                line += f', {count} {reason} (not recorded' + (
-                    f'; foreign publishers then: {", ".join(suspects)})' if suspects else ')')
+                senders = sorted(self._senders_dropped.get((topic, reason), {}).items(), key=lambda item: -item[1])
+                line += f', {count} {reason} (not recorded; from ' + ', '.join(
+                    f'{self._sender(topic, gid)}: {n}' for gid, n in senders) + ')'
         return line
 
     def _publisher_lines(self) -> dict[str, str]:

@@ -151,7 +151,8 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                 records = run_metadata(p, 'processes', scenario, foreign=described(external))
                 meta_file.write_text(yaml.safe_dump(records))
                 start(RECORDER, [*node_command(RECORDER, None), '-p', f'output:={Path(record_path).resolve()}',
-                                 '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true'])
+                                 '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true', '-p',  # as the reference:
+                                 f'{parameters.REQUIRE_SETPOINT_AUTH.name}:={str(not allow_runtime_changes).lower()}'])
             if not spin_until(None, lambda: collector.matched(collector.answers) or failure() is not None,
                               p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) or failure():
                 raise SilError(failure() or f'{answering(external)} did not appear within peer_wait_timeout '

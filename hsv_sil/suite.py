@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 
 from hsv_recorder_node.node import NODE_NAME, RecorderNode
 from hsv_ros.configuration import Config
-from hsv_ros.parameters import NODES
+from hsv_ros.parameters import NODES, REQUIRE_SETPOINT_AUTH
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.run_record import RunRecord
 from hsv_sil.collector import Progress
@@ -69,7 +69,8 @@ def run(engine: str, values: Mapping[str, Any] | Config, *, record_path: str | P
         # hsv sil reports the recordings itself; keep the recorder's warnings (missing stamps) only.
         rclpy.logging.set_logger_level(NODE_NAME, rclpy.logging.LoggingSeverity.WARN)
         node = RecorderNode(context=context, parameter_overrides=[
-            Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True), *keyed])
+            Parameter('output', value=str(record_path)), Parameter('use_sim_time', value=True), *keyed,
+            Parameter(REQUIRE_SETPOINT_AUTH.name, value=not allow_runtime_changes)])  # as the reference's
         for name, data in run_metadata(values, engine, scenario, foreign=foreign).items():
             node.add_metadata(name, data)
         return node

@@ -1,13 +1,16 @@
-"""A flooder for fault tests: a real rclpy node that publishes malformed bytes on every suite topic.
+"""A flooder for fault tests: real rclpy publishers of malformed bytes on every suite topic, a process a topic.
 
 What a hostile or just buggy node on the run's domain sends (issue 31): random bytes behind a CDR
 header, truncated messages, a length field of 2^31, flipped bytes, strings that are not UTF-8, a
 negative ``/clock``, and well-formed JointStates without the run's code (or with a made-up one),
 stamped anywhere (+1000 s among them). Seeded: the same bytes in the same order every time.
 
-Run it as a process beside a run (``python tests/flooder.py --rate 1000 --seconds 60``, on the
-run's ``ROS_DOMAIN_ID``): it publishes ``--rate`` messages a second on each topic until killed or
-``--seconds`` passed, and prints how many it sent (``sent N messages in S s``) at the end.
+Run it beside a run (``python tests/flooder.py --rate 1000 --seconds 60``, on the run's
+``ROS_DOMAIN_ID``): it starts one process per topic (``--topic T``: that process alone), each
+publishing ``--rate`` pre-serialized messages a second on its topic until killed or ``--seconds``
+passed; it prints ``flooding`` once every one publishes, and how many each sent at the end. One process
+a topic because a publish costs 26 us of CPU here and more than 80 us of wall time when its readers
+are busy (rclpy 7.1, Fast DDS 2.14, the 2-core VM): one process could not keep 11 topics at 1000 a second.
 """
 from __future__ import annotations
 
@@ -15,17 +18,19 @@ import argparse
 import random
 import signal
 import struct
+import subprocess
 import sys
 import time
-from typing import Any
+import zlib
 
-#: The suite's topics and the word on /hsv/recorder/ready, each with its type.
+#: The suite's topics and the word on /hsv/recorder/ready.
 FLOODED = ('/clock', '/hsv/state', '/hsv/state_true', '/hsv/reference', '/hsv/actuator_cmd',
            '/hsv/controller/internals', '/hsv/setpoint', '/hsv/parameter_changes', '/diagnostics', '/hsv/faults',
            '/hsv/recorder/ready')
 HEADER = b'\x00\x01\x00\x00'
 PERIOD_NS = 10_000_000
 POOL = 997  #: messages made per topic
+SLEEP = 0.001  #: s between two looks at the time (the messages due then are sent at once)
 
 
 def garbage(rng: random.Random, topic: str) -> bytes:
@@ -66,75 +71,76 @@ def garbage(rng: random.Random, topic: str) -> bytes:
     return rng.randbytes(rng.randrange(4, 64))
 
 
-class Flooder:
-    """Publishes :func:`garbage` on every topic of :data:`FLOODED`, ``rate`` messages a second each.
+def flood(topic: str, rate: float, seconds: float, seed: int) -> int:
+    """Publish :func:`garbage` on ``topic`` at ``rate`` a second (catching up after a stall) for ``seconds``."""
+    import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
+    from rclpy.node import Node
 
-    :ivar sent: messages published (Fast DDS refuses some byte strings: not counted).
-    """
+    from hsv_ros.ros import topics
+    from hsv_ros.ros.messages import message_class
 
-    def __init__(self, context: Any, rate: float = 1000.0, seed: int = 31, name: str = 'flooder') -> None:
-        from rclpy.clock import Clock, ClockType
-        from rclpy.node import Node
-
-        from hsv_ros.ros import topics
-        from hsv_ros.ros.messages import message_class
-
-        self.node = Node(name, context=context)
-        rng = random.Random(seed)
-        self.sent = 0
-        #: the messages of each topic, made once (making one costs more than publishing it), sent in turn
-        self.pool = {topic: [garbage(rng, topic) for _ in range(POOL)] for topic in FLOODED}
-        self._next = 0
-        qos = {**{t.name: t.qos for t in topics.TOPICS.values()}, topics.READY.name: topics.READY.qos}
-        types = {**{t.name: t.type_name for t in topics.TOPICS.values()}, topics.READY.name: topics.STRING_TYPE}
-        self.publishers = {topic: self.node.create_publisher(message_class(types[topic]), topic, qos[topic])
-                           for topic in FLOODED}
-        self.rate = rate
-        self.rounds = 0  # messages sent per topic (one round: one on each)
-        self.start = time.monotonic()
-        self.node.create_timer(0.005, self.flood, clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-    def flood(self) -> None:
-        """Catch up with ``rate`` messages a second on each topic since the start."""
-        from rclpy._rclpy_pybind11 import RCLError
-
-        due = int(self.rate * (time.monotonic() - self.start))
-        for _ in range(due - self.rounds):
-            self.rounds += 1
-            self._next = (self._next + 1) % POOL
-            for topic, pub in self.publishers.items():
-                try:
-                    pub.publish(self.pool[topic][self._next])
-                    self.sent += 1
-                except RCLError:
-                    pass  # Fast DDS refuses to serialize some byte strings
+    rclpy.init()
+    qos = {**{t.name: t.qos for t in topics.TOPICS.values()}, topics.READY.name: topics.READY.qos}
+    types = {**{t.name: t.type_name for t in topics.TOPICS.values()}, topics.READY.name: topics.STRING_TYPE}
+    node = Node(f'flooder_{FLOODED.index(topic)}')
+    publisher = node.create_publisher(message_class(types[topic]), topic, qos[topic])
+    rng = random.Random(seed * 1000 + zlib.crc32(topic.encode()))
+    pool = [garbage(rng, topic) for _ in range(POOL)]  # made once: making one costs more than publishing it
+    stop: list[int] = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    print('flooding', flush=True)
+    start = time.monotonic()
+    tried = sent = 0
+    while not stop and (now := time.monotonic()) - start < seconds:
+        due = int(rate * (now - start))
+        while sent < due and not stop:  # the rate counts what was sent: a refused one is not
+            tried += 1
+            try:
+                publisher.publish(pool[tried % POOL])
+                sent += 1
+            except RCLError:
+                pass  # Fast DDS refuses some byte strings (longer than a fixed-size type, e.g. a Clock)
+        time.sleep(SLEEP)
+    print(f'sent {sent} on {topic} in {time.monotonic() - start:.1f} s', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rate', type=float, default=1000.0, help='messages a second on each topic')
     parser.add_argument('--seconds', type=float, default=60.0, help='stop after this long')
+    parser.add_argument('--seed', type=int, default=31)
+    parser.add_argument('--topic', choices=FLOODED, help='flood this topic alone, in this process')
     options = parser.parse_args()
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    if options.topic:
+        return flood(options.topic, options.rate, options.seconds, options.seed)
+    children = [subprocess.Popen([sys.executable, __file__, '--topic', topic, '--rate', str(options.rate),
+                                  '--seconds', str(options.seconds), '--seed', str(options.seed)],
+                                 stdout=subprocess.PIPE, text=True) for topic in FLOODED]
 
-    rclpy.init()
-    flooder = Flooder(None, options.rate)
-    executor = SingleThreadedExecutor()
-    executor.add_node(flooder.node)
-    start = time.monotonic()
-    stop: list[int] = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    print('flooding', flush=True)
+    def stop(*_: object) -> None:
+        for child in children:
+            child.terminate()
+
+    signal.signal(signal.SIGTERM, stop)
     try:
-        while not stop and time.monotonic() - start < options.seconds:
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    print(f'sent {flooder.sent} messages ({flooder.rounds} on each of {len(FLOODED)} topics, Fast DDS refused '
-          f'the rest) in {time.monotonic() - start:.1f} s', flush=True)
-    rclpy.try_shutdown()
-    return 0
+        for child in children:
+            assert child.stdout is not None
+            if child.stdout.readline().strip() != 'flooding':
+                return 1
+        print('flooding', flush=True)
+        for child in children:
+            out, _ = child.communicate()
+            print(out.strip(), flush=True)
+    except KeyboardInterrupt:
+        stop()
+        for child in children:
+            child.wait()
+    return max(child.returncode or 0 for child in children)
 
 
 if __name__ == '__main__':

@@ -285,7 +285,7 @@ def test_in_an_authenticated_run_a_forged_truth_is_dropped_by_the_recorder(ros_d
     with BagReader(path) as bag:
         stats = bag.metadata['hsv_recording']
     assert stats[signals.TOPIC_STATE_TRUE].startswith('50 messages, 50 stamps, 0 missing, 1 unauthenticated (not '
-                                                      f'recorded; foreign publishers then: /{NAME} (gid ')
+                                                      f'recorded; from /{NAME} (gid ')  # the one that sent it
 
 
 # -- 5. start-up ----------------------------------------------------------------------------
@@ -621,7 +621,8 @@ def test_the_recorder_keeps_the_suite_type_and_qos_and_drops_only_the_huge(harne
         offered = yaml.safe_load(channel.offered_qos_profiles)
         assert len(offered) == 1 and offered[0]['reliability'] == 'reliable'  # the suite's, not the String's
         stats = bag.metadata['hsv_recording']
-        assert stats[signals.TOPIC_STATE] == '50 messages, 50 stamps, 0 missing, 1 too big (not recorded)'
+        assert stats[signals.TOPIC_STATE].startswith('50 messages, 50 stamps, 0 missing, 1 too big (not recorded; '
+                                                     'from /hsv_plant_node (gid ')
         assert stats[signals.TOPIC_REFERENCE] == '50 messages, 50 stamps, 0 missing'
         listed = bag.metadata['hsv_publishers'][signals.TOPIC_REFERENCE]
     intruder.destroy_node()

@@ -1,14 +1,17 @@
-"""A flood of malformed messages on every topic, from a real rclpy node in a process of its own (tests/flooder.py).
+"""A flood of malformed messages on every topic, from real rclpy publishers, a process a topic (tests/flooder.py).
 
-An authenticated run (in process, and as processes) under the flood (1100 messages a second in all) ends
-as without it: bit for bit equal to the direct engine, its recording complete, every message in it read
-by rosbags and by the MCAP ROS 2 decoder Foxglove's tools use (mcap-ros2-support); what it refused is
-counted by topic and reason. An unauthenticated recording holds only stamps of the run (docs/faults.md).
+An authenticated run (in process, and as processes) under the flood (1000 messages a second on each of 11
+topics, as the recorder counts them) ends as without it: bit for bit equal to the direct engine, its
+recording complete, every message in it read by rosbags and by the MCAP ROS 2 decoder Foxglove's tools use
+(mcap-ros2-support); what it refused is counted by topic, reason and publisher. An unauthenticated recording
+holds only the suite's samples (docs/faults.md).
 """
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +27,11 @@ pytestmark = pytest.mark.ros
 #: Wall-clock timeouts long enough for a machine the flood slows down (a command waits behind the flood's).
 VALUES = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 60.0, 'peer_wait_timeout': 60.0}
 FLOODER = Path(__file__).with_name('flooder.py')
-#: messages a second on each of the 11 topics: 1100 a second in all. A node takes every message of its topics
-#: in order, the suite's behind the flood's: a flood faster than the nodes' Python can take keeps every queue
-#: full and a lock-step run waits behind it (1000 on each topic, 11000 a second, did not end in 15 minutes at
-#: a load average of 27 on the 2-core VM).
-RATE = 100
+#: messages a second on each of the 11 topics: 11000 a second in all.
+RATE = 1000
+#: The least rate a topic's flood must have had at the recorder over the run's wall time (which is longer than the
+#: recorder's time under the flood: a lower bound), for the test to say the suite held under the rate asked.
+MEASURED_RATE = 0.9 * RATE
 
 
 @pytest.fixture
@@ -77,16 +80,10 @@ def recording(path: Path) -> dict[str, str]:
 
 
 def refused(line: str) -> int:
-    """Messages a line of ``hsv_recording`` says were not recorded."""
-    return sum(int(part.split()[0]) for part in line.split(', ') if '(not recorded' in part)
+    """Messages a line of ``hsv_recording`` says were not recorded (``, N <reason> (not recorded; from ...)``)."""
+    return sum(int(n) for n in re.findall(r'(?:^|, )(\d+) [a-z ]+ \(not recorded', line))
 
 
-@pytest.mark.xfail(reason='not met yet (2026-12-25): on the loaded 2-core VM (load 20-30) the in-process plant had no '
-                   'command for t=0 within 60 s and the processes engine\'s recorder did not exit within 15 s of '
-                   'SIGINT under the flood; on the idle VM the loop is bit for bit once the run refuses setpoints '
-                   'without the code (require_setpoint_auth, as hsv sil sets it), but the recorder still records the '
-                   'flood\'s well-formed unsigned setpoints, and a run that fast may end before the flood reaches the '
-                   'recorder (docs/faults.md)', strict=False)
 @pytest.mark.parametrize('engine', ['inproc', 'processes'])
 def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_recording_complete(
         engine: str, ros_domain_id: int, tmp_path: Path, flood: Path) -> None:
@@ -94,8 +91,10 @@ def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_reco
 
     direct = simulate(VALUES)
     path = tmp_path / 'run.mcap'
+    start = time.monotonic()
     record = run(engine, VALUES, record_path=path, domain_id=ros_domain_id, authenticate=True,
                  allow_runtime_changes=False)  # as hsv sil flies it: a stranger's setpoint without the code is refused
+    wall = time.monotonic() - start
     assert record.meta['aborted'] is None, record.meta['aborted']
     assert_bitwise_equal(record, direct)
     stats = recording(path)
@@ -106,16 +105,25 @@ def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_reco
               signals.TOPIC_INTERNALS)
     for topic in looped:
         assert counts[topic] >= steps, (topic, counts, stats)  # the suite's, and its re-sent states
-    assert sum(refused(stats[topic]) for topic in looped) > 0, stats  # the flood reached the recorder
+    rates = {topic: refused(line) / wall for topic, line in stats.items() if topic.startswith('/')}
+    print(f'{engine}: {wall:.1f} s; refused a second at the recorder: '
+          + ', '.join(f'{topic} {rate:.0f}' for topic, rate in rates.items()))
+    assert all(rate >= MEASURED_RATE for rate in rates.values()), (rates, stats)  # the flood, as asked
     assert signals.TOPIC_SETPOINT not in counts, stats  # every setpoint of the flood was not one
     if engine == 'inproc':  # the nodes' own counts (a process's are in its /diagnostics)
         for node in ('hsv_reference_node', 'hsv_controller_node', 'hsv_plant_node'):
             assert sum(record.meta['refused'][node].values()) > 0, record.meta['refused']
 
 
-def test_an_unauthenticated_recording_keeps_no_foreign_stamp(ros_domain_id: int, tmp_path: Path) -> None:
+@pytest.mark.parametrize(('name', 'why'), [
+    ('intruder', 'not from a suite publisher (not recorded; from /intruder (gid '),  # by its GID
+    ('hsv_plant_node', 'stamp not of the run (not recorded; from /hsv_plant_node (gid '),  # the plant's name: by stamp
+])
+def test_an_unauthenticated_recording_keeps_no_foreign_stamp(ros_domain_id: int, tmp_path: Path, name: str,
+                                                             why: str) -> None:
     """A well-formed state stamped +1000 s from a foreign node: refused by the nodes (a stamp ahead) and by
-    the recorder (past the run's end): the recording is complete, its stamp range the run's."""
+    the recorder (from a publisher that is not the suite's; under the plant's node name, past the run's end):
+    the recording is complete, its stamp range the run's."""
     from intruder import Intruder, factory
     from rclpy.parameter import Parameter
 
@@ -139,10 +147,10 @@ def test_an_unauthenticated_recording_keeps_no_foreign_stamp(ros_domain_id: int,
     state = list(direct[signals.TOPIC_STATE].values[20])
     record = run_inproc(values, domain_id=ros_domain_id, recorder=recorder, extra_nodes=[factory(
         made, topic=signals.TOPIC_STATE, names=signals.STATE, values=state, stamp_ns=1000 * 10**9 + 200_000_000,
-        trigger=signals.TOPIC_STATE, at_ns=200_000_000)])
+        trigger=signals.TOPIC_STATE, at_ns=200_000_000, name=name)])
     assert made[0].sent == 1, 'the intruder never struck'
     assert record.meta['aborted'] is None, record.meta['aborted']
     assert_bitwise_equal(record, direct)
     stats = recording(path)
     assert stats['complete'] == 'true', stats
-    assert stats[signals.TOPIC_STATE].startswith('50 messages, 50 stamps, 0 missing, 1 stamp not of the run'), stats
+    assert stats[signals.TOPIC_STATE].startswith(f'50 messages, 50 stamps, 0 missing, 1 {why}'), stats

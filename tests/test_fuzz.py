@@ -15,6 +15,7 @@ header, bytes appended, random bytes. Properties:
 from __future__ import annotations
 
 import math
+import re
 import struct
 from typing import Any
 
@@ -244,6 +245,8 @@ def test_a_negative_clock_is_no_ros_time() -> None:
 
 # -- the nodes' receiving callbacks -------------------------------------------------------------
 
+SUITE_GID = '00' * 16  #: the publisher the recorder is told the fuzz's bytes come from, one of the suite's
+
 
 @pytest.mark.ros
 @FUZZ
@@ -260,7 +263,7 @@ def test_the_nodes_callbacks_never_raise_and_the_recorder_keeps_only_messages_of
         controller._on_state(data)
         controller._on_reference(data)
         for topic in TOPICS:
-            recorder._receive(topic, data)
+            recorder._receive(topic, data, SUITE_GID)
     assert not reference.finished.done() or reference.abort_reason  # a conflict stops a node: that is a refusal
 
 
@@ -280,6 +283,8 @@ def fuzz_nodes(ros_context: Any, tmp_path: Any) -> Any:
         'reference': ReferenceNode(context=ros_context), 'controller': ControllerNode(context=ros_context),
         'recorder': RecorderNode(context=ros_context, parameter_overrides=[
             Parameter('output', value=str(path)), Parameter('parameter_wait', value=0.0)])}
+    for topic in TOPICS:  # the fuzz's bytes come as from the suite's publishers: what the recorder checks then
+        nodes['recorder']._senders[topic][SUITE_GID] = True
     try:
         yield nodes
     finally:
@@ -296,8 +301,8 @@ def fuzz_nodes(ros_context: Any, tmp_path: Any) -> Any:
 
 
 def _counts(line: str) -> list[int]:
-    """The counts of messages not recorded in a line of ``hsv_recording``."""
-    return [int(part.split()[0]) for part in line.split(', ') if '(not recorded' in part]
+    """The counts of messages not recorded in a line of ``hsv_recording`` (``, N <reason> (not recorded; ...)``)."""
+    return [int(n) for n in re.findall(r'(?:^|, )(\d+) [a-z ]+ \(not recorded', line)]
 
 
 def _same_floats(a: Any, b: Any) -> bool:

@@ -22,7 +22,9 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState
 from sensor_msgs.msg import JointState
 
+from hsv_recorder_node import node as node_module
 from hsv_recorder_node.node import RecorderNode
+from hsv_ros.parameters import PLANT
 from hsv_ros.ros import topics
 from hsv_ros.ros.bag import BagReader, type_hash
 from hsv_ros.ros.messages import joint_state
@@ -64,7 +66,7 @@ def test_recorder_keeps_every_message(ros_context: Context, tmp_path: Path) -> N
     rec = recorder(ros_context, path)
     tapped: list[bytes] = []
     rec.tap(TOPIC_STATE, tapped.append)  # what a node in the same process gets instead of subscribing
-    source = rclpy.create_node('state_source', context=ros_context)
+    source = rclpy.create_node(PLANT, context=ros_context)  # the suite's publisher of states
     executor = EventsExecutor(context=ros_context)
     try:
         executor.add_node(rec)
@@ -99,7 +101,7 @@ def test_close_takes_what_dds_already_delivered(ros_context: Context, tmp_path: 
     """Messages acknowledged by the recorder's reader but not yet handled by a callback still get recorded."""
     path, count = tmp_path / 'drained.mcap', 40
     rec = recorder(ros_context, path)
-    source = rclpy.create_node('state_source', context=ros_context)
+    source = rclpy.create_node(PLANT, context=ros_context)  # the suite's publisher of states
     executor = EventsExecutor(context=ros_context)
     try:
         executor.add_node(source)  # the recorder is never spun
@@ -134,7 +136,7 @@ def test_on_sim_time_messages_are_logged_at_the_last_recorded_clock(ros_context:
 
     path = tmp_path / 'sim.mcap'
     rec = recorder(ros_context, path, Parameter('use_sim_time', value=True))
-    source = rclpy.create_node('clock_source', context=ros_context)
+    source = rclpy.create_node(PLANT, context=ros_context)  # the suite's publisher of /clock
     executor = EventsExecutor(context=ros_context)
     try:
         executor.add_node(rec)
@@ -177,7 +179,7 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
          '-p', 'parameter_wait:=0.0'],
         env={**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)}, cwd=CHECKOUT, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
-    source = rclpy.create_node('state_source', context=ros_context)
+    source = rclpy.create_node(PLANT, context=ros_context)  # the suite's publisher of states
     executor = EventsExecutor(context=ros_context)
     try:
         executor.add_node(source)
@@ -208,34 +210,35 @@ def test_recorder_process_finishes_the_file_on_a_signal(stop: signal.Signals, ro
 
 
 def test_a_stop_while_the_recorder_subscribes_still_finishes_the_file(ros_context: Context, ros_domain_id: int,
-                                                                     tmp_path: Path) -> None:
+                                                                     tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """SIGINT/SIGTERM shut the context down at once, also while the recorder is still being built: the
     process then exits 0 as on any stop (hsv_ros.ros.node_params.run), so the file must be finished, with
     what its first subscriptions already hold (seen under load: a SIGTERM between the first
     subscription and the next left a file without its end magic). The shutdown is made to land there:
     the recorder's own context is shut down once its first subscription has the samples."""
     path, count = tmp_path / 'interrupted.mcap', 20
-    source = rclpy.create_node('state_source', context=ros_context)
+    source = rclpy.create_node(PLANT, context=ros_context)  # the suite's publisher of states
     executor = EventsExecutor(context=ros_context)
     executor.add_node(source)
     publisher = source.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
     own = Context()
     rclpy.init(context=own, domain_id=ros_domain_id)
 
-    class StoppedWhileSubscribing(RecorderNode):
-        def create_subscription(self, *args, **kwargs):
-            subscription = super().create_subscription(*args, **kwargs)
-            if args[1] == TOPIC_STATE:
+    class StoppedWhileSubscribing(node_module.GidSubscription):
+        def __init__(self, node, msg_type, topic, qos) -> None:
+            super().__init__(node, msg_type, topic, qos)
+            if topic == TOPIC_STATE:
                 assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, timeout=20)
                 for k, row in enumerate(state_rows(count)):
                     publisher.publish(joint_state(k * 10_000_000, STATE, row))
                 assert publisher.wait_for_all_acked(Duration(seconds=5))
                 own.shutdown()  # what rclpy's signal handler does
-            return subscription
 
+    monkeypatch.setattr(node_module, 'GidSubscription', StoppedWhileSubscribing)
     try:
         with pytest.raises(RCLError):  # as under run(), which takes it for the stop it is
-            StoppedWhileSubscribing(context=own, parameter_overrides=[
+            RecorderNode(context=own, parameter_overrides=[
                 Parameter('output', value=str(path)), Parameter('topics', value=[TOPIC_STATE, TOPIC_REFERENCE]),
                 Parameter('parameter_wait', value=0.0)])
     finally:
@@ -258,7 +261,7 @@ def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -
     rec = recorder(ros_context, path)
     for name, data in run_metadata({'duration': 0.1}, 'inproc', '').items():  # a run of 10 steps
         rec.add_metadata(name, data)
-    source = rclpy.create_node('state_source', context=ros_context)
+    source = rclpy.create_node(PLANT, context=ros_context)  # the suite's publisher of states
     executor = EventsExecutor(context=ros_context)
     sent = [0, 1, 2, 5, 6, 9]  # steps 3, 4, 7 and 8 never published
     try:

@@ -27,16 +27,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Protocol
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
-from rclpy.subscription import Subscription
 
 from hsv_ros import signals
 from hsv_ros.parameters import CONTROLLER, PLANT, REFERENCE
 from hsv_ros.ros.spin import quiet_after_shutdown
-from hsv_ros.ros.topics import PARAMETER_CHANGES, TOPICS
+from hsv_ros.ros.topics import FAULTS, PARAMETER_CHANGES, TOPICS
 
 #: The one node that publishes each suite topic (``/hsv/setpoint`` is anybody's: an operator's).
 EXPECTED_PUBLISHER = {
@@ -47,8 +47,9 @@ EXPECTED_PUBLISHER = {
     signals.TOPIC_COMMAND: CONTROLLER,
     signals.TOPIC_INTERNALS: CONTROLLER,
 }
-#: Topics every suite node publishes on its own account (its parameter changes): any of them, nobody else.
-SUITE_PUBLISHERS = {PARAMETER_CHANGES.name: (PLANT, REFERENCE, CONTROLLER)}
+#: Topics every suite node publishes on its own account (its parameter changes): any of them, nobody else; and
+#: the plant's word on the faults it injected.
+SUITE_PUBLISHERS = {PARAMETER_CHANGES.name: (PLANT, REFERENCE, CONTROLLER), FAULTS.name: (PLANT,)}
 WATCH_PERIOD = 0.25  #: s between two looks at the graph (steady clock)
 #: What the graph says before it knows an endpoint's node (its name travels separately).
 UNKNOWN = '_NODE_NAME_UNKNOWN_'
@@ -159,7 +160,16 @@ class GraphWatch:
         self.node.destroy_timer(self._timer)
 
 
-def suite_matches(node: Node, subscription: Subscription) -> set[str] | None:
+class Matching(Protocol):
+    """What :func:`suite_matches` asks of a subscription (rclpy's, :class:`~hsv_ros.ros.take.GidSubscription`)."""
+
+    @property
+    def topic_name(self) -> str: ...
+
+    def get_publisher_count(self) -> int: ...
+
+
+def suite_matches(node: Node, subscription: Matching) -> set[str] | None:
     """GIDs of the expected node's publishers of the subscription's topic, once it has matched them, else ``None``.
 
     A subscription's match count says how many publishers it has matched, not which:
@@ -201,5 +211,6 @@ def _is_hex(text: str) -> bool:
         return False
 
 
-__all__ = ['EXPECTED_PUBLISHER', 'SUITE_PUBLISHERS', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Publisher', 'announced',
-           'announcement', 'describe', 'has_expected', 'is_expected', 'publishers', 'suite_matches', 'unresolved']
+__all__ = ['EXPECTED_PUBLISHER', 'SUITE_PUBLISHERS', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Matching', 'Publisher',
+           'announced', 'announcement', 'describe', 'has_expected', 'is_expected', 'publishers', 'suite_matches',
+           'unresolved']

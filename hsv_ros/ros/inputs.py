@@ -44,8 +44,8 @@ from hsv_ros import signals
 from hsv_ros.ros import auth, graph
 from hsv_ros.ros.messages import JointStateCodec
 from hsv_ros.ros.node_params import EXIT_ABORTED, EXIT_OK, declare_authentication
+from hsv_ros.ros.throttle import LOG_THROTTLE, Throttled
 
-LOG_THROTTLE = 1.0  #: s between repeated warnings of one kind
 #: Largest suite message: /hsv/controller/internals, 27 names, is about 700 bytes.
 MAX_MESSAGE_BYTES = 4096
 MAX_NAMES = 64
@@ -128,6 +128,7 @@ class InputChecks:
         self.rejected = 0
         self.refused = dict.fromkeys(REASONS, 0)
         self.auth = declare_authentication(self)  # type: ignore[arg-type]
+        self._warnings = Throttled(self.get_logger())  # type: ignore[attr-defined]
         self._named: set[tuple[str, graph.Publisher]] = set()  # publishers named in a warning about codes
         self._looked_at: dict[str, float] = {}  # topic: when its publishers were last looked at for that
         self.new_runs = 0
@@ -139,7 +140,7 @@ class InputChecks:
     def _reject(self, why: str, reason: str = MALFORMED) -> None:
         self.rejected += 1
         self.refused[reason] += 1
-        self.get_logger().warning(f'{why}; ignored', throttle_duration_sec=LOG_THROTTLE)  # type: ignore[attr-defined]
+        self._warnings.warning(reason, f'{why}; ignored')
 
     def _codec(self, topic: str, names: tuple[str, ...]) -> JointStateCodec:
         """The codec of what this node publishes on ``topic``: signed in an authenticated run."""
