@@ -12,6 +12,7 @@ from typing import cast
 import numpy as np
 import pytest
 import rclpy
+from builtin_interfaces.msg import Time
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.context import Context
 from rclpy.duration import Duration
@@ -20,6 +21,7 @@ from rclpy.parameter import Parameter
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from hsv_recorder_node import node as node_module
@@ -283,3 +285,44 @@ def test_recorder_reports_missing_stamps(ros_context: Context, tmp_path: Path) -
     assert recording[TOPIC_STATE] == '6 messages, 6 stamps, 4 missing'
     assert recording['complete'] == 'false' and '4 missing, expected 0 to 0.09 s (10 steps)' in recording[
         'completeness']
+
+
+def test_an_unauthenticated_recording_keeps_only_the_suite_publishers_samples(ros_context: Context,
+                                                                             tmp_path: Path) -> None:
+    """Well-formed states with the run's stamps from a node that is not the plant: not recorded, counted with the
+    publisher that sent them (its GID, hsv_ros.ros.take); the recording is complete over the plant's stamps."""
+    from hsv_ros.ros.run_bag import run_metadata
+
+    path = tmp_path / 'suite_only.mcap'
+    rec = recorder(ros_context, path)
+    for name, data in run_metadata({'duration': 0.1}, 'inproc', '').items():  # a run of 10 steps
+        rec.add_metadata(name, data)
+    plant = rclpy.create_node(PLANT, context=ros_context)
+    stranger = rclpy.create_node('stranger', context=ros_context)
+    executor = EventsExecutor(context=ros_context)
+    try:
+        for node in (rec, plant, stranger):
+            executor.add_node(node)
+        own = plant.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
+        foreign = stranger.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
+        clock = plant.create_publisher(Clock, TOPIC_CLOCK, topics.CLOCK_QOS)
+        assert spin_until(executor, lambda: own.get_subscription_count() and foreign.get_subscription_count()
+                          and clock.get_subscription_count(), 10.0), 'recorder never matched'
+        for k, row in enumerate(state_rows(10)):
+            clock.publish(Clock(clock=Time(sec=0, nanosec=k * 10_000_000)))
+            foreign.publish(joint_state(k * 10_000_000, STATE, [-1.0] * len(STATE)))
+            own.publish(joint_state(k * 10_000_000, STATE, row))
+        assert spin_until(executor, lambda: rec.counts[TOPIC_STATE] == 10 == rec.counts[TOPIC_CLOCK], 10.0)
+        assert spin_until(executor, lambda: rec.dropped[TOPIC_STATE]['not from a suite publisher'] == 10, 10.0)
+        rec.close()
+    finally:
+        executor.shutdown()
+        for node in (plant, stranger, rec):
+            node.destroy_node()
+    assert recorded_states(path) == [(k * 10_000_000, row) for k, row in enumerate(state_rows(10))]
+    with BagReader(path) as bag:
+        recording = bag.metadata['hsv_recording']
+    assert recording[TOPIC_STATE].startswith('10 messages, 10 stamps, 0 missing, 10 not from a suite publisher (not '
+                                             'recorded; from /stranger (gid '), recording
+    assert recording[TOPIC_STATE].endswith(', sensor_msgs/msg/JointState): 10)'), recording
+    assert recording['complete'] == 'true', recording
