@@ -306,8 +306,8 @@ def test_an_unauthenticated_recording_keeps_only_the_suite_publishers_samples(ro
         own = plant.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
         foreign = stranger.create_publisher(JointState, TOPIC_STATE, topics.RELIABLE)
         clock = plant.create_publisher(Clock, TOPIC_CLOCK, topics.CLOCK_QOS)
-        assert spin_until(executor, lambda: own.get_subscription_count() and foreign.get_subscription_count()
-                          and clock.get_subscription_count(), 10.0), 'recorder never matched'
+        assert spin_until(executor, lambda: min(p.get_subscription_count() for p in (own, foreign, clock)) > 0,
+                          10.0), 'recorder never matched'
         for k, row in enumerate(state_rows(10)):
             clock.publish(Clock(clock=Time(sec=0, nanosec=k * 10_000_000)))
             foreign.publish(joint_state(k * 10_000_000, STATE, [-1.0] * len(STATE)))
