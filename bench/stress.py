@@ -10,10 +10,12 @@ output. Prints a table and writes ``bench/results/stress-<date>-<host>.json``.
 
     .venv/bin/python bench/stress.py                 # 50 runs, 2 busy loops
     .venv/bin/python bench/stress.py --runs 5 --busy 0
+    .venv/bin/python bench/stress.py --jobs 4        # 4 pytest runs at a time (each leases its own domains)
 """
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
 import os
 import socket
@@ -23,6 +25,7 @@ import tempfile
 import time
 import xml.etree.ElementTree as ET
 from datetime import UTC, datetime
+from datetime import time as time_of_day
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -56,7 +59,8 @@ def summarize(runs: list[dict], options: argparse.Namespace, started: datetime, 
         for name in r['failed']:
             failures[name] = failures.get(name, 0) + 1
     summary = {'started': started.isoformat(timespec='seconds'), 'host': socket.gethostname(),
-               'cpus': os.cpu_count(), 'busy_loops': options.busy, 'runs': len(runs), 'tests': options.tests,
+               'cpus': os.cpu_count(), 'busy_loops': options.busy, 'jobs': options.jobs, 'runs': len(runs),
+               'tests': options.tests,
                'test_executions': sum(r['tests'] for r in runs),
                'failed_runs': sum(1 for r in runs if r['failed'] or r['exit']),
                'failures': failures, 'abort_marks': sum(r['abort_marks'] for r in runs),
@@ -65,12 +69,38 @@ def summarize(runs: list[dict], options: argparse.Namespace, started: datetime, 
     return summary
 
 
+def one_run(i: int, tmp: Path, tests: list[str],
+            until: datetime | None) -> tuple[dict, subprocess.CompletedProcess] | None:
+    """Run ``tests`` once in a fresh pytest; its outcome (:func:`outcomes`) and the finished process (``None``: not
+    started, ``until`` has passed)."""
+    if until is not None and datetime.now(UTC) >= until:
+        return None
+    junit = tmp / f'run{i}.xml'
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-n', '0',
+                           f'--junitxml={junit}', *tests], cwd=ROOT, capture_output=True, text=True,
+                          env=os.environ.copy())
+    wall = time.monotonic() - t0
+    result = outcomes(junit) if junit.exists() else {}
+    failed = sorted(name for name, kind in result.items() if kind in ('failed', 'error'))
+    return {'run': i, 'exit': proc.returncode, 'wall_s': round(wall, 1), 'tests': len(result),
+            'passed': sum(1 for k in result.values() if k == 'passed'),
+            'skipped': sum(1 for k in result.values() if k == 'skipped'), 'failed': failed,
+            'abort_marks': sum(proc.stdout.count(mark) for mark in ABORT_MARKS), 'log': '',
+            'ended': datetime.now(UTC).isoformat(timespec='seconds'), 'load': round(os.getloadavg()[0], 1)}, proc
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=50, help='pytest runs of the tests (default 50)')
     parser.add_argument('--busy', type=int, default=2, help='busy loops beside them (default 2)')
     parser.add_argument('--tests', nargs='*', default=list(TESTS), help='pytest node ids (default: see TESTS)')
+    parser.add_argument('--jobs', type=int, default=1, help='pytest runs at a time (default 1; most of a run waits '
+                        'on its node processes, and each test leases its own ROS domain)')
     parser.add_argument('--out', type=Path, help='result JSON (default bench/results/stress-<date>-<host>.json)')
+    parser.add_argument('--until', type=lambda t: datetime.combine(datetime.now(UTC).date(),
+                                                                  time_of_day.fromisoformat(t), UTC),
+                        help='start no run after this UTC time of today (HH:MM)')
     options = parser.parse_args()
     busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(options.busy)]
     started = datetime.now(UTC)
@@ -78,29 +108,23 @@ def main() -> int:
     out = options.out or RESULTS / f'stress-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
-        with tempfile.TemporaryDirectory() as tmp:
-            for i in range(options.runs):
-                junit = Path(tmp) / f'run{i}.xml'
-                t0 = time.monotonic()
-                proc = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-n', '0',
-                                       f'--junitxml={junit}', *options.tests], cwd=ROOT, capture_output=True,
-                                      text=True, env=os.environ.copy())
-                wall = time.monotonic() - t0
-                result = outcomes(junit) if junit.exists() else {}
-                failed = sorted(name for name, kind in result.items() if kind in ('failed', 'error'))
-                aborts = sum(proc.stdout.count(mark) for mark in ABORT_MARKS)
-                runs.append({'run': i, 'exit': proc.returncode, 'wall_s': round(wall, 1), 'tests': len(result),
-                             'passed': sum(1 for k in result.values() if k == 'passed'),
-                             'skipped': sum(1 for k in result.values() if k == 'skipped'),
-                             'failed': failed, 'abort_marks': aborts,
-                             'log': ''})
-                if failed or proc.returncode:  # the whole output beside the result
-                    log = out.with_name(f'{out.stem}-run{i}.log')
+        with tempfile.TemporaryDirectory() as tmp, concurrent.futures.ThreadPoolExecutor(options.jobs) as pool:
+            pending = [pool.submit(one_run, i, Path(tmp), options.tests, options.until) for i in range(options.runs)]
+            for future in concurrent.futures.as_completed(pending):
+                done = future.result()
+                if done is None:
+                    continue  # not started: past --until
+                run, proc = done
+                if run['failed'] or run['exit']:  # the whole output beside the result
+                    log = out.with_name(f'{out.stem}-run{run["run"]}.log')
                     log.write_text(proc.stdout + proc.stderr)
-                    runs[-1]['log'] = str(log)
-                print(f'run {i + 1}/{options.runs}: exit {proc.returncode}, {runs[-1]["passed"]} passed, '
-                      f'{runs[-1]["skipped"]} skipped, {len(failed)} failed{": " + ", ".join(failed) if failed else ""}'
-                      f', {wall:.0f} s', flush=True)
+                    run['log'] = str(log)
+                runs.append(run)
+                failed = run['failed']
+                print(f'run {len(runs)}/{options.runs} (#{run["run"]}): exit {proc.returncode}, {run["passed"]} '
+                      f'passed, {run["skipped"]} skipped, {len(failed)} failed'
+                      f'{": " + ", ".join(failed) if failed else ""}, {run["wall_s"]:.0f} s, ended {run["ended"]}, '
+                      f'load {run["load"]}', flush=True)
                 summary = summarize(runs, options, started, out)
     finally:
         for p in busy:

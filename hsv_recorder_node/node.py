@@ -134,6 +134,8 @@ MATCH_PERIOD = 0.02  #: s (steady clock) between looks at its matches until it h
 ENGINE = 'nodes'  #: ``hsv_run.engine`` of a recording whose parameters the recorder read itself
 #: What a node in a suite role that serves none of the role's parameters told (any rclpy or rclcpp node answers
 #: a request for parameters it has not declared, with no values).
+#: Key of ``hsv_recording``: s of wall time (steady clock) from its subscriptions to the end of the file.
+WALL_KEY = 'recorded_s'
 #: s (steady clock) between two takes of every message DDS delivered (:meth:`RecorderNode._take`).
 TAKE_PERIOD = 0.005
 #: s between two looks at the graph for the sender of a message whose GID it has not seen on the topic yet.
@@ -218,6 +220,7 @@ class RecorderNode(Node):
         self._topics = topics
         self._recording: dict[str, GidSubscription] = {}
         self._take_timer: Timer | None = None
+        self._subscribed_at: float | None = None  # steady clock, s
         #: per topic, the GIDs of the publishers seen: the suite's (``True``) or another node's
         self._senders: dict[str, dict[str, bool]] = {topic: {} for topic in topics}
         self._sender_looks = dict.fromkeys(topics, -math.inf)  # when the graph was last looked at for a sender
@@ -287,6 +290,7 @@ class RecorderNode(Node):
         for topic in self._topics:  # one by one: those made before a failure are closed by close()
             self._recording[topic] = GidSubscription(self, message_class(TOPICS[topic].type_name), topic, RECORDING)
         self._take_timer = self._steady_timer(TAKE_PERIOD, self._take)
+        self._subscribed_at = time.monotonic()
         self.get_logger().info(f'recording {len(self._topics)} topics to {self._bag.path}')
 
     def _declare(self, name: str, default: Any, description: str) -> Any:
@@ -766,6 +770,7 @@ class RecorderNode(Node):
         self._bag.add_metadata('hsv_recording', {
             **{topic: self._statistics(topic, gaps[topic]) for topic in self._counts},
             'complete': 'true' if complete else 'false', 'completeness': why,
+            WALL_KEY: '' if self._subscribed_at is None else f'{time.monotonic() - self._subscribed_at:.3f}',
             AUTHENTICATED: 'true' if self.auth is not None else 'false'})
         self._bag.add_metadata(PUBLISHERS_RECORD, self._publisher_lines())
         if PARAMETER_CHANGES.name in self._counts:
