@@ -54,6 +54,7 @@ class Harness:
         self.nodes: list[Any] = []
         self.probe = self.add(Node('test_probe', context=context))
         self.publishers: dict[str, Any] = {}
+        self.senders: dict[str, Any] = {}  # nodes publishing under a name of their own (publisher(sender=...))
         self.received: dict[str, list[tuple[int, dict[str, float]]]] = {}
         self.subscriptions: dict[str, Any] = {}
 
@@ -62,14 +63,20 @@ class Harness:
         self.executor.add_node(node)
         return node
 
-    def publisher(self, topic: str, msg_type: Any = None, qos: Any = None) -> Any:
+    def publisher(self, topic: str, msg_type: Any = None, qos: Any = None, sender: str | None = None) -> Any:
+        """The probe's publisher of ``topic``; ``sender``: from a node of that name instead (a suite node's, whose
+        samples a recorder keeps)."""
+        from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
         from hsv_ros.ros import topics as hsv_topics
 
         if topic not in self.publishers:
-            self.publishers[topic] = self.probe.create_publisher(msg_type or JointState, topic,
-                                                                 qos or hsv_topics.RELIABLE)
+            node = self.probe
+            if sender is not None:
+                node = self.senders.get(sender) or self.add(Node(sender, context=self.context))
+                self.senders[sender] = node
+            self.publishers[topic] = node.create_publisher(msg_type or JointState, topic, qos or hsv_topics.RELIABLE)
         return self.publishers[topic]
 
     def listen(self, *topics: str) -> None:

@@ -130,7 +130,7 @@ def record_a_change(harness: Harness, path: Path, values: dict[str, Any], change
 
     from hsv_controller_node.node import ControllerNode
     from hsv_recorder_node.node import RecorderNode
-    from hsv_ros.ros import topics
+    from hsv_ros.ros import graph, topics
     from hsv_ros.ros.run_bag import run_metadata
 
     controller = harness.add(ControllerNode(context=harness.context, parameter_overrides=[
@@ -140,8 +140,8 @@ def record_a_change(harness: Harness, path: Path, values: dict[str, Any], change
     for name, data in run_metadata(values, 'test', 'test').items():
         recorder.add_metadata(name, data)
     harness.listen(signals.TOPIC_COMMAND)
-    for topic in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE):
-        harness.publisher(topic)
+    for topic in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE):  # as the plant and the reference: recorded
+        harness.publisher(topic, sender=graph.EXPECTED_PUBLISHER[topic])
     assert harness.spin_until(lambda: all(
         harness.publishers[t].get_subscription_count() == 2 for t in (signals.TOPIC_STATE, signals.TOPIC_REFERENCE))
         and controller._cmd_pub.get_subscription_count() == 2 and controller.changes._pub.get_subscription_count() == 1
