@@ -18,6 +18,7 @@ import argparse
 import concurrent.futures
 import json
 import os
+import queue
 import socket
 import subprocess
 import sys
@@ -69,17 +70,34 @@ def summarize(runs: list[dict], options: argparse.Namespace, started: datetime, 
     return summary
 
 
-def one_run(i: int, tmp: Path, tests: list[str],
-            until: datetime | None) -> tuple[dict, subprocess.CompletedProcess] | None:
-    """Run ``tests`` once in a fresh pytest; its outcome (:func:`outcomes`) and the finished process (``None``: not
-    started, ``until`` has passed)."""
+def domain_slices(jobs: int) -> queue.Queue[str]:
+    """``jobs`` disjoint slices ``LO-HI`` of the test domains (``HSV_TEST_DOMAINS``, else tests/conftest.py's):
+    a test session picks its domains by a counter of its own, so two at a time must not share a range."""
+    first, last = (int(x) for x in os.environ.get('HSV_TEST_DOMAINS', '102-232').split('-'))
+    span = (last - first + 1) // jobs
+    if span < 1:
+        raise SystemExit(f'stress.py: {jobs} jobs need {jobs} test domains at least ({first}-{last})')
+    free: queue.Queue[str] = queue.Queue()
+    for j in range(jobs):
+        free.put(f'{first + j * span}-{first + (j + 1) * span - 1}')
+    return free
+
+
+def one_run(i: int, tmp: Path, tests: list[str], until: datetime | None,
+            domains: queue.Queue[str]) -> tuple[dict, subprocess.CompletedProcess] | None:
+    """Run ``tests`` once in a fresh pytest on a slice of ``domains`` of its own; its outcome (:func:`outcomes`)
+    and the finished process (``None``: not started, ``until`` has passed)."""
     if until is not None and datetime.now(UTC) >= until:
         return None
     junit = tmp / f'run{i}.xml'
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-n', '0',
-                           f'--junitxml={junit}', *tests], cwd=ROOT, capture_output=True, text=True,
-                          env=os.environ.copy())
+    mine = domains.get()
+    try:
+        proc = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-n', '0',
+                               f'--junitxml={junit}', *tests], cwd=ROOT, capture_output=True, text=True,
+                              env={**os.environ, 'HSV_TEST_DOMAINS': mine})
+    finally:
+        domains.put(mine)
     wall = time.monotonic() - t0
     result = outcomes(junit) if junit.exists() else {}
     failed = sorted(name for name, kind in result.items() if kind in ('failed', 'error'))
@@ -109,7 +127,9 @@ def main() -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         with tempfile.TemporaryDirectory() as tmp, concurrent.futures.ThreadPoolExecutor(options.jobs) as pool:
-            pending = [pool.submit(one_run, i, Path(tmp), options.tests, options.until) for i in range(options.runs)]
+            domains = domain_slices(options.jobs)
+            pending = [pool.submit(one_run, i, Path(tmp), options.tests, options.until, domains)
+                       for i in range(options.runs)]
             for future in concurrent.futures.as_completed(pending):
                 done = future.result()
                 if done is None:
