@@ -15,6 +15,11 @@ Reported:
 - late commands: the plant's count of commands that reached it after it had taken the
   next step (the bound: one control period after the state they answer), its count of
   steps taken without their command (missed), and the command latency (median, p99, max);
+- the lateness distribution (:func:`command_lateness`): for each stamp, the recorder's receive
+  time of its command minus that of its state, in the recording (log times on the system clock).
+  A command is *late* when that exceeds one control period (10 ms): the plant, stepping every
+  period, took the next step on the previous command. The bound (:data:`BOUND`): at most 1 % of
+  the commands late, and none more than 10 periods (100 ms) after its state;
 - memory per process: the slope of the least-squares line through the RSS samples after
   the first ``--warmup`` s, in MB per hour.
 
@@ -109,6 +114,36 @@ def recording_gaps(path: Path) -> dict[str, Any]:
             'bytes': path.stat().st_size}
 
 
+#: The lateness a soak must stay within: (share of commands later than one period, the latest any may be, in periods).
+BOUND = (0.01, 10)
+#: Upper edges of the lateness distribution's bins, in control periods (and one bin beyond the last).
+LATENESS_BINS = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
+
+
+def command_lateness(mcap: Path, period_s: float) -> dict[str, Any]:
+    """How long after its state each command reached the recorder (the first of each stamp on both topics):
+    quantiles, the distribution over :data:`LATENESS_BINS` (periods), the share late and whether :data:`BOUND` held."""
+    first: dict[str, dict[int, int]] = {'/hsv/state': {}, '/hsv/actuator_cmd': {}}
+    with open(mcap, 'rb') as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=list(first)):
+            stamp = int.from_bytes(message.data[4:8], 'little', signed=True) * 10**9 + int.from_bytes(
+                message.data[8:12], 'little')
+            first[channel.topic].setdefault(stamp, message.log_time)
+    states, commands = first['/hsv/state'], first['/hsv/actuator_cmd']
+    lateness = np.array([(commands[k] - states[k]) * 1e-9 / period_s for k in sorted(commands) if k in states])
+    if not len(lateness):
+        return {'commands': 0}
+    edges = [0.0, *LATENESS_BINS, float('inf')]
+    counts = np.histogram(lateness, bins=edges)[0]
+    late = float(np.mean(lateness > 1.0))
+    return {'commands': len(lateness), 'period_s': period_s,
+            'quantiles_periods': {q: float(np.quantile(lateness, float(q))) for q in ('0.5', '0.9', '0.99', '0.999')},
+            'max_periods': float(lateness.max()), 'late_share': late,
+            'bins_periods': {f'<= {hi:g}': int(n) for hi, n in zip(edges[1:], counts, strict=True)},
+            'bound': {'late_share_at_most': BOUND[0], 'max_periods': BOUND[1],
+                      'held': late <= BOUND[0] and float(lateness.max()) <= BOUND[1]}}
+
+
 def plant_stats(log: Path, mcap: Path) -> dict[str, float]:
     """The plant's own account of the free run: its ``free run: steps N, commands N, missed N, ...`` line
     once it ended the run, else (stopped before its end) its last ``/diagnostics`` status in the recording."""
@@ -167,7 +202,8 @@ def main() -> int:
     args = parser.parse_args()
     if args.read is not None:
         found = {'read': str(args.read), 'plant': plant_stats(args.read / f'{PLANT}.log', args.read / 'soak.mcap'),
-                 'recording': recording_gaps(args.read / 'soak.mcap')}
+                 'recording': recording_gaps(args.read / 'soak.mcap'),
+                 'lateness': command_lateness(args.read / 'soak.mcap', configuration.Config().control_period_ns * 1e-9)}
         print(json.dumps(found, indent=1))
         if args.out:
             args.out.write_text(json.dumps(found, indent=1) + '\n')
@@ -253,7 +289,8 @@ def main() -> int:
                 shutil.copy2(path, args.keep / path.name)
     document = summary(args, started, samples, load, {
         'finished': True, 'plant_ended_the_run': ended == 0, 'late_bound_s': config.control_period_ns * 1e-9,
-        'plant': plant, 'recording': recording, 'bridge_client_received': received[0]})
+        'plant': plant, 'recording': recording, 'bridge_client_received': received[0],
+        'lateness': command_lateness(mcap_path, config.control_period_ns * 1e-9)})
     rows = document['processes']
     period = config.control_period_ns * 1e-9
     print(f'{args.minutes:g} min free run at 1x, {args.busy} busy loops at nice 19, bridge + 1 client; '
@@ -270,6 +307,13 @@ def main() -> int:
           f'the next step), {plant["missed"]:.0f} steps without their command; latency median / p99 / max '
           f'{plant["latency_median"] * 1e3:.2f} / {plant["latency_p99"] * 1e3:.2f} / '
           f'{plant["latency_max"] * 1e3:.2f} ms')
+    lateness = document['lateness']
+    if lateness['commands']:
+        print(f'lateness at the recorder (command after its state, periods): median / p99 / max '
+              f'{lateness["quantiles_periods"]["0.5"]:.2f} / {lateness["quantiles_periods"]["0.99"]:.2f} / '
+              f'{lateness["max_periods"]:.2f}; late (over 1 period) {lateness["late_share"]:.2%}; bound (at most '
+              f'{BOUND[0]:.0%} late, none over {BOUND[1]} periods) '
+              + ('held' if lateness['bound']['held'] else 'NOT held') + f'; bins {lateness["bins_periods"]}')
     print(f'bridge client received {received[0]} messages')
     out.write_text(json.dumps(document, indent=1) + '\n')
     print(f'results: {out}')
