@@ -140,6 +140,10 @@ WALL_KEY = 'recorded_s'
 TAKE_PERIOD = 0.005
 #: s between two looks at the graph for the sender of a message whose GID it has not seen on the topic yet.
 SENDER_LOOK_PERIOD = 0.01
+#: s an unauthenticated recorder holds the messages of a sender the graph does not name yet (its node's name
+#: travels apart from its endpoints: a publisher that does not wait for the recorder's word is seen before it is
+#: named), before it drops them as a stranger's.
+HOLD_TIME = 2.0
 FOREIGN_TOLD_NONE = 'told no parameters'
 #: What one that serves none told, once ``parameter_wait`` is over (an rclcpp node with its parameter services off).
 FOREIGN_NO_SERVICE = 'told no parameters (no parameter service)'
@@ -225,6 +229,8 @@ class RecorderNode(Node):
         self._senders: dict[str, dict[str, bool]] = {topic: {} for topic in topics}
         self._sender_looks = dict.fromkeys(topics, -math.inf)  # when the graph was last looked at for a sender
         self._sender_nodes: dict[str, graph.Publisher] = {}  # every publisher seen with its node, by GID
+        #: messages of senders not named yet (unauthenticated), by GID: since when, and (topic, bytes) in order
+        self._held: dict[str, tuple[float, list[tuple[str, bytes]]]] = {}
         self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
         self._peer_values: dict[str, dict[str, Any] | None] = {}  # None: told none of the suite's parameters
         self._foreign: dict[str, str] = {}  # nodes of another make in a suite role, and what they told
@@ -574,8 +580,11 @@ class RecorderNode(Node):
                 received_ns, data, gid = message
                 taken.append((received_ns, len(taken), topic, data, gid))
         taken.sort()
+        self._held_senders(final=limit is not None)
         for _received, _order, topic, data, gid in taken:
             self._receive(topic, data, gid)
+        if limit is not None:
+            self._held_senders(final=True)
 
     def _from_suite(self, topic: str, gid: str) -> bool | None:
         """Whether the publisher ``gid`` of ``topic`` is the suite's (:func:`hsv_ros.ros.graph.is_expected`: its
@@ -616,7 +625,7 @@ class RecorderNode(Node):
             if reason == auth.BAD_CODE or (reason is not None and self.require_setpoint_auth):
                 self._drop(topic, reason, f'a setpoint {reason} (the reference refuses it)', gid)
                 return
-        if self.auth is None and self._foreign_sender(topic, gid):
+        if self.auth is None and self._foreign_sender(topic, gid, data):
             return
         try:
             end = self._checks[topic](data)
@@ -631,7 +640,7 @@ class RecorderNode(Node):
             if reason is not None:
                 self._drop(topic, reason, f'a message {reason} (not from a node of this run)', gid)
                 return
-        if self.auth is not None and self._foreign_sender(topic, gid):  # after its code: the reason it is refused
+        if self.auth is not None and self._foreign_sender(topic, gid, data):  # after its code: the reason refused
             return
         if topic not in (DIAGNOSTICS.name, FAULTS.name):  # a sim-time stamp first
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
@@ -653,16 +662,37 @@ class RecorderNode(Node):
         for sink in self._taps[topic]:
             sink(data)
 
-    def _foreign_sender(self, topic: str, gid: str) -> bool:
-        """Drop (and say ``True``) a message of a topic of :data:`SUITE_SENT` from a publisher that is not the suite's,
-        or that the graph does not know yet in an unauthenticated run while it can be asked (:meth:`_from_suite`)."""
+    def _foreign_sender(self, topic: str, gid: str, data: bytes) -> bool:
+        """Drop (and say ``True``) a message of a topic of :data:`SUITE_SENT` from a publisher that is not the suite's;
+        in an unauthenticated run hold one from a publisher the graph does not name yet (:meth:`_held_senders`)."""
         if topic not in SUITE_SENT:
             return False
         suite = self._from_suite(topic, gid)
         if suite or (suite is None and (self.auth is not None or not self.context.ok())):
             return False
+        if suite is None:
+            held = self._held.setdefault(gid, (time.monotonic(), []))[1]
+            if len(held) < RECORDING.depth:
+                held.append((topic, data))
+                return True
         self._drop(topic, FOREIGN_SENDER, f'a message from {self._sender(topic, gid)}', gid)
         return True
+
+    def _held_senders(self, final: bool = False) -> None:
+        """Record or drop the held messages of senders the graph names now (:meth:`_from_suite`); drop those of a
+        sender still not named after :data:`HOLD_TIME`. ``final``: the file ends; after a signal, when the graph
+        cannot be asked, record what is still held (a sender never named)."""
+        for gid, (since, held) in list(self._held.items()):
+            topic = held[0][0]
+            suite = self._from_suite(topic, gid)
+            if suite is None and not final and time.monotonic() - since < HOLD_TIME:
+                continue
+            del self._held[gid]
+            for topic, data in held:
+                if suite or (suite is None and final and not self.context.ok()):
+                    self._receive(topic, data, gid)
+                else:
+                    self._drop(topic, FOREIGN_SENDER, f'a message from {self._sender(topic, gid)}', gid)
 
     def _foreign_stamp(self, topic: str, stamp_ns: int) -> str | None:
         """Why ``stamp_ns`` is no stamp of the run on periodic ``topic``, else ``None``.
