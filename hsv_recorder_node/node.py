@@ -4,7 +4,14 @@ rosbag2 is not available as wheels, so this node does what ``ros2 bag record -s
 mcap`` does for the topics of the suite (file layout: :mod:`hsv_ros.ros.bag`):
 
 - raw (still serialized) subscriptions, RELIABLE with a deep history, so that
-  lock-step runs lose nothing; a publisher offering BEST_EFFORT does not match;
+  lock-step runs lose nothing; a publisher offering BEST_EFFORT does not match. No executor
+  takes from them: a steady timer (:data:`TAKE_PERIOD`) and :meth:`RecorderNode.close` take every
+  message there is with the GID of the writer that sent it (:class:`~hsv_ros.ros.take.GidSubscription`),
+  in the order they arrived, so a flood costs the recorder a take a message and never queues its timers;
+- on the topics only the suite publishes (:data:`SUITE_SENT`) only the samples of the publishers the graph
+  names as the suite's node are recorded (its GIDs, as said on ``/hsv/recorder/ready``); the others are
+  counted with their sender (``not from a suite publisher``); unauthenticated, a sender the graph does not
+  name yet is held up to :data:`HOLD_TIME` (docs/faults.md);
 - a topic's channel is created at its first message, with the offered QoS and the
   type hash of the suite's own publishers of the topic's type
   (``get_publishers_info_by_topic``: the expected node first, any other publisher of
