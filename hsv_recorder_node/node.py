@@ -207,6 +207,8 @@ class RecorderNode(Node):
         self._topics = topics
         self._recording: dict[str, Subscription] = {}
         self._run_values: dict[str, Any] | None = None  # the run's parameters, once known
+        self._final_of: dict[str, Any] | None = None  # the run's parameters whose last stamp is _final
+        self._final = 0
         self._peer_values: dict[str, dict[str, Any] | None] = {}  # None: told none of the suite's parameters
         self._foreign: dict[str, str] = {}  # nodes of another make in a suite role, and what they told
         self._flown: str | None = None  # the controller the controller node flies, once it told
@@ -604,11 +606,14 @@ class RecorderNode(Node):
         return None
 
     def _final_ns(self) -> int:
-        """Stamp of the run's last state (its parameters known)."""
+        """Stamp of the run's last state (its parameters known), worked out once per set of them: a Config
+        per message was two thirds of a recorded period (bench/budget.py, issue 33)."""
         assert self._run_values is not None
-        run = Config.of({name: self._run_values[name] for name in ('duration', 'control_rate_hz')
-                         if name in self._run_values})
-        return (run.step_count - 1) * run.control_period_ns
+        if self._final_of is not self._run_values:
+            run = Config.of({name: self._run_values[name] for name in ('duration', 'control_rate_hz')
+                             if name in self._run_values})
+            self._final_of, self._final = self._run_values, (run.step_count - 1) * run.control_period_ns
+        return self._final
 
     def _drop(self, topic: str, reason: str, why: str) -> None:
         """Count a message of ``topic`` not recorded for ``reason``, with the foreign publishers the topic has now
