@@ -39,7 +39,7 @@ RUN_ONE = '''
 import sys, tempfile, time
 from pathlib import Path
 from hsv_ros import configuration, parameters
-engine, duration = sys.argv[1], float(sys.argv[2])
+engine, duration, stepping = sys.argv[1], float(sys.argv[2]), sys.argv[3] == 'stepping'
 values = {**configuration.load_file(configuration.default_params_file()), 'duration': duration}
 if engine in ('direct', 'direct_stepping'):
     from hsv_ros.simulation import simulate
@@ -61,16 +61,19 @@ else:
         from hsv_ros.ros import sil
     path = Path(tempfile.mkdtemp()) / 'run.mcap' if engine == 'inproc_recorded' else None
     t0 = time.perf_counter()
-    sil.run('processes' if engine == 'processes' else 'inproc', values, record_path=path)
-    print(time.perf_counter() - t0)
+    record = sil.run('processes' if engine == 'processes' else 'inproc', values, record_path=path)
+    wall = time.perf_counter() - t0
+    print(record.meta.get('stepping_time', wall) if stepping else wall)
 '''
 
 
-def run_one(tree: Path, engine: str, duration: float) -> float:
-    """Wall-clock seconds of one run of ``engine`` with the code of ``tree``."""
+def run_one(tree: Path, engine: str, duration: float, stepping: bool = False) -> float:
+    """Wall-clock seconds of one run of ``engine`` with the code of ``tree`` (``stepping``: of a node suite's
+    stepping alone, its first state to its last)."""
     env = {k: v for k, v in os.environ.items() if not k.endswith('_DEFAULT_PROFILES_FILE')}
     env.update(PYTHONPATH=str(tree), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    out = subprocess.run([sys.executable, '-c', RUN_ONE, engine, str(duration)], env=env, cwd=tree,
+    out = subprocess.run([sys.executable, '-c', RUN_ONE, engine, str(duration),
+                          'stepping' if stepping else 'whole'], env=env, cwd=tree,
                          capture_output=True, text=True, timeout=3600)
     if out.returncode != 0:
         raise RuntimeError(f'{tree} {engine}: {out.stderr[-2000:]}')
@@ -84,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--reps', type=int, default=3, help='repetitions (default 3)')
     ap.add_argument('--engines', nargs='+', choices=ENGINES, default=list(ENGINES), metavar='ENGINE',
                     help=f'engines to run (default all: {", ".join(ENGINES)}); direct is always run')
+    ap.add_argument('--stepping', action='store_true',
+                    help='time the node suites\' stepping alone (first state to last), not the whole run')
     ap.add_argument('--out', help='also write the results as JSON here '
                     '(bench/results/compare-<revision>-<date>-<host>.json by convention)')
     args = ap.parse_args(argv)
@@ -99,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
             for rep in range(args.reps + 1):  # the first is the warm-up
                 for engine in engines:
                     for name, tree in trees.items():
-                        wall = run_one(tree, engine, args.duration)
+                        wall = run_one(tree, engine, args.duration, args.stepping)
                         if rep:
                             walls[name][engine].append(wall)
                 print(f'  repetition {rep}/{args.reps}' + (' (warm-up)' if not rep else ''), file=sys.stderr)
@@ -110,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     speedup = {e: statistics.median(b / a for b, a in zip(walls['before'][e], walls['after'][e])) for e in engines}
     ratio = {t: {e: statistics.median(d / w for d, w in zip(walls[t]['direct'], walls[t][e])) for e in engines[1:]
                  if e not in CAMPAIGN_RUNS} for t in trees}
-    print(f'\n{args.duration:g} s nominal scenario, {args.reps} interleaved repetitions; '
+    print(f'\n{args.duration:g} s nominal scenario, {args.reps} interleaved repetitions'
+          + (' (node suites: stepping alone)' if args.stepping else '') + '; '
           f'before = {args.revision}, after = this checkout\n')
     print('| engine | before: x real time | after: x real time | speed-up | before / direct | after / direct |')
     print('|---|---|---|---|---|---|')

@@ -248,6 +248,30 @@ def test_zstd_makes_smaller_files(run: RunRecord, tmp_path: Path) -> None:
     assert (tmp_path / 'z.mcap').stat().st_size < 0.5 * (tmp_path / 'n.mcap').stat().st_size
 
 
+@pytest.mark.parametrize('codec', ['zstd', 'none'])
+def test_fast_message_path_writes_the_bytes_of_mcaps_add_message(codec: str, tmp_path: Path) -> None:
+    """BagWriter.write fills mcap's chunk itself (one pack a message): the file is byte for byte the one that
+    mcap's own ``Writer.add_message`` makes, over several chunks, out-of-order log times and two channels."""
+    files = {}
+    for fast in (True, False):
+        path = files[fast] = tmp_path / f'{fast}.mcap'
+        with BagWriter(path, compression=codec, chunk_size=4096, library='test', file_name='run.mcap') as bag:
+            assert bag._fast is not None
+            if not fast:
+                bag._fast = None
+            bag.add_topic(signals.TOPIC_STATE, JOINT_STATE)
+            bag.add_topic(signals.TOPIC_CLOCK, CLOCK)
+            for k in range(700):
+                log = 10_000_000 * (k + 5 - (3 if k % 7 == 0 else 0))
+                bag.write(signals.TOPIC_STATE, bytes([k % 256]) * (40 + k % 13), log)
+                bag.write(signals.TOPIC_CLOCK, bytes(12), log, publish_time_ns=log + 1)
+    data = files[True].read_bytes()
+    assert data == files[False].read_bytes()
+    assert data.count(b'\x06') and len(data) > 3 * 4096  # several chunks (opcode 0x06)
+    with Reader(files[True]) as reader:
+        assert sum(1 for _ in reader.messages()) == 1400
+
+
 BAD_FILES = {
     'missing': (None, 'no such file'),
     'text': (b'hello\n', 'not an MCAP file'),

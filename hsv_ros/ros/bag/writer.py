@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.util import find_spec
@@ -9,6 +10,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from hsv_ros.provenance import HSV_ROS_VERSION
@@ -22,6 +24,9 @@ DEFAULT_CHUNK_SIZE = 768 * 1024
 _CODECS = {'zstd': (CompressionType.ZSTD, 'zstandard'), 'lz4': (CompressionType.LZ4, 'lz4'),
            'none': (CompressionType.NONE, None)}
 _FALLBACK = {'zstd': ('zstd', 'lz4', 'none'), 'lz4': ('lz4', 'none'), 'none': ('none',)}
+#: An MCAP Message record's head: opcode 0x05, record length, channel id, sequence, log time, publish time.
+_MESSAGE = struct.Struct('<BQHIQQ')
+_MESSAGE_HEAD = _MESSAGE.size - 9  #: bytes of the record after its opcode and length, before the data
 
 
 def _available_codec(requested: str) -> str:
@@ -66,6 +71,14 @@ class BagWriter:
         self._mcap = Writer(self._file, chunk_size=chunk_size, compression=_CODECS[self.compression][0])
         self._mcap.start(profile='ros2', library=library)
         self._file.flush()
+        self._chunk_size = chunk_size
+        # mcap 1.6's Writer.add_message makes a Message object, a record of seven writes and two seeks and
+        # its index entry for every message: 6-12 us a message, the largest part of recording a lock-step
+        # period. write() does the same to the same objects in one pack (the same bytes, tests/test_bag.py);
+        # with another mcap (private attributes gone) it falls back to add_message.
+        chunks, statistics = (getattr(self._mcap, f'_Writer__{name}', None) for name in ('chunk_builder', 'statistics'))
+        self._fast = (chunks, statistics) if chunks is not None and statistics is not None and hasattr(
+            chunks.record_writer, '_buffer') and hasattr(self._mcap, '_Writer__finalize_chunk') else None
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
         self._start_ns: int | None = None
@@ -110,17 +123,48 @@ class BagWriter:
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized (CDR) message; ``publish_time_ns`` defaults to ``log_time_ns``."""
-        self._check_open()
+        if self._closed:
+            self._check_open()
         entry = self._topics.get(topic)
         if entry is None:
             raise BagError(f'{self.path}: topic {topic} was not added (call add_topic first)')
-        self._mcap.add_message(entry.channel_id, log_time_ns, data,
-                               log_time_ns if publish_time_ns is None else publish_time_ns, entry.count)
+        publish = log_time_ns if publish_time_ns is None else publish_time_ns
+        if self._fast is None:
+            self._mcap.add_message(entry.channel_id, log_time_ns, data, publish, entry.count)
+            self._file.flush()  # a no-op unless the writer just emitted a full chunk: then it reaches the kernel now
+        else:
+            self._add_message(entry.channel_id, log_time_ns, data, publish, entry.count)
         entry.count += 1
-        self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
-        self._end_ns = max(self._end_ns, log_time_ns)
-        # A no-op unless the writer just emitted a full chunk: then it reaches the kernel now.
-        self._file.flush()
+        if self._start_ns is None or log_time_ns < self._start_ns:
+            self._start_ns = log_time_ns
+        if log_time_ns > self._end_ns:
+            self._end_ns = log_time_ns
+
+    def _add_message(self, channel: int, log_time: int, data: bytes, publish_time: int, sequence: int) -> None:
+        """What mcap 1.6's ``Writer.add_message`` does with chunking on, to the same statistics, chunk and index."""
+        assert self._fast is not None
+        chunks, stats = self._fast
+        if stats.message_count == 0 or log_time < stats.message_start_time:
+            stats.message_start_time = log_time
+        if log_time > stats.message_end_time:
+            stats.message_end_time = log_time
+        stats.channel_message_counts[channel] += 1
+        stats.message_count += 1
+        if chunks.num_messages == 0 or log_time < chunks.message_start_time:
+            chunks.message_start_time = log_time
+        if log_time > chunks.message_end_time:
+            chunks.message_end_time = log_time
+        index = chunks.message_indices.get(channel)
+        if index is None:
+            index = chunks.message_indices[channel] = MessageIndex(channel_id=channel, records=[])
+        buffer = chunks.record_writer._buffer
+        index.records.append((log_time, buffer.tell()))
+        chunks.num_messages += 1
+        buffer.write(_MESSAGE.pack(0x05, _MESSAGE_HEAD + len(data), channel, sequence, log_time, publish_time))
+        buffer.write(data)
+        if buffer.tell() > self._chunk_size:
+            self._mcap._Writer__finalize_chunk()  # type: ignore[attr-defined]
+            self._file.flush()  # a full chunk reaches the kernel now
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Add a metadata record (string keys and values); it is on disk when this returns."""
