@@ -1,134 +1,238 @@
-"""Where a lock-step period goes in the running in-process suite: a per-period budget by category (issue 33).
+"""Where a lock-step period goes in the running suite: a per-period budget by category (issue 33).
 
-The in-process engine (plant, reference, controller and, with ``--record``, the recorder in one
-process on one EventsExecutor) flies the nominal scenario under Python's profiler, for a run of
-``--duration`` and one of three times it; every function's own time (``tottime``) is put in one
-category by where it lives, and the difference between the two runs over the difference of their
-periods is the budget of a period (start-up and shut-down cancel):
+The nominal scenario flies twice with each engine, for ``--duration`` and for three times it; timing
+probes around the suite's own functions (:data:`PROBES`: a wrapper that adds the function's own time,
+its probed callees' taken out, to its category) add up each category, and the difference of the two
+runs over the difference of their periods is the budget of one period (start-up and shut-down cancel):
 
-- ``middleware``: rclpy and its C extension (take, publish, the executor's wake-ups), Fast DDS below it;
-- ``decode and checks``: the wire format and the input checks (``hsv_ros.ros.messages``, ``inputs``,
-  ``wire``, ``cdr``, ``signals``);
-- ``signing``: the run's message codes (``hsv_ros.ros.auth``, hmac, hashlib);
-- ``law``: the compiled steps of the plant, the reference and the controller (numba's dispatchers);
-- ``recording``: the recorder's path to the file (``hsv_recorder_node``, ``hsv_ros.ros.bag``, mcap);
-- ``bookkeeping``: the nodes' own Python (``hsv_*_node``, the rest of ``hsv_ros.ros``, ``hsv_sil``);
-- ``other``: the rest (the standard library, numpy).
+- ``decode and checks``: taking a sample in (sizes, decoding, names, finiteness, stamps: ``InputChecks._checked``
+  and ``_take``, the codec's ``decode``, the signal conversions);
+- ``encode and sign``: the codec's ``encode`` and the run's message codes (``Signer.hex_code``, ``check``);
+- ``law``: the core's steps (plant, reference generator, controller), their Python shells included;
+- ``recording``: the recorder's path from a received message to the file (``RecorderNode._receive``,
+  ``BagWriter.write``);
+- ``bookkeeping``: the rest of the nodes' callbacks (the plant's stepping, the controller's pending samples,
+  the collector's sink);
+- ``publish``: rclpy's ``Publisher.publish`` (into the middleware);
+- ``middleware``: the rest of the period: the executor's wake-ups, taking samples, DDS; in the process engine
+  the sum of what each node process measured is over the three of them, and the period minus what the
+  plant, reference and controller measured is middleware and waiting for one another.
 
-A deterministic profiler adds a cost to every Python call, so the Python-heavy categories come out
-larger than they are: the budget is also given scaled to the period measured without the profiler
-in the same run (``scaled_us``), which keeps the shares and the unprofiled total.
+In process the probes run in the process that flies; in the process engine each node process installs them
+at start-up (``sitecustomize`` of a temporary folder on ``PYTHONPATH``) and writes its totals when it exits.
+A probe costs about half a microsecond; the period is also measured without them in the same run
+(``period_us_without_probes``).
 
-    .venv/bin/python bench/budget.py --duration 20 --record
+    .venv/bin/python bench/budget.py --duration 10               # both engines, the in-process one recorded
+    .venv/bin/python bench/budget.py --engines inproc_recorded --duration 20
 """
 from __future__ import annotations
 
 import argparse
-import cProfile
+import atexit
+import functools
+import importlib
 import json
+import os
 import platform
-import pstats
+import statistics
 import sys
 import tempfile
+import time
+from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from hsv_ros import configuration
-
 RESULTS = Path(__file__).resolve().parent / 'results'
+ENGINES = ('inproc', 'inproc_recorded', 'processes')
+CATEGORIES = ('decode and checks', 'encode and sign', 'law', 'recording', 'bookkeeping', 'publish', 'middleware')
 
-#: (category, substrings of a function's file or name), the first that matches wins.
-CATEGORIES: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ('recording', ('hsv_recorder_node', 'hsv_ros/ros/bag', '/mcap/', 'zstandard', 'lz4')),
-    ('signing', ('hsv_ros/ros/auth', 'hmac', 'hashlib', '_hashlib', '<built-in method _hashlib')),
-    ('decode and checks', ('hsv_ros/ros/messages', 'hsv_ros/ros/inputs', 'hsv_ros/ros/wire', 'hsv_ros/ros/cdr',
-                           'hsv_ros/signals', 'struct')),
-    ('law', ('numba', 'hsv_ros/plant', 'hsv_ros/reference', 'hsv_ros/control', 'hsv_ros/jit', 'hsv_ros/sensors',
-             'hsv_ros/governor', 'hsv_ros/filters', 'hsv_ros/environment', 'hsv_ros/atmosphere')),
-    ('middleware', ('rclpy', '_rclpy', 'rpyutils', 'rosidl', 'sensor_msgs', 'rosgraph_msgs', 'builtin_interfaces')),
-    ('bookkeeping', ('hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node', 'hsv_foxglove_bridge',
-                     'hsv_ros/ros', 'hsv_sil', 'hsv_ros/')),
+#: (category, module, class, function): every function timed.
+PROBES: tuple[tuple[str, str, str, str], ...] = (
+    ('decode and checks', 'hsv_ros.ros.inputs', 'InputChecks', '_checked'),
+    ('decode and checks', 'hsv_ros.ros.inputs', 'InputChecks', '_take'),
+    ('decode and checks', 'hsv_ros.ros.messages', 'JointStateCodec', 'decode'),
+    ('decode and checks', 'hsv_plant_node.node', 'PlantNode', '_command'),
+    ('encode and sign', 'hsv_ros.ros.messages', 'JointStateCodec', 'encode'),
+    ('encode and sign', 'hsv_ros.ros.auth', 'Signer', 'hex_code'),
+    ('encode and sign', 'hsv_ros.ros.auth', 'Signer', 'check'),
+    ('law', 'hsv_ros.control.base', 'CompiledController', 'step'),
+    ('law', 'hsv_ros.reference', 'ReferenceGenerator', 'step'),
+    ('law', 'hsv_ros.plant', 'Plant', 'step'),
+    ('law', 'hsv_ros.plant', 'Plant', 'output'),
+    ('recording', 'hsv_recorder_node.node', 'RecorderNode', '_receive'),
+    ('recording', 'hsv_ros.ros.bag.writer', 'BagWriter', 'write'),
+    ('bookkeeping', 'hsv_reference_node.node', 'ReferenceNode', '_on_state'),
+    ('bookkeeping', 'hsv_controller_node.node', 'ControllerNode', '_on_state'),
+    ('bookkeeping', 'hsv_controller_node.node', 'ControllerNode', '_on_reference'),
+    ('bookkeeping', 'hsv_plant_node.node', 'PlantNode', '_on_command_lockstep'),
+    ('bookkeeping', 'hsv_plant_node.node', 'PlantNode', '_watchdog'),
+    ('bookkeeping', 'hsv_sil.collector', 'Collector', '_on_state'),
+    ('publish', 'rclpy.publisher', 'Publisher', 'publish'),
 )
 
 
-def category(where: str) -> str:
-    """The category of a function, from its file and name as pstats gives them."""
-    for name, marks in CATEGORIES:
-        if any(mark in where for mark in marks):
-            return name
-    return 'other'
+class Probes:
+    """Own time per category of the probed functions (s), a callee's time taken out of its caller's."""
+
+    def __init__(self) -> None:
+        self.totals = dict.fromkeys(CATEGORIES, 0.0)
+        self._nested: list[float] = []  # per probed call in progress: time spent in probed callees
+
+    def wrap(self, category: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        clock, nested, totals = time.perf_counter, self._nested, self.totals
+
+        @functools.wraps(fn)  # rclpy reads a callback's signature (through __wrapped__)
+        def probed(*args: Any, **kwargs: Any) -> Any:
+            nested.append(0.0)
+            start = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent = clock() - start
+                totals[category] += spent - nested.pop()
+                if nested:
+                    nested[-1] += spent
+        return probed
+
+    def install(self) -> None:
+        """Wrap every function of :data:`PROBES` (before the nodes bind their callbacks)."""
+        for category, module, cls_name, name in PROBES:
+            cls = getattr(importlib.import_module(module), cls_name)
+            setattr(cls, name, self.wrap(category, cls.__dict__[name]))
 
 
-def fly(values: dict[str, Any], record: Path | None) -> tuple[float, int]:
-    """One in-process run; ``(stepping time s, periods)``."""
+#: What a node process runs at start-up when ``HSV_BUDGET_DIR`` is set: the probes, and their totals written
+#: to ``<dir>/<module>-<pid>.json`` at exit.
+SITECUSTOMIZE = '''
+import os, sys
+if os.environ.get('HSV_BUDGET_DIR') and len(sys.argv) > 0:
+    sys.path.insert(0, {bench!r})
+    import budget
+    budget.in_node_process(os.environ['HSV_BUDGET_DIR'])
+'''
+
+
+def in_node_process(out_dir: str) -> None:
+    """Install the probes in this node process and write their totals when it exits."""
+    probes = Probes()
+    probes.install()
+
+    def write() -> None:  # by now argv[0] is the node's module file (python -m hsv_plant_node.node)
+        name = Path(sys.argv[0]).parent.name
+        (Path(out_dir) / f'{name}-{os.getpid()}.json').write_text(json.dumps(probes.totals))
+    atexit.register(write)
+
+
+def fly(engine: str, values: dict[str, Any], tmp: Path) -> tuple[float, int]:
+    """One run; ``(stepping time s, periods)``."""
+    from hsv_ros import configuration
     from hsv_sil import suite
 
-    rec = suite.run('inproc', values, record_path=record, scenario='bench')
-    steps = configuration.Config.of(values).step_count
-    return float(rec.meta['stepping_time']), steps - 1
+    path = tmp / 'run.mcap' if engine == 'inproc_recorded' else None
+    rec = suite.run('processes' if engine == 'processes' else 'inproc', values, record_path=path,
+                    scenario='bench')
+    return float(rec.meta['stepping_time']), configuration.Config.of(values).step_count - 1
 
 
-def _profiled(values: dict[str, Any], record: Path | None) -> tuple[dict[str, float], dict[str, float], int]:
-    """One profiled run: own time by category and by function (s), and its periods."""
-    profiler = cProfile.Profile()
-    profiler.enable()
-    _, periods = fly(values, record)
-    profiler.disable()
-    by: dict[str, float] = {}
-    functions: dict[str, float] = {}
-    for (file, line, func), (_cc, _nc, tottime, _ct, _callers) in \
-            pstats.Stats(profiler).stats.items():  # type: ignore[attr-defined]
-        by[category(f'{file}:{func}')] = by.get(category(f'{file}:{func}'), 0.0) + tottime
-        functions[f'{file}:{line}({func})'] = tottime
-    return by, functions, periods
+def _node_totals(out_dir: Path) -> dict[str, dict[str, float]]:
+    """The totals each node process wrote, by node, and the files removed."""
+    totals: dict[str, dict[str, float]] = {}
+    for file in out_dir.glob('*.json'):
+        node = file.name.rsplit('-', 1)[0]
+        for category, s in json.loads(file.read_text()).items():
+            totals.setdefault(node, dict.fromkeys(CATEGORIES, 0.0))[category] += s
+        file.unlink()
+    return totals
 
 
-def budget(duration: float, record: bool) -> dict[str, Any]:
-    """The budget of one period: a run of ``duration`` and one of three times it, both profiled; their
-    difference over the difference of their periods leaves the start-up and the shut-down out."""
-    from hsv_ros import jit
+def budget(engine: str, duration: float, probes: Probes, reps: int) -> dict[str, Any]:
+    """One engine's budget of a period (see the module docstring), the medians over ``reps`` pairs of runs."""
+    from hsv_ros import configuration
 
-    jit.compile_all()
     base = {**configuration.load_file(configuration.default_params_file())}
     tmp = Path(tempfile.mkdtemp(prefix='hsv-budget-'))
-    path = tmp / 'run.mcap' if record else None
+    out_dir = tmp / 'nodes'
+    out_dir.mkdir()
     short, long = {**base, 'duration': duration}, {**base, 'duration': 3 * duration}
-    fly(short, path)  # warm-up: imports, discovery paths, caches
-    stepping, periods = fly(long, path)
-    by_short, fn_short, p_short = _profiled(short, path)
-    by_long, fn_long, p_long = _profiled(long, path)
-    n = p_long - p_short
-    by = {k: max(0.0, by_long.get(k, 0.0) - by_short.get(k, 0.0)) / n for k in by_long}
-    fns = {k: (v - fn_short.get(k, 0.0)) / n for k, v in fn_long.items()}
-    total = sum(by.values())
-    period_us = stepping / periods * 1e6
-    ordered = sorted(by.items(), key=lambda kv: -kv[1])
-    return {
-        'duration_s': [duration, 3 * duration], 'record': record, 'periods': [p_short, p_long],
-        'period_us_without_profiler': period_us,
-        'period_us_with_profiler': total * 1e6,
-        'profiled_us': {k: v * 1e6 for k, v in ordered},
-        'scaled_us': {k: v / total * period_us for k, v in ordered},
-        'largest': {k: [f'{fns[f] * 1e6:.1f} us {f}' for f in sorted(
-            (f for f in fns if category(f) == k), key=lambda f: -fns[f])[:6]] for k, _ in ordered},
-    }
+    per_rep: list[dict[str, Any]] = []
+    for _ in range(reps):
+        runs = []
+        for values in (short, long):
+            before = dict(probes.totals)
+            os.environ['HSV_BUDGET_DIR'] = str(out_dir)
+            try:
+                stepping, periods = fly(engine, values, tmp)
+            finally:
+                del os.environ['HSV_BUDGET_DIR']
+            nodes = _node_totals(out_dir)
+            if engine != 'processes':
+                nodes = {'this process': {k: probes.totals[k] - before[k] for k in CATEGORIES}}
+            runs.append((stepping, periods, nodes))
+        (s_short, p_short, n_short), (s_long, p_long, n_long) = runs
+        n = p_long - p_short
+        period = (s_long - s_short) / n
+        nodes = {node: {k: (v - n_short.get(node, {}).get(k, 0.0)) / n * 1e6 for k, v in cats.items()}
+                 for node, cats in n_long.items()}
+        per_rep.append({'period_us': period * 1e6, 'nodes': nodes})
+    period_us = statistics.median(r['period_us'] for r in per_rep)
+    nodes = {node: {k: statistics.median(r['nodes'].get(node, {}).get(k, 0.0) for r in per_rep) for k in CATEGORIES}
+             for node in per_rep[0]['nodes']}
+    measured = {k: sum(cats[k] for cats in nodes.values()) for k in CATEGORIES}
+    measured['middleware'] = max(0.0, period_us - sum(measured.values()))
+    return {'period_us': period_us, 'budget_us': measured, 'by_node_us': nodes,
+            'periods': [p_short, p_long], 'reps': reps}
 
 
-def main() -> int:
+def unprobed_period_us(engine: str, duration: float) -> float:
+    """The period of a run of ``3 * duration`` without probes (in a fresh interpreter: none installed)."""
+    code = ('import sys; sys.path.insert(0, sys.argv[1]); import budget, tempfile, pathlib\n'
+            'from hsv_ros import configuration\n'
+            'values = {**configuration.load_file(configuration.default_params_file()), "duration": float(sys.argv[3])}\n'
+            's, n = budget.fly(sys.argv[2], values, pathlib.Path(tempfile.mkdtemp())); print(s / n * 1e6)')
+    import subprocess
+    out = subprocess.run([sys.executable, '-c', code, str(Path(__file__).parent), engine, str(3 * duration)],
+                         capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--duration', type=float, default=20.0, help='simulated s of the scenario (default 20)')
-    parser.add_argument('--record', action='store_true', help='with the recorder (in-process, as hsv sil)')
+    parser.add_argument('--duration', type=float, default=10.0, help='simulated s of the short run (default 10)')
+    parser.add_argument('--engines', nargs='+', choices=ENGINES, default=list(ENGINES[1:]), metavar='ENGINE',
+                        help=f'engines (default inproc_recorded processes; of {", ".join(ENGINES)})')
+    parser.add_argument('--reps', type=int, default=1, help='pairs of runs per engine (default 1)')
     parser.add_argument('--out', help='JSON file (default bench/results/budget-<date>-<host>.json)')
-    args = parser.parse_args()
-    result = {'date': datetime.now(UTC).isoformat(timespec='seconds'), 'host': platform.node(),
-              'python': sys.version.split()[0], **budget(args.duration, args.record)}
+    args = parser.parse_args(argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    from hsv_ros import configuration, jit
+
+    jit.compile_all()
+    site = Path(tempfile.mkdtemp(prefix='hsv-budget-site-'))
+    (site / 'sitecustomize.py').write_text(SITECUSTOMIZE.format(bench=str(Path(__file__).resolve().parent)))
+    os.environ['PYTHONPATH'] = os.pathsep.join(p for p in (str(site), os.environ.get('PYTHONPATH')) if p)
+    probes = Probes()
+    probes.install()
+    result: dict[str, Any] = {'date': datetime.now(UTC).isoformat(timespec='seconds'), 'host': platform.node(),
+                              'python': sys.version.split()[0], 'load_average': os.getloadavg(),
+                              'duration_s': [args.duration, 3 * args.duration], 'engines': {}}
+    for engine in args.engines:
+        fly(engine, {**configuration.load_file(configuration.default_params_file()), 'duration': 1.0},
+            Path(tempfile.mkdtemp()))  # warm-up: imports, caches
+        entry = budget(engine, args.duration, probes, args.reps)
+        entry['period_us_without_probes'] = unprobed_period_us(engine, args.duration)
+        result['engines'][engine] = entry
+        print(f'{engine}: {entry["period_us"]:.0f} us a period with the probes '
+              f'({entry["period_us_without_probes"]:.0f} us without them)')
+        for category, us in entry['budget_us'].items():
+            print(f'  {category:18s} {us:7.1f} us')
+        if engine == 'processes':
+            for node, cats in entry['by_node_us'].items():
+                print(f'    {node}: ' + ', '.join(f'{k} {v:.1f}' for k, v in cats.items() if v >= 0.05))
+    result['load_average_after'] = os.getloadavg()
     out = Path(args.out or RESULTS / f'budget-{datetime.now(UTC):%Y-%m-%d-%H%M}-{platform.node()}.json')
     out.write_text(json.dumps(result, indent=2) + '\n')
-    print(f'{result["period_us_without_profiler"]:.0f} us a period without the profiler '
-          f'({result["period_us_with_profiler"]:.0f} us with it); per period, scaled to the former:')
-    for name, us in result['scaled_us'].items():
-        print(f'  {name:18s} {us:7.1f} us')
     print(f'-> {out}')
     return 0
 

@@ -39,7 +39,7 @@ RUN_ONE = '''
 import sys, tempfile, time
 from pathlib import Path
 from hsv_ros import configuration, parameters
-engine, duration, stepping = sys.argv[1], float(sys.argv[2]), sys.argv[3] == 'stepping'
+engine, duration, stepping = sys.argv[1], float(sys.argv[2]), {'stepping': True, 'cpu': 'cpu'}.get(sys.argv[3])
 values = {**configuration.load_file(configuration.default_params_file()), 'duration': duration}
 if engine in ('direct', 'direct_stepping'):
     from hsv_ros.simulation import simulate
@@ -60,20 +60,30 @@ else:
     except ImportError:  # a revision before the orchestration had a package of its own
         from hsv_ros.ros import sil
     path = Path(tempfile.mkdtemp()) / 'run.mcap' if engine == 'inproc_recorded' else None
+    cpu = []
+    if stepping == 'cpu':  # CPU time of the thread that steps (in process: every callback), first state to last
+        from hsv_sil.collector import Collector
+        on_state = Collector._on_state
+        def timed(self, data):
+            cpu[1:] = [time.thread_time()]
+            cpu[:1] = cpu[:1] or cpu[1:]
+            on_state(self, data)
+        Collector._on_state = timed
     t0 = time.perf_counter()
     record = sil.run('processes' if engine == 'processes' else 'inproc', values, record_path=path)
     wall = time.perf_counter() - t0
-    print(record.meta.get('stepping_time', wall) if stepping else wall)
+    print(cpu[-1] - cpu[0] if stepping == 'cpu' else record.meta.get('stepping_time', wall) if stepping else wall)
 '''
 
 
-def run_one(tree: Path, engine: str, duration: float, stepping: bool = False) -> float:
+def run_one(tree: Path, engine: str, duration: float, stepping: str = 'whole') -> float:
     """Wall-clock seconds of one run of ``engine`` with the code of ``tree`` (``stepping``: of a node suite's
-    stepping alone, its first state to its last)."""
+    stepping alone, its first state to its last; ``cpu``: the in-process suite's stepping thread's CPU time
+    over its stepping, which a loaded machine disturbs less)."""
     env = {k: v for k, v in os.environ.items() if not k.endswith('_DEFAULT_PROFILES_FILE')}
     env.update(PYTHONPATH=str(tree), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     out = subprocess.run([sys.executable, '-c', RUN_ONE, engine, str(duration),
-                          'stepping' if stepping else 'whole'], env=env, cwd=tree,
+                          stepping], env=env, cwd=tree,
                          capture_output=True, text=True, timeout=3600)
     if out.returncode != 0:
         raise RuntimeError(f'{tree} {engine}: {out.stderr[-2000:]}')
@@ -87,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--reps', type=int, default=3, help='repetitions (default 3)')
     ap.add_argument('--engines', nargs='+', choices=ENGINES, default=list(ENGINES), metavar='ENGINE',
                     help=f'engines to run (default all: {", ".join(ENGINES)}); direct is always run')
-    ap.add_argument('--stepping', action='store_true',
-                    help='time the node suites\' stepping alone (first state to last), not the whole run')
+    ap.add_argument('--stepping', choices=('whole', 'stepping', 'cpu'), nargs='?', const='stepping', default='whole',
+                    help='time the node suites\' stepping alone (first state to last), not the whole run; '
+                         '"cpu": the CPU time of the in-process suites\' stepping thread over it')
     ap.add_argument('--out', help='also write the results as JSON here '
                     '(bench/results/compare-<revision>-<date>-<host>.json by convention)')
     args = ap.parse_args(argv)
@@ -116,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     ratio = {t: {e: statistics.median(d / w for d, w in zip(walls[t]['direct'], walls[t][e])) for e in engines[1:]
                  if e not in CAMPAIGN_RUNS} for t in trees}
     print(f'\n{args.duration:g} s nominal scenario, {args.reps} interleaved repetitions'
-          + (' (node suites: stepping alone)' if args.stepping else '') + '; '
+          + {'whole': '', 'stepping': ' (node suites: stepping alone)',
+             'cpu': ' (node suites: CPU time of the stepping thread)'}[args.stepping] + '; '
           f'before = {args.revision}, after = this checkout\n')
     print('| engine | before: x real time | after: x real time | speed-up | before / direct | after / direct |')
     print('|---|---|---|---|---|---|')

@@ -215,7 +215,7 @@ class Plant:
     def output(self) -> PlantState:
         """The published state at the current time (:func:`output`)."""
         output(self.x, self.p, self._y)
-        return PlantState(self.t, *(float(v) for v in self._y))
+        return PlantState(self.t, *self._y.tolist())  # Python floats in one call: a node steps it every period
 
 
 #: The parameters of the plant: the plant's integration and its initial state.

@@ -226,7 +226,7 @@ class ReferenceGenerator:
     def step(self, state: PlantState) -> Reference:
         """Reference at ``state.t``, then advance the prefilters and the integral."""
         step(self.x, self.p, state.array(), self._out)
-        return Reference(state.t, *(float(v) for v in self._out))
+        return Reference(state.t, *self._out.tolist())
 
 
 #: The parameters of the reference: the prefilter, (3) and the bumpless start.

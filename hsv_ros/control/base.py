@@ -99,7 +99,7 @@ class StepOutput:
     values: np.ndarray
 
     def internal_values(self) -> list[float]:
-        return [float(v) for v in self.values]
+        return self.values.tolist()  # type: ignore[no-any-return]
 
 
 def _positive(value: float) -> float:
