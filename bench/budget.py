@@ -1,9 +1,8 @@
 """Where a lock-step period goes in the running suite: a per-period budget by category (issue 33).
 
-The nominal scenario flies twice with each engine, for ``--duration`` and for three times it; timing
-probes around the suite's own functions (:data:`PROBES`: a wrapper that adds the function's own time,
-its probed callees' taken out, to its category) add up each category, and the difference of the two
-runs over the difference of their periods is the budget of one period (start-up and shut-down cancel):
+The nominal scenario flies ``--reps`` times with each engine; timing probes around the suite's own
+functions (:data:`PROBES`: a wrapper that adds the function's own time, its probed callees' taken out, to
+its category) add up each category from the first state to the last, over the periods between them:
 
 - ``decode and checks``: taking a sample in (sizes, decoding, names, finiteness, stamps: ``InputChecks._checked``
   and ``_take``, the codec's ``decode``, the signal conversions);
@@ -18,13 +17,15 @@ runs over the difference of their periods is the budget of one period (start-up 
   the sum of what each node process measured is over the three of them, and the period minus what the
   plant, reference and controller measured is middleware and waiting for one another.
 
-In process the probes run in the process that flies; in the process engine each node process installs them
-at start-up (``sitecustomize`` of a temporary folder on ``PYTHONPATH``) and writes its totals when it exits.
-A probe costs about half a microsecond; the period is also measured without them in the same run
-(``period_us_without_probes``).
+In process the probes run in the process that flies (counted while the run's collector takes states); in the
+process engine each node process installs them at start-up (``sitecustomize`` of a temporary folder on
+``PYTHONPATH``) and writes its totals when it exits (its probed functions run while it steps, and hardly
+ever else). A probe costs a few microseconds in the running suite (its caches are cold), so the period is
+also measured without them (``period_us_without_probes``), and the probed categories are also given scaled
+to it (``scaled_us``: each category's share of the probed period times the unprobed one).
 
-    .venv/bin/python bench/budget.py --duration 10               # both engines, the in-process one recorded
-    .venv/bin/python bench/budget.py --engines inproc_recorded --duration 20
+    .venv/bin/python bench/budget.py                    # 20 s runs: in process with the recorder, processes
+    .venv/bin/python bench/budget.py --engines inproc inproc_recorded --duration 10
 """
 from __future__ import annotations
 
@@ -118,6 +119,18 @@ def in_node_process(out_dir: str) -> None:
     """Install the probes in this node process and write their totals when it exits."""
     probes = Probes()
     probes.install()
+    from hsv_ros.ros import node_params
+
+    run = node_params.run
+
+    def probed_run(factory: Any, *args: Any, **kwargs: Any) -> int:
+        """The node's class runs as ``__main__`` (``python -m``), not as the module the probes wrapped: wrap it."""
+        cls = getattr(factory, 'func', factory)
+        for category, _module, cls_name, name in PROBES:
+            if cls.__name__ == cls_name and cls.__module__ == '__main__' and name in cls.__dict__:
+                setattr(cls, name, probes.wrap(category, cls.__dict__[name]))
+        return int(run(factory, *args, **kwargs))
+    node_params.run = probed_run  # type: ignore[assignment]  # before the node's module imports it
 
     def write() -> None:  # by now argv[0] is the node's module file (python -m hsv_plant_node.node)
         name = Path(sys.argv[0]).parent.name
@@ -148,61 +161,67 @@ def _node_totals(out_dir: Path) -> dict[str, dict[str, float]]:
 
 
 def budget(engine: str, duration: float, probes: Probes, reps: int) -> dict[str, Any]:
-    """One engine's budget of a period (see the module docstring), the medians over ``reps`` pairs of runs."""
+    """One engine's budget of a period (see the module docstring), the medians over ``reps`` runs."""
     from hsv_ros import configuration
+    from hsv_sil.collector import Collector
 
-    base = {**configuration.load_file(configuration.default_params_file())}
+    values = {**configuration.load_file(configuration.default_params_file()), 'duration': duration}
     tmp = Path(tempfile.mkdtemp(prefix='hsv-budget-'))
     out_dir = tmp / 'nodes'
     out_dir.mkdir()
-    short, long = {**base, 'duration': duration}, {**base, 'duration': 3 * duration}
+    window: list[dict[str, float]] = []  # the totals at the first state and at the latest
+    on_state = Collector._on_state
+
+    def at_state(collector: Collector, data: bytes) -> None:
+        window[1:] = [dict(probes.totals)]
+        window[:1] = window[:1] or window[1:]
+        on_state(collector, data)
+
     per_rep: list[dict[str, Any]] = []
-    for _ in range(reps):
-        runs = []
-        for values in (short, long):
-            before = dict(probes.totals)
+    Collector._on_state = at_state  # type: ignore[method-assign]
+    try:
+        for _ in range(reps):
+            window.clear()
             os.environ['HSV_BUDGET_DIR'] = str(out_dir)
             try:
                 stepping, periods = fly(engine, values, tmp)
             finally:
                 del os.environ['HSV_BUDGET_DIR']
-            nodes = _node_totals(out_dir)
-            if engine != 'processes':
-                nodes = {'this process': {k: probes.totals[k] - before[k] for k in CATEGORIES}}
-            runs.append((stepping, periods, nodes))
-        (s_short, p_short, n_short), (s_long, p_long, n_long) = runs
-        n = p_long - p_short
-        period = (s_long - s_short) / n
-        nodes = {node: {k: (v - n_short.get(node, {}).get(k, 0.0)) / n * 1e6 for k, v in cats.items()}
-                 for node, cats in n_long.items()}
-        per_rep.append({'period_us': period * 1e6, 'nodes': nodes})
+            if engine == 'processes':  # a node process's probes run while it steps, and hardly ever else
+                nodes = _node_totals(out_dir)
+            else:  # this process also decodes the run's samples after it (the collector): the window only
+                nodes = {'this process': {k: window[-1][k] - window[0][k] for k in CATEGORIES}}
+            per_rep.append({'period_us': stepping / periods * 1e6,
+                            'nodes': {node: {k: v / periods * 1e6 for k, v in cats.items()}
+                                      for node, cats in nodes.items()}})
+    finally:
+        Collector._on_state = on_state  # type: ignore[method-assign]
     period_us = statistics.median(r['period_us'] for r in per_rep)
     nodes = {node: {k: statistics.median(r['nodes'].get(node, {}).get(k, 0.0) for r in per_rep) for k in CATEGORIES}
              for node in per_rep[0]['nodes']}
     measured = {k: sum(cats[k] for cats in nodes.values()) for k in CATEGORIES}
     measured['middleware'] = max(0.0, period_us - sum(measured.values()))
-    return {'period_us': period_us, 'budget_us': measured, 'by_node_us': nodes,
-            'periods': [p_short, p_long], 'reps': reps}
+    return {'period_us': period_us, 'budget_us': measured, 'by_node_us': nodes, 'periods': periods, 'reps': reps}
 
 
 def unprobed_period_us(engine: str, duration: float) -> float:
-    """The period of a run of ``3 * duration`` without probes (in a fresh interpreter: none installed)."""
+    """The period of a run of ``duration`` without probes (in a fresh interpreter: none installed)."""
     code = ('import sys; sys.path.insert(0, sys.argv[1]); import budget, tempfile, pathlib\n'
             'from hsv_ros import configuration\n'
             'values = {**configuration.load_file(configuration.default_params_file()), "duration": float(sys.argv[3])}\n'
             's, n = budget.fly(sys.argv[2], values, pathlib.Path(tempfile.mkdtemp())); print(s / n * 1e6)')
     import subprocess
-    out = subprocess.run([sys.executable, '-c', code, str(Path(__file__).parent), engine, str(3 * duration)],
+    out = subprocess.run([sys.executable, '-c', code, str(Path(__file__).parent), engine, str(duration)],
                          capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--duration', type=float, default=10.0, help='simulated s of the short run (default 10)')
+    parser.add_argument('--duration', type=float, default=20.0, help='simulated s of a run (default 20)')
     parser.add_argument('--engines', nargs='+', choices=ENGINES, default=list(ENGINES[1:]), metavar='ENGINE',
                         help=f'engines (default inproc_recorded processes; of {", ".join(ENGINES)})')
-    parser.add_argument('--reps', type=int, default=1, help='pairs of runs per engine (default 1)')
+    parser.add_argument('--reps', type=int, default=2, help='runs per engine (default 2)')
     parser.add_argument('--out', help='JSON file (default bench/results/budget-<date>-<host>.json)')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -216,17 +235,18 @@ def main(argv: list[str] | None = None) -> int:
     probes.install()
     result: dict[str, Any] = {'date': datetime.now(UTC).isoformat(timespec='seconds'), 'host': platform.node(),
                               'python': sys.version.split()[0], 'load_average': os.getloadavg(),
-                              'duration_s': [args.duration, 3 * args.duration], 'engines': {}}
+                              'duration_s': args.duration, 'engines': {}}
     for engine in args.engines:
         fly(engine, {**configuration.load_file(configuration.default_params_file()), 'duration': 1.0},
             Path(tempfile.mkdtemp()))  # warm-up: imports, caches
         entry = budget(engine, args.duration, probes, args.reps)
-        entry['period_us_without_probes'] = unprobed_period_us(engine, args.duration)
+        entry['period_us_without_probes'] = unprobed = unprobed_period_us(engine, args.duration)
+        entry['scaled_us'] = {k: v / entry['period_us'] * unprobed for k, v in entry['budget_us'].items()}
         result['engines'][engine] = entry
         print(f'{engine}: {entry["period_us"]:.0f} us a period with the probes '
               f'({entry["period_us_without_probes"]:.0f} us without them)')
         for category, us in entry['budget_us'].items():
-            print(f'  {category:18s} {us:7.1f} us')
+            print(f'  {category:18s} {us:7.1f} us (scaled {entry["scaled_us"][category]:6.1f})')
         if engine == 'processes':
             for node, cats in entry['by_node_us'].items():
                 print(f'    {node}: ' + ', '.join(f'{k} {v:.1f}' for k, v in cats.items() if v >= 0.05))
