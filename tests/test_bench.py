@@ -66,3 +66,22 @@ def test_campaign_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
     assert all(data[k] > 0 for k in ('wall_s', 'runs_per_s', 'scalar_runs_per_s', 'speedup_vs_scalar'))
     assert data['max_rel_metric_difference_batch_vs_direct'] < 1e-9
     assert '| speed-up' in result.stdout
+
+
+def test_budget_probes_both_engines_and_adds_up_to_the_period(tmp_path: Path) -> None:
+    """bench/budget.py: the probes count in this process and in each node process (through sitecustomize),
+    and the categories, middleware the rest, add up to the period."""
+    out = tmp_path / 'budget.json'
+    result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'budget.py'), '--engines', 'inproc_recorded',
+                             'processes', '--duration', '0.5', '--reps', '1', '--out', str(out)],
+                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    engines = json.loads(out.read_text())['engines']
+    for engine in ('inproc_recorded', 'processes'):
+        entry = engines[engine]
+        assert sum(entry['budget_us'].values()) == pytest.approx(entry['period_us'], rel=1e-9), engine
+        assert entry['period_us_without_probes'] > 0 and entry['budget_us']['law'] > 0, engine
+    assert engines['inproc_recorded']['budget_us']['recording'] > 0
+    nodes = engines['processes']['by_node_us']
+    assert set(nodes) == {'hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node'}
+    assert all(cats['law'] > 0 and cats['bookkeeping'] > 0 and cats['encode and sign'] > 0 for cats in nodes.values())
