@@ -37,6 +37,7 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -178,7 +179,7 @@ def budget(engine: str, duration: float, probes: Probes, reps: int) -> dict[str,
         on_state(collector, data)
 
     per_rep: list[dict[str, Any]] = []
-    Collector._on_state = at_state  # type: ignore[method-assign]
+    Collector._on_state = at_state  # type: ignore[method-assign, assignment]
     try:
         for _ in range(reps):
             window.clear()
@@ -208,9 +209,9 @@ def unprobed_period_us(engine: str, duration: float) -> float:
     """The period of a run of ``duration`` without probes (in a fresh interpreter: none installed)."""
     code = ('import sys; sys.path.insert(0, sys.argv[1]); import budget, tempfile, pathlib\n'
             'from hsv_ros import configuration\n'
-            'values = {**configuration.load_file(configuration.default_params_file()), "duration": float(sys.argv[3])}\n'
+            'values = {**configuration.load_file(configuration.default_params_file()),\n'
+            '          "duration": float(sys.argv[3])}\n'
             's, n = budget.fly(sys.argv[2], values, pathlib.Path(tempfile.mkdtemp())); print(s / n * 1e6)')
-    import subprocess
     out = subprocess.run([sys.executable, '-c', code, str(Path(__file__).parent), engine, str(duration)],
                          capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
