@@ -18,7 +18,7 @@ RECORDED = (signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,
 
 def assert_bitwise_equal(sil, direct) -> None:
     """Same number of samples and the same bits in every signal of every topic (the testing API's check)."""
-    assert sil.meta['steps'] == direct.meta['steps']
+    assert sil.meta['steps'] == direct.meta['steps'], str(sil.meta.get('aborted'))
     assert_records_equal(sil, direct, 'the direct engine')
 
 
