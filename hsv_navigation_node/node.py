@@ -19,8 +19,9 @@ from ``-p hsv_plant_node:name:=value`` rules, as well as from its own (the filte
 flies). Every input is checked (:mod:`hsv_ros.ros.inputs`, signed in an authenticated run): a conflicting one
 ends the node (exit code 1), as does the filter's divergence (:func:`hsv_ros.navigation.diverged`), which
 ends the run as it ends a direct one (in one process the run's record is then the direct engine's; as
-processes ``hsv sil`` says the navigation node ended it, and why); a new plant run starts a new filter. Once a second it reports on
-``/diagnostics`` (:mod:`hsv_ros.ros.diagnostics`): estimates per second, refused samples, the NIS.
+processes ``hsv sil`` says the navigation node ended it, and why); a new plant run starts a new filter.
+Once a second it reports on ``/diagnostics`` (:mod:`hsv_ros.ros.diagnostics`): estimates per second,
+refused samples, the NIS.
 """
 from __future__ import annotations
 

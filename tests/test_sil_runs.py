@@ -113,7 +113,7 @@ def test_a_diverging_filter_ends_a_run_of_processes_saying_why(ros_domain_id: in
 
     values = {'sensor_profile': 'ins_grade', 'navigation': 'ekf', 'navigation_measurement_scale': 1e-3,
               'duration': 3.0, 'command_timeout': 60.0, 'peer_wait_timeout': START_DEADLINE}
-    with pytest.raises(SilError, match='hsv_navigation_node exited with code 1: .*navigation filter diverged: NIS'):
+    with pytest.raises(SilError, match=r'hsv_navigation_node exited with code 1: .*navigation filter diverged: NIS'):
         run_processes(values, domain_id=ros_domain_id)
 
 
