@@ -71,8 +71,10 @@ def test_inproc_lockstep_with_sensors_faults_and_turbulence_equals_the_direct_en
 @pytest.mark.parametrize(('controller', 'extra'), [
     ('ii', {}),
     ('oracle', {}),  # oracle: the case reaches it through the params file
-    ('ii', {'sensor_profile': 'ins_grade', 'navigation': 'ekf'}),  # the navigation node, its parameters the plant's
-    ('ii', {'sensor_profile': 'air_data_poor', 'navigation': 'ekf'}),
+    # the navigation node, its parameters the plant's; the first command crosses four processes' discovery, which a
+    # loaded machine took over 5 s to finish (1 run in 3 with two of these in parallel at load 20-30): a deadline
+    ('ii', {'sensor_profile': 'ins_grade', 'navigation': 'ekf', 'command_timeout': START_DEADLINE}),
+    ('ii', {'sensor_profile': 'air_data_poor', 'navigation': 'ekf', 'command_timeout': START_DEADLINE}),
 ], ids=['ii', 'oracle', 'ii-ekf-ins-grade', 'ii-ekf-air-data-poor'])
 def test_processes_lockstep_equals_the_direct_engine(ros_domain_id: int, controller: str, extra: dict) -> None:
     from hsv_sil.processes import run_processes
@@ -191,7 +193,7 @@ def test_a_recorded_run_with_the_navigation_node_is_complete_and_verifies(ros_do
 
     path = tmp_path / 'navigated.mcap'
     values = {'duration': 0.5, 'uncertainty_case': 'plus40', 'sensor_profile': 'air_data_poor', 'navigation': 'ekf',
-              'peer_wait_timeout': START_DEADLINE}
+              'peer_wait_timeout': START_DEADLINE, 'command_timeout': START_DEADLINE}
     run('processes', values, record_path=path, domain_id=ros_domain_id)
     direct = simulate(values)
     assert_recording_equals(path, direct)
