@@ -63,7 +63,7 @@ hsv_plant_node:
     sensor_quant_gamma: 0.0
     sensor_quant_theta: 0.0
     sensor_quant_Q: 0.0
-    navigation: none
+    navigation: auto
     navigation_measurement_scale: 1.0
     navigation_process_V: 0.05
     navigation_process_gamma: 0.0001

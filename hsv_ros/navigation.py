@@ -560,7 +560,7 @@ CHECKS = (needs_a_sensor_model,)
 #: The parameters of the navigation filter (docs/design.md, "Navigation"); its measurement noise and
 #: sensor-error models are the sensor model's.
 PARAMETERS = table('navigation', (
-    ParamSpec(name='navigation', default='none', section=PLANT, choices=('none', 'ekf', 'auto'),
+    ParamSpec(name='navigation', default='auto', section=PLANT, choices=('none', 'ekf', 'auto'),
               description='Navigation: none (reference and controller see /hsv/state), ekf (they see the '
                           "extended Kalman filter's estimate of it; needs a sensor model) or auto (ekf for a sensor "
                           'model with a bias, drift or delay, else none).'),

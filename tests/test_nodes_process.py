@@ -25,7 +25,7 @@ NAVIGATED = ['-p', 'navigation:=ekf', '-p', 'sensor_profile:=ins_grade']
     ('reference', ['-p', 'k_h:=0.0'], 'k_h'),
     ('plant', ['-p', 'navigation:=kalman'], "navigation must be one of none, ekf, auto, got 'kalman'"),
     ('plant', ['-p', 'navigation:=ekf'], 'navigation ekf needs a sensor model'),
-    ('navigation', [], 'navigation is none: there is no filter to fly'),
+    ('navigation', [], 'navigation is none here (navigation auto, sensor_profile ideal): there is no filter to fly'),
     ('navigation', ['-p', 'navigation:=ekf'], 'navigation ekf needs a sensor model'),
     ('navigation', [*NAVIGATED, '-p', 'navigation_nis_gate:=0.0'], 'navigation_nis_gate'),
     ('navigation', [*NAVIGATED, '-p', 'hsv_navigation_node:duration:=5.0'], "unknown parameter 'duration'"),
