@@ -24,11 +24,11 @@ def state(k: int, h_offset: float = 0.0) -> list[float]:
 
 
 def expected(states: list[list[float]], targets: tuple[float, float] | None = None) -> list[dict[str, float]]:
-    """What the generator gives for ``states`` (k = 0, 1, ...) stepped directly."""
-    first = states[0]
-    gen = components.make_reference(Config(), PlantState(0.0, *first))
-    if targets is not None:
-        gen.set_targets(*targets)
+    """What the generator gives for ``states`` (k = 0, 1, ...) stepped directly, started toward ``targets`` (a setpoint
+    before the first state: the third-order engagement starts from them, docs/design.md section 5)."""
+    c = Config()
+    gen = components.make_reference(c)
+    components.start_reference(gen, c, PlantState(0.0, *states[0]), targets)
     out = []
     for k, values in enumerate(states):
         ref = gen.step(PlantState(k * PERIOD * 1e-9, *values))
