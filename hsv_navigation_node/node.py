@@ -66,8 +66,9 @@ class NavigationNode(InputChecks, Node):
         self.changes = ParameterChanges(self)  # a change (only use_sim_time may change) acts from the next stamp
         self.config = declare_parameters(self, PLANT, changes=self.changes, owners=MODEL)
         if not navigation.is_on(self.config):
-            raise ConfigError(f'{NAVIGATION}: navigation is none here (navigation {self.config.navigation}, sensor_profile '
-                              f'{self.config.sensor_profile}): there is no filter to fly (navigation:=ekf)')
+            raise ConfigError(f'{NAVIGATION}: navigation is none here (navigation {self.config.navigation}, '
+                              f'sensor_profile {self.config.sensor_profile}): there is no filter to fly '
+                              '(navigation:=ekf)')
         self._init_checks((signals.TOPIC_STATE, signals.TOPIC_COMMAND))
         period = self.period_ns = self.config.control_period_ns
         self._state = Input(signals.TOPIC_STATE, 'state', _measured, period)
