@@ -283,14 +283,14 @@ def main() -> int:
                 stop_bridge(procs[BRIDGE])
         recording = recording_gaps(mcap_path)
         plant = plant_stats(tmp / f'{PLANT}.log', mcap_path)
+        lateness = command_lateness(mcap_path, config.control_period_ns * 1e-9)  # before the folder goes
         if args.keep:
             args.keep.mkdir(parents=True, exist_ok=True)
             for path in tmp.iterdir():
                 shutil.copy2(path, args.keep / path.name)
     document = summary(args, started, samples, load, {
         'finished': True, 'plant_ended_the_run': ended == 0, 'late_bound_s': config.control_period_ns * 1e-9,
-        'plant': plant, 'recording': recording, 'bridge_client_received': received[0],
-        'lateness': command_lateness(mcap_path, config.control_period_ns * 1e-9)})
+        'plant': plant, 'recording': recording, 'bridge_client_received': received[0], 'lateness': lateness})
     rows = document['processes']
     period = config.control_period_ns * 1e-9
     print(f'{args.minutes:g} min free run at 1x, {args.busy} busy loops at nice 19, bridge + 1 client; '
@@ -307,7 +307,6 @@ def main() -> int:
           f'the next step), {plant["missed"]:.0f} steps without their command; latency median / p99 / max '
           f'{plant["latency_median"] * 1e3:.2f} / {plant["latency_p99"] * 1e3:.2f} / '
           f'{plant["latency_max"] * 1e3:.2f} ms')
-    lateness = document['lateness']
     if lateness['commands']:
         print(f'lateness at the recorder (command after its state, periods): median / p99 / max '
               f'{lateness["quantiles_periods"]["0.5"]:.2f} / {lateness["quantiles_periods"]["0.99"]:.2f} / '
