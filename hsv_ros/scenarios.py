@@ -9,10 +9,9 @@ PAPER_CASES = ('nominal', 'plus40', 'minus40', 'thrust_low_drag_high', 'moment_l
 
 
 #: The realistic conditions of ``hsv sil --scenario realistic`` (issue 32, item 7): ins_grade sensors (sensor seed 0),
-#: a 1-cos gust of 10 m/s at 50 s and half the elevator's effectiveness lost at 100 s; no navigation filter, so the
-#: node suite flies it.
-REALISTIC = {'sensor_profile': 'ins_grade', 'sensor_seed': 0, 'navigation': 'none',
-             'gust_amplitude': 10.0, 'gust_onset': 50.0,
+#: a 1-cos gust of 10 m/s at 50 s and half the elevator's effectiveness lost at 100 s (the shipped ``navigation:
+#: auto`` flies no filter on ins_grade's white noise).
+REALISTIC = {'sensor_profile': 'ins_grade', 'sensor_seed': 0, 'gust_amplitude': 10.0, 'gust_onset': 50.0,
              'fault_elevator_effectiveness': 0.5, 'fault_elevator_effectiveness_onset': 100.0}
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from flooder import FLOODED
 from ros_fixtures import START_DEADLINE, node_env, wait_for
 from test_sil_runs import assert_bitwise_equal
 
@@ -115,7 +116,7 @@ def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_reco
     for topic in looped:
         assert counts[topic] >= steps, (topic, counts, stats)  # the suite's, and its re-sent states
     recorded_s = float(stats[WALL_KEY])  # the recorder's time under the flood (started before, stopped after)
-    rates = {topic: refused(line) / recorded_s for topic, line in stats.items() if topic.startswith('/')}
+    rates = {topic: refused(line) / recorded_s for topic, line in stats.items() if topic in FLOODED}
     print(f'{engine}: {wall:.1f} s, recorded {recorded_s:.1f} s; refused a second at the recorder: '
           + ', '.join(f'{topic} {taken:.0f}' for topic, taken in rates.items()))
     assert all(taken >= MEASURED_SHARE * rate for taken in rates.values()), (rates, stats)  # the flood, as asked

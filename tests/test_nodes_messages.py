@@ -58,6 +58,19 @@ def test_decode_refuses_what_is_not_a_joint_state(data: bytes) -> None:
         JointStateCodec().decode(data)
 
 
+def test_the_cached_layout_refuses_a_bad_encapsulation_as_the_full_read_does() -> None:
+    """A codec that read a state takes the same layout again on its fast path; bytes of that layout behind a
+    representation id that is not CDR (first byte 0x3f: found by tests/test_fuzz.py in a recording) are refused
+    there too, as rosbags refuses them."""
+    codec = JointStateCodec()
+    data = JointStateCodec(signals.STATE).encode(5_000_000_000, [1.0] * len(signals.STATE))  # exact, as nodes send
+    codec.decode(data)
+    for first in (0x3f, 0x01, 0xff):
+        with pytest.raises(ValueError, match='not a serialized JointState'):
+            codec.decode(bytes([first]) + data[1:])
+    assert codec.decode(data)[0] == 5_000_000_000
+
+
 @pytest.mark.parametrize('ns', [0, 1, 999_999_999, 1_000_000_000, 123_456_789_012])
 def test_clock_bytes_are_a_clock_message(ns: int) -> None:
     assert deserialize_message(clock_bytes(ns), Clock) == clock(ns)

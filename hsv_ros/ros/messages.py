@@ -122,7 +122,7 @@ class JointStateCodec:
         :raises ValueError: bytes that are not a serialized JointState.
         """
         try:
-            if data[1] == 1 and len(data) == self._key_length \
+            if data[1] == 1 and data[0] == 0 and len(data) == self._key_length \
                     and _U32.unpack_from(data, _NAMES_AT)[0] == self._key_frame \
                     and data.startswith(self._key, self._key_at) and data.endswith(_NO_VELOCITY_NOR_EFFORT) \
                     and _U32.unpack_from(data, self._key_at + len(self._key))[0] == len(self._key_names):
