@@ -201,8 +201,12 @@ def budget(engine: str, duration: float, probes: Probes, reps: int) -> dict[str,
     nodes = {node: {k: statistics.median(r['nodes'].get(node, {}).get(k, 0.0) for r in per_rep) for k in CATEGORIES}
              for node in per_rep[0]['nodes']}
     measured = {k: sum(cats[k] for cats in nodes.values()) for k in CATEGORIES}
-    measured['middleware'] = max(0.0, period_us - sum(measured.values()))
-    return {'period_us': period_us, 'budget_us': measured, 'by_node_us': nodes, 'periods': periods, 'reps': reps}
+    probed = sum(measured.values())
+    # As processes, reference and controller answer the same state at once on two cores: their own times can
+    # add up to more than the period. That excess is 'concurrent_us' (the budget then has no middleware left).
+    measured['middleware'] = max(0.0, period_us - probed)
+    return {'period_us': period_us, 'budget_us': measured, 'concurrent_us': max(0.0, probed - period_us),
+            'by_node_us': nodes, 'periods': periods, 'reps': reps}
 
 
 def unprobed_period_us(engine: str, duration: float) -> float:

@@ -91,8 +91,7 @@ from rclpy.time import Time
 from rclpy.timer import Timer
 from std_msgs.msg import String
 
-from hsv_ros import navigation
-from hsv_ros.configuration import Config, base_specs_for, specs_for
+from hsv_ros.configuration import Config, base_specs_for, flies_the_filter, specs_for
 from hsv_ros.control import registry
 from hsv_ros.parameters import CONTROLLER, NODES, PLANT, REQUIRE_SETPOINT_AUTH, ConfigError, ParamSpec, read_yaml
 from hsv_ros.ros import auth, graph, parameter_changes
@@ -841,7 +840,7 @@ class RecorderNode(Node):
         for topic, stamps in self._stamps.items():
             # not periodic (setpoints, parameter changes, /diagnostics, /hsv/faults), or the truth of a run
             # without a sensor model; the estimate of a run that flies the navigation filter must be there
-            required = topic == NAVIGATION.name and navigation.flies_the_filter(self._run_values)
+            required = topic == NAVIGATION.name and flies_the_filter(self._run_values)
             absent = topic in OPTIONAL and not stamps.distinct and not required
             if absent or (topic not in graph.EXPECTED_PUBLISHER and topic not in OPTIONAL):
                 continue

@@ -64,6 +64,14 @@ CHECKS: tuple[Callable[[Config], str], ...] = tuple(c for m in COMPONENTS for c 
 _tables: dict[type[Controller], tuple[ParamSpec, ...]] = {}
 
 
+def flies_the_filter(values: Mapping[str, Any]) -> bool:
+    """A run of these parameter values (a recording's, any node's) flies the navigation filter:
+    :func:`hsv_ros.navigation.is_on` over the values it reads (``navigation`` and the sensor model's), the others
+    at their defaults."""
+    return navigation.is_on(Config.of({n: v for n, v in values.items()
+                                       if n == 'navigation' or n.startswith('sensor_')}))
+
+
 def controller_table(name: str) -> tuple[ParamSpec, ...]:
     """The table of a run that flies controller ``name``: :data:`BASE` and the controller's own parameters.
 

@@ -57,8 +57,7 @@ the other states.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -376,13 +375,6 @@ def is_on(c: Values) -> bool:
     """The configuration flies the filter."""
     return resolved(c) != 'none'
 
-
-def flies_the_filter(values: Mapping[str, Any]) -> bool:
-    """A run of these parameter values (a recording's, any node's) flies the filter: :func:`is_on` over the
-    values :func:`resolved` reads (``navigation`` and the sensor model's), the others at their defaults."""
-    from hsv_ros.configuration import Config  # the configuration composes this module's table
-
-    return is_on(Config.of({n: v for n, v in values.items() if n == 'navigation' or n.startswith('sensor_')}))
 
 
 def parameters(c: Values) -> np.ndarray:

@@ -30,8 +30,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hsv_controller_node.node import ControllerNode
-from hsv_ros import navigation, signals
-from hsv_ros.configuration import specs_for, validate
+from hsv_ros import signals
+from hsv_ros.configuration import flies_the_filter, specs_for, validate
 from hsv_ros.control import registry
 from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, CONTROLLER, NAVIGATION, PLANT, REFERENCE, USE_NAVIGATION
 from hsv_ros.ros import auth, parameter_changes, topics
@@ -124,7 +124,7 @@ def verify_controller(path: str | Path, overrides: dict[str, Any] | None = None,
         values = parameters_from_metadata(reader.metadata)
         if not values:
             raise ReplayError(f'{reader.path}: no hsv_parameters metadata record (not an hsv_ros run)')
-        state = topics.NAVIGATION if navigation.flies_the_filter(values) else topics.STATE  # it read
+        state = topics.NAVIGATION if flies_the_filter(values) else topics.STATE  # it read
         for topic in (state.name, topics.REFERENCE.name, topics.COMMAND.name):
             if topic not in reader.topics:
                 raise ReplayError(f'{reader.path}: no {topic} recorded')

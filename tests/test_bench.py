@@ -70,7 +70,7 @@ def test_campaign_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
 
 def test_budget_probes_both_engines_and_adds_up_to_the_period(tmp_path: Path) -> None:
     """bench/budget.py: the probes count in this process and in each node process (through sitecustomize),
-    and the categories, middleware the rest, add up to the period."""
+    and the categories, middleware the rest, add up to the period (less what node processes flew at the same time)."""
     out = tmp_path / 'budget.json'
     result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'budget.py'), '--engines', 'inproc_recorded',
                              'processes', '--duration', '0.5', '--reps', '1', '--out', str(out)],
@@ -79,7 +79,8 @@ def test_budget_probes_both_engines_and_adds_up_to_the_period(tmp_path: Path) ->
     engines = json.loads(out.read_text())['engines']
     for engine in ('inproc_recorded', 'processes'):
         entry = engines[engine]
-        assert sum(entry['budget_us'].values()) == pytest.approx(entry['period_us'], rel=1e-9), engine
+        total = sum(entry['budget_us'].values()) - entry['concurrent_us']  # node processes overlap on two cores
+        assert total == pytest.approx(entry['period_us'], rel=1e-9), engine
         assert entry['period_us_without_probes'] > 0 and entry['budget_us']['law'] > 0, engine
     assert engines['inproc_recorded']['budget_us']['recording'] > 0
     nodes = engines['processes']['by_node_us']
