@@ -8,7 +8,10 @@ holds only the suite's samples (docs/faults.md).
 """
 from __future__ import annotations
 
+import contextlib
+import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -50,17 +53,22 @@ def flood(ros_domain_id: int, tmp_path: Path, rate: int) -> Any:
     log = tmp_path / 'flooder.log'
     with open(log, 'wb') as out:
         proc = subprocess.Popen([sys.executable, str(FLOODER), '--rate', str(rate), '--seconds', '900'],
-                                env=node_env(ros_domain_id), stdout=out, stderr=subprocess.STDOUT)
+                                env=node_env(ros_domain_id), stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True)  # its process a topic in its group: all go at the end
     try:
         assert wait_for(lambda: 'flooding' in log.read_text(), START_DEADLINE), log.read_text()
         yield log
     finally:
-        proc.terminate()
+        os.killpg(proc.pid, signal.SIGTERM)
         try:
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+        # a topic's process stuck in a publish outlives SIGTERM (one flooded /hsv/setpoint for 36 min after its
+        # test, 2026-12-25): none survives the test
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
     print(log.read_text())  # how many it sent, for the docs
 
 
