@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import yaml
 
-from hsv_ros import configuration, navigation, parameters
+from hsv_ros import configuration, parameters
 from hsv_ros.configuration import known_specs
 from hsv_ros.parameters import CONTROLLER, NAVIGATION, NODES, PLANT, RECORDER, REFERENCE, USE_NAVIGATION, ConfigError
 
@@ -170,7 +170,7 @@ def plan(given: Mapping[str, str]) -> LaunchPlan:
     def suite_node(name: str, *arguments: str) -> NodeLaunch:
         return NodeLaunch(name, arguments, ('--params-file', params_file, *rules[name]))
 
-    navigated = navigation.is_on(configuration.Config.of(configuration.load_sections(params_file).get(PLANT, {})))
+    navigated = configuration.flies_the_filter(configuration.load_sections(params_file).get(PLANT, {}))
     if navigated:  # reference and controller read the navigation node's estimate; it flies the plant's values
         for node in (REFERENCE, CONTROLLER):
             rules[node] += ['-p', f'{node}:{USE_NAVIGATION.name}:=true']

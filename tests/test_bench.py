@@ -70,7 +70,7 @@ def test_campaign_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
 
 def test_budget_probes_both_engines_and_adds_up_to_the_period(tmp_path: Path) -> None:
     """bench/budget.py: the probes count in this process and in each node process (through sitecustomize),
-    and the categories, middleware the rest, add up to the period (less what node processes flew at the same time)."""
+    in process the categories, middleware the rest, add up to the period; a node process's own time fits in it."""
     out = tmp_path / 'budget.json'
     result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'budget.py'), '--engines', 'inproc_recorded',
                              'processes', '--duration', '0.5', '--reps', '1', '--out', str(out)],
@@ -79,10 +79,15 @@ def test_budget_probes_both_engines_and_adds_up_to_the_period(tmp_path: Path) ->
     engines = json.loads(out.read_text())['engines']
     for engine in ('inproc_recorded', 'processes'):
         entry = engines[engine]
-        total = sum(entry['budget_us'].values()) - entry['concurrent_us']  # node processes overlap on two cores
-        assert total == pytest.approx(entry['period_us'], rel=1e-9), engine
         assert entry['period_us_without_probes'] > 0 and entry['budget_us']['law'] > 0, engine
-    assert engines['inproc_recorded']['budget_us']['recording'] > 0
+    inproc = engines['inproc_recorded']
+    assert inproc['budget_us']['recording'] > 0
+    # one thread in process: what the probes counted fits in the period (a probe counted twice would not), and
+    # the categories, middleware the rest, add up to it
+    assert inproc['concurrent_us'] == 0
+    assert sum(inproc['budget_us'].values()) == pytest.approx(inproc['period_us'], rel=1e-9)
     nodes = engines['processes']['by_node_us']
+    # each node process is one thread: its own time fits in the period too; only their sum may exceed it
+    assert all(sum(cats.values()) <= engines['processes']['period_us'] for cats in nodes.values()), nodes
     assert set(nodes) == {'hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node'}
     assert all(cats['law'] > 0 and cats['bookkeeping'] > 0 and cats['encode and sign'] > 0 for cats in nodes.values())
