@@ -163,23 +163,25 @@ def _node_totals(out_dir: Path) -> dict[str, dict[str, float]]:
 
 def budget(engine: str, duration: float, probes: Probes, reps: int) -> dict[str, Any]:
     """One engine's budget of a period (see the module docstring), the medians over ``reps`` runs."""
+    from hsv_plant_node.node import PlantNode
     from hsv_ros import configuration
-    from hsv_sil.collector import Collector
 
     values = {**configuration.load_file(configuration.default_params_file()), 'duration': duration}
     tmp = Path(tempfile.mkdtemp(prefix='hsv-budget-'))
     out_dir = tmp / 'nodes'
     out_dir.mkdir()
     window: list[dict[str, float]] = []  # the totals at the first state and at the latest
-    on_state = Collector._on_state
+    # The plant's publication of each state marks the periods (in process; the collector may get the states in a
+    # burst: the recorder hands them on when it drains its readers, on a timer, so a short run can end in one).
+    publish = PlantNode._publish
 
-    def at_state(collector: Collector, data: bytes) -> None:
+    def at_state(plant: PlantNode, state: Any) -> None:
         window[1:] = [dict(probes.totals)]
         window[:1] = window[:1] or window[1:]
-        on_state(collector, data)
+        publish(plant, state)
 
     per_rep: list[dict[str, Any]] = []
-    Collector._on_state = at_state  # type: ignore[method-assign, assignment]
+    PlantNode._publish = at_state  # type: ignore[method-assign, assignment]
     try:
         for _ in range(reps):
             window.clear()
@@ -196,7 +198,7 @@ def budget(engine: str, duration: float, probes: Probes, reps: int) -> dict[str,
                             'nodes': {node: {k: v / periods * 1e6 for k, v in cats.items()}
                                       for node, cats in nodes.items()}})
     finally:
-        Collector._on_state = on_state  # type: ignore[method-assign]
+        PlantNode._publish = publish  # type: ignore[method-assign]
     period_us = statistics.median(r['period_us'] for r in per_rep)
     nodes = {node: {k: statistics.median(r['nodes'].get(node, {}).get(k, 0.0) for r in per_rep) for k in CATEGORIES}
              for node in per_rep[0]['nodes']}

@@ -70,7 +70,8 @@ def test_campaign_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
 
 def test_budget_probes_both_engines_and_adds_up_to_the_period(tmp_path: Path) -> None:
     """bench/budget.py: the probes count in this process and in each node process (through sitecustomize),
-    in process the categories, middleware the rest, add up to the period; a node process's own time fits in it."""
+    and in process the categories, middleware the rest, add up to the period (a node process counts its whole life,
+    so as processes their sum may exceed it: ``concurrent_us``)."""
     out = tmp_path / 'budget.json'
     result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'budget.py'), '--engines', 'inproc_recorded',
                              'processes', '--duration', '0.5', '--reps', '1', '--out', str(out)],
@@ -87,7 +88,5 @@ def test_budget_probes_both_engines_and_adds_up_to_the_period(tmp_path: Path) ->
     assert inproc['concurrent_us'] == 0
     assert sum(inproc['budget_us'].values()) == pytest.approx(inproc['period_us'], rel=1e-9)
     nodes = engines['processes']['by_node_us']
-    # each node process is one thread: its own time fits in the period too; only their sum may exceed it
-    assert all(sum(cats.values()) <= engines['processes']['period_us'] for cats in nodes.values()), nodes
     assert set(nodes) == {'hsv_plant_node', 'hsv_reference_node', 'hsv_controller_node'}
     assert all(cats['law'] > 0 and cats['bookkeeping'] > 0 and cats['encode and sign'] > 0 for cats in nodes.values())

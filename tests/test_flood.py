@@ -129,7 +129,11 @@ def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_reco
     rates = {topic: refused(line) / recorded_s for topic, line in stats.items() if topic in FLOODED}
     print(f'{engine}: {wall:.1f} s, recorded {recorded_s:.1f} s; refused a second at the recorder: '
           + ', '.join(f'{topic} {taken:.0f}' for topic, taken in rates.items()))
-    assert all(taken >= MEASURED_SHARE * rate for taken in rates.values()), (rates, stats)  # the flood, as asked
+    # the flood, as asked; not /clock's: a Clock is fixed-size and Fast DDS refuses most of the flooder's byte
+    # strings for it, so what reaches the recorder is what DDS let through (0 to 74 a second in fresh clones'
+    # make test, 2026-12-25); its garbage is the fuzz test's (tests/test_fuzz.py)
+    assert all(taken >= MEASURED_SHARE * rate for topic, taken in rates.items() if topic != signals.TOPIC_CLOCK), \
+        (rates, stats)
     assert signals.TOPIC_SETPOINT not in counts, stats  # every setpoint of the flood was not one
     if engine == 'inproc':  # the nodes' own counts (a process's are in its /diagnostics)
         for node in ('hsv_reference_node', 'hsv_controller_node', 'hsv_plant_node'):
