@@ -71,6 +71,19 @@ def garbage(rng: random.Random, topic: str) -> bytes:
     return rng.randbytes(rng.randrange(4, 64))
 
 
+def _accepted(publisher: object, data: bytes) -> bool:
+    """Whether Fast DDS takes ``data`` from ``publisher`` (it refuses a byte string longer than a fixed-size
+    type's, e.g. most made for a Clock): the pool keeps only those, so that the flood is at its rate and no
+    process spins on refusals."""
+    from rclpy._rclpy_pybind11 import RCLError
+
+    try:
+        publisher.publish(data)  # type: ignore[attr-defined]
+    except RCLError:
+        return False
+    return True
+
+
 def flood(topic: str, rate: float, seconds: float, seed: int) -> int:
     """Publish :func:`garbage` on ``topic`` at ``rate`` a second (catching up after a stall) for ``seconds``."""
     import rclpy
@@ -87,23 +100,26 @@ def flood(topic: str, rate: float, seconds: float, seed: int) -> int:
     publisher = node.create_publisher(message_class(types[topic]), topic, qos[topic])
     rng = random.Random(seed * 1000 + zlib.crc32(topic.encode()))
     pool = [garbage(rng, topic) for _ in range(POOL)]  # made once: making one costs more than publishing it
+    pool = [data for data in pool if _accepted(publisher, data)]  # each sent once, before 'flooding'
+    if not pool:
+        raise SystemExit(f'flooder: Fast DDS refuses every message made for {topic}')
     stop: list[int] = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     print('flooding', flush=True)
     start = time.monotonic()
-    tried = sent = 0
+    sent = 0
     while not stop and (now := time.monotonic()) - start < seconds:
         due = int(rate * (now - start))
-        while sent < due and not stop:  # the rate counts what was sent: a refused one is not
-            tried += 1
+        while sent < due and not stop:
             try:
-                publisher.publish(pool[tried % POOL])
-                sent += 1
-            except RCLError:
-                pass  # Fast DDS refuses some byte strings (longer than a fixed-size type, e.g. a Clock)
+                publisher.publish(pool[sent % len(pool)])
+            except RCLError:  # the context shut down under the loop: a stop
+                stop.append(1)
+                break
+            sent += 1
         time.sleep(SLEEP)
-    print(f'sent {sent} on {topic} in {time.monotonic() - start:.1f} s', flush=True)
+    print(f'sent {sent} on {topic} in {time.monotonic() - start:.1f} s ({len(pool)} different messages)', flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

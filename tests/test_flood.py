@@ -1,7 +1,7 @@
 """A flood of malformed messages on every topic, from real rclpy publishers, a process a topic (tests/flooder.py).
 
 An authenticated run (in process, and as processes) under the flood (1000 messages a second on each of 11
-topics, as the recorder counts them) ends as without it: bit for bit equal to the direct engine, its
+topics, as the flooders count them) ends as without it: bit for bit equal to the direct engine, its
 recording complete, every message in it read by rosbags and by the MCAP ROS 2 decoder Foxglove's tools use
 (mcap-ros2-support); what it refused is counted by topic, reason and publisher. An unauthenticated recording
 holds only the suite's samples (docs/faults.md).
@@ -31,45 +31,55 @@ pytestmark = pytest.mark.ros
 #: Wall-clock timeouts long enough for a machine the flood slows down (a command waits behind the flood's).
 VALUES = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 60.0, 'peer_wait_timeout': 60.0}
 FLOODER = Path(__file__).with_name('flooder.py')
-#: messages a second on each of the 11 topics (x 11 in all). The plant, reference and controller take every message
-#: through rclpy's EventsExecutor, whose queue of events grows without bound once messages come faster than a node's
-#: callbacks: then its timers never fire and a signal never ends its spin. On the 2-core VM at a load average of 22-32
-#: from other sessions (2026-12-25 03:09-03:25 UTC) at 1000 a topic the in-process run took 489 s of wall time for its
-#: 50 steps (bit for bit, complete, but the recorder took only 56-623 flood messages a second a topic: DDS dropped the
-#: rest from full queues), and as processes the reference was still there 15 s after SIGINT (alone beside the flood:
-#: 42 s). The recorder takes from its readers on a timer, not through the executor's queue, and keeps up.
-RATES = [100, pytest.param(1000, marks=pytest.mark.xfail(
-    run=False, reason='not met on the loaded 2-core VM: the nodes take a flood through the executor\'s queue '
-    '(2026-12-25, see RATES); run with --runxfail to measure'))]
-#: The least share of the flood's rate that must have reached the recorder over its time under the flood: what is
-#: still in its readers when it stops is not counted (in a fresh clone's make test, 2026-12-25 05:00 UTC, /clock's
-#: came to 74 of 100 a second, the other topics' to 92-97).
-MEASURED_SHARE = 0.5
+#: messages a second on each of the 11 topics (x 11 in all).
+RATE = 1000
+#: The least share of :data:`RATE` each flooder must have kept up over the test (it catches up after a stall): the
+#: run was flown under the flood asked for.
+SENT_SHARE = 0.8
 
 
-@pytest.fixture
-def flood(ros_domain_id: int, tmp_path: Path, rate: int) -> Any:
-    """The flooder on the test's domain, publishing from before the run starts to after it ended."""
-    log = tmp_path / 'flooder.log'
-    with open(log, 'wb') as out:
-        proc = subprocess.Popen([sys.executable, str(FLOODER), '--rate', str(rate), '--seconds', '900'],
-                                env=node_env(ros_domain_id), stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True)  # its process a topic in its group: all go at the end
-    try:
-        assert wait_for(lambda: 'flooding' in log.read_text(), START_DEADLINE), log.read_text()
-        yield log
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
+class Flood:
+    """The flooder on a domain (``tests/flooder.py``, a process a topic in a process group of its own)."""
+
+    def __init__(self, domain_id: int, log: Path, rate: int) -> None:
+        self.log, self.rate = log, rate
+        with open(log, 'wb') as out:
+            self.proc = subprocess.Popen([sys.executable, str(FLOODER), '--rate', str(rate), '--seconds', '900'],
+                                         env=node_env(domain_id), stdout=out, stderr=subprocess.STDOUT,
+                                         start_new_session=True)
+        self.rates: dict[str, float] | None = None
+
+    def stop(self) -> dict[str, float]:
+        """Stop every flooder and give what each sent a second over its life (its own count)."""
+        if self.rates is not None:
+            return self.rates
+        os.killpg(self.proc.pid, signal.SIGTERM)
         try:
-            proc.wait(timeout=30)
+            self.proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+            self.proc.kill()
+            self.proc.wait()
         # a topic's process stuck in a publish outlives SIGTERM (one flooded /hsv/setpoint for 36 min after its
         # test, 2026-12-25): none survives the test
         with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-    print(log.read_text())  # how many it sent, for the docs
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        text = self.log.read_text()
+        print(text)  # how many each sent, for the docs
+        lines = re.findall(r'sent (\d+) on (\S+) in ([\d.]+) s', text)
+        self.rates = {topic: int(n) / float(s) for n, topic, s in lines}
+        return self.rates
+
+
+@pytest.fixture
+def flood(ros_domain_id: int, tmp_path: Path) -> Any:
+    """The flooder at :data:`RATE` on the test's domain, publishing from before the run starts until the test stops
+    it (or its end)."""
+    running = Flood(ros_domain_id, tmp_path / 'flooder.log', RATE)
+    try:
+        assert wait_for(lambda: 'flooding' in running.log.read_text(), START_DEADLINE), running.log.read_text()
+        yield running
+    finally:
+        running.stop()
 
 
 def read_back(path: Path) -> dict[str, int]:
@@ -102,10 +112,9 @@ def refused(line: str) -> int:
     return sum(int(n) for n in re.findall(r'(?:^|, )(\d+) [a-z ]+ \(not recorded', line))
 
 
-@pytest.mark.parametrize('rate', RATES)
 @pytest.mark.parametrize('engine', ['inproc', 'processes'])
 def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_recording_complete(
-        engine: str, rate: int, ros_domain_id: int, tmp_path: Path, flood: Path) -> None:
+        engine: str, ros_domain_id: int, tmp_path: Path, flood: Flood) -> None:
     from hsv_recorder_node.node import WALL_KEY
     from hsv_sil.suite import run
 
@@ -126,17 +135,15 @@ def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_reco
     for topic in looped:
         assert counts[topic] >= steps, (topic, counts, stats)  # the suite's, and its re-sent states
     recorded_s = float(stats[WALL_KEY])  # the recorder's time under the flood (started before, stopped after)
-    rates = {topic: refused(line) / recorded_s for topic, line in stats.items() if topic in FLOODED}
-    print(f'{engine}: {wall:.1f} s, recorded {recorded_s:.1f} s; refused a second at the recorder: '
-          + ', '.join(f'{topic} {taken:.0f}' for topic, taken in rates.items()))
-    # the flood, as asked; not /clock's: a Clock is fixed-size and Fast DDS refuses most of the flooder's byte
-    # strings for it, so what reaches the recorder is what DDS let through (0 to 74 a second in fresh clones'
-    # make test, 2026-12-25); its garbage is the fuzz test's (tests/test_fuzz.py)
-    # not asserted: in a fresh clone the run can end before discovery matches a topic's flooder (0 a second on
-    # /hsv/state once, 2026-12-25 05:43 UTC); the run under what did arrive is, above and below
-    shortfall = {t: round(r) for t, r in rates.items() if t != signals.TOPIC_CLOCK and r < MEASURED_SHARE * rate}
-    if shortfall:  # fresh clones' make test: some topics below half the asked rate, 2026-12-25 05:35 UTC
-        print(f'{engine}: the flood reached the recorder below {MEASURED_SHARE:g} of {rate}/s on {shortfall}')
+    taken = {topic: refused(line) / recorded_s for topic, line in stats.items() if topic in FLOODED}
+    sent = flood.stop()
+    print(f'{engine}: {wall:.1f} s, recorded {recorded_s:.1f} s; a second, sent by the flooder / refused at the '
+          'recorder: ' + ', '.join(f'{topic} {sent[topic]:.0f} / {taken.get(topic, 0):.0f}' for topic in FLOODED))
+    # the flood as asked, on every topic, from before the run to after it (what reached the recorder is what DDS
+    # let through, after discovery matched each flooder: printed; a run can end before that, 0 a second on
+    # /hsv/state once in a fresh clone's make test, 2026-12-25 05:43 UTC)
+    assert set(sent) == set(FLOODED), sent
+    assert all(r >= SENT_SHARE * flood.rate for r in sent.values()), sent
     assert signals.TOPIC_SETPOINT not in counts, stats  # every setpoint of the flood was not one
     if engine == 'inproc':  # the nodes' own counts (a process's are in its /diagnostics)
         for node in ('hsv_reference_node', 'hsv_controller_node', 'hsv_plant_node'):
