@@ -138,7 +138,7 @@ def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_reco
     taken = {topic: refused(line) / recorded_s for topic, line in stats.items() if topic in FLOODED}
     sent = flood.stop()
     print(f'{engine}: {wall:.1f} s, recorded {recorded_s:.1f} s; a second, sent by the flooder / refused at the '
-          'recorder: ' + ', '.join(f'{topic} {sent[topic]:.0f} / {taken.get(topic, 0):.0f}' for topic in FLOODED))
+          'recorder: ' + ', '.join(f'{topic} {sent.get(topic, 0):.0f} / {taken.get(topic, 0):.0f}' for topic in FLOODED))
     # the flood as asked, on every topic, from before the run to after it (what reached the recorder is what DDS
     # let through, after discovery matched each flooder: printed; a run can end before that, 0 a second on
     # /hsv/state once in a fresh clone's make test, 2026-12-25 05:43 UTC)
