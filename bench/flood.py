@@ -14,10 +14,10 @@ that fails is reported with why and the next rates are still flown. Writes
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import json
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -55,8 +55,8 @@ def refused_a_second(stats: dict[str, str]) -> dict[str, float]:
             for topic, line in stats.items() if topic.startswith('/')}
 
 
-def fly(engine: str, rate: int, timeout: float) -> dict[str, Any]:
-    """One authenticated run under a flood of ``rate`` a topic a second."""
+def fly(engine: str, rate: int, timeout: float, keep: Path | None = None) -> dict[str, Any]:
+    """One authenticated run under a flood of ``rate`` a topic a second (in this process's main thread)."""
     from hsv_sil.suite import run
 
     direct = simulate(VALUES)
@@ -73,15 +73,8 @@ def fly(engine: str, rate: int, timeout: float) -> dict[str, Any]:
             while 'flooding' not in log.read_text() and time.monotonic() < deadline:
                 time.sleep(0.05)
             start = time.monotonic()
-            with concurrent.futures.ThreadPoolExecutor(1) as pool:
-                future = pool.submit(run, engine, VALUES, record_path=tmp / 'run.mcap', domain_id=held.domain_id,
-                                     authenticate=True, allow_runtime_changes=False)
-                try:
-                    record = future.result(timeout=timeout)
-                except concurrent.futures.TimeoutError:
-                    row.update(ok=False, why=f'not ended within {timeout:g} s')
-                    os.killpg(flooder.pid, signal.SIGKILL)
-                    os._exit(_report_and_exit(row))  # a run stuck in rclpy cannot be cancelled from here
+            record = run(engine, VALUES, record_path=tmp / 'run.mcap', domain_id=held.domain_id,
+                         authenticate=True, allow_runtime_changes=False)
             row['wall_s'] = time.monotonic() - start
             aborted = record.meta.get('aborted')
             try:
@@ -110,45 +103,54 @@ def fly(engine: str, rate: int, timeout: float) -> dict[str, Any]:
                 os.killpg(flooder.pid, signal.SIGKILL)
                 flooder.wait()
             row['sent_a_second'] = flooder_rates(log.read_text())
+            if keep is not None and not row['ok']:
+                keep.mkdir(parents=True, exist_ok=True)
+                for kept in tmp.iterdir():
+                    shutil.copy(kept, keep / f'{engine}-{rate}-{kept.name}')
     return row
 
 
-_ROWS: list[dict[str, Any]] = []
-_OUT: Path | None = None
-_HEAD: dict[str, Any] = {}
-
-
-def _write() -> None:
-    assert _OUT is not None
-    _OUT.write_text(json.dumps({**_HEAD, 'load_average_after': os.getloadavg(), 'runs': _ROWS}, indent=1) + '\n')
-
-
-def _report_and_exit(row: dict[str, Any]) -> int:
-    _ROWS.append(row)
-    _write()
-    print(f'{row["engine"]} at {row["rate"]}/s: {row["why"]}; stopped (a stuck run cannot be left behind)',
-          file=sys.stderr)
-    return 1
+def flight(engine: str, rate: int, timeout: float, keep: Path | None) -> dict[str, Any]:
+    """:func:`fly` in a process of its own, killed with its flooders when it takes more than ``timeout`` s."""
+    proc = subprocess.Popen([sys.executable, __file__, '--fly', engine, str(rate), '--timeout', str(timeout),
+                             *(['--keep', str(keep)] if keep is not None else [])],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+    try:
+        out, _ = proc.communicate(timeout=timeout + 120.0)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        return {'engine': engine, 'rate': rate, 'ok': False, 'why': f'not ended within {timeout:g} s',
+                'sent_a_second': {}}
+    lines = out.strip().splitlines()
+    if proc.returncode != 0 or not lines:
+        return {'engine': engine, 'rate': rate, 'ok': False, 'why': f'exit {proc.returncode}', 'sent_a_second': {}}
+    return dict(json.loads(lines[-1]))
 
 
 def main() -> int:
-    global _OUT, _HEAD
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rates', type=int, nargs='+', default=[1000, 3000, 10000],
                         help='messages a second on each of the 11 topics (default 1000 3000 10000)')
     parser.add_argument('--engines', nargs='+', choices=['inproc', 'processes'], default=['inproc', 'processes'])
     parser.add_argument('--timeout', type=float, default=300.0, help='s a run may take (default 300)')
     parser.add_argument('--out', type=Path, help='JSON file (default bench/results/flood-<date>-<host>.json)')
+    parser.add_argument('--keep', type=Path, help='copy a failed flight\'s recording and flooder log into this folder')
+    parser.add_argument('--fly', nargs=2, metavar=('ENGINE', 'RATE'), help=argparse.SUPPRESS)  # one flight
     args = parser.parse_args()
+    if args.fly:
+        print(json.dumps(fly(args.fly[0], int(args.fly[1]), args.timeout, args.keep)))
+        return 0
     started = datetime.now(UTC)
-    _OUT = args.out or RESULTS / f'flood-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
-    _HEAD = {'date': started.isoformat(timespec='seconds'), 'host': socket.gethostname(), 'cpus': os.cpu_count(),
+    out = args.out or RESULTS / f'flood-{started:%Y-%m-%d-%H%M}-{socket.gethostname()}.json'
+    head = {'date': started.isoformat(timespec='seconds'), 'host': socket.gethostname(), 'cpus': os.cpu_count(),
              'load_average_before': os.getloadavg(), 'command': ' '.join(['bench/flood.py', *sys.argv[1:]])}
+    rows: list[dict[str, Any]] = []
     for rate in args.rates:
         for engine in args.engines:
-            row = fly(engine, rate, args.timeout)
-            _ROWS.append(row)
-            _write()
+            row = flight(engine, rate, args.timeout, args.keep)
+            rows.append(row)
+            out.write_text(json.dumps({**head, 'load_average_after': os.getloadavg(), 'runs': rows}, indent=1) + '\n')
             sent = row['sent_a_second']
             took = {t: r for t, r in row.get('refused_a_second', {}).items() if t in sent}
             print(f'{engine:9} {rate:6}/s: {"ok" if row["ok"] else "FAILED: " + row["why"]}'
@@ -156,8 +158,8 @@ def main() -> int:
                   + (f'; sent {min(sent.values()):.0f}-{max(sent.values()):.0f}/s a topic' if sent else '')
                   + (f', the recorder refused {min(took.values()):.0f}-{max(took.values()):.0f}/s' if took else ''),
                   flush=True)
-    print(f'wrote {_OUT}')
-    return 0 if all(r['ok'] for r in _ROWS) else 1
+    print(f'wrote {out}')
+    return 0 if all(r['ok'] for r in rows) else 1
 
 
 if __name__ == '__main__':
