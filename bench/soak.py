@@ -166,6 +166,40 @@ def plant_stats(log: Path, mcap: Path) -> dict[str, float]:
             'latency_max': float(last['latency_max_s'])}
 
 
+def plant_late_by_window(mcap: Path, minutes: float = 5.0) -> list[dict[str, Any]]:
+    """The plant's late commands and steps in each ``minutes`` of wall time, from the running counts of its
+    ``/diagnostics`` status in the recording (where in the hour the late ones were)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    counts: list[tuple[int, int, int]] = []  # (log time, steps, late) as the plant said them
+    with open(mcap, 'rb') as f:
+        for _, _channel, message in make_reader(f).iter_messages(topics=['/diagnostics']):
+            for status in deserialize_message(message.data, DiagnosticArray).status:
+                if status.name == PLANT:
+                    values = {v.key: v.value for v in status.values}
+                    counts.append((message.log_time, int(values['steps']), int(values['late'])))
+    if not counts:
+        return []
+    width = int(minutes * 60e9)
+    windows: list[dict[str, Any]] = []
+    start, steps0, late0 = counts[0][0], 0, 0
+    for k in range(int((counts[-1][0] - start) // width) + 1):
+        inside = [c for c in counts if c[0] < start + (k + 1) * width]
+        _, steps, late = inside[-1]
+        windows.append({'from_utc': datetime.fromtimestamp((start + k * width) * 1e-9, UTC).strftime('%H:%M:%S'),
+                        'steps': steps - steps0, 'late': late - late0})
+        steps0, late0 = steps, late
+    return windows
+
+
+def bound_held(plant: dict[str, float], lateness: dict[str, Any], period_s: float) -> bool:
+    """:data:`BOUND` held by both accounts: the plant's own (late commands over steps, its latest command) and
+    the recorder's (:func:`command_lateness`)."""
+    by_plant = plant['late'] <= BOUND[0] * plant['steps'] and plant['latency_max'] <= BOUND[1] * period_s
+    return by_plant and bool(lateness.get('bound', {}).get('held'))
+
+
 def summary(args: argparse.Namespace, started: datetime, samples: dict[str, list[tuple[float, int]]],
             load: list[tuple[float, float]], extra: dict[str, Any]) -> dict[str, Any]:
     """The JSON of the run so far: every process's RSS fit after the warm-up, and ``extra``."""
@@ -201,9 +235,13 @@ def main() -> int:
                         help='fly nothing: the missing stamps and late commands of a kept run (DIR: its --keep)')
     args = parser.parse_args()
     if args.read is not None:
-        found = {'read': str(args.read), 'plant': plant_stats(args.read / f'{PLANT}.log', args.read / 'soak.mcap'),
-                 'recording': recording_gaps(args.read / 'soak.mcap'),
-                 'lateness': command_lateness(args.read / 'soak.mcap', configuration.Config().control_period_ns * 1e-9)}
+        period_s = configuration.Config().control_period_ns * 1e-9
+        found: dict[str, Any] = {
+            'read': str(args.read), 'plant': plant_stats(args.read / f'{PLANT}.log', args.read / 'soak.mcap'),
+            'recording': recording_gaps(args.read / 'soak.mcap'),
+            'lateness': command_lateness(args.read / 'soak.mcap', period_s),
+            'plant_late_by_window': plant_late_by_window(args.read / 'soak.mcap')}
+        found['bound_held'] = bound_held(found['plant'], found['lateness'], period_s)
         print(json.dumps(found, indent=1))
         if args.out:
             args.out.write_text(json.dumps(found, indent=1) + '\n')
@@ -284,15 +322,18 @@ def main() -> int:
         recording = recording_gaps(mcap_path)
         plant = plant_stats(tmp / f'{PLANT}.log', mcap_path)
         lateness = command_lateness(mcap_path, config.control_period_ns * 1e-9)  # before the folder goes
+        windows = plant_late_by_window(mcap_path)
         if args.keep:
             args.keep.mkdir(parents=True, exist_ok=True)
             for path in tmp.iterdir():
                 shutil.copy2(path, args.keep / path.name)
     document = summary(args, started, samples, load, {
         'finished': True, 'plant_ended_the_run': ended == 0, 'late_bound_s': config.control_period_ns * 1e-9,
-        'plant': plant, 'recording': recording, 'bridge_client_received': received[0], 'lateness': lateness})
+        'plant': plant, 'recording': recording, 'bridge_client_received': received[0], 'lateness': lateness,
+        'plant_late_by_window': windows})
     rows = document['processes']
     period = config.control_period_ns * 1e-9
+    document['bound_held'] = bound = bound_held(plant, lateness, period)
     print(f'{args.minutes:g} min free run at 1x, {args.busy} busy loops at nice 19, bridge + 1 client; '
           f'load average {document["load_average"]["mean"]:.2f} (mean of samples)'
           + ('' if ended == 0 else '; stopped before the plant ended the run'))
@@ -313,6 +354,9 @@ def main() -> int:
               f'{lateness["max_periods"]:.2f}; late (over 1 period) {lateness["late_share"]:.2%}; bound (at most '
               f'{BOUND[0]:.0%} late, none over {BOUND[1]} periods) '
               + ('held' if lateness['bound']['held'] else 'NOT held') + f'; bins {lateness["bins_periods"]}')
+    print(f'the plant\'s late commands by {windows[1]["from_utc"] if len(windows) > 1 else "5 min"} window: '
+          + ', '.join(f'{w["from_utc"]} {w["late"]}/{w["steps"]}' for w in windows))
+    print(f'bound by both accounts (the plant\'s and the recorder\'s): {"held" if bound else "NOT held"}')
     print(f'bridge client received {received[0]} messages')
     out.write_text(json.dumps(document, indent=1) + '\n')
     print(f'results: {out}')
