@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -195,15 +196,35 @@ def _lines(path):
 
 def _stop_partway(out, args, sig):
     """Start ``hsv campaign`` in a process of its own, send it ``sig`` once a chunk is on disk; its exit code
-    and stderr, and how many runs were on disk then."""
+    and stderr, and how many runs were on disk then; ``None`` when it ended before the signal could reach it
+    (a loaded machine can hold this process back for the whole campaign: exit 0 in a fresh clone's make test,
+    2026-12-25 08:15 UTC), so that the caller flies it again."""
     proc = subprocess.Popen([sys.executable, '-m', 'hsv_sil.cli', 'campaign', *args], stderr=subprocess.PIPE,
                             stdout=subprocess.DEVNULL, text=True)
     while _lines(out / store.RUNS) == 0 and proc.poll() is None:
         time.sleep(0.002)
     on_disk = _lines(out / store.RUNS)
+    if proc.poll() is not None:
+        proc.communicate(timeout=60)
+        return None
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     return proc.returncode, err, on_disk
+
+
+def _stopped_partway(out, args, sig, before=None, tries=3):
+    """:func:`_stop_partway` until the signal stopped a running campaign (``before``: what ``out`` held to start
+    with, put back before each try)."""
+    for _ in range(tries):
+        if before is not None:
+            shutil.rmtree(out, ignore_errors=True)
+            shutil.copytree(before, out)
+        elif out.exists():
+            shutil.rmtree(out)
+        stopped = _stop_partway(out, args, sig)
+        if stopped is not None:
+            return stopped
+    raise AssertionError(f'the campaign ended before {sig!r} reached it in {tries} tries')
 
 
 def test_a_campaign_stopped_partway_resumes_to_the_bits_of_one_flown_whole(tmp_path):
@@ -212,11 +233,13 @@ def test_a_campaign_stopped_partway_resumes_to_the_bits_of_one_flown_whole(tmp_p
     what = ['--cases', 'random0-199', '--duration', '20', '--jobs', '0', '--quiet', '--no-plot']
     whole, cut = tmp_path / 'whole', tmp_path / 'cut'
     assert cli.main(['campaign', *what, '--out', str(whole)]) == 0
-    code, err, first = _stop_partway(cut, [*what, '--engine', 'direct', '--chunk-size', '3', '--out', str(cut)],
-                                     signal.SIGINT)
+    code, err, first = _stopped_partway(cut, [*what, '--engine', 'direct', '--chunk-size', '3', '--out', str(cut)],
+                                        signal.SIGINT)
     assert code == 130 and f'continue with hsv campaign --resume {cut}' in err and err.count('\n') == 1, err
     assert 0 < first < 200
-    code, _, second = _stop_partway(cut, ['--resume', str(cut), '--chunk-size', '7', '--quiet'], signal.SIGKILL)
+    shutil.copytree(cut, tmp_path / 'interrupted')
+    code, _, second = _stopped_partway(cut, ['--resume', str(cut), '--chunk-size', '7', '--quiet'], signal.SIGKILL,
+                                       before=tmp_path / 'interrupted')
     assert code == -signal.SIGKILL and first <= second < 200
     assert cli.main(['campaign', '--resume', str(cut), '--quiet', '--no-plot']) == 0
     done, again = (json.loads((f / 'campaign.json').read_text()) for f in (whole, cut))
