@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import shutil
 import signal
 import socket
@@ -37,13 +36,8 @@ from hsv_sil.testing import assert_records_equal
 ROOT = Path(__file__).resolve().parent.parent
 FLOODER = ROOT / 'tests' / 'flooder.py'
 RESULTS = Path(__file__).resolve().parent / 'results'
-#: The run of tests/test_flood.py: 50 steps, wall-clock timeouts for a machine the flood slows down.
-VALUES = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 60.0, 'peer_wait_timeout': 60.0}
-
-
-def flooder_rates(text: str) -> dict[str, float]:
-    """What each flooder says it sent a second (``sent N on TOPIC in S s``)."""
-    return {topic: int(n) / float(s) for n, topic, s in re.findall(r'sent (\d+) on (\S+) in ([\d.]+) s', text)}
+sys.path.insert(0, str(FLOODER.parent))
+from flooder import RUN, not_recorded, sent_rates  # noqa: E402  (the flood's own module, in tests/)
 
 
 def refused_a_second(stats: dict[str, str]) -> dict[str, float]:
@@ -51,15 +45,14 @@ def refused_a_second(stats: dict[str, str]) -> dict[str, float]:
     from hsv_recorder_node.node import WALL_KEY
 
     wall = float(stats[WALL_KEY])
-    return {topic: sum(int(n) for n in re.findall(r'(?:^|, )(\d+) [a-z ]+ \(not recorded', line)) / wall
-            for topic, line in stats.items() if topic.startswith('/')}
+    return {topic: not_recorded(line) / wall for topic, line in stats.items() if topic.startswith('/')}
 
 
 def fly(engine: str, rate: int, timeout: float, keep: Path | None = None) -> dict[str, Any]:
     """One authenticated run under a flood of ``rate`` a topic a second (in this process's main thread)."""
     from hsv_sil.suite import run
 
-    direct = simulate(VALUES)
+    direct = simulate(RUN)
     with lease() as held, tempfile.TemporaryDirectory(prefix='hsv_flood_') as tmp_name:
         tmp = Path(tmp_name)
         log = tmp / 'flooder.log'
@@ -73,7 +66,7 @@ def fly(engine: str, rate: int, timeout: float, keep: Path | None = None) -> dic
             while 'flooding' not in log.read_text() and time.monotonic() < deadline:
                 time.sleep(0.05)
             start = time.monotonic()
-            record = run(engine, VALUES, record_path=tmp / 'run.mcap', domain_id=held.domain_id,
+            record = run(engine, RUN, record_path=tmp / 'run.mcap', domain_id=held.domain_id,
                          authenticate=True, allow_runtime_changes=False)
             row['wall_s'] = time.monotonic() - start
             aborted = record.meta.get('aborted')
@@ -102,7 +95,7 @@ def fly(engine: str, rate: int, timeout: float, keep: Path | None = None) -> dic
             except subprocess.TimeoutExpired:
                 os.killpg(flooder.pid, signal.SIGKILL)
                 flooder.wait()
-            row['sent_a_second'] = flooder_rates(log.read_text())
+            row['sent_a_second'] = sent_rates(log.read_text())
             if keep is not None and not row['ok']:
                 keep.mkdir(parents=True, exist_ok=True)
                 for kept in tmp.iterdir():

@@ -376,7 +376,6 @@ def is_on(c: Values) -> bool:
     return resolved(c) != 'none'
 
 
-
 def parameters(c: Values) -> np.ndarray:
     """The parameter vector of :func:`step` (``N_ON`` 0 with ``navigation: none``)."""
     npar = np.zeros(N_PARAMS)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import random
+import re
 import signal
 import struct
 import subprocess
@@ -31,6 +32,21 @@ HEADER = b'\x00\x01\x00\x00'
 PERIOD_NS = 10_000_000
 POOL = 997  #: messages made per topic
 SLEEP = 0.001  #: s between two looks at the time (the messages due then are sent at once)
+
+
+#: The authenticated run flown under the flood (tests/test_flood.py, bench/flood.py): 50 steps, wall-clock timeouts
+#: long enough for a machine the flood slows down (a command waits behind the flood's).
+RUN = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 60.0, 'peer_wait_timeout': 60.0}
+
+
+def sent_rates(text: str) -> dict[str, float]:
+    """What each topic's process said it sent a second (its last line, ``sent N on TOPIC in S s ...``)."""
+    return {topic: int(n) / float(s) for n, topic, s in re.findall(r'sent (\d+) on (\S+) in ([\d.]+) s', text)}
+
+
+def not_recorded(line: str) -> int:
+    """Messages a line of a recording's ``hsv_recording`` says it did not record (``, N <reason> (not recorded``)."""
+    return sum(int(n) for n in re.findall(r'(?:^|, )(\d+) [a-z ]+ \(not recorded', line))
 
 
 def garbage(rng: random.Random, topic: str) -> bytes:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -19,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from flooder import FLOODED
+from flooder import FLOODED, RUN, not_recorded, sent_rates
 from ros_fixtures import START_DEADLINE, node_env, wait_for
 from test_sil_runs import assert_bitwise_equal
 
@@ -28,8 +27,6 @@ from hsv_ros.simulation import simulate
 
 pytestmark = pytest.mark.ros
 
-#: Wall-clock timeouts long enough for a machine the flood slows down (a command waits behind the flood's).
-VALUES = {'duration': 0.5, 'uncertainty_case': 'minus40', 'command_timeout': 60.0, 'peer_wait_timeout': 60.0}
 FLOODER = Path(__file__).with_name('flooder.py')
 #: Messages a second on each of the 11 topics (x 11 in all), by engine. In process 1000 (the run stays exact and
 #: complete up to 10 000 asked, bench/flood.py); as processes 300 here: at 1000 the recording lost its last stamps
@@ -69,8 +66,7 @@ class Flood:
             os.killpg(self.proc.pid, signal.SIGKILL)
         text = self.log.read_text()
         print(text)  # how many each sent, for the docs
-        lines = re.findall(r'sent (\d+) on (\S+) in ([\d.]+) s', text)
-        self.rates = {topic: int(n) / float(s) for n, topic, s in lines}
+        self.rates = sent_rates(text)
         return self.rates
 
 
@@ -111,21 +107,16 @@ def recording(path: Path) -> dict[str, str]:
         return dict(bag.metadata['hsv_recording'])
 
 
-def refused(line: str) -> int:
-    """Messages a line of ``hsv_recording`` says were not recorded (``, N <reason> (not recorded; from ...)``)."""
-    return sum(int(n) for n in re.findall(r'(?:^|, )(\d+) [a-z ]+ \(not recorded', line))
-
-
 @pytest.mark.parametrize('engine', ['inproc', 'processes'])
 def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_recording_complete(
         engine: str, ros_domain_id: int, tmp_path: Path, flood: Flood) -> None:
     from hsv_recorder_node.node import WALL_KEY
     from hsv_sil.suite import run
 
-    direct = simulate(VALUES)
+    direct = simulate(RUN)
     path = tmp_path / 'run.mcap'
     start = time.monotonic()
-    record = run(engine, VALUES, record_path=path, domain_id=ros_domain_id, authenticate=True,
+    record = run(engine, RUN, record_path=path, domain_id=ros_domain_id, authenticate=True,
                  allow_runtime_changes=False)  # as hsv sil flies it: a stranger's setpoint without the code is refused
     wall = time.monotonic() - start
     assert record.meta['aborted'] is None, record.meta['aborted']
@@ -139,7 +130,7 @@ def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_reco
     for topic in looped:
         assert counts[topic] >= steps, (topic, counts, stats)  # the suite's, and its re-sent states
     recorded_s = float(stats[WALL_KEY])  # the recorder's time under the flood (started before, stopped after)
-    taken = {topic: refused(line) / recorded_s for topic, line in stats.items() if topic in FLOODED}
+    taken = {topic: not_recorded(line) / recorded_s for topic, line in stats.items() if topic in FLOODED}
     sent = flood.stop()
     print(f'{engine}: {wall:.1f} s, recorded {recorded_s:.1f} s; a second, sent by the flooder / refused at the '
           'recorder: ' + ', '.join(f'{t} {sent.get(t, 0):.0f} / {taken.get(t, 0):.0f}' for t in FLOODED))
