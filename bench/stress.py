@@ -6,7 +6,9 @@ tests, the process engine's runs) ``--runs`` times, each time in a fresh pytest,
 ``--busy`` processes spin (``while True: pass``) on the same cores, and counts every
 failure by test. It also counts the marks of an abort (SIGABRT: rclpy 7.1's EventsExecutor
 aborting in its destructor, :func:`hsv_ros.ros.node_params._never_destroyed`) anywhere in the
-output. Prints a table and writes ``bench/results/stress-<date>-<host>.json``.
+output, and the node processes that passed their teardown deadline (:mod:`hsv_ros.ros.teardown`:
+each writes its stacks to a folder of the run's, kept in the result). Prints a table and writes
+``bench/results/stress-<date>-<host>.json``.
 
     .venv/bin/python bench/stress.py                 # 50 runs, 2 busy loops
     .venv/bin/python bench/stress.py --runs 5 --busy 0
@@ -28,6 +30,8 @@ import xml.etree.ElementTree as ET
 from datetime import UTC, datetime
 from datetime import time as time_of_day
 from pathlib import Path
+
+from hsv_ros.ros import teardown
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).resolve().parent / 'results'
@@ -65,6 +69,7 @@ def summarize(runs: list[dict], options: argparse.Namespace, started: datetime, 
                'test_executions': sum(r['tests'] for r in runs),
                'failed_runs': sum(1 for r in runs if r['failed'] or r['exit']),
                'failures': failures, 'abort_marks': sum(r['abort_marks'] for r in runs),
+               'teardown_deadlines': sum(len(r['teardown_deadlines']) for r in runs),
                'wall_s': round(sum(r['wall_s'] for r in runs), 1), 'per_run': runs}
     out.write_text(json.dumps(summary, indent=1) + '\n')
     return summary
@@ -90,14 +95,17 @@ def one_run(i: int, tmp: Path, tests: list[str], until: datetime | None,
     if until is not None and datetime.now(UTC) >= until:
         return None
     junit = tmp / f'run{i}.xml'
+    dumps = tmp / f'run{i}-teardown'
+    dumps.mkdir()
     t0 = time.monotonic()
     mine = domains.get()
     try:
         proc = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-n', '0',
                                f'--junitxml={junit}', *tests], cwd=ROOT, capture_output=True, text=True,
-                              env={**os.environ, 'HSV_TEST_DOMAINS': mine})
+                              env={**os.environ, 'HSV_TEST_DOMAINS': mine, teardown.DUMPS: str(dumps)})
     finally:
         domains.put(mine)
+    late = sorted(d for d in dumps.iterdir() if d.stat().st_size)
     wall = time.monotonic() - t0
     result = outcomes(junit) if junit.exists() else {}
     failed = sorted(name for name, kind in result.items() if kind in ('failed', 'error'))
@@ -105,6 +113,7 @@ def one_run(i: int, tmp: Path, tests: list[str], until: datetime | None,
             'passed': sum(1 for k in result.values() if k == 'passed'),
             'skipped': sum(1 for k in result.values() if k == 'skipped'), 'failed': failed,
             'abort_marks': sum(proc.stdout.count(mark) for mark in ABORT_MARKS), 'log': '',
+            'teardown_deadlines': [d.read_text() for d in late],
             'ended': datetime.now(UTC).isoformat(timespec='seconds'), 'load': round(os.getloadavg()[0], 1)}, proc
 
 
@@ -144,7 +153,7 @@ def main() -> int:
                 print(f'run {len(runs)}/{options.runs} (#{run["run"]}): exit {proc.returncode}, {run["passed"]} '
                       f'passed, {run["skipped"]} skipped, {len(failed)} failed'
                       f'{": " + ", ".join(failed) if failed else ""}, {run["wall_s"]:.0f} s, ended {run["ended"]}, '
-                      f'load {run["load"]}', flush=True)
+                      f'load {run["load"]}, {len(run["teardown_deadlines"])} past the teardown deadline', flush=True)
                 summary = summarize(runs, options, started, out)
     finally:
         for p in busy:
@@ -153,7 +162,8 @@ def main() -> int:
     summary = summarize(runs, options, started, out)
     tests, failures = summary['test_executions'], summary['failures']
     print(f'{len(runs)} runs, {tests} test executions, {summary["failed_runs"]} runs with a failure, '
-          f'{summary["abort_marks"]} SIGABRT marks; {out}')
+          f'{summary["abort_marks"]} SIGABRT marks, {summary["teardown_deadlines"]} node processes past their '
+          f'teardown deadline; {out}')
     for name, n in sorted(failures.items()):
         print(f'  {n:3d}x {name}')
     return 1 if summary['failed_runs'] else 0

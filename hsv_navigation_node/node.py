@@ -118,7 +118,7 @@ class NavigationNode(InputChecks, Node):
     def _filter(self) -> None:
         """Step every waiting state whose command is in (see the module), in stamp order."""
         states, commands = self._states, self._commands
-        while states and not self.finished.done():
+        while states and not self.over:
             ns = min(states)
             before = [c for c in commands if c < ns]
             if self._stepped_ns >= 0 and ns - self.period_ns not in commands and len(states) == 1:

@@ -19,7 +19,9 @@ It starts stepping once the peers it needs are there by node name (reference and
 controller, and whoever else ``--wait-for`` names) and matched; a recorder it waits
 for must also have said (on :data:`~hsv_ros.ros.topics.READY`) that it matched the
 suite's publishers, those the plant sees, on every topic it records, else the run
-ends before its first step (exit 1) after ``peer_wait_timeout``. Commands are checked
+ends before its first step (exit 1) after ``peer_wait_timeout``; at the end of a lock-step
+run it waits (up to :data:`HELD_WAIT`) for the recorder's word that it holds every stamp
+before it exits, so that what the recorder lacks can still be sent again. Commands are checked
 (:mod:`hsv_ros.ros.inputs`): a second, different command for the stamp it integrated
 stops the run (exit 1, naming the publishers). A controller or reference whose
 publishers disappear or change while it steps (killed, restarted) is reported and,
@@ -66,7 +68,16 @@ from hsv_ros.parameters import CONTROLLER, NAVIGATION, PLANT, RECORDER, REFERENC
 from hsv_ros.plant import PlantState
 from hsv_ros.ros import auth, command_line, graph, parameter_changes, topics, wire
 from hsv_ros.ros.diagnostics import ERROR_MISSED, WARN_RATE, Diagnostics, Health
-from hsv_ros.ros.inputs import LOG_THROTTLE, MALFORMED, MAX_MESSAGE_BYTES, STAMP_AHEAD, STAMP_BACK, TOO_BIG, InputChecks
+from hsv_ros.ros.inputs import (
+    LOG_THROTTLE,
+    MALFORMED,
+    MAX_MESSAGE_BYTES,
+    OFF_GRID,
+    STAMP_AHEAD,
+    STAMP_BACK,
+    TOO_BIG,
+    InputChecks,
+)
 from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 from hsv_ros.ros.parameter_changes import Change, ParameterChanges
@@ -99,6 +110,9 @@ PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
 PUBLISH_TIMES_KEPT = 1000  #: free run: states whose command may still come (10 s at 100 Hz)
+#: s the plant waits at the end of a lock-step run for the recorder's word that it holds every stamp: three
+#: of Fast DDS's heartbeat periods (3 s), after each of which a reader asks again for what it lacks.
+HELD_WAIT = 10.0
 CHANGES_KEPT = parameter_changes.SHOWN  #: parameter changes kept for the outcome line (the rest are counted)
 
 
@@ -199,6 +213,7 @@ class PlantNode(InputChecks, Node):
         self.create_subscription(ParameterEvent, topics.PARAMETER_CHANGES.name, self._heard_change,
                                  topics.PARAMETER_CHANGES.qos, raw=True)
         self._recorder_matches: dict[str, set[str]] | None = None  # what the recorder said it matched
+        self._recorder_held: int | None = None  # the steps the recorder said it holds every stamp of
         if RECORDER in self.peers:
             self.create_subscription(String, topics.READY.name, self._on_recorder_ready, topics.READY_READER, raw=True)
         self._timer: Timer | None = None
@@ -263,7 +278,7 @@ class PlantNode(InputChecks, Node):
                 self._drop(topics.READY.name, 'word', reason)
                 return
         try:
-            self._recorder_matches = graph.announced(text)
+            self._recorder_matches, self._recorder_held = graph.announced(text)
         except ValueError as exc:
             self._warnings.warning(topics.READY.name, f'bad {topics.READY.name}: {exc}; ignored')
 
@@ -306,7 +321,7 @@ class PlantNode(InputChecks, Node):
             self._start_stepping()
 
     def _start_stepping(self) -> None:
-        if self.finished.done():
+        if self.over:
             return
         if self.lockstep:
             period = max(WATCHDOG_PERIOD_MIN, self._retry_interval() / 2)
@@ -406,7 +421,7 @@ class PlantNode(InputChecks, Node):
 
     def _peer_changed(self, topic: str, gone: set[str], new: set[str]) -> None:
         """The expected publishers of a watched topic changed: a peer died or restarted."""
-        if self._peer_timer is not None or self.finished.done() or topic not in _PEER_TOPICS:
+        if self._peer_timer is not None or self.over or topic not in _PEER_TOPICS:
             return
         what = 'restarted' if new else 'gone'
         line = (f'{graph.EXPECTED_PUBLISHER[topic]} {what} at t={self.k * self.period_ns * 1e-9:.3f} s '
@@ -425,8 +440,12 @@ class PlantNode(InputChecks, Node):
             self.get_logger().warning(line)
 
     def _finish(self, abort_reason: str | None = None) -> None:
-        if self.finished.done():
+        """The run is over: stop stepping, say how it went, write the outcome; then finish (the process may end),
+        at once, or at the end of a lock-step run with a recorder once it said it holds every stamp
+        (:meth:`_wait_for_held`)."""
+        if self.over:
             return
+        self.over = True
         self.abort_reason = abort_reason
         for timer in (self._timer, self._peer_timer):
             if timer is not None:
@@ -442,7 +461,28 @@ class PlantNode(InputChecks, Node):
             Outcome(self.exit_code(), abort_reason, self.diverged, self.k,
                     parameter_changes.summary(self.parameter_changes, self.parameter_change_count)
                     ).write(self.outcome_path)
+        if abort_reason is None and self.lockstep and RECORDER in self.peers and self.k >= self.steps:
+            self._held_since = time.monotonic()
+            self._held_timer = self.create_timer(
+                PEER_POLL_PERIOD, quiet_after_shutdown(self.context, self._wait_for_held), clock=self._steady)
+            return
         self.finished.set_result(abort_reason is None)
+
+    def _wait_for_held(self) -> None:
+        """Finish once the recorder said it holds every stamp of the run (``held``, :func:`graph.announcement`),
+        or :data:`HELD_WAIT` s after the run's end without that word (then the recording says what it lacks).
+
+        Meanwhile the plant's writers, and the reference's and controller's (stopped only after the plant), are
+        there to send again what the recorder's middleware dropped: under a flood of strangers' messages it
+        drops some of the suite's, and a writer that exits first never sends them again (bench/flood.py)."""
+        waited = time.monotonic() - self._held_since
+        if self._recorder_held != self.steps and waited < HELD_WAIT:
+            return
+        if self._recorder_held != self.steps:
+            self.get_logger().warning(f'{RECORDER} did not say within {HELD_WAIT:g} s of the run\'s end that it '
+                                      f'holds every stamp of it; ending without its word')
+        self.destroy_timer(self._held_timer)
+        self.finished.set_result(True)
 
     def _read(self, cls: Any, data: bytes, topic: str, what: str) -> Any:
         """The message of ``data`` (an event topic's), or ``None`` once refused: too big or not one (:mod:`wire`)."""
@@ -520,7 +560,7 @@ class PlantNode(InputChecks, Node):
             head = 'run diverged'
         elif self.abort_reason:
             head = 'run aborted'
-        elif self.finished.done() or self.k >= self.steps:
+        elif self.over or self.k >= self.steps:
             head = 'run over'
         else:
             head = 'run stopped early'
@@ -541,12 +581,15 @@ class PlantNode(InputChecks, Node):
 
     def _command(self, data: bytes) -> tuple[int, ActuatorCommand] | None:
         """A checked command and its stamp, or ``None`` (not stepping, rejected, a repeat or a conflict)."""
-        if self.finished.done() or self._peer_timer is not None:
+        if self.over or self._peer_timer is not None:
             return None
         checked = self._checked(self._command_codec, data, signals.command_from, 'command', signals.TOPIC_COMMAND)
         if checked is None:
             return None
         ns, cmd = checked
+        if ns % self.period_ns:
+            self._reject(f'command stamp {ns} ns is off the {self.period_ns} ns grid of the run', OFF_GRID)
+            return None
         if ns == self._last_cmd_ns:
             if cmd == self._last_cmd:
                 self.stale += 1
@@ -641,7 +684,7 @@ class PlantNode(InputChecks, Node):
         """What ``/diagnostics`` says of the plant (thresholds: :mod:`hsv_ros.ros.diagnostics`)."""
         health = Health(self.k, {'mode': 'lock-step' if self.lockstep else 'free-run', 'steps': self.k,
                                  'timeouts': self.timeouts, 'stale': self.stale})
-        stepping = self._timer is not None and not self.finished.done()
+        stepping = self._timer is not None and not self.over
         if self._peer_timer is not None:
             health.values['waiting for'] = '; '.join(self._missing_peers()) or 'nothing'
         if self.lockstep:

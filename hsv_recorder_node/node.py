@@ -124,6 +124,7 @@ from hsv_ros.ros.topics import (
     READY,
     RECORDING,
     SETPOINT,
+    STATE,
     TOPICS,
 )
 from hsv_ros.ros.wire import checker
@@ -274,6 +275,8 @@ class RecorderNode(Node):
         self._drives_clock = self._clock_recorded and self._take_over_time_source()
         self._ready_pub = self.create_publisher(String, READY.name, READY.qos)
         self._announced: dict[str, set[str]] | None = None
+        self._announced_held: int | None = None
+        self._holds: int | None = None  # steps of the lock-step run whose every stamp it holds, once it does
         self._match_timer = self._steady_timer(MATCH_PERIOD, self._announce)
         self._diagnostics = Diagnostics(self, topics, self._health, 'messages')
         for name, data in records.items():
@@ -500,14 +503,15 @@ class RecorderNode(Node):
                     return
                 matches[topic] = gids
                 self._senders[topic].update(dict.fromkeys(gids, True))
-        if not self._recording or (matches == self._announced and self.auth is None):
+        held = self._held_steps()
+        if not self._recording or (matches == self._announced and held == self._announced_held and self.auth is None):
             return  # authenticated, it says it again at every look: a forged word may have hidden the last one
         if self._announced is None:
             self.destroy_timer(self._match_timer)
             self._match_timer = self._steady_timer(graph.WATCH_PERIOD, self._announce)
             self.get_logger().info(f'matched the suite publishers of {", ".join(matches) or "no topic"}')
-        self._announced = matches
-        text = graph.announcement(matches)
+        self._announced, self._announced_held = matches, held
+        text = graph.announcement(matches, held)
         self._ready_pub.publish(String(data=text if self.auth is None else self.auth.sign_text(READY.name, text)))
 
     def _steady_timer(self, period: float, callback: Callable[[], None]) -> Timer:
@@ -595,6 +599,19 @@ class RecorderNode(Node):
             self._receive(topic, data, gid)
         if limit is not None:
             self._held_senders(final=True)
+        elif taken and self._holds is None and self._announced is not None and self._held_steps() is not None:
+            self._announce()  # at once: the plant waits for this word to end its process
+
+    def _held_steps(self) -> int | None:
+        """The steps of a lock-step run of which this recording holds every stamp on every periodic topic
+        (:meth:`_completeness`), once it does; ``None`` before, and in a free run, where a command may be
+        missing by the run's own account (late), not lost."""
+        if self._holds is None and self._run_values is not None and self._run_values.get('lockstep', True):
+            states = self._stamps.get(STATE.name)
+            if states is not None and states.distinct and states.last * states.period_ns == self._final_ns() \
+                    and self._completeness(self.gaps())[0]:
+                self._holds = self._final_ns() // states.period_ns + 1
+        return self._holds
 
     def _from_suite(self, topic: str, gid: str) -> bool | None:
         """Whether the publisher ``gid`` of ``topic`` is the suite's (:func:`hsv_ros.ros.graph.is_expected`: its

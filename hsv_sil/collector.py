@@ -28,6 +28,8 @@ from hsv_ros.ros.inputs import (
     MALFORMED,
     MAX_MESSAGE_BYTES,
     NEW,
+    OFF,
+    OFF_GRID,
     REASONS,
     SAME,
     STAMP_AHEAD,
@@ -217,7 +219,7 @@ class Collector:
                 elif kind is SAME and values != inp.value:
                     self.conflict = self.conflict or f'conflict on {topic} at stamp {ns} ns: two different samples'
                 elif kind is not SAME:
-                    self.refused[STAMP_BACK if kind is BACK else STAMP_AHEAD] += 1
+                    self.refused[OFF_GRID if kind is OFF else STAMP_BACK if kind is BACK else STAMP_AHEAD] += 1
             pending.clear()
 
     def matched(self, names: Iterable[str]) -> bool:

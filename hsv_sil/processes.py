@@ -25,7 +25,7 @@ from hsv_ros import configuration, navigation, parameters
 from hsv_ros.configuration import Config
 from hsv_ros.outcome import Outcome
 from hsv_ros.parameters import CONTROLLER, NAVIGATION, PLANT, RECORDER, REFERENCE
-from hsv_ros.ros import auth
+from hsv_ros.ros import auth, teardown
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
@@ -88,8 +88,10 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
     recorder) start first, the plant once the collector has matched their publishers,
     and the plant waits for every state subscriber (reference, controller, collector,
     recorder), and for the recorder's word that it matched every suite publisher, before
-    its first step. When the plant process has exited and its samples are in, the
-    others get SIGINT.
+    its first step; at the end of the run it waits for the recorder's word that it holds every
+    stamp (:data:`hsv_plant_node.node.HELD_WAIT`). When the plant process has exited and its
+    samples are in, the others get SIGINT; a node that passed its teardown deadline
+    (:mod:`hsv_ros.ros.teardown`) is said on stderr.
 
     :param values: parameter values over the defaults, or a configuration (see :mod:`hsv_ros.parameters`).
     :param domain_id: ROS domain of the run (leased: :func:`~hsv_ros.ros.domain.lease`); default:
@@ -102,7 +104,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
     :param external: suite roles taken by a node of another make (:func:`hsv_sil.inproc.run_inproc`).
     :param log_dir: where the commands of ``external`` write their output (default: the run's temporary folder).
     :return: as :func:`~hsv_sil.inproc.run_inproc` (without free_run_stats), plus the exit codes
-        in ``meta['exit_codes']``.
+        in ``meta['exit_codes']`` and the nodes past their teardown deadline in ``meta['teardown_deadline']``.
     :raises ConfigError: a bad parameter value.
     :raises SilError: a node that failed or would not stop, or a lock-step run recorded with gaps.
     :raises DomainError: the domain asked for is another run's.
@@ -174,12 +176,13 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
             drain(None, collector, p, ran_to_end=code == 0)
             codes = {PLANT: code, **_stop({n: pr for n, pr in procs.items() if n != PLANT}, logs)}
             external_codes = others.stop()
+            late = past_teardown_deadline(logs)
             outcome = Outcome.read(outcome_file)
             if outcome is None or outcome.exit_code != code:
                 raise SilError(f'{PLANT} exited with code {code} without an outcome: {_tail(logs[PLANT])}')
             return finish_record(collector, 'processes', p, domain_id, started, outcome.aborted, exit_codes=codes,
                                  parameter_changes=outcome.parameter_changes, authenticated=authenticate,
-                                 external=external, external_exit_codes=external_codes)
+                                 external=external, external_exit_codes=external_codes, teardown_deadline=late)
         finally:
             for proc in procs.values():
                 if proc.poll() is None:
@@ -187,6 +190,21 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                     proc.wait()
             if collector_node is not None:
                 collector_node.destroy_node()
+
+
+#: The head of :mod:`faulthandler`'s dump of a node past its teardown deadline (:mod:`hsv_ros.ros.teardown`).
+TEARDOWN_MARK = 'Timeout ('
+
+
+def past_teardown_deadline(logs: Mapping[str, Path]) -> list[str]:
+    """The nodes whose log holds the stacks of a teardown past its deadline, each said on stderr: the process
+    ended with the exit code its work had earned, but the middleware's teardown had not returned."""
+    late = [node for node, path in logs.items()
+            if path.exists() and TEARDOWN_MARK in path.read_text(errors='replace')]
+    for node in late:
+        print(f'hsv sil: warning: {node}: the middleware\'s teardown did not return within {teardown.AFTER:g} s; '
+              f'the process ended with its exit code at the deadline (its stacks: in its log)', file=sys.stderr)
+    return late
 
 
 def _stop(procs: dict[str, subprocess.Popen[bytes]], logs: dict[str, Path]) -> dict[str, int]:

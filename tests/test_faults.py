@@ -496,6 +496,68 @@ def test_an_authenticated_plant_takes_no_word_without_the_recorders_code(harness
     assert plant.abort_reason.startswith(f'{NODE_NAME} not ready after '), plant.abort_reason
 
 
+def test_the_recorders_word_says_its_matches_and_the_steps_it_holds() -> None:
+    from hsv_ros.ros import graph
+
+    gid = 'ab' * 16
+    word = graph.announcement({signals.TOPIC_STATE: {gid}}, held=20000)
+    assert word == f'{signals.TOPIC_STATE} {gid}\nheld 20000'
+    assert graph.announced(word) == ({signals.TOPIC_STATE: {gid}}, 20000)
+    assert graph.announced(graph.announcement({signals.TOPIC_STATE: {gid}})) == ({signals.TOPIC_STATE: {gid}}, None)
+    for bad in ('held', 'held 0', 'held -3', 'held 2 3', 'held x', 'held \u0661\u0662', f'held {1 << 63}'):
+        with pytest.raises(ValueError, match='is not "held <steps>"'):
+            graph.announced(f'{signals.TOPIC_STATE} {gid}\n{bad}')
+
+
+@pytest.mark.parametrize('says_held', [True, False], ids=['held', 'never-held'])
+def test_at_the_end_of_a_lockstep_run_the_plant_waits_for_the_recorders_held_word(harness, monkeypatch,
+                                                                                   says_held: bool) -> None:
+    """The plant ends its process only once the recorder said it holds every stamp (``held <steps>``), or
+    HELD_WAIT s after the run's end without that word; either way the run itself is over at its last step."""
+    import time
+
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    import hsv_plant_node.node as plant_node
+    from hsv_controller_node.node import ControllerNode
+    from hsv_plant_node.node import PEERS, PlantNode
+    from hsv_recorder_node.node import NODE_NAME
+    from hsv_reference_node.node import ReferenceNode
+    from hsv_ros.ros import graph, topics
+
+    monkeypatch.setattr(plant_node, 'HELD_WAIT', 2.0)
+    context = harness.context
+    harness.add(ReferenceNode(context=context))
+    harness.add(ControllerNode(context=context))
+    fake = harness.add(Node(NODE_NAME, context=context))
+    fake.create_subscription(JointState, signals.TOPIC_STATE, lambda _m: None, topics.RELIABLE)
+    words = fake.create_publisher(String, topics.READY.name, topics.READY.qos)
+    plant = harness.add(PlantNode(context=context, peers=(*PEERS, NODE_NAME), state_subscribers=3,
+                                  parameter_overrides=[Parameter('duration', value=0.2)]))
+    assert harness.spin_until(lambda: graph.publishers(fake, signals.TOPIC_STATE))
+    matches = {t: {p.gid for p in graph.publishers(fake, t)} for t in (signals.TOPIC_CLOCK, signals.TOPIC_STATE)}
+    words.publish(String(data=graph.announcement(matches)))
+    assert harness.spin_until(lambda: plant.over, 20.0)
+    over_at = time.monotonic()
+    assert plant.k == plant.steps == 20 and plant.abort_reason is None
+    if says_held:
+        assert not plant.finished.done()
+        words.publish(String(data=graph.announcement(matches, held=plant.steps - 1)))  # not the whole run
+        harness.spin_until(lambda: False, 0.2)
+        assert not plant.finished.done()
+        words.publish(String(data=graph.announcement(matches, held=plant.steps)))
+    assert harness.spin_until(plant.finished.done, 10.0)
+    waited = time.monotonic() - over_at
+    assert plant.exit_code() == 0
+    if says_held:
+        assert plant._recorder_held == plant.steps and waited < 2.0, waited
+    else:
+        assert plant._recorder_held is None and waited >= 2.0, waited
+
+
 # -- 7. dead and restarted peers ----------------------------------------------------------------
 
 

@@ -1,7 +1,7 @@
 """A flood of malformed messages on every topic, from real rclpy publishers, a process a topic (tests/flooder.py).
 
 An authenticated run (in process, and as processes) under the flood (1000 messages a second on each of 11
-topics in process, 300 as processes, as the flooders count them; faster floods: bench/flood.py) ends as
+topics, as the flooders count them; faster floods: bench/flood.py) ends as
 without it: bit for bit equal to the direct engine, its recording complete, every message in it read by
 rosbags and by the MCAP ROS 2 decoder Foxglove's tools use (mcap-ros2-support); what it refused is counted
 by topic, reason and publisher. An unauthenticated recording holds only the suite's samples (docs/faults.md).
@@ -28,12 +28,12 @@ from hsv_ros.simulation import simulate
 pytestmark = pytest.mark.ros
 
 FLOODER = Path(__file__).with_name('flooder.py')
-#: Messages a second on each of the 11 topics (x 11 in all), by engine. In process 1000 (the run stays exact and
-#: complete up to 10 000 asked, bench/flood.py); as processes 300 here: at 1000 the recording lost its last stamps
-#: in 1 of 9 flights on the idle 2-core VM (the flood makes the recorder's middleware drop some of the suite's
-#: samples too, and the writers exit before DDS sends them again: docs/benchmarks.md, "Under a flood"), which
-#: make test, two tests at a time, would make a flake; the run itself stayed exact in every one.
-RATE = {'inproc': 1000, 'processes': 300}
+#: Messages a second on each of the 11 topics (x 11 in all), by engine. The run stays exact and its recording
+#: complete up to 3000 asked as processes and 10 000 in process (bench/flood.py, docs/benchmarks.md "Under a
+#: flood"). As processes that needs the plant's wait for the recorder's word that it holds every stamp
+#: (``held``): without it the recording lost its last stamps in 1 of 9 flights at 1000 (the flood makes the
+#: recorder's middleware drop some of the suite's samples, and the writers exited before DDS sent them again).
+RATE = {'inproc': 1000, 'processes': 1000}
 #: The least share of its :data:`RATE` each flooder must have kept up over the test (it catches up after a stall): the
 #: run was flown under the flood asked for.
 SENT_SHARE = 0.8
@@ -46,8 +46,8 @@ class Flood:
         self.log, self.rate = log, rate
         with open(log, 'wb') as out:
             self.proc = subprocess.Popen([sys.executable, str(FLOODER), '--rate', str(rate), '--seconds', '900'],
-                                         env=node_env(domain_id), stdout=out, stderr=subprocess.STDOUT,
-                                         start_new_session=True)
+                                         env={**node_env(domain_id), 'PYTHONFAULTHANDLER': '1'}, stdout=out,
+                                         stderr=subprocess.STDOUT, start_new_session=True)
         self.rates: dict[str, float] | None = None
 
     def stop(self) -> dict[str, float]:
@@ -58,6 +58,8 @@ class Flood:
         try:
             self.proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGABRT)  # every flooder's fault handler writes its stacks to the log
+            time.sleep(3)
             self.proc.kill()
             self.proc.wait()
         # a topic's process stuck in a publish outlives SIGTERM (one flooded /hsv/setpoint for 36 min after its

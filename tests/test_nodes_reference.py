@@ -62,7 +62,7 @@ def test_answers_each_state_with_the_reference_of_the_direct_generator(harness: 
     assert reference.rejected == 0
 
 
-@pytest.mark.parametrize('bad', ['nan', 'missing_name', 'unequal_lengths', 'stamp_backwards'])
+@pytest.mark.parametrize('bad', ['nan', 'missing_name', 'unequal_lengths', 'stamp_backwards', 'off_grid'])
 def test_bad_state_is_ignored_and_the_last_good_input_kept(harness: Harness, reference, bad: str) -> None:
     states = [state(k) for k in range(3)]
     step(harness, 0, states[0], 1)
@@ -74,6 +74,8 @@ def test_bad_state_is_ignored_and_the_last_good_input_kept(harness: Harness, ref
         names, values = names[1:], values[1:]
     elif bad == 'unequal_lengths':
         values = values[:-1]
+    elif bad == 'off_grid':
+        ns = PERIOD + 1234  # within one period of the last: only the grid says it is nobody's stamp of the run
     else:
         ns = 0
     harness.send(signals.TOPIC_STATE, ns, names, values)
@@ -82,6 +84,17 @@ def test_bad_state_is_ignored_and_the_last_good_input_kept(harness: Harness, ref
     assert len(harness.received[signals.TOPIC_REFERENCE]) == 2  # nothing answered the bad one
     step(harness, 2, states[2], 3)
     assert [v for _, v in harness.received[signals.TOPIC_REFERENCE]] == expected(states)
+
+
+def test_a_first_state_off_the_grid_is_refused_and_the_run_begins_at_the_plants(harness: Harness, reference) -> None:
+    """Before any plant: a stranger's state stamped 1000 s + 1234 ns is no stamp of the run (not k periods):
+    refused as off the grid, not taken as the run's first; the plant's t = 0 then begins it."""
+    harness.send(signals.TOPIC_STATE, 1000 * 10**9 + 1234, signals.STATE, state(5))
+    assert harness.spin_until(lambda: reference.refused['off grid'] == 1), reference.refused
+    step(harness, 0, state(0), 1)
+    step(harness, 1, state(1), 2)
+    assert [v for _, v in harness.received[signals.TOPIC_REFERENCE]] == expected([state(0), state(1)])
+    assert reference.rejected == 1
 
 
 def test_repeated_stamp_is_answered_again_without_stepping_twice(harness: Harness, reference) -> None:

@@ -94,10 +94,13 @@ def test_a_stalled_standalone_recorder_loses_nothing_and_records_the_run_paramet
         assert harness.spin_until(lambda: plant.k > 0 or plant.finished.done(), 30.0), 'the run did not start'
         recorder.send_signal(signal.SIGSTOP)
         try:
-            assert harness.spin_until(plant.finished.done, 60.0), 'the run did not end'
+            assert harness.spin_until(lambda: plant.over, 60.0), 'the run did not end'
+            assert not plant.finished.done()  # it waits for the recorder's word that it holds the run
         finally:
             recorder.send_signal(signal.SIGCONT)
+        assert harness.spin_until(plant.finished.done, 30.0)
         assert plant.exit_code() == 0 and plant.k == STEPS
+        assert plant._recorder_held == STEPS  # it ended on the word, not at HELD_WAIT
         # The recorder catches up: the writers re-send what it has not acknowledged (at their next
         # heartbeat, up to 3 s later), and keep it until it has.
         for node in harness.nodes:

@@ -21,7 +21,10 @@ expected node's publishers change (a peer gone, or a new one: a restart).
 
 :func:`suite_matches` says whether a subscription has matched the suite's publishers
 of its topic (the recorder's word to the plant, :func:`announcement`, on
-:data:`~hsv_ros.ros.topics.READY`): only a subscriber knows what it has matched.
+:data:`~hsv_ros.ros.topics.READY`): only a subscriber knows what it has matched. The same word
+says, at the end of a lock-step run, that the recorder holds every stamp of it (``held``): the plant
+waits for that before it exits, so that its writers are there to send again what the recorder's
+middleware dropped.
 """
 from __future__ import annotations
 
@@ -186,23 +189,35 @@ def suite_matches(node: Node, subscription: Matching) -> set[str] | None:
     return gids if gids and subscription.get_publisher_count() >= len(infos) else None
 
 
-def announcement(matches: dict[str, set[str]]) -> str:
-    """The text of a word on :data:`~hsv_ros.ros.topics.READY`: one line ``<topic> <gid> ...`` per topic."""
-    return '\n'.join(f'{topic} {" ".join(sorted(gids))}' for topic, gids in sorted(matches.items()))
+#: The head of the line of the recorder's word once it holds every stamp of a lock-step run: ``held <steps>``.
+HELD = 'held'
 
 
-def announced(text: str) -> dict[str, set[str]]:
-    """The matches an :func:`announcement` says.
+def announcement(matches: dict[str, set[str]], held: int | None = None) -> str:
+    """The text of a word on :data:`~hsv_ros.ros.topics.READY`: one line ``<topic> <gid> ...`` per topic, then
+    ``held <steps>`` once the recorder holds every stamp of a run of ``held`` steps on every periodic topic."""
+    lines = [f'{topic} {" ".join(sorted(gids))}' for topic, gids in sorted(matches.items())]
+    return '\n'.join(lines + ([f'{HELD} {held}'] if held is not None else []))
 
-    :raises ValueError: not one: a line without GIDs, a topic of no suite publisher, a GID not hex.
+
+def announced(text: str) -> tuple[dict[str, set[str]], int | None]:
+    """The matches an :func:`announcement` says, and the steps it says it holds (``None``: not said).
+
+    :raises ValueError: not one: a line without GIDs, a topic of no suite publisher, a GID not hex, a held line
+        that is not one positive count.
     """
-    matches = {}
+    matches, held = {}, None
     for line in text.splitlines():
         topic, *gids = line.split() or ['']
+        if topic == HELD:
+            if len(gids) != 1 or not (gids[0].isascii() and gids[0].isdigit()) or not 0 < int(gids[0]) < 1 << 63:
+                raise ValueError(f'{line[:80]!r} is not "{HELD} <steps>"')
+            held = int(gids[0])
+            continue
         if topic not in EXPECTED_PUBLISHER or not gids or not all(_is_hex(gid) for gid in gids):
             raise ValueError(f'{line[:80]!r} is not "<suite topic> <hex gid> ..."')
         matches[topic] = set(gids)
-    return matches
+    return matches, held
 
 
 def _is_hex(text: str) -> bool:
@@ -212,6 +227,6 @@ def _is_hex(text: str) -> bool:
         return False
 
 
-__all__ = ['EXPECTED_PUBLISHER', 'SUITE_PUBLISHERS', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Matching', 'Publisher',
-           'announced', 'announcement', 'describe', 'has_expected', 'is_expected', 'publishers', 'suite_matches',
-           'unresolved']
+__all__ = ['EXPECTED_PUBLISHER', 'HELD', 'SUITE_PUBLISHERS', 'UNKNOWN', 'WATCH_PERIOD', 'GraphWatch', 'Matching',
+           'Publisher', 'announced', 'announcement', 'describe', 'has_expected', 'is_expected', 'publishers',
+           'suite_matches', 'unresolved']

@@ -11,10 +11,12 @@ A sample goes through, in this order (each step costs about a microsecond):
    stamp and never becomes a conflict; the node warns once per publisher of the topic
    (node, GID) and counts the drops by reason (:attr:`InputChecks.refused`);
 4. **decoding and validation** (names, lengths, finiteness): refused when bad;
-5. **the stamp** (:meth:`Input.classify`): a new stamp is taken only if it is at most
-   one control period beyond the last one taken (the plant publishes every stamp, in
-   order); a stamp going back, or further ahead, is refused and never becomes the
-   last one. The first stamp of a run may be any (a node can join a running plant).
+5. **the stamp** (:meth:`Input.classify`): a stamp off the control period's grid (not
+   ``k`` periods) is no sample of the run's and is refused, the first one of a run too;
+   a new stamp is taken only if it is at most one control period beyond the last one
+   taken (the plant publishes every stamp, in order); a stamp going back, or further
+   ahead, is refused and never becomes the last one. The first stamp of a run may be any
+   on the grid (a node can join a running plant).
 6. **a second, different sample for the stamp taken last** is a *conflict*: somebody
    else publishes on the topic, and the node cannot tell which sample is the plant's,
    controller's or reference's own (a message does not say who sent it,
@@ -54,13 +56,14 @@ MAX_NAMES = 64
 RESYNC = 3
 
 #: What :meth:`Input.classify` says about a stamp.
-NEW, SAME, BACK, AHEAD = 'new', 'same', 'back', 'ahead'
+NEW, SAME, BACK, AHEAD, OFF = 'new', 'same', 'back', 'ahead', 'off'
 #: What :meth:`InputChecks._take` says about a sample (else ``None``: refused, or the node stopped).
 TAKEN, REPEAT = 'taken', 'repeat'
 #: Why a sample was refused (keys of :attr:`InputChecks.refused`, with :data:`~hsv_ros.ros.auth.UNAUTHENTICATED`
 #: and :data:`~hsv_ros.ros.auth.BAD_CODE`); a conflict stops the node and is counted too.
 TOO_BIG, MALFORMED, STAMP_BACK, STAMP_AHEAD, CONFLICT = 'too big', 'malformed', 'stamp back', 'stamp ahead', 'conflict'
-REASONS = (auth.UNAUTHENTICATED, auth.BAD_CODE, TOO_BIG, MALFORMED, STAMP_BACK, STAMP_AHEAD, CONFLICT)
+OFF_GRID = 'off grid'
+REASONS = (auth.UNAUTHENTICATED, auth.BAD_CODE, TOO_BIG, MALFORMED, OFF_GRID, STAMP_BACK, STAMP_AHEAD, CONFLICT)
 
 
 class Input:
@@ -89,7 +92,10 @@ class Input:
         self._ahead: tuple[int, int] | None = None  # (last refused stamp ahead, how many in a row)
 
     def classify(self, ns: int) -> str:
-        """:data:`NEW`, :data:`SAME` (the stamp taken last), :data:`BACK` or :data:`AHEAD`."""
+        """:data:`NEW`, :data:`SAME` (the stamp taken last), :data:`BACK`, :data:`AHEAD`, or :data:`OFF` (not on
+        the control period's grid: no stamp of the run)."""
+        if ns % self.period_ns:
+            return OFF
         last = self.ns
         if ns == last:
             return SAME
@@ -132,7 +138,8 @@ class InputChecks:
         self._named: set[tuple[str, graph.Publisher]] = set()  # publishers named in a warning about codes
         self._looked_at: dict[str, float] = {}  # topic: when its publishers were last looked at for that
         self.new_runs = 0
-        self.finished = Future()
+        self.finished = Future()  # completes when the process may end
+        self.over = False  # the run is over for this node: it takes no more input (finished may follow later)
         self.abort_reason: str | None = None
         self.graph = graph.GraphWatch(self, watched, on_change)  # type: ignore[arg-type]
         self._run_plants: set[str] = set()  # GIDs of the plant's state publishers when the run began
@@ -200,7 +207,7 @@ class InputChecks:
 
     def _take(self, inp: Input, data: bytes) -> str | None:
         """Check one sample of ``inp``: :data:`TAKEN` (now ``inp``'s last), :data:`REPEAT`, or ``None``."""
-        if self.finished.done():
+        if self.over:
             return None
         if data == inp.data:
             return REPEAT
@@ -214,6 +221,9 @@ class InputChecks:
                 self._begin_run(ns)
             inp.take(ns, data, value)
             return TAKEN
+        if kind is OFF:
+            self._reject(f'{inp.what} stamp {ns} ns is off the {inp.period_ns} ns grid of the run', OFF_GRID)
+            return None
         if kind is SAME:
             if value == inp.value:
                 return REPEAT
@@ -237,8 +247,9 @@ class InputChecks:
 
     def _abort(self, reason: str) -> None:
         """Stop the node with ``reason``: it answers nothing more, and exits with code 1."""
-        if self.finished.done():
+        if self.over:
             return
+        self.over = True
         self.abort_reason = reason
         self.get_logger().error(f'run aborted: {reason}')  # type: ignore[attr-defined]
         self.finished.set_result(False)
@@ -284,5 +295,6 @@ class InputChecks:
         raise NotImplementedError
 
 
-__all__ = ['AHEAD', 'BACK', 'CONFLICT', 'LOG_THROTTLE', 'MALFORMED', 'MAX_MESSAGE_BYTES', 'MAX_NAMES', 'NEW', 'REASONS',
-           'REPEAT', 'SAME', 'STAMP_AHEAD', 'STAMP_BACK', 'TAKEN', 'TOO_BIG', 'Input', 'InputChecks']
+__all__ = ['AHEAD', 'BACK', 'CONFLICT', 'LOG_THROTTLE', 'MALFORMED', 'MAX_MESSAGE_BYTES', 'MAX_NAMES', 'NEW', 'OFF',
+           'OFF_GRID', 'REASONS', 'REPEAT', 'SAME', 'STAMP_AHEAD', 'STAMP_BACK', 'TAKEN', 'TOO_BIG', 'Input',
+           'InputChecks']

@@ -38,7 +38,7 @@ from hsv_ros import configuration, parameters
 from hsv_ros.configuration import Config, spec_named, specs_for
 from hsv_ros.control import registry
 from hsv_ros.parameters import ALLOW_RUNTIME_CHANGES, COMMON, NODE_OPTIONS, ConfigError, ParamSpec
-from hsv_ros.ros import auth, command_line
+from hsv_ros.ros import auth, command_line, teardown
 from hsv_ros.ros.parameter_changes import ParameterChanges, refusal
 from hsv_ros.ros.spin import spin_until
 
@@ -312,15 +312,26 @@ def declare_authentication(node: Node) -> auth.Authenticator | None:
 
 @runtime_checkable
 class FinishingNode(Protocol):
-    """A node that ends its process itself (the plant): when ``finished`` completes, with ``exit_code()``."""
+    """A node that ends its process itself (the plant): when ``finished`` completes, with ``exit_code()``;
+    ``over`` once its run is over (the plant may then wait for the recorder's word before it finishes)."""
 
     finished: Future
+    over: bool
     abort_reason: str | None
 
     def exit_code(self) -> int: ...
 
     def interrupt(self, signum: int) -> None:
         """The run was stopped by ``signum`` before its end: say so."""
+
+
+@runtime_checkable
+class ClosingNode(Protocol):
+    """A node with work of its own after its spin (the recorder finishing its file), done before the
+    middleware's teardown and its deadline (:mod:`hsv_ros.ros.teardown`)."""
+
+    def close(self) -> None:
+        """Finish the node's own work; idempotent (``destroy_node`` calls it too)."""
 
 
 def _never_destroyed(executor: object) -> None:
@@ -348,6 +359,10 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
     while ``wait_for_all_acked`` waits for the writer's next heartbeat, up to 3 s.
     A bad start-up parameter, a missing or broken parameter file or an unknown key in an
     hsv section of one prints one line to stderr and gives :data:`EXIT_CONFIG`.
+
+    After the spin a :class:`ClosingNode` finishes its own work; the middleware's teardown that
+    follows (destroying the node and the DDS participant) has a deadline
+    (:func:`hsv_ros.ros.teardown.arm`): past it the process ends with the code it already has.
 
     SIGINT and SIGTERM end the spin at a safe point: rclpy's handler shuts the context down
     and then calls the Python handler, which here only notes the signal (a KeyboardInterrupt
@@ -406,7 +421,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
         signum = interrupted[0] if interrupted else signal.SIGINT
         code = EXIT_OK
         if owns_run:
-            if isinstance(node, FinishingNode) and node.finished.done():
+            if isinstance(node, FinishingNode) and node.over:
                 code = node.exit_code()
             else:
                 code = 128 + signum
@@ -417,6 +432,10 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
             executor.shutdown()
             _never_destroyed(executor)
         if node is not None:
+            failing = sys.exc_info()[1] is not None  # a crash on its way out: exit 1, as its traceback says
+            if isinstance(node, ClosingNode):
+                node.close()
+            teardown.arm(1 if failing else code, node.get_name())
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
