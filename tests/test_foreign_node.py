@@ -239,8 +239,8 @@ def test_hsv_sil_waits_for_a_node_the_user_starts_and_says_what_to_give_it(tmp_p
               r'/hsv_controller_node \(gid [0-9a-f]+'),
     ('nan', r'no command for t=0\.500 s .*refused: bad command on /hsv/actuator_cmd: non-finite value of delta_e_cmd; '
             r'/hsv/actuator_cmd publishers: /hsv_controller_node \(gid '),
-    ('stamp', r'no command for t=0\.500 s .*refused: command stamp 500000001 ns is ahead of the state '
-              r'\(500000000 ns\); /hsv/actuator_cmd publishers: /hsv_controller_node \(gid '),
+    ('stamp', r'no command for t=0\.500 s .*refused: command stamp 500000001 ns is off the 10000000 ns grid of '
+              r'the run; /hsv/actuator_cmd publishers: /hsv_controller_node \(gid '),
     ('late', r'no command for t=0\.500 s within command_timeout=1 s; /hsv/actuator_cmd publishers: '
              r'/hsv_controller_node \(gid '),
     ('twice', r'conflict on /hsv/actuator_cmd at stamp 500000000 ns: a second, different message for a stamp '
