@@ -430,12 +430,13 @@ def test_a_recorder_that_cannot_match_the_controller_yet_holds_the_run(ros_conte
     assert stats['complete'] == 'true', stats
 
 
-def test_a_plant_whose_recorder_never_says_ready_stops_before_its_first_step(harness) -> None:
-    """A node named like the recorder subscribes to the state and publishes on READY, but never says it
-    matched (only garbage): after peer_wait_timeout the plant ends the run unstepped, exit 1, with the
-    reason in one line."""
+def _plant_with_a_fake_recorder(harness, overrides: list) -> tuple:
+    """Reference, controller, a node named like the recorder (subscribed to the state, a publisher of words on
+    READY) and a plant that waits for it; ``overrides`` go to every suite node (the plant's parameters too).
+
+    :return: ``(fake, words, plant)``.
+    """
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
@@ -443,16 +444,31 @@ def test_a_plant_whose_recorder_never_says_ready_stops_before_its_first_step(har
     from hsv_plant_node.node import PEERS, PlantNode
     from hsv_recorder_node.node import NODE_NAME
     from hsv_reference_node.node import ReferenceNode
-    from hsv_ros.ros import topics
+    from hsv_ros.ros import auth, topics
 
     context = harness.context
-    harness.add(ReferenceNode(context=context))
-    harness.add(ControllerNode(context=context))
-    silent = harness.add(Node(NODE_NAME, context=context))
-    silent.create_subscription(JointState, signals.TOPIC_STATE, lambda _m: None, topics.RELIABLE)
-    garbage = silent.create_publisher(String, topics.READY.name, topics.READY.qos)
+    shared = [o for o in overrides if o.name == auth.PARAMETER]  # the run's key
+    harness.add(ReferenceNode(context=context, parameter_overrides=shared))
+    harness.add(ControllerNode(context=context, parameter_overrides=shared))
+    fake = harness.add(Node(NODE_NAME, context=context))
+    fake.create_subscription(JointState, signals.TOPIC_STATE, lambda _m: None, topics.RELIABLE)
+    words = fake.create_publisher(String, topics.READY.name, topics.READY.qos)
     plant = harness.add(PlantNode(context=context, peers=(*PEERS, NODE_NAME), state_subscribers=3,
-                                  parameter_overrides=[Parameter('peer_wait_timeout', value=1.0)]))
+                                  parameter_overrides=overrides))
+    return fake, words, plant
+
+
+def test_a_plant_whose_recorder_never_says_ready_stops_before_its_first_step(harness) -> None:
+    """A node named like the recorder subscribes to the state and publishes on READY, but never says it
+    matched (only garbage): after peer_wait_timeout the plant ends the run unstepped, exit 1, with the
+    reason in one line."""
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+
+    from hsv_recorder_node.node import NODE_NAME
+    from hsv_ros.ros import topics
+
+    _silent, garbage, plant = _plant_with_a_fake_recorder(harness, [Parameter('peer_wait_timeout', value=1.0)])
     for text in ('ready', f'{signals.TOPIC_STATE}', f'/hsv/elsewhere {"ab" * 16}', f'{signals.TOPIC_STATE} zz'):
         garbage.publish(String(data=text))  # not a word of the recorder's: each refused (warning), none taken
     assert harness.spin_until(plant.finished.done, 10.0)
@@ -465,26 +481,14 @@ def test_a_plant_whose_recorder_never_says_ready_stops_before_its_first_step(har
 def test_an_authenticated_plant_takes_no_word_without_the_recorders_code(harness, tmp_path) -> None:
     """Well-formed words naming the plant's GIDs, one without a code and one with a made-up code, from a
     node named like the recorder: an authenticated plant takes neither (counted) and never steps."""
-    from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
-    from hsv_controller_node.node import ControllerNode
-    from hsv_plant_node.node import PEERS, PlantNode
     from hsv_recorder_node.node import NODE_NAME
-    from hsv_reference_node.node import ReferenceNode
-    from hsv_ros.ros import auth, graph, topics
+    from hsv_ros.ros import auth, graph
 
-    context = harness.context
     key = [Parameter(auth.PARAMETER, value=str(auth.write_key(tmp_path / 'key')))]
-    harness.add(ReferenceNode(context=context, parameter_overrides=key))
-    harness.add(ControllerNode(context=context, parameter_overrides=key))
-    fake = harness.add(Node(NODE_NAME, context=context))
-    fake.create_subscription(JointState, signals.TOPIC_STATE, lambda _m: None, topics.RELIABLE)
-    words = fake.create_publisher(String, topics.READY.name, topics.READY.qos)
-    plant = harness.add(PlantNode(context=context, peers=(*PEERS, NODE_NAME), state_subscribers=3,
-                                  parameter_overrides=[Parameter('peer_wait_timeout', value=1.5), *key]))
+    fake, words, plant = _plant_with_a_fake_recorder(harness, [Parameter('peer_wait_timeout', value=1.5), *key])
     assert harness.spin_until(lambda: graph.publishers(fake, signals.TOPIC_STATE))
     word = graph.announcement({t: {p.gid for p in graph.publishers(fake, t)}
                                for t in (signals.TOPIC_CLOCK, signals.TOPIC_STATE)})
@@ -516,27 +520,14 @@ def test_at_the_end_of_a_lockstep_run_the_plant_waits_for_the_recorders_held_wor
     HELD_WAIT s after the run's end without that word; either way the run itself is over at its last step."""
     import time
 
-    from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
     import hsv_plant_node.node as plant_node
-    from hsv_controller_node.node import ControllerNode
-    from hsv_plant_node.node import PEERS, PlantNode
-    from hsv_recorder_node.node import NODE_NAME
-    from hsv_reference_node.node import ReferenceNode
-    from hsv_ros.ros import graph, topics
+    from hsv_ros.ros import graph
 
     monkeypatch.setattr(plant_node, 'HELD_WAIT', 2.0)
-    context = harness.context
-    harness.add(ReferenceNode(context=context))
-    harness.add(ControllerNode(context=context))
-    fake = harness.add(Node(NODE_NAME, context=context))
-    fake.create_subscription(JointState, signals.TOPIC_STATE, lambda _m: None, topics.RELIABLE)
-    words = fake.create_publisher(String, topics.READY.name, topics.READY.qos)
-    plant = harness.add(PlantNode(context=context, peers=(*PEERS, NODE_NAME), state_subscribers=3,
-                                  parameter_overrides=[Parameter('duration', value=0.2)]))
+    fake, words, plant = _plant_with_a_fake_recorder(harness, [Parameter('duration', value=0.2)])
     assert harness.spin_until(lambda: graph.publishers(fake, signals.TOPIC_STATE))
     matches = {t: {p.gid for p in graph.publishers(fake, t)} for t in (signals.TOPIC_CLOCK, signals.TOPIC_STATE)}
     words.publish(String(data=graph.announcement(matches)))
