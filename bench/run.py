@@ -51,8 +51,9 @@ import transport
 from hsv_ros import components, configuration, signals
 from hsv_ros.simulation import simulate
 
-#: What the issue asks of the ratios (``ratios`` keys) and of the direct engine.
-TARGETS = {'inproc_recorded_vs_direct': 0.7, 'processes_vs_direct': 0.4, 'direct_rtf': 50.0}
+#: What issue 33 asks of the node suites' stepping, as a fraction of its bound (``of_bound`` keys: the stepping
+#: ratio to the direct engine over :func:`bounds`' ratio), and what an earlier issue asked of the direct engine.
+TARGETS = {'inproc_recorded_vs_direct': 0.6, 'processes_vs_direct': 0.6, 'direct_rtf': 50.0}
 #: Messages a recorder writes per lock-step period (/clock, state, reference, command, internals).
 RECORDED_PER_PERIOD = 5
 #: Busy processes beside a "loaded" free run (the 2 cores of these machines).
@@ -270,9 +271,9 @@ def table(r: dict[str, Any]) -> str:
                        ('inproc_recorded_vs_direct', 'in-process with recorder / direct'),
                        ('processes_vs_direct', 'processes / direct')):
         text = (f'{r["ratios"][key]:.2f} (stepping alone {r["stepping_ratios"][key]:.2f}); bound {b[key]:.2f}; '
-                f'stepping alone at {r["stepping_ratios"][key] / b[key]:.2f} of the bound')
+                f'stepping alone at {r["of_bound"][key]:.2f} of the bound')
         if key in TARGETS:
-            text += f'; {_met(r["ratios"][key], TARGETS[key])}'
+            text += f'; {_met(r["of_bound"][key], TARGETS[key])}'
         rows.append((f'ratio: {label}', text))
     for key, label in (('idle', 'idle'), ('loaded', f'{BUSY} busy processes')):
         run = fr.get(key, {})
@@ -319,6 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     results['ratios'] = th['ratios']
     results['stepping_ratios'] = th['stepping_ratios']
     results['bounds'] = th['bounds']
+    results['of_bound'] = {key: th['stepping_ratios'][key] / th['bounds'][key] for key in th['stepping_ratios']}
     results['floor'] = th['floor']
     results['targets'] = TARGETS
     results['machine'] = {'host': socket.gethostname(), 'platform': platform.platform(),

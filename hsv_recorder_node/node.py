@@ -642,8 +642,11 @@ class RecorderNode(Node):
             self._drop(topic, TOO_BIG, f'a message of {len(data)} bytes, more than a suite message has '
                                        f'({MAX_MESSAGE_BYTES})', gid)
             return
+        made = None  # a node of this process made it (in-process runs): the suite's codec, no need to read it
         if self.auth is not None and topic in self._checked_topics:
-            reason = self.auth.check(topic, data)
+            signer = self.auth.signer(topic)
+            made = signer.made(data)
+            reason = None if made is not None else signer.check(data)
             if reason is not None:
                 self._drop(topic, reason, f'a message {reason} (not from a node of this run)', gid)
                 return
@@ -655,7 +658,7 @@ class RecorderNode(Node):
         if self.auth is None and self._foreign_sender(topic, gid, data):
             return
         try:
-            end = self._checks[topic](data)
+            end = len(data) if made is not None else self._checks[topic](data)
             change = parameter_changes.decode(data) if topic == PARAMETER_CHANGES.name else None
         except ValueError as exc:
             self._drop(topic, MALFORMED, str(exc), gid)

@@ -73,6 +73,34 @@ def test_a_signed_message_passes_and_any_change_fails() -> None:
     assert run.check(signals.TOPIC_STATE, b'\x00\x01') == auth.UNAUTHENTICATED
 
 
+@pytest.mark.ros
+def test_the_latest_authentic_messages_pass_without_an_hmac_and_the_memory_is_bounded(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A recorder checks several periods' samples at a time (its drain timer): the KNOWN latest signed or checked
+    here pass on a look-up; an older one costs an HMAC again (and passes); a changed byte never passes."""
+    from hsv_ros.ros.messages import JointStateCodec
+
+    run = auth.Authenticator(os.urandom(32))
+    signer = run.signer(signals.TOPIC_STATE)
+    codec = JointStateCodec(signals.STATE, signer)
+    sent = [codec.encode(k * 10_000_000, STATE) for k in range(auth.KNOWN + 10)]
+    hmacs: list[int] = []
+    hex_code = signer.hex_code
+
+    def counted(*parts: bytes | bytearray | memoryview) -> bytes:
+        hmacs.append(1)
+        return hex_code(*parts)
+    monkeypatch.setattr(signer, 'hex_code', counted)
+    assert all(run.check(signals.TOPIC_STATE, data) is None for data in sent[10:]) and not hmacs
+    assert len(signer._known) == auth.KNOWN
+    assert run.check(signals.TOPIC_STATE, sent[0]) is None and len(hmacs) == 1  # forgotten: checked again
+    assert len(signer._known) == auth.KNOWN
+    changed = bytearray(sent[-1])
+    changed[-3] ^= 1
+    assert run.check(signals.TOPIC_STATE, bytes(changed)) == auth.BAD_CODE and len(hmacs) == 2
+    assert run.check(signals.TOPIC_STATE, bytes(changed)) == auth.BAD_CODE  # a bad one is never remembered
+
+
 def test_a_text_word_carries_its_code_on_a_last_line() -> None:
     run = auth.Authenticator(os.urandom(32))
     word = '/hsv/state 0a0b\n/clock 0c0d'

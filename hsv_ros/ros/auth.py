@@ -53,11 +53,17 @@ HEX_DIGITS = 2 * MAC_BYTES
 FRAME_ID_LENGTH = len(PREFIX) + HEX_DIGITS  #: characters of an authenticated ``header.frame_id``
 MIN_KEY_BYTES = 16
 _BLOCK = 64  #: SHA-256's block size
+#: Messages of a topic a :class:`Signer` remembers as authentic, the latest: a recorder drains its readers on a
+#: timer, several periods at a time (and the nodes of one process check what the others signed), so the last one
+#: alone would miss most; 64 spans more periods than a drain does (:mod:`hsv_recorder_node.node`).
+KNOWN = 64
 
 #: Why a sample was dropped (keys of the nodes' refusal counts).
 UNAUTHENTICATED, BAD_CODE = 'unauthenticated', 'bad code'
 
 _U32_LE, _U32_BE = struct.Struct('<I'), struct.Struct('>I')
+#: A JointState decoded: ``(stamp_ns, names, positions)`` (:meth:`hsv_ros.ros.messages.JointStateCodec.decode`).
+Decoded = tuple[int, tuple[str, ...], tuple[float, ...]]
 _FRAME_AT = 16  #: first character of frame_id: after the CDR header (4), the stamp (8) and its length (4)
 CODE_AT, CODE_END = _FRAME_AT + len(PREFIX), _FRAME_AT + FRAME_ID_LENGTH  #: the hex digits in a JointState
 #: First payload byte of an authenticated JointState: frame_id and its NUL, aligned to 4 (from the header's end).
@@ -137,12 +143,34 @@ class Signer:
         self._inner = hashlib.sha256(bytes(b ^ 0x36 for b in key))
         self._inner.update(topic.encode())
         self._outer = hashlib.sha256(bytes(b ^ 0x5C for b in key))
-        self._known = b''  # the last message of the topic signed or checked here: the same bytes need no HMAC
+        # The latest messages of the topic signed or found authentic here (at most KNOWN, oldest first), each with
+        # what it decodes to when a codec of this process made it: the same bytes need no HMAC, and no decoding.
+        # Only authentic bytes get in, so a stranger cannot fill it.
+        self._known: dict[bytes, Decoded | None] = {}
 
-    def signed(self, data: bytes) -> bytes:
-        """``data``, a message this signer just signed, remembered as authentic."""
-        self._known = data
+    def _remember(self, data: bytes, decoded: Decoded | None) -> None:
+        known = self._known
+        known[data] = decoded
+        if len(known) > KNOWN:
+            del known[next(iter(known))]
+
+    def signed(self, data: bytes, decoded: Decoded | None = None) -> bytes:
+        """``data``, a message this signer just signed, remembered as authentic.
+
+        :param decoded: what :meth:`~hsv_ros.ros.messages.JointStateCodec.decode` gives for ``data`` (its codec
+            made it from these: a well-formed JointState ending where its bytes end), for :meth:`made`.
+        """
+        self._remember(data, decoded)
         return data
+
+    def made(self, data: bytes) -> Decoded | None:
+        """What ``data`` decodes to when a codec of this process signed it here (and it is among the :data:`KNOWN`
+        latest): ``(stamp_ns, names, positions)``; else ``None`` (check and decode it).
+
+        In one process the nodes share the signers (:func:`authenticator`), so a node or the recorder taking a
+        sample another node of the process made neither computes its code nor decodes it.
+        """
+        return self._known.get(data)
 
     def code(self, *parts: bytes | bytearray | memoryview) -> bytes:
         """``PREFIX`` and the hex of the truncated HMAC over the topic name and ``parts``."""
@@ -162,12 +190,13 @@ class Signer:
     def check(self, data: bytes) -> str | None:
         """``None`` if serialized JointState ``data`` carries this topic's right code, else why not.
 
-        The bytes of the last message signed or found authentic here pass on a comparison
-        (about 0.05 us): in one process the nodes share an :class:`Authenticator`
-        (:func:`authenticator`), so a sample signed by one and checked by the others and
-        the recorder costs one HMAC, not four.
+        The bytes of the :data:`KNOWN` latest messages signed or found authentic here pass on
+        a look-up (their hash, about 0.2 us): in one process the nodes share an
+        :class:`Authenticator` (:func:`authenticator`), so a sample signed by one and checked by
+        the others and by the recorder, which takes several periods' samples at a time, costs
+        one HMAC, not four.
         """
-        if data == self._known:
+        if data in self._known:
             return None
         if len(data) < PAYLOAD_AT:
             return UNAUTHENTICATED
@@ -177,7 +206,7 @@ class Signer:
         view = memoryview(data)
         if not hmac.compare_digest(self.hex_code(view[4:12], view[PAYLOAD_AT:]), view[CODE_AT:CODE_END]):
             return BAD_CODE
-        self._known = data
+        self._remember(data, None)
         return None
 
 
@@ -239,6 +268,6 @@ def authenticator(path: str) -> Authenticator | None:
     return _SHARED[key]
 
 
-__all__ = ['BAD_CODE', 'ENV', 'FRAME_ID_LENGTH', 'MAC_BYTES', 'PARAMETER', 'PAYLOAD_AT', 'PREFIX', 'UNAUTHENTICATED',
-           'AuthError', 'Authenticator', 'Signer', 'authenticator', 'key_file', 'read_key', 'run_key', 'strip_code',
-           'write_key']
+__all__ = ['BAD_CODE', 'ENV', 'FRAME_ID_LENGTH', 'KNOWN', 'MAC_BYTES', 'PARAMETER', 'PAYLOAD_AT', 'PREFIX',
+           'UNAUTHENTICATED', 'AuthError', 'Authenticator', 'Decoded', 'Signer', 'authenticator', 'key_file',
+           'read_key', 'run_key', 'strip_code', 'write_key']

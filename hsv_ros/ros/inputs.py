@@ -193,10 +193,14 @@ class InputChecks:
             self._reject(f'bad {what}: {len(data)} bytes, more than a suite message has ({MAX_MESSAGE_BYTES})',
                          TOO_BIG)
             return None
-        if not self._authentic(topic, data, what):
-            return None
+        made = None
+        if self.auth is not None:
+            signer = self.auth.signer(topic)
+            made = signer.made(data)  # a node of this process made it: neither its code nor its bytes need a look
+            if made is None and not self._authentic(topic, data, what):
+                return None
         try:
-            ns, names, values = codec.decode(data)
+            ns, names, values = made or codec.decode(data)
             if len(names) > MAX_NAMES:
                 raise ValueError(f'{len(names)} names, more than a suite message has ({MAX_NAMES})')
             return ns, convert(ns * 1e-9, names, values)

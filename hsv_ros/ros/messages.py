@@ -107,7 +107,8 @@ class JointStateCodec:
         if self.signer is not None:
             view = self._view
             buf[CODE_AT:CODE_END] = self.signer.hex_code(view[4:12], view[PAYLOAD_AT:])
-            return self.signer.signed(bytes(buf))
+            # What decode would give for these bytes (the positions as the doubles they were packed to).
+            return self.signer.signed(bytes(buf), (ns, self.names, tuple(map(float, values))))
         return bytes(buf)
 
     def decode(self, data: bytes) -> tuple[int, tuple[str, ...], tuple[float, ...]]:
