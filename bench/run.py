@@ -16,7 +16,9 @@
    do, by up to 2x within minutes) biases no engine. Both the whole run (start-up
    included) and the stepping alone (first state to last) count.
 4. Bounds: ``direct / (direct + floor)`` per period, within a repetition, is the
-   best ratio any rclpy implementation of the contract could reach on this machine.
+   best ratio any rclpy implementation of the contract could reach on this machine;
+   ``of_bound`` is each repetition's stepping ratio over its own bound, the median over
+   the repetitions (what issue 33 asks to be 0.6 or more: :data:`TARGETS`).
 5. Free-run at 1x real time: command latency (stamp age at the plant), missed and late
    commands, on the machine as it is ("idle") and with :data:`BUSY` processes spinning
    a core each ("loaded": what a few CLI tools or a build beside the suite do).
@@ -25,6 +27,7 @@ Results go to ``bench/results/<date>-<host>.json``.
 
     .venv/bin/python bench/run.py           # full: 200 s scenario, 3 repetitions
     .venv/bin/python bench/run.py --quick   # under a minute
+    .venv/bin/python bench/run.py --quick --reps 9   # the same with more repetitions: a steadier median
 """
 from __future__ import annotations
 
@@ -179,6 +182,10 @@ def throughput(duration: float, reps: int, warmup: int, periods: int) -> dict[st
     per_rep = [bounds(walls['direct'][i][0] / steps * 1e6, {n: floors[n][i] for n in FLOORS}, mcap[i])
                for i in range(reps)]
     out['bounds'] = {key: statistics.median(b[key] for b in per_rep) for key in per_rep[0]}
+    # Each repetition's stepping ratio over its own bound (floors minutes apart at most), then the median.
+    out['of_bound'] = {f'{name}_vs_direct': statistics.median(
+        walls['direct'][i][1] / walls[name][i][1] / per_rep[i][f'{name}_vs_direct'] for i in range(reps))
+        for name in ENGINES[1:]}
     return out
 
 
@@ -292,8 +299,9 @@ def table(r: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--quick', action='store_true', help='reduced size: 10 s scenario, fewer repetitions')
+    ap.add_argument('--quick', action='store_true', help='reduced size: 10 s scenario, 3 repetitions')
     ap.add_argument('--tiny', action='store_true', help=argparse.SUPPRESS)  # the smoke test
+    ap.add_argument('--reps', type=int, help='repetitions of the throughput runs and floors (default 3; --tiny 1)')
     ap.add_argument('--out', help='results file (default bench/results/<date>-<host>.json)')
     args = ap.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -302,11 +310,13 @@ def main(argv: list[str] | None = None) -> int:
         size = {'duration': 1.0, 'reps': 1, 'warmup': 0, 'pings': 50, 'periods': 100, 'compute': 100,
                 'free_run': 0.5}
     elif args.quick:
-        size = {'duration': 10.0, 'reps': 2, 'warmup': 1, 'pings': 300, 'periods': 500, 'compute': 2000,
+        size = {'duration': 10.0, 'reps': 3, 'warmup': 1, 'pings': 300, 'periods': 500, 'compute': 2000,
                 'free_run': 3.0}
     else:
         size = {'duration': 200.0, 'reps': 3, 'warmup': 1, 'pings': 2000, 'periods': 3000, 'compute': 20000,
                 'free_run': 20.0}
+    if args.reps is not None:
+        size['reps'] = max(1, args.reps)
     started = time.perf_counter()
     print('transport floor', file=sys.stderr)
     results: dict[str, Any] = {'transport': transport_floor(size['pings'], size['reps'])}
@@ -320,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     results['ratios'] = th['ratios']
     results['stepping_ratios'] = th['stepping_ratios']
     results['bounds'] = th['bounds']
-    results['of_bound'] = {key: th['stepping_ratios'][key] / th['bounds'][key] for key in th['stepping_ratios']}
+    results['of_bound'] = th['of_bound']
     results['floor'] = th['floor']
     results['targets'] = TARGETS
     results['machine'] = {'host': socket.gethostname(), 'platform': platform.platform(),

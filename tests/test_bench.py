@@ -24,6 +24,11 @@ def test_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
     for group in ('ratios', 'stepping_ratios', 'bounds'):
         assert set(data[group]) >= {'inproc_recorded_vs_direct', 'processes_vs_direct'}, group
         assert all(0 < v < 2 for k, v in data[group].items() if k.endswith('_vs_direct')), group
+    # What issue 33 asks of the stepping: each repetition's ratio over its own bound, against 0.6.
+    assert set(data['of_bound']) == {'inproc_vs_direct', 'inproc_recorded_vs_direct', 'processes_vs_direct'}
+    assert all(v > 0 for v in data['of_bound'].values())
+    assert data['targets']['inproc_recorded_vs_direct'] == data['targets']['processes_vs_direct'] == 0.6
+    assert 'of the bound; target 0.6: ' in result.stdout
     assert data['compute']['plant_step_us']['median'] > 0 and data['throughput']['mcap_write_us']['median'] > 0
     assert data['transport']['two_processes_events_raw']['median'] > 0
     assert all(data['floor'][k]['median'] > 0 for k in ('inproc', 'inproc_recorder', 'processes'))
