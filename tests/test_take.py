@@ -91,3 +91,42 @@ def test_each_message_comes_with_its_writers_gid_as_the_graph_shows_it(ros_conte
         by_gid.setdefault(gid, set()).add(int.from_bytes(data[4:8], 'little'))  # header.stamp.sec
     assert by_gid == {own_gid: {0}, next(g for g in pubs if g != own_gid): {1}}, (by_gid, pubs)
     assert [received for received, _, _ in taken] == sorted(received for received, _, _ in taken)
+
+
+def test_a_message_bigger_than_the_buffer_and_the_small_ones_after_it_come_whole(ros_context) -> None:
+    """rmw grows (moves) the take buffer for a message beyond its capacity: the bytes taken are the bytes sent, the
+    big one's and the small ones' after it; a destroyed reader takes nothing."""
+    from rclpy.experimental import EventsExecutor
+    from rclpy.serialization import serialize_message
+
+    from hsv_ros.ros.take import INITIAL_CAPACITY, GidSubscription
+
+    executor = EventsExecutor(context=ros_context)
+    node = rclpy.create_node('reader', context=ros_context)
+    executor.add_node(node)
+    reader = GidSubscription(node, JointState, '/hsv_test/take', topics.RECORDING)
+    try:
+        pub = node.create_publisher(JointState, '/hsv_test/take', topics.RELIABLE)
+        assert spin_until(executor, lambda: reader.get_publisher_count() == 1, 10.0)
+        names = [f'signal_{i}' for i in range(400)]
+        sent = [serialize_message(joint_state(k * 10_000_000, names[:n], [0.5 * k] * n))
+                for k, n in enumerate((3, 400, 2, 9, 400, 1))]
+        assert max(map(len, sent)) > INITIAL_CAPACITY > min(map(len, sent))
+        for data in sent:
+            pub.publish(data)
+        taken: list[bytes] = []
+
+        def all_taken() -> bool:
+            while (message := reader.take()) is not None:
+                taken.append(message[1])
+            return len(taken) == len(sent)
+
+        assert spin_until(executor, all_taken, 10.0), len(taken)
+        assert taken == sent
+        pub.publish(sent[0])
+        reader.destroy()
+        assert reader.take() is None
+    finally:
+        reader.destroy()
+        executor.shutdown()
+        node.destroy_node()
