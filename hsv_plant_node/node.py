@@ -111,6 +111,10 @@ STATE_SUBSCRIBERS_NAVIGATED = 1
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
+#: Periods between two takes of the final window's references (all those waiting: the reader holds
+#: :data:`~hsv_ros.ros.topics.WINDOW_REFERENCES`' depth, twice as many); a take that finds none costs as much as one
+#: that finds one.
+REFERENCE_TAKES = 8
 PUBLISH_TIMES_KEPT = 1000  #: free run: states whose command may still come (10 s at 100 Hz)
 #: s the plant waits at the end of a lock-step run for the recorder's word that it holds every stamp: three
 #: of Fast DDS's heartbeat periods (3 s), after each of which a reader asks again for what it lacks.
@@ -403,8 +407,8 @@ class PlantNode(InputChecks, Node):
         """Integrate one period with the command held, then publish the new state or finish."""
         self.plant.step(delta_e_cmd, beta_cmd)
         self.k += 1
-        if self.k * self.period_ns > self._window_from_ns:  # the window's references so far (the reader holds few)
-            self._keep_references()
+        if self.k % REFERENCE_TAKES == 0 and self.k * self.period_ns > self._window_from_ns:
+            self._keep_references()  # the window's references so far (the reader holds a few periods')
         s = self.plant.output()
         if not self._inside(s):
             return

@@ -37,7 +37,8 @@ def test_bench_runs_and_writes_the_result_keys(tmp_path: Path) -> None:
     assert all(data['free_run'][k]['steps'] > 0 for k in ('idle', 'loaded'))
 
 
-def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path) -> None:
+@pytest.mark.parametrize('resident', [False, True], ids=['fresh', 'resident'])
+def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path, resident: bool) -> None:
     if shutil.which('git') is None or not (ROOT / '.git').exists():
         pytest.skip('not a git checkout')
     out = tmp_path / 'compare.json'
@@ -46,12 +47,14 @@ def test_compare_runs_both_trees_and_writes_the_speedups(tmp_path: Path) -> None
     # Both trees interpreted (HSV_ROS_JIT=0): this checks the harness (the worktree, the interleaved runs,
     # the table, the clean-up), not the speeds, and a fresh worktree's core would be compiled first (20-40 s).
     result = subprocess.run([sys.executable, str(ROOT / 'bench' / 'compare.py'), 'HEAD', '--duration', '0.2',
-                             '--reps', '1', '--engines', 'inproc', '--out', str(out)],
+                             '--reps', '1', '--engines', 'inproc', '--out', str(out),
+                             *(['--resident', '--stepping', 'cpu'] if resident else [])],
                             capture_output=True, text=True, timeout=300, cwd=ROOT,
                             env={**os.environ, 'TMPDIR': str(tmp), 'HSV_ROS_JIT': '0'})
     assert result.returncode == 0, result.stderr[-3000:]
     data = json.loads(out.read_text())
     assert set(data['speedup']) == {'direct', 'inproc'} and all(v > 0 for v in data['speedup'].values())
+    assert data['resident'] is resident and len(data['rtf']['before']['inproc']) == 1
     assert '| inproc |' in result.stdout
     listed = subprocess.run(['git', 'worktree', 'list'], cwd=ROOT, capture_output=True, text=True).stdout
     before = Path(result.stderr.split('before: HEAD in ', 1)[1].split()[0])
