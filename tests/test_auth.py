@@ -4,8 +4,10 @@ from __future__ import annotations
 import hashlib
 import hmac
 import os
+import struct
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hsv_ros import signals
@@ -110,3 +112,27 @@ def test_a_text_word_carries_its_code_on_a_last_line() -> None:
     assert run.open_text('/hsv/recorder/ready', word)[1] == auth.UNAUTHENTICATED
     assert run.open_text('/hsv/recorder/ready', signed.replace('0a0b', '0a0c'))[1] == auth.BAD_CODE
     assert run.open_text('/hsv/other', signed)[1] == auth.BAD_CODE
+
+
+@pytest.mark.ros
+def test_nodes_of_one_process_take_what_another_made_without_decoding_it_and_a_node_alone_keeps_nothing(
+        tmp_path: Path) -> None:
+    """Two holders of one key file in a process share its authenticator: a message one codec made comes back as
+    exactly what decoding it gives; alone in its process (a node process) a signer keeps no decoded values."""
+    from hsv_ros.ros.messages import JointStateCodec
+
+    key = auth.write_key(tmp_path / 'key')
+    first = auth.authenticator(str(key))
+    assert first is not None and not first.shared
+    alone = JointStateCodec(signals.STATE, first.signer(signals.TOPIC_STATE)).encode(10_000_000, STATE)
+    assert first.signer(signals.TOPIC_STATE).made(alone) is None and first.check(signals.TOPIC_STATE, alone) is None
+    second = auth.authenticator(str(key))
+    assert second is first and first.shared and first.signer(signals.TOPIC_STATE).shared
+    values = [1, 2.5, np.float64(-0.0), 1e308, 3, 0.1, 2.0 ** 60 + 1, -7.25, 4]  # not all Python floats
+    data = JointStateCodec(signals.STATE, first.signer(signals.TOPIC_STATE)).encode(20_000_000, values)
+    made = second.signer(signals.TOPIC_STATE).made(data)
+    decoded = JointStateCodec().decode(data)
+    assert made == decoded and all(type(v) is float for v in made[2])
+    assert [struct.pack('<d', v) for v in made[2]] == [struct.pack('<d', v) for v in decoded[2]]  # bit for bit
+    assert second.signer(signals.TOPIC_STATE).made(alone) is None  # checked, not made here
+    assert second.signer(signals.TOPIC_REFERENCE).shared  # a signer made after the sharing shares too

@@ -147,6 +147,9 @@ class Signer:
         # what it decodes to when a codec of this process made it: the same bytes need no HMAC, and no decoding.
         # Only authentic bytes get in, so a stranger cannot fill it.
         self._known: dict[bytes, Decoded | None] = {}
+        #: Other nodes of this process use this signer too (:func:`authenticator`): its codecs keep what they made
+        #: each message from, for theirs to take (:meth:`made`). A node alone in its process keeps nothing.
+        self.shared = False
 
     def _remember(self, data: bytes, decoded: Decoded | None) -> None:
         known = self._known
@@ -170,7 +173,7 @@ class Signer:
         In one process the nodes share the signers (:func:`authenticator`), so a node or the recorder taking a
         sample another node of the process made neither computes its code nor decodes it.
         """
-        return self._known.get(data)
+        return self._known.get(data) if self.shared else None
 
     def code(self, *parts: bytes | bytearray | memoryview) -> bytes:
         """``PREFIX`` and the hex of the truncated HMAC over the topic name and ``parts``."""
@@ -216,11 +219,19 @@ class Authenticator:
     def __init__(self, key: bytes) -> None:
         self._key = key
         self._signers: dict[str, Signer] = {}
+        self.shared = False  #: more than one node of this process holds it (:func:`authenticator`)
 
     def signer(self, topic: str) -> Signer:
         if topic not in self._signers:
-            self._signers[topic] = Signer(self._key, topic)
+            signer = self._signers[topic] = Signer(self._key, topic)
+            signer.shared = self.shared
         return self._signers[topic]
+
+    def share(self) -> None:
+        """Another node of this process holds it now: its signers keep what their codecs made (:meth:`Signer.made`)."""
+        self.shared = True
+        for signer in self._signers.values():
+            signer.shared = True
 
     def check(self, topic: str, data: bytes) -> str | None:
         """``None`` for a JointState of ``topic`` with the right code, else why not (:data:`UNAUTHENTICATED`,
@@ -263,7 +274,9 @@ def authenticator(path: str) -> Authenticator | None:
     if not path:
         return None
     key = read_key(path)
-    if key not in _SHARED:
+    if key in _SHARED:
+        _SHARED[key].share()
+    else:
         _SHARED[key] = Authenticator(key)
     return _SHARED[key]
 

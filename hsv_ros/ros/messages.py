@@ -107,8 +107,10 @@ class JointStateCodec:
         if self.signer is not None:
             view = self._view
             buf[CODE_AT:CODE_END] = self.signer.hex_code(view[4:12], view[PAYLOAD_AT:])
-            # What decode would give for these bytes (the positions as the doubles they were packed to).
-            return self.signer.signed(bytes(buf), (ns, self.names, tuple(map(float, values))))
+            # What decode would give for these bytes (the positions as the doubles they were packed to), for the
+            # other nodes of the process (none: nothing kept).
+            return self.signer.signed(bytes(buf), (ns, self.names, tuple(map(float, values)))
+                                      if self.signer.shared else None)
         return bytes(buf)
 
     def decode(self, data: bytes) -> tuple[int, tuple[str, ...], tuple[float, ...]]:
