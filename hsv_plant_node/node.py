@@ -407,8 +407,6 @@ class PlantNode(InputChecks, Node):
         """Integrate one period with the command held, then publish the new state or finish."""
         self.plant.step(delta_e_cmd, beta_cmd)
         self.k += 1
-        if self.k % REFERENCE_TAKES == 0 and self.k * self.period_ns > self._window_from_ns:
-            self._keep_references()  # the window's references so far (the reader holds a few periods')
         s = self.plant.output()
         if not self._inside(s):
             return
@@ -416,6 +414,10 @@ class PlantNode(InputChecks, Node):
             self._finish()
             return
         self._publish(s)
+        if self.k % REFERENCE_TAKES == 0 and self.k * self.period_ns > self._window_from_ns:
+            # The window's references so far (the reader holds a few periods'), once the state is out: while the
+            # reference and the controller answer it, not before (as processes, on the period's critical path).
+            self._keep_references()
 
     def _inside(self, s: PlantState) -> bool:
         """``s`` is inside the envelope; if not, the run ends (diverged) with the reason."""
