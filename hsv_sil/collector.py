@@ -13,7 +13,6 @@ from collections.abc import Callable, Iterable
 from functools import partial
 from typing import Any
 
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -39,8 +38,7 @@ from hsv_ros.ros.inputs import (
     Input,
 )
 from hsv_ros.ros.messages import JointStateCodec
-from hsv_ros.ros.spin import quiet_after_shutdown, spin_until
-from hsv_ros.ros.take import GidSubscription
+from hsv_ros.ros.spin import spin_until
 from hsv_ros.run_record import RunRecord, TraceBuilder
 
 #: Topics a run records, in the order of :data:`hsv_ros.signals.SIGNALS` (the internals last).
@@ -52,8 +50,7 @@ RECORDED = (topics.STATE.name, topics.STATE_TRUE.name, topics.NAVIGATION.name, t
 ANSWERS = RECORDED[2:]
 DRAIN_QUIET = 0.5  #: s without a new sample after which a finished run's traffic is over
 DRAIN_FINAL = 10.0  #: s to wait for the last samples of a run known to have published them all
-POLL_PERIOD = 0.02  #: s between two polls of the collector's readers by a caller (:func:`drain`, a process run)
-TAKE_PERIOD = 0.005  #: s between two drains of the collector's readers by its node's timer (in process)
+POLL_PERIOD = 0.02  #: s between two polls of the collector's subscriptions
 COLLECTOR = 'hsv_sil_collector'  #: node whose subscriptions feed the run's collector
 
 Progress = Callable[[float], None]
@@ -152,32 +149,27 @@ class Collector:
         return sinks
 
     def subscribe(self, node: Node, *, polled: bool = False) -> None:
-        """Readers of ``node`` on the signal topics (:data:`~hsv_ros.ros.topics.COLLECTING`: no sample lost) that
-        no executor takes from (:class:`~hsv_ros.ros.take.GidSubscription`); :meth:`poll` takes their samples.
+        """Subscribe ``node`` to the signal topics (raw, :data:`~hsv_ros.ros.topics.COLLECTING`: no sample lost).
 
-        :param polled: the node is never spun and the caller polls. In a process run that keeps this process
-            asleep while the nodes step, instead of waking it for every message (which costs the node processes
-            CPU time). Otherwise (in process: the node is spun with the others) a steady timer of the node polls
-            every :data:`TAKE_PERIOD`: one callback a drain, not one a sample (five a period), as the recorder.
+        :param polled: the node is never spun and :meth:`poll` takes the samples. In a
+            process run that keeps this process asleep while the nodes step, instead of
+            waking it for every message (which costs the node processes CPU time). In
+            process the node is spun with the others (``EventsExecutor`` spinning does
+            not return between messages, so there would be no time to poll).
         """
         sinks = self.sinks()
         self._node = node
-        self._subs = {topic: GidSubscription(node, JointState, topic, topics.COLLECTING) for topic in sinks}
-        self._polled = [(self._subs[topic], sink) for topic, sink in sinks.items()]
-        if not polled:
-            node.create_timer(TAKE_PERIOD, quiet_after_shutdown(node.context, self.poll),
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._subs = {topic: node.create_subscription(JointState, topic, _unused if polled else sink,
+                                                      topics.COLLECTING, raw=True)
+                      for topic, sink in sinks.items()}
+        self._polled = [(self._subs[topic], sink) for topic, sink in sinks.items()] if polled else []
 
     def poll(self) -> None:
-        """Take every sample waiting in the readers of :meth:`subscribe`."""
+        """Take every sample waiting in the subscriptions of :meth:`subscribe`."""
         for sub, sink in self._polled:
-            while (taken := sub.take()) is not None:
-                sink(taken[1])
-
-    def close(self) -> None:
-        """Free the readers of :meth:`subscribe` (before their node is destroyed; idempotent)."""
-        for sub in self._subs.values():
-            sub.destroy()
+            take = sub.handle.take_message
+            while (taken := take(sub.msg_type, True)) is not None:
+                sink(taken[0])
 
     def _on_state(self, data: bytes) -> None:
         self.last_state_at = time.monotonic()
@@ -271,6 +263,10 @@ class Collector:
             traces[topic] = builder.build()
         traces[topics.SETPOINT.name] = TraceBuilder(topics.SETPOINT.signals).build()
         return RunRecord(traces, meta)
+
+
+def _unused(_data: bytes) -> None:
+    """Callback of a polled subscription: never called."""
 
 
 def drain(executor: Any, collector: Collector, p: Config, ran_to_end: bool) -> None:

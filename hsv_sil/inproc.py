@@ -116,7 +116,6 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             keyed = [Parameter(auth.PARAMETER, value=key_file)]
         logs = Path(log_dir) if log_dir is not None else Path(stack.enter_context(TemporaryDirectory(prefix='hsv_')))
         others = stack.enter_context(Externals(external, context.get_domain_id(), key_file, logs, p.uncertainty_case))
-        collector: Collector | None = None
         try:
             rec = recorder(context, keyed) if recorder is not None else None
             tapped = rec is not None and all(rec.records(topic) for topic in RECORDED)
@@ -184,7 +183,5 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
         finally:
             if executor is not None:
                 executor.shutdown()
-            if collector is not None:
-                collector.close()
             for node in reversed(nodes):
                 node.destroy_node()

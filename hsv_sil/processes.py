@@ -189,7 +189,6 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                     proc.kill()
                     proc.wait()
             if collector_node is not None:
-                collector.close()
                 collector_node.destroy_node()
 
 
