@@ -36,8 +36,7 @@ in the period or a latency p99 over one control period; ERROR when more than hal
 period's commands were missed, or when the run was aborted or diverged.
 It logs one line at start (what it will fly) and one at the end (how the run went);
 to say whether the run converged as :func:`hsv_ros.metrics.compute` would, it keeps
-the states and ``/hsv/reference`` messages of the final window (decoded at the end; the references
-taken from a reader it polls in the window, so that no reference wakes it before).
+the states and ``/hsv/reference`` messages of the final window (decoded at the end).
 """
 from __future__ import annotations
 
@@ -83,7 +82,6 @@ from hsv_ros.ros.messages import JointStateCodec, clock_bytes
 from hsv_ros.ros.node_params import declare_parameters, non_defaults, run, user_overrides
 from hsv_ros.ros.parameter_changes import Change, ParameterChanges
 from hsv_ros.ros.spin import quiet_after_shutdown
-from hsv_ros.ros.take import GidSubscription
 
 #: Peers the plant waits for by name: reference and controller subscribe to the state
 #: (more when a recorder or collector must see every sample), the controller
@@ -111,10 +109,6 @@ STATE_SUBSCRIBERS_NAVIGATED = 1
 PEER_POLL_PERIOD = 0.01  #: s, steady clock
 RETRY_INTERVAL_MAX = 0.1  #: s without a command before ``state(t_k)`` is published again
 WATCHDOG_PERIOD_MIN = 0.001  #: s; the command watchdog never polls faster
-#: Periods between two takes of the final window's references (all those waiting: the reader holds
-#: :data:`~hsv_ros.ros.topics.WINDOW_REFERENCES`' depth, twice as many); a take that finds none costs as much as one
-#: that finds one.
-REFERENCE_TAKES = 8
 PUBLISH_TIMES_KEPT = 1000  #: free run: states whose command may still come (10 s at 100 Hz)
 #: s the plant waits at the end of a lock-step run for the recorder's word that it holds every stamp: three
 #: of Fast DDS's heartbeat periods (3 s), after each of which a reader asks again for what it lacks.
@@ -213,9 +207,7 @@ class PlantNode(InputChecks, Node):
         self._cmd_sub = self.create_subscription(
             JointState, topics.COMMAND.name,
             self._on_command_lockstep if self.lockstep else self._on_command_free_run, topics.COMMAND.qos, raw=True)
-        # The references of the final window (its convergence verdict), taken from a reader no executor wakes for:
-        # until the window the plant never looks at it, and in the window it takes what is there as it steps.
-        self._references = GidSubscription(self, JointState, topics.REFERENCE.name, topics.WINDOW_REFERENCES)
+        self.create_subscription(JointState, topics.REFERENCE.name, self._keep_reference, topics.LATEST, raw=True)
         self.parameter_changes: list[Change] = []  # the first ones heard (its own included), for the outcome
         self.parameter_change_count = 0
         self.create_subscription(ParameterEvent, topics.PARAMETER_CHANGES.name, self._heard_change,
@@ -414,10 +406,6 @@ class PlantNode(InputChecks, Node):
             self._finish()
             return
         self._publish(s)
-        if self.k % REFERENCE_TAKES == 0 and self.k * self.period_ns > self._window_from_ns:
-            # The window's references so far (the reader holds a few periods'), once the state is out: while the
-            # reference and the controller answer it, not before (as processes, on the period's critical path).
-            self._keep_references()
 
     def _inside(self, s: PlantState) -> bool:
         """``s`` is inside the envelope; if not, the run ends (diverged) with the reason."""
@@ -528,13 +516,10 @@ class PlantNode(InputChecks, Node):
         if len(self.parameter_changes) < CHANGES_KEPT:
             self.parameter_changes.append(change)
 
-    def _keep_references(self) -> None:
-        """Keep the references waiting in the reader (in the final window; those of states before it are then
-        passed over by the verdict), those with the run's code in an authenticated run."""
-        while (taken := self._references.take()) is not None:
-            data = taken[1]
-            if self.auth is None or self.auth.check(signals.TOPIC_REFERENCE, data) is None:
-                self._window_references.append(data)
+    def _keep_reference(self, data: bytes) -> None:
+        if self.k * self.period_ns >= self._window_from_ns and (  # the reference of a state in the window
+                self.auth is None or self.auth.check(signals.TOPIC_REFERENCE, data) is None):
+            self._window_references.append(data)
 
     def _pace(self) -> str:
         """Steps so far, simulated and wall time, real-time factor."""
@@ -547,7 +532,6 @@ class PlantNode(InputChecks, Node):
         """The tracking verdict of :func:`hsv_ros.metrics.compute` (``tracking_converged``; its
         ``converged`` also needs the targets, which the plant does not know): finished, finite, within its bounds
         (peak |V - V_c| and |h - h_c| over the final window, peak |alpha| over the run)."""
-        self._keep_references()
         codec = JointStateCodec()
         e_V = e_h = 0.0
         matched = 0
@@ -695,10 +679,6 @@ class PlantNode(InputChecks, Node):
         if self._last_cmd_ns != self.k * self.period_ns:
             self._missed += 1
         self._advance(*self._held)
-
-    def destroy_node(self) -> None:
-        self._references.destroy()  # a reader the node does not know of
-        super().destroy_node()
 
     def _health(self, dt: float) -> Health:
         """What ``/diagnostics`` says of the plant (thresholds: :mod:`hsv_ros.ros.diagnostics`)."""

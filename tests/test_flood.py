@@ -124,7 +124,8 @@ def test_an_authenticated_run_under_a_flood_on_every_topic_is_exact_and_its_reco
     assert record.meta['aborted'] is None, record.meta['aborted']
     assert_bitwise_equal(record, direct)
     stats = recording(path)
-    assert stats['complete'] == 'true', stats
+    assert stats['complete'] == 'true', {topic: line for topic, line in stats.items()
+                                         if ' missing' in line and ' 0 missing' not in line} or stats
     counts = read_back(path)
     steps = direct.meta['steps']
     looped = (signals.TOPIC_CLOCK, signals.TOPIC_STATE, signals.TOPIC_REFERENCE, signals.TOPIC_COMMAND,

@@ -53,11 +53,9 @@ OBSERVING = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                              reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
-#: The references the plant keeps for its outcome line's verdict (the final window's): it takes them from its
-#: reader every few periods in the window (:data:`hsv_plant_node.node.REFERENCE_TAKES`) and never before, so the
-#: reader holds a few periods' and lets older ones go.
-WINDOW_REFERENCES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=16,
-                               reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: The latest sample only (what the plant keeps of the reference for its outcome line).
+LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
