@@ -106,7 +106,7 @@ class GidSubscription:
         self._info = _MessageInfo()
         # A take reads the buffer's address and length and the info's fields through views of the structures'
         # bytes, and copies the message out of a view of the buffer (made again when rmw moves it to grow it):
-        # half the cost of a take in Python objects (7 us against 4 us for rcl's own, measured in a loop).
+        # 5.5 us a take in a loop against 7-9 us through ctypes' objects; rcl's own call is 4 us of it.
         self._arguments = (self.handle.pointer, ctypes.byref(self._message), ctypes.byref(self._info), None)
         self._array = memoryview(self._message).cast('B')
         self._info_bytes = memoryview(self._info).cast('B')
