@@ -199,13 +199,13 @@ class Signer:
         the others and by the recorder, which takes several periods' samples at a time, costs
         one HMAC, not four.
         """
-        if data in self._known:
-            return None
         if len(data) < PAYLOAD_AT:
             return UNAUTHENTICATED
         length = (_U32_LE if data[1] == 1 else _U32_BE).unpack_from(data, 12)[0]
         if length != FRAME_ID_LENGTH + 1 or not data.startswith(PREFIX, _FRAME_AT):
-            return UNAUTHENTICATED
+            return UNAUTHENTICATED  # before the look-up: a stranger's flood of bytes without a code costs no hash
+        if data in self._known:
+            return None
         view = memoryview(data)
         if not hmac.compare_digest(self.hex_code(view[4:12], view[PAYLOAD_AT:]), view[CODE_AT:CODE_END]):
             return BAD_CODE
