@@ -108,8 +108,16 @@ class ControllerNode(InputChecks, Node):
         In lock-step the plant publishes a state only once the previous one is answered,
         so at most one stamp waits; in free-run a late reference leaves states waiting.
         """
-        self._pending[inp.topic][inp.ns] = inp.value
         states, refs = self._pending[self._state.topic], self._pending[signals.TOPIC_REFERENCE]
+        mine, other = (states, refs) if inp is self._state else (refs, states)
+        mine[inp.ns] = inp.value
+        # Lock-step's two cases, without the general bookkeeping below (a sample taken is newer than every one
+        # stepped, so nothing pending needs deleting): the first half of a stamp waits; the second steps it.
+        if not other and len(mine) <= MAX_PENDING:
+            return
+        if len(other) == len(mine) == 1 and inp.ns in other:
+            self._step(inp.ns, states.pop(inp.ns), refs.pop(inp.ns))
+            return
         for ns in sorted(ns for ns in states if ns in refs):
             self._step(ns, states[ns], refs[ns])
         for pending in (states, refs):

@@ -642,11 +642,15 @@ class RecorderNode(Node):
             self._drop(topic, TOO_BIG, f'a message of {len(data)} bytes, more than a suite message has '
                                        f'({MAX_MESSAGE_BYTES})', gid)
             return
-        made = None  # a node of this process made it (in-process runs): the suite's codec, no need to read it
         if self.auth is not None and topic in self._checked_topics:
             signer = self.auth.signer(topic)
             made = signer.made(data)
-            reason = None if made is not None else signer.check(data)
+            if made is not None:  # a node of this process made it (in-process runs): the suite's codec made these
+                # bytes (authentic, a JointState to its last byte) and says their stamp; who sent them is still asked
+                if not self._foreign_sender(topic, gid, data) and self._of_the_run(topic, made[0], gid):
+                    self._record(topic, data)
+                return
+            reason = signer.check(data)
             if reason is not None:
                 self._drop(topic, reason, f'a message {reason} (not from a node of this run)', gid)
                 return
@@ -658,7 +662,7 @@ class RecorderNode(Node):
         if self.auth is None and self._foreign_sender(topic, gid, data):
             return
         try:
-            end = len(data) if made is not None else self._checks[topic](data)
+            end = self._checks[topic](data)
             change = parameter_changes.decode(data) if topic == PARAMETER_CHANGES.name else None
         except ValueError as exc:
             self._drop(topic, MALFORMED, str(exc), gid)
@@ -674,17 +678,27 @@ class RecorderNode(Node):
             return
         if topic not in (DIAGNOSTICS.name, FAULTS.name):  # a sim-time stamp first
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
-            stamp_ns = sec * 1_000_000_000 + nanosec
-            if topic in self._periodic:
-                why = self._foreign_stamp(topic, stamp_ns)
-                if why is not None:
-                    self._drop(topic, FOREIGN_STAMP, why, gid)
-                    return
-            self._stamps[topic].add(stamp_ns)
-            if topic == CLOCK.name:
-                self._tick(stamp_ns)
+            if not self._of_the_run(topic, sec * 1_000_000_000 + nanosec, gid):
+                return
         if change is not None:
             self._changes.append(str(change))
+        self._record(topic, data)
+
+    def _of_the_run(self, topic: str, stamp_ns: int, gid: str) -> bool:
+        """Whether ``stamp_ns`` may be a stamp of the run on ``topic`` (:meth:`_foreign_stamp`: else dropped); if so,
+        counted among the topic's stamps (a ``/clock`` tick also moves the sim time)."""
+        if topic in self._periodic:
+            why = self._foreign_stamp(topic, stamp_ns)
+            if why is not None:
+                self._drop(topic, FOREIGN_STAMP, why, gid)
+                return False
+        self._stamps[topic].add(stamp_ns)
+        if topic == CLOCK.name:
+            self._tick(stamp_ns)
+        return True
+
+    def _record(self, topic: str, data: bytes) -> None:
+        """Write a message that passed every check to the file, and give it to the taps (a collector in process)."""
         if self._counts[topic] == 0:
             self._add_topic(topic)
         self._bag.write(topic, data, self._now())

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -53,9 +54,12 @@ RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 N_RATES = len(RK4_NODES) * N_STATE  #: the four stages' rates ``k_1 ... k_4``, one after the other
 
 
-@dataclass(frozen=True)
-class PlantState:
-    """What the plant publishes on ``/hsv/state`` (DESIGN.md signal names)."""
+class PlantState(NamedTuple):
+    """What the plant publishes on ``/hsv/state`` (DESIGN.md signal names).
+
+    A named tuple (immutable, its fields by name or position): building one costs about a quarter of
+    a frozen dataclass's, and the nodes build seven of these values a period (issue 33).
+    """
 
     t: float
     V: float
@@ -69,7 +73,7 @@ class PlantState:
     beta_dot: float
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(getattr(self, n)) for n in self.__dataclass_fields__)
+        return all(math.isfinite(getattr(self, n)) for n in self._fields)
 
     def array(self) -> np.ndarray:
         """The output vector ``y`` (signal order of ``/hsv/state``)."""

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -103,9 +104,9 @@ class ReferenceOptions:
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
 
 
-@dataclass(frozen=True)
-class Reference:
-    """What the reference generator publishes on ``/hsv/reference``."""
+class Reference(NamedTuple):
+    """What the reference generator publishes on ``/hsv/reference`` (a named tuple, as
+    :class:`~hsv_ros.plant.PlantState`)."""
 
     t: float
     V_c: float

@@ -33,8 +33,7 @@ the same engines interpreted, one Python call a period.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
 
@@ -47,9 +46,9 @@ if TYPE_CHECKING:
     from hsv_ros.parameters import Values
 
 
-@dataclass(frozen=True)
-class ActuatorCommand:
-    """What a controller publishes on ``/hsv/actuator_cmd`` (before actuator limits)."""
+class ActuatorCommand(NamedTuple):
+    """What a controller publishes on ``/hsv/actuator_cmd`` (before actuator limits; a named tuple, as
+    :class:`~hsv_ros.plant.PlantState`)."""
 
     t: float
     delta_e_cmd: float
@@ -91,8 +90,7 @@ class Controller(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class StepOutput:
+class StepOutput(NamedTuple):
     """One step of a compiled controller: the command and a copy of its internals."""
 
     command: ActuatorCommand
