@@ -45,7 +45,7 @@ CAMPAIGN_RUNS = {'campaign100': 100, 'campaign1000': 1000}
 RUN_DEF = '''
 import sys, tempfile, time
 from pathlib import Path
-from hsv_ros import configuration, parameters
+from hsv_ros import configuration
 _cpu = []
 _patched = []
 
