@@ -27,11 +27,19 @@ def ros_domain_id() -> int:
     """A domain id no other test of this session uses (until its slice's tests wrap), offset by the process id.
 
     Under pytest-xdist (``make test`` runs ``-n 2``) each worker has a slice of the test domains of its own,
-    so two tests that run at the same time never share one."""
+    so two tests that run at the same time never share one. A domain another hsv run holds is skipped."""
+    from hsv_ros.ros.domain import try_lease
+
     workers = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
     worker = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:])
     span = (LAST_TEST_DOMAIN - FIRST_TEST_DOMAIN + 1) // workers
-    return FIRST_TEST_DOMAIN + worker * span + (os.getpid() % 100 + next(_domains)) % span
+    for _ in range(span):  # skip a domain an hsv run outside this session holds (a user's ``--domain-id 150``)
+        domain_id = FIRST_TEST_DOMAIN + worker * span + (os.getpid() % 100 + next(_domains)) % span
+        probe = try_lease(domain_id)
+        if probe is not None:
+            probe.release()  # the test's own runs (in process or started by it) lease it themselves
+            return domain_id
+    pytest.fail(f'every test domain of worker {worker} is leased by another hsv run')
 
 
 @pytest.fixture
