@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from datetime import datetime
@@ -17,6 +18,7 @@ import yaml
 
 from hsv_ros import configuration, metrics, parameters
 from hsv_ros.progress import Progress
+from hsv_ros.ros.interrupt import exit_code
 from hsv_ros.scenarios import SCENARIOS, get_scenario
 from hsv_ros.signals import TOPIC_REFERENCE, TOPIC_STATE
 
@@ -90,7 +92,20 @@ def _fly_case(engine: str, scenario: str, values: dict[str, Any], record_path: P
     result = metrics.compute(record, values)
     if record.meta.get('parameter_changes'):  # the run is not that of its parameters alone
         result['parameter_changes'] = record.meta['parameter_changes']
+    refused = {node: counts for node, counts in record.meta.get('refused', {}).items() if counts}
+    if refused:  # samples from outside the run that the nodes (and the recorder, the collector) refused
+        result['refused'] = refused
     return result, time.perf_counter() - start
+
+
+def refused_line(case: str, refused: dict[str, dict[str, int]]) -> str:
+    """One line for the samples a case's nodes refused: by node, its largest counts by reason."""
+    parts = []
+    for node, counts in refused.items():
+        top = sorted(counts.items(), key=lambda item: -item[1])
+        shown = ', '.join(f'{reason} {n}' for reason, n in top[:3]) + (', ...' if len(top) > 3 else '')
+        parts.append(f'{node} {sum(counts.values())} ({shown})')
+    return f'{case}: refused samples not of the run (not flown on, not recorded): ' + '; '.join(parts)
 
 
 def _fly_case_quietly(job: tuple[str, str, dict[str, Any], Path | None]) -> tuple[dict[str, Any], float]:
@@ -170,7 +185,14 @@ def _sil(args: argparse.Namespace) -> int:
     print(metrics.table(results, ideal))
     figures = []
     if not args.no_record and not args.no_plot:
-        figures = _figures([out / f'{c}.mcap' for c in cases], out)
+        unusable: tuple[type[Exception], ...] = (UsageError, *_bag_errors())
+        try:  # the flights are what the run is judged on; a recording the figures cannot use is said, not fatal
+            figures = _figures([out / f'{c}.mcap' for c in cases], out)
+        except unusable as exc:
+            print(f'hsv sil: warning: no figures: {exc}', file=sys.stderr)
+    for case, m in results.items():
+        if m.get('refused'):
+            print(refused_line(case, m['refused']))
     total = sum(timings.values())
     speed = len(cases) * duration / total
     print(f'\n{len(cases)} case(s), {duration:g} s each, engine {args.engine}: '
@@ -428,9 +450,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == 'sil':
             return _sil_failure(exc)
         raise
-    except KeyboardInterrupt:
-        print(f'hsv {args.command}: interrupted', file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (hsv_ros.ros.interrupt)
+        code = exit_code(exc)
+        print(f'hsv {args.command}: {"terminated" if code == 128 + signal.SIGTERM else "interrupted"}',
+              file=sys.stderr)
+        return code
 
 
 if __name__ == '__main__':

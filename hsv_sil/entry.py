@@ -4,7 +4,8 @@ A program's module imports rclpy, numpy and scipy before anything else (about ha
 second), and its ``main`` builds a parser before it handles signals. A Ctrl-C in that
 time used to end in a traceback; here it gives the exit code the program gives for a
 Ctrl-C once it runs: 0 for a serving node, 130 for the plant (its run did not end, see
-:func:`hsv_ros.ros.node_params.run`) and for ``hsv``. This module imports nothing heavy.
+:func:`hsv_ros.ros.node_params.run`) and for ``hsv`` (143 for SIGTERM, which stops ``hsv`` as Ctrl-C
+does: :mod:`hsv_ros.ros.interrupt`). This module imports nothing heavy.
 """
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import importlib
 import os
 import signal
 import sys
+
+from hsv_ros.ros.interrupt import Interrupted, exit_code, raise_interrupted
 
 #: Exit code of a program whose reader closed the pipe (``hsv info | head``), as a shell
 #: reports one ended by SIGPIPE: 128 + 13.
@@ -30,21 +33,41 @@ def _start(module: str, interrupted: int, name: str = '') -> int:
     :param name: the program's name, to say ``<name>: interrupted`` (nodes say nothing).
     """
     caught: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, _frame: caught.append(signum))
+    # A program (``name``) stops on SIGTERM as on Ctrl-C, its ``finally``s run (hsv_ros.ros.interrupt); a node's
+    # signals are hsv_ros.ros.node_params.run's.
+    signals = (signal.SIGINT, signal.SIGTERM) if name else (signal.SIGINT,)
+    for sig in signals:
+        signal.signal(sig, lambda signum, _frame: caught.append(signum))
     try:
         program = importlib.import_module(module)
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        if name:
+            signal.signal(signal.SIGTERM, raise_interrupted)
         if caught:
-            raise KeyboardInterrupt
+            raise Interrupted(caught[0])
         return program.main()
     except (KeyboardInterrupt, ImportError) as exc:
         if not _interrupted(exc):
             raise
-        if name:
-            print(f'{name}: interrupted', file=sys.stderr)
-        return interrupted
+        if not name:
+            return interrupted
+        code = _signal_code(exc)
+        print(f'{name}: {"terminated" if code == 128 + signal.SIGTERM else "interrupted"}', file=sys.stderr)
+        return code
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        if name:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _signal_code(exc: BaseException | None) -> int:
+    """``128 + signum`` of the signal behind ``exc`` (:func:`hsv_ros.ros.interrupt.exit_code`; 130 for Ctrl-C)."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, KeyboardInterrupt):
+            return exit_code(exc)
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return 128 + signal.SIGINT
 
 
 def _interrupted(exc: BaseException | None) -> bool:

@@ -32,6 +32,7 @@ from hsv_ros.parameters import (
     USE_NAVIGATION,
 )
 from hsv_ros.ros import auth
+from hsv_ros.ros.interrupt import Interrupted, signals_noted
 from hsv_ros.ros.parameter_changes import summary
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
@@ -107,6 +108,7 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
     started = time.monotonic()
     external = dict(external or {})
     with private_context(domain_id) as context, ExitStack() as stack:
+        interrupted = stack.enter_context(signals_noted())  # a signal stops the run between callbacks
         nodes: list[Node] = []
         executor = None
         keyed = []
@@ -150,9 +152,12 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             # The answers' first samples must reach whoever keeps them: the plant starts once they matched
             # (a recorder says so itself, and the plant waits for it: PlantNode).
             if not tapped and not spin_until(executor, lambda: collector.matched(collector.answers)
-                                             or others.failure() is not None, p.peer_wait_timeout):
+                                             or others.failure() is not None or bool(interrupted),
+                                             p.peer_wait_timeout):
                 raise SilError(f'the run\'s collector did not match {answering(external)} within '
                                f'peer_wait_timeout ({p.peer_wait_timeout:g} s)')
+            if interrupted:
+                raise Interrupted(interrupted[0])
             if others.failure():
                 raise SilError(others.failure())
             peers = (*PEERS, RECORDER if rec is not None else COLLECTOR)
@@ -164,8 +169,13 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             stopped = Future()
             for node in suite:
                 node.finished.add_done_callback(lambda _f: stopped.done() or stopped.set_result(True))
-            spin_until(executor, lambda: stopped.done() or others.failure() is not None, until=stopped,
-                       slice_s=POLL_PERIOD)
+            # The executor steps the run until a node has finished (a lock-step run never waits): a signal ends it.
+            interrupted.wake = lambda: stopped.done() or stopped.set_result(True)
+            spin_until(executor, lambda: stopped.done() or others.failure() is not None or bool(interrupted),
+                       until=stopped, slice_s=POLL_PERIOD)
+            if interrupted and not plant.over:  # the nodes are destroyed below: the recorder finishes its file
+                plant.interrupt(interrupted[0])
+                raise Interrupted(interrupted[0])
             if others.failure():
                 raise SilError(others.failure())
             drain(executor, collector, p, ran_to_end=plant.k >= plant.steps)

@@ -26,6 +26,7 @@ from hsv_ros.configuration import Config
 from hsv_ros.outcome import Outcome
 from hsv_ros.parameters import CONTROLLER, NAVIGATION, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import auth, teardown
+from hsv_ros.ros.interrupt import Interrupted, signals_noted
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
@@ -117,6 +118,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
     with private_context(domain_id) as context, tempfile.TemporaryDirectory(prefix='hsv_sil_') as tmp, \
             ExitStack() as stack:
         domain_id = context.get_domain_id()
+        interrupted = stack.enter_context(signals_noted())  # a signal stops the nodes, the recorder finishing its file
         key_file = stack.enter_context(auth.run_key(domain_id)) if authenticate else None
         others = stack.enter_context(Externals(external, domain_id, key_file, Path(log_dir or tmp),
                                                p.uncertainty_case))
@@ -159,8 +161,11 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                 start(RECORDER, [*node_command(RECORDER, None), '-p', f'output:={Path(record_path).resolve()}',
                                  '-p', f'metadata:={meta_file}', '-p', 'use_sim_time:=true', '-p',  # as the reference:
                                  f'{parameters.REQUIRE_SETPOINT_AUTH.name}:={str(not allow_runtime_changes).lower()}'])
-            if not spin_until(None, lambda: collector.matched(collector.answers) or failure() is not None,
-                              p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) or failure():
+            if not spin_until(None, lambda: collector.matched(collector.answers) or failure() is not None
+                              or bool(interrupted), p.peer_wait_timeout, slice_s=POLL_PERIOD, each=collector.poll) \
+                    or interrupted or failure():
+                if interrupted:
+                    raise Interrupted(interrupted[0])
                 raise SilError(failure() or f'{answering(external)} did not appear within peer_wait_timeout '
                                f'({p.peer_wait_timeout:g} s)')
             subscribers = (2 if navigated else 3) + (record_path is not None)
@@ -168,8 +173,10 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
             outcome_file = Path(tmp) / 'outcome.json'
             start(PLANT, node_command(PLANT, params_file, '--state-subscribers', str(subscribers), *wait_for,
                                       '--outcome', str(outcome_file)))
-            spin_until(None, lambda: procs[PLANT].poll() is not None or failure() is not None, slice_s=POLL_PERIOD,
-                       each=collector.poll)
+            spin_until(None, lambda: procs[PLANT].poll() is not None or failure() is not None or bool(interrupted),
+                       slice_s=POLL_PERIOD, each=collector.poll)
+            if interrupted:
+                raise Interrupted(interrupted[0])
             if failure():
                 raise SilError(failure())
             code = procs[PLANT].returncode
@@ -184,10 +191,7 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                                  parameter_changes=outcome.parameter_changes, authenticated=authenticate,
                                  external=external, external_exit_codes=external_codes, teardown_deadline=late)
         finally:
-            for proc in procs.values():
-                if proc.poll() is None:
-                    proc.kill()
-                    proc.wait()
+            _end(procs)
             if collector_node is not None:
                 collector_node.destroy_node()
 
@@ -205,6 +209,23 @@ def past_teardown_deadline(logs: Mapping[str, Path]) -> list[str]:
         print(f'hsv sil: warning: {node}: the middleware\'s teardown did not return within {teardown.AFTER:g} s; '
               f'the process ended with its exit code at the deadline (its stacks: in its log)', file=sys.stderr)
     return late
+
+
+def _end(procs: Mapping[str, subprocess.Popen[bytes]]) -> None:
+    """After a run that did not end as it should (a node failed, a signal): SIGINT to every node still running,
+    the plant first (it says the run was interrupted), so that the recorder finishes its file; SIGKILL to those
+    still there after :data:`STOP_TIMEOUT`."""
+    running = sorted((proc for proc in procs.values() if proc.poll() is None),
+                     key=lambda proc: proc is not procs.get(PLANT))
+    for proc in running:
+        proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + STOP_TIMEOUT
+    for proc in running:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def _stop(procs: dict[str, subprocess.Popen[bytes]], logs: dict[str, Path]) -> dict[str, int]:

@@ -342,6 +342,26 @@ def test_read_run_takes_a_file_written_out_of_log_time_order_in_log_time_order(t
     assert list(trace.values[:, 0]) == [4.0, 1.0, 2.0, 6.0, 7.0, 9.0, 3.0, 0.0, 11.0, 10.0, 8.0, 5.0]
 
 
+def test_read_run_takes_internals_whose_names_change_and_refuses_a_state_that_lacks_one(tmp_path: Path) -> None:
+    """A controller of another make chooses its internals' names, and may change them (found by an attack:
+    a run flew, and `hsv sil` failed on its figures); the suite's own topics keep their names."""
+    path = tmp_path / 'names.mcap'
+    with BagWriter(path, compression='none') as bag:
+        bag.add_topic(signals.TOPIC_INTERNALS, JOINT_STATE, topics.RELIABLE)
+        for k, (names, values) in enumerate([(('a', 'b'), [1.0, 2.0]), (('b', 'c'), [3.0, 4.0]),
+                                             (('b', 'a', 'a'), [5.0, 6.0, 7.0])]):
+            bag.write(signals.TOPIC_INTERNALS, serialize(joint_state(k * 10_000_000, names, values)), k * 10_000_000)
+    trace = read_run(path)[signals.TOPIC_INTERNALS]
+    assert trace.names == ('a', 'b')
+    assert np.array_equal(trace.values, [[1.0, 2.0], [np.nan, 3.0], [6.0, 5.0]], equal_nan=True)
+    with BagWriter(path, compression='none') as bag:  # the same on the state: an error naming the message
+        bag.add_topic(signals.TOPIC_STATE, JOINT_STATE, topics.RELIABLE)
+        bag.write(signals.TOPIC_STATE, serialize(joint_state(0, signals.STATE, [0.0] * len(signals.STATE))), 0)
+        bag.write(signals.TOPIC_STATE, serialize(joint_state(10_000_000, ('V',), [1.0])), 10_000_000)
+    with pytest.raises(BagError, match=r'/hsv/state message at log time 10000000 ns: .*missing signal'):
+        read_run(path)
+
+
 def assert_numbered_prefix(path: Path, count: int) -> None:
     with BagReader(path) as bag:
         got = [(m.log_time_ns, m.data) for m in bag.messages()]

@@ -189,3 +189,22 @@ def test_an_unauthenticated_recording_keeps_no_foreign_stamp(ros_domain_id: int,
     stats = recording(path)
     assert stats['complete'] == 'true', stats
     assert stats[signals.TOPIC_STATE].startswith(f'50 messages, 50 stamps, 0 missing, 1 {why}'), stats
+
+
+@pytest.mark.parametrize('engine', ['inproc'])
+def test_hsv_sil_says_what_it_refused_under_a_flood(engine: str, ros_domain_id: int, tmp_path: Path,
+                                                    flood: Flood) -> None:
+    """The console and metrics.json say what the nodes refused (an attack's finding: the counts were only in
+    the recording's metadata, and the summary said nothing of 26 000 refused messages)."""
+    import json
+
+    hsv = Path(sys.executable).parent / 'hsv'
+    done = subprocess.run([str(hsv), 'sil', '--engine', engine, '--case', 'nominal', '--duration', '2', '--no-plot',
+                           '--out', str(tmp_path / 'run'), '--domain-id', str(ros_domain_id), '--quiet'],
+                          env=node_env(ros_domain_id), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    line = next((x for x in done.stdout.splitlines() if 'refused samples not of the run' in x), None)
+    assert line is not None and line.startswith('nominal: '), done.stdout
+    refused = json.loads((tmp_path / 'run' / 'metrics.json').read_text())['nominal']['refused']
+    at_recorder = sum(refused['hsv_recorder_node'].values())
+    assert at_recorder > 0 and f'hsv_recorder_node {at_recorder} (' in line, (refused, line)

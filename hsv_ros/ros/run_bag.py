@@ -10,6 +10,7 @@ care which engine produced a run. Metadata records say how a run was made
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
@@ -115,7 +116,10 @@ def read_run(path: str | os.PathLike[str]) -> RunRecord:
     """Read a run written by :func:`write_run` or recorded from ROS into a RunRecord.
 
     Every JointState topic becomes a trace (``t = stamp_ns * 1e-9``, columns named
-    by the first message; later messages are matched by name). The faults set at run
+    by the first message; later messages are matched by name). On a topic whose names
+    its publisher chooses (the controller's internals: not one of
+    :data:`hsv_ros.signals.SIGNALS`) a column a later message lacks is NaN there, and
+    names the first message did not have are left out. The faults set at run
     time (``/hsv/faults``) are ``meta['fault_events']`` (:func:`refly_values`). ``meta`` holds the
     file's metadata records by name (except ``rosbag2``), plus ``parameters``
     (typed, see :func:`parameters_from_metadata`) and ``engine`` when recorded.
@@ -139,7 +143,8 @@ def read_run(path: str | os.PathLike[str]) -> RunRecord:
             row: Sequence[float] = values
             if names != builder.names:
                 try:
-                    row = signals.lookup(names, values, builder.names)
+                    row = (signals.lookup(names, values, builder.names) if message.topic in signals.SIGNALS
+                           else _by_name(names, values, builder.names))
                 except signals.SignalError as exc:
                     raise BagError(f'{bag.path}: {message.topic} message at log time {message.log_time_ns} ns: '
                                    f'{exc}') from None
@@ -155,6 +160,20 @@ def read_run(path: str | os.PathLike[str]) -> RunRecord:
     if 'engine' in records.get(RUN_RECORD, {}):
         meta['engine'] = records[RUN_RECORD]['engine']
     return RunRecord({topic: b.build() for topic, b in builders.items()}, meta)
+
+
+def _by_name(names: Sequence[str], values: Sequence[float], wanted: Sequence[str]) -> list[float]:
+    """``wanted``'s values in a message of a topic whose names its publisher chooses: NaN for a name it lacks
+    (the first of a name given twice).
+
+    :raises SignalError: names and values of different lengths (not a sample).
+    """
+    if len(names) != len(values):
+        raise signals.SignalError(f'{len(names)} names but {len(values)} values')
+    index: dict[str, float] = {}
+    for name, value in zip(names, values):
+        index.setdefault(name, value)
+    return [float(index.get(name, math.nan)) for name in wanted]
 
 
 def decode_joint_state(path: str | os.PathLike[str], message: BagMessage) -> JointState:
