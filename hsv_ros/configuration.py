@@ -18,6 +18,7 @@ every built-in controller's).
 """
 from __future__ import annotations
 
+import difflib
 from collections.abc import Callable, Iterator, Mapping
 from importlib import metadata
 from pathlib import Path
@@ -396,11 +397,18 @@ def _file_controller(path: Path, data: Mapping[str, Any]) -> str | None:
     return None
 
 
+#: How close (difflib's ratio, and a length one character apart at most) another node's section name may come to a
+#: suite node's before it is taken for a typo of it: ``hsv_plantnode`` (0.96) and ``hsv_controler_node`` (0.97)
+#: are; ``hsv_my_controller`` (0.78) and ``hsv_controller_node_py`` (0.93, three characters longer) are not.
+NEAR_MISS = 0.9
+
+
 def load_sections(path: str | Path, controller: str | None = None) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameter YAML file into validated values per hsv section (``/**`` and the nodes).
 
     Sections other than ``/**`` and the hsv nodes are ignored (a file may carry
-    parameters of other nodes); within an hsv section every name must be known: a parameter of
+    parameters of other nodes), but for a near miss of an hsv node's name (:data:`NEAR_MISS`: a typo);
+    an hsv section holds ``ros__parameters`` only; within an hsv section every name must be known: a parameter of
     the components, of the controller the file (or else ``controller``) names, or of another
     known controller (checked when a run is composed from the values: :class:`Config`).
 
@@ -418,11 +426,20 @@ def load_sections(path: str | Path, controller: str | None = None) -> dict[str, 
     except ValueError as exc:
         raise ConfigError(f'{path}: controller {exc}') from None
     sections: dict[str, dict[str, Any]] = {}
+    suite = (COMMON, *NODES, RECORDER)
     for section, body in data.items():
-        if section not in (COMMON, *NODES, RECORDER):
+        if section not in suite:  # another node's; but a near miss of a suite node's name is a typo, not a node
+            near = [name for name in difflib.get_close_matches(str(section), suite, n=1, cutoff=NEAR_MISS)
+                    if abs(len(name) - len(str(section))) <= 1]
+            if near:
+                raise ConfigError(f'{path}: section {section!r} is no node of the suite: did you mean {near[0]!r}?')
             continue
         if not isinstance(body, dict) or not isinstance(body.get('ros__parameters', {}), dict):
             raise ConfigError(f'{path}: section {section!r} must hold a ros__parameters mapping')
+        stray = [key for key in body if key != 'ros__parameters']
+        if stray:  # rcl would take it for a node namespace, and none of these values would reach the node
+            raise ConfigError(f'{path}: section {section!r}: {stray[0]!r} is not ros__parameters (a node section '
+                              'holds only ros__parameters)')
         values = sections.setdefault(section, {})
         for name, value in (body.get('ros__parameters') or {}).items():
             if name in NODE_OPTIONS and section != RECORDER:

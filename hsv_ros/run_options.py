@@ -7,8 +7,15 @@ addition to the paper (:meth:`hsv_ros.configuration.Config.addition`).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from hsv_ros.parameters import COMMON, PLANT, ParamSpec, table
 
+if TYPE_CHECKING:
+    from hsv_ros.parameters import Values
+
+#: The longest run (s): a simulated day.
+MAX_DURATION = 86400.0
 #: The run's parameters.
 PARAMETERS = table('run', (
     ParamSpec(name='control_rate_hz', default=100.0, section=COMMON,
@@ -19,8 +26,9 @@ PARAMETERS = table('run', (
                           'saturation_aware_adaptation and normalised_adaptation whatever their values '
                           '(docs/design.md).'),
     ParamSpec(name='duration', default=200.0, section=PLANT,
-              description='Simulated run length (s).',
-              positive=True),
+              description='Simulated run length (s): at least one control period, at most a simulated day (a '
+                          "direct run's traces take 0.4 kB a period).",
+              positive=True, high=MAX_DURATION),
     ParamSpec(name='lockstep', default=True, section=PLANT,
               description='Lock-step (wait for each command) instead of free-run on a wall-clock timer.'),
     ParamSpec(name='real_time_factor', default=1.0, section=PLANT,
@@ -45,3 +53,15 @@ PARAMETERS = table('run', (
               description='Wall-clock seconds to wait for reference and controller to match.',
               positive=True),
 ))
+
+
+def at_least_one_period(config: Values) -> str:
+    """A run flies at least one control period (its first state)."""
+    if config.step_count < 1:
+        return (f'duration ({config.duration:g} s) must be at least one control period '
+                f'({1 / config.control_rate_hz:g} s at control_rate_hz {config.control_rate_hz:g})')
+    return ''
+
+
+#: The checks of a whole configuration (:data:`hsv_ros.configuration.CHECKS`).
+CHECKS = (at_least_one_period,)

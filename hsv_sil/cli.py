@@ -47,11 +47,15 @@ def run_values(args: argparse.Namespace) -> tuple[dict[str, Any], list[str]]:
     """Parameter values shared by every case, and the cases to fly."""
     scenario = get_scenario(args.scenario)
     values = _file_values(args)
-    values.update(scenario.overrides)
-    values.update(scenario.conditions)
-    values.update(configuration.validate(_parse_set(args.set), 'command line', values.get('controller')))
+    told = configuration.validate(_parse_set(args.set), 'command line', values.get('controller'))
     if args.duration is not None:
-        values.update(configuration.validate({'duration': args.duration}, '--duration'))
+        told.update(configuration.validate({'duration': args.duration}, '--duration'))
+    for name, value in {**scenario.overrides, **scenario.conditions}.items():  # the scenario's over the file's
+        if args.params and name in values and values[name] != value and name not in told:
+            print(f'hsv sil: note: --scenario {scenario.name} flies {name} {value!r}, not the {values[name]!r} '
+                  f'of {args.params} (-p {name}:=... sets it)', file=sys.stderr)
+        values[name] = value
+    values.update(told)
     cases = args.case or list(scenario.cases)
     for case in cases:
         configuration.validate({'uncertainty_case': case}, '--case')
@@ -95,7 +99,23 @@ def _fly_case(engine: str, scenario: str, values: dict[str, Any], record_path: P
     refused = {node: counts for node, counts in record.meta.get('refused', {}).items() if counts}
     if refused:  # samples from outside the run that the nodes (and the recorder, the collector) refused
         result['refused'] = refused
+    if record_path is not None and engine != 'direct':
+        result['recording_complete'] = _recording_complete(record_path, values['uncertainty_case'])
     return result, time.perf_counter() - start
+
+
+def _recording_complete(path: Path, case: str) -> bool:
+    """Whether the recorder says its file holds every stamp of the run on every topic; if not, said on stderr (a
+    controller of another make that skips stamps of its internals: the run flew, its recording lacks them)."""
+    from hsv_ros.ros.bag import BagReader
+
+    with BagReader(path) as bag:
+        said = bag.metadata.get('hsv_recording', {})
+    if said.get('complete') == 'true':
+        return True
+    print(f'hsv sil: warning: {case}: recording incomplete: {said.get("completeness", "the recorder said nothing")}',
+          file=sys.stderr)
+    return False
 
 
 def refused_line(case: str, refused: dict[str, dict[str, int]]) -> str:
@@ -122,8 +142,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
     run_values(args)  # bad parameters before the bridge starts
     from hsv_ros.ros.domain import lease
     from hsv_sil.live import LiveError, start_bridge, stop_bridge
-    out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
-    out.mkdir(parents=True, exist_ok=True)
+    out = out_folder(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     args.out = str(out)
     with lease(args.domain_id) as held:
         args.domain_id = held.domain_id
@@ -158,8 +177,7 @@ def _sil(args: argparse.Namespace) -> int:
     values, cases = run_values(args)
     config = configuration.Config.of(values)
     duration = config.duration  # a --params file need not set it
-    out = Path(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
-    out.mkdir(parents=True, exist_ok=True)
+    out = out_folder(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
     results, timings = _fly_cases(args, args.engine, values, cases, None if args.no_record else out, external,
                                   not args.quiet)
     (out / 'metrics.json').write_text(json.dumps(results, indent=2) + '\n')
@@ -230,12 +248,27 @@ def _fly_cases(args: argparse.Namespace, engine: str, values: dict[str, Any], ca
     return results, timings
 
 
+def out_folder(path: str | Path) -> Path:
+    """The folder ``--out`` names, made if missing.
+
+    :raises UsageError: it cannot be one (a file is there, no permission, a read-only place).
+    """
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f'--out {path}: cannot make the folder ({exc.strerror or exc})') from None
+    return out
+
+
 def _sil_failure(exc: Exception) -> int:
-    """One line for whatever stopped ``hsv sil``: 2 for a domain it may not take, else 1."""
+    """One line for whatever stopped ``hsv sil``: 2 for a domain it may not take or an ``--external`` command that
+    cannot start, else 1."""
     from hsv_ros.ros.domain import DomainError
     from hsv_sil.collector import SilError
+    from hsv_sil.external import ExternalError
 
-    if isinstance(exc, DomainError):
+    if isinstance(exc, DomainError | ExternalError):  # a domain it may not take, a command that cannot start
         print(f'hsv sil: {exc}', file=sys.stderr)
         return 2
     what = '' if isinstance(exc, SilError) else f'{type(exc).__name__}: '
@@ -334,7 +367,7 @@ def _figures(files: list[Path], out: Path) -> list[Path]:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    for path in _figures([Path(f) for f in args.files], Path(args.out)):
+    for path in _figures([Path(f) for f in args.files], out_folder(args.out)):
         print(path)
     return 0
 

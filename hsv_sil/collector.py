@@ -21,7 +21,7 @@ from hsv_ros.configuration import Config
 from hsv_ros.control.registry import controller_class
 from hsv_ros.envelope import is_departure
 from hsv_ros.parameters import CONTROLLER
-from hsv_ros.ros import topics
+from hsv_ros.ros import graph, topics
 from hsv_ros.ros.auth import Authenticator
 from hsv_ros.ros.inputs import (
     BACK,
@@ -235,6 +235,13 @@ class Collector:
         if CONTROLLER not in {i.node_name for i in node.get_subscriptions_info_by_topic(reads.name)}:
             return False
         return self._subs[topics.INTERNALS.name].get_publisher_count() >= node.count_publishers(topics.INTERNALS.name)
+
+    def unmatched(self, names: Iterable[str]) -> list[str]:
+        """The nodes :meth:`matched` still waits for, each once (the publisher each topic of ``names`` expects)."""
+        waiting = [graph.EXPECTED_PUBLISHER.get(t, t) for t in names if self._subs[t].get_publisher_count() < 1]
+        if not waiting and not self.matched(names):  # a controller of another make, or its internals
+            waiting.append(CONTROLLER)
+        return list(dict.fromkeys(waiting))
 
     def last_state_ns(self) -> int | None:
         self._absorb()

@@ -63,9 +63,9 @@ def described(roles: Mapping[str, str | None]) -> dict[str, str]:
             for node, command in roles.items()}
 
 
-def answering(roles: Mapping[str, str | None]) -> str:
-    """Who answers the states, in words (the suite's nodes, or the roles' external nodes)."""
-    return ' and '.join(f'{"your " if node in roles else ""}{node}' for node in (REFERENCE, CONTROLLER))
+def answering(roles: Mapping[str, str | None], nodes: Iterable[str] = (REFERENCE, CONTROLLER)) -> str:
+    """Who answers the states (or ``nodes`` of them), in words: the suite's nodes, or the roles' external nodes."""
+    return ' and '.join(f'{"your " if node in roles else ""}{node}' for node in nodes)
 
 
 def _tail(path: Path, lines: int = 3) -> str:

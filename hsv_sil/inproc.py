@@ -154,8 +154,9 @@ def run_inproc(values: Mapping[str, Any] | Config, *, domain_id: int | None = No
             if not tapped and not spin_until(executor, lambda: collector.matched(collector.answers)
                                              or others.failure() is not None or bool(interrupted),
                                              p.peer_wait_timeout):
-                raise SilError(f'the run\'s collector did not match {answering(external)} within '
-                               f'peer_wait_timeout ({p.peer_wait_timeout:g} s)')
+                who = answering(external, collector.unmatched(collector.answers))
+                raise SilError(f'the run\'s collector did not match {who} within peer_wait_timeout '
+                               f'({p.peer_wait_timeout:g} s)')
             if interrupted:
                 raise Interrupted(interrupted[0])
             if others.failure():

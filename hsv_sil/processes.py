@@ -166,7 +166,8 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
                     or interrupted or failure():
                 if interrupted:
                     raise Interrupted(interrupted[0])
-                raise SilError(failure() or f'{answering(external)} did not appear within peer_wait_timeout '
+                who = answering(external, collector.unmatched(collector.answers))
+                raise SilError(failure() or f'{who} did not appear within peer_wait_timeout '
                                f'({p.peer_wait_timeout:g} s)')
             subscribers = (2 if navigated else 3) + (record_path is not None)
             wait_for = ['--wait-for', COLLECTOR, *(['--wait-for', RECORDER] if record_path is not None else [])]

@@ -109,6 +109,7 @@ def test_the_realistic_scenario_prints_its_table_beside_the_ideal_one(tmp_path: 
     assert run['ideal']['engine'] == 'direct' and run['ideal']['parameters']['sensor_profile'] == 'ideal'
     flown = json.loads((out / 'metrics.json').read_text())['nominal']
     ideal = json.loads((out / 'metrics-ideal.json').read_text())['nominal']
+    assert flown.pop('recording_complete') is True and 'recording_complete' not in ideal  # (not recorded)
     values = {'uncertainty_case': 'nominal', 'duration': 2.0}
     assert ideal == json.loads(json.dumps(run_metrics.compute(simulate(values), values)))
     assert flown == json.loads(json.dumps(run_metrics.compute(simulate({**values, **REALISTIC}), values)))

@@ -247,8 +247,8 @@ def test_hsv_sil_waits_for_a_node_the_user_starts_and_says_what_to_give_it(tmp_p
               r'already taken; publishers: /hsv_controller_node \(gid '),
     ('unsigned', r'no command for t=0\.000 s .*refused: a command unauthenticated \(without the run\'s code: does '
                  r'the controller sign\? docs/interface.md\); /hsv/actuator_cmd publishers: /hsv_controller_node'),
-    ('absent', r'the run\'s collector did not match hsv_reference_node and your hsv_controller_node within '
-               r'peer_wait_timeout \(2 s\)'),
+    # the node missing only (the suite's reference was there: an attack's finding, the line named both)
+    ('absent', r'the run\'s collector did not match your hsv_controller_node within peer_wait_timeout \(2 s\)'),
 ])
 def test_bad_behaviour_of_a_foreign_controller_is_one_line_naming_node_topic_and_stamp(
         tmp_path: Path, misbehaviour: str, said: str) -> None:

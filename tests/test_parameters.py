@@ -94,6 +94,10 @@ def test_dataclass_defaults_equal_the_table():
     ('hsv_plant_node: [1, 2\n', 'not valid YAML'),
     ('- 1\n- 2\n', 'expected a mapping'),
     ('hsv_plant_node: 3\n', 'must hold a ros__parameters mapping'),
+    # typos that left every value unread and flew the defaults (found by an attack)
+    ('hsv_plant_node:\n  ros_parameters:\n    duration: 5.0\n', "'ros_parameters' is not ros__parameters"),
+    ('hsv_plantnode:\n  ros__parameters:\n    duration: 5.0\n', "did you mean 'hsv_plant_node'"),
+    ('hsv_controler_node:\n  ros__parameters:\n    k_V: 1.0\n', "did you mean 'hsv_controller_node'"),
 ])
 def test_broken_files_are_refused_with_file_and_key(tmp_path, text, message):
     f = tmp_path / 'bad.yaml'
@@ -114,9 +118,10 @@ def test_yaml_exponent_without_sign_reads_as_a_number(tmp_path):
     assert configuration.load_file(f) == {'r_gamma': 1.5e8}
 
 
-def test_other_nodes_sections_are_ignored(tmp_path):
+@pytest.mark.parametrize('name', ['some_other_node', 'hsv_my_controller', 'hsv_controller_node_py', 'hsv_plant'])
+def test_other_nodes_sections_are_ignored(tmp_path, name):
     f = tmp_path / 'p.yaml'
-    f.write_text('some_other_node:\n  ros__parameters:\n    anything: 1\n')
+    f.write_text(f'{name}:\n  ros__parameters:\n    anything: 1\n')
     assert configuration.load_file(f) == {}
 
 
