@@ -198,3 +198,43 @@ def test_hsv_parameters_are_not_taken_for_ros_remap_rules() -> None:
                 '-p', 'sensor_profile:=ins_grade', '-p', 'rate_aware_adaptation:=true')
     assert done.returncode == 0, done.stderr
     assert 'remap' not in done.stderr and 'deprecated' not in done.stderr, done.stderr
+
+
+@pytest.mark.parametrize(('args', 'said'), [
+    (['sil', '--engine', 'direct', '--no-record', '--case', 'nominal', '-p', 'duration:=1e12'],
+     'duration must be <= 86400.0'),  # before: a MemoryError, exit 1
+    (['sil', '--engine', 'direct', '--no-record', '--case', 'nominal', '--duration', '0.001'],
+     'duration (0.001 s) must be at least one control period (0.01 s'),  # before: sensor_delay_periods blamed
+    (['sil', '--engine', 'direct', '--no-record', '--case', 'nominal', '--duration', '1', '--out', '{file}'],
+     'cannot make the folder (File exists)'),  # before: FileExistsError, exit 1
+    (['plot', '{mcap}', '--out', '{file}'], 'cannot make the folder (File exists)'),  # before: a traceback
+    (['sil', '--case', 'nominal', '--duration', '1', '--no-record', '--out', '{tmp}/run', '--external',
+      'controller=/nonexistent/controller'], "cannot start '/nonexistent/controller'"),  # before: exit 1
+])
+def test_bad_input_an_attack_found_is_one_line_and_exit_2(tmp_path: Path, args: list[str], said: str,
+                                                         capfd: pytest.CaptureFixture[str]) -> None:
+    from hsv_ros.ros.run_bag import write_run
+    from hsv_ros.simulation import simulate
+
+    (tmp_path / 'a_file').write_text('')
+    write_run(simulate({'duration': 0.5}), tmp_path / 'run.mcap')
+    fill = {'file': str(tmp_path / 'a_file'), 'mcap': str(tmp_path / 'run.mcap'), 'tmp': str(tmp_path)}
+    assert main([a.format(**fill) for a in args]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert said in err[-1] and 'Traceback' not in '\n'.join(err), err
+
+
+def test_a_scenarios_value_over_the_parameter_files_is_noted(tmp_path: Path,
+                                                            capfd: pytest.CaptureFixture[str]) -> None:
+    """`--scenario short` flies 20 s whatever the file says; a file that says 5 s is told so (before: silently)."""
+    params = tmp_path / 'p.yaml'
+    params.write_text('hsv_plant_node:\n  ros__parameters:\n    duration: 5.0\n')
+    base = ['sil', '--engine', 'direct', '--no-record', '--case', 'nominal', '--quiet', '--params', str(params),
+            '--scenario', 'short', '--out', str(tmp_path / 'run')]
+    assert main(base) == 0
+    captured = capfd.readouterr()
+    assert f"--scenario short flies duration 20.0, not the 5.0 of {params}" in captured.err
+    assert '20 s each' in captured.out
+    assert main([*base, '-p', 'duration:=5.0']) == 0  # said on the command line: flown, nothing to note
+    captured = capfd.readouterr()
+    assert 'note' not in captured.err and '5 s each' in captured.out
