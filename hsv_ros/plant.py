@@ -57,8 +57,8 @@ N_RATES = len(RK4_NODES) * N_STATE  #: the four stages' rates ``k_1 ... k_4``, o
 class PlantState(NamedTuple):
     """What the plant publishes on ``/hsv/state`` (DESIGN.md signal names).
 
-    A named tuple (immutable, its fields by name or position): building one costs about a quarter of
-    a frozen dataclass's, and the nodes build seven of these values a period (issue 33).
+    A named tuple (immutable, its fields by name or position): building one costs a quarter to a ninth of
+    a frozen dataclass's (docs/benchmarks.md), and the nodes build seven of these values a period (issue 33).
     """
 
     t: float
