@@ -79,8 +79,6 @@ def _fly(engine: str, scenario: str, values: dict[str, Any], record_path: Path |
                        domain_id=domain_id, allow_runtime_changes=allow_runtime_changes, extra_nodes=extra,
                        external=external, authenticate=authenticate,
                        log_dir=None if record_path is None else record_path.parent)
-    if record.meta.get('aborted'):
-        print(f'hsv sil: {values["uncertainty_case"]}: aborted: {record.meta["aborted"]}', file=sys.stderr)
     if record.meta.get('parameter_changes'):
         print(f'hsv sil: {values["uncertainty_case"]}: {record.meta["parameter_changes"]}', file=sys.stderr)
     return record
