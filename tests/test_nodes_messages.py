@@ -71,6 +71,34 @@ def test_the_cached_layout_refuses_a_bad_encapsulation_as_the_full_read_does() -
     assert codec.decode(data)[0] == 5_000_000_000
 
 
+def test_decode_refuses_a_joint_state_whose_last_values_are_cut_after_their_padding() -> None:
+    """A velocity or effort sequence whose elements follow 4 bytes of padding (to 8), cut within its last value:
+    the length check counted no padding, so a message 1-4 bytes short passed (found by tests/test_fuzz.py: a
+    recording that rosbags refused; no names and a 4-7 character frame_id have that layout). Every cut is
+    refused, and the whole message is what rosbags reads."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from hsv_ros.ros.cdr import serialize  # exact bytes (rclpy's publishers send stray bytes behind the end)
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    padded = 0
+    for frame in range(8):
+        for names in ((), ('a',), ('a', 'bb')):
+            for field in ('velocity', 'effort'):
+                msg = joint_state(5, names, [1.0] * len(names))
+                msg.header.frame_id = 'f' * frame
+                setattr(msg, field, [2.0, 3.0, 4.0])
+                data = serialize(msg)
+                if field == 'effort':
+                    padded += (len(data) - 3 * 8 - 4) % 8 == 0  # its length 8-aligned (from byte 4): padding after
+                assert JointStateCodec().decode(data)[1:] == (names, (1.0,) * len(names))
+                store.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
+                for cut in range(1, 9):
+                    with pytest.raises(ValueError, match='not a serialized JointState'):
+                        JointStateCodec().decode(data[:-cut])
+    assert padded, 'no layout with padding before the values: the test tried nothing'
+
+
 @pytest.mark.parametrize('ns', [0, 1, 999_999_999, 1_000_000_000, 123_456_789_012])
 def test_clock_bytes_are_a_clock_message(ns: int) -> None:
     assert deserialize_message(clock_bytes(ns), Clock) == clock(ns)

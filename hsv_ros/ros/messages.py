@@ -180,8 +180,10 @@ class JointStateCodec:
         end = offset + values.size
         for _ in ('velocity', 'effort'):
             n, end = count(end, 8)
-            if n:
+            if n:  # the length was checked before the padding to 8 bytes: the elements after it must be there too
                 end = _align(end, 8) + 8 * n
+                if end > len(data):
+                    raise ValueError(f'not a serialized JointState: {n} values beyond the data')
         self.end = end
         result = sec * 1_000_000_000 + nanosec, tuple(names), positions
         if little and n_values == n_names and end == offset + values.size + 8 and len(data) == end:
