@@ -176,22 +176,31 @@ def _sil(args: argparse.Namespace) -> int:
     config = configuration.Config.of(values)
     duration = config.duration  # a --params file need not set it
     out = out_folder(args.out or f'runs/{datetime.now():%Y%m%d-%H%M%S}')
-    results, timings = _fly_cases(args, args.engine, values, cases, None if args.no_record else out, external,
-                                  not args.quiet)
+    results: dict[str, dict[str, Any]] = {}
+    try:
+        timings = _fly_cases(args, args.engine, values, cases, None if args.no_record else out, external,
+                             not args.quiet, results)
+    except KeyboardInterrupt:  # the cases flown to their end are kept: metrics.json holds them, the line says so
+        if results:
+            (out / 'metrics.json').write_text(json.dumps(results, indent=2) + '\n')
+            print(f'hsv sil: {len(results)} of {len(cases)} case(s) flown before the stop: {out}/metrics.json',
+                  file=sys.stderr)
+        raise
     (out / 'metrics.json').write_text(json.dumps(results, indent=2) + '\n')
     run_info = {'scenario': args.scenario, 'engine': args.engine, 'cases': cases,
                 'parameters': values, 'wall_time_s': timings,
                 'authenticated': args.engine != 'direct' and not args.unauthenticated,
                 'external': {node: command or 'started by the user' for node, command in external.items()},
                 'recordings': {} if args.no_record else {c: f'{c}.mcap' for c in cases}}
-    ideal = None
+    ideal: dict[str, dict[str, Any]] | None = None
     conditions = get_scenario(args.scenario).conditions
     if conditions:  # the same cases without the scenario's conditions, for the table beside
         file_values = _file_values(args)
         ideal_values = {**values, **{name: file_values[name] for name in conditions}}
         # The direct engine flies the suite's nodes bit for bit; a node of another make flies only in the suite.
         ideal_engine = args.engine if external else 'direct'
-        ideal, _ = _fly_cases(args, ideal_engine, ideal_values, cases, None, external, False)
+        ideal = {}
+        _fly_cases(args, ideal_engine, ideal_values, cases, None, external, False, ideal)
         (out / 'metrics-ideal.json').write_text(json.dumps(ideal, indent=2) + '\n')
         run_info['ideal'] = {'engine': ideal_engine, 'parameters': {n: ideal_values[n] for n in conditions},
                              'metrics': 'metrics-ideal.json'}
@@ -223,19 +232,19 @@ def _sil(args: argparse.Namespace) -> int:
 
 
 def _fly_cases(args: argparse.Namespace, engine: str, values: dict[str, Any], cases: list[str], out: Path | None,
-               external: dict[str, str | None], show_progress: bool) -> tuple[dict[str, dict[str, Any]],
-                                                                             dict[str, float]]:
-    """Each case's metrics and wall time, recorded to ``out/<case>.mcap`` unless ``out`` is None."""
+               external: dict[str, str | None], show_progress: bool,
+               results: dict[str, dict[str, Any]]) -> dict[str, float]:
+    """Each case's wall time; its metrics into ``results`` as it ends (a stop keeps the cases flown); recorded to
+    ``out/<case>.mcap`` unless ``out`` is None."""
     jobs = [(engine, args.scenario, {**values, 'uncertainty_case': case},
              None if out is None else out / f'{case}.mcap') for case in cases]
-    results: dict[str, dict[str, Any]] = {}
     timings: dict[str, float] = {}
     if args.jobs > 1 and engine == 'direct':
         from multiprocessing import get_context
         with get_context('spawn').Pool(args.jobs) as pool:
             for case, (m, wall) in zip(cases, pool.map(_fly_case_quietly, jobs)):
                 results[case], timings[case] = m, wall
-        return results, timings
+        return timings
     progress = Progress(len(cases), configuration.Config.of(values).duration, enabled=show_progress)
     for i, (case, job) in enumerate(zip(cases, jobs)):
         progress.start_case(i, case)
@@ -243,7 +252,7 @@ def _fly_cases(args: argparse.Namespace, engine: str, values: dict[str, Any], ca
         results[case], timings[case] = _fly_case(*job, progress.update, args.domain_id, args.allow_runtime_changes,
                                                  args.live is not None, external, not args.unauthenticated)
     progress.finish()
-    return results, timings
+    return timings
 
 
 def out_folder(path: str | Path) -> Path:

@@ -52,16 +52,20 @@ def _node_processes(domain_id: int) -> list[int]:
     return pids
 
 
-@pytest.mark.parametrize(('engine', 'sig'), [('inproc', signal.SIGINT), ('processes', signal.SIGTERM)])
+@pytest.mark.parametrize(('engine', 'sig', 'cases'), [('inproc', signal.SIGINT, ('nominal', 'plus40')),
+                                                      ('processes', signal.SIGTERM, ('nominal',))])
 def test_a_signal_mid_run_stops_hsv_sil_with_its_recording_finished(ros_domain_id: int, tmp_path: Path,
-                                                                    engine: str, sig: int) -> None:
+                                                                    engine: str, sig: int,
+                                                                    cases: tuple[str, ...]) -> None:
+    """In process two cases, the signal in the second: the first's metrics are kept (metrics.json, said)."""
     out = tmp_path / 'run'
     hsv = Path(PYTHON).parent / 'hsv'
-    proc = subprocess.Popen([str(hsv), 'sil', '--engine', engine, '--case', 'nominal', '--duration', '3000',
-                             '--no-plot', '--out', str(out), '--domain-id', str(ros_domain_id)],
+    proc = subprocess.Popen([str(hsv), 'sil', '--engine', engine, *(a for c in cases for a in ('--case', c)),
+                             '--duration', '120' if len(cases) > 1 else '3000', '--no-plot', '--out', str(out),
+                             '--domain-id', str(ros_domain_id)],
                             env=node_env(ros_domain_id), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        mcap = out / 'nominal.mcap'
+        mcap = out / f'{cases[-1]}.mcap'
         assert wait_for(lambda: proc.poll() is not None or (mcap.exists() and mcap.stat().st_size > 200_000), 120), \
             'the recording did not grow'
         assert proc.poll() is None, proc.communicate()[0]
@@ -84,6 +88,12 @@ def test_a_signal_mid_run_stops_hsv_sil_with_its_recording_finished(ros_domain_i
     # The plant stopped after a state, which the reference may not have answered before its own stop.
     reference = sorted(set(stamps[signals.TOPIC_REFERENCE]))
     assert reference == clock[:len(reference)] and len(reference) >= len(clock) - 1, (reference[-3:], clock[-3:])
+    if len(cases) > 1:
+        import json
+
+        assert set(json.loads((out / 'metrics.json').read_text())) == set(cases[:-1])
+        assert f'{len(cases) - 1} of {len(cases)} case(s) flown before the stop' in text, text
+        assert _stamps(out / f'{cases[0]}.mcap')[signals.TOPIC_CLOCK][-1] == 119_990_000_000  # its whole run
     assert wait_for(lambda: not _node_processes(ros_domain_id), 10), _node_processes(ros_domain_id)
     assert not (lock_dir() / f'domain-{ros_domain_id}.key').exists(), 'the run key was left behind'
 
