@@ -403,6 +403,16 @@ def _file_controller(path: Path, data: Mapping[str, Any]) -> str | None:
 NEAR_MISS = 0.9
 
 
+def _near_miss(name: str, suite: tuple[str, ...]) -> str | None:
+    """The suite node's section that ``name`` is a typo of (:data:`NEAR_MISS`; case and ``-`` for ``_`` aside)."""
+    folded = name.lower().replace('-', '_').lstrip('/')
+    for section in suite:
+        if folded == section:
+            return section
+    near = difflib.get_close_matches(folded, suite, n=1, cutoff=NEAR_MISS)
+    return near[0] if near and abs(len(near[0]) - len(folded)) <= 1 else None
+
+
 def load_sections(path: str | Path, controller: str | None = None) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameter YAML file into validated values per hsv section (``/**`` and the nodes).
 
@@ -427,12 +437,13 @@ def load_sections(path: str | Path, controller: str | None = None) -> dict[str, 
         raise ConfigError(f'{path}: controller {exc}') from None
     sections: dict[str, dict[str, Any]] = {}
     suite = (COMMON, *NODES, RECORDER)
-    for section, body in data.items():
+    for named, body in data.items():
+        # a node's full name (/hsv_plant_node) is the node's section, as rcl reads it
+        section = named[1:] if isinstance(named, str) and named[1:] in NODES + (RECORDER,) else named
         if section not in suite:  # another node's; but a near miss of a suite node's name is a typo, not a node
-            near = [name for name in difflib.get_close_matches(str(section), suite, n=1, cutoff=NEAR_MISS)
-                    if abs(len(name) - len(str(section))) <= 1]
+            near = _near_miss(str(section), suite)
             if near:
-                raise ConfigError(f'{path}: section {section!r} is no node of the suite: did you mean {near[0]!r}?')
+                raise ConfigError(f'{path}: section {named!r} is no node of the suite: did you mean {near!r}?')
             continue
         if not isinstance(body, dict) or not isinstance(body.get('ros__parameters', {}), dict):
             raise ConfigError(f'{path}: section {section!r} must hold a ros__parameters mapping')

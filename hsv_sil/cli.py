@@ -18,7 +18,7 @@ import yaml
 
 from hsv_ros import configuration, metrics, parameters
 from hsv_ros.progress import Progress
-from hsv_ros.ros.interrupt import exit_code
+from hsv_ros.ros.interrupt import exit_code, signals_noted
 from hsv_ros.scenarios import SCENARIOS, get_scenario
 from hsv_ros.signals import TOPIC_REFERENCE, TOPIC_STATE
 
@@ -340,15 +340,15 @@ def cmd_replay(args: argparse.Namespace) -> int:
         rclpy.init(args=[])  # not sys.argv: rcl would read hsv's own arguments
         node = Node('hsv_replay')
         try:
-            player = replay.Player(node, reader, options, warn=lambda m: print(f'hsv replay: warning: {m}',
-                                                                               file=sys.stderr))
-            count = player.play(keep_going=rclpy.ok)
-            if not args.quiet:
-                refused = sum(player.refused.values())
-                skipped = f', skipped {refused} not of their topic\'s type' if refused else ''
-                print(f'{args.file}: published {count} message(s){skipped}')
-        except KeyboardInterrupt:
-            pass
+            with signals_noted() as stopped:  # a signal ends the playback between two messages: said, 130 / 143
+                player = replay.Player(node, reader, options, warn=lambda m: print(f'hsv replay: warning: {m}',
+                                                                                   file=sys.stderr))
+                count = player.play(keep_going=lambda: rclpy.ok() and not stopped)
+                if not args.quiet:
+                    refused = sum(player.refused.values())
+                    skipped = f', skipped {refused} not of their topic\'s type' if refused else ''
+                    print(f'{args.file}: published {count} message(s){skipped}'
+                          + (' before the stop' if stopped else ''))
         finally:
             node.destroy_node()
             rclpy.try_shutdown()

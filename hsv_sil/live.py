@@ -50,11 +50,14 @@ def start_bridge(port: int, domain_id: int, log: Path) -> subprocess.Popen[bytes
         proc = subprocess.Popen([sys.executable, '-m', 'hsv_foxglove_bridge.node', '--ros-args', '-p', f'port:={port}'],
                                 env=node_env(domain_id), stdout=out, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + START_TIMEOUT
-    while proc.poll() is None and SERVING not in log.read_text(errors='replace'):
-        if time.monotonic() > deadline:
-            stop_bridge(proc)
-            raise LiveError(f'{BRIDGE} did not serve on port {port} within {START_TIMEOUT:g} s')
-        time.sleep(0.05)
+    try:
+        while proc.poll() is None and SERVING not in log.read_text(errors='replace'):
+            if time.monotonic() > deadline:
+                raise LiveError(f'{BRIDGE} did not serve on port {port} within {START_TIMEOUT:g} s')
+            time.sleep(0.05)
+    except BaseException:  # the deadline, or a signal while it starts: the bridge goes too (it would hold the port)
+        stop_bridge(proc)
+        raise
     if proc.poll() is not None:
         lines = log.read_text(errors='replace').strip().splitlines()
         raise LiveError(lines[-1] if lines else f'{BRIDGE} exited with code {proc.returncode}')

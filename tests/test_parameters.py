@@ -98,6 +98,8 @@ def test_dataclass_defaults_equal_the_table():
     ('hsv_plant_node:\n  ros_parameters:\n    duration: 5.0\n', "'ros_parameters' is not ros__parameters"),
     ('hsv_plantnode:\n  ros__parameters:\n    duration: 5.0\n', "did you mean 'hsv_plant_node'"),
     ('hsv_controler_node:\n  ros__parameters:\n    k_V: 1.0\n', "did you mean 'hsv_controller_node'"),
+    ('Hsv_Plant_Node:\n  ros__parameters:\n    duration: 5.0\n', "did you mean 'hsv_plant_node'"),
+    ('hsv-plant-node:\n  ros__parameters:\n    duration: 5.0\n', "did you mean 'hsv_plant_node'"),
 ])
 def test_broken_files_are_refused_with_file_and_key(tmp_path, text, message):
     f = tmp_path / 'bad.yaml'
@@ -123,6 +125,14 @@ def test_other_nodes_sections_are_ignored(tmp_path, name):
     f = tmp_path / 'p.yaml'
     f.write_text(f'{name}:\n  ros__parameters:\n    anything: 1\n')
     assert configuration.load_file(f) == {}
+
+
+def test_a_nodes_full_name_is_its_section(tmp_path):
+    """``/hsv_plant_node:`` is the plant's section as rcl reads it (an attack's finding: it was refused)."""
+    f = tmp_path / 'p.yaml'
+    f.write_text('/hsv_plant_node:\n  ros__parameters:\n    duration: 5.0\n'
+                 '/hsv_controller_node:\n  ros__parameters:\n    k_V: 0.5\n')
+    assert configuration.load_file(f) == {'duration': 5.0, 'k_V': 0.5}
 
 
 def test_ros_parameter_file_round_trips(tmp_path):

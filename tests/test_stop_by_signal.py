@@ -98,16 +98,26 @@ def test_a_signal_mid_run_stops_hsv_sil_with_its_recording_finished(ros_domain_i
     assert not (lock_dir() / f'domain-{ros_domain_id}.key').exists(), 'the run key was left behind'
 
 
-def test_signals_noted_notes_one_signal_and_raises_at_the_second() -> None:
+def test_signals_noted_notes_two_signals_raises_at_the_third_and_at_its_end(capfd: pytest.CaptureFixture[str]) -> None:
+    """A double Ctrl-C lets the run finish its file (said on stderr); a third abandons it; a signal the run's loop
+    never looked at (it came as the run ended: an attack's finding, exit 0 before) still stops it at the block's
+    end; every stop has the first signal's code."""
     before = signal.getsignal(signal.SIGTERM)
     woken = []
-    with signals_noted() as noted:
+    with pytest.raises(Interrupted) as at_the_end, signals_noted() as noted:
         noted.wake = lambda: woken.append(True)
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(0.01)  # the handler runs between two bytecodes of this thread
         assert noted == [signal.SIGTERM] and woken == [True]
-        with pytest.raises(Interrupted) as raised:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.01)
+        assert noted == [signal.SIGTERM, signal.SIGINT] and 'a third signal abandons' in capfd.readouterr().err
+        with pytest.raises(Interrupted) as third:
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.01)
-        assert raised.value.signum == signal.SIGINT
+        assert third.value.signum == signal.SIGTERM
+    assert at_the_end.value.signum == signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) is before
+    with signals_noted() as noted:  # no signal: a quiet end
+        pass
+    assert noted == []

@@ -7,10 +7,14 @@ unfinished recording behind. Imports nothing heavy (``hsv``'s entry point instal
 """
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+
+#: What a second signal says (a third ends the program at once).
+AGAIN = b'hsv: stopping: the run\'s nodes and recording are finishing; a third signal abandons them\n'
 
 
 class Interrupted(KeyboardInterrupt):
@@ -42,24 +46,30 @@ class Noted(list[int]):
 def signals_noted() -> Iterator[Noted]:
     """In the block SIGINT and SIGTERM are only noted, in the list yielded: a run's loop checks it and stops at
     a safe point, never inside a callback (a KeyboardInterrupt there loses what the callback held: the
-    recorder's messages taken but not yet written). A second signal raises :class:`Interrupted` at once (a
-    stop that hangs can still be ended). The handlers before are back after the block. Outside the main
-    thread nothing is installed (signals reach the main thread only) and the list stays empty."""
+    recorder's messages taken but not yet written), and :class:`Interrupted` (of the first signal) leaves the
+    block when it ends, even if its run ended meanwhile. A second signal (a double Ctrl-C) says that the stop
+    is finishing the recording; a third raises at once (a stop that hangs can still be ended, its file
+    unfinished). The handlers before are back after the block. Outside the main thread nothing is installed
+    (signals reach the main thread only) and the list stays empty."""
     noted = Noted()
     if threading.current_thread() is not threading.main_thread():
         yield noted
         return
 
     def note(signum: int, _frame: object) -> None:
-        if noted:
-            raise Interrupted(signum)
         noted.append(signum)
-        if noted.wake is not None:
+        if len(noted) == 1 and noted.wake is not None:
             noted.wake()
+        elif len(noted) == 2:  # os.write: a print here could land inside another print of this thread
+            os.write(2, AGAIN)
+        elif len(noted) > 2:
+            raise Interrupted(noted[0])
 
     previous = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield noted
+        if noted:  # a signal after the block's last look (its run had just ended): stopped all the same
+            raise Interrupted(noted[0])
     finally:
         for sig, handler in previous.items():  # None: a handler not installed from Python (rclpy's own)
             signal.signal(sig, handler if handler is not None else
