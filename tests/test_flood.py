@@ -191,17 +191,48 @@ def test_an_unauthenticated_recording_keeps_no_foreign_stamp(ros_domain_id: int,
     assert stats[signals.TOPIC_STATE].startswith(f'50 messages, 50 stamps, 0 missing, 1 {why}'), stats
 
 
-@pytest.mark.parametrize('engine', ['inproc'])
-def test_hsv_sil_says_what_it_refused_under_a_flood(engine: str, ros_domain_id: int, tmp_path: Path,
-                                                    flood: Flood) -> None:
+def test_hsv_sil_says_what_it_refused(ros_domain_id: int, tmp_path: Path) -> None:
     """The console and metrics.json say what the nodes refused (an attack's finding: the counts were only in
-    the recording's metadata, and the summary said nothing of 26 000 refused messages)."""
+    the recording's metadata, and the summary said nothing of 26 000 refused messages). The stranger: a
+    publisher of this process sending malformed states all the run long."""
     import json
+    import random
+    import threading
 
-    hsv = Path(sys.executable).parent / 'hsv'
-    done = subprocess.run([str(hsv), 'sil', '--engine', engine, '--case', 'nominal', '--duration', '2', '--no-plot',
-                           '--out', str(tmp_path / 'run'), '--domain-id', str(ros_domain_id), '--quiet'],
-                          env=node_env(ros_domain_id), capture_output=True, text=True, timeout=300)
+    import rclpy
+    from flooder import _accepted, garbage
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from hsv_ros.ros import topics
+
+    context = Context()  # not leased (ros_context is): the run started below leases the domain
+    rclpy.init(args=[], context=context, domain_id=ros_domain_id)
+    node = Node('stranger', context=context)
+    publisher = node.create_publisher(JointState, signals.TOPIC_STATE, topics.STATE.qos)
+    rng = random.Random(7)
+    pool = [data for data in (garbage(rng, signals.TOPIC_STATE) for _ in range(50)) if _accepted(publisher, data)]
+    done_flying = threading.Event()
+
+    def send() -> None:
+        k = 0
+        while not done_flying.wait(0.002):
+            publisher.publish(pool[k % len(pool)])
+            k += 1
+
+    sender = threading.Thread(target=send)
+    sender.start()
+    try:
+        hsv = Path(sys.executable).parent / 'hsv'
+        done = subprocess.run([str(hsv), 'sil', '--engine', 'inproc', '--case', 'nominal', '--duration', '2',
+                               '--no-plot', '--out', str(tmp_path / 'run'), '--domain-id', str(ros_domain_id),
+                               '--quiet'], env=node_env(ros_domain_id), capture_output=True, text=True, timeout=300)
+    finally:
+        done_flying.set()
+        sender.join()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
     assert done.returncode == 0, done.stdout + done.stderr
     line = next((x for x in done.stdout.splitlines() if 'refused samples not of the run' in x), None)
     assert line is not None and line.startswith('nominal: '), done.stdout
