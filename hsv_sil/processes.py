@@ -27,6 +27,7 @@ from hsv_ros.outcome import Outcome
 from hsv_ros.parameters import CONTROLLER, NAVIGATION, PLANT, RECORDER, REFERENCE
 from hsv_ros.ros import auth, teardown
 from hsv_ros.ros.interrupt import Interrupted, signals_noted
+from hsv_ros.ros.node_params import SUPERVISOR_ENV
 from hsv_ros.ros.run_bag import run_metadata
 from hsv_ros.ros.spin import private_context, spin_until
 from hsv_ros.run_record import RunRecord
@@ -136,7 +137,8 @@ def run_processes(values: Mapping[str, Any] | Config, *, domain_id: int | None =
         def start(node: str, command: list[str]) -> None:
             logs[node] = Path(tmp) / f'{node}.log'
             with open(logs[node], 'wb') as log:
-                procs[node] = subprocess.Popen(command, env={**node_env(domain_id, key_file), **FAULT_HANDLER},
+                procs[node] = subprocess.Popen(command, env={**node_env(domain_id, key_file), **FAULT_HANDLER,
+                                                             SUPERVISOR_ENV: str(os.getpid())},  # killed: they stop
                                                stdout=log, stderr=subprocess.STDOUT)
 
         def failure() -> str | None:

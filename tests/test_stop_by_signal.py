@@ -121,3 +121,33 @@ def test_signals_noted_notes_two_signals_raises_at_the_third_and_at_its_end(capf
     with signals_noted() as noted:  # no signal: a quiet end
         pass
     assert noted == []
+
+
+def test_a_killed_hsv_sil_leaves_no_node_flying(ros_domain_id: int, tmp_path: Path) -> None:
+    """SIGKILL of `hsv sil --engine processes` (no handler runs): its nodes see their supervisor gone and stop as on
+    SIGTERM, the recorder finishing its file (an attack's finding: they flew on, orphaned, the MCAP growing)."""
+    import shutil
+
+    out = tmp_path / 'run'
+    hsv = Path(PYTHON).parent / 'hsv'
+    proc = subprocess.Popen([str(hsv), 'sil', '--engine', 'processes', '--case', 'nominal', '--duration', '3000',
+                             '--no-plot', '--out', str(out), '--domain-id', str(ros_domain_id)],
+                            env=node_env(ros_domain_id), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    mcap = out / 'nominal.mcap'
+    try:
+        assert wait_for(lambda: proc.poll() is not None or (mcap.exists() and mcap.stat().st_size > 200_000), 120)
+        folders = {Path(a).parent for pid in _node_processes(ros_domain_id)
+                   for a in (Path(f'/proc/{pid}/cmdline').read_bytes().decode(errors='replace').split('\0'))
+                   if a.endswith('params.yaml')}
+        proc.kill()
+        proc.wait()
+        assert wait_for(lambda: not _node_processes(ros_domain_id), 30), _node_processes(ros_domain_id)
+    finally:
+        for pid in _node_processes(ros_domain_id):
+            os.kill(pid, signal.SIGKILL)
+        (lock_dir() / f'domain-{ros_domain_id}.key').unlink(missing_ok=True)  # what the killed hsv could not do
+    for folder in folders:
+        shutil.rmtree(folder, ignore_errors=True)
+    stamps = _stamps(mcap)  # finished: its summary is there
+    clock = sorted(set(stamps[signals.TOPIC_CLOCK]))
+    assert len(clock) > 100 and clock == [k * 10_000_000 for k in range(len(clock))]

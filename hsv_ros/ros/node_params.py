@@ -349,6 +349,32 @@ def _never_destroyed(executor: object) -> None:
     ctypes.pythonapi.Py_IncRef(ctypes.py_object(executor))
 
 
+#: Environment of a node that a supervisor started (``hsv sil``'s process engine): the supervisor's process id. A node
+#: whose parent is no longer that process (the supervisor was killed: its SIGINT will never come) stops as on
+#: SIGTERM, within :data:`SUPERVISOR_LOOK` s: the recorder finishes its file, and no node flies on, orphaned.
+SUPERVISOR_ENV = 'HSV_SUPERVISOR_PID'
+SUPERVISOR_LOOK = 0.5  #: s between two looks at the parent process (steady clock)
+
+
+def _watch_supervisor(node: Node, interrupted: list[int]) -> None:
+    """Stop the node as SIGTERM would once the supervisor of :data:`SUPERVISOR_ENV` is gone."""
+    import os
+
+    from rclpy.clock import Clock, ClockType
+
+    try:
+        supervisor = int(os.environ.get(SUPERVISOR_ENV, ''))
+    except ValueError:
+        return
+
+    def look() -> None:
+        if os.getppid() != supervisor and not interrupted:
+            interrupted.append(signal.SIGTERM)
+            node.context.try_shutdown()  # what rclpy's signal handler does: the spin ends at a safe point
+
+    node.create_timer(SUPERVISOR_LOOK, look, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_run: bool = False) -> int:
     """Body of every node's ``main``: check the command line, init, build, spin on an EventsExecutor, shut down.
 
@@ -399,6 +425,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
             if rclpy.ok():
                 raise
             raise ExternalShutdownException() from None
+        _watch_supervisor(node, interrupted)
         executor = EventsExecutor()
         executor.add_node(node)
         finished = node.finished if isinstance(node, FinishingNode) else None
