@@ -355,13 +355,17 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
-def _figures(files: list[Path], out: Path) -> list[Path]:
-    """Figs. 1-3 regenerated from recorded runs (read back from the MCAP files)."""
+def _figures(files: list[Path], out: Path, warn_incomplete: bool = False) -> list[Path]:
+    """Figs. 1-3 regenerated from recorded runs (read back from the MCAP files); ``warn_incomplete``: a recording
+    that says it lacks stamps is said on stderr (``hsv sil`` says so of its own as it flies them)."""
     from hsv_ros import plots
     from hsv_ros.ros.run_bag import read_run
     runs = {}
     for path in files:
         record = read_run(path)
+        said = record.meta.get('hsv_recording', {})
+        if warn_incomplete and said.get('complete') == 'false':
+            print(f'hsv plot: warning: {path}: recording incomplete: {said.get("completeness", "")}', file=sys.stderr)
         missing = [t for t in (TOPIC_STATE, TOPIC_REFERENCE) if t not in record.topics]  # internals are optional
         if missing:
             raise UsageError(f'{path}: no {", ".join(missing)} recorded: not an hsv_ros run')
@@ -374,7 +378,7 @@ def _figures(files: list[Path], out: Path) -> list[Path]:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    for path in _figures([Path(f) for f in args.files], out_folder(args.out)):
+    for path in _figures([Path(f) for f in args.files], out_folder(args.out), warn_incomplete=True):
         print(path)
     return 0
 

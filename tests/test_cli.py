@@ -238,3 +238,15 @@ def test_a_scenarios_value_over_the_parameter_files_is_noted(tmp_path: Path,
     assert main([*base, '-p', 'duration:=5.0']) == 0  # said on the command line: flown, nothing to note
     captured = capfd.readouterr()
     assert 'note' not in captured.err and '5 s each' in captured.out
+
+
+def test_hsv_plot_says_a_recording_is_incomplete(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    """A recording cut by a stop draws, and `hsv plot` says it lacks stamps (an attack's finding: silently)."""
+    from hsv_ros.ros.run_bag import write_run
+    from hsv_ros.simulation import simulate
+
+    path = tmp_path / 'cut.mcap'
+    write_run(simulate({'duration': 0.5}), path,
+              {'hsv_recording': {'complete': 'false', 'completeness': '/clock: stamps 0 to 0.49 s, expected 0 to 2 s'}})
+    assert main(['plot', str(path), '--out', str(tmp_path / 'figs')]) == 0
+    assert f'hsv plot: warning: {path}: recording incomplete: /clock: stamps 0 to 0.49 s' in capfd.readouterr().err
