@@ -429,6 +429,8 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, *, owns_ru
         executor = EventsExecutor()
         executor.add_node(node)
         finished = node.finished if isinstance(node, FinishingNode) else None
+        if interrupted or not rclpy.ok():  # a signal since the node was made: its context may have been shut down
+            raise ExternalShutdownException()  # before the executor existed, which then never says so
         try:
             spin_until(executor, until=Future() if finished is None else finished, slice_s=SPIN_SLICE)
         except ExternalShutdownException:
