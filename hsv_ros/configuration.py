@@ -406,9 +406,8 @@ NEAR_MISS = 0.9
 def _near_miss(name: str, suite: tuple[str, ...]) -> str | None:
     """The suite node's section that ``name`` is a typo of (:data:`NEAR_MISS`; case and ``-`` for ``_`` aside)."""
     folded = name.lower().replace('-', '_').lstrip('/')
-    for section in suite:
-        if folded == section:
-            return section
+    if folded in suite:
+        return folded
     near = difflib.get_close_matches(folded, suite, n=1, cutoff=NEAR_MISS)
     return near[0] if near and abs(len(near[0]) - len(folded)) <= 1 else None
 

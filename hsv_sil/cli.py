@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import time
 from datetime import datetime
@@ -18,7 +17,7 @@ import yaml
 
 from hsv_ros import configuration, metrics, parameters
 from hsv_ros.progress import Progress
-from hsv_ros.ros.interrupt import exit_code, signals_noted
+from hsv_ros.ros.interrupt import exit_code, signals_noted, stop_word
 from hsv_ros.scenarios import SCENARIOS, get_scenario
 from hsv_ros.signals import TOPIC_REFERENCE, TOPIC_STATE
 
@@ -495,10 +494,8 @@ def main(argv: list[str] | None = None) -> int:
             return _sil_failure(exc)
         raise
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (hsv_ros.ros.interrupt)
-        code = exit_code(exc)
-        print(f'hsv {args.command}: {"terminated" if code == 128 + signal.SIGTERM else "interrupted"}',
-              file=sys.stderr)
-        return code
+        print(f'hsv {args.command}: {stop_word(exit_code(exc))}', file=sys.stderr)
+        return exit_code(exc)
 
 
 if __name__ == '__main__':

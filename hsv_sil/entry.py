@@ -14,7 +14,7 @@ import os
 import signal
 import sys
 
-from hsv_ros.ros.interrupt import Interrupted, exit_code, raise_interrupted
+from hsv_ros.ros.interrupt import Interrupted, exit_code, raise_interrupted, stop_word
 
 #: Exit code of a program whose reader closed the pipe (``hsv info | head``), as a shell
 #: reports one ended by SIGPIPE: 128 + 13.
@@ -47,12 +47,13 @@ def _start(module: str, interrupted: int, name: str = '') -> int:
             raise Interrupted(caught[0])
         return program.main()
     except (KeyboardInterrupt, ImportError) as exc:
-        if not _interrupted(exc):
+        cause = _interrupt(exc)
+        if cause is None:
             raise
         if not name:
             return interrupted
-        code = _signal_code(exc)
-        print(f'{name}: {"terminated" if code == 128 + signal.SIGTERM else "interrupted"}', file=sys.stderr)
+        code = exit_code(cause)
+        print(f'{name}: {stop_word(code)}', file=sys.stderr)
         return code
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -60,24 +61,14 @@ def _start(module: str, interrupted: int, name: str = '') -> int:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def _signal_code(exc: BaseException | None) -> int:
-    """``128 + signum`` of the signal behind ``exc`` (:func:`hsv_ros.ros.interrupt.exit_code`; 130 for Ctrl-C)."""
+def _interrupt(exc: BaseException | None) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt that ``exc`` is or was caused by (rclpy's loader makes one an ImportError), if any."""
     seen = 0
     while exc is not None and seen < 20:
         if isinstance(exc, KeyboardInterrupt):
-            return exit_code(exc)
+            return exc
         exc, seen = exc.__cause__ or exc.__context__, seen + 1
-    return 128 + signal.SIGINT
-
-
-def _interrupted(exc: BaseException | None) -> bool:
-    """``exc`` is a KeyboardInterrupt or was caused by one."""
-    seen = 0
-    while exc is not None and seen < 20:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        exc, seen = exc.__cause__ or exc.__context__, seen + 1
-    return False
+    return None
 
 
 def hsv() -> int:

@@ -30,6 +30,11 @@ def exit_code(exc: KeyboardInterrupt) -> int:
     return 128 + getattr(exc, 'signum', signal.SIGINT)
 
 
+def stop_word(code: int) -> str:
+    """What a program says of a stop with exit ``code``: ``terminated`` (SIGTERM) or ``interrupted``."""
+    return 'terminated' if code == 128 + signal.SIGTERM else 'interrupted'
+
+
 def raise_interrupted(signum: int, _frame: object) -> None:
     """A signal handler: :class:`Interrupted` (for SIGTERM what SIGINT's KeyboardInterrupt is)."""
     raise Interrupted(signum)
@@ -76,4 +81,4 @@ def signals_noted() -> Iterator[Noted]:
                           signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
 
 
-__all__ = ['Interrupted', 'Noted', 'exit_code', 'raise_interrupted', 'signals_noted']
+__all__ = ['Interrupted', 'Noted', 'exit_code', 'raise_interrupted', 'signals_noted', 'stop_word']

@@ -17,6 +17,7 @@ file's node section, and a whole number given for a double (``-p duration:=30``,
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 import weakref
@@ -25,6 +26,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -358,9 +360,6 @@ SUPERVISOR_LOOK = 0.5  #: s between two looks at the parent process (steady cloc
 
 def _watch_supervisor(node: Node, interrupted: list[int]) -> None:
     """Stop the node as SIGTERM would once the supervisor of :data:`SUPERVISOR_ENV` is gone."""
-    import os
-
-    from rclpy.clock import Clock, ClockType
 
     try:
         supervisor = int(os.environ.get(SUPERVISOR_ENV, ''))

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from hsv_ros.parameters import ConfigError
-from hsv_ros.ros.interrupt import exit_code
+from hsv_ros.ros.interrupt import exit_code, stop_word
 from hsv_sil.campaign import execute, report, store
 from hsv_sil.campaign.spec import SAMPLING, CampaignSpec, expand_cases, load_spec
 
@@ -246,8 +246,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         try:
             where = _fly(args, base, spec, rows, interpreted)
         except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (hsv_ros.ros.interrupt)
-            print(f'hsv campaign: {"terminated" if exit_code(exc) == 143 else "interrupted"} with {rows.done} of '
-                  f'{n} runs flown; continue with hsv campaign --resume {out}', file=sys.stderr)
+            print(f'hsv campaign: {stop_word(exit_code(exc))} with {rows.done} of {n} runs flown; continue with '
+                  f'hsv campaign --resume {out}', file=sys.stderr)
             return exit_code(exc)
         wall = time.perf_counter() - start
         document = {'spec': spec.to_dict(), 'engine': args.engine, **where, 'machine': _machine(),
